@@ -1,0 +1,2 @@
+//! Placeholder: filled by issue 3.
+#![no_std]

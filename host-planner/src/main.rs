@@ -1,0 +1,2 @@
+//! host-planner: placeholder.
+fn main() {}
