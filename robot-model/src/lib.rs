@@ -1,2 +1,13 @@
-//! Placeholder: filled by a later issue.
+#![doc = include_str!("../README.md")]
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![warn(missing_docs)]
+
+pub mod hand;
+pub mod pose;
+pub mod puma560;
+pub mod tendon;
+
+pub use hand::{Finger, FingerParams, Hand, HandParams};
+pub use pose::{Mat3, Pose, Vec3};
+pub use puma560::{DriveTerms, Puma560};
+pub use tendon::{TendonParams, Tendons};
