@@ -1,1 +1,85 @@
-//! Placeholder.
+//! # protocol: the wire contract between the host and every board
+//!
+//! `#![no_std]`, no allocation (the `std` feature adds host conveniences: `Plan` with
+//! `Vec` steps and `std::error::Error` impls). Everything here is sans-IO: it builds and
+//! parses frame data, the caller moves frames on whatever bus it has (SocketCAN, the
+//! SJA1000 driver of the QEMU board, the in-memory `virtual-can` bus) and supplies time.
+//!
+//! ## Layers
+//! 1. [`id`]: 11-bit identifiers = message class (4 bits, priority order) + node (7 bits).
+//! 2. [`messages`]: one postcard-encoded type per class ([`Message`]).
+//! 3. [`transport`]: any message up to 65,535 bytes over 8-byte classic CAN frames:
+//!    single-frame fast path with CRC-8, multi-frame with 7-bit sequence numbers,
+//!    flow control windows for bulk data, end-to-end CRC-32, timeouts.
+//! 4. [`bulk`]: plan and firmware upload sessions (begin, chunks, commit, ack/nack).
+//! 5. [`plan`]: the versioned plan format.
+//!
+//! [`bittiming`] computes frame lengths on the wire (exact and worst-case stuffing) for
+//! bus time and load figures.
+//!
+//! ## Identifier map
+//!
+//! `id = class << 7 | node`; lower ids win arbitration. `n` = node id (1..=127; 0 in
+//! a host-to-node class = all nodes).
+//!
+//! | ids            | class            | direction     | payload                        | transport |
+//! |----------------|------------------|---------------|--------------------------------|-----------|
+//! | `0x000 + n`    | `EmergencyStop`  | host or node  | [`EmergencyStop`]              | single    |
+//! | `0x080`        | `Sync`           | host -> all   | [`Sync`]                       | single    |
+//! | `0x100 + n`    | `Nmt`            | host -> node  | [`NmtCommand`]                 | single    |
+//! | `0x180 + n`    | `Heartbeat`      | node -> host  | [`Heartbeat`]                  | single*   |
+//! | `0x200 + n`    | `Setpoint`       | host -> node  | [`Setpoint`]                   | stream    |
+//! | `0x280 + n`    | `Telemetry`      | node -> host  | [`Telemetry`]                  | stream    |
+//! | `0x300 + n`    | `ExecCommand`    | host -> node  | [`ExecCommand`]                | single    |
+//! | `0x380 + n`    | `ExecStatus`     | node -> host  | [`ExecStatus`]                 | stream    |
+//! | `0x400 + n`    | `ParamRequest`   | host -> node  | [`ParamRequest`]               | stream    |
+//! | `0x480 + n`    | `ParamResponse`  | node -> host  | [`ParamResponse`]              | stream    |
+//! | `0x500 + n`    | `BulkToNode`     | host -> node  | [`BulkRequest`]                | flow-controlled |
+//! | `0x580 + n`    | `BulkFromNode`   | node -> host  | [`BulkResponse`], flow control | single    |
+//! | `0x700 + n`    | `Boot`           | node -> host  | [`Boot`]                       | single    |
+//!
+//! `0x600..=0x6FF` and `0x780..=0x7FF` are unassigned (free for tools and tests).
+//! "single" messages always fit one frame; "single*" fit one frame in normal operation
+//! (a heartbeat with many faults set after weeks of uptime takes two); "stream" messages
+//! take one to three frames without flow control.
+//!
+//! ## Example
+//! ```
+//! use protocol::{FrameId, Message, MessageClass, NodeId, messages::Heartbeat};
+//! use protocol::messages::{DriveState, Faults, NodeState};
+//! use protocol::transport::{Mode, Reassembler, Segmenter};
+//!
+//! let hb = Message::Heartbeat(Heartbeat {
+//!     state: NodeState::Operational,
+//!     drive: DriveState::Enabled,
+//!     uptime_s: 42,
+//!     faults: Faults::NONE,
+//! });
+//! let mut buf = [0u8; 32];
+//! let bytes = hb.encode(&mut buf).unwrap();
+//! let mut tx = Segmenter::new(bytes, Mode::Stream).unwrap();
+//! let frame = tx.poll_frame(0).unwrap().unwrap(); // one frame: 8 data bytes or fewer
+//! let id = FrameId::new(MessageClass::Heartbeat, NodeId::new(5).unwrap());
+//! assert_eq!(id.standard_id().as_raw(), 0x185);
+//!
+//! let mut rx = Reassembler::<64>::new();
+//! let len = rx.push(frame.as_slice(), 0).unwrap().unwrap();
+//! let decoded = Message::decode(MessageClass::Heartbeat, &rx.message()[..len]).unwrap();
+//! assert_eq!(decoded, hb);
+//! ```
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![warn(missing_docs)]
+
+pub mod bittiming;
+pub mod bulk;
+pub mod crc;
+pub mod id;
+pub mod messages;
+pub mod plan;
+pub mod transport;
+
+pub use id::{FrameId, MessageClass, NodeId};
+pub use messages::{
+    Boot, BulkRequest, BulkResponse, EmergencyStop, ExecCommand, ExecStatus, Heartbeat, Message,
+    NmtCommand, ParamRequest, ParamResponse, Setpoint, Sync, Telemetry,
+};
