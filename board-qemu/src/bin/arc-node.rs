@@ -1,0 +1,12 @@
+//! ARC node image: board init, then the application loop.
+#![no_std]
+#![no_main]
+
+use board_qemu::{Board, ImageInfo, bringup};
+
+board_qemu::entry!(main);
+
+fn main() -> ! {
+    let board = Board::init_or_exit(ImageInfo { name: "arc-node", default_node_id: 0x10 });
+    bringup::run(board)
+}

@@ -1,0 +1,126 @@
+//! PVH entry: 32-bit protected mode -> 64-bit long mode -> `board_qemu_main`.
+//!
+//! QEMU (`-kernel image.elf`) finds the `XEN_ELFNOTE_PHYS32_ENTRY` note and enters
+//! `pvh_start` in 32-bit protected mode with paging off and interrupts disabled. The stub
+//! zeroes `.bss`, identity-maps the first 1 GiB with 2 MiB pages, enables PAE, SSE
+//! (`CR4.OSFXSR | CR4.OSXMMEXCPT`, `CR0.EM/TS` clear, `CR0.MP` set) and long mode, loads a
+//! flat GDT and far-jumps to 64-bit code, which sets a 16-byte aligned stack and calls the
+//! Rust entry defined by [`crate::entry!`].
+//!
+//! Interrupts stay disabled for the whole life of the image (see the crate docs,
+//! "Interrupt policy"): no IDT is installed, so any CPU exception triple-faults and QEMU
+//! (`-no-reboot`) exits with status 0, which the harness treats as "no result".
+
+core::arch::global_asm!(
+    r#"
+    .section .note.pvh, "a"
+    .balign 4
+    .long 4
+    .long 8
+    .long 18
+    .asciz "Xen"
+    .balign 4
+    .quad pvh_start
+    .balign 4
+
+    .section .bss.boot, "aw", @nobits
+    .balign 4096
+boot_pml4:
+    .skip 4096
+boot_pdpt:
+    .skip 4096
+boot_pd:
+    .skip 4096
+boot_stack_bottom:
+    .skip 65536
+boot_stack_top:
+
+    .section .rodata
+    .balign 16
+boot_gdt:
+    .quad 0
+    .quad 0x00af9a000000ffff
+    .quad 0x00cf92000000ffff
+boot_gdt_end:
+    .balign 16
+boot_gdt_ptr:
+    .word boot_gdt_end - boot_gdt - 1
+    .long boot_gdt
+    .long 0
+
+    .section .text.boot, "ax"
+    .code32
+    .global pvh_start
+pvh_start:
+    cli
+    cld
+    mov $boot_stack_top, %esp
+
+    /* zero .bss (page tables and stack included) */
+    mov $__bss_start, %edi
+    mov $__bss_end, %ecx
+    sub %edi, %ecx
+    xor %eax, %eax
+    rep stosb
+
+    /* PD: 512 x 2 MiB identity pages (present | write | page size) */
+    mov $boot_pd, %edi
+    mov $0x83, %eax
+    mov $512, %ecx
+1:
+    mov %eax, (%edi)
+    movl $0, 4(%edi)
+    add $0x200000, %eax
+    add $8, %edi
+    loop 1b
+
+    mov $boot_pdpt, %eax
+    or $3, %eax
+    mov %eax, boot_pml4
+    mov $boot_pd, %eax
+    or $3, %eax
+    mov %eax, boot_pdpt
+
+    mov $boot_pml4, %eax
+    mov %eax, %cr3
+
+    /* CR4: PAE | OSFXSR | OSXMMEXCPT */
+    mov %cr4, %eax
+    or $0x620, %eax
+    mov %eax, %cr4
+
+    /* EFER.LME */
+    mov $0xC0000080, %ecx
+    rdmsr
+    or $0x100, %eax
+    wrmsr
+
+    /* CR0: PG | MP | PE, EM and TS clear */
+    mov %cr0, %eax
+    and $0xFFFFFFF3, %eax
+    or $0x80000003, %eax
+    mov %eax, %cr0
+
+    lgdt boot_gdt_ptr
+    ljmp $0x08, $boot_long_mode
+
+    .code64
+boot_long_mode:
+    mov $0x10, %ax
+    mov %ax, %ds
+    mov %ax, %es
+    mov %ax, %ss
+    mov %ax, %fs
+    mov %ax, %gs
+    movabs $boot_stack_top, %rsp
+    and $-16, %rsp
+    fninit
+    xor %ebp, %ebp
+    call board_qemu_main
+2:
+    cli
+    hlt
+    jmp 2b
+"#,
+    options(att_syntax)
+);

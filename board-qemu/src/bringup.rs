@@ -1,0 +1,116 @@
+//! Bring-up application (to be replaced by `node_shell`): boot frame, 100 ms heartbeat,
+//! echo, counters on serial. No control logic.
+//!
+//! Wire behaviour (CANopen-style, node id `n`):
+//! - boot-up: id `0x700 + n`, data `[0x00]`, once after init;
+//! - heartbeat: id `0x700 + n`, data `[0x05]` (operational), every 100 ms;
+//! - echo: a frame on `0x600 + n` is sent back on `0x580 + n` with the same data (RTR
+//!   frames are echoed as RTR with the same DLC);
+//! - every second a `stats` line on serial; every overrun an `overrun` line.
+
+use crate::board::Board;
+use crate::frame::CanFrame;
+use crate::println;
+use crate::sja1000::Error;
+use embedded_can::nb::Can;
+use embedded_can::{Frame, Id};
+use heapless::Deque;
+
+/// Heartbeat period.
+pub const HEARTBEAT_PERIOD_US: u64 = 100_000;
+/// Stats line period.
+pub const STATS_PERIOD_US: u64 = 1_000_000;
+
+/// Runs the bring-up loop forever.
+pub fn run(mut board: Board) -> ! {
+    let node = u16::from(board.node_id);
+    let hb_id = 0x700 + node;
+    let rx_id = 0x600 + node;
+    let echo_id = 0x580 + node;
+    let mut queue: Deque<CanFrame, 32> = Deque::new();
+    let mut echoed: u32 = 0;
+    let mut heartbeats: u32 = 0;
+    let mut queue_full: u32 = 0;
+
+    if let Some(f) = CanFrame::new_standard(hb_id, &[0x00]) {
+        let _ = queue.push_back(f);
+    }
+    println!("{} up: boot frame 0x{:03x}, echo 0x{:03x} -> 0x{:03x}", board.info.name, hb_id, rx_id, echo_id);
+
+    let mut next_hb = board.clock.now_us() + HEARTBEAT_PERIOD_US;
+    let mut next_stats = board.clock.now_us() + STATS_PERIOD_US;
+    loop {
+        // Drain the receiver first: the QEMU SJA1000 FIFO is only 64 bytes.
+        loop {
+            match board.can.receive() {
+                Ok(f) => {
+                    if f.id() == Id::Standard(embedded_can::StandardId::new(rx_id).unwrap_or(embedded_can::StandardId::ZERO)) && !f.is_extended() {
+                        let reply = if f.is_remote_frame() {
+                            CanFrame::new_remote(embedded_can::StandardId::new(echo_id).unwrap_or(embedded_can::StandardId::ZERO), f.dlc())
+                        } else {
+                            CanFrame::new_standard(echo_id, f.data())
+                        };
+                        if let Some(r) = reply {
+                            if queue.push_back(r).is_err() {
+                                queue_full = queue_full.wrapping_add(1);
+                            } else {
+                                echoed = echoed.wrapping_add(1);
+                            }
+                        }
+                    }
+                }
+                Err(nb::Error::WouldBlock) => break,
+                Err(nb::Error::Other(Error::Overrun)) => {
+                    println!("overrun: total {}", board.can.counters().rx_overruns);
+                }
+                Err(nb::Error::Other(e)) => {
+                    println!("can rx error: {:?}", e);
+                    break;
+                }
+            }
+        }
+        let now = board.clock.now_us();
+        if now >= next_hb {
+            next_hb += HEARTBEAT_PERIOD_US;
+            if next_hb <= now {
+                next_hb = now + HEARTBEAT_PERIOD_US;
+            }
+            if let Some(f) = CanFrame::new_standard(hb_id, &[0x05]) {
+                // Heartbeat goes first so a flood of echo requests cannot starve it.
+                if queue.push_front(f).is_err() {
+                    queue_full = queue_full.wrapping_add(1);
+                } else {
+                    heartbeats = heartbeats.wrapping_add(1);
+                }
+            }
+        }
+        if let Some(f) = queue.front() {
+            match board.can.transmit(f) {
+                Ok(_) => {
+                    let _ = queue.pop_front();
+                }
+                Err(nb::Error::WouldBlock) => {}
+                Err(nb::Error::Other(e)) => {
+                    println!("can tx error: {:?}", e);
+                    let _ = queue.pop_front();
+                }
+            }
+        }
+        if now >= next_stats {
+            next_stats = now + STATS_PERIOD_US;
+            let s = board.can.status();
+            println!(
+                "stats t_ms={} tx={} rx={} echo={} hb={} overruns={} queue_full={} txerr={} rxerr={}",
+                now / 1000,
+                s.tx_frames,
+                s.rx_frames,
+                echoed,
+                heartbeats,
+                s.rx_overruns,
+                queue_full,
+                s.tx_error_counter,
+                s.rx_error_counter
+            );
+        }
+    }
+}

@@ -1,0 +1,140 @@
+//! Time: the TSC, calibrated once against the ACPI PM timer (PIT channel 2 as fallback).
+//!
+//! Under `-icount shift=0,sleep=off` the TSC runs at 1 GHz of virtual time and the PM
+//! timer follows virtual time too, so calibration and every reading are deterministic.
+
+use crate::port::{inb, inl, outb};
+use core::sync::atomic::{AtomicU64, Ordering};
+
+/// ACPI PM timer port on QEMU's PIIX4/ICH9 (PM base 0x600 as set by SeaBIOS), 24 bit.
+pub const PM_TIMER_PORT: u16 = 0x608;
+/// ACPI PM timer frequency.
+pub const PM_TIMER_HZ: u64 = 3_579_545;
+const PIT_HZ: u64 = 1_193_182;
+
+static TSC_HZ: AtomicU64 = AtomicU64::new(0);
+static TSC_ZERO: AtomicU64 = AtomicU64::new(0);
+
+/// Which reference calibrated the TSC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimeSource {
+    /// ACPI PM timer at [`PM_TIMER_PORT`].
+    PmTimer,
+    /// PIT channel 2 one-shot.
+    Pit,
+    /// No reference worked: 1 GHz assumed.
+    Assumed,
+}
+
+/// Reads the time-stamp counter.
+#[inline(always)]
+pub fn rdtsc() -> u64 {
+    // SAFETY: rdtsc has no side effects.
+    unsafe { core::arch::x86_64::_rdtsc() }
+}
+
+fn pm_timer() -> u32 {
+    inl(PM_TIMER_PORT) & 0x00FF_FFFF
+}
+
+fn calibrate_pm() -> Option<u64> {
+    // Is it ticking at all? (reads 0xFFFFFFFF or a constant when absent)
+    let a = pm_timer();
+    let mut changed = false;
+    for _ in 0..100_000 {
+        if pm_timer() != a {
+            changed = true;
+            break;
+        }
+    }
+    if !changed || inl(PM_TIMER_PORT) == 0xFFFF_FFFF {
+        return None;
+    }
+    // 10 ms window.
+    let ticks_window: u32 = (PM_TIMER_HZ / 100) as u32;
+    let start = pm_timer();
+    let t0 = rdtsc();
+    let mut elapsed;
+    let mut spins = 0u64;
+    loop {
+        elapsed = pm_timer().wrapping_sub(start) & 0x00FF_FFFF;
+        if elapsed >= ticks_window {
+            break;
+        }
+        spins += 1;
+        if spins > 100_000_000 {
+            return None;
+        }
+    }
+    let t1 = rdtsc();
+    Some(((t1 - t0) as u128 * PM_TIMER_HZ as u128 / elapsed as u128) as u64)
+}
+
+fn calibrate_pit() -> Option<u64> {
+    let count: u16 = (PIT_HZ / 100) as u16; // 10 ms
+    let gate = inb(0x61) & !0x03;
+    outb(0x61, gate); // gate low, speaker off
+    outb(0x43, 0xB0); // channel 2, lo/hi, mode 0, binary
+    outb(0x42, (count & 0xFF) as u8);
+    outb(0x42, (count >> 8) as u8);
+    outb(0x61, gate | 0x01); // gate high: start counting
+    let t0 = rdtsc();
+    let mut spins = 0u64;
+    while inb(0x61) & 0x20 == 0 {
+        spins += 1;
+        if spins > 100_000_000 {
+            return None;
+        }
+    }
+    let t1 = rdtsc();
+    outb(0x61, gate);
+    Some(((t1 - t0) as u128 * PIT_HZ as u128 / count as u128) as u64)
+}
+
+/// Calibrates the TSC and sets time zero (`now_us() == 0`). Called by [`crate::Board::init`].
+pub fn init() -> TimeSource {
+    let (hz, source) = match calibrate_pm() {
+        Some(hz) if hz > 1_000_000 => (hz, TimeSource::PmTimer),
+        _ => match calibrate_pit() {
+            Some(hz) if hz > 1_000_000 => (hz, TimeSource::Pit),
+            _ => (1_000_000_000, TimeSource::Assumed),
+        },
+    };
+    TSC_HZ.store(hz, Ordering::Relaxed);
+    TSC_ZERO.store(rdtsc(), Ordering::Relaxed);
+    source
+}
+
+/// Calibrated TSC frequency in Hz (0 before [`init`]).
+pub fn tsc_hz() -> u64 {
+    TSC_HZ.load(Ordering::Relaxed)
+}
+
+/// Microseconds since [`init`] (monotonic, wraps after ~584,000 years).
+pub fn now_us() -> u64 {
+    let hz = TSC_HZ.load(Ordering::Relaxed);
+    if hz == 0 {
+        return 0;
+    }
+    let ticks = rdtsc().wrapping_sub(TSC_ZERO.load(Ordering::Relaxed));
+    (ticks as u128 * 1_000_000 / hz as u128) as u64
+}
+
+/// Busy-waits for `us` microseconds.
+pub fn delay_us(us: u64) {
+    let end = now_us().saturating_add(us);
+    while now_us() < end {
+        core::hint::spin_loop();
+    }
+}
+
+/// The board clock: a copyable handle on [`now_us`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Clock;
+
+impl Clock {
+    /// Microseconds since board init.
+    pub fn now_us(&self) -> u64 {
+        now_us()
+    }
+}
