@@ -713,8 +713,7 @@ impl Puma560 {
                 m[(j, j)] += jm[j];
             }
         }
-        // Symmetrise round-off.
-        (m + m.transpose()) * 0.5
+        m
     }
 
     /// Forward dynamics: `qdd = M^-1 (tau - C qd - g - friction)` (rad/s^2) by Cholesky of
