@@ -1,2 +1,540 @@
-//! Placeholder: filled by a later issue.
+//! # node-shell: the CAN node application shared by every board firmware
+//!
+//! Everything a board does on the bus that does not depend on what it controls:
+//! boot announcement, heartbeat with state and faults, the NMT-like state machine,
+//! parameter read/write, plan upload into double-buffered storage with CRC and content
+//! verification, execution commands, and the host-loss watchdog that drops the node
+//! to its safe state. The firmware-specific part plugs in through [`Application`].
+//!
+//! `#![no_std]`, no allocation, generic over `embedded_can::nb::Can`: the same code
+//! runs on the QEMU board's SJA1000 driver, on SocketCAN and on the in-memory
+//! `virtual-can` bus in host tests. Time comes from the caller (`now_us`).
+//!
+//! ## Host liveness
+//! The host sends `Sync` periodically. While the node is operational or its drives
+//! are enabled, no frame from the host for `host_timeout_ms` latches
+//! `Faults::HEARTBEAT_LOSS`, puts the drives into `DriveState::Fault` and calls
+//! [`Application::enter_safe_state`] within one poll after the deadline.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![warn(missing_docs)]
+
+use embedded_can::Frame;
+use heapless::Deque;
+use protocol::bulk::BulkReceiver;
+use protocol::messages::{
+    Boot, BulkResponse, DriveState, EmergencyStop, ExecCommand, ExecStatus, Faults, Heartbeat,
+    NackReason, NmtCommand, NodeKind, NodeState, ParamError, ParamId, ParamRequest, ParamResponse,
+    ParamValue, Setpoint, StopReason,
+};
+use protocol::transport::{Mode, Reassembler, RxError, Segmenter};
+use protocol::{BulkRequest, FrameId, Message, MessageClass, NodeId};
+
+/// Receive buffer for bulk requests: a chunk of [`CHUNK_MAX`] bytes plus overhead.
+pub const BULK_RX_BUF: usize = CHUNK_MAX + protocol::messages::CHUNK_OVERHEAD + 4;
+/// Largest upload chunk a node accepts.
+pub const CHUNK_MAX: usize = 2048;
+/// Depth of the transmit queue (frames).
+pub const TX_QUEUE: usize = 64;
+
+/// Static configuration of a node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NodeConfig {
+    /// This node's id.
+    pub node_id: NodeId,
+    /// Firmware kind announced at boot.
+    pub kind: NodeKind,
+    /// Firmware version.
+    pub version: [u8; 3],
+    /// Heartbeat period, milliseconds.
+    pub heartbeat_period_ms: u32,
+    /// Host liveness timeout, milliseconds.
+    pub host_timeout_ms: u32,
+    /// Flow control window announced for uploads (frames).
+    pub upload_window: u8,
+}
+
+impl NodeConfig {
+    /// Defaults: heartbeat 100 ms, host timeout 500 ms, upload window 8 frames.
+    pub const fn new(node_id: NodeId, kind: NodeKind) -> Self {
+        NodeConfig {
+            node_id,
+            kind,
+            version: [0, 1, 0],
+            heartbeat_period_ms: 100,
+            host_timeout_ms: 500,
+            upload_window: 8,
+        }
+    }
+}
+
+/// What the shell tells the application and asks of it.
+pub trait Application {
+    /// Read an application parameter.
+    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError>;
+    /// Write an application parameter (the shell checks type and read-only first).
+    fn write_param(&mut self, id: ParamId, value: ParamValue, state: NodeState) -> Result<(), ParamError>;
+    /// Go to the safe state now (hold at minimum effort); called on faults, e-stop,
+    /// host loss and drive disable.
+    fn enter_safe_state(&mut self, faults: Faults);
+    /// Drives enabled on request; return the faults that forbid it (e.g. not homed).
+    fn enable_drives(&mut self) -> Result<(), Faults>;
+    /// A setpoint arrived (only delivered while operational with drives enabled).
+    fn on_setpoint(&mut self, setpoint: &Setpoint);
+    /// An execution command arrived; `plan` is the current committed plan.
+    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus;
+    /// A plan upload was committed.
+    fn on_plan_committed(&mut self, plan: &[u8]);
+    /// Faults the application detects on its own (latched by the shell).
+    fn faults(&self) -> Faults;
+}
+
+/// Counters of the node, for telemetry and tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct NodeStats {
+    /// Frames received.
+    pub rx_frames: u32,
+    /// Frames ignored (not for this node, unknown class, wrong direction).
+    pub rx_ignored: u32,
+    /// Transport errors while reassembling.
+    pub transport_errors: u32,
+    /// Messages that failed to decode.
+    pub decode_errors: u32,
+    /// Frames dropped because the transmit queue was full.
+    pub tx_dropped: u32,
+    /// Plans committed.
+    pub plans_committed: u32,
+    /// Upload requests refused.
+    pub uploads_refused: u32,
+}
+
+/// One board's bus node.
+pub struct Node<'s, A: Application, F: Frame> {
+    config: NodeConfig,
+    app: A,
+    state: NodeState,
+    drive: DriveState,
+    faults: Faults,
+    boot_us: Option<u64>,
+    last_heartbeat_us: u64,
+    last_host_us: u64,
+    plan: BulkReceiver<'s>,
+    bulk_rx: Reassembler<BULK_RX_BUF>,
+    param_rx: Reassembler<64>,
+    setpoint_rx: Reassembler<64>,
+    small_rx: Reassembler<16>,
+    tx: Deque<F, TX_QUEUE>,
+    stats: NodeStats,
+}
+
+fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
+    protocol::plan::validate(bytes).map_err(|_| NackReason::Invalid)
+}
+
+impl<'s, A: Application, F: Frame> Node<'s, A, F> {
+    /// A node that stores plans in two slots of equal size.
+    pub fn new(config: NodeConfig, app: A, plan_slot_a: &'s mut [u8], plan_slot_b: &'s mut [u8]) -> Self {
+        let mut bulk_rx = Reassembler::new();
+        bulk_rx.set_window(config.upload_window);
+        Node {
+            config,
+            app,
+            state: NodeState::Initialising,
+            drive: DriveState::Disabled,
+            faults: Faults::NONE,
+            boot_us: None,
+            last_heartbeat_us: 0,
+            last_host_us: 0,
+            plan: BulkReceiver::new(
+                protocol::messages::BulkTarget::Plan,
+                plan_slot_a,
+                plan_slot_b,
+                plan_validator,
+            ),
+            bulk_rx,
+            param_rx: Reassembler::new(),
+            setpoint_rx: Reassembler::new(),
+            small_rx: Reassembler::new(),
+            tx: Deque::new(),
+            stats: NodeStats::default(),
+        }
+    }
+
+    /// Communication state.
+    pub fn state(&self) -> NodeState {
+        self.state
+    }
+
+    /// Drive state.
+    pub fn drive(&self) -> DriveState {
+        self.drive
+    }
+
+    /// Latched faults.
+    pub fn faults(&self) -> Faults {
+        self.faults
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> NodeStats {
+        self.stats
+    }
+
+    /// The application.
+    pub fn app(&self) -> &A {
+        &self.app
+    }
+
+    /// The application, mutably.
+    pub fn app_mut(&mut self) -> &mut A {
+        &mut self.app
+    }
+
+    /// The committed plan, if any.
+    pub fn plan(&self) -> Option<&[u8]> {
+        self.plan.current()
+    }
+
+    /// Latch faults and go to the safe state.
+    pub fn raise_fault(&mut self, faults: Faults) {
+        self.faults.insert(faults);
+        if self.drive != DriveState::Fault {
+            self.drive = DriveState::Fault;
+            self.app.enter_safe_state(self.faults);
+        }
+    }
+
+    /// Queue a message for sending (stream mode; it is small).
+    pub fn send(&mut self, message: &Message<'_>) {
+        let mut buf = [0u8; 64];
+        let Ok(bytes) = message.encode(&mut buf) else {
+            self.stats.tx_dropped += 1;
+            return;
+        };
+        let id = FrameId::new(message.class(), self.config.node_id).id();
+        let Ok(mut seg) = Segmenter::new(bytes, Mode::Stream) else {
+            return;
+        };
+        while let Ok(Some(data)) = seg.poll_frame(0) {
+            let queued = data
+                .to_frame::<F>(id)
+                .is_some_and(|frame| self.tx.push_back(frame).is_ok());
+            if !queued {
+                self.stats.tx_dropped += 1;
+            }
+        }
+    }
+
+    fn heartbeat(&self, now_us: u64) -> Heartbeat {
+        let uptime_us = now_us.saturating_sub(self.boot_us.unwrap_or(now_us));
+        Heartbeat {
+            state: self.state,
+            drive: self.drive,
+            uptime_s: (uptime_us / 1_000_000) as u32,
+            faults: self.faults,
+        }
+    }
+
+    fn watchdog_armed(&self) -> bool {
+        self.state == NodeState::Operational || self.drive == DriveState::Enabled
+    }
+
+    /// Run the node once: receive and handle frames, check the watchdog, send the
+    /// heartbeat when due, and flush the transmit queue. Call it often (every loop).
+    pub fn poll<C: embedded_can::nb::Can<Frame = F>>(&mut self, can: &mut C, now_us: u64) {
+        if self.boot_us.is_none() {
+            self.boot_us = Some(now_us);
+            self.last_host_us = now_us;
+            self.send(&Message::Boot(Boot {
+                kind: self.config.kind,
+                version: self.config.version,
+            }));
+            self.state = NodeState::PreOperational;
+            self.last_heartbeat_us = now_us;
+            self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+        }
+        // Bounded: a flood cannot starve the watchdog and heartbeat below.
+        for _ in 0..32 {
+            match can.receive() {
+                Ok(frame) => self.on_frame(&frame, now_us),
+                Err(_) => break,
+            }
+        }
+        let receivers: [&mut dyn Reassemble; 4] = [
+            &mut self.bulk_rx,
+            &mut self.param_rx,
+            &mut self.setpoint_rx,
+            &mut self.small_rx,
+        ];
+        for rx in receivers {
+            if rx.poll_timeout_dyn(now_us).is_err() {
+                self.stats.transport_errors += 1;
+            }
+        }
+        let app_faults = self.app.faults();
+        if !app_faults.is_empty() && !self.faults.contains(app_faults) {
+            self.raise_fault(app_faults);
+        }
+        let timeout_us = self.config.host_timeout_ms as u64 * 1000;
+        if self.watchdog_armed() && now_us.saturating_sub(self.last_host_us) > timeout_us {
+            self.raise_fault(Faults::HEARTBEAT_LOSS);
+            self.state = NodeState::PreOperational;
+        }
+        let period_us = self.config.heartbeat_period_ms as u64 * 1000;
+        if now_us.saturating_sub(self.last_heartbeat_us) >= period_us {
+            self.last_heartbeat_us = now_us;
+            self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+        }
+        self.flush(can);
+    }
+
+    fn flush<C: embedded_can::nb::Can<Frame = F>>(&mut self, can: &mut C) {
+        while let Some(frame) = self.tx.front() {
+            match can.transmit(frame) {
+                Ok(_) => {
+                    self.tx.pop_front();
+                }
+                Err(_) => break,
+            }
+        }
+    }
+
+    fn on_frame(&mut self, frame: &F, now_us: u64) {
+        self.stats.rx_frames += 1;
+        let Some(fid) = FrameId::parse(frame.id()) else {
+            self.stats.rx_ignored += 1;
+            return;
+        };
+        let for_us = fid.node == self.config.node_id || fid.node.is_broadcast();
+        let from_host = fid.class.direction() != protocol::id::Direction::NodeToHost;
+        if !for_us || !from_host || frame.is_remote_frame() {
+            self.stats.rx_ignored += 1;
+            return;
+        }
+        self.last_host_us = now_us;
+        let data = frame.data();
+        let rx: &mut dyn Reassemble = match fid.class {
+            MessageClass::BulkToNode => &mut self.bulk_rx,
+            MessageClass::ParamRequest => &mut self.param_rx,
+            MessageClass::Setpoint => &mut self.setpoint_rx,
+            _ => &mut self.small_rx,
+        };
+        let result = rx.push_dyn(data, now_us);
+        // Flow control for the uploader goes out at once, ahead of anything queued.
+        if let Some(fc) = rx.poll_transmit_dyn() {
+            let id = FrameId::new(MessageClass::BulkFromNode, self.config.node_id).id();
+            if let Some(f) = fc.to_frame::<F>(id) {
+                if self.tx.push_front(f).is_err() {
+                    self.stats.tx_dropped += 1;
+                }
+            }
+        }
+        match result {
+            Ok(Some(len)) => {
+                let mut copy = [0u8; BULK_RX_BUF];
+                let bytes = rx.message_dyn();
+                copy[..len].copy_from_slice(&bytes[..len]);
+                match Message::decode(fid.class, &copy[..len]) {
+                    Ok(message) => self.on_message(&message, now_us),
+                    Err(_) => self.stats.decode_errors += 1,
+                }
+            }
+            Ok(None) => {}
+            Err(_) => self.stats.transport_errors += 1,
+        }
+    }
+
+    fn on_message(&mut self, message: &Message<'_>, now_us: u64) {
+        match message {
+            Message::EmergencyStop(_) => {
+                self.raise_fault(Faults::EMERGENCY_STOP);
+            }
+            Message::Sync(_) => {}
+            Message::Nmt(cmd) => self.on_nmt(*cmd, now_us),
+            Message::ParamRequest(req) => {
+                let response = self.on_param(req);
+                self.send(&Message::ParamResponse(response));
+            }
+            Message::BulkRequest(req) => {
+                let response = self.on_bulk(req);
+                self.send(&Message::BulkResponse(response));
+            }
+            Message::Setpoint(sp) => {
+                if self.state == NodeState::Operational && self.drive == DriveState::Enabled {
+                    self.app.on_setpoint(sp);
+                }
+            }
+            Message::ExecCommand(cmd) => {
+                let status = if self.state == NodeState::Operational && self.drive == DriveState::Enabled
+                    || matches!(cmd, ExecCommand::Abort | ExecCommand::Pause)
+                {
+                    self.app.on_exec(cmd, self.plan.current())
+                } else {
+                    ExecStatus {
+                        state: protocol::messages::ExecState::Idle,
+                        step: 0,
+                        tick: 0,
+                    }
+                };
+                self.send(&Message::ExecStatus(status));
+            }
+            // Node-to-host classes never reach here (filtered by direction).
+            _ => self.stats.rx_ignored += 1,
+        }
+    }
+
+    fn on_nmt(&mut self, cmd: NmtCommand, now_us: u64) {
+        match cmd {
+            NmtCommand::Reset => {
+                self.disable(Faults::NONE);
+                self.faults = Faults::NONE;
+                self.boot_us = None;
+                self.state = NodeState::Initialising;
+            }
+            NmtCommand::EnterPreOperational => self.state = NodeState::PreOperational,
+            NmtCommand::EnterOperational => {
+                if self.faults.is_empty() {
+                    self.state = NodeState::Operational;
+                }
+            }
+            NmtCommand::Stop => {
+                self.disable(Faults::NONE);
+                self.state = NodeState::Stopped;
+            }
+            NmtCommand::EnableDrives => {
+                if self.faults.is_empty() && self.state != NodeState::Stopped {
+                    match self.app.enable_drives() {
+                        Ok(()) => self.drive = DriveState::Enabled,
+                        Err(f) => self.raise_fault(f),
+                    }
+                }
+            }
+            NmtCommand::DisableDrives => self.disable(Faults::NONE),
+            NmtCommand::ClearFaults => {
+                self.faults = Faults::NONE;
+                if self.drive == DriveState::Fault {
+                    self.drive = DriveState::Disabled;
+                }
+            }
+        }
+        // State changes are visible at once, not only at the next period.
+        self.last_heartbeat_us = now_us;
+        self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+    }
+
+    fn disable(&mut self, faults: Faults) {
+        if self.drive == DriveState::Enabled || self.drive == DriveState::QuickStop {
+            self.app.enter_safe_state(faults);
+        }
+        if self.drive != DriveState::Fault {
+            self.drive = DriveState::Disabled;
+        }
+    }
+
+    fn on_param(&mut self, req: &ParamRequest) -> ParamResponse {
+        let shell_value = |id: ParamId, cfg: &NodeConfig| -> Option<ParamValue> {
+            Some(ParamValue::U32(match id {
+                ParamId::HeartbeatPeriodMs => cfg.heartbeat_period_ms,
+                ParamId::HostTimeoutMs => cfg.host_timeout_ms,
+                ParamId::FirmwareVersion => {
+                    u32::from_be_bytes([0, cfg.version[0], cfg.version[1], cfg.version[2]])
+                }
+                _ => return None,
+            }))
+        };
+        match *req {
+            ParamRequest::Read(id) => ParamResponse {
+                id,
+                result: shell_value(id, &self.config).map_or_else(|| self.app.read_param(id), Ok),
+            },
+            ParamRequest::Write(id, value) => {
+                let result = if id.read_only() {
+                    Err(ParamError::ReadOnly)
+                } else if id.value_type() != value.value_type() {
+                    Err(ParamError::WrongType)
+                } else {
+                    match (id, value) {
+                        (ParamId::HeartbeatPeriodMs, ParamValue::U32(v)) => {
+                            if (10..=10_000).contains(&v) {
+                                self.config.heartbeat_period_ms = v;
+                                Ok(value)
+                            } else {
+                                Err(ParamError::OutOfRange)
+                            }
+                        }
+                        (ParamId::HostTimeoutMs, ParamValue::U32(v)) => {
+                            if (20..=60_000).contains(&v) {
+                                self.config.host_timeout_ms = v;
+                                Ok(value)
+                            } else {
+                                Err(ParamError::OutOfRange)
+                            }
+                        }
+                        _ => self
+                            .app
+                            .write_param(id, value, self.state)
+                            .and_then(|()| self.app.read_param(id)),
+                    }
+                };
+                ParamResponse { id, result }
+            }
+        }
+    }
+
+    fn on_bulk(&mut self, req: &BulkRequest<'_>) -> BulkResponse {
+        // No uploads while executing with drives on: the plan being run must not change.
+        let busy = self.state == NodeState::Operational && self.drive == DriveState::Enabled;
+        if busy && !matches!(req, BulkRequest::Abort) || self.state == NodeState::Stopped {
+            self.stats.uploads_refused += 1;
+            return BulkResponse::Nack {
+                reason: NackReason::WrongState,
+                next_offset: 0,
+            };
+        }
+        let response = self.plan.handle(req);
+        match response {
+            BulkResponse::Ack {
+                stage: protocol::messages::BulkStage::Committed,
+                ..
+            } if matches!(req, BulkRequest::Commit) => {
+                if let Some(plan) = self.plan.current() {
+                    self.stats.plans_committed += 1;
+                    self.app.on_plan_committed(plan);
+                }
+            }
+            BulkResponse::Nack { .. } => self.stats.uploads_refused += 1,
+            _ => {}
+        }
+        response
+    }
+
+    /// Raise an emergency stop on the bus (from the node) and go safe.
+    pub fn emergency_stop(&mut self, faults: Faults) {
+        self.raise_fault(faults.union(Faults::EMERGENCY_STOP));
+        self.send(&Message::EmergencyStop(EmergencyStop {
+            reason: StopReason::NodeFault(self.faults),
+        }));
+    }
+}
+
+/// Object-safe view of reassemblers of different sizes.
+trait Reassemble {
+    fn push_dyn(&mut self, data: &[u8], now_us: u64) -> Result<Option<usize>, RxError>;
+    fn poll_transmit_dyn(&mut self) -> Option<protocol::transport::FrameData>;
+    fn message_dyn(&self) -> &[u8];
+    fn poll_timeout_dyn(&mut self, now_us: u64) -> Result<(), RxError>;
+}
+
+impl<const N: usize> Reassemble for Reassembler<N> {
+    fn push_dyn(&mut self, data: &[u8], now_us: u64) -> Result<Option<usize>, RxError> {
+        self.push(data, now_us)
+    }
+    fn poll_transmit_dyn(&mut self) -> Option<protocol::transport::FrameData> {
+        self.poll_transmit()
+    }
+    fn message_dyn(&self) -> &[u8] {
+        self.message()
+    }
+    fn poll_timeout_dyn(&mut self, now_us: u64) -> Result<(), RxError> {
+        self.poll_timeout(now_us)
+    }
+}

@@ -70,6 +70,11 @@ impl FrameData {
         }
     }
 
+    /// Copy a frame's data field; `None` when longer than 8 bytes.
+    pub fn from_slice(src: &[u8]) -> Option<Self> {
+        (src.len() <= 8).then(|| FrameData::new(src))
+    }
+
     /// The data bytes.
     pub fn as_slice(&self) -> &[u8] {
         &self.bytes[..self.len as usize]
