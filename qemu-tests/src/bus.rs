@@ -1,0 +1,157 @@
+//! Host side of the bus: a SocketCAN socket with bounded waits.
+
+use crate::{Error, Result};
+use embedded_can::{Frame as _, Id, StandardId};
+use socketcan::{CanFrame, CanSocket, Socket};
+use std::time::{Duration, Instant};
+
+/// CANopen-style ids of the bring-up application (and, later, node_shell).
+pub mod ids {
+    /// Boot-up and heartbeat: `0x700 + node`.
+    pub const HEARTBEAT_BASE: u16 = 0x700;
+    /// Echo request: `0x600 + node`.
+    pub const REQUEST_BASE: u16 = 0x600;
+    /// Echo reply: `0x580 + node`.
+    pub const REPLY_BASE: u16 = 0x580;
+    /// Boot-up payload.
+    pub const BOOT: u8 = 0x00;
+    /// Heartbeat payload (operational).
+    pub const OPERATIONAL: u8 = 0x05;
+}
+
+/// A received frame with its arrival time.
+#[derive(Debug, Clone)]
+pub struct Rx {
+    /// The frame.
+    pub frame: CanFrame,
+    /// When it was read.
+    pub at: Instant,
+}
+
+/// A SocketCAN socket on one interface.
+pub struct HostBus {
+    sock: CanSocket,
+    /// Interface name.
+    pub iface: String,
+}
+
+impl std::fmt::Debug for HostBus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HostBus").field("iface", &self.iface).finish()
+    }
+}
+
+/// The 11-bit id of a standard frame, `None` for extended ones.
+pub fn std_id(f: &CanFrame) -> Option<u16> {
+    match f.id() {
+        Id::Standard(s) => Some(s.as_raw()),
+        Id::Extended(_) => None,
+    }
+}
+
+/// A standard data frame; `None` if `id > 0x7FF` or more than 8 bytes.
+pub fn data_frame(id: u16, data: &[u8]) -> Option<CanFrame> {
+    CanFrame::new(StandardId::new(id)?, data)
+}
+
+impl HostBus {
+    /// Opens a raw socket on `iface`.
+    pub fn open(iface: &str) -> Result<HostBus> {
+        let sock = CanSocket::open(iface).map_err(Error::io(format!("open CAN socket on {iface}")))?;
+        Ok(HostBus { sock, iface: iface.to_string() })
+    }
+
+    /// The socket (e.g. for `embedded_can` trait use).
+    pub fn socket(&self) -> &CanSocket {
+        &self.sock
+    }
+
+    /// Sends a standard data frame.
+    pub fn send(&self, id: u16, data: &[u8]) -> Result<()> {
+        let f = data_frame(id, data).ok_or_else(|| Error::Failed(format!("bad frame 0x{id:x} {data:?}")))?;
+        self.send_frame(&f)
+    }
+
+    /// Sends a frame, retrying briefly on ENOBUFS.
+    pub fn send_frame(&self, f: &CanFrame) -> Result<()> {
+        let start = Instant::now();
+        loop {
+            match self.sock.write_frame(f) {
+                Ok(()) => return Ok(()),
+                Err(e) if e.raw_os_error() == Some(libc::ENOBUFS) && start.elapsed() < Duration::from_secs(1) => {
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                Err(e) => return Err(Error::Io { context: format!("write on {}", self.iface), source: e }),
+            }
+        }
+    }
+
+    /// Reads one frame, waiting at most `timeout` (`None` on timeout).
+    pub fn recv(&self, timeout: Duration) -> Result<Option<Rx>> {
+        match self.sock.read_frame_timeout(timeout.max(Duration::from_micros(1))) {
+            Ok(frame) => Ok(Some(Rx { frame, at: Instant::now() })),
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => Ok(None),
+            Err(e) => Err(Error::Io { context: format!("read on {}", self.iface), source: e }),
+        }
+    }
+
+    /// Waits until a frame satisfying `pred` arrives; other frames are dropped.
+    pub fn wait_for(&self, what: &str, timeout: Duration, mut pred: impl FnMut(&CanFrame) -> bool) -> Result<Rx> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(Error::Timeout(timeout, format!("waiting for {what} on {}", self.iface)));
+            }
+            if let Some(rx) = self.recv(left)? {
+                if pred(&rx.frame) {
+                    return Ok(rx);
+                }
+            }
+        }
+    }
+
+    /// Collects every frame for `duration`.
+    pub fn collect(&self, duration: Duration) -> Result<Vec<Rx>> {
+        let deadline = Instant::now() + duration;
+        let mut out = Vec::new();
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(out);
+            }
+            if let Some(rx) = self.recv(left)? {
+                out.push(rx);
+            }
+        }
+    }
+
+    /// Waits for the boot frame (`0x700 + node`, `[0x00]`) of `node`.
+    pub fn wait_boot(&self, node: u8, timeout: Duration) -> Result<Rx> {
+        let id = ids::HEARTBEAT_BASE + u16::from(node);
+        self.wait_for(&format!("boot frame 0x{id:03x}"), timeout, |f| {
+            std_id(f) == Some(id) && f.data() == [ids::BOOT]
+        })
+    }
+
+    /// Waits for a heartbeat (`0x700 + node`, `[0x05]`) of `node`.
+    pub fn wait_heartbeat(&self, node: u8, timeout: Duration) -> Result<Rx> {
+        let id = ids::HEARTBEAT_BASE + u16::from(node);
+        self.wait_for(&format!("heartbeat 0x{id:03x}"), timeout, |f| {
+            std_id(f) == Some(id) && f.data() == [ids::OPERATIONAL]
+        })
+    }
+
+    /// Sends an echo request to `node` and waits for the reply with the same data;
+    /// returns the round-trip time.
+    pub fn echo(&self, node: u8, data: &[u8], timeout: Duration) -> Result<Duration> {
+        let req = ids::REQUEST_BASE + u16::from(node);
+        let rep = ids::REPLY_BASE + u16::from(node);
+        let t0 = Instant::now();
+        self.send(req, data)?;
+        let rx = self.wait_for(&format!("echo reply 0x{rep:03x} {data:02x?}"), timeout, |f| {
+            std_id(f) == Some(rep) && f.data() == data
+        })?;
+        Ok(rx.at - t0)
+    }
+}

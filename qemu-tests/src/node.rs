@@ -1,0 +1,143 @@
+//! Firmware nodes: each image in its own (nested) QEMU, its kvaser_pci on a private
+//! `can-bus` bridged to a SocketCAN interface with `can-host-socketcan`.
+
+use crate::proc::GroupChild;
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What to start.
+#[derive(Debug, Clone)]
+pub struct NodeSpec {
+    /// Image name (`arc-node`, `tendon-node`, ...).
+    pub image: String,
+    /// Node id passed as fw_cfg `opt/node_id`.
+    pub node_id: u8,
+}
+
+impl NodeSpec {
+    /// A node of `image` with `node_id`.
+    pub fn new(image: &str, node_id: u8) -> Self {
+        NodeSpec { image: image.to_string(), node_id }
+    }
+}
+
+/// A running firmware node; its QEMU process group is killed on drop.
+#[derive(Debug)]
+pub struct Node {
+    /// What was started.
+    pub spec: NodeSpec,
+    /// Serial log file.
+    pub log: PathBuf,
+    /// When QEMU was spawned.
+    pub started: Instant,
+    child: GroupChild,
+}
+
+impl Node {
+    /// Starts `spec` bridged to `iface` (which must exist and be up), logging serial output
+    /// to `log_dir/<image>-<id>.log`.
+    pub fn start(spec: &NodeSpec, iface: &str, log_dir: &Path) -> Result<Node> {
+        let image = crate::paths::image(&spec.image);
+        if !image.exists() {
+            return Err(Error::Missing { what: image.display().to_string(), hint: "cargo xtask image all".into() });
+        }
+        if !crate::interface_exists(iface) {
+            return Err(Error::Missing { what: format!("interface {iface}"), hint: "ip link add dev vcan0 type vcan && ip link set vcan0 up".into() });
+        }
+        std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
+        let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
+        let _ = std::fs::remove_file(&log);
+        let mut cmd = Command::new("qemu-system-x86_64");
+        cmd.args(["-accel", "tcg", "-m", "32", "-nodefaults", "-display", "none", "-monitor", "none"])
+            .arg("-serial")
+            .arg(format!("file:{}", log.display()))
+            .args(["-no-reboot", "-device", "isa-debug-exit,iobase=0xf4,iosize=0x04"])
+            .args(["-object", "can-bus,id=cbus"])
+            .arg("-object")
+            .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
+            .args(["-device", "kvaser_pci,canbus=cbus"])
+            .arg("-fw_cfg")
+            .arg(format!("name=opt/node_id,string={}", spec.node_id))
+            .arg("-kernel")
+            .arg(&image)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit());
+        let child = GroupChild::spawn(&format!("{}-{:02x}", spec.image, spec.node_id), &mut cmd)?;
+        Ok(Node { spec: spec.clone(), log, started: Instant::now(), child })
+    }
+
+    /// The serial log so far.
+    pub fn serial(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// True while QEMU runs.
+    pub fn is_running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// Waits until the serial log contains `needle`.
+    pub fn wait_serial(&mut self, needle: &str, timeout: Duration) -> Result<String> {
+        let start = Instant::now();
+        loop {
+            let s = self.serial();
+            if s.contains(needle) {
+                return Ok(s);
+            }
+            if start.elapsed() > timeout {
+                return Err(Error::Timeout(timeout, format!("{:?} not in serial log of {}", needle, self.child.name)));
+            }
+            if !self.is_running() {
+                return Err(Error::Failed(format!("{} exited; serial:\n{s}", self.child.name)));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Stops the node.
+    pub fn stop(&mut self) {
+        self.child.kill();
+    }
+}
+
+/// A set of nodes; on drop during a panic every node's serial log is printed.
+#[derive(Debug)]
+pub struct Cluster {
+    /// The nodes, in start order.
+    pub nodes: Vec<Node>,
+    /// Log directory.
+    pub log_dir: PathBuf,
+}
+
+impl Cluster {
+    /// Starts all `specs` on `iface`.
+    pub fn start(specs: &[NodeSpec], iface: &str, test_name: &str) -> Result<Cluster> {
+        let log_dir = std::env::temp_dir().join(format!("qemu-tests-{}-{test_name}", std::process::id()));
+        let mut nodes = Vec::new();
+        for s in specs {
+            nodes.push(Node::start(s, iface, &log_dir)?);
+        }
+        Ok(Cluster { nodes, log_dir })
+    }
+
+    /// Prints every node's serial log.
+    pub fn dump_logs(&self) {
+        for n in &self.nodes {
+            println!("----- serial log {} (node 0x{:02x}) -----\n{}", n.spec.image, n.spec.node_id, n.serial());
+        }
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        for n in &mut self.nodes {
+            n.stop();
+        }
+        if std::thread::panicking() {
+            self.dump_logs();
+        }
+    }
+}

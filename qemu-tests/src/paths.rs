@@ -1,0 +1,49 @@
+//! Where things are: workspace root, target dir, images, VM assets.
+
+use std::path::{Path, PathBuf};
+
+/// Image names built by `cargo xtask image all`.
+pub const IMAGES: [&str; 3] = ["arc-node", "tendon-node", "selftest"];
+
+/// The workspace root (parent of this crate).
+pub fn workspace_root() -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    here.parent().map_or_else(|| here.to_path_buf(), Path::to_path_buf)
+}
+
+/// The cargo target dir: `QEMU_TESTS_TARGET_DIR`, else `CARGO_TARGET_DIR` (relative to
+/// the workspace root if relative), else `<root>/target`.
+pub fn target_dir() -> PathBuf {
+    let root = workspace_root();
+    for var in ["QEMU_TESTS_TARGET_DIR", "CARGO_TARGET_DIR"] {
+        if let Some(v) = std::env::var_os(var).filter(|v| !v.is_empty()) {
+            let p = PathBuf::from(v);
+            return if p.is_absolute() { p } else { root.join(p) };
+        }
+    }
+    root.join("target")
+}
+
+/// Directory of the firmware images (`cargo build --profile firmware` output), or
+/// `QEMU_TESTS_IMAGE_DIR` if set.
+pub fn image_dir() -> PathBuf {
+    match std::env::var_os("QEMU_TESTS_IMAGE_DIR").filter(|v| !v.is_empty()) {
+        Some(v) => PathBuf::from(v),
+        None => target_dir().join("firmware"),
+    }
+}
+
+/// Path of one image.
+pub fn image(name: &str) -> PathBuf {
+    image_dir().join(name)
+}
+
+/// Directory of the VM assets (`cargo xtask vm-assets`).
+pub fn vm_dir() -> PathBuf {
+    target_dir().join("vm")
+}
+
+/// Golden files of the deterministic runs.
+pub fn golden_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("golden")
+}

@@ -1,0 +1,160 @@
+//! The throw-away Linux VM: QEMU TCG, uncompressed kernel via PVH, busybox initramfs,
+//! host `/` over 9p read-only (tmpfs overlay), one host directory read-write, `vcan0`,
+//! and two kvaser_pci on one QEMU `can-bus` (`can0`, `can1` with the kernel's SJA1000
+//! driver).
+
+use crate::assets::VmAssets;
+use crate::proc::GroupChild;
+use crate::{Error, Result};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How a VM run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VmOutcome {
+    /// The guest command exited with this status (QEMU status `2N+1`).
+    Exited(u8),
+    /// QEMU exited with an even status (guest panic, triple fault, poweroff): no result.
+    NoResult(i32),
+}
+
+/// Result of one VM run.
+#[derive(Debug, Clone)]
+pub struct VmRun {
+    /// Outcome.
+    pub outcome: VmOutcome,
+    /// Everything the guest printed on its console.
+    pub console: String,
+    /// Wall time from QEMU start to exit.
+    pub wall: Duration,
+}
+
+/// VM options.
+#[derive(Debug, Clone)]
+pub struct VmConfig {
+    /// Guest RAM in MiB.
+    pub memory_mib: u32,
+    /// Virtual CPUs.
+    pub cpus: u32,
+    /// Directory mounted read-write at the same path in the guest.
+    pub rw_dir: PathBuf,
+    /// Overall timeout.
+    pub timeout: Duration,
+    /// Use KVM instead of TCG (explicit opt-in only: `QEMU_TESTS_KVM=1`).
+    pub kvm: bool,
+    /// Echo the console live to stdout (prefixed `vm| `).
+    pub echo: bool,
+}
+
+impl VmConfig {
+    /// Defaults: 1 GiB, 2 CPUs, TCG unless `QEMU_TESTS_KVM=1`, echo on.
+    pub fn new(rw_dir: &Path, timeout: Duration) -> Self {
+        VmConfig {
+            memory_mib: 1024,
+            cpus: 2,
+            rw_dir: rw_dir.to_path_buf(),
+            timeout,
+            kvm: std::env::var("QEMU_TESTS_KVM").is_ok_and(|v| v == "1"),
+            echo: true,
+        }
+    }
+}
+
+/// Runs `script` (a `/bin/sh` script, run in the guest's chroot of the host `/`) in a
+/// fresh VM and returns its outcome and console output.
+pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<VmRun> {
+    let qemu = crate::proc::which("qemu-system-x86_64").ok_or_else(|| Error::Missing {
+        what: "qemu-system-x86_64".into(),
+        hint: "apt-get install -y qemu-system-x86".into(),
+    })?;
+    let script_dir = config.rw_dir.join("vm-run");
+    std::fs::create_dir_all(&script_dir).map_err(Error::io("create vm-run dir"))?;
+    let script_path = script_dir.join(format!("run-{}-{}.sh", std::process::id(), unique()));
+    std::fs::write(&script_path, script).map_err(Error::io("write VM script"))?;
+
+    let rw = config.rw_dir.canonicalize().map_err(Error::io("canonicalize rw dir"))?;
+    let mut cmd = Command::new(qemu);
+    cmd.args(["-accel", if config.kvm { "kvm" } else { "tcg" }])
+        .args(["-cpu", "max", "-nodefaults", "-display", "none", "-monitor", "none"])
+        .args(["-serial", "stdio", "-no-reboot"])
+        .args(["-m", &config.memory_mib.to_string(), "-smp", &config.cpus.to_string()])
+        .args(["-device", "isa-debug-exit,iobase=0xf4,iosize=0x04"])
+        .args(["-fsdev", "local,id=hostfs,path=/,readonly=on,security_model=none,multidevs=remap"])
+        .args(["-device", "virtio-9p-pci,fsdev=hostfs,mount_tag=host"])
+        .arg("-fsdev")
+        .arg(format!("local,id=rwfs,path={},security_model=none,multidevs=remap", rw.display()))
+        .args(["-device", "virtio-9p-pci,fsdev=rwfs,mount_tag=rw"])
+        .args(["-object", "can-bus,id=cbus"])
+        .args(["-device", "kvaser_pci,canbus=cbus", "-device", "kvaser_pci,canbus=cbus"])
+        .arg("-kernel")
+        .arg(&assets.kernel)
+        .arg("-initrd")
+        .arg(&assets.initrd)
+        .arg("-append")
+        .arg(format!(
+            "console=ttyS0 panic=-1 quiet loglevel=3 qt_run={} qt_rw={}",
+            script_path.display(),
+            rw.display()
+        ))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let start = Instant::now();
+    let mut child = GroupChild::spawn("vm", &mut cmd)?;
+    let console = Arc::new(Mutex::new(String::new()));
+    let mut readers = Vec::new();
+    if let Some(c) = child.child_mut() {
+        let pipes: Vec<Box<dyn std::io::Read + Send>> = [
+            c.stdout.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+            c.stderr.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        for pipe in pipes {
+            let console = Arc::clone(&console);
+            let echo = config.echo;
+            readers.push(std::thread::spawn(move || {
+                for line in BufReader::new(pipe).lines() {
+                    let Ok(line) = line else { break };
+                    let line = line.trim_end_matches('\r').to_string();
+                    if echo {
+                        println!("vm| {line}");
+                    }
+                    if let Ok(mut c) = console.lock() {
+                        c.push_str(&line);
+                        c.push('\n');
+                    }
+                }
+            }));
+        }
+    }
+    let status = child.wait_timeout(config.timeout);
+    for r in readers {
+        let _ = r.join();
+    }
+    let _ = std::fs::remove_file(&script_path);
+    let console = console.lock().map(|c| c.clone()).unwrap_or_default();
+    let status = status?;
+    let code = status.code().unwrap_or(-1);
+    let outcome = if code > 0 && code % 2 == 1 {
+        VmOutcome::Exited(u8::try_from((code - 1) / 2).unwrap_or(u8::MAX))
+    } else {
+        VmOutcome::NoResult(code)
+    };
+    Ok(VmRun { outcome, console, wall: start.elapsed() })
+}
+
+fn unique() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    N.fetch_add(1, Ordering::Relaxed)
+}
+
+/// Quotes a string for `/bin/sh`.
+pub fn sh_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', "'\\''"))
+}
