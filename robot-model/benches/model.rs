@@ -21,7 +21,9 @@ fn puma(c: &mut Criterion) {
     c.bench_function("puma_rne_drive", |b| {
         b.iter(|| a.inverse_dynamics(black_box(&q), &qd, &qdd, DriveTerms::FULL))
     });
-    c.bench_function("puma_mass_matrix", |b| b.iter(|| a.mass_matrix(black_box(&q), false)));
+    c.bench_function("puma_mass_matrix", |b| {
+        b.iter(|| a.mass_matrix(black_box(&q), false))
+    });
     let tau = a.inverse_dynamics(&q, &qd, &qdd, DriveTerms::RIGID);
     c.bench_function("puma_forward_dynamics", |b| {
         b.iter(|| a.forward_dynamics(black_box(&q), &qd, &tau, DriveTerms::RIGID))
@@ -37,7 +39,9 @@ fn hand(c: &mut Criterion) {
     c.bench_function("finger_ik", |b| b.iter(|| f.ik(black_box(&p))));
     let t = h.tendons();
     let tau = [0.02, -0.03, 0.01];
-    c.bench_function("tension_distribution", |b| b.iter(|| t.tensions(black_box(&tau))));
+    c.bench_function("tension_distribution", |b| {
+        b.iter(|| t.tensions(black_box(&tau)))
+    });
     c.bench_function("motor_to_joint", |b| {
         let m = t.motor_angles_rad(&q);
         b.iter(|| t.joints_from_motor_angles(black_box(&m)))

@@ -52,7 +52,11 @@ impl Default for FingerParams {
         Self {
             link_m: [0.045, 0.035, 0.025],
             tip_radius_m: 0.008,
-            q_min_rad: [-30f64.to_radians(), -10f64.to_radians(), -30f64.to_radians()],
+            q_min_rad: [
+                -30f64.to_radians(),
+                -10f64.to_radians(),
+                -30f64.to_radians(),
+            ],
             q_max_rad: [30f64.to_radians(), 90f64.to_radians(), 110f64.to_radians()],
             slide_min_m: 0.0,
             slide_max_m: 0.02,
@@ -326,9 +330,10 @@ impl Finger {
                     }
                 }
                 if worst.0 == 0.0 {
-                    let dup = out.as_slice().iter().any(|o| {
-                        (0..3).all(|i| libm::fabs(o.q_rad[i] - q[i]) < 1e-12)
-                    });
+                    let dup = out
+                        .as_slice()
+                        .iter()
+                        .any(|o| (0..3).all(|i| libm::fabs(o.q_rad[i] - q[i]) < 1e-12));
                     if !dup && out.len < MAX_FINGER_IK {
                         out.items[out.len] = FingerIkSolution {
                             q_rad: q,
@@ -392,18 +397,18 @@ impl Hand {
     pub fn new(params: HandParams) -> Result<Self, HandError> {
         let f = &params.finger;
         let ok_len = |v: f64| v.is_finite() && v > 0.0;
-        if !ok_len(params.palm_radius_m)
-            || !f.link_m.iter().all(|l| ok_len(*l))
-            || !ok_len(f.tip_radius_m)
-            || !(0..3).all(|i| {
-                f.q_min_rad[i].is_finite()
-                    && f.q_max_rad[i].is_finite()
-                    && f.q_min_rad[i] <= f.q_max_rad[i]
-            })
-            || !(f.slide_min_m.is_finite()
-                && f.slide_max_m.is_finite()
-                && f.slide_min_m <= f.slide_max_m)
-        {
+        let limits_ok = (0..3).all(|i| {
+            f.q_min_rad[i].is_finite()
+                && f.q_max_rad[i].is_finite()
+                && f.q_min_rad[i] <= f.q_max_rad[i]
+        });
+        let slide_ok = f.slide_min_m.is_finite()
+            && f.slide_max_m.is_finite()
+            && f.slide_min_m <= f.slide_max_m;
+        let lengths_ok = ok_len(params.palm_radius_m)
+            && f.link_m.iter().all(|l| ok_len(*l))
+            && ok_len(f.tip_radius_m);
+        if !(limits_ok && slide_ok && lengths_ok) {
             return Err(HandError::InvalidGeometry);
         }
         for (i, s) in params.slide_m.iter().enumerate() {
@@ -438,7 +443,11 @@ impl Hand {
     pub fn finger_base_palm(&self, i: usize) -> Option<Pose> {
         (i < FINGERS).then(|| {
             let rz = Pose::rot_z(2.0 * PI / 3.0 * i as f64);
-            rz.compose(&Pose::translation(Vec3::new(self.params.palm_radius_m, 0.0, 0.0)))
+            rz.compose(&Pose::translation(Vec3::new(
+                self.params.palm_radius_m,
+                0.0,
+                0.0,
+            )))
         })
     }
 
@@ -462,7 +471,9 @@ impl Hand {
 
     /// IK of finger `i` for a tip-centre target given in the palm frame.
     pub fn ik_palm(&self, i: usize, tip_palm_m: &Vec3) -> Result<FingerIkSolutions, FingerIkError> {
-        let base = self.finger_base_palm(i).ok_or(FingerIkError::InvalidInput)?;
+        let base = self
+            .finger_base_palm(i)
+            .ok_or(FingerIkError::InvalidInput)?;
         let finger = self.finger(i).ok_or(FingerIkError::InvalidInput)?;
         finger.ik(&base.inverse().transform_point(tip_palm_m))
     }

@@ -1,6 +1,8 @@
 #![doc = include_str!("../README.md")]
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
+// Index loops mirror the joint/tendon indices of the equations.
+#![allow(clippy::needless_range_loop)]
 
 pub mod hand;
 pub mod pose;

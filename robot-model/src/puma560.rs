@@ -275,7 +275,10 @@ impl core::fmt::Display for IkError {
                 "wrist centre out of reach: distance {distance_m:.6} m not in [{min_m:.6}, {max_m:.6}] m"
             ),
             IkError::JointLimits { branches } => {
-                write!(f, "{branches} geometric branches, none within the joint limits")
+                write!(
+                    f,
+                    "{branches} geometric branches, none within the joint limits"
+                )
             }
         }
     }
@@ -319,6 +322,8 @@ fn dh_transform(l: &DhLink, q_rad: f64) -> Pose {
 impl Puma560 {
     /// The parameters of `puma560.md` (Corke's `DH.Puma560`), identity base and tool,
     /// gravity (0, 0, -9.81) m/s^2.
+    // Joint limits are kept exactly as tabulated (0.785398, not FRAC_PI_4).
+    #[allow(clippy::approx_constant)]
     pub fn standard() -> Self {
         let h = PI / 2.0;
         let dh = |d_m, a_m, alpha_rad| DhLink {
@@ -433,7 +438,11 @@ impl Puma560 {
     /// offsets may be changed. `q4_hint_rad` is used for q4 at the wrist singularity
     /// (sin q5 = 0; pass the current q4, or 0). Solutions are deduplicated (1e-9 rad).
     pub fn ik(&self, tool_base: &Pose, q4_hint_rad: f64) -> Result<IkSolutions, IkError> {
-        if tool_base.rot.iter().chain(tool_base.pos_m.iter()).any(|v| !v.is_finite())
+        if tool_base
+            .rot
+            .iter()
+            .chain(tool_base.pos_m.iter())
+            .any(|v| !v.is_finite())
             || (tool_base.rot.transpose() * tool_base.rot - Mat3::identity()).amax() > 1e-6
         {
             return Err(IkError::InvalidPose);
@@ -620,7 +629,8 @@ impl Puma560 {
         for i in (0..N).rev() {
             let l = &self.links[i];
             let r_link = fr.link[i + 1].rot;
-            let inertia = r_link * Mat3::from_diagonal(&Vec3::from(l.inertia_kgm2)) * r_link.transpose();
+            let inertia =
+                r_link * Mat3::from_diagonal(&Vec3::from(l.inertia_kgm2)) * r_link.transpose();
             let fi = acc_com[i] * l.mass_kg + f_next;
             let ni = inertia * wd[i]
                 + w[i].cross(&(inertia * w[i]))

@@ -79,7 +79,10 @@ impl core::fmt::Display for TendonError {
             TendonError::InvalidParams => write!(f, "invalid tendon parameters"),
             TendonError::RankDeficient => write!(f, "structure matrix has rank < 3"),
             TendonError::NoPositiveNullVector => {
-                write!(f, "structure matrix null space has no strictly positive vector")
+                write!(
+                    f,
+                    "structure matrix null space has no strictly positive vector"
+                )
             }
         }
     }
@@ -171,7 +174,7 @@ impl Tendons {
             .all(|v| v.is_finite());
         if !finite
             || params.drum_radius_m.iter().any(|r| *r <= 0.0)
-            || params.gear_ratio.iter().any(|g| *g == 0.0)
+            || params.gear_ratio.contains(&0.0)
             || params.t_min_n > params.t_max_n
         {
             return Err(TendonError::InvalidParams);
@@ -241,9 +244,7 @@ impl Tendons {
 
     /// Motor angles (rad, motor shaft) from excursions: `theta = G x / r_drum`.
     pub fn motor_from_excursions_rad(&self, x_m: &[f64; TENDONS]) -> [f64; TENDONS] {
-        core::array::from_fn(|t| {
-            self.params.gear_ratio[t] * x_m[t] / self.params.drum_radius_m[t]
-        })
+        core::array::from_fn(|t| self.params.gear_ratio[t] * x_m[t] / self.params.drum_radius_m[t])
     }
 
     /// Excursions (m) from motor angles (rad): `x = theta r_drum / G`.
@@ -292,8 +293,7 @@ impl Tendons {
         t_min_n: f64,
         t_max_n: f64,
     ) -> Result<TensionSolution, TensionError> {
-        if tau_nm.iter().any(|v| !v.is_finite()) || !t_min_n.is_finite() || !t_max_n.is_finite()
-        {
+        if tau_nm.iter().any(|v| !v.is_finite()) || !t_min_n.is_finite() || !t_max_n.is_finite() {
             return Err(TensionError::NonFinite);
         }
         let fp = self.min_norm_tensions(tau_nm);

@@ -1,9 +1,8 @@
 //! TUB-PC finger kinematics against geometry worked out by hand.
+#![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
 
 use proptest::prelude::*;
-use robot_model::hand::{
-    FINGERS, Finger, FingerElbow, FingerIkError, Hand, HandError, HandParams,
-};
+use robot_model::hand::{FINGERS, Finger, FingerElbow, FingerIkError, Hand, HandError, HandParams};
 use robot_model::pose::Vec3;
 use std::f64::consts::{FRAC_PI_2, PI};
 

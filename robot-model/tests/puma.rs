@@ -1,4 +1,5 @@
 //! PUMA 560: kinematics and dynamics against independent truth.
+#![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
 
 use nalgebra::SMatrix;
 use proptest::prelude::*;
@@ -39,7 +40,10 @@ fn base_and_tool_transforms_are_applied() {
 }
 
 fn max_diff(a: &Joints, b: &Joints) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Distance of configuration from the three IK singularities.
@@ -170,7 +174,10 @@ fn unreachable_poses_are_typed() {
     tight.q_min_rad = [-0.01; 6];
     tight.q_max_rad = [0.01; 6];
     let t = a.fk(&[1.0, 0.5, -0.5, 0.5, 0.5, 0.5]);
-    assert!(matches!(tight.ik(&t, 0.0), Err(IkError::JointLimits { branches: 8 })));
+    assert!(matches!(
+        tight.ik(&t, 0.0),
+        Err(IkError::JointLimits { branches: 8 })
+    ));
 }
 
 #[test]
@@ -349,5 +356,8 @@ fn forward_dynamics_rejects_nan() {
     let a = arm();
     let mut tau = [0.0; N];
     tau[2] = f64::NAN;
-    assert!(a.forward_dynamics(&[0.0; N], &[0.0; N], &tau, DriveTerms::RIGID).is_err());
+    assert!(
+        a.forward_dynamics(&[0.0; N], &[0.0; N], &tau, DriveTerms::RIGID)
+            .is_err()
+    );
 }

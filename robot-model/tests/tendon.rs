@@ -1,8 +1,9 @@
 //! N+1 tendon mapping: statics, tension distribution, motor/joint conversions.
+#![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
 
 use nalgebra::{SMatrix, Vector3, Vector4};
 use proptest::prelude::*;
-use robot_model::tendon::{TendonError, TendonParams, TensionError, Tendons};
+use robot_model::tendon::{TendonError, TendonParams, Tendons, TensionError};
 
 fn tendons() -> Tendons {
     Tendons::new(&TendonParams::default()).unwrap()
@@ -154,7 +155,10 @@ fn infeasible_torque_names_conflicting_tendons() {
         }
         e => panic!("unexpected {e:?}"),
     }
-    assert_eq!(t.tensions(&[f64::NAN, 0.0, 0.0]), Err(TensionError::NonFinite));
+    assert_eq!(
+        t.tensions(&[f64::NAN, 0.0, 0.0]),
+        Err(TensionError::NonFinite)
+    );
     // Zero torque: pure pretension, smallest tension exactly T_min on tendons 1 and 2.
     let sol = t.tensions(&[0.0; 3]).unwrap();
     assert!((sol.f_n[0] - 2.0).abs() < 1e-12 && (sol.f_n[1] - 2.0).abs() < 1e-12);
