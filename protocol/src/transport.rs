@@ -252,18 +252,18 @@ impl<'m> Segmenter<'m> {
         self.message.len() + CRC_LEN
     }
 
-    fn payload_byte(&self, i: usize) -> u8 {
-        if i < self.message.len() {
-            self.message[i]
-        } else {
-            self.crc[i - self.message.len()]
-        }
-    }
-
+    /// Copy payload bytes (message, then CRC) from `from` into `out`; returns the count.
     fn fill(&self, from: usize, out: &mut [u8]) -> usize {
         let n = out.len().min(self.payload_len() - from);
-        for (k, o) in out[..n].iter_mut().enumerate() {
-            *o = self.payload_byte(from + k);
+        let m = self.message.len();
+        let mut k = 0;
+        if from < m {
+            k = (m - from).min(n);
+            out[..k].copy_from_slice(&self.message[from..from + k]);
+        }
+        if k < n {
+            let c0 = from + k - m;
+            out[k..n].copy_from_slice(&self.crc[c0..c0 + n - k]);
         }
         n
     }
