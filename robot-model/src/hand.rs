@@ -127,7 +127,8 @@ pub enum FingerIkError {
     OnAbductionAxis,
     /// The target is outside the annulus reachable by links 2 and 3.
     OutOfReach {
-        /// Distance from joint 2 to the target (best abduction branch), m.
+        /// Distance from joint 2 to the target (abduction branch with the finger
+        /// pointing out of the palm, h > 0), m.
         distance_m: f64,
         /// Minimum reachable distance `|l2 - l3|`, m.
         min_m: f64,
@@ -140,6 +141,8 @@ pub enum FingerIkError {
         /// Violated joint, 0-based.
         joint: usize,
     },
+    /// Reachable, but not with the requested elbow branch within the limits.
+    BranchUnavailable,
 }
 
 impl core::fmt::Display for FingerIkError {
@@ -157,6 +160,9 @@ impl core::fmt::Display for FingerIkError {
             ),
             FingerIkError::JointLimit { joint } => {
                 write!(f, "joint limit of finger joint {} violated", joint + 1)
+            }
+            FingerIkError::BranchUnavailable => {
+                write!(f, "requested elbow branch not available within the limits")
             }
         }
     }
@@ -297,16 +303,15 @@ impl Finger {
         };
         let mut geometric = 0;
         let mut best_violation = (f64::INFINITY, 0usize);
-        let mut best_dist = f64::NAN;
+        let mut best_dist = 0.0;
         for sigma in [1.0, -1.0] {
             let h = sigma * rho;
             let q1 = libm::atan2(-tip_m.y / h, tip_m.z / h);
             let z = h - l1;
             let d2 = inward * inward + z * z;
             let dist = libm::sqrt(d2);
-            if best_dist.is_nan()
-                || libm::fabs(dist - (l2 + l3) / 2.0) < libm::fabs(best_dist - (l2 + l3) / 2.0)
-            {
+            if sigma > 0.0 {
+                // Report the distance for the branch pointing out of the palm.
                 best_dist = dist;
             }
             let c3 = (d2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3);
@@ -375,7 +380,7 @@ impl Finger {
         sols.iter()
             .find(|s| s.elbow == elbow)
             .copied()
-            .ok_or(FingerIkError::JointLimit { joint: 2 })
+            .ok_or(FingerIkError::BranchUnavailable)
     }
 
     /// Reachability test (finger base frame): `Ok(())` if some solution within limits exists.

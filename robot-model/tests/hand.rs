@@ -153,6 +153,11 @@ fn reachability_edge_cases() {
     wide.params.q_min_rad[1] = -PI;
     let p = wide.fk(&[0.0, -60f64.to_radians(), 0.0]).tip_m;
     assert_eq!(f.reachable(&p), Err(FingerIkError::JointLimit { joint: 1 }));
+    // Requested branch unavailable: stretched pose has only q3 = 0 (Flexed).
+    assert_eq!(
+        f.ik_branch(&Vec3::new(s, 0.0, l1 + l2 + l3), FingerElbow::Extended),
+        Err(FingerIkError::BranchUnavailable)
+    );
     // NaN.
     assert_eq!(
         f.reachable(&Vec3::new(f64::NAN, 0.0, 0.05)),

@@ -361,3 +361,26 @@ fn forward_dynamics_rejects_nan() {
             .is_err()
     );
 }
+
+/// Gravity torque at q = 0 worked out by hand from the table: joint 2 carries all link
+/// masses at their horizontal COM distance from the shoulder, joint 3 only links 4..6
+/// (link 3's COM lies on the joint 3 axis, x = a2).
+#[test]
+fn gravity_torque_at_zero_by_hand() {
+    let g = arm().gravity_torque(&[0.0; 6]);
+    let wrist_mass = 0.82 + 0.34 + 0.09;
+    let tau2 = 9.81 * (17.4 * (0.4318 - 0.3638) + 4.8 * 0.4318 + wrist_mass * 0.4521);
+    let tau3 = 9.81 * wrist_mass * 0.0203;
+    let expect = [0.0, tau2, tau3, 0.0, 0.0, 0.0];
+    for i in 0..6 {
+        assert!(
+            (g[i] - expect[i]).abs() < 1e-10,
+            "joint {}: {} vs {}",
+            i + 1,
+            g[i],
+            expect[i]
+        );
+    }
+    // Published value (Corke, gravload(qz)): 37.4837 and 0.2489 N m.
+    assert!((g[1] - 37.4837).abs() < 1e-3 && (g[2] - 0.2489).abs() < 1e-3);
+}
