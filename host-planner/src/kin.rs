@@ -65,13 +65,19 @@ pub fn run(
     let puma = Puma560::standard();
     let hand = Hand::new(HandParams::default())
         .map_err(|e| io::Error::other(format!("default hand parameters rejected: {e}")))?;
-    for (idx, line) in input.lines().enumerate() {
-        let line = line?;
-        if line.trim().is_empty() {
+    for (idx, raw) in input.split(b'\n').enumerate() {
+        let raw = raw?;
+        let line = match std::str::from_utf8(&raw) {
+            Ok(l) => Ok(l),
+            Err(e) => Err(format!("invalid UTF-8: {e}")),
+        };
+        if line.as_ref().is_ok_and(|l| l.trim().is_empty()) {
             continue;
         }
-        let answer = serde_json::from_str::<Value>(&line)
-            .map_err(|e| format!("invalid JSON: {e}"))
+        let answer = line
+            .and_then(|l| {
+                serde_json::from_str::<Value>(l).map_err(|e| format!("invalid JSON: {e}"))
+            })
             .and_then(|v| match v {
                 Value::Object(obj) => Ok(obj),
                 _ => Err("expected a JSON object".to_string()),
@@ -259,9 +265,10 @@ mod tests {
         let out = run_str(
             KinModel::Puma,
             "fk",
-            "{\"q\":[0,0,0,0,0,0]}\n\n{\"q\":[0,0]}\nnot json\n{\"x\":1}\n",
+            "{\"q\":[0,0,0,0,0,0]}\n\n{\"q\":[0,0]}\nnot json\n{\"x\":1}\r\n  \n{\"q\":[0,0,0,0,\"a\",0]}",
         );
-        assert_eq!(out.len(), 4);
+        assert_eq!(out.len(), 5);
+        assert!(out[4]["error"].as_str().unwrap().contains("\"q\"[4]"));
         let t = &out[0]["T"];
         assert!((t[0][3].as_f64().unwrap() - 0.4521).abs() < 1e-4);
         assert!((t[1][3].as_f64().unwrap() + 0.15005).abs() < 1e-9);
@@ -333,6 +340,28 @@ mod tests {
         );
         assert_eq!(out[0]["f"].as_array().unwrap().len(), 4);
         assert!(out[1]["error"].as_str().unwrap().contains("tendon"));
+    }
+
+    #[test]
+    fn invalid_utf8_line_does_not_stop_the_stream() {
+        let mut input = b"{\"q\":[0,0,0]}\n".to_vec();
+        input.extend_from_slice(&[0xff, 0xfe, b'\n']);
+        input.extend_from_slice(b"{\"q\":[0,0,0]}\n");
+        let mut out = Vec::new();
+        run(KinModel::Finger, "fk", &input[..], &mut out).unwrap();
+        let lines: Vec<Value> = String::from_utf8(out)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 3);
+        assert!(
+            lines[1]["error"]
+                .as_str()
+                .unwrap()
+                .starts_with("line 2: invalid UTF-8")
+        );
+        assert!(lines[2]["p"].is_array());
     }
 
     #[test]
