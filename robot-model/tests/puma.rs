@@ -384,3 +384,51 @@ fn gravity_torque_at_zero_by_hand() {
     // Published value (Corke, gravload(qz)): 37.4837 and 0.2489 N m.
     assert!((g[1] - 37.4837).abs() < 1e-3 && (g[2] - 0.2489).abs() < 1e-3);
 }
+
+/// Branch labels follow their documented geometric definitions.
+#[test]
+fn branch_labels_match_geometry() {
+    use robot_model::puma560::{Elbow, Shoulder, Wrist};
+    let a = arm();
+    // q = 0 arm shape: wrist in front (u > 0), elbow below the shoulder-wrist line.
+    let q = [0.0, 0.0, 0.0, 0.0, 0.5, 0.0];
+    let sols = a.ik(&a.fk(&q), 0.0).unwrap();
+    let s = sols.iter().find(|s| max_diff(&s.q_rad, &q) < 1e-9).unwrap();
+    assert_eq!(s.branch.shoulder, Shoulder::Right);
+    assert_eq!(s.branch.elbow, Elbow::Down);
+    assert_eq!(s.branch.wrist, Wrist::NoFlip);
+    // Flipped wrist (q4 + pi, -q5, q6 - pi) is also a solution; q4 = -0.3 keeps it in limits.
+    let q = [0.0, 0.0, 0.0, -0.3, 0.5, 0.2];
+    let sols = a.ik(&a.fk(&q), 0.0).unwrap();
+    let pi = core::f64::consts::PI;
+    let flipped = [0.0, 0.0, 0.0, -0.3 + pi, -0.5, 0.2 - pi];
+    let s = sols
+        .iter()
+        .find(|s| max_diff(&s.q_rad, &flipped) < 1e-9)
+        .unwrap();
+    assert_eq!(s.branch.wrist, Wrist::Flip);
+}
+
+/// Motor inertia adds exactly Jm G^2 qdd on each joint.
+#[test]
+fn motor_inertia_term() {
+    let a = arm();
+    let q = [0.1, 0.2, -0.3, 0.4, 0.5, 0.6];
+    let qd = [0.3; 6];
+    let qdd = [1.0, -2.0, 3.0, -1.0, 0.5, 2.0];
+    let rigid = a.inverse_dynamics(&q, &qd, &qdd, DriveTerms::RIGID);
+    let inertia = a.inverse_dynamics(
+        &q,
+        &qd,
+        &qdd,
+        DriveTerms {
+            motor_inertia: true,
+            friction: false,
+        },
+    );
+    for i in 0..N {
+        let d = &a.drives[i];
+        let extra = d.jm_kgm2 * d.gear_ratio * d.gear_ratio * qdd[i];
+        assert!((inertia[i] - rigid[i] - extra).abs() < 1e-9);
+    }
+}
