@@ -6,7 +6,8 @@
 //! - heartbeat: id `0x700 + n`, data `[0x05]` (operational), every 100 ms;
 //! - echo: a frame on `0x600 + n` is sent back on `0x580 + n` with the same data (RTR
 //!   frames are echoed as RTR with the same DLC);
-//! - every second a `stats` line on serial; every overrun an `overrun` line.
+//! - every second a `stats` line on serial, preceded by an `overrun` line when RX
+//!   overruns happened in that second.
 
 use crate::board::Board;
 use crate::frame::CanFrame;
@@ -31,6 +32,7 @@ pub fn run(mut board: Board) -> ! {
     let mut echoed: u32 = 0;
     let mut heartbeats: u32 = 0;
     let mut queue_full: u32 = 0;
+    let mut overrun_pending = false;
 
     if let Some(f) = CanFrame::new_standard(hb_id, &[0x00]) {
         let _ = queue.push_back(f);
@@ -61,7 +63,9 @@ pub fn run(mut board: Board) -> ! {
                 }
                 Err(nb::Error::WouldBlock) => break,
                 Err(nb::Error::Other(Error::Overrun)) => {
-                    println!("overrun: total {}", board.can.counters().rx_overruns);
+                    // Reported at most once per stats period: printing is slow and
+                    // would make the overrun worse.
+                    overrun_pending = true;
                 }
                 Err(nb::Error::Other(e)) => {
                     println!("can rx error: {:?}", e);
@@ -98,6 +102,11 @@ pub fn run(mut board: Board) -> ! {
         }
         if now >= next_stats {
             next_stats = now + STATS_PERIOD_US;
+            if overrun_pending {
+                overrun_pending = false;
+                let c = board.can.counters();
+                println!("overrun: total {}", c.rx_overruns);
+            }
             let s = board.can.status();
             println!(
                 "stats t_ms={} tx={} rx={} echo={} hb={} overruns={} queue_full={} txerr={} rxerr={}",

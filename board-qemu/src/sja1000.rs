@@ -192,39 +192,23 @@ pub struct Status {
 pub struct Sja1000<R: Registers> {
     regs: R,
     status: Status,
+    config: Config,
 }
 
 impl<R: Registers> Sja1000<R> {
     /// Resets and configures the controller, then leaves reset mode (filters first: QEMU
     /// refreshes them only then).
     pub fn new(mut regs: R, config: &Config) -> Result<Self, Error> {
-        enter_reset(&mut regs)?;
-        regs.write(reg::CDR, CDR_PELICAN | CDR_CBP);
-        regs.write(reg::IER, 0x00);
-        regs.write(reg::BTR0, config.btr0);
-        regs.write(reg::BTR1, config.btr1);
-        regs.write(reg::OCR, 0xDA);
-        for i in 0..4 {
-            regs.write(reg::ACR0 + i, config.filter.code[usize::from(i)]);
-            regs.write(reg::AMR0 + i, config.filter.mask[usize::from(i)]);
-        }
-        // Discard anything stale.
-        let _ = regs.read(reg::IR);
-        regs.write(reg::CMR, CMR_CDO);
-        // MOD = 0: operating mode, dual filter, no listen-only/self-test.
-        let mut left = false;
-        for _ in 0..1000 {
-            regs.write(reg::MOD, 0x00);
-            if regs.read(reg::MOD) & MOD_RM == 0 {
-                left = true;
-                break;
-            }
-        }
-        if !left {
-            return Err(Error::ModeTimeout);
-        }
-        Ok(Sja1000 { regs, status: Status::default() })
+        configure(&mut regs, config)?;
+        Ok(Sja1000 { regs, status: Status::default(), config: *config })
     }
+
+    /// Resets and reconfigures the controller (counters are kept). Also the way out of
+    /// QEMU 7.2's RX FIFO corruption after RTR frames with DLC > 0 (see the README).
+    pub fn reset(&mut self) -> Result<(), Error> {
+        configure(&mut self.regs, &self.config)
+    }
+
 
     /// Reads the error counters and status register, returns a snapshot of the counters.
     pub fn status(&mut self) -> Status {
@@ -299,6 +283,36 @@ impl<R: Registers> Sja1000<R> {
         }
         CanFrame::new(id, &data[..dlc])
     }
+}
+
+/// Reset mode, configuration, filters, then operating mode (MOD = 0, dual filter).
+fn configure<R: Registers>(regs: &mut R, config: &Config) -> Result<(), Error> {
+    enter_reset(regs)?;
+    regs.write(reg::CDR, CDR_PELICAN | CDR_CBP);
+    regs.write(reg::IER, 0x00);
+    regs.write(reg::BTR0, config.btr0);
+    regs.write(reg::BTR1, config.btr1);
+    regs.write(reg::OCR, 0xDA);
+    for i in 0..4 {
+        regs.write(reg::ACR0 + i, config.filter.code[usize::from(i)]);
+        regs.write(reg::AMR0 + i, config.filter.mask[usize::from(i)]);
+    }
+    // Discard anything stale.
+    let _ = regs.read(reg::IR);
+    regs.write(reg::CMR, CMR_CDO);
+    // MOD = 0: operating mode, dual filter, no listen-only/self-test.
+    let mut left = false;
+    for _ in 0..1000 {
+        regs.write(reg::MOD, 0x00);
+        if regs.read(reg::MOD) & MOD_RM == 0 {
+            left = true;
+            break;
+        }
+    }
+    if !left {
+        return Err(Error::ModeTimeout);
+    }
+    Ok(())
 }
 
 fn enter_reset<R: Registers>(regs: &mut R) -> Result<(), Error> {

@@ -134,6 +134,29 @@ impl HostBus {
         })
     }
 
+    /// Waits for the boot frames of all `nodes` (in any order); returns them by node.
+    pub fn wait_boots(&self, nodes: &[u8], timeout: Duration) -> Result<std::collections::BTreeMap<u8, Rx>> {
+        let deadline = Instant::now() + timeout;
+        let mut got = std::collections::BTreeMap::new();
+        while got.len() < nodes.len() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                let missing: Vec<String> = nodes.iter().filter(|n| !got.contains_key(*n)).map(|n| format!("0x{:03x}", ids::HEARTBEAT_BASE + u16::from(*n))).collect();
+                return Err(Error::Timeout(timeout, format!("boot frames {} on {}", missing.join(","), self.iface)));
+            }
+            if let Some(rx) = self.recv(left)? {
+                if let Some(id) = std_id(&rx.frame) {
+                    for n in nodes {
+                        if id == ids::HEARTBEAT_BASE + u16::from(*n) && rx.frame.data() == [ids::BOOT] {
+                            got.entry(*n).or_insert_with(|| rx.clone());
+                        }
+                    }
+                }
+            }
+        }
+        Ok(got)
+    }
+
     /// Waits for a heartbeat (`0x700 + node`, `[0x05]`) of `node`.
     pub fn wait_heartbeat(&self, node: u8, timeout: Duration) -> Result<Rx> {
         let id = ids::HEARTBEAT_BASE + u16::from(node);

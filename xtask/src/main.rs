@@ -1,5 +1,87 @@
-//! `cargo xtask`: build automation. Filled by issue 3.
-fn main() {
-    eprintln!("xtask: no commands yet");
-    std::process::exit(2);
+//! `cargo xtask`: build automation for the images, the Linux test VM and the test suite.
+//!
+//! Commands: `image`, `vm-assets`, `vm-run`, `test`, `figures`. Respects
+//! `CARGO_TARGET_DIR` (else the workspace `target/`).
+
+mod elf;
+mod image;
+mod test;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "Build, image and test automation")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Build firmware images (`--profile firmware`) and print their sizes.
+    Image {
+        /// arc-node, tendon-node, selftest or all.
+        #[arg(default_value = "all")]
+        which: String,
+    },
+    /// Prepare the Linux VM assets (vmlinux, initramfs) in <target>/vm.
+    VmAssets,
+    /// Run a shell command inside the Linux VM (debugging aid).
+    VmRun {
+        /// Command line, run by /bin/sh in the VM's chroot of the host `/`.
+        command: Vec<String>,
+        /// Timeout in seconds.
+        #[arg(long, default_value_t = 300)]
+        timeout_s: u64,
+    },
+    /// The project's test command: packages, host tests, no_std proofs, images, QEMU tests.
+    Test {
+        /// Rewrite golden files instead of comparing.
+        #[arg(long)]
+        bless: bool,
+        /// Skip the host `cargo test` and no_std steps (QEMU part only).
+        #[arg(long)]
+        qemu_only: bool,
+    },
+    /// Measure image sizes, boot-to-heartbeat time and vcan/echo throughput.
+    Figures,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Image { which } => {
+            let images = image::build(&which)?;
+            image::print_sizes(&images)?;
+        }
+        Cmd::VmAssets => {
+            let a = qemu_tests::assets::prepare(&qemu_tests::paths::vm_dir())?;
+            println!("kernel  {} ({})", a.kernel.display(), a.kernel_release);
+            println!("initrd  {}", a.initrd.display());
+        }
+        Cmd::VmRun { command, timeout_s } => {
+            if command.is_empty() {
+                bail!("vm-run needs a command");
+            }
+            let assets = qemu_tests::assets::prepare(&qemu_tests::paths::vm_dir())?;
+            let script = format!(
+                "#!/bin/sh\nexport PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root\ncd {}\n{}\n",
+                qemu_tests::vm::sh_quote(&qemu_tests::paths::workspace_root().display().to_string()),
+                command.join(" ")
+            );
+            let target = qemu_tests::paths::target_dir();
+            let cfg = qemu_tests::vm::VmConfig::new(&target, Duration::from_secs(timeout_s));
+            let run = qemu_tests::vm::run_script(&assets, &cfg, &script).context("VM run")?;
+            println!("vm-run: {:?} in {:.1} s", run.outcome, run.wall.as_secs_f64());
+            match run.outcome {
+                qemu_tests::vm::VmOutcome::Exited(0) => {}
+                other => bail!("vm-run: {other:?}"),
+            }
+        }
+        Cmd::Test { bless, qemu_only } => test::run(bless, qemu_only)?,
+        Cmd::Figures => test::figures()?,
+    }
+    Ok(())
 }
