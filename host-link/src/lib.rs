@@ -15,7 +15,9 @@ use embedded_can::Frame;
 use protocol::bittiming::frame_bits_exact;
 use protocol::bulk::{BulkError, BulkSender, BulkStats};
 use protocol::messages::{BulkResponse, BulkTarget, CodecError};
-use protocol::transport::{FrameData, FrameKind, Mode, Reassembler, Segmenter, TxError, frame_kind};
+use protocol::transport::{
+    FrameData, FrameKind, Mode, Reassembler, Segmenter, TxError, frame_kind,
+};
 use protocol::{FrameId, Message, MessageClass, NodeId};
 
 /// Source of time in microseconds.
@@ -145,6 +147,19 @@ pub struct UploadReport {
     pub duration_us: u64,
 }
 
+/// What to upload where.
+#[derive(Clone, Copy, Debug)]
+pub struct Upload<'a> {
+    /// Destination node.
+    pub node: NodeId,
+    /// What the content is.
+    pub target: BulkTarget,
+    /// The bytes.
+    pub content: &'a [u8],
+    /// Chunk size, bytes.
+    pub chunk_len: usize,
+}
+
 /// Flow-controlled transfer receive capacity per node message (responses are small).
 const RX_CAPACITY: usize = 4096;
 
@@ -207,10 +222,11 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
         let mut buf = vec![0u8; 4096];
         let bytes = message.encode(&mut buf)?;
         let id = FrameId::new(message.class(), node).id();
-        let mut seg = Segmenter::new(bytes, Mode::Stream).map_err(|error| LinkError::Transport {
-            node: node.raw(),
-            error,
-        })?;
+        let mut seg =
+            Segmenter::new(bytes, Mode::Stream).map_err(|error| LinkError::Transport {
+                node: node.raw(),
+                error,
+            })?;
         while let Ok(Some(f)) = seg.poll_frame(0) {
             self.transmit(id, &f)?;
         }
@@ -227,7 +243,9 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
                 self.stats.rx_foreign += 1;
                 continue;
             };
-            if fid.class == MessageClass::BulkFromNode && frame_kind(frame.data()) == FrameKind::FlowControl {
+            if fid.class == MessageClass::BulkFromNode
+                && frame_kind(frame.data()) == FrameKind::FlowControl
+            {
                 if let Some(fc) = FrameData::from_slice(frame.data()) {
                     self.flow.entry(fid.node).or_default().push_back(fc);
                 }
@@ -322,18 +340,21 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
         }
     }
 
-    /// Upload `content` to `node` in chunks of `chunk_len` bytes, retrying lost or
-    /// corrupted chunks; returns when the node acknowledged the verified commit.
+    /// Run `upload`, retrying lost or corrupted chunks; returns when the node
+    /// acknowledged the verified commit. `progress` gets the acknowledged byte count.
     pub fn upload(
         &mut self,
-        node: NodeId,
-        target: BulkTarget,
-        content: &[u8],
-        chunk_len: usize,
+        upload: Upload<'_>,
         clock: &mut impl Clock,
         idle: &mut impl FnMut(u64),
         mut progress: impl FnMut(usize),
     ) -> Result<UploadReport, LinkError> {
+        let Upload {
+            node,
+            target,
+            content,
+            chunk_len,
+        } = upload;
         let upload_err = |error| LinkError::Upload {
             node: node.raw(),
             error,
@@ -349,7 +370,8 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
                 let bytes = Message::BulkRequest(request).encode(&mut buf)?;
                 let len = bytes.len();
                 let message = buf[..len].to_vec();
-                if let Err(e) = self.transfer(node, MessageClass::BulkToNode, &message, clock, idle) {
+                if let Err(e) = self.transfer(node, MessageClass::BulkToNode, &message, clock, idle)
+                {
                     match e {
                         LinkError::Transport { .. } => {
                             transport_failures += 1;

@@ -1,6 +1,6 @@
 //! Host link against real `node-shell` nodes on the in-memory bus.
 
-use host_link::{HostLink, SimClock};
+use host_link::{HostLink, SimClock, Upload};
 use node_shell::{Application, Node, NodeConfig};
 use protocol::messages::{
     BulkTarget, DriveState, ExecCommand, ExecState, ExecStatus, Faults, NmtCommand, NodeKind,
@@ -24,7 +24,12 @@ impl Application for TestApp {
             _ => Err(ParamError::Unknown),
         }
     }
-    fn write_param(&mut self, id: ParamId, value: ParamValue, _: NodeState) -> Result<(), ParamError> {
+    fn write_param(
+        &mut self,
+        id: ParamId,
+        value: ParamValue,
+        _: NodeState,
+    ) -> Result<(), ParamError> {
         match (id, value) {
             (ParamId::PositionGain(0), ParamValue::F32(v)) if v >= 0.0 => {
                 self.gain = v;
@@ -42,7 +47,11 @@ impl Application for TestApp {
     }
     fn on_setpoint(&mut self, _: &Setpoint) {}
     fn on_exec(&mut self, _: &ExecCommand, _: Option<&[u8]>) -> ExecStatus {
-        ExecStatus { state: ExecState::Armed, step: 0, tick: 0 }
+        ExecStatus {
+            state: ExecState::Armed,
+            step: 0,
+            tick: 0,
+        }
     }
     fn on_plan_committed(&mut self, plan: &[u8]) {
         self.committed = plan.len();
@@ -59,7 +68,10 @@ fn demo_plan(steps: usize) -> Plan {
                 let t = i as f32 * 0.01;
                 PlanStep {
                     t_s: t,
-                    object_pose_world: Pose { pos_m: [0.5, 0.0, 0.3 + 0.01 * t], quat_wxyz: [1.0, 0.0, 0.0, 0.0] },
+                    object_pose_world: Pose {
+                        pos_m: [0.5, 0.0, 0.3 + 0.01 * t],
+                        quat_wxyz: [1.0, 0.0, 0.0, 0.0],
+                    },
                     sliding_finger: (i % 3) as u8,
                     fingertip_palm_m: [[0.01 * t, 0.02, 0.1]; 3],
                     finger_joints_rad: [[0.1, 0.2 + t, 0.3]; 3],
@@ -81,7 +93,15 @@ fn rig(faults: FaultConfig) -> Rig {
     let bus = VirtualBus::new(faults);
     let host = HostLink::new(bus.attach());
     let node_port = bus.attach();
-    Rig { bus, host, node_port, clock: SimClock { now_us: 0, step_us: 20 } }
+    Rig {
+        bus,
+        host,
+        node_port,
+        clock: SimClock {
+            now_us: 0,
+            step_us: 20,
+        },
+    }
 }
 
 const N5: NodeId = match NodeId::new(5) {
@@ -96,21 +116,40 @@ fn plan_upload_survives_a_faulty_bus_and_arrives_bit_exact() {
     for seed in 0..4 {
         let mut r = rig(FaultConfig::uniform(seed, 0.002));
         let (mut a, mut b) = (vec![0u8; 65536], vec![0u8; 65536]);
-        let mut node: Node<'_, TestApp, VirtualFrame> =
-            Node::new(NodeConfig::new(N5, NodeKind::ArcAxes), TestApp::default(), &mut a, &mut b);
+        let mut node: Node<'_, TestApp, VirtualFrame> = Node::new(
+            NodeConfig::new(N5, NodeKind::ArcAxes),
+            TestApp::default(),
+            &mut a,
+            &mut b,
+        );
         let port = &mut r.node_port;
         let mut idle = |now| node.poll(port, now);
         let report = r
             .host
-            .upload(N5, BulkTarget::Plan, &bytes, 1024, &mut r.clock, &mut idle, |_| {})
+            .upload(
+                Upload {
+                    node: N5,
+                    target: BulkTarget::Plan,
+                    content: &bytes,
+                    chunk_len: 1024,
+                },
+                &mut r.clock,
+                &mut idle,
+                |_| {},
+            )
             .unwrap();
-        drop(idle);
         assert_eq!(node.plan(), Some(&bytes[..]), "seed {seed}");
         assert_eq!(Plan::decode(node.plan().unwrap()).unwrap(), plan);
         assert_eq!(node.app().committed, bytes.len());
         let s = r.bus.stats();
-        assert!(s.dropped + s.duplicated + s.reordered + s.bit_flips > 0, "faults were on: {s:?}");
-        assert!(report.bulk.retries + report.transport_failures > 0, "{report:?}");
+        assert!(
+            s.dropped + s.duplicated + s.reordered + s.bit_flips > 0,
+            "faults were on: {s:?}"
+        );
+        assert!(
+            report.bulk.retries + report.transport_failures > 0,
+            "{report:?}"
+        );
     }
 }
 
@@ -118,27 +157,89 @@ fn plan_upload_survives_a_faulty_bus_and_arrives_bit_exact() {
 fn nmt_params_and_watchdog() {
     let mut r = rig(FaultConfig::NONE);
     let (mut a, mut b) = (vec![0u8; 1024], vec![0u8; 1024]);
-    let mut node: Node<'_, TestApp, VirtualFrame> =
-        Node::new(NodeConfig::new(N5, NodeKind::TendonHand), TestApp::default(), &mut a, &mut b);
+    let mut node: Node<'_, TestApp, VirtualFrame> = Node::new(
+        NodeConfig::new(N5, NodeKind::TendonHand),
+        TestApp::default(),
+        &mut a,
+        &mut b,
+    );
     let port = &mut r.node_port;
     let mut idle = |now| node.poll(port, now);
     let is = |class| move |m: &host_link::Received| m.class == class;
     // Boot frame, then heartbeats in pre-operational.
-    let boot = r.host.wait_for(&mut r.clock, 100_000, &mut idle, is(MessageClass::Boot)).unwrap();
+    let boot = r
+        .host
+        .wait_for(&mut r.clock, 100_000, &mut idle, is(MessageClass::Boot))
+        .unwrap();
     assert!(matches!(boot.message().unwrap(), Message::Boot(b) if b.kind == NodeKind::TendonHand));
     // Parameter round trip: write, read back, type and range errors.
-    r.host.send(N5, &Message::ParamRequest(ParamRequest::Write(ParamId::PositionGain(0), ParamValue::F32(12.5)))).unwrap();
-    let resp = r.host.wait_for(&mut r.clock, 100_000, &mut idle, is(MessageClass::ParamResponse)).unwrap();
-    assert!(matches!(resp.message().unwrap(), Message::ParamResponse(p) if p.result == Ok(ParamValue::F32(12.5))));
-    r.host.send(N5, &Message::ParamRequest(ParamRequest::Read(ParamId::PositionGain(0)))).unwrap();
-    let resp = r.host.wait_for(&mut r.clock, 100_000, &mut idle, is(MessageClass::ParamResponse)).unwrap();
-    assert!(matches!(resp.message().unwrap(), Message::ParamResponse(p) if p.result == Ok(ParamValue::F32(12.5))));
-    r.host.send(N5, &Message::ParamRequest(ParamRequest::Write(ParamId::PositionGain(0), ParamValue::U32(3)))).unwrap();
-    let resp = r.host.wait_for(&mut r.clock, 100_000, &mut idle, is(MessageClass::ParamResponse)).unwrap();
-    assert!(matches!(resp.message().unwrap(), Message::ParamResponse(p) if p.result == Err(ParamError::WrongType)));
+    r.host
+        .send(
+            N5,
+            &Message::ParamRequest(ParamRequest::Write(
+                ParamId::PositionGain(0),
+                ParamValue::F32(12.5),
+            )),
+        )
+        .unwrap();
+    let resp = r
+        .host
+        .wait_for(
+            &mut r.clock,
+            100_000,
+            &mut idle,
+            is(MessageClass::ParamResponse),
+        )
+        .unwrap();
+    assert!(
+        matches!(resp.message().unwrap(), Message::ParamResponse(p) if p.result == Ok(ParamValue::F32(12.5)))
+    );
+    r.host
+        .send(
+            N5,
+            &Message::ParamRequest(ParamRequest::Read(ParamId::PositionGain(0))),
+        )
+        .unwrap();
+    let resp = r
+        .host
+        .wait_for(
+            &mut r.clock,
+            100_000,
+            &mut idle,
+            is(MessageClass::ParamResponse),
+        )
+        .unwrap();
+    assert!(
+        matches!(resp.message().unwrap(), Message::ParamResponse(p) if p.result == Ok(ParamValue::F32(12.5)))
+    );
+    r.host
+        .send(
+            N5,
+            &Message::ParamRequest(ParamRequest::Write(
+                ParamId::PositionGain(0),
+                ParamValue::U32(3),
+            )),
+        )
+        .unwrap();
+    let resp = r
+        .host
+        .wait_for(
+            &mut r.clock,
+            100_000,
+            &mut idle,
+            is(MessageClass::ParamResponse),
+        )
+        .unwrap();
+    assert!(
+        matches!(resp.message().unwrap(), Message::ParamResponse(p) if p.result == Err(ParamError::WrongType))
+    );
     // Operational with drives: the heartbeat says so.
-    r.host.send(N5, &Message::Nmt(NmtCommand::EnterOperational)).unwrap();
-    r.host.send(N5, &Message::Nmt(NmtCommand::EnableDrives)).unwrap();
+    r.host
+        .send(N5, &Message::Nmt(NmtCommand::EnterOperational))
+        .unwrap();
+    r.host
+        .send(N5, &Message::Nmt(NmtCommand::EnableDrives))
+        .unwrap();
     let hb = r
         .host
         .wait_for(&mut r.clock, 200_000, &mut idle, |m| {
@@ -154,11 +255,15 @@ fn nmt_params_and_watchdog() {
         })
         .expect("heartbeat loss detected");
     let hb_msg = hb.message().unwrap();
-    let Message::Heartbeat(h) = hb_msg else { unreachable!() };
+    let Message::Heartbeat(h) = hb_msg else {
+        unreachable!()
+    };
     assert_eq!(h.drive, DriveState::Fault);
     let elapsed = hb.at_us - silent_from;
-    assert!(elapsed <= 500_000 + 100_000 + 1_000, "detected after {elapsed} us");
-    drop(idle);
+    assert!(
+        elapsed <= 500_000 + 100_000 + 1_000,
+        "detected after {elapsed} us"
+    );
     assert!(node.app().safe_calls >= 1);
     // Setpoints are refused until the fault is cleared (no EnterOperational with faults).
     assert_eq!(node.state(), NodeState::PreOperational);

@@ -1,2 +1,113 @@
-//! host-planner: placeholder.
-fn main() {}
+//! `host-planner`: command line front end.
+
+use std::io::{self, IsTerminal};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use host_planner::demo::{self, DemoOptions};
+use host_planner::kin::{self, KinModel};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "host-planner",
+    version,
+    about = "Planner and tools for in-hand object reconfiguration with a tendon-driven hand on a PUMA 560"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the end-to-end demo: build the demo plan, upload it to the simulated boards
+    /// over the in-memory CAN bus with faults, verify it, print transfer figures.
+    Demo {
+        /// Seed of the bus fault generator.
+        #[arg(long, default_value_t = DemoOptions::default().seed)]
+        seed: u64,
+        /// Probability per frame copy of each fault kind (drop, duplicate, reorder, bit flip).
+        #[arg(long, default_value_t = DemoOptions::default().fault_rate)]
+        fault_rate: f64,
+        /// Upload chunk size in bytes (1..=2048).
+        #[arg(long, default_value_t = DemoOptions::default().chunk_len)]
+        chunk: usize,
+        /// Flow control window of the boards, frames (0 = unlimited).
+        #[arg(long, default_value_t = DemoOptions::default().window)]
+        window: u8,
+        /// Number of plan steps.
+        #[arg(long, default_value_t = DemoOptions::default().steps)]
+        steps: usize,
+    },
+    /// Kinematics and dynamics queries: JSON lines on stdin, one JSON answer per line.
+    Kin {
+        /// Which model.
+        #[arg(value_enum)]
+        model: KinModel,
+        /// Operation: fk, ik, rne (puma) or fk, ik, tension (finger).
+        op: String,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Demo {
+            seed,
+            fault_rate,
+            chunk,
+            window,
+            steps,
+        } => {
+            let options = DemoOptions {
+                seed,
+                fault_rate,
+                chunk_len: chunk,
+                window,
+                steps,
+            };
+            let bar = if io::stderr().is_terminal() {
+                let bar = ProgressBar::new(0);
+                bar.set_style(
+                    ProgressStyle::with_template("{msg:32} [{bar:40}] {bytes}/{total_bytes}")
+                        .expect("static template")
+                        .progress_chars("=> "),
+                );
+                Some(bar)
+            } else {
+                None
+            };
+            let result = demo::run(options, |name, done, total| {
+                if let Some(bar) = &bar {
+                    bar.set_length(total as u64);
+                    bar.set_position(done as u64);
+                    bar.set_message(name);
+                }
+            });
+            if let Some(bar) = bar {
+                bar.finish_and_clear();
+            }
+            match result {
+                Ok(report) => {
+                    println!("{report}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("host-planner demo: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Kin { model, op } => {
+            let stdin = io::stdin();
+            match kin::run(model, &op, stdin.lock(), io::stdout().lock()) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("host-planner kin: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+    }
+}

@@ -72,7 +72,12 @@ pub trait Application {
     /// Read an application parameter.
     fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError>;
     /// Write an application parameter (the shell checks type and read-only first).
-    fn write_param(&mut self, id: ParamId, value: ParamValue, state: NodeState) -> Result<(), ParamError>;
+    fn write_param(
+        &mut self,
+        id: ParamId,
+        value: ParamValue,
+        state: NodeState,
+    ) -> Result<(), ParamError>;
     /// Go to the safe state now (hold at minimum effort); called on faults, e-stop,
     /// host loss and drive disable.
     fn enter_safe_state(&mut self, faults: Faults);
@@ -132,7 +137,12 @@ fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     /// A node that stores plans in two slots of equal size.
-    pub fn new(config: NodeConfig, app: A, plan_slot_a: &'s mut [u8], plan_slot_b: &'s mut [u8]) -> Self {
+    pub fn new(
+        config: NodeConfig,
+        app: A,
+        plan_slot_a: &'s mut [u8],
+        plan_slot_b: &'s mut [u8],
+    ) -> Self {
         let mut bulk_rx = Reassembler::new();
         bulk_rx.set_window(config.upload_window);
         Node {
@@ -322,10 +332,10 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         // Flow control for the uploader goes out at once, ahead of anything queued.
         if let Some(fc) = rx.poll_transmit_dyn() {
             let id = FrameId::new(MessageClass::BulkFromNode, self.config.node_id).id();
-            if let Some(f) = fc.to_frame::<F>(id) {
-                if self.tx.push_front(f).is_err() {
-                    self.stats.tx_dropped += 1;
-                }
+            if let Some(f) = fc.to_frame::<F>(id)
+                && self.tx.push_front(f).is_err()
+            {
+                self.stats.tx_dropped += 1;
             }
         }
         match result {
@@ -364,7 +374,8 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 }
             }
             Message::ExecCommand(cmd) => {
-                let status = if self.state == NodeState::Operational && self.drive == DriveState::Enabled
+                let status = if self.state == NodeState::Operational
+                    && self.drive == DriveState::Enabled
                     || matches!(cmd, ExecCommand::Abort | ExecCommand::Pause)
                 {
                     self.app.on_exec(cmd, self.plan.current())

@@ -1,0 +1,452 @@
+//! `host-planner demo`: the end-to-end demonstration run.
+//!
+//! Today it exercises the whole communication path: build the demo plan, encode it
+//! (postcard), upload it to the three simulated boards (two ARC axis boards and the
+//! tendon hand controller) over the in-memory CAN bus with fault injection on, let
+//! each board reassemble, CRC-check and validate it, verify the stored bytes, and
+//! report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
+//! really crossed the bus. The plan itself is a smooth synthetic trajectory (object
+//! turned a quarter turn about the world z axis while fingertips follow it) until the
+//! planner (issue 8) produces real plans.
+
+use std::fmt;
+
+use embedded_can::Frame;
+use host_link::{HostLink, LinkError, SimClock, Upload, UploadReport};
+use protocol::bittiming::{bus_time_s, frame_bits_exact, frame_bits_worst_case};
+use protocol::messages::{BulkTarget, NodeKind};
+use protocol::plan::{Plan, PlanError, PlanStep, Pose};
+use protocol::{FrameId, MessageClass, NodeId};
+use virtual_can::{BusStats, FaultConfig, VirtualBus};
+
+use crate::sim::SimBoard;
+
+/// Knobs of the demo run.
+#[derive(Clone, Copy, Debug)]
+pub struct DemoOptions {
+    /// Seed of the bus fault generator.
+    pub seed: u64,
+    /// Probability of each fault kind per frame copy (drop, duplicate, reorder, bit flip).
+    pub fault_rate: f64,
+    /// Upload chunk size, bytes.
+    pub chunk_len: usize,
+    /// Flow control window the boards announce, frames.
+    pub window: u8,
+    /// Plan steps (the default gives a plan of about 64 KiB).
+    pub steps: usize,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        DemoOptions {
+            seed: 2000,
+            fault_rate: 0.0002,
+            chunk_len: 1024,
+            window: 32,
+            steps: 500,
+        }
+    }
+}
+
+/// Errors of the demo.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// The plan could not be encoded.
+    #[error("plan encoding failed: {0}")]
+    Plan(#[from] PlanError),
+    /// The upload failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// A board stored something else than what was sent.
+    #[error("board {node}: stored plan differs from the uploaded one ({detail})")]
+    Mismatch {
+        /// Board node id.
+        node: u8,
+        /// What differs.
+        detail: String,
+    },
+    /// Bad option.
+    #[error("invalid option: {0}")]
+    Option(String),
+}
+
+/// The boards of the system and their node ids.
+pub const BOARDS: [(u8, NodeKind, &str); 3] = [
+    (0x11, NodeKind::ArcAxes, "ARC board 1 (PUMA axes 1-4)"),
+    (0x12, NodeKind::ArcAxes, "ARC board 2 (PUMA axes 5-6)"),
+    (0x20, NodeKind::TendonHand, "tendon hand controller"),
+];
+
+/// Per-board result.
+#[derive(Clone, Debug)]
+pub struct BoardUpload {
+    /// Board description.
+    pub name: &'static str,
+    /// Node id.
+    pub node: u8,
+    /// Upload counters.
+    pub report: UploadReport,
+}
+
+/// Traffic of one class group on the bus.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Traffic {
+    /// Frames.
+    pub frames: u64,
+    /// Data bytes.
+    pub data_bytes: u64,
+    /// Exact bits (stuffing of the real frames).
+    pub bits_exact: u64,
+    /// Worst-case bits for the same frames' ID length and DLC.
+    pub bits_worst: u64,
+}
+
+impl Traffic {
+    fn add(&mut self, id: embedded_can::Id, data: &[u8]) {
+        self.frames += 1;
+        self.data_bytes += data.len() as u64;
+        self.bits_exact += frame_bits_exact(id, data) as u64;
+        self.bits_worst +=
+            frame_bits_worst_case(matches!(id, embedded_can::Id::Extended(_)), data.len()) as u64;
+    }
+}
+
+/// What the demo measured.
+#[derive(Clone, Debug)]
+pub struct DemoReport {
+    /// Options used.
+    pub options: DemoOptions,
+    /// Plan steps.
+    pub steps: usize,
+    /// Encoded plan bytes.
+    pub plan_bytes: usize,
+    /// CRC-32 of the plan.
+    pub crc32: u32,
+    /// Per-board results.
+    pub boards: Vec<BoardUpload>,
+    /// Host-to-node bulk frames (the plan chunks).
+    pub bulk_to_nodes: Traffic,
+    /// Node-to-host bulk frames (flow control and acks).
+    pub bulk_from_nodes: Traffic,
+    /// Everything else (boot, heartbeats).
+    pub other: Traffic,
+    /// Fault injection counters.
+    pub faults: BusStats,
+    /// Data bytes the plan chunks of one upload take without any fault.
+    pub fault_free_data_bytes: u64,
+}
+
+impl DemoReport {
+    /// Plan bytes delivered / data bytes of the plan-carrying frames.
+    pub fn efficiency(&self) -> f64 {
+        (self.plan_bytes * self.boards.len()) as f64 / self.bulk_to_nodes.data_bytes as f64
+    }
+
+    /// Plan bytes / chunk frame data bytes of one upload without faults.
+    pub fn fault_free_efficiency(&self) -> f64 {
+        self.plan_bytes as f64 / self.fault_free_data_bytes as f64
+    }
+
+    /// Plan bytes delivered / data bytes of every upload frame, both directions.
+    pub fn efficiency_with_reverse(&self) -> f64 {
+        (self.plan_bytes * self.boards.len()) as f64
+            / (self.bulk_to_nodes.data_bytes + self.bulk_from_nodes.data_bytes) as f64
+    }
+}
+
+/// The synthetic demo plan: `steps` steps 10 ms apart.
+pub fn demo_plan(steps: usize) -> Plan {
+    let n = steps.max(2);
+    let plan_steps = (0..n)
+        .map(|i| {
+            let s = i as f32 / (n - 1) as f32;
+            // Smooth 0 -> 1 profile (zero velocity at both ends).
+            let u = s * s * (3.0 - 2.0 * s);
+            let yaw = core::f32::consts::FRAC_PI_2 * u;
+            let (sy, cy) = (yaw / 2.0).sin_cos();
+            let mut tips = [[0.0; 3]; 3];
+            for (k, tip) in tips.iter_mut().enumerate() {
+                let a = yaw + k as f32 * 2.0 * core::f32::consts::PI / 3.0;
+                *tip = [0.035 * a.cos(), 0.035 * a.sin(), 0.09];
+            }
+            PlanStep {
+                t_s: i as f32 * 0.01,
+                object_pose_world: Pose {
+                    pos_m: [0.55, 0.0, 0.35 + 0.05 * u],
+                    quat_wxyz: [cy, 0.0, 0.0, sy],
+                },
+                sliding_finger: (i * 3 / n) as u8,
+                fingertip_palm_m: tips,
+                finger_joints_rad: [[0.2 * u, 0.6 + 0.2 * u, 0.4 - 0.1 * u]; 3],
+                arm_joints_rad: [0.1 * u, -0.6, 0.9 + 0.05 * u, 0.0, 0.8, yaw],
+            }
+        })
+        .collect();
+    Plan::new(plan_steps)
+}
+
+/// Data bytes of the frames that carry `content` in `chunk_len` chunks, with no
+/// retransmission: the exact frames the transport builds.
+fn fault_free_data_bytes(content: &[u8], chunk_len: usize) -> u64 {
+    let mut buf = vec![0u8; chunk_len + protocol::messages::CHUNK_OVERHEAD];
+    let mut total = 0;
+    for (i, part) in content.chunks(chunk_len).enumerate() {
+        let m = protocol::Message::BulkRequest(protocol::BulkRequest::Chunk {
+            offset: (i * chunk_len) as u32,
+            data: part,
+        });
+        let Ok(encoded) = m.encode(&mut buf) else {
+            continue;
+        };
+        let Ok(mut seg) =
+            protocol::transport::Segmenter::new(encoded, protocol::transport::Mode::Stream)
+        else {
+            continue;
+        };
+        while let Ok(Some(f)) = seg.poll_frame(0) {
+            total += f.as_slice().len() as u64;
+        }
+    }
+    total
+}
+
+/// Run the demo.
+pub fn run(
+    options: DemoOptions,
+    mut progress: impl FnMut(&'static str, usize, usize),
+) -> Result<DemoReport, DemoError> {
+    if !(0.0..=0.2).contains(&options.fault_rate) {
+        return Err(DemoError::Option(format!(
+            "fault rate {} outside [0, 0.2]",
+            options.fault_rate
+        )));
+    }
+    if options.chunk_len == 0 || options.chunk_len > node_shell::CHUNK_MAX {
+        return Err(DemoError::Option(format!(
+            "chunk size {} outside 1..={}",
+            options.chunk_len,
+            node_shell::CHUNK_MAX
+        )));
+    }
+    let plan = demo_plan(options.steps);
+    let bytes = plan.encode()?;
+    let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
+    bus.record();
+    let mut host = HostLink::new(bus.attach());
+    let mut boards: Vec<(SimBoard, &'static str)> = BOARDS
+        .iter()
+        .map(|&(id, kind, name)| {
+            let node = NodeId::new(id).expect("board ids are 7-bit");
+            (
+                SimBoard::new(
+                    node,
+                    kind,
+                    bytes.len().max(1024),
+                    options.window,
+                    bus.attach(),
+                ),
+                name,
+            )
+        })
+        .collect();
+    // 1 Mbit/s: one 8-byte frame takes about 110-135 us; the host polls every 20 us.
+    let mut clock = SimClock {
+        now_us: 0,
+        step_us: 20,
+    };
+    let mut uploads = Vec::new();
+    for i in 0..boards.len() {
+        let node = NodeId::new(BOARDS[i].0).expect("7-bit");
+        let name = boards[i].1;
+        let mut idle = |now: u64| {
+            for (b, _) in boards.iter_mut() {
+                b.poll(now);
+            }
+        };
+        let upload = Upload {
+            node,
+            target: BulkTarget::Plan,
+            content: &bytes,
+            chunk_len: options.chunk_len,
+        };
+        let report = host.upload(upload, &mut clock, &mut idle, |done| {
+            progress(name, done, bytes.len())
+        })?;
+        let stored = boards[i].0.node.plan().map(<[u8]>::to_vec);
+        match stored {
+            Some(ref s) if *s == bytes => {}
+            Some(ref s) => {
+                return Err(DemoError::Mismatch {
+                    node: node.raw(),
+                    detail: format!("{} bytes stored, {} sent", s.len(), bytes.len()),
+                });
+            }
+            None => {
+                return Err(DemoError::Mismatch {
+                    node: node.raw(),
+                    detail: "nothing committed".into(),
+                });
+            }
+        }
+        let decoded = Plan::decode(&stored.unwrap_or_default())?;
+        if decoded != plan {
+            return Err(DemoError::Mismatch {
+                node: node.raw(),
+                detail: "decoded plan differs".into(),
+            });
+        }
+        uploads.push(BoardUpload {
+            name,
+            node: node.raw(),
+            report,
+        });
+    }
+    let mut bulk_to_nodes = Traffic::default();
+    let mut bulk_from_nodes = Traffic::default();
+    let mut other = Traffic::default();
+    for f in bus.take_log() {
+        let group = match FrameId::parse(f.id()).map(|id| id.class) {
+            Some(MessageClass::BulkToNode) => &mut bulk_to_nodes,
+            Some(MessageClass::BulkFromNode) => &mut bulk_from_nodes,
+            _ => &mut other,
+        };
+        group.add(f.id(), f.data());
+    }
+    Ok(DemoReport {
+        options,
+        steps: plan.steps.len(),
+        plan_bytes: bytes.len(),
+        crc32: protocol::crc::crc32(&bytes),
+        boards: uploads,
+        bulk_to_nodes,
+        bulk_from_nodes,
+        other,
+        faults: bus.stats(),
+        fault_free_data_bytes: fault_free_data_bytes(&bytes, options.chunk_len),
+    })
+}
+
+impl fmt::Display for DemoReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let o = &self.options;
+        writeln!(
+            f,
+            "demo plan: {} steps, {} bytes encoded, CRC-32 {:#010x}",
+            self.steps, self.plan_bytes, self.crc32
+        )?;
+        writeln!(
+            f,
+            "bus: in-memory, faults seed {} rate {} per kind (drop/duplicate/reorder/bit flip); chunks {} B, window {} frames",
+            o.seed, o.fault_rate, o.chunk_len, o.window
+        )?;
+        writeln!(
+            f,
+            "faults injected: {} dropped, {} duplicated, {} reordered, {} bit flips",
+            self.faults.dropped,
+            self.faults.duplicated,
+            self.faults.reordered,
+            self.faults.bit_flips
+        )?;
+        writeln!(f)?;
+        writeln!(
+            f,
+            "{:<32} {:>5} {:>9} {:>8} {:>9} {:>9}",
+            "board", "node", "requests", "retries", "restarts", "transfer"
+        )?;
+        for b in &self.boards {
+            writeln!(
+                f,
+                "{:<32} {:>#5x} {:>9} {:>8} {:>9} {:>9}",
+                b.name,
+                b.node,
+                b.report.bulk.requests,
+                b.report.bulk.retries,
+                b.report.bulk.restarts,
+                b.report.transport_failures
+            )?;
+        }
+        writeln!(
+            f,
+            "every board verified: stored bytes identical, CRC and plan schema checked on the board"
+        )?;
+        writeln!(f)?;
+        writeln!(
+            f,
+            "{:<30} {:>8} {:>10} {:>14} {:>14}",
+            "traffic", "frames", "data B", "ms @1Mbit/s", "worst-case ms"
+        )?;
+        for (name, t) in [
+            ("plan chunks (host -> boards)", &self.bulk_to_nodes),
+            ("flow control + acks", &self.bulk_from_nodes),
+            ("boot + heartbeats", &self.other),
+        ] {
+            writeln!(
+                f,
+                "{:<30} {:>8} {:>10} {:>14.1} {:>14.1}",
+                name,
+                t.frames,
+                t.data_bytes,
+                bus_time_s(t.bits_exact, 1_000_000) * 1e3,
+                bus_time_s(t.bits_worst, 1_000_000) * 1e3
+            )?;
+        }
+        writeln!(f)?;
+        writeln!(
+            f,
+            "efficiency (plan bytes / CAN data bytes): {:.3} of the chunk frames, {:.3} counting flow control and acks",
+            self.efficiency(),
+            self.efficiency_with_reverse()
+        )?;
+        write!(
+            f,
+            "without faults one upload takes {} data bytes in chunk frames: efficiency {:.3}",
+            self.fault_free_data_bytes,
+            self.fault_free_efficiency()
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demo_uploads_verified_plans_under_faults() {
+        let report = run(
+            DemoOptions {
+                steps: 120,
+                ..DemoOptions::default()
+            },
+            |_, _, _| {},
+        )
+        .unwrap();
+        assert_eq!(report.boards.len(), 3);
+        // Transport efficiency: payload / data bytes is bounded by 7/8 for consecutive
+        // frames; chunking and CRC cost a little; retransmissions cost more.
+        let e = report.efficiency();
+        assert!(e > 0.80 && e < 0.875, "{e}");
+        assert!(report.faults.dropped + report.faults.bit_flips > 0);
+    }
+
+    #[test]
+    fn default_demo_plan_is_about_64_kib_and_valid() {
+        let plan = demo_plan(DemoOptions::default().steps);
+        let bytes = plan.encode().unwrap();
+        assert!((60_000..70_000).contains(&bytes.len()), "{}", bytes.len());
+        assert_eq!(Plan::decode(&bytes).unwrap(), plan);
+    }
+
+    #[test]
+    fn bad_options_are_refused() {
+        let o = DemoOptions {
+            fault_rate: 0.5,
+            ..DemoOptions::default()
+        };
+        assert!(matches!(run(o, |_, _, _| {}), Err(DemoError::Option(_))));
+        let o = DemoOptions {
+            chunk_len: 0,
+            ..DemoOptions::default()
+        };
+        assert!(matches!(run(o, |_, _, _| {}), Err(DemoError::Option(_))));
+    }
+}
