@@ -24,6 +24,8 @@ pub struct SuiteReport {
     pub mode: &'static str,
     /// Wall time.
     pub wall: Duration,
+    /// VM boot time (QEMU start to init ready), when a VM was used.
+    pub vm_ready: Option<Duration>,
     /// Combined output.
     pub output: String,
 }
@@ -84,6 +86,7 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
             failed: usize::from(!ok),
             mode: "host vcan0",
             wall: start.elapsed(),
+            vm_ready: None,
             output: String::new(),
         });
     }
@@ -111,7 +114,7 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
             return Err(Error::Failed(format!("VM gave no result (QEMU status {code}): guest panic or crash")));
         }
     }
-    Ok(SuiteReport { passed, failed, mode: "linux vm (tcg)", wall: run.wall, output: run.console })
+    Ok(SuiteReport { passed, failed, mode: "linux vm (tcg)", wall: run.wall, vm_ready: run.ready_after, output: run.console })
 }
 
 /// The standard body of an outer `#[test]`: skip unless enabled, run, panic on failure,
@@ -125,13 +128,18 @@ pub fn outer_test(required_images: &[&str], timeout: Duration) {
         return;
     }
     match run_suite(required_images, timeout) {
-        Ok(r) => println!(
-            "qemu-tests suite: {} passed, {} failed, mode {}, wall {:.1} s",
-            r.passed,
-            r.failed,
-            r.mode,
-            r.wall.as_secs_f64()
-        ),
+        Ok(r) => {
+            println!(
+                "qemu-tests suite: {} passed, {} failed, mode {}, wall {:.1} s",
+                r.passed,
+                r.failed,
+                r.mode,
+                r.wall.as_secs_f64()
+            );
+            if let Some(t) = r.vm_ready {
+                println!("FIGURE|vm boot to init ready|{:.2}|s", t.as_secs_f64());
+            }
+        }
         Err(e) => panic!("qemu-tests suite failed: {e}"),
     }
 }

@@ -30,6 +30,8 @@ pub struct VmRun {
     pub console: String,
     /// Wall time from QEMU start to exit.
     pub wall: Duration,
+    /// Wall time from QEMU start to the init's `init: ready` line (VM boot time).
+    pub ready_after: Option<Duration>,
 }
 
 /// VM options.
@@ -105,6 +107,7 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     let start = Instant::now();
     let mut child = GroupChild::spawn("vm", &mut cmd)?;
     let console = Arc::new(Mutex::new(String::new()));
+    let ready: Arc<Mutex<Option<Duration>>> = Arc::new(Mutex::new(None));
     let mut readers = Vec::new();
     if let Some(c) = child.child_mut() {
         let pipes: Vec<Box<dyn std::io::Read + Send>> = [
@@ -116,11 +119,17 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         .collect();
         for pipe in pipes {
             let console = Arc::clone(&console);
+            let ready = Arc::clone(&ready);
             let echo = config.echo;
             readers.push(std::thread::spawn(move || {
                 for line in BufReader::new(pipe).lines() {
                     let Ok(line) = line else { break };
                     let line = line.trim_end_matches('\r').to_string();
+                    if line.starts_with("init: ready") {
+                        if let Ok(mut r) = ready.lock() {
+                            r.get_or_insert(start.elapsed());
+                        }
+                    }
                     if echo {
                         println!("vm| {line}");
                     }
@@ -145,7 +154,8 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     } else {
         VmOutcome::NoResult(code)
     };
-    Ok(VmRun { outcome, console, wall: start.elapsed() })
+    let ready_after = ready.lock().ok().and_then(|r| *r);
+    Ok(VmRun { outcome, console, wall: start.elapsed(), ready_after })
 }
 
 fn unique() -> u64 {
