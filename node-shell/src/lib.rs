@@ -91,6 +91,69 @@ pub trait Application {
     fn on_plan_committed(&mut self, plan: &[u8]);
     /// Faults the application detects on its own (latched by the shell).
     fn faults(&self) -> Faults;
+    /// Called on every [`Node::poll`] after the received frames were handled: run
+    /// what is due (control, plan player) and queue telemetry in `ctx`.
+    fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
+        let _ = (now_us, ctx);
+    }
+}
+
+/// Largest encoded message an application can queue in one [`Outbox`] entry.
+pub const OUTBOX_MESSAGE_MAX: usize = 32;
+/// Messages an application can queue per poll.
+pub const OUTBOX_DEPTH: usize = 16;
+
+/// Messages the application wants sent, in order (encoded; the shell frames them).
+#[derive(Debug, Default)]
+pub struct Outbox {
+    items: heapless::Vec<(MessageClass, heapless::Vec<u8, OUTBOX_MESSAGE_MAX>), OUTBOX_DEPTH>,
+    dropped: u32,
+}
+
+impl Outbox {
+    /// Queue a message; returns false (and counts it) when the outbox is full or the
+    /// message does not encode in [`OUTBOX_MESSAGE_MAX`] bytes.
+    pub fn push(&mut self, message: &Message<'_>) -> bool {
+        let mut buf = [0u8; OUTBOX_MESSAGE_MAX];
+        let ok = message
+            .encode(&mut buf)
+            .ok()
+            .and_then(|b| heapless::Vec::from_slice(b).ok())
+            .is_some_and(|bytes| self.items.push((message.class(), bytes)).is_ok());
+        if !ok {
+            self.dropped += 1;
+        }
+        ok
+    }
+
+    /// Messages lost because the outbox was full.
+    pub fn dropped(&self) -> u32 {
+        self.dropped
+    }
+}
+
+/// What the shell lends the application on every poll.
+#[derive(Debug)]
+pub struct AppContext<'a> {
+    /// The committed plan, if any.
+    pub plan: Option<&'a [u8]>,
+    /// Last sync tick received and when (local time, microseconds).
+    pub sync: Option<SyncPoint>,
+    /// Communication state.
+    pub state: NodeState,
+    /// Drive state.
+    pub drive: DriveState,
+    /// Messages to send.
+    pub outbox: &'a mut Outbox,
+}
+
+/// A received sync tick and the local time of its arrival.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SyncPoint {
+    /// Tick number.
+    pub tick: u32,
+    /// Local time when it arrived, microseconds.
+    pub at_us: u64,
 }
 
 /// Counters of the node, for telemetry and tests.
@@ -129,6 +192,8 @@ pub struct Node<'s, A: Application, F: Frame> {
     small_rx: Reassembler<16>,
     tx: Deque<F, TX_QUEUE>,
     stats: NodeStats,
+    sync: Option<SyncPoint>,
+    outbox: Outbox,
 }
 
 fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
@@ -166,6 +231,8 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             small_rx: Reassembler::new(),
             tx: Deque::new(),
             stats: NodeStats::default(),
+            sync: None,
+            outbox: Outbox::default(),
         }
     }
 
@@ -199,6 +266,11 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         &mut self.app
     }
 
+    /// The last sync tick received.
+    pub fn sync(&self) -> Option<SyncPoint> {
+        self.sync
+    }
+
     /// The committed plan, if any.
     pub fn plan(&self) -> Option<&[u8]> {
         self.plan.current()
@@ -216,11 +288,14 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     /// Queue a message for sending (stream mode; it is small).
     pub fn send(&mut self, message: &Message<'_>) {
         let mut buf = [0u8; 64];
-        let Ok(bytes) = message.encode(&mut buf) else {
-            self.stats.tx_dropped += 1;
-            return;
-        };
-        let id = FrameId::new(message.class(), self.config.node_id).id();
+        match message.encode(&mut buf) {
+            Ok(bytes) => self.send_encoded(message.class(), bytes),
+            Err(_) => self.stats.tx_dropped += 1,
+        }
+    }
+
+    fn send_encoded(&mut self, class: MessageClass, bytes: &[u8]) {
+        let id = FrameId::new(class, self.config.node_id).id();
         let Ok(mut seg) = Segmenter::new(bytes, Mode::Stream) else {
             return;
         };
@@ -288,6 +363,18 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         if self.watchdog_armed() && now_us.saturating_sub(self.last_host_us) > timeout_us {
             self.raise_fault(Faults::HEARTBEAT_LOSS);
             self.state = NodeState::PreOperational;
+        }
+        let mut ctx = AppContext {
+            plan: self.plan.current(),
+            sync: self.sync,
+            state: self.state,
+            drive: self.drive,
+            outbox: &mut self.outbox,
+        };
+        self.app.poll(now_us, &mut ctx);
+        let items = core::mem::take(&mut self.outbox.items);
+        for (class, bytes) in &items {
+            self.send_encoded(*class, bytes);
         }
         let period_us = self.config.heartbeat_period_ms as u64 * 1000;
         if now_us.saturating_sub(self.last_heartbeat_us) >= period_us {
@@ -358,7 +445,12 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             Message::EmergencyStop(_) => {
                 self.raise_fault(Faults::EMERGENCY_STOP);
             }
-            Message::Sync(_) => {}
+            Message::Sync(sync) => {
+                self.sync = Some(SyncPoint {
+                    tick: sync.tick,
+                    at_us: now_us,
+                })
+            }
             Message::Nmt(cmd) => self.on_nmt(*cmd, now_us),
             Message::ParamRequest(req) => {
                 let response = self.on_param(req);
