@@ -56,8 +56,12 @@ pub fn init_basic() -> (Serial, time::TimeSource) {
 
 /// Finds the first kvaser_pci and returns the I/O base of its SJA1000 (BAR1).
 pub fn find_kvaser(index: usize) -> Result<u16, BoardError> {
-    let dev = pci::find(sja1000::KVASER_VENDOR_ID, sja1000::KVASER_PCICAN_DEVICE_ID, index)
-        .ok_or(BoardError::NoCanController)?;
+    let dev = pci::find(
+        sja1000::KVASER_VENDOR_ID,
+        sja1000::KVASER_PCICAN_DEVICE_ID,
+        index,
+    )
+    .ok_or(BoardError::NoCanController)?;
     dev.enable(0x1); // I/O space
     match dev.bar(1) {
         pci::Bar::Io(port) => Ok(port),
@@ -82,8 +86,15 @@ impl Board {
         );
         let base = find_kvaser(0)?;
         println!("kvaser_pci sja1000 at io 0x{:04x}", base);
-        let can = Sja1000::new(PortRegisters { base }, &sja1000::Config::default()).map_err(BoardError::Can)?;
-        Ok(Board { can, clock: time::Clock, serial, node_id, info })
+        let can = Sja1000::new(PortRegisters { base }, &sja1000::Config::default())
+            .map_err(BoardError::Can)?;
+        Ok(Board {
+            can,
+            clock: time::Clock,
+            serial,
+            node_id,
+            info,
+        })
     }
 
     /// Like [`Board::init`], but prints the error and exits QEMU with code 3 on failure.

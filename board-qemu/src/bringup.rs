@@ -37,7 +37,10 @@ pub fn run(mut board: Board) -> ! {
     if let Some(f) = CanFrame::new_standard(hb_id, &[0x00]) {
         let _ = queue.push_back(f);
     }
-    println!("{} up: boot frame 0x{:03x}, echo 0x{:03x} -> 0x{:03x}", board.info.name, hb_id, rx_id, echo_id);
+    println!(
+        "{} up: boot frame 0x{:03x}, echo 0x{:03x} -> 0x{:03x}",
+        board.info.name, hb_id, rx_id, echo_id
+    );
 
     let mut next_hb = board.clock.now_us() + HEARTBEAT_PERIOD_US;
     let mut next_stats = board.clock.now_us() + STATS_PERIOD_US;
@@ -46,9 +49,19 @@ pub fn run(mut board: Board) -> ! {
         loop {
             match board.can.receive() {
                 Ok(f) => {
-                    if f.id() == Id::Standard(embedded_can::StandardId::new(rx_id).unwrap_or(embedded_can::StandardId::ZERO)) && !f.is_extended() {
+                    if f.id()
+                        == Id::Standard(
+                            embedded_can::StandardId::new(rx_id)
+                                .unwrap_or(embedded_can::StandardId::ZERO),
+                        )
+                        && !f.is_extended()
+                    {
                         let reply = if f.is_remote_frame() {
-                            CanFrame::new_remote(embedded_can::StandardId::new(echo_id).unwrap_or(embedded_can::StandardId::ZERO), f.dlc())
+                            CanFrame::new_remote(
+                                embedded_can::StandardId::new(echo_id)
+                                    .unwrap_or(embedded_can::StandardId::ZERO),
+                                f.dlc(),
+                            )
                         } else {
                             CanFrame::new_standard(echo_id, f.data())
                         };

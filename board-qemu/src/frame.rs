@@ -38,14 +38,24 @@ impl embedded_can::Frame for CanFrame {
         }
         let mut d = [0u8; 8];
         d[..data.len()].copy_from_slice(data);
-        Some(CanFrame { id: id.into(), remote: false, dlc: data.len() as u8, data: d })
+        Some(CanFrame {
+            id: id.into(),
+            remote: false,
+            dlc: data.len() as u8,
+            data: d,
+        })
     }
 
     fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
         if dlc > 8 {
             return None;
         }
-        Some(CanFrame { id: id.into(), remote: true, dlc: dlc as u8, data: [0; 8] })
+        Some(CanFrame {
+            id: id.into(),
+            remote: true,
+            dlc: dlc as u8,
+            data: [0; 8],
+        })
     }
 
     fn is_extended(&self) -> bool {
@@ -65,6 +75,10 @@ impl embedded_can::Frame for CanFrame {
     }
 
     fn data(&self) -> &[u8] {
-        if self.remote { &[] } else { &self.data[..usize::from(self.dlc)] }
+        if self.remote {
+            &[]
+        } else {
+            &self.data[..usize::from(self.dlc)]
+        }
     }
 }

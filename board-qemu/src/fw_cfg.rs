@@ -89,10 +89,18 @@ pub fn parse_u32(text: &[u8]) -> Option<u32> {
 
 fn trim(mut t: &[u8]) -> &[u8] {
     while let [first, rest @ ..] = t {
-        if first.is_ascii_whitespace() || *first == 0 { t = rest } else { break }
+        if first.is_ascii_whitespace() || *first == 0 {
+            t = rest
+        } else {
+            break;
+        }
     }
     while let [rest @ .., last] = t {
-        if last.is_ascii_whitespace() || *last == 0 { t = rest } else { break }
+        if last.is_ascii_whitespace() || *last == 0 {
+            t = rest
+        } else {
+            break;
+        }
     }
     t
 }

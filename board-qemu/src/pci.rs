@@ -63,13 +63,21 @@ impl PciAddress {
         let raw = self.read_u32(0x10 + 4 * index);
         if raw & 1 == 1 {
             let port = raw & 0xFFFC;
-            if port == 0 { Bar::None } else { Bar::Io(port as u16) }
+            if port == 0 {
+                Bar::None
+            } else {
+                Bar::Io(port as u16)
+            }
         } else {
             let mut addr = u64::from(raw & 0xFFFF_FFF0);
             if (raw >> 1) & 0x3 == 0x2 && index < 5 {
                 addr |= u64::from(self.read_u32(0x14 + 4 * index)) << 32;
             }
-            if addr == 0 { Bar::None } else { Bar::Memory(addr) }
+            if addr == 0 {
+                Bar::None
+            } else {
+                Bar::Memory(addr)
+            }
         }
     }
 
@@ -84,14 +92,22 @@ impl PciAddress {
 pub fn for_each_function(mut f: impl FnMut(PciAddress, u16, u16)) {
     for bus in 0..=255u8 {
         for device in 0..32u8 {
-            let a = PciAddress { bus, device, function: 0 };
+            let a = PciAddress {
+                bus,
+                device,
+                function: 0,
+            };
             if a.vendor_id() == 0xFFFF {
                 continue;
             }
             let multi = (a.read_u32(0x0C) >> 16) & 0x80 != 0;
             let functions = if multi { 8 } else { 1 };
             for function in 0..functions {
-                let a = PciAddress { bus, device, function };
+                let a = PciAddress {
+                    bus,
+                    device,
+                    function,
+                };
                 let vendor = a.vendor_id();
                 if vendor != 0xFFFF {
                     f(a, vendor, a.device_id());

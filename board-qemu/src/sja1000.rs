@@ -102,11 +102,19 @@ pub struct AcceptanceFilter {
 
 impl AcceptanceFilter {
     /// Accept every frame (ACR = 0, AMR = 0xFF, as Linux does).
-    pub const ACCEPT_ALL: AcceptanceFilter = AcceptanceFilter { code: [0; 4], mask: [0xFF; 4] };
+    pub const ACCEPT_ALL: AcceptanceFilter = AcceptanceFilter {
+        code: [0; 4],
+        mask: [0xFF; 4],
+    };
 
     /// Two standard-id filters (`id & !dont_care` must match; RTR and data bytes are
     /// don't care). Filter 1 uses ACR0/ACR1[7:4], filter 2 ACR2/ACR3[7:4].
-    pub fn dual_standard(id1: StandardId, dont_care1: u16, id2: StandardId, dont_care2: u16) -> Self {
+    pub fn dual_standard(
+        id1: StandardId,
+        dont_care1: u16,
+        id2: StandardId,
+        dont_care2: u16,
+    ) -> Self {
         let enc = |id: u16, dc: u16| -> (u8, u8, u8, u8) {
             let dc = dc & 0x7FF;
             (
@@ -119,7 +127,10 @@ impl AcceptanceFilter {
         };
         let (c0, c1, m0, m1) = enc(id1.as_raw(), dont_care1);
         let (c2, c3, m2, m3) = enc(id2.as_raw(), dont_care2);
-        AcceptanceFilter { code: [c0, c1, c2, c3], mask: [m0, m1, m2, m3] }
+        AcceptanceFilter {
+            code: [c0, c1, c2, c3],
+            mask: [m0, m1, m2, m3],
+        }
     }
 }
 
@@ -136,7 +147,11 @@ pub struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        Config { filter: AcceptanceFilter::ACCEPT_ALL, btr0: 0x00, btr1: 0x14 }
+        Config {
+            filter: AcceptanceFilter::ACCEPT_ALL,
+            btr0: 0x00,
+            btr1: 0x14,
+        }
     }
 }
 
@@ -200,7 +215,11 @@ impl<R: Registers> Sja1000<R> {
     /// refreshes them only then).
     pub fn new(mut regs: R, config: &Config) -> Result<Self, Error> {
         configure(&mut regs, config)?;
-        Ok(Sja1000 { regs, status: Status::default(), config: *config })
+        Ok(Sja1000 {
+            regs,
+            status: Status::default(),
+            config: *config,
+        })
     }
 
     /// Resets and reconfigures the controller (counters are kept). Also the way out of
@@ -208,7 +227,6 @@ impl<R: Registers> Sja1000<R> {
     pub fn reset(&mut self) -> Result<(), Error> {
         configure(&mut self.regs, &self.config)
     }
-
 
     /// Reads the error counters and status register, returns a snapshot of the counters.
     pub fn status(&mut self) -> Status {
@@ -432,8 +450,14 @@ mod tests {
     fn init_writes_filters_before_leaving_reset() {
         let d = driver();
         let w = d.free().writes;
-        let last_mod = w.iter().rposition(|&(o, v)| o == reg::MOD && v == 0).expect("MOD=0");
-        let amr3 = w.iter().position(|&(o, v)| o == reg::AMR0 + 3 && v == 0xFF).expect("AMR3");
+        let last_mod = w
+            .iter()
+            .rposition(|&(o, v)| o == reg::MOD && v == 0)
+            .expect("MOD=0");
+        let amr3 = w
+            .iter()
+            .position(|&(o, v)| o == reg::AMR0 + 3 && v == 0xFF)
+            .expect("AMR3");
         assert!(amr3 < last_mod);
         assert!(w.contains(&(reg::CDR, CDR_PELICAN | CDR_CBP)));
     }
@@ -486,22 +510,50 @@ mod tests {
     }
 
     #[test]
-    fn busy_tx_would_block() {
-        struct Busy;
-        impl Registers for Busy {
-            fn read(&mut self, o: u8) -> u8 {
-                if o == reg::MOD { 0 } else { 0 }
+    fn stuck_reset_mode_is_a_typed_error() {
+        /// A controller whose MOD register always reads 0: it never enters reset mode.
+        struct Stuck;
+        impl Registers for Stuck {
+            fn read(&mut self, _: u8) -> u8 {
+                0
             }
             fn write(&mut self, _: u8, _: u8) {}
         }
-        // Busy never enters reset: init must fail with a typed error, not hang.
-        assert_eq!(Sja1000::new(Busy, &Config::default()).err(), Some(Error::ModeTimeout));
+        // Init must fail with a typed error, not hang.
+        assert_eq!(
+            Sja1000::new(Stuck, &Config::default()).err(),
+            Some(Error::ModeTimeout)
+        );
+    }
+
+    #[test]
+    fn busy_tx_would_block_and_is_counted() {
+        let mut d = driver();
+        d.regs.regs[2] = 0;
+        struct NoTbs(Mock);
+        impl Registers for NoTbs {
+            fn read(&mut self, o: u8) -> u8 {
+                if o == reg::SR { 0 } else { self.0.read(o) }
+            }
+            fn write(&mut self, o: u8, v: u8) {
+                self.0.write(o, v)
+            }
+        }
+        let mut d = Sja1000::new(NoTbs(d.free()), &Config::default()).expect("init");
+        let f = CanFrame::new_standard(0x100, &[1]).unwrap();
+        assert!(matches!(d.transmit(&f), Err(nb::Error::WouldBlock)));
+        assert_eq!(d.counters().tx_busy, 1);
+        assert_eq!(d.counters().tx_frames, 0);
     }
 
     #[test]
     fn dual_standard_filter_layout() {
         let f = AcceptanceFilter::dual_standard(
-            StandardId::new(0x611).unwrap(), 0, StandardId::new(0x700).unwrap(), 0x7F);
+            StandardId::new(0x611).unwrap(),
+            0,
+            StandardId::new(0x700).unwrap(),
+            0x7F,
+        );
         assert_eq!(f.code[0], (0x611u16 >> 3) as u8);
         assert_eq!(f.mask[0], 0);
         assert_eq!(f.mask[1], 0x1F);

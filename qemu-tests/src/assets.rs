@@ -48,17 +48,23 @@ pub fn find_kernel() -> Result<(PathBuf, String)> {
     let entries = fs::read_dir("/boot").map_err(Error::io("read /boot"))?;
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if let Some(rel) = name.strip_prefix("vmlinuz-") {
-            if Path::new("/lib/modules").join(rel).join("modules.dep").exists() {
+        if let Some(rel) = name.strip_prefix("vmlinuz-")
+            && Path::new("/lib/modules")
+                .join(rel)
+                .join("modules.dep")
+                .exists()
+            {
                 found.push((rel.to_string(), e.path()));
             }
-        }
     }
     found.sort();
-    found.pop().map(|(r, p)| (p, r)).ok_or_else(|| Error::Missing {
-        what: "kernel /boot/vmlinuz-* with modules".into(),
-        hint: "apt-get install -y linux-image-amd64".into(),
-    })
+    found
+        .pop()
+        .map(|(r, p)| (p, r))
+        .ok_or_else(|| Error::Missing {
+            what: "kernel /boot/vmlinuz-* with modules".into(),
+            hint: "apt-get install -y linux-image-amd64".into(),
+        })
 }
 
 /// Extracts the uncompressed kernel from a bzImage whose payload is XZ (Debian): finds the
@@ -66,9 +72,17 @@ pub fn find_kernel() -> Result<(PathBuf, String)> {
 pub fn extract_vmlinux(bz_image: &Path, out: &Path) -> Result<()> {
     const XZ_MAGIC: [u8; 6] = [0xFD, 0x37, 0x7A, 0x58, 0x5A, 0x00];
     let data = fs::read(bz_image).map_err(Error::io(format!("read {}", bz_image.display())))?;
-    let offsets: Vec<usize> = data.windows(6).enumerate().filter(|(_, w)| *w == XZ_MAGIC).map(|(i, _)| i).collect();
+    let offsets: Vec<usize> = data
+        .windows(6)
+        .enumerate()
+        .filter(|(_, w)| *w == XZ_MAGIC)
+        .map(|(i, _)| i)
+        .collect();
     if offsets.is_empty() {
-        return Err(Error::Failed(format!("{}: no XZ payload found", bz_image.display())));
+        return Err(Error::Failed(format!(
+            "{}: no XZ payload found",
+            bz_image.display()
+        )));
     }
     let tmp = out.with_extension("xz");
     for off in offsets {
@@ -81,7 +95,10 @@ pub fn extract_vmlinux(bz_image: &Path, out: &Path) -> Result<()> {
         }
     }
     let _ = fs::remove_file(&tmp);
-    Err(Error::Failed(format!("{}: could not decompress the kernel (need xz or python3)", bz_image.display())))
+    Err(Error::Failed(format!(
+        "{}: could not decompress the kernel (need xz or python3)",
+        bz_image.display()
+    )))
 }
 
 fn decompress_xz(file: &Path) -> Option<Vec<u8>> {
@@ -92,13 +109,17 @@ fn decompress_xz(file: &Path) -> Option<Vec<u8>> {
         .output()
         .ok();
     // xz exits 0 (or 2 for a warning about trailing garbage) with the data on stdout.
-    if let Some(o) = xz {
-        if !o.stdout.is_empty() {
+    if let Some(o) = xz
+        && !o.stdout.is_empty() {
             return Some(o.stdout);
         }
-    }
     let script = "import lzma,sys\nd=lzma.LZMADecompressor()\nsys.stdout.buffer.write(d.decompress(open(sys.argv[1],'rb').read()))";
-    let py = Command::new("python3").args(["-c", script]).arg(file).stderr(Stdio::null()).output().ok()?;
+    let py = Command::new("python3")
+        .args(["-c", script])
+        .arg(file)
+        .stderr(Stdio::null())
+        .output()
+        .ok()?;
     (!py.stdout.is_empty()).then_some(py.stdout)
 }
 
@@ -112,17 +133,24 @@ fn module_name(path: &str) -> String {
 pub fn module_closure(modules_dep: &str, wanted: &[&str]) -> BTreeSet<String> {
     let mut deps: BTreeMap<String, (String, Vec<String>)> = BTreeMap::new();
     for line in modules_dep.lines() {
-        let Some((m, rest)) = line.split_once(':') else { continue };
-        deps.insert(module_name(m), (m.to_string(), rest.split_whitespace().map(str::to_string).collect()));
+        let Some((m, rest)) = line.split_once(':') else {
+            continue;
+        };
+        deps.insert(
+            module_name(m),
+            (
+                m.to_string(),
+                rest.split_whitespace().map(str::to_string).collect(),
+            ),
+        );
     }
     let mut out = BTreeSet::new();
     let mut stack: Vec<String> = wanted.iter().map(|w| w.replace('-', "_")).collect();
     while let Some(name) = stack.pop() {
-        if let Some((path, d)) = deps.get(&name) {
-            if out.insert(path.clone()) {
+        if let Some((path, d)) = deps.get(&name)
+            && out.insert(path.clone()) {
                 stack.extend(d.iter().map(|p| module_name(p)));
             }
-        }
     }
     out
 }
@@ -182,14 +210,27 @@ pub fn build_initramfs(release: &str, out: &Path) -> Result<()> {
         .into_iter()
         .map(Path::new)
         .find(|p| p.exists())
-        .ok_or_else(|| Error::Missing { what: "busybox".into(), hint: "apt-get install -y busybox-static".into() })?;
+        .ok_or_else(|| Error::Missing {
+            what: "busybox".into(),
+            hint: "apt-get install -y busybox-static".into(),
+        })?;
     let bb = fs::read(busybox).map_err(Error::io("read busybox"))?;
     let mdir = Path::new("/lib/modules").join(release);
-    let dep = fs::read_to_string(mdir.join("modules.dep")).map_err(Error::io("read modules.dep"))?;
+    let dep =
+        fs::read_to_string(mdir.join("modules.dep")).map_err(Error::io("read modules.dep"))?;
     let closure = module_closure(&dep, &MODULES);
 
     let mut c = Cpio::new();
-    for d in ["bin", "dev", "proc", "sys", "tmp", "etc", "lib", "lib/modules"] {
+    for d in [
+        "bin",
+        "dev",
+        "proc",
+        "sys",
+        "tmp",
+        "etc",
+        "lib",
+        "lib/modules",
+    ] {
         c.dir(d);
     }
     c.char_dev("dev/console", 5, 1);
@@ -211,12 +252,11 @@ pub fn build_initramfs(release: &str, out: &Path) -> Result<()> {
     }
     let mut dep_out = String::new();
     for line in dep.lines() {
-        if let Some((m, _)) = line.split_once(':') {
-            if closure.contains(m) {
+        if let Some((m, _)) = line.split_once(':')
+            && closure.contains(m) {
                 dep_out.push_str(line);
                 dep_out.push('\n');
             }
-        }
     }
     for m in &closure {
         let bytes = fs::read(mdir.join(m)).map_err(Error::io(format!("read module {m}")))?;
@@ -230,7 +270,10 @@ pub fn build_initramfs(release: &str, out: &Path) -> Result<()> {
     let raw = out.with_extension("cpio");
     fs::write(&raw, &archive).map_err(Error::io(format!("write {}", raw.display())))?;
     // gzip when available (always on Debian); the kernel also takes an uncompressed cpio.
-    let gz = Command::new("gzip").args(["-1", "-n", "-c"]).arg(&raw).output();
+    let gz = Command::new("gzip")
+        .args(["-1", "-n", "-c"])
+        .arg(&raw)
+        .output();
     match gz {
         Ok(o) if o.status.success() && !o.stdout.is_empty() => {
             fs::write(out, o.stdout).map_err(Error::io(format!("write {}", out.display())))?;
@@ -255,7 +298,11 @@ pub fn prepare(dir: &Path) -> Result<VmAssets> {
     let tmp = dir.join(format!("initramfs-{}.cpio.gz", std::process::id()));
     build_initramfs(&release, &tmp)?;
     fs::rename(&tmp, &initrd).map_err(Error::io("rename initramfs"))?;
-    Ok(VmAssets { kernel, initrd, kernel_release: release })
+    Ok(VmAssets {
+        kernel,
+        initrd,
+        kernel_release: release,
+    })
 }
 
 #[cfg(test)]
@@ -266,6 +313,9 @@ mod tests {
     fn closure_follows_dependencies_and_normalises_names() {
         let dep = "kernel/net/can/can.ko:\nkernel/net/can/can-raw.ko: kernel/net/can/can.ko\nkernel/x/other.ko:\n";
         let c = module_closure(dep, &["can_raw"]);
-        assert_eq!(c.into_iter().collect::<Vec<_>>(), vec!["kernel/net/can/can-raw.ko", "kernel/net/can/can.ko"]);
+        assert_eq!(
+            c.into_iter().collect::<Vec<_>>(),
+            vec!["kernel/net/can/can-raw.ko", "kernel/net/can/can.ko"]
+        );
     }
 }

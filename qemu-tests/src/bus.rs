@@ -37,7 +37,9 @@ pub struct HostBus {
 
 impl std::fmt::Debug for HostBus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HostBus").field("iface", &self.iface).finish()
+        f.debug_struct("HostBus")
+            .field("iface", &self.iface)
+            .finish()
     }
 }
 
@@ -57,8 +59,12 @@ pub fn data_frame(id: u16, data: &[u8]) -> Option<CanFrame> {
 impl HostBus {
     /// Opens a raw socket on `iface`.
     pub fn open(iface: &str) -> Result<HostBus> {
-        let sock = CanSocket::open(iface).map_err(Error::io(format!("open CAN socket on {iface}")))?;
-        Ok(HostBus { sock, iface: iface.to_string() })
+        let sock =
+            CanSocket::open(iface).map_err(Error::io(format!("open CAN socket on {iface}")))?;
+        Ok(HostBus {
+            sock,
+            iface: iface.to_string(),
+        })
     }
 
     /// The socket (e.g. for `embedded_can` trait use).
@@ -68,7 +74,8 @@ impl HostBus {
 
     /// Sends a standard data frame.
     pub fn send(&self, id: u16, data: &[u8]) -> Result<()> {
-        let f = data_frame(id, data).ok_or_else(|| Error::Failed(format!("bad frame 0x{id:x} {data:?}")))?;
+        let f = data_frame(id, data)
+            .ok_or_else(|| Error::Failed(format!("bad frame 0x{id:x} {data:?}")))?;
         self.send_frame(&f)
     }
 
@@ -78,36 +85,67 @@ impl HostBus {
         loop {
             match self.sock.write_frame(f) {
                 Ok(()) => return Ok(()),
-                Err(e) if e.raw_os_error() == Some(libc::ENOBUFS) && start.elapsed() < Duration::from_secs(1) => {
+                Err(e)
+                    if e.raw_os_error() == Some(libc::ENOBUFS)
+                        && start.elapsed() < Duration::from_secs(1) =>
+                {
                     std::thread::sleep(Duration::from_micros(200));
                 }
-                Err(e) => return Err(Error::Io { context: format!("write on {}", self.iface), source: e }),
+                Err(e) => {
+                    return Err(Error::Io {
+                        context: format!("write on {}", self.iface),
+                        source: e,
+                    });
+                }
             }
         }
     }
 
     /// Reads one frame, waiting at most `timeout` (`None` on timeout).
     pub fn recv(&self, timeout: Duration) -> Result<Option<Rx>> {
-        match self.sock.read_frame_timeout(timeout.max(Duration::from_micros(1))) {
-            Ok(frame) => Ok(Some(Rx { frame, at: Instant::now() })),
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => Ok(None),
-            Err(e) => Err(Error::Io { context: format!("read on {}", self.iface), source: e }),
+        match self
+            .sock
+            .read_frame_timeout(timeout.max(Duration::from_micros(1)))
+        {
+            Ok(frame) => Ok(Some(Rx {
+                frame,
+                at: Instant::now(),
+            })),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                Ok(None)
+            }
+            Err(e) => Err(Error::Io {
+                context: format!("read on {}", self.iface),
+                source: e,
+            }),
         }
     }
 
     /// Waits until a frame satisfying `pred` arrives; other frames are dropped.
-    pub fn wait_for(&self, what: &str, timeout: Duration, mut pred: impl FnMut(&CanFrame) -> bool) -> Result<Rx> {
+    pub fn wait_for(
+        &self,
+        what: &str,
+        timeout: Duration,
+        mut pred: impl FnMut(&CanFrame) -> bool,
+    ) -> Result<Rx> {
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Err(Error::Timeout(timeout, format!("waiting for {what} on {}", self.iface)));
+                return Err(Error::Timeout(
+                    timeout,
+                    format!("waiting for {what} on {}", self.iface),
+                ));
             }
-            if let Some(rx) = self.recv(left)? {
-                if pred(&rx.frame) {
+            if let Some(rx) = self.recv(left)?
+                && pred(&rx.frame) {
                     return Ok(rx);
                 }
-            }
         }
     }
 
@@ -135,24 +173,36 @@ impl HostBus {
     }
 
     /// Waits for the boot frames of all `nodes` (in any order); returns them by node.
-    pub fn wait_boots(&self, nodes: &[u8], timeout: Duration) -> Result<std::collections::BTreeMap<u8, Rx>> {
+    pub fn wait_boots(
+        &self,
+        nodes: &[u8],
+        timeout: Duration,
+    ) -> Result<std::collections::BTreeMap<u8, Rx>> {
         let deadline = Instant::now() + timeout;
         let mut got = std::collections::BTreeMap::new();
         while got.len() < nodes.len() {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                let missing: Vec<String> = nodes.iter().filter(|n| !got.contains_key(*n)).map(|n| format!("0x{:03x}", ids::HEARTBEAT_BASE + u16::from(*n))).collect();
-                return Err(Error::Timeout(timeout, format!("boot frames {} on {}", missing.join(","), self.iface)));
+                let missing: Vec<String> = nodes
+                    .iter()
+                    .filter(|n| !got.contains_key(*n))
+                    .map(|n| format!("0x{:03x}", ids::HEARTBEAT_BASE + u16::from(*n)))
+                    .collect();
+                return Err(Error::Timeout(
+                    timeout,
+                    format!("boot frames {} on {}", missing.join(","), self.iface),
+                ));
             }
-            if let Some(rx) = self.recv(left)? {
-                if let Some(id) = std_id(&rx.frame) {
+            if let Some(rx) = self.recv(left)?
+                && let Some(id) = std_id(&rx.frame) {
                     for n in nodes {
-                        if id == ids::HEARTBEAT_BASE + u16::from(*n) && rx.frame.data() == [ids::BOOT] {
+                        if id == ids::HEARTBEAT_BASE + u16::from(*n)
+                            && rx.frame.data() == [ids::BOOT]
+                        {
                             got.entry(*n).or_insert_with(|| rx.clone());
                         }
                     }
                 }
-            }
         }
         Ok(got)
     }
@@ -172,9 +222,11 @@ impl HostBus {
         let rep = ids::REPLY_BASE + u16::from(node);
         let t0 = Instant::now();
         self.send(req, data)?;
-        let rx = self.wait_for(&format!("echo reply 0x{rep:03x} {data:02x?}"), timeout, |f| {
-            std_id(f) == Some(rep) && f.data() == data
-        })?;
+        let rx = self.wait_for(
+            &format!("echo reply 0x{rep:03x} {data:02x?}"),
+            timeout,
+            |f| std_id(f) == Some(rep) && f.data() == data,
+        )?;
         Ok(rx.at - t0)
     }
 }

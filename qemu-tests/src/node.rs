@@ -19,7 +19,10 @@ pub struct NodeSpec {
 impl NodeSpec {
     /// A node of `image` with `node_id`.
     pub fn new(image: &str, node_id: u8) -> Self {
-        NodeSpec { image: image.to_string(), node_id }
+        NodeSpec {
+            image: image.to_string(),
+            node_id,
+        }
     }
 }
 
@@ -41,32 +44,57 @@ impl Node {
     pub fn start(spec: &NodeSpec, iface: &str, log_dir: &Path) -> Result<Node> {
         let image = crate::paths::image(&spec.image);
         if !image.exists() {
-            return Err(Error::Missing { what: image.display().to_string(), hint: "cargo xtask image all".into() });
+            return Err(Error::Missing {
+                what: image.display().to_string(),
+                hint: "cargo xtask image all".into(),
+            });
         }
         if !crate::interface_exists(iface) {
-            return Err(Error::Missing { what: format!("interface {iface}"), hint: "ip link add dev vcan0 type vcan && ip link set vcan0 up".into() });
+            return Err(Error::Missing {
+                what: format!("interface {iface}"),
+                hint: "ip link add dev vcan0 type vcan && ip link set vcan0 up".into(),
+            });
         }
         std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
         let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
         let _ = std::fs::remove_file(&log);
         let mut cmd = Command::new("qemu-system-x86_64");
-        cmd.args(["-accel", "tcg", "-m", "32", "-nodefaults", "-display", "none", "-monitor", "none"])
-            .arg("-serial")
-            .arg(format!("file:{}", log.display()))
-            .args(["-no-reboot", "-device", "isa-debug-exit,iobase=0xf4,iosize=0x04"])
-            .args(["-object", "can-bus,id=cbus"])
-            .arg("-object")
-            .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
-            .args(["-device", "kvaser_pci,canbus=cbus"])
-            .arg("-fw_cfg")
-            .arg(format!("name=opt/node_id,string={}", spec.node_id))
-            .arg("-kernel")
-            .arg(&image)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit());
+        cmd.args([
+            "-accel",
+            "tcg",
+            "-m",
+            "32",
+            "-nodefaults",
+            "-display",
+            "none",
+            "-monitor",
+            "none",
+        ])
+        .arg("-serial")
+        .arg(format!("file:{}", log.display()))
+        .args([
+            "-no-reboot",
+            "-device",
+            "isa-debug-exit,iobase=0xf4,iosize=0x04",
+        ])
+        .args(["-object", "can-bus,id=cbus"])
+        .arg("-object")
+        .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
+        .args(["-device", "kvaser_pci,canbus=cbus"])
+        .arg("-fw_cfg")
+        .arg(format!("name=opt/node_id,string={}", spec.node_id))
+        .arg("-kernel")
+        .arg(&image)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit());
         let child = GroupChild::spawn(&format!("{}-{:02x}", spec.image, spec.node_id), &mut cmd)?;
-        Ok(Node { spec: spec.clone(), log, started: Instant::now(), child })
+        Ok(Node {
+            spec: spec.clone(),
+            log,
+            started: Instant::now(),
+            child,
+        })
     }
 
     /// The serial log so far.
@@ -88,10 +116,16 @@ impl Node {
                 return Ok(s);
             }
             if start.elapsed() > timeout {
-                return Err(Error::Timeout(timeout, format!("{:?} not in serial log of {}", needle, self.child.name)));
+                return Err(Error::Timeout(
+                    timeout,
+                    format!("{:?} not in serial log of {}", needle, self.child.name),
+                ));
             }
             if !self.is_running() {
-                return Err(Error::Failed(format!("{} exited; serial:\n{s}", self.child.name)));
+                return Err(Error::Failed(format!(
+                    "{} exited; serial:\n{s}",
+                    self.child.name
+                )));
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -115,7 +149,8 @@ pub struct Cluster {
 impl Cluster {
     /// Starts all `specs` on `iface`.
     pub fn start(specs: &[NodeSpec], iface: &str, test_name: &str) -> Result<Cluster> {
-        let log_dir = std::env::temp_dir().join(format!("qemu-tests-{}-{test_name}", std::process::id()));
+        let log_dir =
+            std::env::temp_dir().join(format!("qemu-tests-{}-{test_name}", std::process::id()));
         let mut nodes = Vec::new();
         for s in specs {
             nodes.push(Node::start(s, iface, &log_dir)?);
@@ -126,7 +161,12 @@ impl Cluster {
     /// Prints every node's serial log.
     pub fn dump_logs(&self) {
         for n in &self.nodes {
-            println!("----- serial log {} (node 0x{:02x}) -----\n{}", n.spec.image, n.spec.node_id, n.serial());
+            println!(
+                "----- serial log {} (node 0x{:02x}) -----\n{}",
+                n.spec.image,
+                n.spec.node_id,
+                n.serial()
+            );
         }
     }
 }

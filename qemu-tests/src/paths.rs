@@ -8,7 +8,8 @@ pub const IMAGES: [&str; 3] = ["arc-node", "tendon-node", "selftest"];
 /// The workspace root (parent of this crate).
 pub fn workspace_root() -> PathBuf {
     let here = Path::new(env!("CARGO_MANIFEST_DIR"));
-    here.parent().map_or_else(|| here.to_path_buf(), Path::to_path_buf)
+    here.parent()
+        .map_or_else(|| here.to_path_buf(), Path::to_path_buf)
 }
 
 /// The cargo target dir: `QEMU_TESTS_TARGET_DIR`, else `CARGO_TARGET_DIR` (relative to

@@ -18,8 +18,13 @@ impl GroupChild {
     /// Spawns `cmd` as the leader of a new process group.
     pub fn spawn(name: &str, cmd: &mut Command) -> Result<GroupChild> {
         cmd.process_group(0);
-        let child = cmd.spawn().map_err(Error::io(format!("spawn {name} ({:?})", cmd.get_program())))?;
-        Ok(GroupChild { child: Some(child), name: name.to_string() })
+        let child = cmd
+            .spawn()
+            .map_err(Error::io(format!("spawn {name} ({:?})", cmd.get_program())))?;
+        Ok(GroupChild {
+            child: Some(child),
+            name: name.to_string(),
+        })
     }
 
     /// The child, e.g. to take its pipes.
@@ -30,7 +35,9 @@ impl GroupChild {
     /// Exit status if it has exited.
     pub fn try_wait(&mut self) -> Result<Option<ExitStatus>> {
         match self.child.as_mut() {
-            Some(c) => c.try_wait().map_err(Error::io(format!("wait {}", self.name))),
+            Some(c) => c
+                .try_wait()
+                .map_err(Error::io(format!("wait {}", self.name))),
             None => Ok(None),
         }
     }
@@ -44,7 +51,10 @@ impl GroupChild {
             }
             if start.elapsed() >= timeout {
                 self.kill();
-                return Err(Error::Timeout(timeout, format!("{} still running", self.name)));
+                return Err(Error::Timeout(
+                    timeout,
+                    format!("{} still running", self.name),
+                ));
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -78,5 +88,7 @@ pub fn which(program: &str) -> Option<std::path::PathBuf> {
         return p.exists().then(|| p.to_path_buf());
     }
     let path = std::env::var_os("PATH").unwrap_or_else(|| "/usr/sbin:/usr/bin:/sbin:/bin".into());
-    std::env::split_paths(&path).map(|d| d.join(program)).find(|c| c.is_file())
+    std::env::split_paths(&path)
+        .map(|d| d.join(program))
+        .find(|c| c.is_file())
 }

@@ -40,11 +40,19 @@ pub fn parse_libtest(output: &str) -> (usize, usize) {
     let mut passed = 0;
     let mut failed = 0;
     for line in output.lines() {
-        let Some(rest) = line.split("test result:").nth(1) else { continue };
+        let Some(rest) = line.split("test result:").nth(1) else {
+            continue;
+        };
         for part in rest.split(';') {
             let mut words = part.split_whitespace().rev();
-            let (Some(kind), Some(n)) = (words.next(), words.next()) else { continue };
-            let n: usize = n.trim_start_matches("ok.").trim_start_matches("FAILED.").parse().unwrap_or(0);
+            let (Some(kind), Some(n)) = (words.next(), words.next()) else {
+                continue;
+            };
+            let n: usize = n
+                .trim_start_matches("ok.")
+                .trim_start_matches("FAILED.")
+                .parse()
+                .unwrap_or(0);
             match kind {
                 "passed" => passed += n,
                 "failed" => failed += n,
@@ -62,7 +70,10 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
     for img in required_images {
         let p = paths::image(img);
         if !p.exists() {
-            return Err(Error::Missing { what: p.display().to_string(), hint: "cargo xtask image all".into() });
+            return Err(Error::Missing {
+                what: p.display().to_string(),
+                hint: "cargo xtask image all".into(),
+            });
         }
     }
     let exe = std::env::current_exe().map_err(Error::io("current_exe"))?;
@@ -100,7 +111,11 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
         sh_quote(&paths::image_dir().display().to_string()),
         sh_quote(&paths::workspace_root().display().to_string()),
         sh_quote(&exe.display().to_string()),
-        if filter.is_empty() { String::new() } else { sh_quote(&filter) },
+        if filter.is_empty() {
+            String::new()
+        } else {
+            sh_quote(&filter)
+        },
     );
     let config = VmConfig::new(&target, timeout);
     let run = vm::run_script(&assets, &config, &script)?;
@@ -108,13 +123,24 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
     match run.outcome {
         VmOutcome::Exited(0) => {}
         VmOutcome::Exited(n) => {
-            return Err(Error::Failed(format!("inner tests failed in the VM (status {n}), {passed} passed, {failed} failed")));
+            return Err(Error::Failed(format!(
+                "inner tests failed in the VM (status {n}), {passed} passed, {failed} failed"
+            )));
         }
         VmOutcome::NoResult(code) => {
-            return Err(Error::Failed(format!("VM gave no result (QEMU status {code}): guest panic or crash")));
+            return Err(Error::Failed(format!(
+                "VM gave no result (QEMU status {code}): guest panic or crash"
+            )));
         }
     }
-    Ok(SuiteReport { passed, failed, mode: "linux vm (tcg)", wall: run.wall, vm_ready: run.ready_after, output: run.console })
+    Ok(SuiteReport {
+        passed,
+        failed,
+        mode: "linux vm (tcg)",
+        wall: run.wall,
+        vm_ready: run.ready_after,
+        output: run.console,
+    })
 }
 
 /// The standard body of an outer `#[test]`: skip unless enabled, run, panic on failure,

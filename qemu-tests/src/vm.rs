@@ -77,20 +77,47 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     let script_path = script_dir.join(format!("run-{}-{}.sh", std::process::id(), unique()));
     std::fs::write(&script_path, script).map_err(Error::io("write VM script"))?;
 
-    let rw = config.rw_dir.canonicalize().map_err(Error::io("canonicalize rw dir"))?;
+    let rw = config
+        .rw_dir
+        .canonicalize()
+        .map_err(Error::io("canonicalize rw dir"))?;
     let mut cmd = Command::new(qemu);
     cmd.args(["-accel", if config.kvm { "kvm" } else { "tcg" }])
-        .args(["-cpu", "max", "-nodefaults", "-display", "none", "-monitor", "none"])
+        .args([
+            "-cpu",
+            "max",
+            "-nodefaults",
+            "-display",
+            "none",
+            "-monitor",
+            "none",
+        ])
         .args(["-serial", "stdio", "-no-reboot"])
-        .args(["-m", &config.memory_mib.to_string(), "-smp", &config.cpus.to_string()])
+        .args([
+            "-m",
+            &config.memory_mib.to_string(),
+            "-smp",
+            &config.cpus.to_string(),
+        ])
         .args(["-device", "isa-debug-exit,iobase=0xf4,iosize=0x04"])
-        .args(["-fsdev", "local,id=hostfs,path=/,readonly=on,security_model=none,multidevs=remap"])
+        .args([
+            "-fsdev",
+            "local,id=hostfs,path=/,readonly=on,security_model=none,multidevs=remap",
+        ])
         .args(["-device", "virtio-9p-pci,fsdev=hostfs,mount_tag=host"])
         .arg("-fsdev")
-        .arg(format!("local,id=rwfs,path={},security_model=none,multidevs=remap", rw.display()))
+        .arg(format!(
+            "local,id=rwfs,path={},security_model=none,multidevs=remap",
+            rw.display()
+        ))
         .args(["-device", "virtio-9p-pci,fsdev=rwfs,mount_tag=rw"])
         .args(["-object", "can-bus,id=cbus"])
-        .args(["-device", "kvaser_pci,canbus=cbus", "-device", "kvaser_pci,canbus=cbus"])
+        .args([
+            "-device",
+            "kvaser_pci,canbus=cbus",
+            "-device",
+            "kvaser_pci,canbus=cbus",
+        ])
         .arg("-kernel")
         .arg(&assets.kernel)
         .arg("-initrd")
@@ -111,8 +138,12 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     let mut readers = Vec::new();
     if let Some(c) = child.child_mut() {
         let pipes: Vec<Box<dyn std::io::Read + Send>> = [
-            c.stdout.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
-            c.stderr.take().map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+            c.stdout
+                .take()
+                .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+            c.stderr
+                .take()
+                .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
         ]
         .into_iter()
         .flatten()
@@ -125,11 +156,10 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
                 for line in BufReader::new(pipe).lines() {
                     let Ok(line) = line else { break };
                     let line = line.trim_end_matches('\r').to_string();
-                    if line.starts_with("init: ready") {
-                        if let Ok(mut r) = ready.lock() {
+                    if line.starts_with("init: ready")
+                        && let Ok(mut r) = ready.lock() {
                             r.get_or_insert(start.elapsed());
                         }
-                    }
                     if echo {
                         println!("vm| {line}");
                     }
@@ -155,7 +185,12 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         VmOutcome::NoResult(code)
     };
     let ready_after = ready.lock().ok().and_then(|r| *r);
-    Ok(VmRun { outcome, console, wall: start.elapsed(), ready_after })
+    Ok(VmRun {
+        outcome,
+        console,
+        wall: start.elapsed(),
+        ready_after,
+    })
 }
 
 fn unique() -> u64 {

@@ -26,28 +26,43 @@ fn cluster(specs: &[NodeSpec], name: &str) -> (Cluster, HostBus) {
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn both_images_boot_and_heartbeat() {
-    let (c, bus) = cluster(&[NodeSpec::new("arc-node", 0x11), NodeSpec::new("tendon-node", 0x20)], "boot");
-    let boots = bus.wait_boots(&[0x11, 0x20], BOOT_TIMEOUT).expect("boot frames");
+    let (c, bus) = cluster(
+        &[
+            NodeSpec::new("arc-node", 0x11),
+            NodeSpec::new("tendon-node", 0x20),
+        ],
+        "boot",
+    );
+    let boots = bus
+        .wait_boots(&[0x11, 0x20], BOOT_TIMEOUT)
+        .expect("boot frames");
     for n in &c.nodes {
         let rx = &boots[&n.spec.node_id];
-        println!("boot frame of {} 0x{:02x} after {:.2} s", n.spec.image, n.spec.node_id, (rx.at - n.started).as_secs_f64());
+        println!(
+            "boot frame of {} 0x{:02x} after {:.2} s",
+            n.spec.image,
+            n.spec.node_id,
+            (rx.at - n.started).as_secs_f64()
+        );
     }
     // Heartbeats: 5 from each, spaced about 100 ms.
     let mut seen: std::collections::BTreeMap<u8, Vec<Instant>> = Default::default();
     let deadline = Instant::now() + STEP;
     while seen.values().filter(|v| v.len() >= 5).count() < 2 {
         assert!(Instant::now() < deadline, "heartbeats missing: {seen:?}");
-        if let Some(rx) = bus.recv(Duration::from_millis(200)).expect("recv") {
-            if let Some(id) = std_id(&rx.frame) {
+        if let Some(rx) = bus.recv(Duration::from_millis(200)).expect("recv")
+            && let Some(id) = std_id(&rx.frame) {
                 use embedded_can::Frame;
                 if (0x701..=0x77F).contains(&id) && rx.frame.data() == [ids::OPERATIONAL] {
                     seen.entry((id - 0x700) as u8).or_default().push(rx.at);
                 }
             }
-        }
     }
     for (node, times) in &seen {
-        let gaps: Vec<f64> = times.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1000.0).collect();
+        let gaps: Vec<f64> = times
+            .windows(2)
+            .map(|w| (w[1] - w[0]).as_secs_f64() * 1000.0)
+            .collect();
         let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
         println!("node 0x{node:02x} heartbeat mean period {mean:.1} ms");
         assert!((50.0..=200.0).contains(&mean), "heartbeat period {mean} ms");
@@ -68,20 +83,30 @@ fn echo_round_trip() {
         rtts.push(bus.echo(0x11, &data[..len], STEP).expect("echo"));
     }
     rtts.sort();
-    println!("echo rtt median {:?} max {:?}", rtts[rtts.len() / 2], rtts[rtts.len() - 1]);
+    println!(
+        "echo rtt median {:?} max {:?}",
+        rtts[rtts.len() / 2],
+        rtts[rtts.len() - 1]
+    );
     drop(c);
 }
 
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn three_nodes_and_host_share_the_bus() {
-    let specs = [NodeSpec::new("arc-node", 0x11), NodeSpec::new("arc-node", 0x12), NodeSpec::new("tendon-node", 0x20)];
+    let specs = [
+        NodeSpec::new("arc-node", 0x11),
+        NodeSpec::new("arc-node", 0x12),
+        NodeSpec::new("tendon-node", 0x20),
+    ];
     let (c, bus) = cluster(&specs, "three");
-    bus.wait_boots(&[0x11, 0x12, 0x20], BOOT_TIMEOUT).expect("boot frames");
+    bus.wait_boots(&[0x11, 0x12, 0x20], BOOT_TIMEOUT)
+        .expect("boot frames");
     // Interleaved echoes: each node answers only its own request id.
     for round in 0..20u8 {
         for s in &specs {
-            bus.echo(s.node_id, &[s.node_id, round], STEP).expect("echo");
+            bus.echo(s.node_id, &[s.node_id, round], STEP)
+                .expect("echo");
         }
     }
     // No node answered for another: replies only on 0x580 + own id.
@@ -95,8 +120,15 @@ fn three_nodes_and_host_share_the_bus() {
 }
 
 fn run(cmd: &str, args: &[&str]) -> std::process::Output {
-    let out = std::process::Command::new(cmd).args(args).output().unwrap_or_else(|e| panic!("{cmd}: {e}"));
-    assert!(out.status.success(), "{cmd} {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    let out = std::process::Command::new(cmd)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{cmd}: {e}"));
+    assert!(
+        out.status.success(),
+        "{cmd} {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     out
 }
 
@@ -107,7 +139,10 @@ fn run(cmd: &str, args: &[&str]) -> std::process::Output {
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn kernel_sja1000_driver_and_can_utils_interop() {
-    assert!(qemu_tests::interface_exists("can0") && qemu_tests::interface_exists("can1"), "can0/can1 (kvaser_pci in the VM) missing");
+    assert!(
+        qemu_tests::interface_exists("can0") && qemu_tests::interface_exists("can1"),
+        "can0/can1 (kvaser_pci in the VM) missing"
+    );
     let _ = std::process::Command::new("cangw").arg("-F").status();
     run("cangw", &["-A", "-s", "can1", "-d", VCAN, "-e"]);
     run("cangw", &["-A", "-s", VCAN, "-d", "can1", "-e"]);
@@ -121,9 +156,12 @@ fn kernel_sja1000_driver_and_can_utils_interop() {
     let can0 = HostBus::open("can0").expect("open can0");
     let c = Cluster::start(&[NodeSpec::new("arc-node", 0x11)], VCAN, "kernel").expect("start");
     // Boot frame: firmware -> vcan0 -> gw -> can1 (kernel TX) -> QEMU bus -> can0 (kernel RX).
-    can0.wait_boot(0x11, BOOT_TIMEOUT).expect("boot frame on can0");
+    can0.wait_boot(0x11, BOOT_TIMEOUT)
+        .expect("boot frame on can0");
     // Rust socket on can0 -> firmware -> can0.
-    let rtt = can0.echo(0x11, &[0xC0, 0xFF, 0xEE], STEP).expect("echo via kernel driver");
+    let rtt = can0
+        .echo(0x11, &[0xC0, 0xFF, 0xEE], STEP)
+        .expect("echo via kernel driver");
     println!("echo via kernel sja1000 driver: {rtt:?}");
     // can-utils: candump on can0 waits for the reply to a cansend on can0.
     let dump = std::process::Command::new("candump")
@@ -163,10 +201,16 @@ fn cangen_flood_never_crashes_a_node() {
     // frame in its RX FIFO but releases only the header, which wedges its receiver for
     // good (a model bug, see board-qemu/README.md; real SJA1000s store no data for RTR).
     for args in [
-        &["-g", "0", "-i", "-I", "r", "-L", "r", "-D", "r", "-n", "20000"][..],
-        &["-g", "0", "-i", "-e", "-I", "r", "-L", "r", "-D", "r", "-n", "10000"][..],
+        &[
+            "-g", "0", "-i", "-I", "r", "-L", "r", "-D", "r", "-n", "20000",
+        ][..],
+        &[
+            "-g", "0", "-i", "-e", "-I", "r", "-L", "r", "-D", "r", "-n", "10000",
+        ][..],
         &["-g", "0", "-i", "-R", "-I", "r", "-L", "0", "-n", "5000"][..],
-        &["-g", "0", "-i", "-I", "611", "-L", "r", "-D", "r", "-n", "5000"][..],
+        &[
+            "-g", "0", "-i", "-I", "611", "-L", "r", "-D", "r", "-n", "5000",
+        ][..],
     ] {
         let mut a = vec![VCAN];
         a.extend_from_slice(args);
@@ -175,7 +219,8 @@ fn cangen_flood_never_crashes_a_node() {
     println!("flood sent in {:.2} s", t0.elapsed().as_secs_f64());
     // Still alive: heartbeats continue and echo works.
     for _ in 0..3 {
-        bus.wait_heartbeat(0x11, Duration::from_secs(2)).expect("heartbeat after flood");
+        bus.wait_heartbeat(0x11, Duration::from_secs(2))
+            .expect("heartbeat after flood");
     }
     bus.echo(0x11, &[1, 2, 3], STEP).expect("echo after flood");
     std::thread::sleep(Duration::from_millis(1100)); // one stats period
@@ -185,6 +230,9 @@ fn cangen_flood_never_crashes_a_node() {
     let stats = last_stats(&serial).expect("stats line");
     println!("after flood: {stats:?}");
     assert!(stats["rx"] > 100, "node received too little: {stats:?}");
-    assert!(stats["overruns"] > 0, "no overrun reported on serial: {stats:?}");
+    assert!(
+        stats["overruns"] > 0,
+        "no overrun reported on serial: {stats:?}"
+    );
     assert!(serial.contains("overrun: total"), "no overrun line");
 }

@@ -33,14 +33,25 @@ fn boot_to_first_heartbeat() {
     let mut hb = Vec::new();
     for _ in 0..3 {
         let bus = HostBus::open(VCAN).expect("vcan0");
-        let c = Cluster::start(&[NodeSpec::new("arc-node", 0x11)], VCAN, "fig-boot").expect("start");
+        let c =
+            Cluster::start(&[NodeSpec::new("arc-node", 0x11)], VCAN, "fig-boot").expect("start");
         let rx = bus.wait_boot(0x11, Duration::from_secs(30)).expect("boot");
         boot.push((rx.at - c.nodes[0].started).as_secs_f64());
-        let rx = bus.wait_heartbeat(0x11, Duration::from_secs(5)).expect("heartbeat");
+        let rx = bus
+            .wait_heartbeat(0x11, Duration::from_secs(5))
+            .expect("heartbeat");
         hb.push((rx.at - c.nodes[0].started).as_secs_f64());
     }
-    figure("firmware QEMU launch to boot frame (median of 3)", median(&mut boot), "s");
-    figure("firmware QEMU launch to first heartbeat (median of 3)", median(&mut hb), "s");
+    figure(
+        "firmware QEMU launch to boot frame (median of 3)",
+        median(&mut boot),
+        "s",
+    );
+    figure(
+        "firmware QEMU launch to first heartbeat (median of 3)",
+        median(&mut hb),
+        "s",
+    );
 }
 
 #[test]
@@ -66,8 +77,16 @@ fn vcan_raw_throughput() {
     }
     let got = h.join().expect("rx thread");
     let dt = t0.elapsed().as_secs_f64();
-    figure("vcan0 host-to-host frames/s (8-byte frames)", got as f64 / dt, "frames/s");
-    figure("vcan0 host-to-host payload", got as f64 * 8.0 / dt, "bytes/s");
+    figure(
+        "vcan0 host-to-host frames/s (8-byte frames)",
+        got as f64 / dt,
+        "frames/s",
+    );
+    figure(
+        "vcan0 host-to-host payload",
+        got as f64 * 8.0 / dt,
+        "bytes/s",
+    );
     figure("vcan0 host-to-host frames lost", (N - got) as f64, "frames");
 }
 
@@ -80,10 +99,23 @@ fn firmware_echo_rtt_and_throughput() {
     let mut rtt = Vec::new();
     for i in 0..300u16 {
         let d = i.to_le_bytes();
-        rtt.push(bus.echo(0x11, &[d[0], d[1], 0, 0, 0, 0, 0, 0], Duration::from_secs(5)).expect("echo").as_secs_f64() * 1e3);
+        rtt.push(
+            bus.echo(
+                0x11,
+                &[d[0], d[1], 0, 0, 0, 0, 0, 0],
+                Duration::from_secs(5),
+            )
+            .expect("echo")
+            .as_secs_f64()
+                * 1e3,
+        );
     }
     rtt.sort_by(f64::total_cmp);
-    figure("echo round trip median (300 sequential)", rtt[rtt.len() / 2], "ms");
+    figure(
+        "echo round trip median (300 sequential)",
+        rtt[rtt.len() / 2],
+        "ms",
+    );
     figure("echo round trip p99", rtt[rtt.len() * 99 / 100], "ms");
     figure("echo round trip max", rtt[rtt.len() - 1], "ms");
 
@@ -98,12 +130,13 @@ fn firmware_echo_rtt_and_throughput() {
     while done + lost < TOTAL {
         while sent < TOTAL && (outstanding.len() as u32) < WINDOW {
             let s = sent.to_le_bytes();
-            bus.send(req, &[s[0], s[1], s[2], s[3], 0xEE, 0xEE, 0xEE, 0xEE]).expect("send");
+            bus.send(req, &[s[0], s[1], s[2], s[3], 0xEE, 0xEE, 0xEE, 0xEE])
+                .expect("send");
             outstanding.push_back((sent, Instant::now()));
             sent += 1;
         }
-        if let Some(rx) = bus.recv(Duration::from_millis(50)).expect("recv") {
-            if std_id(&rx.frame) == Some(rep) && rx.frame.data().len() == 8 {
+        if let Some(rx) = bus.recv(Duration::from_millis(50)).expect("recv")
+            && std_id(&rx.frame) == Some(rep) && rx.frame.data().len() == 8 {
                 let d = rx.frame.data();
                 let seq = u32::from_le_bytes([d[0], d[1], d[2], d[3]]);
                 if let Some(pos) = outstanding.iter().position(|(s, _)| *s == seq) {
@@ -111,16 +144,29 @@ fn firmware_echo_rtt_and_throughput() {
                     done += 1;
                 }
             }
-        }
         // Requests older than 500 ms count as lost.
-        while outstanding.front().is_some_and(|(_, t)| t.elapsed() > Duration::from_millis(500)) {
+        while outstanding
+            .front()
+            .is_some_and(|(_, t)| t.elapsed() > Duration::from_millis(500))
+        {
             outstanding.pop_front();
             lost += 1;
         }
-        assert!(t0.elapsed() < Duration::from_secs(120), "windowed echo too slow");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "windowed echo too slow"
+        );
     }
     let dt = t0.elapsed().as_secs_f64();
-    figure("firmware echo, window 8: round trips/s", f64::from(done) / dt, "round trips/s");
-    figure("firmware echo, window 8: payload each way", f64::from(done) * 8.0 / dt, "bytes/s");
+    figure(
+        "firmware echo, window 8: round trips/s",
+        f64::from(done) / dt,
+        "round trips/s",
+    );
+    figure(
+        "firmware echo, window 8: payload each way",
+        f64::from(done) * 8.0 / dt,
+        "bytes/s",
+    );
     figure("firmware echo, window 8: lost", f64::from(lost), "frames");
 }

@@ -14,13 +14,25 @@ pub struct Sizes {
 }
 
 fn u16_at(b: &[u8], o: usize) -> Result<u16> {
-    Ok(u16::from_le_bytes(b.get(o..o + 2).ok_or_else(|| anyhow::anyhow!("truncated ELF"))?.try_into()?))
+    Ok(u16::from_le_bytes(
+        b.get(o..o + 2)
+            .ok_or_else(|| anyhow::anyhow!("truncated ELF"))?
+            .try_into()?,
+    ))
 }
 fn u32_at(b: &[u8], o: usize) -> Result<u32> {
-    Ok(u32::from_le_bytes(b.get(o..o + 4).ok_or_else(|| anyhow::anyhow!("truncated ELF"))?.try_into()?))
+    Ok(u32::from_le_bytes(
+        b.get(o..o + 4)
+            .ok_or_else(|| anyhow::anyhow!("truncated ELF"))?
+            .try_into()?,
+    ))
 }
 fn u64_at(b: &[u8], o: usize) -> Result<u64> {
-    Ok(u64::from_le_bytes(b.get(o..o + 8).ok_or_else(|| anyhow::anyhow!("truncated ELF"))?.try_into()?))
+    Ok(u64::from_le_bytes(
+        b.get(o..o + 8)
+            .ok_or_else(|| anyhow::anyhow!("truncated ELF"))?
+            .try_into()?,
+    ))
 }
 
 /// Parses the section headers.

@@ -42,12 +42,26 @@ pub fn build(which: &str) -> Result<Vec<PathBuf>> {
 /// Prints path and text/data/bss of each image; returns (name, file size, sizes).
 pub fn print_sizes(images: &[PathBuf]) -> Result<Vec<(String, u64, elf::Sizes)>> {
     let mut out = Vec::new();
-    println!("{:<14} {:>9} {:>9} {:>9} {:>10}  path", "image", "text", "data", "bss", "file");
+    println!(
+        "{:<14} {:>9} {:>9} {:>9} {:>10}  path",
+        "image", "text", "data", "bss", "file"
+    );
     for p in images {
         let bytes = std::fs::read(p).with_context(|| format!("read {}", p.display()))?;
         let s = elf::sizes(&bytes)?;
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        println!("{:<14} {:>9} {:>9} {:>9} {:>10}  {}", name, s.text, s.data, s.bss, bytes.len(), p.display());
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        println!(
+            "{:<14} {:>9} {:>9} {:>9} {:>10}  {}",
+            name,
+            s.text,
+            s.data,
+            s.bss,
+            bytes.len(),
+            p.display()
+        );
         out.push((name, bytes.len() as u64, s));
     }
     Ok(out)

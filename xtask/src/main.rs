@@ -68,13 +68,19 @@ fn main() -> Result<()> {
             let assets = qemu_tests::assets::prepare(&qemu_tests::paths::vm_dir())?;
             let script = format!(
                 "#!/bin/sh\nexport PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root\ncd {}\n{}\n",
-                qemu_tests::vm::sh_quote(&qemu_tests::paths::workspace_root().display().to_string()),
+                qemu_tests::vm::sh_quote(
+                    &qemu_tests::paths::workspace_root().display().to_string()
+                ),
                 command.join(" ")
             );
             let target = qemu_tests::paths::target_dir();
             let cfg = qemu_tests::vm::VmConfig::new(&target, Duration::from_secs(timeout_s));
             let run = qemu_tests::vm::run_script(&assets, &cfg, &script).context("VM run")?;
-            println!("vm-run: {:?} in {:.1} s", run.outcome, run.wall.as_secs_f64());
+            println!(
+                "vm-run: {:?} in {:.1} s",
+                run.outcome,
+                run.wall.as_secs_f64()
+            );
             match run.outcome {
                 qemu_tests::vm::VmOutcome::Exited(0) => {}
                 other => bail!("vm-run: {other:?}"),

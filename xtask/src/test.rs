@@ -7,10 +7,21 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Debian packages the QEMU tests need.
-pub const PACKAGES: [&str; 4] = ["qemu-system-x86", "linux-image-amd64", "busybox-static", "can-utils"];
+pub const PACKAGES: [&str; 4] = [
+    "qemu-system-x86",
+    "linux-image-amd64",
+    "busybox-static",
+    "can-utils",
+];
 
 /// Crates whose `--no-default-features` build proves they are no_std.
-pub const NO_STD_CRATES: [&str; 5] = ["protocol", "robot-model", "node-shell", "firmware-arc", "firmware-tendon"];
+pub const NO_STD_CRATES: [&str; 5] = [
+    "protocol",
+    "robot-model",
+    "node-shell",
+    "firmware-arc",
+    "firmware-tendon",
+];
 
 /// Bare-metal target checked when installed.
 pub const BARE_METAL_TARGET: &str = "thumbv7em-none-eabihf";
@@ -38,18 +49,27 @@ struct Summary {
 impl Summary {
     fn record(&mut self, name: &str, start: Instant, outcome: Outcome) {
         match &outcome {
-            Outcome::Pass => println!("xtask: [ok]   {name} ({:.1} s)", start.elapsed().as_secs_f64()),
+            Outcome::Pass => println!(
+                "xtask: [ok]   {name} ({:.1} s)",
+                start.elapsed().as_secs_f64()
+            ),
             Outcome::Fail(e) => println!("xtask: [FAIL] {name}: {e}"),
             Outcome::Skip(why) => println!("xtask: [skip] {name}: {why}"),
         }
-        self.steps.push(Step { name: name.to_string(), outcome, wall: start.elapsed() });
+        self.steps.push(Step {
+            name: name.to_string(),
+            outcome,
+            wall: start.elapsed(),
+        });
     }
 }
 
 /// Runs a command, echoing stdout and returning it; stderr is inherited.
 fn run_tee(cmd: &mut Command) -> Result<(bool, String)> {
     cmd.stdout(Stdio::piped());
-    let mut child = cmd.spawn().with_context(|| format!("spawn {:?}", cmd.get_program()))?;
+    let mut child = cmd
+        .spawn()
+        .with_context(|| format!("spawn {:?}", cmd.get_program()))?;
     let mut out = String::new();
     if let Some(stdout) = child.stdout.take() {
         for line in BufReader::new(stdout).lines() {
@@ -77,7 +97,11 @@ fn missing_packages() -> Vec<&'static str> {
 }
 
 fn is_root() -> bool {
-    Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0").unwrap_or(false)
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
 }
 
 /// (a) Debian packages: installed when missing and running as root.
@@ -86,23 +110,37 @@ pub fn ensure_packages() -> Result<()> {
     if missing.is_empty() {
         return Ok(());
     }
-    let install = format!("apt-get update && apt-get install -y --no-install-recommends {}", missing.join(" "));
+    let install = format!(
+        "apt-get update && apt-get install -y --no-install-recommends {}",
+        missing.join(" ")
+    );
     if !is_root() {
         bail!("missing Debian packages {missing:?}; run as root:\n  {install}");
     }
     println!("xtask: installing {missing:?}");
-    let st = Command::new("sh").args(["-c", &install]).env("DEBIAN_FRONTEND", "noninteractive").status()?;
+    let st = Command::new("sh")
+        .args(["-c", &install])
+        .env("DEBIAN_FRONTEND", "noninteractive")
+        .status()?;
     if !st.success() {
         bail!("`{install}` failed ({st})");
     }
     Ok(())
 }
 
-fn cargo_step(summary: &mut Summary, name: &str, args: &[&str], envs: &[(&str, &str)], count_tests: bool) {
+fn cargo_step(
+    summary: &mut Summary,
+    name: &str,
+    args: &[&str],
+    envs: &[(&str, &str)],
+    count_tests: bool,
+) {
     let start = Instant::now();
     println!("\nxtask: == {name}: cargo {}", args.join(" "));
     let mut cmd = cargo();
-    cmd.args(args).env_remove("QEMU_TESTS").env_remove("QEMU_TESTS_BLESS");
+    cmd.args(args)
+        .env_remove("QEMU_TESTS")
+        .env_remove("QEMU_TESTS_BLESS");
     for (k, v) in envs {
         cmd.env(k, v);
     }
@@ -113,7 +151,15 @@ fn cargo_step(summary: &mut Summary, name: &str, args: &[&str], envs: &[(&str, &
                 summary.tests_passed += p;
                 summary.tests_failed += f;
             }
-            summary.record(name, start, if ok { Outcome::Pass } else { Outcome::Fail("cargo failed".into()) });
+            summary.record(
+                name,
+                start,
+                if ok {
+                    Outcome::Pass
+                } else {
+                    Outcome::Fail("cargo failed".into())
+                },
+            );
         }
         Err(e) => summary.record(name, start, Outcome::Fail(format!("{e:#}"))),
     }
@@ -123,7 +169,12 @@ fn installed_targets() -> Vec<String> {
     Command::new("rustup")
         .args(["target", "list", "--installed"])
         .output()
-        .map(|o| String::from_utf8_lossy(&o.stdout).lines().map(str::to_string).collect())
+        .map(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .map(str::to_string)
+                .collect()
+        })
         .unwrap_or_default()
 }
 
@@ -142,17 +193,42 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     }
 
     if !qemu_only {
-        cargo_step(&mut s, "host tests", &["test", "--workspace", "--exclude", "board-qemu"], &[], true);
-        cargo_step(&mut s, "board-qemu unit tests", &["test", "-p", "board-qemu", "--lib"], &[], true);
+        cargo_step(
+            &mut s,
+            "host tests",
+            &["test", "--workspace", "--exclude", "board-qemu"],
+            &[],
+            true,
+        );
+        cargo_step(
+            &mut s,
+            "board-qemu unit tests",
+            &["test", "-p", "board-qemu", "--lib"],
+            &[],
+            true,
+        );
         for krate in NO_STD_CRATES {
-            cargo_step(&mut s, &format!("no_std {krate}"), &["build", "-p", krate, "--no-default-features"], &[], false);
+            cargo_step(
+                &mut s,
+                &format!("no_std {krate}"),
+                &["build", "-p", krate, "--no-default-features"],
+                &[],
+                false,
+            );
         }
         if installed_targets().iter().any(|t| t == BARE_METAL_TARGET) {
             for krate in NO_STD_CRATES {
                 cargo_step(
                     &mut s,
                     &format!("no_std {krate} ({BARE_METAL_TARGET})"),
-                    &["build", "-p", krate, "--no-default-features", "--target", BARE_METAL_TARGET],
+                    &[
+                        "build",
+                        "-p",
+                        krate,
+                        "--no-default-features",
+                        "--target",
+                        BARE_METAL_TARGET,
+                    ],
                     &[],
                     false,
                 );
@@ -162,7 +238,9 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
             s.record(
                 &format!("no_std on {BARE_METAL_TARGET}"),
                 start,
-                Outcome::Skip(format!("target not installed (rustup target add {BARE_METAL_TARGET})")),
+                Outcome::Skip(format!(
+                    "target not installed (rustup target add {BARE_METAL_TARGET})"
+                )),
             );
         }
     }
@@ -179,7 +257,11 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
 
     let start = Instant::now();
     match qemu_tests::assets::prepare(&qemu_tests::paths::vm_dir()) {
-        Ok(a) => s.record(&format!("vm assets ({})", a.kernel_release), start, Outcome::Pass),
+        Ok(a) => s.record(
+            &format!("vm assets ({})", a.kernel_release),
+            start,
+            Outcome::Pass,
+        ),
         Err(e) => s.record("vm assets", start, Outcome::Fail(e.to_string())),
     }
 
@@ -187,12 +269,28 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     if bless {
         envs.push(("QEMU_TESTS_BLESS", "1"));
     }
-    cargo_step(&mut s, "qemu tests", &["test", "-p", "qemu-tests", "--", "--test-threads=1", "--nocapture"], &envs, true);
+    cargo_step(
+        &mut s,
+        "qemu tests",
+        &[
+            "test",
+            "-p",
+            "qemu-tests",
+            "--",
+            "--test-threads=1",
+            "--nocapture",
+        ],
+        &envs,
+        true,
+    );
     finish(&s, t0)
 }
 
 fn finish(s: &Summary, t0: Instant) -> Result<()> {
-    println!("\nxtask test summary ({:.0} s):", t0.elapsed().as_secs_f64());
+    println!(
+        "\nxtask test summary ({:.0} s):",
+        t0.elapsed().as_secs_f64()
+    );
     let mut failed_steps = 0;
     for st in &s.steps {
         let (tag, note) = match &st.outcome {
@@ -203,7 +301,11 @@ fn finish(s: &Summary, t0: Instant) -> Result<()> {
             }
             Outcome::Skip(w) => ("skip", format!(" - {w}")),
         };
-        println!("  [{tag}] {:<48} {:>6.1} s{note}", st.name, st.wall.as_secs_f64());
+        println!(
+            "  [{tag}] {:<48} {:>6.1} s{note}",
+            st.name,
+            st.wall.as_secs_f64()
+        );
     }
     println!(
         "xtask test: {} passed, {} failed ({} steps, {} failed)",
@@ -223,16 +325,28 @@ pub fn figures() -> Result<()> {
     let imgs = image::build("all")?;
     let sizes = image::print_sizes(&imgs)?;
     let mut cmd = cargo();
-    cmd.args(["test", "-p", "qemu-tests", "--test", "figures", "--", "--nocapture", "--test-threads=1"])
-        .env("QEMU_TESTS", "1")
-        .env("QEMU_TESTS_FIGURES", "1");
+    cmd.args([
+        "test",
+        "-p",
+        "qemu-tests",
+        "--test",
+        "figures",
+        "--",
+        "--nocapture",
+        "--test-threads=1",
+    ])
+    .env("QEMU_TESTS", "1")
+    .env("QEMU_TESTS_FIGURES", "1");
     let (ok, out) = run_tee(&mut cmd)?;
     if !ok {
         bail!("figures run failed");
     }
     println!("\n| figure | value | unit |\n|---|---:|---|");
     for (name, file, s) in &sizes {
-        println!("| image {name}: text / data / bss | {} / {} / {} | bytes |", s.text, s.data, s.bss);
+        println!(
+            "| image {name}: text / data / bss | {} / {} / {} | bytes |",
+            s.text, s.data, s.bss
+        );
         println!("| image {name}: ELF file | {file} | bytes |");
     }
     for line in out.lines() {
@@ -240,7 +354,11 @@ pub fn figures() -> Result<()> {
             let parts: Vec<&str> = rest.split('|').collect();
             if let [name, value, unit] = parts[..] {
                 let v: f64 = value.parse().unwrap_or(f64::NAN);
-                let shown = if v.abs() >= 100.0 { format!("{v:.0}") } else { format!("{v:.2}") };
+                let shown = if v.abs() >= 100.0 {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                };
                 println!("| {name} | {shown} | {unit} |");
             }
         }

@@ -7,6 +7,9 @@ use board_qemu::{Board, ImageInfo, bringup};
 board_qemu::entry!(main);
 
 fn main() -> ! {
-    let board = Board::init_or_exit(ImageInfo { name: "arc-node", default_node_id: 0x10 });
+    let board = Board::init_or_exit(ImageInfo {
+        name: "arc-node",
+        default_node_id: 0x10,
+    });
     bringup::run(board)
 }

@@ -59,7 +59,11 @@ fn main() -> ! {
     let dt_us = time::now_us() - t0;
     let pm1 = board_qemu::port::inl(time::PM_TIMER_PORT) & 0x00FF_FFFF;
     let pm_us = u64::from(pm1.wrapping_sub(pm0) & 0x00FF_FFFF) * 1_000_000 / time::PM_TIMER_HZ;
-    println!("delay 10 ms: tsc {} ms, pm timer {} ms", (dt_us + 500) / 1000, (pm_us + 500) / 1000);
+    println!(
+        "delay 10 ms: tsc {} ms, pm timer {} ms",
+        (dt_us + 500) / 1000,
+        (pm_us + 500) / 1000
+    );
     println!("selftest: done");
     exit(0)
 }
