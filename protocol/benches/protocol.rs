@@ -12,7 +12,12 @@ use protocol::{Message, MessageClass};
 
 fn samples() -> Vec<(&'static str, Message<'static>)> {
     vec![
-        ("emergency_stop", Message::EmergencyStop(EmergencyStop { reason: StopReason::Operator })),
+        (
+            "emergency_stop",
+            Message::EmergencyStop(EmergencyStop {
+                reason: StopReason::Operator,
+            }),
+        ),
         ("sync", Message::Sync(Sync { tick: 123_456 })),
         ("nmt", Message::Nmt(NmtCommand::EnterOperational)),
         (
@@ -26,26 +31,76 @@ fn samples() -> Vec<(&'static str, Message<'static>)> {
         ),
         (
             "setpoint_axis",
-            Message::Setpoint(Setpoint::Axis { axis: 2, position_urad: 1_234_567, velocity_urad_s: -50_000 }),
+            Message::Setpoint(Setpoint::Axis {
+                axis: 2,
+                position_urad: 1_234_567,
+                velocity_urad_s: -50_000,
+            }),
         ),
         (
             "telemetry_axis",
-            Message::Telemetry(Telemetry::Axis { axis: 1, position_urad: -765_432, velocity_urad_s: 1000, current_ma: 1500 }),
+            Message::Telemetry(Telemetry::Axis {
+                axis: 1,
+                position_urad: -765_432,
+                velocity_urad_s: 1000,
+                current_ma: 1500,
+            }),
         ),
-        ("telemetry_tendons", Message::Telemetry(Telemetry::Tendons { finger: 2, tension_cn: [500, 800, 650, 1200] })),
-        ("exec_command", Message::ExecCommand(ExecCommand::StartAtTick { tick: 5000 })),
-        ("exec_status", Message::ExecStatus(ExecStatus { state: ExecState::Running, step: 42, tick: 5042 })),
-        ("param_request", Message::ParamRequest(ParamRequest::Write(ParamId::PositionGain(1), ParamValue::F32(25.0)))),
+        (
+            "telemetry_tendons",
+            Message::Telemetry(Telemetry::Tendons {
+                finger: 2,
+                tension_cn: [500, 800, 650, 1200],
+            }),
+        ),
+        (
+            "exec_command",
+            Message::ExecCommand(ExecCommand::StartAtTick { tick: 5000 }),
+        ),
+        (
+            "exec_status",
+            Message::ExecStatus(ExecStatus {
+                state: ExecState::Running,
+                step: 42,
+                tick: 5042,
+            }),
+        ),
+        (
+            "param_request",
+            Message::ParamRequest(ParamRequest::Write(
+                ParamId::PositionGain(1),
+                ParamValue::F32(25.0),
+            )),
+        ),
         (
             "param_response",
-            Message::ParamResponse(ParamResponse { id: ParamId::PositionGain(1), result: Ok(ParamValue::F32(25.0)) }),
+            Message::ParamResponse(ParamResponse {
+                id: ParamId::PositionGain(1),
+                result: Ok(ParamValue::F32(25.0)),
+            }),
         ),
         (
             "bulk_begin",
-            Message::BulkRequest(BulkRequest::Begin { target: BulkTarget::Plan, total_len: 65536, crc32: 0xDEADBEEF }),
+            Message::BulkRequest(BulkRequest::Begin {
+                target: BulkTarget::Plan,
+                total_len: 65536,
+                crc32: 0xDEADBEEF,
+            }),
         ),
-        ("bulk_response", Message::BulkResponse(BulkResponse::Ack { stage: BulkStage::Receiving, next_offset: 4096 })),
-        ("boot", Message::Boot(Boot { kind: NodeKind::ArcAxes, version: [0, 1, 0] })),
+        (
+            "bulk_response",
+            Message::BulkResponse(BulkResponse::Ack {
+                stage: BulkStage::Receiving,
+                next_offset: 4096,
+            }),
+        ),
+        (
+            "boot",
+            Message::Boot(Boot {
+                kind: NodeKind::ArcAxes,
+                version: [0, 1, 0],
+            }),
+        ),
     ]
 }
 
@@ -71,7 +126,10 @@ fn upload_frames(content: &[u8], chunk: usize) -> Vec<Vec<u8>> {
     let mut frames = Vec::new();
     let mut buf = vec![0u8; chunk + 64];
     for (i, part) in content.chunks(chunk).enumerate() {
-        let m = Message::BulkRequest(BulkRequest::Chunk { offset: (i * chunk) as u32, data: part });
+        let m = Message::BulkRequest(BulkRequest::Chunk {
+            offset: (i * chunk) as u32,
+            data: part,
+        });
         let bytes = m.encode(&mut buf).unwrap().to_vec();
         let mut seg = Segmenter::new(&bytes, Mode::Stream).unwrap();
         while let Some(f) = seg.poll_frame(0).unwrap() {
@@ -82,14 +140,19 @@ fn upload_frames(content: &[u8], chunk: usize) -> Vec<Vec<u8>> {
 }
 
 fn transport(c: &mut Criterion) {
-    let content: Vec<u8> = (0..65536u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8).collect();
+    let content: Vec<u8> = (0..65536u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8)
+        .collect();
     let id = Id::Standard(StandardId::new(0x505).unwrap());
     let fc_id = Id::Standard(StandardId::new(0x585).unwrap());
     for (chunk, window) in [(1024, 8u32), (2048, 8), (2048, 32)] {
         let frames = upload_frames(&content, chunk);
         let data_bytes: usize = frames.iter().map(Vec::len).sum();
         let bits: u64 = frames.iter().map(|f| frame_bits_exact(id, f) as u64).sum();
-        let worst: u64 = frames.iter().map(|f| frame_bits_worst_case(false, f.len()) as u64).sum();
+        let worst: u64 = frames
+            .iter()
+            .map(|f| frame_bits_worst_case(false, f.len()) as u64)
+            .sum();
         // One 3-byte flow control frame per window, plus one after each first frame.
         let chunks = content.len().div_ceil(chunk) as u64;
         let fc_frames = frames.len() as u64 / window as u64 + chunks;

@@ -46,7 +46,12 @@ pub struct BulkReceiver<'s> {
 
 impl<'s> BulkReceiver<'s> {
     /// A receiver for `target` content with two storage slots of equal size.
-    pub fn new(target: BulkTarget, slot_a: &'s mut [u8], slot_b: &'s mut [u8], validator: Validator) -> Self {
+    pub fn new(
+        target: BulkTarget,
+        slot_a: &'s mut [u8],
+        slot_b: &'s mut [u8],
+        validator: Validator,
+    ) -> Self {
         BulkReceiver {
             target,
             slots: [slot_a, slot_b],
@@ -421,7 +426,11 @@ mod tests {
         Ok(())
     }
 
-    fn run(content: &[u8], rx: &mut BulkReceiver<'_>, lose_every: usize) -> Result<BulkStats, BulkError> {
+    fn run(
+        content: &[u8],
+        rx: &mut BulkReceiver<'_>,
+        lose_every: usize,
+    ) -> Result<BulkStats, BulkError> {
         let mut tx = BulkSender::new(BulkTarget::Plan, content, 100)?.with_retry(10, 5);
         let mut t = 0;
         let mut n = 0;
@@ -459,24 +468,76 @@ mod tests {
         let first = [1u8; 40];
         run(&first, &mut rx, 0).unwrap();
         // Begin announces a CRC that the content does not have.
-        let r = rx.handle(&BulkRequest::Begin { target: BulkTarget::Plan, total_len: 4, crc32: 0 });
-        assert!(matches!(r, BulkResponse::Ack { stage: BulkStage::Begun, .. }));
-        rx.handle(&BulkRequest::Chunk { offset: 0, data: &[9, 9, 9, 9] });
+        let r = rx.handle(&BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: 4,
+            crc32: 0,
+        });
+        assert!(matches!(
+            r,
+            BulkResponse::Ack {
+                stage: BulkStage::Begun,
+                ..
+            }
+        ));
+        rx.handle(&BulkRequest::Chunk {
+            offset: 0,
+            data: &[9, 9, 9, 9],
+        });
         let r = rx.handle(&BulkRequest::Commit);
-        assert_eq!(r, BulkResponse::Nack { reason: NackReason::CrcMismatch, next_offset: 0 });
+        assert_eq!(
+            r,
+            BulkResponse::Nack {
+                reason: NackReason::CrcMismatch,
+                next_offset: 0
+            }
+        );
         assert_eq!(rx.current(), Some(&first[..]));
         // Truncated: commit before all bytes.
         let crc = CRC32.checksum(&[5, 5, 5, 5]);
-        rx.handle(&BulkRequest::Begin { target: BulkTarget::Plan, total_len: 4, crc32: crc });
-        rx.handle(&BulkRequest::Chunk { offset: 0, data: &[5, 5] });
+        rx.handle(&BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: 4,
+            crc32: crc,
+        });
+        rx.handle(&BulkRequest::Chunk {
+            offset: 0,
+            data: &[5, 5],
+        });
         let r = rx.handle(&BulkRequest::Commit);
-        assert_eq!(r, BulkResponse::Nack { reason: NackReason::Incomplete, next_offset: 2 });
+        assert_eq!(
+            r,
+            BulkResponse::Nack {
+                reason: NackReason::Incomplete,
+                next_offset: 2
+            }
+        );
         assert_eq!(rx.current(), Some(&first[..]));
         // Too large, wrong target, chunk past the end.
-        let r = rx.handle(&BulkRequest::Begin { target: BulkTarget::Plan, total_len: 65, crc32: 0 });
-        assert!(matches!(r, BulkResponse::Nack { reason: NackReason::TooLarge, .. }));
-        let r = rx.handle(&BulkRequest::Begin { target: BulkTarget::Firmware, total_len: 4, crc32: 0 });
-        assert!(matches!(r, BulkResponse::Nack { reason: NackReason::BadTarget, .. }));
+        let r = rx.handle(&BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: 65,
+            crc32: 0,
+        });
+        assert!(matches!(
+            r,
+            BulkResponse::Nack {
+                reason: NackReason::TooLarge,
+                ..
+            }
+        ));
+        let r = rx.handle(&BulkRequest::Begin {
+            target: BulkTarget::Firmware,
+            total_len: 4,
+            crc32: 0,
+        });
+        assert!(matches!(
+            r,
+            BulkResponse::Nack {
+                reason: NackReason::BadTarget,
+                ..
+            }
+        ));
         assert_eq!(rx.current(), Some(&first[..]));
     }
 
@@ -487,7 +548,10 @@ mod tests {
         }
         let (mut a, mut b) = ([0u8; 64], [0u8; 64]);
         let mut rx = BulkReceiver::new(BulkTarget::Plan, &mut a, &mut b, reject);
-        assert_eq!(run(&[1, 2, 3], &mut rx, 0), Err(BulkError::Rejected(NackReason::Invalid)));
+        assert_eq!(
+            run(&[1, 2, 3], &mut rx, 0),
+            Err(BulkError::Rejected(NackReason::Invalid))
+        );
         assert_eq!(rx.current(), None);
     }
 }

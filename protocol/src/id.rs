@@ -206,7 +206,10 @@ mod tests {
     fn known_identifiers() {
         // The table in the crate docs.
         let n5 = NodeId::new(5).unwrap();
-        assert_eq!(MessageClass::EmergencyStop.id(NodeId::BROADCAST).as_raw(), 0x000);
+        assert_eq!(
+            MessageClass::EmergencyStop.id(NodeId::BROADCAST).as_raw(),
+            0x000
+        );
         assert_eq!(MessageClass::Sync.id(NodeId::BROADCAST).as_raw(), 0x080);
         assert_eq!(MessageClass::Heartbeat.id(n5).as_raw(), 0x185);
         assert_eq!(MessageClass::BulkToNode.id(n5).as_raw(), 0x505);
@@ -216,7 +219,10 @@ mod tests {
 
     #[test]
     fn unassigned_and_extended_ids_are_rejected() {
-        assert_eq!(FrameId::parse(Id::Standard(StandardId::new(0x600).unwrap())), None);
+        assert_eq!(
+            FrameId::parse(Id::Standard(StandardId::new(0x600).unwrap())),
+            None
+        );
         assert_eq!(FrameId::parse(Id::Standard(StandardId::MAX)), None);
         let ext = embedded_can::ExtendedId::new(0x185).unwrap();
         assert_eq!(FrameId::parse(Id::Extended(ext)), None);

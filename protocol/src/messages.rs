@@ -112,7 +112,9 @@ impl Faults {
             "not-homed",
             "emergency-stop",
         ];
-        (0..NAMES.len()).filter(move |&i| self.0 & (1 << i) != 0).map(|i| NAMES[i])
+        (0..NAMES.len())
+            .filter(move |&i| self.0 & (1 << i) != 0)
+            .map(|i| NAMES[i])
     }
 }
 

@@ -145,6 +145,8 @@ pub enum PlanError {
         /// Step index.
         step: u32,
     },
+    /// The header's duration differs from the last step's time.
+    DurationMismatch,
     /// The encoding buffer is too small.
     BufferTooSmall,
     /// No steps.
@@ -164,8 +166,15 @@ impl core::fmt::Display for PlanError {
             ),
             PlanError::TrailingBytes => f.write_str("bytes after the last plan step"),
             PlanError::NotFinite { step } => write!(f, "non-finite value in step {step}"),
-            PlanError::TimeNotIncreasing { step } => write!(f, "time does not increase at step {step}"),
-            PlanError::BadFinger { step } => write!(f, "sliding finger out of range in step {step}"),
+            PlanError::TimeNotIncreasing { step } => {
+                write!(f, "time does not increase at step {step}")
+            }
+            PlanError::BadFinger { step } => {
+                write!(f, "sliding finger out of range in step {step}")
+            }
+            PlanError::DurationMismatch => {
+                f.write_str("header duration differs from the last step time")
+            }
             PlanError::BufferTooSmall => f.write_str("buffer too small for the plan"),
             PlanError::Empty => f.write_str("plan has no steps"),
         }
@@ -239,25 +248,27 @@ impl<'a> PlanReader<'a> {
         let mut rest = self.steps;
         let mut previous = None;
         for i in 0..self.header.step_count {
-            let (step, r): (PlanStep, _) =
-                postcard::take_from_bytes(rest).map_err(|_| PlanError::Malformed { step: Some(i) })?;
+            let (step, r): (PlanStep, _) = postcard::take_from_bytes(rest)
+                .map_err(|_| PlanError::Malformed { step: Some(i) })?;
             step.check(i, previous)?;
             previous = Some(step.t_s);
             rest = r;
         }
-        if rest.is_empty() {
-            Ok(())
-        } else {
-            Err(PlanError::TrailingBytes)
+        if !rest.is_empty() {
+            return Err(PlanError::TrailingBytes);
         }
+        if previous != Some(self.header.duration_s) {
+            return Err(PlanError::DurationMismatch);
+        }
+        Ok(())
     }
 
     /// Iterate over the steps (stops at the first malformed one).
     pub fn steps(&self) -> impl Iterator<Item = Result<PlanStep, PlanError>> + 'a {
         let mut rest = self.steps;
         (0..self.header.step_count).map(move |i| {
-            let (step, r): (PlanStep, _) =
-                postcard::take_from_bytes(rest).map_err(|_| PlanError::Malformed { step: Some(i) })?;
+            let (step, r): (PlanStep, _) = postcard::take_from_bytes(rest)
+                .map_err(|_| PlanError::Malformed { step: Some(i) })?;
             rest = r;
             Ok(step)
         })

@@ -411,7 +411,10 @@ impl core::fmt::Display for RxError {
             RxError::Malformed => f.write_str("malformed transport frame"),
             RxError::Unexpected => f.write_str("consecutive frame without a transfer"),
             RxError::OutOfOrder { expected, got } => {
-                write!(f, "frame out of order: expected sequence {expected}, got {got}")
+                write!(
+                    f,
+                    "frame out of order: expected sequence {expected}, got {got}"
+                )
             }
             RxError::Duplicate { seq } => write!(f, "duplicate frame, sequence {seq}"),
             RxError::Truncated => f.write_str("transfer cut short"),
@@ -530,7 +533,15 @@ impl<const N: usize> Reassembler<N> {
     }
 
     fn fail(&mut self, notify: bool) {
-        if notify && matches!(self.state, RxState::Receiving { mode: Mode::FlowControlled, .. }) {
+        if notify
+            && matches!(
+                self.state,
+                RxState::Receiving {
+                    mode: Mode::FlowControlled,
+                    ..
+                }
+            )
+        {
             self.pending_flow = Some(FlowStatus::Abort);
         }
         self.state = RxState::Idle;
@@ -781,15 +792,23 @@ mod tests {
         let msg = [1u8; 40];
         let mut tx = Segmenter::new(&msg, Mode::FlowControlled).unwrap();
         let ff = tx.poll_frame(0).unwrap().unwrap();
-        assert_eq!(rx.push(ff.as_slice(), 0), Err(RxError::Oversized { len: 40 }));
+        assert_eq!(
+            rx.push(ff.as_slice(), 0),
+            Err(RxError::Oversized { len: 40 })
+        );
         let fc = rx.poll_transmit().unwrap();
-        assert_eq!(tx.on_flow_control(fc.as_slice(), 1), Err(TxError::RemoteOverflow));
+        assert_eq!(
+            tx.on_flow_control(fc.as_slice(), 1),
+            Err(TxError::RemoteOverflow)
+        );
     }
 
     #[test]
     fn sender_times_out_without_flow_control() {
         let msg = [1u8; 40];
-        let mut tx = Segmenter::new(&msg, Mode::FlowControlled).unwrap().with_timeout_us(1000);
+        let mut tx = Segmenter::new(&msg, Mode::FlowControlled)
+            .unwrap()
+            .with_timeout_us(1000);
         assert!(tx.poll_frame(0).unwrap().is_some());
         assert_eq!(tx.poll_frame(500), Ok(None));
         assert_eq!(tx.poll_frame(1001), Err(TxError::TimedOut));
@@ -815,12 +834,18 @@ mod tests {
         let mut rx = Reassembler::<64>::new();
         rx.push(frames[0].as_slice(), 0).unwrap();
         rx.push(frames[1].as_slice(), 0).unwrap();
-        assert_eq!(rx.push(frames[1].as_slice(), 0), Err(RxError::Duplicate { seq: 1 }));
+        assert_eq!(
+            rx.push(frames[1].as_slice(), 0),
+            Err(RxError::Duplicate { seq: 1 })
+        );
         let mut rx = Reassembler::<64>::new();
         rx.push(frames[0].as_slice(), 0).unwrap();
         assert_eq!(
             rx.push(frames[2].as_slice(), 0),
-            Err(RxError::OutOfOrder { expected: 1, got: 2 })
+            Err(RxError::OutOfOrder {
+                expected: 1,
+                got: 2
+            })
         );
         assert!(!rx.in_progress());
     }
@@ -841,7 +866,13 @@ mod tests {
             result = rx.push(&d, 0);
         }
         assert_eq!(result, Err(RxError::CrcMismatch));
-        let mut sf = Segmenter::new(&[1, 2, 3], Mode::Stream).unwrap().poll_frame(0).unwrap().unwrap().as_slice().to_vec();
+        let mut sf = Segmenter::new(&[1, 2, 3], Mode::Stream)
+            .unwrap()
+            .poll_frame(0)
+            .unwrap()
+            .unwrap()
+            .as_slice()
+            .to_vec();
         sf[2] ^= 1;
         assert_eq!(rx.push(&sf, 0), Err(RxError::CrcMismatch));
     }

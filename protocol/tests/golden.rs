@@ -19,9 +19,16 @@ fn check(message: Message<'_>, expected: &[u8]) {
 
 #[test]
 fn emergency_stop_and_sync() {
-    check(Message::EmergencyStop(EmergencyStop { reason: StopReason::Operator }), &[0x00]);
     check(
-        Message::EmergencyStop(EmergencyStop { reason: StopReason::NodeFault(Faults(0x0081)) }),
+        Message::EmergencyStop(EmergencyStop {
+            reason: StopReason::Operator,
+        }),
+        &[0x00],
+    );
+    check(
+        Message::EmergencyStop(EmergencyStop {
+            reason: StopReason::NodeFault(Faults(0x0081)),
+        }),
         // variant 2, then u16 0x81 as varint: 0x81 0x01
         &[0x02, 0x81, 0x01],
     );
@@ -44,7 +51,10 @@ fn nmt_heartbeat_boot() {
         &[2, 3, 0x80, 0x01, 0x03],
     );
     check(
-        Message::Boot(Boot { kind: NodeKind::TendonHand, version: [1, 2, 3] }),
+        Message::Boot(Boot {
+            kind: NodeKind::TendonHand,
+            version: [1, 2, 3],
+        }),
         &[1, 1, 2, 3],
     );
 }
@@ -54,33 +64,59 @@ fn setpoints_and_telemetry() {
     // zigzag: 1_000_000 -> 2_000_000 = 0x1E8480 -> 0x80 0x89 0x7A
     // -1 -> 1
     check(
-        Message::Setpoint(Setpoint::Axis { axis: 3, position_urad: 1_000_000, velocity_urad_s: -1 }),
+        Message::Setpoint(Setpoint::Axis {
+            axis: 3,
+            position_urad: 1_000_000,
+            velocity_urad_s: -1,
+        }),
         &[0, 3, 0x80, 0x89, 0x7A, 0x01],
     );
     check(
-        Message::Setpoint(Setpoint::Fingertip { finger: 2, tip_palm_um: [0, -2, 64] }),
+        Message::Setpoint(Setpoint::Fingertip {
+            finger: 2,
+            tip_palm_um: [0, -2, 64],
+        }),
         // 64 -> zigzag 128 -> 0x80 0x01
         &[1, 2, 0x00, 0x03, 0x80, 0x01],
     );
     check(
-        Message::Telemetry(Telemetry::Axis { axis: 0, position_urad: -3, velocity_urad_s: 2, current_ma: -1500 }),
+        Message::Telemetry(Telemetry::Axis {
+            axis: 0,
+            position_urad: -3,
+            velocity_urad_s: 2,
+            current_ma: -1500,
+        }),
         // -3 -> 5; 2 -> 4; -1500 -> 2999 = 0xBB7 -> 0xB7 0x17
         &[0, 0, 5, 4, 0xB7, 0x17],
     );
     check(
-        Message::Telemetry(Telemetry::Tendons { finger: 1, tension_cn: [100, 200, 300, 5] }),
+        Message::Telemetry(Telemetry::Tendons {
+            finger: 1,
+            tension_cn: [100, 200, 300, 5],
+        }),
         &[1, 1, 100, 0xC8, 0x01, 0xAC, 0x02, 5],
     );
     check(
-        Message::Telemetry(Telemetry::Fingertip { finger: 0, tip_palm_um: [1, 1, 1] }),
+        Message::Telemetry(Telemetry::Fingertip {
+            finger: 0,
+            tip_palm_um: [1, 1, 1],
+        }),
         &[2, 0, 2, 2, 2],
     );
     check(
-        Message::Telemetry(Telemetry::Timing { task: 4, max_exec_us: 150, overruns: 2 }),
+        Message::Telemetry(Telemetry::Timing {
+            task: 4,
+            max_exec_us: 150,
+            overruns: 2,
+        }),
         &[3, 4, 0x96, 0x01, 2],
     );
     check(
-        Message::Telemetry(Telemetry::Bus { rx_overruns: 7, tx_errors: 0, rx_errors: 128 }),
+        Message::Telemetry(Telemetry::Bus {
+            rx_overruns: 7,
+            tx_errors: 0,
+            rx_errors: 128,
+        }),
         // u8 is a single raw byte in postcard, not a varint
         &[4, 7, 0, 128],
     );
@@ -88,29 +124,48 @@ fn setpoints_and_telemetry() {
 
 #[test]
 fn exec() {
-    check(Message::ExecCommand(ExecCommand::StartAtTick { tick: 1000 }), &[0, 0xE8, 0x07]);
+    check(
+        Message::ExecCommand(ExecCommand::StartAtTick { tick: 1000 }),
+        &[0, 0xE8, 0x07],
+    );
     check(Message::ExecCommand(ExecCommand::Abort), &[3]);
     check(
-        Message::ExecStatus(ExecStatus { state: ExecState::Running, step: 17, tick: 5 }),
+        Message::ExecStatus(ExecStatus {
+            state: ExecState::Running,
+            step: 17,
+            tick: 5,
+        }),
         &[2, 17, 5],
     );
 }
 
 #[test]
 fn params() {
-    check(Message::ParamRequest(ParamRequest::Read(ParamId::HostTimeoutMs)), &[0, 1]);
+    check(
+        Message::ParamRequest(ParamRequest::Read(ParamId::HostTimeoutMs)),
+        &[0, 1],
+    );
     // 1.5f32 = 0x3FC00000, little endian
     check(
-        Message::ParamRequest(ParamRequest::Write(ParamId::VelocityGain(2), ParamValue::F32(1.5))),
+        Message::ParamRequest(ParamRequest::Write(
+            ParamId::VelocityGain(2),
+            ParamValue::F32(1.5),
+        )),
         &[1, 5, 2, 1, 0x00, 0x00, 0xC0, 0x3F],
     );
     check(
-        Message::ParamResponse(ParamResponse { id: ParamId::FirmwareVersion, result: Ok(ParamValue::U32(0x10203)) }),
+        Message::ParamResponse(ParamResponse {
+            id: ParamId::FirmwareVersion,
+            result: Ok(ParamValue::U32(0x10203)),
+        }),
         // Result::Ok = 0; U32 = 0; 0x10203 = 66051 -> 0x83 0x84 0x04
         &[13, 0, 0, 0x83, 0x84, 0x04],
     );
     check(
-        Message::ParamResponse(ParamResponse { id: ParamId::TensionMaxN, result: Err(ParamError::OutOfRange) }),
+        Message::ParamResponse(ParamResponse {
+            id: ParamId::TensionMaxN,
+            result: Err(ParamError::OutOfRange),
+        }),
         &[12, 1, 3],
     );
 }
@@ -118,23 +173,36 @@ fn params() {
 #[test]
 fn bulk() {
     check(
-        Message::BulkRequest(BulkRequest::Begin { target: BulkTarget::Plan, total_len: 65536, crc32: 0xCBF43926 }),
+        Message::BulkRequest(BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: 65536,
+            crc32: 0xCBF43926,
+        }),
         // 65536 -> 0x80 0x80 0x04; 0xCBF43926 -> 0xA6 0xF2 0xD0 0xDF 0x0C
         &[0, 0, 0x80, 0x80, 0x04, 0xA6, 0xF2, 0xD0, 0xDF, 0x0C],
     );
     check(
-        Message::BulkRequest(BulkRequest::Chunk { offset: 1024, data: &[9, 8, 7] }),
+        Message::BulkRequest(BulkRequest::Chunk {
+            offset: 1024,
+            data: &[9, 8, 7],
+        }),
         &[1, 0x80, 0x08, 3, 9, 8, 7],
     );
     check(Message::BulkRequest(BulkRequest::Commit), &[2]);
     check(Message::BulkRequest(BulkRequest::Activate), &[3]);
     check(Message::BulkRequest(BulkRequest::Abort), &[4]);
     check(
-        Message::BulkResponse(BulkResponse::Ack { stage: BulkStage::Receiving, next_offset: 2048 }),
+        Message::BulkResponse(BulkResponse::Ack {
+            stage: BulkStage::Receiving,
+            next_offset: 2048,
+        }),
         &[0, 1, 0x80, 0x10],
     );
     check(
-        Message::BulkResponse(BulkResponse::Nack { reason: NackReason::CrcMismatch, next_offset: 0 }),
+        Message::BulkResponse(BulkResponse::Nack {
+            reason: NackReason::CrcMismatch,
+            next_offset: 0,
+        }),
         &[1, 7, 0],
     );
 }
@@ -186,4 +254,75 @@ fn schema_hash_is_pinned() {
 fn every_class_has_a_golden_case() {
     // Guard: a new class must get a golden case above.
     assert_eq!(MessageClass::ALL.len(), 13);
+}
+
+#[test]
+fn plan_json_mirror_round_trips_and_names_the_fields() {
+    use protocol::plan::Plan;
+    let step = PlanStep {
+        t_s: 0.25,
+        object_pose_world: Pose {
+            pos_m: [0.5, 0.0, 0.3],
+            quat_wxyz: [1.0, 0.0, 0.0, 0.0],
+        },
+        sliding_finger: 2,
+        fingertip_palm_m: [[0.01, 0.02, 0.09]; 3],
+        finger_joints_rad: [[0.1, 0.2, 0.3]; 3],
+        arm_joints_rad: [0.0, -0.5, 0.9, 0.0, 0.8, 0.1],
+    };
+    let plan = Plan::new(vec![step]);
+    let json = serde_json::to_string(&plan).unwrap();
+    for field in [
+        "object_pose_world",
+        "fingertip_palm_m",
+        "arm_joints_rad",
+        "schema_hash",
+        "sliding_finger",
+    ] {
+        assert!(json.contains(field), "{field} missing in {json}");
+    }
+    let back: Plan = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, plan);
+    assert_eq!(Plan::decode(&back.encode().unwrap()).unwrap(), plan);
+}
+
+#[test]
+fn plan_header_must_match_steps() {
+    use protocol::plan::{Plan, PlanError};
+    let step = |t| PlanStep {
+        t_s: t,
+        object_pose_world: Pose::IDENTITY,
+        sliding_finger: 255,
+        fingertip_palm_m: [[0.0; 3]; 3],
+        finger_joints_rad: [[0.0; 3]; 3],
+        arm_joints_rad: [0.0; 6],
+    };
+    let mut plan = Plan::new(vec![step(0.0), step(0.1)]);
+    plan.header.duration_s = 5.0;
+    let mut buf = vec![0u8; 1024];
+    let hlen = postcard::to_slice(&plan.header, &mut buf).unwrap().len();
+    let mut bytes = buf[..hlen].to_vec();
+    for s in &plan.steps {
+        bytes.extend_from_slice(postcard::to_slice(s, &mut buf).unwrap());
+    }
+    assert_eq!(Plan::decode(&bytes), Err(PlanError::DurationMismatch));
+    // Times must increase; sliding finger must exist.
+    assert_eq!(
+        Plan::new(vec![step(0.1), step(0.1)]).encode(),
+        Err(PlanError::TimeNotIncreasing { step: 1 })
+    );
+    let mut bad = step(0.0);
+    bad.sliding_finger = 3;
+    assert_eq!(
+        Plan::new(vec![bad]).encode(),
+        Err(PlanError::BadFinger { step: 0 })
+    );
+    bad.sliding_finger = 0;
+    bad.arm_joints_rad[2] = f32::NAN;
+    assert_eq!(
+        Plan::new(vec![bad]).encode(),
+        Err(PlanError::NotFinite { step: 0 })
+    );
+    assert_eq!(Plan::new(vec![]).encode(), Err(PlanError::Empty));
+    assert_eq!(Plan::decode(b"XPLN...."), Err(PlanError::NotAPlan));
 }

@@ -37,7 +37,9 @@ fn param_value() -> impl Strategy<Value = ParamValue> {
     // NaN != NaN would fail equality; every other float must round-trip exactly.
     prop_oneof![
         any::<u32>().prop_map(ParamValue::U32),
-        any::<f32>().prop_filter("not NaN", |f| !f.is_nan()).prop_map(ParamValue::F32),
+        any::<f32>()
+            .prop_filter("not NaN", |f| !f.is_nan())
+            .prop_map(ParamValue::F32),
     ]
 }
 
@@ -62,8 +64,12 @@ fn drive_state() -> impl Strategy<Value = DriveState> {
 /// Messages that own their data (bulk chunks are tested separately).
 fn message() -> impl Strategy<Value = Message<'static>> {
     prop_oneof![
-        prop_oneof![Just(StopReason::Operator), Just(StopReason::HostFault), faults().prop_map(StopReason::NodeFault)]
-            .prop_map(|reason| Message::EmergencyStop(EmergencyStop { reason })),
+        prop_oneof![
+            Just(StopReason::Operator),
+            Just(StopReason::HostFault),
+            faults().prop_map(StopReason::NodeFault)
+        ]
+        .prop_map(|reason| Message::EmergencyStop(EmergencyStop { reason })),
         any::<u32>().prop_map(|tick| Message::Sync(Sync { tick })),
         (0u8..7).prop_map(|i| Message::Nmt(
             [
@@ -76,24 +82,52 @@ fn message() -> impl Strategy<Value = Message<'static>> {
                 NmtCommand::ClearFaults
             ][i as usize]
         )),
-        (node_state(), drive_state(), any::<u32>(), faults())
-            .prop_map(|(state, drive, uptime_s, faults)| Message::Heartbeat(Heartbeat { state, drive, uptime_s, faults })),
-        (any::<u8>(), any::<i32>(), any::<i32>()).prop_map(|(axis, position_urad, velocity_urad_s)| Message::Setpoint(
-            Setpoint::Axis { axis, position_urad, velocity_urad_s }
+        (node_state(), drive_state(), any::<u32>(), faults()).prop_map(
+            |(state, drive, uptime_s, faults)| Message::Heartbeat(Heartbeat {
+                state,
+                drive,
+                uptime_s,
+                faults
+            })
+        ),
+        (any::<u8>(), any::<i32>(), any::<i32>()).prop_map(
+            |(axis, position_urad, velocity_urad_s)| Message::Setpoint(Setpoint::Axis {
+                axis,
+                position_urad,
+                velocity_urad_s
+            })
+        ),
+        (any::<u8>(), any::<[i32; 3]>()).prop_map(|(finger, tip_palm_um)| Message::Setpoint(
+            Setpoint::Fingertip {
+                finger,
+                tip_palm_um
+            }
         )),
-        (any::<u8>(), any::<[i32; 3]>())
-            .prop_map(|(finger, tip_palm_um)| Message::Setpoint(Setpoint::Fingertip { finger, tip_palm_um })),
-        (any::<u8>(), any::<i32>(), any::<i32>(), any::<i16>()).prop_map(|(axis, p, v, c)| Message::Telemetry(
-            Telemetry::Axis { axis, position_urad: p, velocity_urad_s: v, current_ma: c }
+        (any::<u8>(), any::<i32>(), any::<i32>(), any::<i16>()).prop_map(|(axis, p, v, c)| {
+            Message::Telemetry(Telemetry::Axis {
+                axis,
+                position_urad: p,
+                velocity_urad_s: v,
+                current_ma: c,
+            })
+        }),
+        (any::<u8>(), any::<[u16; 4]>()).prop_map(|(finger, tension_cn)| Message::Telemetry(
+            Telemetry::Tendons { finger, tension_cn }
         )),
-        (any::<u8>(), any::<[u16; 4]>())
-            .prop_map(|(finger, tension_cn)| Message::Telemetry(Telemetry::Tendons { finger, tension_cn })),
-        (any::<u8>(), any::<u32>(), any::<u32>()).prop_map(|(task, max_exec_us, overruns)| Message::Telemetry(
-            Telemetry::Timing { task, max_exec_us, overruns }
-        )),
-        (any::<u32>(), any::<u8>(), any::<u8>()).prop_map(|(rx_overruns, tx_errors, rx_errors)| Message::Telemetry(
-            Telemetry::Bus { rx_overruns, tx_errors, rx_errors }
-        )),
+        (any::<u8>(), any::<u32>(), any::<u32>()).prop_map(|(task, max_exec_us, overruns)| {
+            Message::Telemetry(Telemetry::Timing {
+                task,
+                max_exec_us,
+                overruns,
+            })
+        }),
+        (any::<u32>(), any::<u8>(), any::<u8>()).prop_map(|(rx_overruns, tx_errors, rx_errors)| {
+            Message::Telemetry(Telemetry::Bus {
+                rx_overruns,
+                tx_errors,
+                rx_errors,
+            })
+        }),
         any::<u32>().prop_map(|tick| Message::ExecCommand(ExecCommand::StartAtTick { tick })),
         (any::<u32>(), any::<u32>()).prop_map(|(step, tick)| Message::ExecStatus(ExecStatus {
             state: ExecState::Running,
@@ -101,20 +135,31 @@ fn message() -> impl Strategy<Value = Message<'static>> {
             tick
         })),
         param_id().prop_map(|id| Message::ParamRequest(ParamRequest::Read(id))),
-        (param_id(), param_value()).prop_map(|(id, v)| Message::ParamRequest(ParamRequest::Write(id, v))),
-        (param_id(), param_value()).prop_map(|(id, v)| Message::ParamResponse(ParamResponse { id, result: Ok(v) })),
-        (param_id()).prop_map(|id| Message::ParamResponse(ParamResponse { id, result: Err(ParamError::ReadOnly) })),
-        (any::<u32>(), any::<u32>()).prop_map(|(total_len, crc32)| Message::BulkRequest(BulkRequest::Begin {
-            target: BulkTarget::Firmware,
-            total_len,
-            crc32
+        (param_id(), param_value())
+            .prop_map(|(id, v)| Message::ParamRequest(ParamRequest::Write(id, v))),
+        (param_id(), param_value())
+            .prop_map(|(id, v)| Message::ParamResponse(ParamResponse { id, result: Ok(v) })),
+        (param_id()).prop_map(|id| Message::ParamResponse(ParamResponse {
+            id,
+            result: Err(ParamError::ReadOnly)
         })),
+        (any::<u32>(), any::<u32>()).prop_map(|(total_len, crc32)| Message::BulkRequest(
+            BulkRequest::Begin {
+                target: BulkTarget::Firmware,
+                total_len,
+                crc32
+            }
+        )),
         any::<u32>().prop_map(|next_offset| Message::BulkResponse(BulkResponse::Ack {
             stage: BulkStage::Receiving,
             next_offset
         })),
         (any::<u8>(), any::<[u8; 3]>()).prop_map(|(k, version)| Message::Boot(Boot {
-            kind: if k % 2 == 0 { NodeKind::ArcAxes } else { NodeKind::TendonHand },
+            kind: if k % 2 == 0 {
+                NodeKind::ArcAxes
+            } else {
+                NodeKind::TendonHand
+            },
             version
         })),
     ]
@@ -160,7 +205,9 @@ fn transfer_over(bus: &VirtualBus, messages: &[Vec<u8>], mode: Mode) -> Vec<Vec<
     let mut delivered = Vec::new();
     let mut t = 0u64;
     for m in messages {
-        let Ok(mut seg) = Segmenter::new(m, mode) else { continue };
+        let Ok(mut seg) = Segmenter::new(m, mode) else {
+            continue;
+        };
         seg = seg.with_timeout_us(2_000);
         loop {
             t += 10;
