@@ -1,0 +1,1 @@
+//! Placeholder (issue 7, in progress).
