@@ -161,6 +161,10 @@ pub struct SyncPoint {
 pub struct NodeStats {
     /// Frames received.
     pub rx_frames: u32,
+    /// Receive overruns the CAN controller reported (frames lost before we read them).
+    pub rx_overruns: u32,
+    /// Other receive errors the CAN controller reported.
+    pub rx_errors: u32,
     /// Frames ignored (not for this node, unknown class, wrong direction).
     pub rx_ignored: u32,
     /// Transport errors while reassembling.
@@ -194,6 +198,7 @@ pub struct Node<'s, A: Application, F: Frame> {
     stats: NodeStats,
     sync: Option<SyncPoint>,
     outbox: Outbox,
+    reported_overruns: u32,
 }
 
 fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
@@ -233,6 +238,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             stats: NodeStats::default(),
             sync: None,
             outbox: Outbox::default(),
+            reported_overruns: 0,
         }
     }
 
@@ -341,7 +347,16 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         for _ in 0..32 {
             match can.receive() {
                 Ok(frame) => self.on_frame(&frame, now_us),
-                Err(_) => break,
+                Err(nb::Error::WouldBlock) => break,
+                Err(nb::Error::Other(e)) => {
+                    // The controller lost frames (or saw a bus error); frames still
+                    // queued follow, so keep reading.
+                    if embedded_can::Error::kind(&e) == embedded_can::ErrorKind::Overrun {
+                        self.stats.rx_overruns += 1;
+                    } else {
+                        self.stats.rx_errors += 1;
+                    }
+                }
             }
         }
         let receivers: [&mut dyn Reassemble; 4] = [
@@ -380,6 +395,16 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         if now_us.saturating_sub(self.last_heartbeat_us) >= period_us {
             self.last_heartbeat_us = now_us;
             self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+            if self.stats.rx_overruns != self.reported_overruns {
+                // Overruns are reported, not latched as a fault: the protocol's
+                // transfers recover from lost frames on their own.
+                self.reported_overruns = self.stats.rx_overruns;
+                self.send(&Message::Telemetry(protocol::Telemetry::Bus {
+                    rx_overruns: self.stats.rx_overruns,
+                    tx_errors: 0,
+                    rx_errors: self.stats.rx_errors.min(255) as u8,
+                }));
+            }
         }
         self.flush(can);
     }
