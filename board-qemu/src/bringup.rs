@@ -14,11 +14,13 @@ use crate::frame::CanFrame;
 use crate::println;
 use crate::sja1000::Error;
 use embedded_can::nb::Can;
-use embedded_can::{Frame, Id};
+use embedded_can::{Frame, Id, StandardId};
 use heapless::Deque;
 
 /// Heartbeat period.
 pub const HEARTBEAT_PERIOD_US: u64 = 100_000;
+/// Frames drained per loop iteration at most.
+pub const MAX_RX_PER_ITERATION: usize = 16;
 /// Stats line period.
 pub const STATS_PERIOD_US: u64 = 1_000_000;
 
@@ -28,6 +30,8 @@ pub fn run(mut board: Board) -> ! {
     let hb_id = 0x700 + node;
     let rx_id = 0x600 + node;
     let echo_id = 0x580 + node;
+    let rx_sid = StandardId::new(rx_id);
+    let echo_sid = StandardId::new(echo_id);
     let mut queue: Deque<CanFrame, 32> = Deque::new();
     let mut echoed: u32 = 0;
     let mut heartbeats: u32 = 0;
@@ -45,25 +49,16 @@ pub fn run(mut board: Board) -> ! {
     let mut next_hb = board.clock.now_us() + HEARTBEAT_PERIOD_US;
     let mut next_stats = board.clock.now_us() + STATS_PERIOD_US;
     loop {
-        // Drain the receiver first: the QEMU SJA1000 FIFO is only 64 bytes.
-        loop {
+        // Drain the receiver first (the QEMU SJA1000 FIFO is only 64 bytes), bounded so
+        // that a continuous flood cannot starve the heartbeat.
+        for _ in 0..MAX_RX_PER_ITERATION {
             match board.can.receive() {
                 Ok(f) => {
-                    if f.id()
-                        == Id::Standard(
-                            embedded_can::StandardId::new(rx_id)
-                                .unwrap_or(embedded_can::StandardId::ZERO),
-                        )
-                        && !f.is_extended()
-                    {
-                        let reply = if f.is_remote_frame() {
-                            CanFrame::new_remote(
-                                embedded_can::StandardId::new(echo_id)
-                                    .unwrap_or(embedded_can::StandardId::ZERO),
-                                f.dlc(),
-                            )
-                        } else {
-                            CanFrame::new_standard(echo_id, f.data())
+                    if rx_sid.is_some_and(|sid| f.id() == Id::Standard(sid)) {
+                        let reply = match (f.is_remote_frame(), echo_sid) {
+                            (true, Some(sid)) => CanFrame::new_remote(sid, f.dlc()),
+                            (false, Some(sid)) => CanFrame::new(sid, f.data()),
+                            (_, None) => None,
                         };
                         if let Some(r) = reply {
                             if queue.push_back(r).is_err() {

@@ -53,9 +53,9 @@ pub fn find_kernel() -> Result<(PathBuf, String)> {
                 .join(rel)
                 .join("modules.dep")
                 .exists()
-            {
-                found.push((rel.to_string(), e.path()));
-            }
+        {
+            found.push((rel.to_string(), e.path()));
+        }
     }
     found.sort();
     found
@@ -110,9 +110,10 @@ fn decompress_xz(file: &Path) -> Option<Vec<u8>> {
         .ok();
     // xz exits 0 (or 2 for a warning about trailing garbage) with the data on stdout.
     if let Some(o) = xz
-        && !o.stdout.is_empty() {
-            return Some(o.stdout);
-        }
+        && !o.stdout.is_empty()
+    {
+        return Some(o.stdout);
+    }
     let script = "import lzma,sys\nd=lzma.LZMADecompressor()\nsys.stdout.buffer.write(d.decompress(open(sys.argv[1],'rb').read()))";
     let py = Command::new("python3")
         .args(["-c", script])
@@ -148,9 +149,10 @@ pub fn module_closure(modules_dep: &str, wanted: &[&str]) -> BTreeSet<String> {
     let mut stack: Vec<String> = wanted.iter().map(|w| w.replace('-', "_")).collect();
     while let Some(name) = stack.pop() {
         if let Some((path, d)) = deps.get(&name)
-            && out.insert(path.clone()) {
-                stack.extend(d.iter().map(|p| module_name(p)));
-            }
+            && out.insert(path.clone())
+        {
+            stack.extend(d.iter().map(|p| module_name(p)));
+        }
     }
     out
 }
@@ -253,10 +255,11 @@ pub fn build_initramfs(release: &str, out: &Path) -> Result<()> {
     let mut dep_out = String::new();
     for line in dep.lines() {
         if let Some((m, _)) = line.split_once(':')
-            && closure.contains(m) {
-                dep_out.push_str(line);
-                dep_out.push('\n');
-            }
+            && closure.contains(m)
+        {
+            dep_out.push_str(line);
+            dep_out.push('\n');
+        }
     }
     for m in &closure {
         let bytes = fs::read(mdir.join(m)).map_err(Error::io(format!("read module {m}")))?;
@@ -308,6 +311,16 @@ pub fn prepare(dir: &Path) -> Result<VmAssets> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn init_script_loads_every_module_and_reports_status() {
+        let s = init_script();
+        for m in MODULES {
+            assert!(s.contains(m), "{m}");
+        }
+        assert!(s.contains("seek=244"), "isa-debug-exit port 0xf4");
+        assert!(s.contains("qt_run"));
+    }
 
     #[test]
     fn closure_follows_dependencies_and_normalises_names() {

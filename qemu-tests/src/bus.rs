@@ -143,9 +143,10 @@ impl HostBus {
                 ));
             }
             if let Some(rx) = self.recv(left)?
-                && pred(&rx.frame) {
-                    return Ok(rx);
-                }
+                && pred(&rx.frame)
+            {
+                return Ok(rx);
+            }
         }
     }
 
@@ -194,15 +195,14 @@ impl HostBus {
                 ));
             }
             if let Some(rx) = self.recv(left)?
-                && let Some(id) = std_id(&rx.frame) {
-                    for n in nodes {
-                        if id == ids::HEARTBEAT_BASE + u16::from(*n)
-                            && rx.frame.data() == [ids::BOOT]
-                        {
-                            got.entry(*n).or_insert_with(|| rx.clone());
-                        }
+                && let Some(id) = std_id(&rx.frame)
+            {
+                for n in nodes {
+                    if id == ids::HEARTBEAT_BASE + u16::from(*n) && rx.frame.data() == [ids::BOOT] {
+                        got.entry(*n).or_insert_with(|| rx.clone());
                     }
                 }
+            }
         }
         Ok(got)
     }

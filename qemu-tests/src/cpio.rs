@@ -83,3 +83,29 @@ impl Cpio {
         self.buf
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Cpio;
+
+    #[test]
+    fn newc_layout_is_aligned_and_terminated() {
+        let mut c = Cpio::new();
+        c.dir("bin");
+        c.file("/bin/x", 0o755, b"hello");
+        c.char_dev("dev/console", 5, 1);
+        let a = c.finish();
+        assert!(a.starts_with(b"070701"));
+        assert_eq!(a.len() % 4, 0);
+        let text = String::from_utf8_lossy(&a);
+        assert!(text.contains("bin/x\0"));
+        assert!(!text.contains("/bin/x"), "leading slash must be stripped");
+        assert!(text.contains("TRAILER!!!\0"));
+        // File size field of the second entry (after magic + 6 fields) is 5.
+        let second = text
+            .find("070701")
+            .and_then(|i| text[i + 6..].find("070701").map(|j| i + 6 + j))
+            .unwrap();
+        assert_eq!(&text[second + 6 + 6 * 8..second + 6 + 7 * 8], "00000005");
+    }
+}

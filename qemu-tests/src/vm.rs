@@ -157,9 +157,10 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
                     let Ok(line) = line else { break };
                     let line = line.trim_end_matches('\r').to_string();
                     if line.starts_with("init: ready")
-                        && let Ok(mut r) = ready.lock() {
-                            r.get_or_insert(start.elapsed());
-                        }
+                        && let Ok(mut r) = ready.lock()
+                    {
+                        r.get_or_insert(start.elapsed());
+                    }
                     if echo {
                         println!("vm| {line}");
                     }

@@ -51,12 +51,13 @@ fn both_images_boot_and_heartbeat() {
     while seen.values().filter(|v| v.len() >= 5).count() < 2 {
         assert!(Instant::now() < deadline, "heartbeats missing: {seen:?}");
         if let Some(rx) = bus.recv(Duration::from_millis(200)).expect("recv")
-            && let Some(id) = std_id(&rx.frame) {
-                use embedded_can::Frame;
-                if (0x701..=0x77F).contains(&id) && rx.frame.data() == [ids::OPERATIONAL] {
-                    seen.entry((id - 0x700) as u8).or_default().push(rx.at);
-                }
+            && let Some(id) = std_id(&rx.frame)
+        {
+            use embedded_can::Frame;
+            if (0x701..=0x77F).contains(&id) && rx.frame.data() == [ids::OPERATIONAL] {
+                seen.entry((id - 0x700) as u8).or_default().push(rx.at);
             }
+        }
     }
     for (node, times) in &seen {
         let gaps: Vec<f64> = times
@@ -163,15 +164,19 @@ fn kernel_sja1000_driver_and_can_utils_interop() {
         .echo(0x11, &[0xC0, 0xFF, 0xEE], STEP)
         .expect("echo via kernel driver");
     println!("echo via kernel sja1000 driver: {rtt:?}");
-    // can-utils: candump on can0 waits for the reply to a cansend on can0.
-    let dump = std::process::Command::new("candump")
+    // can-utils: candump on can0 waits for the reply to a cansend on can0. candump has no
+    // ready signal, so the request is repeated until candump has seen one reply.
+    let mut dump = std::process::Command::new("candump")
         .args(["-L", "-n", "1", "-T", "8000", "can0,591:7FF"])
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("candump");
-    std::thread::sleep(Duration::from_millis(300)); // candump has no ready signal; the reply only comes after cansend.
-    run("cansend", &["can0", "611#DEADBEEF"]);
-    let out = dump.wait_with_output().expect("candump output");
+    let deadline = Instant::now() + Duration::from_secs(8);
+    while dump.try_wait().expect("candump status").is_none() && Instant::now() < deadline {
+        run("cansend", &["can0", "611#DEADBEEF"]);
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let out = dump.wait_with_output().expect("candump output"); // -T bounds it
     let text = String::from_utf8_lossy(&out.stdout);
     println!("candump: {}", text.trim());
     assert!(text.contains("591#DEADBEEF"), "candump saw: {text:?}");

@@ -136,14 +136,16 @@ fn firmware_echo_rtt_and_throughput() {
             sent += 1;
         }
         if let Some(rx) = bus.recv(Duration::from_millis(50)).expect("recv")
-            && std_id(&rx.frame) == Some(rep) && rx.frame.data().len() == 8 {
-                let d = rx.frame.data();
-                let seq = u32::from_le_bytes([d[0], d[1], d[2], d[3]]);
-                if let Some(pos) = outstanding.iter().position(|(s, _)| *s == seq) {
-                    outstanding.remove(pos);
-                    done += 1;
-                }
+            && std_id(&rx.frame) == Some(rep)
+            && rx.frame.data().len() == 8
+        {
+            let d = rx.frame.data();
+            let seq = u32::from_le_bytes([d[0], d[1], d[2], d[3]]);
+            if let Some(pos) = outstanding.iter().position(|(s, _)| *s == seq) {
+                outstanding.remove(pos);
+                done += 1;
             }
+        }
         // Requests older than 500 ms count as lost.
         while outstanding
             .front()
