@@ -559,8 +559,11 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     }
 
     fn on_param(&mut self, req: &ParamRequest) -> ParamResponse {
+        let committed = self.plan.committed();
         let shell_value = |id: ParamId, cfg: &NodeConfig| -> Option<ParamValue> {
             Some(ParamValue::U32(match id {
+                ParamId::PlanCrc32 => committed.map_or(0, |c| c.crc32),
+                ParamId::PlanLength => committed.map_or(0, |c| c.len as u32),
                 ParamId::HeartbeatPeriodMs => cfg.heartbeat_period_ms,
                 ParamId::HostTimeoutMs => cfg.host_timeout_ms,
                 ParamId::FirmwareVersion => {
@@ -664,5 +667,45 @@ impl<const N: usize> Reassemble for Reassembler<N> {
     }
     fn poll_timeout_dyn(&mut self, now_us: u64) -> Result<(), RxError> {
         self.poll_timeout(now_us)
+    }
+}
+
+/// An application with nothing to control: the shell alone (bus bring-up, protocol
+/// tests, boards whose control firmware is not wired yet). It has no parameters of its
+/// own, accepts plans and reports execution as armed when a plan is present.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ShellOnly {
+    /// Length of the last committed plan.
+    pub committed_len: Option<usize>,
+}
+
+impl Application for ShellOnly {
+    fn read_param(&self, _: ParamId) -> Result<ParamValue, ParamError> {
+        Err(ParamError::Unknown)
+    }
+    fn write_param(&mut self, _: ParamId, _: ParamValue, _: NodeState) -> Result<(), ParamError> {
+        Err(ParamError::Unknown)
+    }
+    fn enter_safe_state(&mut self, _: Faults) {}
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        Ok(())
+    }
+    fn on_setpoint(&mut self, _: &Setpoint) {}
+    fn on_exec(&mut self, _: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+        ExecStatus {
+            state: if plan.is_some() {
+                protocol::messages::ExecState::Armed
+            } else {
+                protocol::messages::ExecState::Idle
+            },
+            step: 0,
+            tick: 0,
+        }
+    }
+    fn on_plan_committed(&mut self, plan: &[u8]) {
+        self.committed_len = Some(plan.len());
+    }
+    fn faults(&self) -> Faults {
+        Faults::NONE
     }
 }

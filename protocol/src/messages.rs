@@ -296,6 +296,10 @@ pub enum ParamId {
     TensionMaxN,
     /// Firmware version as 0x00MMmmpp (u32, read only).
     FirmwareVersion,
+    /// CRC-32 of the committed plan, 0 when none (u32, read only).
+    PlanCrc32,
+    /// Length in bytes of the committed plan, 0 when none (u32, read only).
+    PlanLength,
 }
 
 /// The type of a parameter's value.
@@ -315,14 +319,19 @@ impl ParamId {
             | ParamId::HostTimeoutMs
             | ParamId::SyncPeriodUs
             | ParamId::TelemetryPeriodMs
-            | ParamId::FirmwareVersion => ValueType::U32,
+            | ParamId::FirmwareVersion
+            | ParamId::PlanCrc32
+            | ParamId::PlanLength => ValueType::U32,
             _ => ValueType::F32,
         }
     }
 
     /// Whether writes are refused.
     pub const fn read_only(self) -> bool {
-        matches!(self, ParamId::FirmwareVersion)
+        matches!(
+            self,
+            ParamId::FirmwareVersion | ParamId::PlanCrc32 | ParamId::PlanLength
+        )
     }
 }
 

@@ -30,6 +30,8 @@ fn param_id() -> impl Strategy<Value = ParamId> {
         Just(ParamId::TensionMinN),
         Just(ParamId::TensionMaxN),
         Just(ParamId::FirmwareVersion),
+        Just(ParamId::PlanCrc32),
+        Just(ParamId::PlanLength),
     ]
 }
 
