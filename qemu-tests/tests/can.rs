@@ -89,6 +89,25 @@ fn echo_round_trip() {
         rtts[rtts.len() / 2],
         rtts[rtts.len() - 1]
     );
+
+    // An extended frame with the same numeric id is not a request: no reply. A standard
+    // request sent right after it is answered, so the extended one was seen and ignored.
+    use embedded_can::{ExtendedId, Frame, StandardId};
+    let ext = socketcan::CanFrame::new(ExtendedId::new(0x611).unwrap(), &[0xEE]).unwrap();
+    bus.send_frame(&ext).expect("send extended");
+    bus.send(0x611, &[0x42]).expect("send");
+    let rx = bus
+        .wait_for("reply 0x591", STEP, |f| std_id(f) == Some(0x591))
+        .expect("reply");
+    assert_eq!(rx.frame.data(), [0x42], "the extended frame was echoed");
+
+    // Remote request (DLC 0) is answered with a remote frame.
+    let rtr = socketcan::CanFrame::new_remote(StandardId::new(0x611).unwrap(), 0).unwrap();
+    bus.send_frame(&rtr).expect("send rtr");
+    let rx = bus
+        .wait_for("remote reply 0x591", STEP, |f| std_id(f) == Some(0x591))
+        .expect("remote reply");
+    assert!(rx.frame.is_remote_frame(), "reply is not a remote frame");
     drop(c);
 }
 
