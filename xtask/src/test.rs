@@ -6,12 +6,16 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Debian packages the QEMU tests need.
-pub const PACKAGES: [&str; 4] = [
+/// Debian packages the QEMU tests need. `iproute2` (`/usr/sbin/ip`, used by the VM's init
+/// to create `vcan0` and set CAN bitrates) and `xz-utils` (to decompress the kernel) are
+/// on most Debian systems already, but not guaranteed in minimal images.
+pub const PACKAGES: [&str; 6] = [
     "qemu-system-x86",
     "linux-image-amd64",
     "busybox-static",
     "can-utils",
+    "iproute2",
+    "xz-utils",
 ];
 
 /// Crates whose `--no-default-features` build proves they are no_std.
