@@ -1,0 +1,509 @@
+//! Simulated plants implementing the hardware traits, so the controller code runs
+//! against them unchanged: a single-axis drive model ([`AxisPlant`], cheap, for axis
+//! tests) and the full PUMA 560 ([`PumaPlant`], robot-model forward dynamics with the
+//! reflected rotor inertia, viscous and Coulomb friction, current limits, encoder
+//! quantisation, index pulses, potentiometers and an optional stiff wall).
+//!
+//! Integration: semi-implicit (symplectic) Euler at a fixed step
+//! (`v += a dt; q += v dt`), [`PLANT_DT_S`] by default. Coulomb friction is smoothed
+//! linearly below [`COULOMB_SMOOTHING_RAD_S`] to keep the fixed-step integration free
+//! of chatter. The current loops are ideal (the DAC reference is the motor current),
+//! saturated at each drive's current limit.
+
+use crate::drive::AxisDrive;
+use crate::hw::{CHANNELS, CurrentOutput, EncoderInput, ForceSensor, IndexSensor};
+use nalgebra::{SVector, Vector3};
+use robot_model::{DriveTerms, Puma560};
+
+/// Default plant integration step, s (10 kHz, the axis loop rate).
+pub const PLANT_DT_S: f64 = 1.0e-4;
+/// Coulomb friction is `Tc * clamp(qd / v, -1, 1)` with this `v`, rad/s.
+pub const COULOMB_SMOOTHING_RAD_S: f64 = 0.01;
+/// Width of the simulated index pulse, encoder counts.
+pub const INDEX_WIDTH_COUNTS: f64 = 4.0;
+
+fn coulomb(tc_pos: f64, tc_neg: f64, qd: f64) -> f64 {
+    let s = (qd / COULOMB_SMOOTHING_RAD_S).clamp(-1.0, 1.0);
+    if s >= 0.0 { tc_pos * s } else { -tc_neg * s }
+}
+
+fn encoder_counts(drive: &AxisDrive, q_rad: f64, q_power_on_rad: f64) -> i32 {
+    let c = (q_rad - q_power_on_rad) / drive.rad_per_count();
+    libm::floor(c) as i64 as i32
+}
+
+fn index_level(drive: &AxisDrive, q_rad: f64) -> bool {
+    // Motor angle in counts modulo one revolution.
+    let motor_counts = drive.gear_ratio * q_rad / (2.0 * core::f64::consts::PI)
+        * drive.counts_per_motor_rev as f64;
+    let m = motor_counts
+        - libm::floor(motor_counts / drive.counts_per_motor_rev as f64)
+            * drive.counts_per_motor_rev as f64;
+    m < INDEX_WIDTH_COUNTS
+}
+
+fn pot_reading(q_rad: f64, axis: usize) -> f64 {
+    // Deterministic "noise": a few milliradians of non-linearity.
+    q_rad + 0.003 * libm::sin(7.0 * q_rad + axis as f64)
+}
+
+/// Parameters of one simulated axis (link side).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisPlantParams {
+    /// Drive (gear, encoder, kt, current limit).
+    pub drive: AxisDrive,
+    /// Total link-side inertia incl. rotor, kg m^2.
+    pub inertia_kgm2: f64,
+    /// Viscous friction, N m s / rad (link side).
+    pub viscous_nms_per_rad: f64,
+    /// Coulomb friction for positive/negative motion, N m (link side, both >= 0).
+    pub coulomb_nm: [f64; 2],
+    /// Gravity torque amplitude: `tau_g = gravity_nm * cos(q)`, N m.
+    pub gravity_nm: f64,
+}
+
+impl AxisPlantParams {
+    /// Joint `joint` of the PUMA with the inertia at the nominal pose, its friction
+    /// and no gravity.
+    pub fn puma560(arm: &Puma560, joint: usize) -> Self {
+        let drive = crate::drive::puma560_drives(arm)[joint];
+        let d = &arm.drives[joint];
+        let g = libm::fabs(d.gear_ratio);
+        AxisPlantParams {
+            drive,
+            inertia_kgm2: drive.inertia_nominal_kgm2,
+            viscous_nms_per_rad: drive.viscous_nominal_nms_per_rad,
+            coulomb_nm: [g * d.tc_pos_nm, -g * d.tc_neg_nm],
+            gravity_nm: 0.0,
+        }
+    }
+}
+
+/// One simulated axis: `J qdd = G kt i - B qd - Tc(qd) - tau_g(q)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisPlant {
+    /// Parameters (may be changed during a run, e.g. a payload change).
+    pub params: AxisPlantParams,
+    /// Joint angle, rad.
+    pub q_rad: f64,
+    /// Joint rate, rad/s.
+    pub qd_rad_s: f64,
+    /// Applied (limited) current, A.
+    pub current_a: f64,
+    /// External disturbance torque, N m.
+    pub disturbance_nm: f64,
+    q_power_on_rad: f64,
+}
+
+impl AxisPlant {
+    /// At rest at `q_rad`; the encoder counts from 0 at this angle.
+    pub fn new(params: AxisPlantParams, q_rad: f64) -> Self {
+        AxisPlant {
+            params,
+            q_rad,
+            qd_rad_s: 0.0,
+            current_a: 0.0,
+            disturbance_nm: 0.0,
+            q_power_on_rad: q_rad,
+        }
+    }
+
+    /// Joint torque the motor applies now, N m.
+    pub fn motor_torque_nm(&self) -> f64 {
+        self.params.drive.current_to_torque_nm(self.current_a)
+    }
+
+    /// Integrate one step.
+    pub fn step(&mut self, dt_s: f64) {
+        let p = &self.params;
+        let tau = self.motor_torque_nm()
+            - p.viscous_nms_per_rad * self.qd_rad_s
+            - coulomb(p.coulomb_nm[0], p.coulomb_nm[1], self.qd_rad_s)
+            - p.gravity_nm * libm::cos(self.q_rad)
+            + self.disturbance_nm;
+        self.qd_rad_s += tau / p.inertia_kgm2 * dt_s;
+        self.q_rad += self.qd_rad_s * dt_s;
+    }
+
+    /// Encoder count now.
+    pub fn counts(&self) -> i32 {
+        encoder_counts(&self.params.drive, self.q_rad, self.q_power_on_rad)
+    }
+
+    /// Set the current reference (saturated at the current limit).
+    pub fn set_current_a(&mut self, current_a: f64) {
+        let l = self.params.drive.current_limit_a;
+        self.current_a = if current_a.is_finite() {
+            current_a.clamp(-l, l)
+        } else {
+            0.0
+        };
+    }
+}
+
+/// Up to [`CHANNELS`] independent axes on one simulated board, with a clock.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisBoardSim {
+    /// The axes.
+    pub axes: [AxisPlant; CHANNELS],
+    /// Simulated time, microseconds.
+    pub now_us: u64,
+    /// Integration step, microseconds.
+    pub step_us: u64,
+    latched: [i32; CHANNELS],
+}
+
+impl AxisBoardSim {
+    /// A board of these axes at time 0, integrating every `step_us`.
+    pub fn new(axes: [AxisPlant; CHANNELS], step_us: u64) -> Self {
+        let latched = core::array::from_fn(|i| axes[i].counts());
+        AxisBoardSim {
+            axes,
+            now_us: 0,
+            step_us: step_us.max(1),
+            latched,
+        }
+    }
+    /// Integrate up to `now_us`.
+    pub fn advance_to(&mut self, now_us: u64) {
+        while self.now_us + self.step_us <= now_us {
+            let dt = self.step_us as f64 * 1e-6;
+            for a in &mut self.axes {
+                a.step(dt);
+            }
+            self.now_us += self.step_us;
+        }
+    }
+}
+
+impl EncoderInput for AxisBoardSim {
+    fn latch(&mut self, now_us: u64) {
+        self.advance_to(now_us);
+        self.latched = core::array::from_fn(|i| self.axes[i].counts());
+    }
+    fn counts(&self, axis: usize) -> i32 {
+        self.latched.get(axis).copied().unwrap_or(0)
+    }
+}
+
+impl CurrentOutput for AxisBoardSim {
+    fn set_current_a(&mut self, axis: usize, current_a: f64) {
+        if let Some(a) = self.axes.get_mut(axis) {
+            a.set_current_a(current_a);
+        }
+    }
+}
+
+impl IndexSensor for AxisBoardSim {
+    fn index_pulse(&self, axis: usize) -> bool {
+        self.axes
+            .get(axis)
+            .is_some_and(|a| index_level(&a.params.drive, a.q_rad))
+    }
+    fn potentiometer_rad(&self, axis: usize) -> f64 {
+        self.axes
+            .get(axis)
+            .map_or(0.0, |a| pot_reading(a.q_rad, axis))
+    }
+}
+
+/// A stiff planar wall: contact force `F = n (k p - d (v . n))` (clamped >= 0) for
+/// penetration `p = -(x - x0) . n > 0` of the tool origin.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Wall {
+    /// Unit normal pointing out of the wall into free space, base frame.
+    pub normal_base: [f64; 3],
+    /// A point on the wall surface, base frame, m.
+    pub point_base_m: [f64; 3],
+    /// Stiffness, N/m.
+    pub stiffness_n_per_m: f64,
+    /// Damping, N s/m.
+    pub damping_ns_per_m: f64,
+}
+
+/// The simulated PUMA 560 with drives.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PumaPlant {
+    /// Arm model used for the simulation (change `links[5].mass_kg` for a payload).
+    pub arm: Puma560,
+    /// Drives (gear, encoder, kt, current limit).
+    pub drives: [AxisDrive; 6],
+    /// Joint angles, rad.
+    pub q_rad: [f64; 6],
+    /// Joint rates, rad/s.
+    pub qd_rad_s: [f64; 6],
+    /// Applied currents, A.
+    pub current_a: [f64; 6],
+    /// Optional wall in contact with the tool.
+    pub wall: Option<Wall>,
+    /// Last contact force on the tool, base frame, N.
+    pub contact_force_base_n: [f64; 3],
+    /// Simulated time, microseconds.
+    pub now_us: u64,
+    /// Integration step, microseconds.
+    pub step_us: u64,
+    q_power_on_rad: [f64; 6],
+    latched: [i32; 6],
+}
+
+impl PumaPlant {
+    /// The standard PUMA at rest at `q_rad`, encoders counting from 0 there.
+    pub fn new(q_rad: [f64; 6]) -> Self {
+        let arm = Puma560::standard();
+        let drives = crate::drive::puma560_drives(&arm);
+        let mut p = PumaPlant {
+            arm,
+            drives,
+            q_rad,
+            qd_rad_s: [0.0; 6],
+            current_a: [0.0; 6],
+            wall: None,
+            contact_force_base_n: [0.0; 3],
+            now_us: 0,
+            step_us: (PLANT_DT_S * 1e6) as u64,
+            q_power_on_rad: q_rad,
+            latched: [0; 6],
+        };
+        p.latch_all();
+        p
+    }
+
+    fn latch_all(&mut self) {
+        self.latched = core::array::from_fn(|i| {
+            encoder_counts(&self.drives[i], self.q_rad[i], self.q_power_on_rad[i])
+        });
+    }
+
+    /// Joint torques the motors apply now, N m.
+    pub fn motor_torque_nm(&self) -> [f64; 6] {
+        core::array::from_fn(|i| self.drives[i].current_to_torque_nm(self.current_a[i]))
+    }
+
+    /// Set the current of joint `joint` (saturated at its limit).
+    pub fn set_current_a(&mut self, joint: usize, current_a: f64) {
+        if let Some(d) = self.drives.get(joint) {
+            let l = d.current_limit_a;
+            self.current_a[joint] = if current_a.is_finite() {
+                current_a.clamp(-l, l)
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// Set a joint torque directly (converted to current and saturated), N m.
+    pub fn set_torque_nm(&mut self, joint: usize, torque_nm: f64) {
+        if let Some(d) = self.drives.get(joint) {
+            let i = d.torque_to_current_a(torque_nm);
+            self.set_current_a(joint, i);
+        }
+    }
+
+    /// Friction torque at the current rates, N m (link side, opposing motion).
+    pub fn friction_nm(&self) -> [f64; 6] {
+        core::array::from_fn(|i| {
+            let d = &self.arm.drives[i];
+            let g = d.gear_ratio;
+            d.b_nms_per_rad * g * g * self.qd_rad_s[i]
+                + libm::fabs(g) * coulomb(d.tc_pos_nm, -d.tc_neg_nm, self.qd_rad_s[i])
+        })
+    }
+
+    /// Joint torque of the external (contact) force, N m, and updates the force.
+    fn contact_torque_nm(&mut self) -> [f64; 6] {
+        let Some(w) = self.wall else {
+            self.contact_force_base_n = [0.0; 3];
+            return [0.0; 6];
+        };
+        let pose = self.arm.fk(&self.q_rad);
+        let j = self.arm.jacobian(&self.q_rad);
+        let n = Vector3::from(w.normal_base);
+        let x = pose.pos_m - Vector3::from(w.point_base_m);
+        let pen = -x.dot(&n);
+        if pen <= 0.0 {
+            self.contact_force_base_n = [0.0; 3];
+            return [0.0; 6];
+        }
+        let qd = SVector::<f64, 6>::from_column_slice(&self.qd_rad_s);
+        let v = (j * qd).fixed_rows::<3>(0).into_owned();
+        let mag = (w.stiffness_n_per_m * pen - w.damping_ns_per_m * v.dot(&n)).max(0.0);
+        let f = n * mag;
+        self.contact_force_base_n = [f[0], f[1], f[2]];
+        core::array::from_fn(|i| j[(0, i)] * f[0] + j[(1, i)] * f[1] + j[(2, i)] * f[2])
+    }
+
+    /// Integrate one step of `dt_s`: `M(q) qdd = tau_motor - C qd - g - friction + J^T F`.
+    pub fn step(&mut self, dt_s: f64) {
+        let tau_m = self.motor_torque_nm();
+        let fr = self.friction_nm();
+        let ext = self.contact_torque_nm();
+        let tau: [f64; 6] = core::array::from_fn(|i| tau_m[i] - fr[i] + ext[i]);
+        let terms = DriveTerms {
+            motor_inertia: true,
+            friction: false,
+        };
+        if let Ok(qdd) = self
+            .arm
+            .forward_dynamics(&self.q_rad, &self.qd_rad_s, &tau, terms)
+        {
+            for i in 0..6 {
+                self.qd_rad_s[i] += qdd[i] * dt_s;
+                self.q_rad[i] += self.qd_rad_s[i] * dt_s;
+            }
+        }
+    }
+
+    /// Integrate up to `now_us` in fixed steps.
+    pub fn advance_to(&mut self, now_us: u64) {
+        while self.now_us + self.step_us <= now_us {
+            self.step(self.step_us as f64 * 1e-6);
+            self.now_us += self.step_us;
+        }
+    }
+
+    /// Integrate to `now_us` and latch all encoders.
+    pub fn latch(&mut self, now_us: u64) {
+        self.advance_to(now_us);
+        self.latch_all();
+    }
+
+    /// Latched encoder count of joint `joint`.
+    pub fn counts(&self, joint: usize) -> i32 {
+        self.latched.get(joint).copied().unwrap_or(0)
+    }
+
+    /// Index channel level of joint `joint`.
+    pub fn index_pulse(&self, joint: usize) -> bool {
+        joint < 6 && index_level(&self.drives[joint], self.q_rad[joint])
+    }
+
+    /// Potentiometer reading of joint `joint`, rad.
+    pub fn potentiometer_rad(&self, joint: usize) -> f64 {
+        if joint < 6 {
+            pot_reading(self.q_rad[joint], joint)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Which axes of the arm one board drives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoardId {
+    /// Board 1: joints 1-4 (indices 0..4).
+    Arm0to3,
+    /// Board 2: joints 5-6 (indices 4..6) on channels 0 and 1.
+    Arm4to5,
+}
+
+impl BoardId {
+    /// First arm joint index of channel 0.
+    pub const fn first_joint(self) -> usize {
+        match self {
+            BoardId::Arm0to3 => 0,
+            BoardId::Arm4to5 => 4,
+        }
+    }
+    /// Number of channels in use.
+    pub const fn axes(self) -> usize {
+        match self {
+            BoardId::Arm0to3 => 4,
+            BoardId::Arm4to5 => 2,
+        }
+    }
+    /// Whether this board drives arm joint `joint`.
+    pub const fn owns(self, joint: usize) -> bool {
+        joint >= self.first_joint() && joint < self.first_joint() + self.axes()
+    }
+}
+
+/// One board's view of a simulated PUMA: its channels map to its joints; the other
+/// board's joints are held by a built-in ideal controller (model compensation plus a
+/// stiff PD to their initial angles), standing in for the other board. This is the
+/// hardware of a single-board simulation (host tests, QEMU image).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimBoard {
+    /// The simulated arm.
+    pub plant: PumaPlant,
+    /// Which joints the board drives.
+    pub board: BoardId,
+    /// Hold targets of the foreign joints, rad.
+    pub foreign_hold_rad: [f64; 6],
+}
+
+impl SimBoard {
+    /// Board `board` on a PUMA at rest at `q_rad`.
+    pub fn new(board: BoardId, q_rad: [f64; 6]) -> Self {
+        SimBoard {
+            plant: PumaPlant::new(q_rad),
+            board,
+            foreign_hold_rad: q_rad,
+        }
+    }
+
+    fn hold_foreign(&mut self) {
+        let p = &mut self.plant;
+        // Gravity plus friction plus a stiff PD for the joints of the other board.
+        let g = p.arm.gravity_torque(&p.q_rad);
+        let fr = p.friction_nm();
+        let m = p.arm.motor_inertia_link_side();
+        for j in 0..6 {
+            if !self.board.owns(j) {
+                let w = 60.0;
+                let kp = m[j] * w * w;
+                let kd = 2.0 * m[j] * w;
+                let tau = g[j] + fr[j] + kp * (self.foreign_hold_rad[j] - p.q_rad[j])
+                    - kd * p.qd_rad_s[j];
+                p.set_torque_nm(j, tau);
+            }
+        }
+    }
+
+    /// Integrate to `now_us`, updating the foreign joints' controller every step.
+    pub fn advance_to(&mut self, now_us: u64) {
+        while self.plant.now_us + self.plant.step_us <= now_us {
+            self.hold_foreign();
+            let dt = self.plant.step_us as f64 * 1e-6;
+            self.plant.step(dt);
+            self.plant.now_us += self.plant.step_us;
+        }
+    }
+
+    fn joint(&self, axis: usize) -> Option<usize> {
+        (axis < self.board.axes()).then(|| self.board.first_joint() + axis)
+    }
+}
+
+impl EncoderInput for SimBoard {
+    fn latch(&mut self, now_us: u64) {
+        self.advance_to(now_us);
+        self.plant.latch_all();
+    }
+    fn counts(&self, axis: usize) -> i32 {
+        self.joint(axis).map_or(0, |j| self.plant.counts(j))
+    }
+}
+
+impl CurrentOutput for SimBoard {
+    fn set_current_a(&mut self, axis: usize, current_a: f64) {
+        if let Some(j) = self.joint(axis) {
+            self.plant.set_current_a(j, current_a);
+        }
+    }
+}
+
+impl IndexSensor for SimBoard {
+    fn index_pulse(&self, axis: usize) -> bool {
+        self.joint(axis).is_some_and(|j| self.plant.index_pulse(j))
+    }
+    fn potentiometer_rad(&self, axis: usize) -> f64 {
+        self.joint(axis)
+            .map_or(0.0, |j| self.plant.potentiometer_rad(j))
+    }
+}
+
+impl ForceSensor for PumaPlant {
+    fn force_base_n(&self) -> [f64; 3] {
+        self.contact_force_base_n
+    }
+}
