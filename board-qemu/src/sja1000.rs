@@ -108,7 +108,7 @@ impl AcceptanceFilter {
     };
 
     /// Two standard-id filters (`id & !dont_care` must match; RTR and data bytes are
-    /// don't care). Filter 1 uses ACR0/ACR1[7:4], filter 2 ACR2/ACR3[7:4].
+    /// don't care). Filter 1 uses ACR0 and ACR1 bits 7..4, filter 2 ACR2 and ACR3 bits 7..4.
     pub fn dual_standard(
         id1: StandardId,
         dont_care1: u16,
