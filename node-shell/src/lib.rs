@@ -272,6 +272,11 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         &mut self.app
     }
 
+    /// Where the committed plan is (slot, length, CRC-32).
+    pub fn committed_plan(&self) -> Option<protocol::bulk::Committed> {
+        self.plan.committed()
+    }
+
     /// The last sync tick received.
     pub fn sync(&self) -> Option<SyncPoint> {
         self.sync
