@@ -196,40 +196,51 @@ pub struct AxisInput {
     pub potentiometer_rad: f64,
 }
 
-/// Alpha-beta tracking observer: position and velocity from quantised positions.
+/// Third-order (alpha-beta-gamma) tracking observer: angle, rate and acceleration
+/// from quantised angles, with error dynamics `(s + w)^3`, so a constant acceleration
+/// is tracked without rate lag.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VelocityObserver {
     /// Estimated angle, rad.
     pub q_rad: f64,
     /// Estimated rate, rad/s.
     pub qd_rad_s: f64,
+    /// Estimated acceleration, rad/s^2.
+    pub qdd_rad_s2: f64,
     l1: f64,
     l2: f64,
+    l3: f64,
 }
 
 impl VelocityObserver {
-    /// Critically damped observer of bandwidth `omega_rad_s` sampled every `dt_s`.
+    /// Observer of bandwidth `omega_rad_s` (triple pole) sampled every `dt_s`.
     pub fn new(omega_rad_s: f64, dt_s: f64) -> Self {
+        let w = omega_rad_s;
         VelocityObserver {
             q_rad: 0.0,
             qd_rad_s: 0.0,
-            l1: 2.0 * omega_rad_s * dt_s,
-            l2: omega_rad_s * omega_rad_s * dt_s,
+            qdd_rad_s2: 0.0,
+            l1: 3.0 * w * dt_s,
+            l2: 3.0 * w * w * dt_s,
+            l3: w * w * w * dt_s,
         }
     }
 
-    /// Reset to a known state.
+    /// Reset to a known state (zero acceleration).
     pub fn reset(&mut self, q_rad: f64, qd_rad_s: f64) {
         self.q_rad = q_rad;
         self.qd_rad_s = qd_rad_s;
+        self.qdd_rad_s2 = 0.0;
     }
 
     /// One sample with the measured angle.
     pub fn update(&mut self, q_meas_rad: f64, dt_s: f64) {
-        let pred = self.q_rad + self.qd_rad_s * dt_s;
-        let e = q_meas_rad - pred;
-        self.q_rad = pred + self.l1 * e;
-        self.qd_rad_s += self.l2 * e;
+        let q_pred = self.q_rad + (self.qd_rad_s + 0.5 * self.qdd_rad_s2 * dt_s) * dt_s;
+        let v_pred = self.qd_rad_s + self.qdd_rad_s2 * dt_s;
+        let e = q_meas_rad - q_pred;
+        self.q_rad = q_pred + self.l1 * e;
+        self.qd_rad_s = v_pred + self.l2 * e;
+        self.qdd_rad_s2 += self.l3 * e;
     }
 }
 
@@ -572,10 +583,16 @@ impl Axis {
     }
 
     /// Direct torque command (computed torque, force control), N m, bypassing the
-    /// cascade; the same limits, state rules and monitors apply. Returns the limited
-    /// torque. Only in `Enabled`; other states keep their own reaction.
-    pub fn set_torque(&mut self, torque_nm: f64) -> Result<(), AxisError> {
-        if !torque_nm.is_finite() {
+    /// cascade; the torque limit, state rules and monitors apply (the following error
+    /// is checked against `q_ref_rad`). Only in `Enabled`: in any other state call
+    /// [`Axis::control`] for the state's own reaction (quick stop, fault hold).
+    pub fn set_torque(
+        &mut self,
+        torque_nm: f64,
+        q_ref_rad: f64,
+        qd_ref_rad_s: f64,
+    ) -> Result<(), AxisError> {
+        if !(torque_nm.is_finite() && q_ref_rad.is_finite() && qd_ref_rad_s.is_finite()) {
             return Err(AxisError::NotFinite);
         }
         if !self.homed {
@@ -586,7 +603,11 @@ impl Axis {
         }
         let lim = self.drive.torque_limit_nm();
         let tau = torque_nm.clamp(-lim, lim);
+        self.q_ref_rad = q_ref_rad;
+        self.qd_ff_rad_s = qd_ref_rad_s;
+        self.torque_ff_nm = 0.0;
         self.cascade.torque_nm = tau;
+        self.cascade.integral_nm = tau;
         self.current_a = self.drive.torque_to_current_a(tau);
         Ok(())
     }

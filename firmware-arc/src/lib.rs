@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod axis;
+pub mod ctc;
 pub mod drive;
 pub mod hw;
 pub mod plant;

@@ -22,9 +22,11 @@ pub const COULOMB_SMOOTHING_RAD_S: f64 = 0.01;
 /// Width of the simulated index pulse, encoder counts.
 pub const INDEX_WIDTH_COUNTS: f64 = 4.0;
 
+/// Smoothed Coulomb friction torque (same sign as `qd`); `tc_pos`, `tc_neg` are the
+/// magnitudes (>= 0) for positive and negative motion.
 fn coulomb(tc_pos: f64, tc_neg: f64, qd: f64) -> f64 {
     let s = (qd / COULOMB_SMOOTHING_RAD_S).clamp(-1.0, 1.0);
-    if s >= 0.0 { tc_pos * s } else { -tc_neg * s }
+    if s >= 0.0 { tc_pos * s } else { tc_neg * s }
 }
 
 fn encoder_counts(drive: &AxisDrive, q_rad: f64, q_power_on_rad: f64) -> i32 {

@@ -22,7 +22,7 @@ fn step_response(joint: usize, step_rad: f64, aw: AntiWindup, t_s: f64) -> Vec<f
 }
 
 /// Small step (0.02 rad, no saturation) on every joint: overshoot < 2 %, 2 % settling
-/// < 0.25 s, error after 0.6 s < 0.5 mrad.
+/// < 0.25 s, error after 0.6 s < 0.1 mrad.
 #[test]
 fn small_step_meets_overshoot_settling_and_steady_state() {
     for joint in 0..6 {
@@ -35,7 +35,7 @@ fn small_step_meets_overshoot_settling_and_steady_state() {
         );
         assert!(os < 0.02, "joint {joint} overshoot {os}");
         assert!(ts < 0.25, "joint {joint} settling {ts}");
-        assert!(ess < 5e-4, "joint {joint} steady-state error {ess}");
+        assert!(ess < 1e-4, "joint {joint} steady-state error {ess}");
     }
 }
 
@@ -66,7 +66,7 @@ fn ramp_following_error_is_small() {
 
 /// Large step (0.5 rad) on joint 1, which saturates the current: back-calculation
 /// and clamping keep the overshoot below 2 % and settle within 0.45 s; without
-/// anti-windup the overshoot exceeds 50 % and it has not settled after 1.5 s.
+/// anti-windup the overshoot exceeds 30 % and it has not settled after 1.5 s.
 #[test]
 fn anti_windup_helps_under_saturation() {
     let fig = |aw| {
