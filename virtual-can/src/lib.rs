@@ -332,7 +332,11 @@ impl VirtualBus {
 
     /// Take the recorded frames (recording continues).
     pub fn take_log(&self) -> Vec<VirtualFrame> {
-        self.lock().log.as_mut().map(std::mem::take).unwrap_or_default()
+        self.lock()
+            .log
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 }
 
@@ -395,7 +399,10 @@ impl embedded_can::nb::Can for VirtualCan {
     fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
         let mut s = self.bus.lock();
         s.deliver_all();
-        s.ports[self.port].rx.pop_front().ok_or(nb::Error::WouldBlock)
+        s.ports[self.port]
+            .rx
+            .pop_front()
+            .ok_or(nb::Error::WouldBlock)
     }
 }
 
@@ -438,22 +445,31 @@ mod tests {
         let mut a = bus.attach();
         let mut b = bus.attach();
         let mut c = bus.attach();
-        a.transmit(&VirtualFrame::new(sid(0x500), &[1]).unwrap()).unwrap();
-        a.transmit(&VirtualFrame::new(sid(0x100), &[2]).unwrap()).unwrap();
-        b.transmit(&VirtualFrame::new(sid(0x200), &[3]).unwrap()).unwrap();
-        b.transmit(&VirtualFrame::new(sid(0x050), &[4]).unwrap()).unwrap();
-        let got: Vec<u8> = std::iter::from_fn(|| c.receive().ok()).map(|f| f.data()[0]).collect();
+        a.transmit(&VirtualFrame::new(sid(0x500), &[1]).unwrap())
+            .unwrap();
+        a.transmit(&VirtualFrame::new(sid(0x100), &[2]).unwrap())
+            .unwrap();
+        b.transmit(&VirtualFrame::new(sid(0x200), &[3]).unwrap())
+            .unwrap();
+        b.transmit(&VirtualFrame::new(sid(0x050), &[4]).unwrap())
+            .unwrap();
+        let got: Vec<u8> = std::iter::from_fn(|| c.receive().ok())
+            .map(|f| f.data()[0])
+            .collect();
         // Heads: a=0x500, b=0x200 -> b wins; then a=0x500 vs b=0x050 -> 0x050; then
         // a's FIFO: 0x500 (its 0x100 waits behind it, as in a FIFO controller).
         assert_eq!(got, vec![3, 4, 1, 2]);
-        let at_a: Vec<u8> = std::iter::from_fn(|| a.receive().ok()).map(|f| f.data()[0]).collect();
+        let at_a: Vec<u8> = std::iter::from_fn(|| a.receive().ok())
+            .map(|f| f.data()[0])
+            .collect();
         assert_eq!(at_a, vec![3, 4]);
     }
 
     #[test]
     fn standard_beats_extended_with_same_base() {
         let s = VirtualFrame::new(sid(0x123), &[]).unwrap();
-        let e = VirtualFrame::new(Id::Extended(ExtendedId::new(0x123 << 18).unwrap()), &[]).unwrap();
+        let e =
+            VirtualFrame::new(Id::Extended(ExtendedId::new(0x123 << 18).unwrap()), &[]).unwrap();
         assert!(arbitration_key(&s) < arbitration_key(&e));
         let r = VirtualFrame::new_remote(sid(0x123), 0).unwrap();
         assert!(arbitration_key(&s) < arbitration_key(&r));
@@ -466,7 +482,8 @@ mod tests {
             let mut a = bus.attach();
             let mut b = bus.attach();
             for i in 0..1000u16 {
-                a.transmit(&VirtualFrame::new(sid(0x300), &i.to_le_bytes()).unwrap()).unwrap();
+                a.transmit(&VirtualFrame::new(sid(0x300), &i.to_le_bytes()).unwrap())
+                    .unwrap();
             }
             let got: Vec<VirtualFrame> = std::iter::from_fn(|| b.receive().ok()).collect();
             (got, bus.stats())
@@ -488,7 +505,8 @@ mod tests {
         let mut a = bus.attach();
         let mut b = bus.attach_with_depth(4);
         for _ in 0..10 {
-            a.transmit(&VirtualFrame::new(sid(1), &[0]).unwrap()).unwrap();
+            a.transmit(&VirtualFrame::new(sid(1), &[0]).unwrap())
+                .unwrap();
         }
         bus.deliver();
         assert_eq!(b.overruns(), 6);
