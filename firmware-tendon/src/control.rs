@@ -39,6 +39,8 @@ pub struct ControlParams {
     pub tau_max_nm: f64,
     /// Joint reference rate limit, rad/s.
     pub qd_max_rad_s: f64,
+    /// Joint reference acceleration limit, rad/s^2.
+    pub qdd_max_rad_s2: f64,
     /// Tendon reference slew limit, m/s.
     pub xd_max_m_s: f64,
     /// Motor position loop gain, 1/s.
@@ -84,6 +86,7 @@ impl Default for ControlParams {
             joint_ff_inertia_kg_m2: [4e-5, 2e-5, 1e-5],
             tau_max_nm: 0.3,
             qd_max_rad_s: 3.0,
+            qdd_max_rad_s2: 60.0,
             xd_max_m_s: 0.06,
             motor_kp_per_s: [80.0; MOTORS],
             motor_kv_a_s_per_rad: [0.03; MOTORS],
@@ -140,6 +143,8 @@ pub enum TargetError {
 pub struct FingerControl {
     /// Joint target from the last IK (before rate limiting), rad.
     pub q_target_rad: [f64; JOINTS],
+    /// Joint target of the previous tick, rad.
+    pub q_target_prev_rad: [f64; JOINTS],
     /// Rate-limited joint reference, rad.
     pub q_ref_rad: [f64; JOINTS],
     /// Joint reference rate, rad/s.
@@ -204,6 +209,7 @@ pub struct HandController {
     fingers: [FingerControl; FINGERS],
     mode: DriveMode,
     initialised: bool,
+    bumpless: bool,
     armed_ticks: u16,
     adc: [u16; ADC_CHANNELS],
     dac: [u16; DAC_CHANNELS],
@@ -239,6 +245,7 @@ impl HandController {
             fingers: [FingerControl::default(); FINGERS],
             mode: DriveMode::Off,
             initialised: false,
+            bumpless: false,
             armed_ticks: 0,
             adc: [0; ADC_CHANNELS],
             dac: [DAC_ZERO; DAC_CHANNELS],
@@ -262,6 +269,7 @@ impl HandController {
             && (0.0..=1.0).contains(&p.observer_alpha)
             && (0.0..=1.0).contains(&p.observer_beta)
             && p.qd_max_rad_s > 0.0
+            && p.qdd_max_rad_s2 > 0.0
             && p.xd_max_m_s > 0.0;
         if ok {
             Ok(())
@@ -315,6 +323,12 @@ impl HandController {
         self.flags
     }
 
+    /// Whether the references are initialised from the estimates (after the first
+    /// control tick since leaving `Off`); targets are accepted only then.
+    pub fn ready(&self) -> bool {
+        self.initialised && !self.bumpless && self.mode == DriveMode::Track
+    }
+
     /// Whether the slack/tension checks are armed (pretension established).
     pub fn checks_armed(&self) -> bool {
         self.armed_ticks >= self.params.fault_arm_ticks
@@ -338,14 +352,8 @@ impl HandController {
             return;
         }
         if self.mode == DriveMode::Off {
-            for fc in &mut self.fingers {
-                fc.q_ref_rad = fc.q_est_rad;
-                fc.q_target_rad = fc.q_est_rad;
-                fc.qd_ref_rad_s = [0.0; JOINTS];
-                fc.qdd_ref_rad_s2 = [0.0; JOINTS];
-                fc.x_ref_m = fc.x_hat_m;
-                fc.integ_a = [0.0; TENDONS];
-            }
+            // Bumpless start at the next control tick, from fresh estimates.
+            self.bumpless = true;
             self.armed_ticks = 0;
         }
         if mode == DriveMode::Hold {
@@ -403,20 +411,29 @@ impl HandController {
     }
 
     fn shape_reference(&mut self, f: usize) {
-        let step = self.params.qd_max_rad_s * DT_S;
+        let p = &self.params;
+        let (v_max, a_max) = (p.qd_max_rad_s, p.qdd_max_rad_s2);
         let fc = &mut self.fingers[f];
         if self.mode != DriveMode::Track {
             fc.qd_ref_rad_s = [0.0; JOINTS];
             fc.qdd_ref_rad_s2 = [0.0; JOINTS];
+            fc.q_target_prev_rad = fc.q_target_rad;
             return;
         }
+        // Second-order follower: target velocity feed-forward plus a braking-distance
+        // law sqrt(2 a |e|), velocity and acceleration limited.
         for j in 0..JOINTS {
-            let dq = (fc.q_target_rad[j] - fc.q_ref_rad[j]).clamp(-step, step);
-            fc.q_ref_rad[j] += dq;
-            let qd = dq / DT_S;
-            fc.qdd_ref_rad_s2[j] = (qd - fc.qd_ref_rad_s[j]) / DT_S;
-            fc.qd_ref_rad_s[j] = qd;
+            let v_tgt = ((fc.q_target_rad[j] - fc.q_target_prev_rad[j]) / DT_S).clamp(-v_max, v_max);
+            let e = fc.q_target_rad[j] - fc.q_ref_rad[j];
+            let brake = libm::sqrt(2.0 * a_max * libm::fabs(e)).min(libm::fabs(e) / DT_S);
+            let v_des = (v_tgt + libm::copysign(brake, e)).clamp(-v_max, v_max);
+            let dv = (v_des - fc.qd_ref_rad_s[j]).clamp(-a_max * DT_S, a_max * DT_S);
+            let v = fc.qd_ref_rad_s[j] + dv;
+            fc.q_ref_rad[j] += v * DT_S;
+            fc.qdd_ref_rad_s2[j] = dv / DT_S;
+            fc.qd_ref_rad_s[j] = v;
         }
+        fc.q_target_prev_rad = fc.q_target_rad;
     }
 
     /// Hand control law task: sample the pots, estimate joints and tensions, check
@@ -428,6 +445,9 @@ impl HandController {
             self.control_finger(f);
         }
         self.initialised = true;
+        if self.mode != DriveMode::Off {
+            self.bumpless = false;
+        }
         if self.mode != DriveMode::Off && self.armed_ticks < u16::MAX {
             self.armed_ticks += 1;
         }
@@ -495,6 +515,15 @@ impl HandController {
         for t in 0..TENDONS {
             let xq = a[0][t] * fc.q_est_rad[0] + a[1][t] * fc.q_est_rad[1] + a[2][t] * fc.q_est_rad[2];
             fc.tension_est_n[t] = k * (fc.x_hat_m[t] - xq);
+        }
+        if self.bumpless {
+            fc.q_ref_rad = fc.q_est_rad;
+            fc.q_target_rad = fc.q_est_rad;
+            fc.q_target_prev_rad = fc.q_est_rad;
+            fc.qd_ref_rad_s = [0.0; JOINTS];
+            fc.qdd_ref_rad_s2 = [0.0; JOINTS];
+            fc.x_ref_m = fc.x_hat_m;
+            fc.integ_a = [0.0; TENDONS];
         }
         // 3. Checks (armed once the pretension is established).
         let armed = mode != DriveMode::Off && self.armed_ticks >= p.fault_arm_ticks;
@@ -574,11 +603,19 @@ impl HandController {
         fc.pretension_n = sol.alpha_n;
         // 6. Tendon references: joint-implied length plus the stretch of the reference
         //    tension, slew limited: x_ref = A^T q_ref + f_ref / k.
+        //    Then every reference is kept within the stretch band that gives
+        //    [T_min + margin/2, T_max - margin/2] at the *estimated* joint angles, so a
+        //    lagging joint can never make the references slacken or overload a tendon.
         let xstep = p.xd_max_m_s * DT_S;
         for t in 0..TENDONS {
             let xq = a[0][t] * fc.q_ref_rad[0] + a[1][t] * fc.q_ref_rad[1] + a[2][t] * fc.q_ref_rad[2];
             let want = xq + sol.f_n[t] / k;
             let dx = (want - fc.x_ref_m[t]).clamp(-xstep, xstep);
+            let xq_est = a[0][t] * fc.q_est_rad[0] + a[1][t] * fc.q_est_rad[1] + a[2][t] * fc.q_est_rad[2];
+            let band_lo = xq_est + (tp.t_min_n + 0.5 * p.tension_margin_n) / k;
+            let band_hi = xq_est + (tp.t_max_n - 0.5 * p.tension_margin_n) / k;
+            let x_new = (fc.x_ref_m[t] + dx).clamp(band_lo, band_hi);
+            let dx = if self.bumpless { 0.0 } else { x_new - fc.x_ref_m[t] };
             fc.x_ref_m[t] += dx;
             fc.xd_ref_m_s[t] = dx / DT_S;
         }

@@ -2,14 +2,20 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
+pub mod app;
 pub mod control;
 pub mod hw;
 pub mod plant;
+pub mod player;
 pub mod prng;
+pub mod sched;
 
+pub use app::{AppConfig, TendonApp};
 pub use control::{ControlParams, DriveMode, HandController};
 pub use hw::{AnalogInput, AnalogOutput, Clock};
+pub use player::PlanPlayer;
 pub use plant::{HandPlant, MotorFault, PlantParams};
+pub use sched::{Executive, TaskId};
 
 /// Fingers of the hand.
 pub const FINGERS: usize = robot_model::hand::FINGERS;

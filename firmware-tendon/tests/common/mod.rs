@@ -1,0 +1,153 @@
+//! Shared helpers of the integration tests.
+#![allow(dead_code)]
+
+use std::cell::Cell;
+use std::rc::Rc;
+
+use firmware_tendon::app::{AppConfig, TendonApp};
+use firmware_tendon::hw::Clock;
+use firmware_tendon::plant::{HandPlant, PlantParams};
+use node_shell::{AppContext, Application, Outbox, SyncPoint};
+use protocol::messages::{DriveState, NodeState};
+use protocol::plan::{Plan, PlanStep, Pose};
+use robot_model::{Hand, HandParams};
+
+/// Simulated time shared by the test loop and the application's clock; every
+/// reading charges `charge_ns`.
+#[derive(Clone, Debug, Default)]
+pub struct SimTime {
+    pub ns: Rc<Cell<u64>>,
+    pub charge_ns: u64,
+}
+
+impl SimTime {
+    pub fn now_us(&self) -> u64 {
+        self.ns.get() / 1000
+    }
+    pub fn set_us(&self, us: u64) {
+        self.ns.set(self.ns.get().max(us * 1000));
+    }
+}
+
+impl Clock for SimTime {
+    fn now_ns(&mut self) -> u64 {
+        self.ns.set(self.ns.get() + self.charge_ns);
+        self.ns.get()
+    }
+}
+
+pub type SimApp = TendonApp<HandPlant, SimTime>;
+
+pub const Q0: [[f64; 3]; 3] = [[0.0, 0.5, 0.6]; 3];
+
+pub fn app_at(q0: [[f64; 3]; 3], time: SimTime) -> SimApp {
+    let plant = HandPlant::new(PlantParams::default(), q0).unwrap();
+    TendonApp::new(plant, time, AppConfig::default()).unwrap()
+}
+
+/// Drives an application without a node: fake shell context.
+pub struct Harness {
+    pub app: SimApp,
+    pub time: SimTime,
+    pub outbox: Outbox,
+    pub drive: DriveState,
+    pub sync: Option<SyncPoint>,
+    pub plan: Option<Vec<u8>>,
+}
+
+impl Harness {
+    pub fn new(q0: [[f64; 3]; 3]) -> Self {
+        let time = SimTime::default();
+        Harness {
+            app: app_at(q0, time.clone()),
+            time,
+            outbox: Outbox::default(),
+            drive: DriveState::Disabled,
+            sync: Some(SyncPoint { tick: 0, at_us: 0 }),
+            plan: None,
+        }
+    }
+
+    pub fn enable(&mut self) {
+        self.app.enable_drives().unwrap();
+        self.drive = DriveState::Enabled;
+    }
+
+    /// One main-loop iteration at the next 1 ms frame: poll, then the plant follows.
+    pub fn step_ms(&mut self) {
+        let now = self.time.now_us();
+        let frame = (now / 1000 + 1) * 1000;
+        self.time.set_us(frame);
+        let now = self.time.now_us();
+        self.outbox = Outbox::default();
+        let mut ctx = AppContext {
+            plan: self.plan.as_deref(),
+            sync: self.sync,
+            state: NodeState::Operational,
+            drive: self.drive,
+            outbox: &mut self.outbox,
+        };
+        self.app.poll(now, &mut ctx);
+        let t = self.time.now_us();
+        self.app.io_mut().advance_to_us(t);
+    }
+
+    pub fn run_ms(&mut self, ms: u32) {
+        for _ in 0..ms {
+            self.step_ms();
+        }
+    }
+}
+
+pub fn hand() -> Hand {
+    Hand::new(HandParams::default()).unwrap()
+}
+
+/// A plan whose fingertips are the FK of `q_of_t` sampled every `dt_s` up to `dur_s`.
+pub fn plan_from_joint_path(
+    dur_s: f64,
+    dt_s: f64,
+    q_of_t: impl Fn(f64) -> [[f64; 3]; 3],
+) -> Plan {
+    let h = hand();
+    let n = (dur_s / dt_s).round() as usize;
+    let steps = (0..=n)
+        .map(|i| {
+            let t = i as f64 * dt_s;
+            let q = q_of_t(t);
+            let tips: [[f32; 3]; 3] = core::array::from_fn(|f| {
+                let p = h.tip_palm_m(f, &q[f]).unwrap();
+                [p.x as f32, p.y as f32, p.z as f32]
+            });
+            PlanStep {
+                t_s: t as f32,
+                object_pose_world: Pose::IDENTITY,
+                sliding_finger: protocol::plan::NO_SLIDING_FINGER,
+                fingertip_palm_m: tips,
+                finger_joints_rad: q.map(|qf| qf.map(|v| v as f32)),
+                arm_joints_rad: [0.0; 6],
+            }
+        })
+        .collect();
+    Plan::new(steps)
+}
+
+/// Linear interpolation of the plan's fingertip of finger `f` at time `t_s`.
+pub fn plan_tip_at(plan: &Plan, f: usize, t_s: f64) -> [f64; 3] {
+    let s = &plan.steps;
+    let last = s.last().unwrap();
+    if t_s >= last.t_s as f64 {
+        return last.fingertip_palm_m[f].map(|v| v as f64);
+    }
+    let i = s.iter().rposition(|st| st.t_s as f64 <= t_s).unwrap_or(0);
+    let (a, b) = (&s[i], &s[(i + 1).min(s.len() - 1)]);
+    let u = ((t_s - a.t_s as f64) / ((b.t_s - a.t_s) as f64).max(1e-9)).clamp(0.0, 1.0);
+    core::array::from_fn(|k| {
+        let pa = a.fingertip_palm_m[f][k] as f64;
+        pa + u * (b.fingertip_palm_m[f][k] as f64 - pa)
+    })
+}
+
+pub fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
