@@ -41,6 +41,14 @@
 //! to object (so the signs of `w` differ from MLS, which uses object relative to finger).
 //! Integrated by fixed-step classical RK4 (`steps` per interval), re-charting after each
 //! step. Rolling: `v = 0, wz = 0`; pure sliding: `w = 0`; spin: only `wz`.
+//!
+//! **Motion frame.** The chart frames rotate along a path (torsion) and jump when the
+//! chart changes, so a twist held constant in them would depend on the chart. The twist
+//! of an interval is therefore given in the object contact frame *at the start of the
+//! interval* and carried along the contact path by parallel transport: the motion frame
+//! is the chart frame rotated by an angle `phi` about `n`, `dphi = -T_o a`, `phi(0) = 0`.
+//! A constant sliding velocity thus moves the contact along a geodesic of the object
+//! (a great circle on a sphere), whatever the chart.
 
 use nalgebra::{Matrix2, Matrix3, RowVector2, Vector2, Vector3};
 
@@ -844,31 +852,36 @@ impl ContactKinematics {
         a * b.transpose()
     }
 
-    /// Time derivative of `(uv_o, uv_f, psi)` for a fixed pair of charts.
-    fn deriv(&self, po: &Patch, pf: &Patch, x: &[f64; 5], v: &[f64; 2], w: &[f64; 3]) -> [f64; 5] {
+    /// Time derivative of `(uv_o, uv_f, psi, phi)` for a fixed pair of charts; `phi` is
+    /// the angle of the motion frame from the chart's contact frame.
+    fn deriv(&self, po: &Patch, pf: &Patch, x: &[f64; 6], v: &[f64; 2], w: &[f64; 3]) -> [f64; 6] {
         let go = po.geom(&Vec2::new(x[0], x[1]));
         let gf = pf.geom(&Vec2::new(x[2], x[3]));
         let (s, c) = x[4].sin_cos();
+        let (sm, cm) = x[5].sin_cos();
+        let rm = Mat2::new(cm, -sm, sm, cm);
+        let vt = rm * Vec2::new(v[0], v[1]);
+        let wt = rm * Vec2::new(w[0], w[1]);
         let rpsi = Mat2::new(c, -s, -s, -c);
         let kf = rpsi * gf.k * rpsi;
-        let vt = Vec2::new(v[0], v[1]);
-        let rhs = Vec2::new(w[1], -w[0]) + kf * vt;
+        let rhs = Vec2::new(wt.y, -wt.x) + kf * vt;
         let kinv = (go.k + kf).try_inverse().unwrap_or_else(Mat2::zeros);
         let a = kinv * rhs;
         let b = a - vt;
         let bf = rpsi * b;
         let duo = go.e.try_inverse().unwrap_or_else(Mat2::zeros) * a;
         let duf = gf.e.try_inverse().unwrap_or_else(Mat2::zeros) * bf;
-        let dpsi = (go.t * a)[0] - w[2] + (gf.t * bf)[0];
-        [duo.x, duo.y, duf.x, duf.y, dpsi]
+        let to = (go.t * a)[0];
+        let dpsi = to - w[2] + (gf.t * bf)[0];
+        [duo.x, duo.y, duf.x, duf.y, dpsi, -to]
     }
 
     /// One RK4 step of length `h` in fixed charts.
-    fn rk4(&self, s: &ContactState, v: &[f64; 2], w: &[f64; 3], h: f64) -> [f64; 5] {
+    fn rk4(&self, s: &ContactState, phi: f64, v: &[f64; 2], w: &[f64; 3], h: f64) -> [f64; 6] {
         let po = self.object.patch(s.obj.region);
         let pf = self.tip.patch(s.tip.region);
-        let x0 = [s.obj.uv.x, s.obj.uv.y, s.tip.uv.x, s.tip.uv.y, s.psi_rad];
-        let add = |x: &[f64; 5], k: &[f64; 5], f: f64| -> [f64; 5] {
+        let x0 = [s.obj.uv.x, s.obj.uv.y, s.tip.uv.x, s.tip.uv.y, s.psi_rad, phi];
+        let add = |x: &[f64; 6], k: &[f64; 6], f: f64| -> [f64; 6] {
             core::array::from_fn(|i| x[i] + f * k[i])
         };
         let k1 = self.deriv(&po, &pf, &x0, v, w);
@@ -879,8 +892,9 @@ impl ContactKinematics {
     }
 
     /// Re-charts after a step: projects onto the surface, picks the region's chart and
-    /// carries psi over through the 3D frame axes. `None` if a sharp edge was crossed.
-    fn rechart(&self, s: &ContactState, x: &[f64; 5]) -> Option<ContactState> {
+    /// carries psi and phi over through the 3D frame axes. `None` if a sharp edge was
+    /// crossed.
+    fn rechart(&self, s: &ContactState, x: &[f64; 6]) -> Option<(ContactState, f64)> {
         let po = self.object.patch(s.obj.region);
         let pf = self.tip.patch(s.tip.region);
         let go_old = po.geom(&Vec2::new(x[0], x[1]));
@@ -888,6 +902,7 @@ impl ContactKinematics {
             return None;
         }
         let mut psi = x[4];
+        let mut phi = x[5];
         // Object side.
         let (q, _) = self.object.project(&go_old.p);
         let region = self.object.region_of(&q, Some(s.obj.region));
@@ -904,6 +919,10 @@ impl ContactKinematics {
             let xf = go_old.x * cp - go_old.y * sp;
             let xf = xf - gn.n * gn.n.dot(&xf);
             psi = (-(xf.dot(&gn.y))).atan2(xf.dot(&gn.x));
+            let (sm, cm) = phi.sin_cos();
+            let xm = go_old.x * cm + go_old.y * sm;
+            let xm = xm - gn.n * gn.n.dot(&xm);
+            phi = xm.dot(&gn.y).atan2(xm.dot(&gn.x));
             c
         } else {
             SurfaceCoord {
@@ -929,11 +948,14 @@ impl ContactKinematics {
                 uv: Vec2::new(x[2], x[3]),
             }
         };
-        Some(ContactState {
-            obj,
-            tip,
-            psi_rad: wrap(psi),
-        })
+        Some((
+            ContactState {
+                obj,
+                tip,
+                psi_rad: wrap(psi),
+            },
+            wrap(phi),
+        ))
     }
 
     /// Integrates the contact equations over `duration_s` with `steps` fixed RK4 steps
@@ -950,22 +972,26 @@ impl ContactKinematics {
         let steps = steps.max(1);
         let h = duration_s / steps as f64;
         let mut s = *start;
+        let mut phi = 0.0;
         if matches!(motion, RelativeMotion::None) || duration_s == 0.0 {
             return Integration { state: s, event: None };
         }
         for k in 0..steps {
-            let x = self.rk4(&s, &v, &w, h);
+            let x = self.rk4(&s, phi, &v, &w, h);
             match self.rechart(&s, &x) {
-                Some(n) => s = n,
+                Some((n, p)) => {
+                    s = n;
+                    phi = p;
+                }
                 None => {
                     // Bisect the step for the edge.
                     let (mut lo, mut hi) = (0.0, h);
                     let mut best = s;
                     while hi - lo > 1e-6 * h {
                         let mid = 0.5 * (lo + hi);
-                        let x = self.rk4(&s, &v, &w, mid);
+                        let x = self.rk4(&s, phi, &v, &w, mid);
                         match self.rechart(&s, &x) {
-                            Some(n) => {
+                            Some((n, _)) => {
                                 lo = mid;
                                 best = n;
                             }

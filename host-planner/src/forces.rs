@@ -250,7 +250,27 @@ pub fn solve(
     }
     match solver {
         Solver::Simplex => solve_simplex(contacts, wrench, friction),
-        Solver::Clarabel => solve_clarabel(contacts, wrench, friction),
+        Solver::Clarabel => solve_clarabel(contacts, wrench, friction, false).map(|r| r.0),
+    }
+}
+
+/// Equilibrium gap: the least `|r|_1` over contact forces within the friction model,
+/// `r = sum_i [f_i; p_i x f_i / L] + [wrench_f; wrench_t / L]` with `L` the largest
+/// contact distance from the origin (so the gap is in newtons). Zero (to solver
+/// tolerance) iff the LP/SOCP is feasible; always solvable, so it is also the graded
+/// "no equilibrium" penalty a planner can use, and an independent infeasibility
+/// certificate for [`solve`]. clarabel.
+pub fn equilibrium_gap(
+    contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<f64, ForceError> {
+    if !wrench.iter().all(|x| x.is_finite()) {
+        return Err(ForceError::BadWrench);
+    }
+    match solve_clarabel(contacts, wrench, friction, true)? {
+        (_, Some(gap)) => Ok(gap),
+        _ => Err(ForceError::Solver("elastic problem not solved".into())),
     }
 }
 
@@ -436,7 +456,8 @@ fn solve_clarabel(
     contacts: &[ForceContact],
     wrench: &[f64; 6],
     friction: Friction,
-) -> Result<ForceOutcome, ForceError> {
+    elastic: bool,
+) -> Result<(ForceOutcome, Option<f64>), ForceError> {
     use clarabel::solver::{
         DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
     };
@@ -450,30 +471,46 @@ fn solve_clarabel(
             ContactMode::Sliding { .. } => 1,
         };
     }
+    let nf = nv;
+    if elastic {
+        nv += 12; // s+ and s- per equilibrium row
+    }
     let mut q = vec![0.0; nv];
-    for (i, c) in contacts.iter().enumerate() {
-        q[off[i]] = 1.0;
-        let _ = c;
+    if elastic {
+        for x in &mut q[nf..] {
+            *x = 1.0;
+        }
+    } else {
+        for o in &off {
+            q[*o] = 1.0;
+        }
     }
     // Constraint rows: 6 equalities, then nonneg rows, then SOC blocks.
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut b: Vec<f64> = Vec::new();
+    // Torque rows scaled by the grasp size (conditioning of the interior point method).
+    let len = contacts.iter().fold(0.0f64, |s, c| s.max(c.p_m.norm())).max(1e-6);
     for r in 0..6 {
+        let sc = if r < 3 { 1.0 } else { 1.0 / len };
         let mut row = vec![0.0; nv];
         for (i, c) in contacts.iter().enumerate() {
             match c.mode {
                 ContactMode::Fixed => {
                     for (k, d) in [c.n, c.t1, c.t2].iter().enumerate() {
-                        row[off[i] + k] = wrench_col(&c.p_m, d)[r];
+                        row[off[i] + k] = sc * wrench_col(&c.p_m, d)[r];
                     }
                 }
                 ContactMode::Sliding { dir } => {
-                    row[off[i]] = wrench_col(&c.p_m, &(c.n + dir.normalize() * c.mu))[r];
+                    row[off[i]] = sc * wrench_col(&c.p_m, &(c.n + dir.normalize() * c.mu))[r];
                 }
             }
         }
+        if elastic {
+            row[nf + r] = -1.0;
+            row[nf + 6 + r] = 1.0;
+        }
         rows.push(row);
-        b.push(-wrench[r]);
+        b.push(-wrench[r] * sc);
     }
     let mut cones = vec![SupportedConeT::ZeroConeT(6)];
     // s = b - A x >= 0 rows: write each as (coefficients a, s = -a.x >= 0 means a.x <= 0).
@@ -533,6 +570,13 @@ fn solve_clarabel(
             },
         }
     }
+    if elastic {
+        for k in 0..12 {
+            let mut r = vec![0.0; nv];
+            r[nf + k] = -1.0;
+            lin.push(r);
+        }
+    }
     if !lin.is_empty() {
         cones.push(SupportedConeT::NonnegativeConeT(lin.len()));
     }
@@ -571,10 +615,11 @@ fn solve_clarabel(
                 }
                 sum_fn += x[o];
             }
-            Ok(ForceOutcome::Optimal(ForceSolution { f_n: f, sum_fn }))
+            let gap = elastic.then(|| x[nf..].iter().sum::<f64>());
+            Ok((ForceOutcome::Optimal(ForceSolution { f_n: f, sum_fn }), gap))
         }
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-            Ok(ForceOutcome::Infeasible)
+            Ok((ForceOutcome::Infeasible, None))
         }
         s => Err(ForceError::Solver(format!("{s:?}"))),
     }

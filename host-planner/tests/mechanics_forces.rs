@@ -1,0 +1,230 @@
+//! Contact force LP/SOCP: analytic optima, infeasibility, simplex against clarabel,
+//! pyramid against cone, and the JSON-lines command.
+
+use host_planner::forces::{
+    ForceContact, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap, equilibrium_residual, gravity_wrench, solve,
+};
+
+/// Symmetric three-finger grasp of a sphere at latitude -beta with tangent `t1` rotated
+/// by `tilt` from the upward meridian.
+fn sym_grasp(radius: f64, beta: f64, mu: f64, tilt: f64) -> Vec<ForceContact> {
+    (0..3)
+        .map(|i| {
+            let th = 2.0 * std::f64::consts::PI / 3.0 * i as f64;
+            let p = Vec3::new(beta.cos() * th.cos(), beta.cos() * th.sin(), -beta.sin()) * radius;
+            let up = Vec3::new(beta.sin() * th.cos(), beta.sin() * th.sin(), beta.cos());
+            let side = Vec3::new(-th.sin(), th.cos(), 0.0);
+            let t1 = up * tilt.cos() + side * tilt.sin();
+            ForceContact::new(p, -p, Some(t1), mu).unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn symmetric_sphere_grasp_known_optimum() {
+    let (m, g, mu, beta) = (0.2, 9.81, 0.5, 0.3f64);
+    let w = gravity_wrench(m, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -g));
+    // By hand: 3 (fn sin beta + mu fn cos beta) = m g.
+    let exact = m * g / (beta.sin() + mu * beta.cos());
+    let c = sym_grasp(0.03, beta, mu, 0.0);
+    for (fr, solver) in [
+        (Friction::Pyramid4, Solver::Simplex),
+        (Friction::Pyramid4, Solver::Clarabel),
+        (Friction::Inscribed(4), Solver::Simplex),
+        (Friction::Inscribed(4), Solver::Clarabel),
+        (Friction::Cone, Solver::Clarabel),
+    ] {
+        let s = solve(&c, &w, fr, solver).unwrap();
+        let s = s.solution().unwrap_or_else(|| panic!("{fr:?} {solver:?} infeasible"));
+        assert!((s.sum_fn - exact).abs() < 1e-6 * exact, "{fr:?} {solver:?}: {} vs {exact}", s.sum_fn);
+        assert!(equilibrium_residual(&c, &s.f_n, &w) < 1e-7);
+    }
+    // Tangents at 45 deg: the circumscribed pyramid allows sqrt(2) mu along the meridian.
+    let c = sym_grasp(0.03, beta, mu, std::f64::consts::FRAC_PI_4);
+    let exact45 = m * g / (beta.sin() + 2f64.sqrt() * mu * beta.cos());
+    let s = solve(&c, &w, Friction::Pyramid4, Solver::Simplex).unwrap();
+    assert!((s.solution().unwrap().sum_fn - exact45).abs() < 1e-6 * exact45);
+    let s = solve(&c, &w, Friction::Cone, Solver::Clarabel).unwrap();
+    assert!((s.solution().unwrap().sum_fn - exact).abs() < 1e-6 * exact);
+}
+
+#[test]
+fn sliding_contact_force_on_cone_boundary() {
+    let (m, g, mu, beta) = (0.2, 9.81, 0.5, 0.3f64);
+    let w = gravity_wrench(m, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -g));
+    let mut c = sym_grasp(0.03, beta, mu, 0.0);
+    // Finger 0 slides upwards (drags the object up): f0 = fn (n + mu up).
+    let up = c[0].t1;
+    c[0] = c[0].sliding(up).unwrap();
+    for solver in [Solver::Simplex, Solver::Clarabel] {
+        let s = solve(&c, &w, Friction::Cone, solver);
+        let s = match solver {
+            Solver::Simplex => {
+                assert!(s.is_err(), "simplex must refuse the cone");
+                solve(&c, &w, Friction::Pyramid4, solver).unwrap()
+            }
+            Solver::Clarabel => s.unwrap(),
+        };
+        let s = s.solution().unwrap().clone();
+        let f0 = s.f_n[0];
+        let fn0 = f0.dot(&c[0].n);
+        assert!((f0 - (c[0].n + up * mu) * fn0).norm() < 1e-6);
+        assert!(equilibrium_residual(&c, &s.f_n, &w) < 1e-7);
+    }
+}
+
+#[test]
+fn one_hemisphere_against_gravity_is_infeasible() {
+    // All contacts above the equator pushing down; gravity pulls down; mu small.
+    let (m, g) = (0.2, 9.81);
+    let w = gravity_wrench(m, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -g));
+    let c = sym_grasp(0.03, -1.0, 0.1, 0.0);
+    for (fr, solver) in [
+        (Friction::Pyramid4, Solver::Simplex),
+        (Friction::Pyramid4, Solver::Clarabel),
+        (Friction::Cone, Solver::Clarabel),
+    ] {
+        assert_eq!(solve(&c, &w, fr, solver).unwrap(), ForceOutcome::Infeasible, "{fr:?} {solver:?}");
+    }
+    // Two contacts cannot resist a torque about the line through them.
+    let c2 = vec![
+        ForceContact::new(Vec3::new(0.03, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.0), None, 0.5).unwrap(),
+        ForceContact::new(Vec3::new(-0.03, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), None, 0.5).unwrap(),
+    ];
+    let torque = [0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
+    assert_eq!(solve(&c2, &torque, Friction::Pyramid4, Solver::Simplex).unwrap(), ForceOutcome::Infeasible);
+    // ...but they can squeeze-hold against a small force along their line? No: against
+    // gravity along y with mu 0.5 they can.
+    let gy = [0.0, -1.0, 0.0, 0.0, 0.0, 0.0];
+    let s = solve(&c2, &gy, Friction::Pyramid4, Solver::Simplex).unwrap();
+    assert!((s.solution().unwrap().sum_fn - 2.0).abs() < 1e-9);
+}
+
+/// Small deterministic generator (xorshift64*).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn unit(&mut self) -> Vec3 {
+        loop {
+            let v = Vec3::new(self.next() * 2.0 - 1.0, self.next() * 2.0 - 1.0, self.next() * 2.0 - 1.0);
+            if v.norm() > 0.1 && v.norm() < 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+}
+
+fn random_grasp(rng: &mut Rng) -> (Vec<ForceContact>, [f64; 6]) {
+    let k = 2 + (rng.next() * 3.0) as usize; // 2..4 contacts
+    let r = 0.02 + 0.03 * rng.next();
+    let c = (0..k)
+        .map(|_| {
+            let p = rng.unit() * r;
+            let t = rng.unit();
+            ForceContact::new(p, -p, Some(t), 0.2 + 0.8 * rng.next()).unwrap()
+        })
+        .collect();
+    let f = rng.unit() * (0.5 + 3.0 * rng.next());
+    let com = rng.unit() * (0.3 * r * rng.next());
+    let t = com.cross(&f);
+    (c, [f.x, f.y, f.z, t.x, t.y, t.z])
+}
+
+#[test]
+fn simplex_agrees_with_clarabel_on_random_grasps() {
+    let mut rng = Rng(0x1234_5678_9abc_def1);
+    let (mut feasible, mut mismatch, mut no_verdict) = (0, 0, 0);
+    let n = 2000;
+    for i in 0..n {
+        let (c, w) = random_grasp(&mut rng);
+        let fr = if i % 2 == 0 { Friction::Pyramid4 } else { Friction::Inscribed(6) };
+        let a = solve(&c, &w, fr, Solver::Simplex).unwrap();
+        let b = match solve(&c, &w, fr, Solver::Clarabel) {
+            Ok(b) => b,
+            Err(_) => {
+                // clarabel stalls on some infeasible problems (no certificate); the
+                // elastic problem (always feasible) decides independently.
+                no_verdict += 1;
+                let gap = equilibrium_gap(&c, &w, fr).unwrap();
+                assert_eq!(gap > 1e-6, a.solution().is_none(), "case {i}: gap {gap}");
+                continue;
+            }
+        };
+        match (&a, &b) {
+            (ForceOutcome::Optimal(x), ForceOutcome::Optimal(y)) => {
+                feasible += 1;
+                assert!((x.sum_fn - y.sum_fn).abs() <= 1e-5 * (1.0 + y.sum_fn), "case {i}: {} vs {}", x.sum_fn, y.sum_fn);
+                assert!(equilibrium_residual(&c, &x.f_n, &w) < 1e-8);
+            }
+            (ForceOutcome::Infeasible, ForceOutcome::Infeasible) => {}
+            _ => mismatch += 1,
+        }
+    }
+    assert_eq!(mismatch, 0, "feasibility verdicts differ");
+    assert!(no_verdict <= n / 50, "{no_verdict} cases without a clarabel verdict");
+    println!("{n} grasps: {feasible} feasible, clarabel without verdict in {no_verdict}");
+    assert!(feasible > n / 10, "only {feasible} feasible cases");
+}
+
+#[test]
+fn pyramids_bracket_the_cone() {
+    let mut rng = Rng(42);
+    let mut diffs = Vec::new();
+    let mut errors = 0;
+    for _ in 0..300 {
+        let (mut c, w) = random_grasp(&mut rng);
+        c.truncate(3);
+        let Ok(cone) = solve(&c, &w, Friction::Cone, Solver::Clarabel) else {
+            errors += 1;
+            continue;
+        };
+        let outer = solve(&c, &w, Friction::Pyramid4, Solver::Simplex).unwrap();
+        let inner = solve(&c, &w, Friction::Inscribed(8), Solver::Simplex).unwrap();
+        if let Some(i) = inner.solution() {
+            let co = cone.solution().expect("inscribed feasible => cone feasible");
+            assert!(co.sum_fn <= i.sum_fn + 1e-6 * (1.0 + i.sum_fn));
+            diffs.push((i.sum_fn - co.sum_fn) / co.sum_fn.max(1e-9));
+        }
+        if let Some(co) = cone.solution() {
+            let o = outer.solution().expect("cone feasible => circumscribed feasible");
+            assert!(o.sum_fn <= co.sum_fn + 1e-6 * (1.0 + co.sum_fn));
+        }
+    }
+    assert!(errors <= 3, "{errors} clarabel failures");
+    assert!(!diffs.is_empty());
+    diffs.sort_by(f64::total_cmp);
+    println!(
+        "inscribed-8 over cone optimum: median {:.4}, max {:.4} ({} cases)",
+        diffs[diffs.len() / 2],
+        diffs[diffs.len() - 1],
+        diffs.len()
+    );
+}
+
+#[test]
+fn forces_command_json_lines() {
+    let input = concat!(
+        r#"{"contacts":[{"p":[0.03,0,0],"n":[-1,0,0],"mu":0.5},{"p":[-0.03,0,0],"n":[1,0,0],"t1":[0,1,0],"mu":0.5}],"wrench":[0,-1,0,0,0,0],"friction":"pyramid4"}"#,
+        "\n\nnot json\n",
+        r#"{"contacts":[{"p":[0.03,0,0],"n":[-1,0,0],"mu":0.5}],"wrench":[0,0,-1,0,0,0],"friction":"cone"}"#,
+        "\n",
+        r#"{"contacts":[{"p":[0.03,0,0],"n":[-1,0,0],"mu":0.5}],"wrench":[0,0,-1,0,0,0],"friction":"pyramid9"}"#,
+        "\n",
+    );
+    let mut out = Vec::new();
+    host_planner::mechanics_cli::run_forces(input.as_bytes(), &mut out).unwrap();
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8(out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 4);
+    assert_eq!(lines[0]["status"], "optimal");
+    assert!((lines[0]["sum_fn"].as_f64().unwrap() - 2.0).abs() < 1e-9);
+    assert_eq!(lines[0]["f"].as_array().unwrap().len(), 2);
+    assert!(lines[1]["error"].as_str().unwrap().starts_with("line 3:"));
+    assert_eq!(lines[2]["status"], "infeasible");
+    assert!(lines[3]["error"].as_str().unwrap().starts_with("line 5:"));
+}
