@@ -24,6 +24,7 @@ mod boot;
 pub mod board;
 pub mod bringup;
 pub mod frame;
+pub mod node_runtime;
 pub mod fw_cfg;
 pub mod pci;
 pub mod port;

@@ -1,8 +1,9 @@
-//! ARC node image: board init, then the application loop.
+//! ARC node image: board init, then the node runtime.
 #![no_std]
 #![no_main]
 
-use board_qemu::{Board, ImageInfo, bringup};
+use board_qemu::{Board, ImageInfo, node_runtime};
+use protocol::messages::NodeKind;
 
 board_qemu::entry!(main);
 
@@ -11,5 +12,7 @@ fn main() -> ! {
         name: "arc-node",
         default_node_id: 0x10,
     });
-    bringup::run(board)
+    // The control application arrives with the firmware crate's integration; until then
+    // the node shell runs alone.
+    node_runtime::run(board, NodeKind::ArcAxes, node_shell::ShellOnly::default())
 }

@@ -2,7 +2,8 @@
 #![no_std]
 #![no_main]
 
-use board_qemu::{Board, ImageInfo, bringup};
+use board_qemu::{Board, ImageInfo, node_runtime};
+use protocol::messages::NodeKind;
 
 board_qemu::entry!(main);
 
@@ -11,5 +12,7 @@ fn main() -> ! {
         name: "tendon-node",
         default_node_id: 0x20,
     });
-    bringup::run(board)
+    // The control application arrives with the firmware crate's integration; until then
+    // the node shell runs alone.
+    node_runtime::run(board, NodeKind::TendonHand, node_shell::ShellOnly::default())
 }

@@ -1,0 +1,161 @@
+//! The node runtime of the images: `node_shell::Node` on this board's SJA1000, plus the
+//! board-level echo diagnostic and a stats line on serial once a second.
+//!
+//! Echo diagnostic: a data frame on `0x600 + node` (the id range the protocol leaves
+//! to tools) is sent back unchanged on `0x680 + node`; remote frames likewise as remote
+//! frames of the same DLC. It measures round trips and lets can-utils talk to a node
+//! without knowing the protocol; everything else goes to the node shell.
+
+use crate::board::{Board, BoardCan};
+use crate::frame::CanFrame;
+use crate::println;
+use embedded_can::nb::Can;
+use embedded_can::{Frame, Id, StandardId};
+use heapless::Deque;
+use node_shell::{Application, Node, NodeConfig};
+use protocol::NodeId;
+use protocol::messages::NodeKind;
+
+/// Plan storage per slot (two slots: current and staging).
+pub const PLAN_CAPACITY: usize = 64 * 1024;
+/// First id of the echo diagnostic requests (`+ node`).
+pub const ECHO_REQUEST_BASE: u16 = 0x600;
+/// First id of the echo diagnostic replies (`+ node`).
+pub const ECHO_REPLY_BASE: u16 = 0x680;
+/// Flow control window announced to uploaders. QEMU's SJA1000 model has a 64-byte
+/// receive FIFO (five 8-byte standard frames) and drops frames silently beyond it,
+/// and the bridge from SocketCAN may hand it a whole window at once: 4 frames fit.
+pub const UPLOAD_WINDOW: u8 = 4;
+/// Stats line period on serial.
+pub const STATS_PERIOD_US: u64 = 1_000_000;
+
+static mut PLAN_SLOTS: [[u8; PLAN_CAPACITY]; 2] = [[0; PLAN_CAPACITY]; 2];
+
+/// The CAN device as the node shell sees it: the SJA1000 with echo requests answered
+/// here and filtered out.
+pub struct EchoDiag<'a> {
+    can: &'a mut BoardCan,
+    request_id: Id,
+    reply_raw: u16,
+    pending: Deque<CanFrame, 8>,
+    /// Echo requests answered.
+    pub echoed: u32,
+    /// Echo requests dropped because replies piled up.
+    pub dropped: u32,
+}
+
+impl<'a> EchoDiag<'a> {
+    fn new(can: &'a mut BoardCan, node: NodeId) -> Self {
+        let raw = u16::from(node.raw());
+        EchoDiag {
+            can,
+            request_id: Id::Standard(StandardId::new(ECHO_REQUEST_BASE + raw).unwrap_or(StandardId::ZERO)),
+            reply_raw: ECHO_REPLY_BASE + raw,
+            pending: Deque::new(),
+            echoed: 0,
+            dropped: 0,
+        }
+    }
+
+    fn flush_replies(&mut self) {
+        while let Some(f) = self.pending.front() {
+            match self.can.transmit(f) {
+                Ok(_) => {
+                    self.pending.pop_front();
+                }
+                Err(_) => break,
+            }
+        }
+    }
+}
+
+impl Can for EchoDiag<'_> {
+    type Frame = CanFrame;
+    type Error = crate::sja1000::Error;
+
+    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, Self::Error> {
+        self.flush_replies();
+        self.can.transmit(frame)
+    }
+
+    fn receive(&mut self) -> nb::Result<CanFrame, Self::Error> {
+        loop {
+            let f = self.can.receive()?;
+            if f.id() != self.request_id {
+                return Ok(f);
+            }
+            let reply = if f.is_remote_frame() {
+                StandardId::new(self.reply_raw).and_then(|id| CanFrame::new_remote(id, f.dlc()))
+            } else {
+                CanFrame::new_standard(self.reply_raw, f.data())
+            };
+            match reply.map(|r| self.pending.push_back(r)) {
+                Some(Ok(())) => self.echoed = self.echoed.wrapping_add(1),
+                _ => self.dropped = self.dropped.wrapping_add(1),
+            }
+            self.flush_replies();
+        }
+    }
+}
+
+/// Run the node forever: `app` is the firmware's application.
+pub fn run<A: Application>(mut board: Board, kind: NodeKind, app: A) -> ! {
+    let Some(node_id) = NodeId::new(board.node_id).filter(|n| !n.is_broadcast()) else {
+        println!("invalid node id 0x{:02x} (1..=127)", board.node_id);
+        crate::exit(3)
+    };
+    // SAFETY: `run` never returns and is called once per image, so these are the only
+    // references to the plan slots for the rest of the program.
+    let [slot_a, slot_b] = unsafe { &mut *core::ptr::addr_of_mut!(PLAN_SLOTS) };
+    let mut config = NodeConfig::new(node_id, kind);
+    config.upload_window = UPLOAD_WINDOW;
+    let mut node: Node<'_, A, CanFrame> = Node::new(config, app, slot_a, slot_b);
+    println!(
+        "{} node 0x{:02x} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}",
+        board.info.name,
+        node_id.raw(),
+        protocol::MessageClass::Boot.id(node_id).as_raw(),
+        protocol::MessageClass::Heartbeat.id(node_id).as_raw(),
+        ECHO_REQUEST_BASE + u16::from(node_id.raw()),
+        ECHO_REPLY_BASE + u16::from(node_id.raw()),
+    );
+    let clock = board.clock;
+    let mut next_stats = clock.now_us() + STATS_PERIOD_US;
+    let mut plans_seen = 0;
+    let mut overruns_seen = 0;
+    let mut can = EchoDiag::new(&mut board.can, node_id);
+    loop {
+        let now = clock.now_us();
+        node.poll(&mut can, now);
+        let stats = node.stats();
+        if stats.plans_committed != plans_seen {
+            plans_seen = stats.plans_committed;
+            if let Some(c) = node.committed_plan() {
+                println!("plan committed: {} bytes, crc32 0x{:08x}", c.len, c.crc32);
+            }
+        }
+        if now >= next_stats {
+            next_stats = now + STATS_PERIOD_US;
+            if stats.rx_overruns != overruns_seen {
+                overruns_seen = stats.rx_overruns;
+                println!("overrun: total {}", stats.rx_overruns);
+            }
+            println!(
+                "stats t_ms={} state={:?} drive={:?} faults=0x{:04x} rx={} ignored={} transport_errors={} decode_errors={} overruns={} plans={} refused={} echo={} tx_dropped={}",
+                now / 1000,
+                node.state(),
+                node.drive(),
+                node.faults().0,
+                stats.rx_frames,
+                stats.rx_ignored,
+                stats.transport_errors,
+                stats.decode_errors,
+                stats.rx_overruns,
+                stats.plans_committed,
+                stats.uploads_refused,
+                can.echoed,
+                stats.tx_dropped,
+            );
+        }
+    }
+}
