@@ -22,7 +22,6 @@
 mod boot;
 
 pub mod board;
-pub mod bringup;
 pub mod frame;
 pub mod node_runtime;
 pub mod fw_cfg;

@@ -5,18 +5,50 @@ use embedded_can::{Frame as _, Id, StandardId};
 use socketcan::{CanFrame, CanSocket, Socket};
 use std::time::{Duration, Instant};
 
-/// CANopen-style ids of the bring-up application (and, later, node_shell).
+/// Identifiers of the node shell (see the `protocol` crate's id map) and of the
+/// board-level echo diagnostic.
 pub mod ids {
-    /// Boot-up and heartbeat: `0x700 + node`.
-    pub const HEARTBEAT_BASE: u16 = 0x700;
-    /// Echo request: `0x600 + node`.
+    /// Boot announcement (`protocol::Boot`): `0x700 + node`.
+    pub const BOOT_BASE: u16 = 0x700;
+    /// Heartbeat (`protocol::Heartbeat`): `0x180 + node`.
+    pub const HEARTBEAT_BASE: u16 = 0x180;
+    /// Echo request (board diagnostic, a free id range of the protocol): `0x600 + node`.
     pub const REQUEST_BASE: u16 = 0x600;
-    /// Echo reply: `0x580 + node`.
-    pub const REPLY_BASE: u16 = 0x580;
-    /// Boot-up payload.
-    pub const BOOT: u8 = 0x00;
-    /// Heartbeat payload (operational).
-    pub const OPERATIONAL: u8 = 0x05;
+    /// Echo reply: `0x680 + node`.
+    pub const REPLY_BASE: u16 = 0x680;
+}
+
+/// Decode a single-frame protocol message of `class` from a frame's data and look at
+/// it with `f`; `None` when the data is not a valid single-frame message of the class.
+pub fn with_single_frame<R>(
+    class: protocol::MessageClass,
+    data: &[u8],
+    f: impl FnOnce(&protocol::Message<'_>) -> R,
+) -> Option<R> {
+    let mut rx = protocol::transport::Reassembler::<16>::new();
+    let len = rx.push(data, 0).ok()??;
+    let message = protocol::Message::decode(class, &rx.message()[..len]).ok()?;
+    Some(f(&message))
+}
+
+/// Whether `f` is a boot announcement of `node`.
+pub fn is_boot(f: &CanFrame, node: u8) -> bool {
+    std_id(f) == Some(ids::BOOT_BASE + u16::from(node))
+        && with_single_frame(protocol::MessageClass::Boot, f.data(), |m| {
+            matches!(m, protocol::Message::Boot(_))
+        }) == Some(true)
+}
+
+/// The node of a heartbeat frame, if `f` is one.
+pub fn heartbeat_node(f: &CanFrame) -> Option<u8> {
+    let id = std_id(f)?;
+    if !(ids::HEARTBEAT_BASE + 1..ids::HEARTBEAT_BASE + 0x80).contains(&id) {
+        return None;
+    }
+    let is_heartbeat = with_single_frame(protocol::MessageClass::Heartbeat, f.data(), |m| {
+        matches!(m, protocol::Message::Heartbeat(_))
+    })?;
+    is_heartbeat.then_some((id - ids::HEARTBEAT_BASE) as u8)
 }
 
 /// A received frame with its arrival time.
@@ -165,11 +197,11 @@ impl HostBus {
         }
     }
 
-    /// Waits for the boot frame (`0x700 + node`, `[0x00]`) of `node`.
+    /// Waits for the boot announcement (`0x700 + node`) of `node`.
     pub fn wait_boot(&self, node: u8, timeout: Duration) -> Result<Rx> {
-        let id = ids::HEARTBEAT_BASE + u16::from(node);
+        let id = ids::BOOT_BASE + u16::from(node);
         self.wait_for(&format!("boot frame 0x{id:03x}"), timeout, |f| {
-            std_id(f) == Some(id) && f.data() == [ids::BOOT]
+            is_boot(f, node)
         })
     }
 
@@ -187,18 +219,16 @@ impl HostBus {
                 let missing: Vec<String> = nodes
                     .iter()
                     .filter(|n| !got.contains_key(*n))
-                    .map(|n| format!("0x{:03x}", ids::HEARTBEAT_BASE + u16::from(*n)))
+                    .map(|n| format!("0x{:03x}", ids::BOOT_BASE + u16::from(*n)))
                     .collect();
                 return Err(Error::Timeout(
                     timeout,
                     format!("boot frames {} on {}", missing.join(","), self.iface),
                 ));
             }
-            if let Some(rx) = self.recv(left)?
-                && let Some(id) = std_id(&rx.frame)
-            {
+            if let Some(rx) = self.recv(left)? {
                 for n in nodes {
-                    if id == ids::HEARTBEAT_BASE + u16::from(*n) && rx.frame.data() == [ids::BOOT] {
+                    if is_boot(&rx.frame, *n) {
                         got.entry(*n).or_insert_with(|| rx.clone());
                     }
                 }
@@ -207,11 +237,11 @@ impl HostBus {
         Ok(got)
     }
 
-    /// Waits for a heartbeat (`0x700 + node`, `[0x05]`) of `node`.
+    /// Waits for a heartbeat (`0x180 + node`) of `node`.
     pub fn wait_heartbeat(&self, node: u8, timeout: Duration) -> Result<Rx> {
         let id = ids::HEARTBEAT_BASE + u16::from(node);
         self.wait_for(&format!("heartbeat 0x{id:03x}"), timeout, |f| {
-            std_id(f) == Some(id) && f.data() == [ids::OPERATIONAL]
+            heartbeat_node(f) == Some(node)
         })
     }
 

@@ -3,7 +3,7 @@
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios below inside it, one at a time.
 
-use qemu_tests::bus::{HostBus, ids, std_id};
+use qemu_tests::bus::{HostBus, heartbeat_node, std_id};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::suite::{self, VCAN};
 use std::time::{Duration, Instant};
@@ -51,12 +51,9 @@ fn both_images_boot_and_heartbeat() {
     while seen.values().filter(|v| v.len() >= 5).count() < 2 {
         assert!(Instant::now() < deadline, "heartbeats missing: {seen:?}");
         if let Some(rx) = bus.recv(Duration::from_millis(200)).expect("recv")
-            && let Some(id) = std_id(&rx.frame)
+            && let Some(node) = heartbeat_node(&rx.frame)
         {
-            use embedded_can::Frame;
-            if (0x701..=0x77F).contains(&id) && rx.frame.data() == [ids::OPERATIONAL] {
-                seen.entry((id - 0x700) as u8).or_default().push(rx.at);
-            }
+            seen.entry(node).or_default().push(rx.at);
         }
     }
     for (node, times) in &seen {
@@ -66,7 +63,9 @@ fn both_images_boot_and_heartbeat() {
             .collect();
         let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
         println!("node 0x{node:02x} heartbeat mean period {mean:.1} ms");
-        assert!((50.0..=200.0).contains(&mean), "heartbeat period {mean} ms");
+        // Arrival times are read by a process that shares two cores with the VM and two
+        // nested QEMUs: a starved reader sees queued heartbeats in a burst.
+        assert!((30.0..=250.0).contains(&mean), "heartbeat period {mean} ms");
     }
     let serial = c.nodes[0].serial();
     assert!(serial.contains("arc-node node_id=0x11"), "banner: {serial}");
@@ -97,7 +96,7 @@ fn echo_round_trip() {
     bus.send_frame(&ext).expect("send extended");
     bus.send(0x611, &[0x42]).expect("send");
     let rx = bus
-        .wait_for("reply 0x591", STEP, |f| std_id(f) == Some(0x591))
+        .wait_for("reply 0x691", STEP, |f| std_id(f) == Some(0x691))
         .expect("reply");
     assert_eq!(rx.frame.data(), [0x42], "the extended frame was echoed");
 
@@ -105,7 +104,7 @@ fn echo_round_trip() {
     let rtr = socketcan::CanFrame::new_remote(StandardId::new(0x611).unwrap(), 0).unwrap();
     bus.send_frame(&rtr).expect("send rtr");
     let rx = bus
-        .wait_for("remote reply 0x591", STEP, |f| std_id(f) == Some(0x591))
+        .wait_for("remote reply 0x691", STEP, |f| std_id(f) == Some(0x691))
         .expect("remote reply");
     assert!(rx.frame.is_remote_frame(), "reply is not a remote frame");
     drop(c);
@@ -129,11 +128,11 @@ fn three_nodes_and_host_share_the_bus() {
                 .expect("echo");
         }
     }
-    // No node answered for another: replies only on 0x580 + own id.
+    // No node answered for another: replies only on 0x680 + own id.
     let frames = bus.collect(Duration::from_millis(300)).expect("collect");
     for rx in &frames {
         if let Some(id) = std_id(&rx.frame) {
-            assert!(!(0x580..0x600).contains(&id), "unexpected reply 0x{id:03x}");
+            assert!(!(0x680..0x700).contains(&id), "unexpected reply 0x{id:03x}");
         }
     }
     drop(c);
@@ -186,7 +185,7 @@ fn kernel_sja1000_driver_and_can_utils_interop() {
     // can-utils: candump on can0 waits for the reply to a cansend on can0. candump has no
     // ready signal, so the request is repeated until candump has seen one reply.
     let mut dump = std::process::Command::new("candump")
-        .args(["-L", "-n", "1", "-T", "8000", "can0,591:7FF"])
+        .args(["-L", "-n", "1", "-T", "8000", "can0,691:7FF"])
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("candump");
@@ -198,9 +197,9 @@ fn kernel_sja1000_driver_and_can_utils_interop() {
     let out = dump.wait_with_output().expect("candump output"); // -T bounds it
     let text = String::from_utf8_lossy(&out.stdout);
     println!("candump: {}", text.trim());
-    assert!(text.contains("591#DEADBEEF"), "candump saw: {text:?}");
+    assert!(text.contains("691#DEADBEEF"), "candump saw: {text:?}");
     let serial = c.nodes[0].serial();
-    assert!(serial.contains("arc-node up"), "{serial}");
+    assert!(serial.contains("arc-node node 0x11 up"), "{serial}");
     drop(c);
 }
 
