@@ -76,6 +76,8 @@ impl CascadeGains {
 /// Default velocity-loop bandwidth, rad/s (15 Hz): a quarter of the velocity
 /// observer's bandwidth, which filters the encoder quantisation.
 pub const DEFAULT_OMEGA_V_RAD_S: f64 = 2.0 * core::f64::consts::PI * 15.0;
+/// Rate below which a stopping axis counts as at rest, rad/s.
+pub const STOPPED_RATE_RAD_S: f64 = 0.02;
 /// Default velocity observer bandwidth, rad/s (100 Hz).
 pub const DEFAULT_OBSERVER_RAD_S: f64 = 2.0 * core::f64::consts::PI * 100.0;
 
@@ -322,6 +324,7 @@ impl Cascade {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct HomingRun {
     speed_rad_s: f64,
+    start_rel_rad: f64,
     travelled_rad: f64,
     last_index: bool,
 }
@@ -347,6 +350,7 @@ pub struct Axis {
     qd_ff_rad_s: f64,
     torque_ff_nm: f64,
     qs_velocity_rad_s: f64,
+    move_to: Option<(f64, f64)>,
     current_a: f64,
     faults: Faults,
     dt_s: f64,
@@ -370,6 +374,7 @@ impl Axis {
             qd_ff_rad_s: 0.0,
             torque_ff_nm: 0.0,
             qs_velocity_rad_s: 0.0,
+            move_to: None,
             current_a: 0.0,
             faults: Faults::NONE,
             dt_s,
@@ -418,6 +423,7 @@ impl Axis {
     }
 
     fn hold_here(&mut self) {
+        self.move_to = None;
         self.q_ref_rad = self.observer.q_rad;
         self.qd_ff_rad_s = 0.0;
         self.torque_ff_nm = 0.0;
@@ -457,6 +463,7 @@ impl Axis {
                 }
                 self.homing = Some(HomingRun {
                     speed_rad_s,
+                    start_rel_rad: self.observer.q_rad,
                     travelled_rad: 0.0,
                     last_index: true, // need a rising edge
                 })
@@ -512,6 +519,7 @@ impl Axis {
     }
 
     fn begin_ramp(&mut self) {
+        self.move_to = None;
         self.qs_velocity_rad_s = self.observer.qd_rad_s.clamp(
             -self.limits.velocity_max_rad_s,
             self.limits.velocity_max_rad_s,
@@ -579,7 +587,34 @@ impl Axis {
         self.q_ref_rad = q_ref_rad;
         self.qd_ff_rad_s = qd_ff_rad_s;
         self.torque_ff_nm = torque_ff_nm;
+        self.move_to = None;
         Ok(())
+    }
+
+    /// Move to `q_target_rad` at constant `speed_rad_s` (a simple point-to-point
+    /// move; also used to return after homing). Needs `Enabled` and homed.
+    pub fn move_to(&mut self, q_target_rad: f64, speed_rad_s: f64) -> Result<(), AxisError> {
+        if !(q_target_rad.is_finite() && speed_rad_s.is_finite()) || speed_rad_s <= 0.0 {
+            return Err(AxisError::NotFinite);
+        }
+        self.set_target(self.q_ref_rad, 0.0, self.torque_ff_nm)?;
+        if q_target_rad < self.drive.q_min_rad || q_target_rad > self.drive.q_max_rad {
+            return Err(AxisError::OutOfLimits);
+        }
+        self.move_to = Some((q_target_rad, speed_rad_s));
+        Ok(())
+    }
+
+    /// Whether a [`Axis::move_to`] move is in progress.
+    pub fn moving(&self) -> bool {
+        self.move_to.is_some()
+    }
+
+    /// Replace only the torque feed-forward, N m (keeps the reference and any move).
+    pub fn set_torque_feedforward(&mut self, torque_ff_nm: f64) {
+        if torque_ff_nm.is_finite() {
+            self.torque_ff_nm = torque_ff_nm;
+        }
     }
 
     /// Direct torque command (computed torque, force control), N m, bypassing the
@@ -657,7 +692,12 @@ impl Axis {
             let g = self.drive.gear_ratio;
             let two_pi = 2.0 * core::f64::consts::PI;
             let k = libm::round(g * input.potentiometer_rad / two_pi);
+            let old_offset = self.offset_rad;
             self.set_absolute(two_pi * k / g);
+            // Return to where the homing started, at the homing speed.
+            let start_abs = run.start_rel_rad - old_offset + self.offset_rad;
+            self.q_ref_rad = self.observer.q_rad;
+            self.move_to = Some((start_abs, libm::fabs(run.speed_rad_s)));
             self.homing = None;
             self.state = AxisState::Enabled;
             return;
@@ -689,7 +729,7 @@ impl Axis {
                 self.current_a = 0.0;
                 return 0.0;
             }
-            AxisState::Fault if self.faults.contains(Faults::ENCODER_JUMP) => {
+            AxisState::Fault if self.faults.contains(Faults::ENCODER_JUMP) || self.braked() => {
                 self.cascade.reset();
                 self.current_a = 0.0;
                 return 0.0;
@@ -700,6 +740,17 @@ impl Axis {
                 (self.q_ref_rad, v, 0.0)
             }
             AxisState::Enabled => {
+                if let Some((target, speed)) = self.move_to {
+                    let step = speed * dt;
+                    let d = target - self.q_ref_rad;
+                    if libm::fabs(d) <= step {
+                        self.q_ref_rad = target;
+                        self.qd_ff_rad_s = 0.0;
+                        self.move_to = None;
+                    } else {
+                        self.qd_ff_rad_s = if d > 0.0 { speed } else { -speed };
+                    }
+                }
                 // Advance the reference by its rate between setpoints (first-order hold).
                 let q = self.q_ref_rad;
                 self.q_ref_rad =
@@ -735,8 +786,23 @@ impl Axis {
         self.current_a
     }
 
-    /// Whether the quick-stop / fault ramp has reached zero velocity.
+    /// Whether the quick-stop / fault ramp has reached zero velocity (and the axis
+    /// has come to rest within [`STOPPED_RATE_RAD_S`]).
     pub fn stopped(&self) -> bool {
-        self.qs_velocity_rad_s == 0.0
+        self.qs_velocity_rad_s == 0.0 && libm::fabs(self.observer.qd_rad_s) < STOPPED_RATE_RAD_S
+    }
+
+    /// Whether the holding brake should be engaged: no current (disabled, ready), an
+    /// encoder fault, or a fault whose stop ramp has finished.
+    pub fn braked(&self) -> bool {
+        match self.state {
+            AxisState::Disabled | AxisState::Ready => true,
+            AxisState::Fault => {
+                self.faults.contains(Faults::ENCODER_JUMP)
+                    || (self.qs_velocity_rad_s == 0.0
+                        && libm::fabs(self.observer.qd_rad_s) < STOPPED_RATE_RAD_S)
+            }
+            _ => false,
+        }
     }
 }

@@ -22,6 +22,12 @@ pub trait CurrentOutput {
     /// Set the motor current reference of channel `axis`, amperes (motor side; the
     /// drive turns it into motor torque `kt * current_a`).
     fn set_current_a(&mut self, axis: usize, current_a: f64);
+    /// Engage (true) or release the holding brake of channel `axis`. The board
+    /// engages it whenever the axis carries no current (disabled, after a fault
+    /// reaction). Default: no brake.
+    fn set_brake(&mut self, axis: usize, engaged: bool) {
+        let _ = (axis, engaged);
+    }
 }
 
 /// Absolute-position sensors used for homing (the PUMA's potentiometers and the

@@ -2,14 +2,18 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
+pub mod app;
 pub mod axis;
 pub mod ctc;
 pub mod drive;
 pub mod hw;
 pub mod plant;
+pub mod player;
 
+pub use app::{ArcApp, ArcConfig, ControlMode};
 pub use axis::{
     AntiWindup, Axis, AxisError, AxisInput, AxisLimits, AxisState, CascadeGains, HomingMethod,
 };
 pub use drive::AxisDrive;
 pub use hw::{BoardIo, CurrentOutput, EncoderInput, ForceSensor, IndexSensor};
+pub use plant::{BoardId, PumaPlant, SimBoard};

@@ -244,6 +244,8 @@ pub struct PumaPlant {
     pub now_us: u64,
     /// Integration step, microseconds.
     pub step_us: u64,
+    /// Holding brakes: a braked joint is locked at its angle.
+    pub brake: [bool; 6],
     q_power_on_rad: [f64; 6],
     latched: [i32; 6],
 }
@@ -263,6 +265,7 @@ impl PumaPlant {
             contact_force_base_n: [0.0; 3],
             now_us: 0,
             step_us: (PLANT_DT_S * 1e6) as u64,
+            brake: [false; 6],
             q_power_on_rad: q_rad,
             latched: [0; 6],
         };
@@ -349,6 +352,11 @@ impl PumaPlant {
             .forward_dynamics(&self.q_rad, &self.qd_rad_s, &tau, terms)
         {
             for i in 0..6 {
+                if self.brake[i] {
+                    // Locked joint (the reaction on the other joints is neglected).
+                    self.qd_rad_s[i] = 0.0;
+                    continue;
+                }
                 self.qd_rad_s[i] += qdd[i] * dt_s;
                 self.q_rad[i] += self.qd_rad_s[i] * dt_s;
             }
@@ -490,6 +498,11 @@ impl CurrentOutput for SimBoard {
     fn set_current_a(&mut self, axis: usize, current_a: f64) {
         if let Some(j) = self.joint(axis) {
             self.plant.set_current_a(j, current_a);
+        }
+    }
+    fn set_brake(&mut self, axis: usize, engaged: bool) {
+        if let Some(j) = self.joint(axis) {
+            self.plant.brake[j] = engaged;
         }
     }
 }

@@ -86,3 +86,164 @@ pub fn step_figures(y: &[f64], dt: f64, y0: f64, y1: f64) -> (f64, f64, f64) {
 pub fn rms(v: &[f64]) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
 }
+
+// ---------------------------------------------------------------------------------
+// Node-level rig: the ARC application in a node-shell Node on the virtual bus.
+
+use firmware_arc::app::{ArcApp, ArcConfig};
+use firmware_arc::plant::{BoardId, SimBoard};
+use host_link::{HostLink, Received, SimClock};
+use node_shell::{Node, NodeConfig};
+use protocol::messages::{NodeKind, Sync};
+use protocol::plan::{Plan, PlanStep, Pose};
+use protocol::{Message, NodeId};
+use virtual_can::{FaultConfig, VirtualBus, VirtualCan, VirtualFrame};
+
+pub const NODE: NodeId = match NodeId::new(11) {
+    Some(n) => n,
+    None => unreachable!(),
+};
+/// Host sync period, microseconds.
+pub const SYNC_US: u64 = 10_000;
+
+pub struct NodeRig {
+    pub bus: VirtualBus,
+    pub host: HostLink<VirtualCan>,
+    pub port: VirtualCan,
+    pub clock: SimClock,
+    pub tick: u32,
+    pub next_sync_us: u64,
+    pub syncing: bool,
+    /// Time each sync tick was sent.
+    pub sync_sent_us: Vec<(u32, u64)>,
+    pub received: Vec<Received>,
+}
+
+pub type ArcNode<'s> = Node<'s, ArcApp<SimBoard>, VirtualFrame>;
+
+pub fn arc_node<'s>(q0: [f64; 6], slot_a: &'s mut [u8], slot_b: &'s mut [u8]) -> ArcNode<'s> {
+    let hw = SimBoard::new(BoardId::Arm0to3, q0);
+    let app = ArcApp::new(hw, ArcConfig::new(BoardId::Arm0to3));
+    Node::new(
+        NodeConfig::new(NODE, NodeKind::ArcAxes),
+        app,
+        slot_a,
+        slot_b,
+    )
+}
+
+impl NodeRig {
+    pub fn new() -> Self {
+        let bus = VirtualBus::new(FaultConfig::NONE);
+        let host = HostLink::new(bus.attach());
+        let port = bus.attach();
+        NodeRig {
+            bus,
+            host,
+            port,
+            clock: SimClock {
+                now_us: 0,
+                step_us: 50,
+            },
+            tick: 0,
+            next_sync_us: 0,
+            syncing: true,
+            sync_sent_us: Vec::new(),
+            received: Vec::new(),
+        }
+    }
+
+    /// Run the host loop (syncs when `syncing`) and the node for `dt_us`.
+    pub fn run(&mut self, node: &mut ArcNode<'_>, dt_us: u64) {
+        let end = self.clock.now_us + dt_us;
+        while self.clock.now_us < end {
+            self.clock.now_us += self.clock.step_us;
+            let now = self.clock.now_us;
+            if self.syncing && now >= self.next_sync_us {
+                self.host
+                    .send(NodeId::BROADCAST, &Message::Sync(Sync { tick: self.tick }))
+                    .unwrap();
+                self.sync_sent_us.push((self.tick, now));
+                self.tick += 1;
+                self.next_sync_us = now + SYNC_US;
+            }
+            node.poll(&mut self.port, now);
+            self.host.pump(now);
+            while let Some(r) = self.host.recv() {
+                self.received.push(r);
+            }
+        }
+    }
+
+    pub fn send(&mut self, message: &Message<'_>) {
+        self.host.send(NODE, message).unwrap();
+    }
+
+    /// Upload a plan (host_link's flow-controlled upload).
+    pub fn upload(&mut self, node: &mut ArcNode<'_>, bytes: &[u8]) {
+        let port = &mut self.port;
+        let mut idle = |now| node.poll(port, now);
+        self.host
+            .upload(
+                host_link::Upload {
+                    node: NODE,
+                    target: protocol::messages::BulkTarget::Plan,
+                    content: bytes,
+                    chunk_len: 1024,
+                },
+                &mut self.clock,
+                &mut idle,
+                |_| {},
+            )
+            .unwrap();
+    }
+}
+
+/// A plan for board 1's joints: from `q0`, joint c moves by `amp[c] (1 - cos(pi t/T))/2`
+/// over `T`, steps every 10 ms, then holds; wrist joints 4, 5 stay at `q0`.
+pub fn smooth_plan(q0: [f64; 6], amp: [f64; 4], t_move_s: f64, t_total_s: f64) -> Plan {
+    let n = (t_total_s / 0.01).round() as usize + 1;
+    Plan::new(
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                PlanStep {
+                    t_s: t as f32,
+                    object_pose_world: Pose::IDENTITY,
+                    sliding_finger: protocol::plan::NO_SLIDING_FINGER,
+                    fingertip_palm_m: [[0.0; 3]; 3],
+                    finger_joints_rad: [[0.0; 3]; 3],
+                    arm_joints_rad: core::array::from_fn(|j| {
+                        plan_q(q0, amp, t_move_s, j, t) as f32
+                    }),
+                }
+            })
+            .collect(),
+    )
+}
+
+/// The continuous motion `smooth_plan` samples.
+pub fn plan_q(q0: [f64; 6], amp: [f64; 4], t_move_s: f64, j: usize, t: f64) -> f64 {
+    if j >= 4 {
+        return q0[j];
+    }
+    let s = (t / t_move_s).clamp(0.0, 1.0);
+    q0[j] + amp[j] * 0.5 * (1.0 - (std::f64::consts::PI * s).cos())
+}
+
+/// Piecewise-linear interpolation of the plan's arm joint `j` at time `t`.
+pub fn plan_interp(plan: &Plan, j: usize, t: f64) -> f64 {
+    let s = &plan.steps;
+    if t <= s[0].t_s as f64 {
+        return s[0].arm_joints_rad[j] as f64;
+    }
+    for w in s.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if t <= b.t_s as f64 {
+            let u = (t - a.t_s as f64) / (b.t_s as f64 - a.t_s as f64);
+            return a.arm_joints_rad[j] as f64
+                + u * (b.arm_joints_rad[j] as f64 - a.arm_joints_rad[j] as f64);
+        }
+    }
+    s[s.len() - 1].arm_joints_rad[j] as f64
+}

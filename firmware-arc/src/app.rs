@@ -1,0 +1,667 @@
+//! The ARC board application: four axis channels behind [`BoardIo`], plugged into
+//! `node_shell` as its [`Application`].
+//!
+//! * Axis loops at [`ArcConfig::loop_period_us`] (100 us = 10 kHz), the plan player
+//!   and the model feed-forward / computed torque every
+//!   [`ArcConfig::trajectory_divider`] loops (1 kHz), telemetry every
+//!   `TelemetryPeriodMs` (default 10 ms): `Telemetry::Axis` per axis, and every tenth
+//!   period `Telemetry::Timing` (task 0 = axis loop: worst lateness of a loop sample
+//!   against its schedule in microseconds, and the number of skipped samples).
+//! * Homing on the first `EnableDrives` (potentiometer + index by default); plan
+//!   execution and setpoints before every axis is homed latch `Faults::NOT_HOMED`.
+//! * Safe state (shell: faults, e-stop, heartbeat loss, disable): the plan is aborted,
+//!   every axis ramps to zero velocity at `quick_stop_decel_rad_s2`, then (drives not
+//!   enabled) the brakes engage and the current is removed.
+//!
+//! Fault reporting to the shell: [`Application::faults`] returns faults not yet
+//! latched by the shell; they are dropped once the shell has latched them
+//! (`enter_safe_state` or drive state `Fault`), so `ClearFaults` works with the
+//! existing shell.
+
+use crate::axis::{Axis, AxisError, AxisInput, AxisLimits, AxisState, CascadeGains, HomingMethod};
+use crate::ctc::{ComputedTorque, CtcGains, JointReference, mix_state};
+use crate::drive::{AxisDrive, PUMA_NOMINAL_Q_RAD, puma560_drives};
+use crate::hw::{BoardIo, CHANNELS};
+use crate::plant::BoardId;
+use crate::player::{PlanPlayer, PlayerError};
+use node_shell::{AppContext, Application};
+use protocol::Message;
+use protocol::messages::{
+    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NodeState, ParamError, ParamId,
+    ParamValue, Setpoint, Telemetry,
+};
+use robot_model::{DriveTerms, Puma560};
+
+/// How the board computes its axis torques.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ControlMode {
+    /// Decentralized cascade with rate feed-forward only.
+    Cascade,
+    /// Cascade plus model torque feed-forward `M(q_d) qdd_d + C qd_d + g(q_d) + F(qd_d)`
+    /// evaluated on the plan-desired state of the whole arm (default).
+    CascadeModelFeedforward,
+    /// Computed torque at the trajectory rate (own joints measured, the other board's
+    /// from the plan, see [`crate::ctc`]).
+    ComputedTorque,
+}
+
+/// Static configuration of a board.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArcConfig {
+    /// Which joints this board drives.
+    pub board: BoardId,
+    /// Control structure.
+    pub mode: ControlMode,
+    /// Homing method of every axis.
+    pub homing: HomingMethod,
+    /// Axis loop period, microseconds.
+    pub loop_period_us: u32,
+    /// Axis loops per trajectory (plan, model) update.
+    pub trajectory_divider: u32,
+    /// Limits of every axis.
+    pub limits: AxisLimits,
+    /// Computed-torque bandwidth, rad/s (mode `ComputedTorque`).
+    pub ctc_omega_rad_s: f64,
+    /// Joint angles assumed for the other board's joints while no plan runs, rad.
+    pub foreign_q_rad: [f64; 6],
+    /// Largest distance between the axes and the plan's first step at start, rad.
+    pub start_tolerance_rad: f64,
+}
+
+impl ArcConfig {
+    /// Defaults for `board`: 10 kHz loops, 1 kHz trajectory, model feed-forward,
+    /// index homing at 0.2 rad/s.
+    pub fn new(board: BoardId) -> Self {
+        ArcConfig {
+            board,
+            mode: ControlMode::CascadeModelFeedforward,
+            homing: HomingMethod::PotentiometerAndIndex { speed_rad_s: 0.2 },
+            loop_period_us: 100,
+            trajectory_divider: 10,
+            limits: AxisLimits::default(),
+            ctc_omega_rad_s: 2.0 * core::f64::consts::PI * 8.0,
+            foreign_q_rad: PUMA_NOMINAL_Q_RAD,
+            start_tolerance_rad: 0.05,
+        }
+    }
+}
+
+/// Most loop samples run in one poll to catch up; beyond that they are skipped.
+pub const MAX_CATCH_UP: u32 = 20;
+
+/// The ARC board application.
+pub struct ArcApp<H: BoardIo> {
+    hw: H,
+    config: ArcConfig,
+    arm: Puma560,
+    axes: [Axis; CHANNELS],
+    max_current_a: [f64; CHANNELS],
+    ctc: ComputedTorque,
+    player: PlanPlayer,
+    reference: JointReference,
+    sync: Option<(u32, u64)>,
+    next_tick_us: Option<u64>,
+    ticks: u64,
+    pending: Faults,
+    reported: Faults,
+    drive: DriveState,
+    last_telemetry_us: u64,
+    telemetry_count: u32,
+    max_late_us: u32,
+    overruns: u32,
+    sync_period_us: u32,
+    telemetry_period_ms: u32,
+    rejected_setpoints: u32,
+    last_exec_state: ExecState,
+}
+
+impl<H: BoardIo> ArcApp<H> {
+    /// A board application on hardware `hw`. Axes start disabled and un-homed.
+    pub fn new(hw: H, config: ArcConfig) -> Self {
+        let arm = Puma560::standard();
+        let drives = puma560_drives(&arm);
+        let dt = config.loop_period_us as f64 * 1e-6;
+        let axes = core::array::from_fn(|c| {
+            let j = (config.board.first_joint() + c).min(5);
+            let d: AxisDrive = drives[j];
+            Axis::new(d, CascadeGains::default_for(&d), config.limits, dt)
+        });
+        let max_current_a = core::array::from_fn(|c| {
+            drives[(config.board.first_joint() + c).min(5)].current_limit_a
+        });
+        let mut reference = JointReference::default();
+        reference.q_rad = config.foreign_q_rad;
+        ArcApp {
+            hw,
+            config,
+            arm,
+            axes,
+            max_current_a,
+            ctc: ComputedTorque::new(CtcGains::bandwidth(config.ctc_omega_rad_s, 1.0)),
+            player: PlanPlayer::new(),
+            reference,
+            sync: None,
+            next_tick_us: None,
+            ticks: 0,
+            pending: Faults::NONE,
+            reported: Faults::NONE,
+            drive: DriveState::Disabled,
+            last_telemetry_us: 0,
+            telemetry_count: 0,
+            max_late_us: 0,
+            overruns: 0,
+            sync_period_us: 10_000,
+            telemetry_period_ms: 10,
+            rejected_setpoints: 0,
+            last_exec_state: ExecState::Idle,
+        }
+    }
+
+    /// The hardware (e.g. the simulated plant).
+    pub fn hw(&self) -> &H {
+        &self.hw
+    }
+    /// The hardware, mutably.
+    pub fn hw_mut(&mut self) -> &mut H {
+        &mut self.hw
+    }
+    /// Configuration.
+    pub fn config(&self) -> &ArcConfig {
+        &self.config
+    }
+    /// Axis of channel `c`.
+    pub fn axis(&self, c: usize) -> Option<&Axis> {
+        self.axes[..self.n()].get(c)
+    }
+    /// Axis of channel `c`, mutably (tuning, tests).
+    pub fn axis_mut(&mut self, c: usize) -> Option<&mut Axis> {
+        let n = self.n();
+        self.axes[..n].get_mut(c)
+    }
+    /// Plan player.
+    pub fn player(&self) -> &PlanPlayer {
+        &self.player
+    }
+    /// Whether every axis is homed.
+    pub fn homed(&self) -> bool {
+        self.axes[..self.n()].iter().all(|a| a.is_homed())
+    }
+    /// Whether every axis is homed, enabled and not moving (homing return done).
+    pub fn ready_for_motion(&self) -> bool {
+        self.axes[..self.n()]
+            .iter()
+            .all(|a| a.is_homed() && a.state() == AxisState::Enabled && !a.moving())
+    }
+    /// Loop samples skipped because the poll came too late.
+    pub fn overruns(&self) -> u32 {
+        self.overruns
+    }
+    /// Setpoints refused (not enabled, out of limits, plan running).
+    pub fn rejected_setpoints(&self) -> u32 {
+        self.rejected_setpoints
+    }
+    /// Current joint reference of the whole arm (own joints: the axis targets).
+    pub fn reference(&self) -> &JointReference {
+        &self.reference
+    }
+
+    fn n(&self) -> usize {
+        self.config.board.axes()
+    }
+
+    fn channel(&self, id_axis: u8) -> Result<usize, ParamError> {
+        let c = id_axis as usize;
+        if c < self.n() {
+            Ok(c)
+        } else {
+            Err(ParamError::Unknown)
+        }
+    }
+
+    fn note_error(&mut self, e: AxisError) {
+        self.rejected_setpoints += 1;
+        if e == AxisError::NotHomed {
+            self.pending.insert(Faults::NOT_HOMED);
+        }
+    }
+
+    /// Run one axis-loop sample scheduled at `t_us`.
+    fn tick(&mut self, t_us: u64, plan: Option<&[u8]>) {
+        self.hw.latch(t_us);
+        let n = self.n();
+        for c in 0..n {
+            let input = AxisInput {
+                counts: self.hw.counts(c),
+                index: self.hw.index_pulse(c),
+                potentiometer_rad: self.hw.potentiometer_rad(c),
+            };
+            self.axes[c].sense(&input);
+        }
+        if self.ticks % self.config.trajectory_divider.max(1) as u64 == 0 {
+            self.trajectory(t_us, plan);
+        }
+        for c in 0..CHANNELS {
+            if c >= n {
+                self.hw.set_current_a(c, 0.0);
+                self.hw.set_brake(c, true);
+                continue;
+            }
+            let a = &mut self.axes[c];
+            let torque_mode =
+                self.config.mode == ControlMode::ComputedTorque && a.state() == AxisState::Enabled;
+            let i = if torque_mode {
+                a.current_a()
+            } else {
+                a.control()
+            };
+            let brake = a.braked();
+            let f = a.faults();
+            self.hw.set_brake(c, brake);
+            self.hw.set_current_a(c, if brake { 0.0 } else { i });
+            if !self.reported.contains(f) {
+                self.pending.insert(f);
+                self.reported.insert(f);
+            }
+        }
+        self.ticks += 1;
+    }
+
+    /// Trajectory-rate work: plan sample, model feed-forward or computed torque.
+    fn trajectory(&mut self, t_us: u64, plan: Option<&[u8]>) {
+        let n = self.n();
+        let first = self.config.board.first_joint();
+        let playing = self.player.sample(
+            plan,
+            t_us,
+            self.sync,
+            self.sync_period_us,
+            &mut self.reference,
+        );
+        if !playing {
+            // Holding / setpoint mode: own joints follow the axis targets.
+            for c in 0..n {
+                self.reference.q_rad[first + c] = self.axes[c].q_ref_rad();
+                self.reference.qd_rad_s[first + c] = 0.0;
+                self.reference.qdd_rad_s2[first + c] = 0.0;
+            }
+        }
+        match self.config.mode {
+            ControlMode::ComputedTorque => {
+                let q: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].q_rad());
+                let qd: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].qd_rad_s());
+                let (qm, qdm) = mix_state(self.config.board, &q[..n], &qd[..n], &self.reference);
+                let tau = self.ctc.torque_nm(&qm, &qdm, &self.reference);
+                for c in 0..n {
+                    let j = first + c;
+                    if self.axes[c].state() == AxisState::Enabled {
+                        let r = self.axes[c].set_torque(
+                            tau[j],
+                            self.reference.q_rad[j],
+                            self.reference.qd_rad_s[j],
+                        );
+                        if let Err(e) = r {
+                            self.note_error(e);
+                        }
+                    }
+                }
+            }
+            mode => {
+                let tau = if mode == ControlMode::CascadeModelFeedforward {
+                    let mut t = self.arm.inverse_dynamics(
+                        &self.reference.q_rad,
+                        &self.reference.qd_rad_s,
+                        &self.reference.qdd_rad_s2,
+                        DriveTerms {
+                            motor_inertia: true,
+                            friction: false,
+                        },
+                    );
+                    let f = self.arm.friction_torque(&self.reference.qd_rad_s);
+                    for j in 0..6 {
+                        t[j] += f[j];
+                    }
+                    t
+                } else {
+                    [0.0; 6]
+                };
+                for c in 0..n {
+                    let j = first + c;
+                    if self.axes[c].state() != AxisState::Enabled {
+                        continue;
+                    }
+                    if !playing {
+                        self.axes[c].set_torque_feedforward(tau[j]);
+                        continue;
+                    }
+                    let (q, qd) = (self.reference.q_rad[j], self.reference.qd_rad_s[j]);
+                    if let Err(e) = self.axes[c].set_target(q, qd, tau[j]) {
+                        self.note_error(e);
+                    }
+                }
+            }
+        }
+    }
+
+    fn telemetry(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
+        let period_us = self.telemetry_period_ms as u64 * 1000;
+        if period_us == 0 || now_us.saturating_sub(self.last_telemetry_us) < period_us {
+            return;
+        }
+        self.last_telemetry_us = now_us;
+        for c in 0..self.n() {
+            let a = &self.axes[c];
+            let sat = |v: f64, lim: f64| v.clamp(-lim, lim);
+            ctx.outbox.push(&Message::Telemetry(Telemetry::Axis {
+                axis: c as u8,
+                position_urad: sat(a.q_rad() * 1e6, i32::MAX as f64) as i32,
+                velocity_urad_s: sat(a.qd_rad_s() * 1e6, i32::MAX as f64) as i32,
+                current_ma: sat(a.current_a() * 1e3, i16::MAX as f64) as i16,
+            }));
+        }
+        self.telemetry_count += 1;
+        if self.telemetry_count % 10 == 0 {
+            ctx.outbox.push(&Message::Telemetry(Telemetry::Timing {
+                task: 0,
+                max_exec_us: self.max_late_us,
+                overruns: self.overruns,
+            }));
+        }
+    }
+
+    fn status(&self) -> ExecStatus {
+        ExecStatus {
+            state: self.player.state(),
+            step: self.player.step(),
+            tick: self.sync.map_or(0, |s| s.0),
+        }
+    }
+
+    /// Gain and limit writes are refused while a plan drives the axes.
+    fn tunable(&self) -> Result<(), ParamError> {
+        if self.player.active() && self.player.state() != ExecState::Done {
+            Err(ParamError::WrongState)
+        } else {
+            Ok(())
+        }
+    }
+}
+
+fn f32_of(value: ParamValue) -> Result<f64, ParamError> {
+    match value {
+        ParamValue::F32(v) if v.is_finite() => Ok(v as f64),
+        ParamValue::F32(_) => Err(ParamError::OutOfRange),
+        ParamValue::U32(_) => Err(ParamError::WrongType),
+    }
+}
+
+impl<H: BoardIo> Application for ArcApp<H> {
+    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
+        let f = |v: f64| Ok(ParamValue::F32(v as f32));
+        match id {
+            ParamId::SyncPeriodUs => Ok(ParamValue::U32(self.sync_period_us)),
+            ParamId::TelemetryPeriodMs => Ok(ParamValue::U32(self.telemetry_period_ms)),
+            ParamId::PositionGain(a) => f(self.axes[self.channel(a)?].cascade.gains.kp_1_s),
+            ParamId::VelocityGain(a) => {
+                let ax = &self.axes[self.channel(a)?];
+                f(ax.cascade.gains.kv_nms_per_rad / ax.drive.torque_limit_nm()
+                    * ax.drive.current_limit_a)
+            }
+            ParamId::VelocityIntegralGain(a) => {
+                let ax = &self.axes[self.channel(a)?];
+                f(ax.cascade.gains.ki_nm_per_rad / ax.drive.torque_limit_nm()
+                    * ax.drive.current_limit_a)
+            }
+            ParamId::CurrentLimitA(a) => f(self.axes[self.channel(a)?].drive.current_limit_a),
+            ParamId::PositionMinRad(a) => f(self.axes[self.channel(a)?].drive.q_min_rad),
+            ParamId::PositionMaxRad(a) => f(self.axes[self.channel(a)?].drive.q_max_rad),
+            ParamId::FollowingErrorMaxRad(a) => {
+                f(self.axes[self.channel(a)?].limits.following_error_max_rad)
+            }
+            _ => Err(ParamError::Unknown),
+        }
+    }
+
+    fn write_param(
+        &mut self,
+        id: ParamId,
+        value: ParamValue,
+        _state: NodeState,
+    ) -> Result<(), ParamError> {
+        match (id, value) {
+            (ParamId::SyncPeriodUs, ParamValue::U32(v)) => {
+                if !(100..=1_000_000).contains(&v) {
+                    return Err(ParamError::OutOfRange);
+                }
+                self.tunable()?;
+                self.sync_period_us = v;
+                return Ok(());
+            }
+            (ParamId::TelemetryPeriodMs, ParamValue::U32(v)) => {
+                if v > 10_000 {
+                    return Err(ParamError::OutOfRange);
+                }
+                self.telemetry_period_ms = v;
+                return Ok(());
+            }
+            (ParamId::SyncPeriodUs | ParamId::TelemetryPeriodMs, _) => {
+                return Err(ParamError::WrongType);
+            }
+            _ => {}
+        }
+        let (c, v) = match id {
+            ParamId::PositionGain(a)
+            | ParamId::VelocityGain(a)
+            | ParamId::VelocityIntegralGain(a)
+            | ParamId::CurrentLimitA(a)
+            | ParamId::PositionMinRad(a)
+            | ParamId::PositionMaxRad(a)
+            | ParamId::FollowingErrorMaxRad(a) => (self.channel(a)?, f32_of(value)?),
+            _ => return Err(ParamError::Unknown),
+        };
+        self.tunable()?;
+        let max_i = self.max_current_a[c];
+        let ax = &mut self.axes[c];
+        // A s/rad and A/rad on the wire; N m s/rad and N m/rad inside.
+        let a_to_nm = libm::fabs(ax.drive.gear_ratio) * ax.drive.kt_nm_per_a;
+        let range = |ok: bool| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ParamError::OutOfRange)
+            }
+        };
+        match id {
+            ParamId::PositionGain(_) => {
+                range((0.0..=500.0).contains(&v))?;
+                ax.cascade.gains.kp_1_s = v;
+            }
+            ParamId::VelocityGain(_) => {
+                range((0.0..=100.0).contains(&v))?;
+                ax.cascade.gains.kv_nms_per_rad = v * a_to_nm;
+            }
+            ParamId::VelocityIntegralGain(_) => {
+                range((0.0..=10_000.0).contains(&v))?;
+                ax.cascade.gains.ki_nm_per_rad = v * a_to_nm;
+            }
+            ParamId::CurrentLimitA(_) => {
+                range(v > 0.0 && v <= max_i)?;
+                ax.drive.current_limit_a = v;
+            }
+            ParamId::PositionMinRad(_) => {
+                range(v < ax.drive.q_max_rad)?;
+                ax.drive.q_min_rad = v;
+            }
+            ParamId::PositionMaxRad(_) => {
+                range(v > ax.drive.q_min_rad)?;
+                ax.drive.q_max_rad = v;
+            }
+            ParamId::FollowingErrorMaxRad(_) => {
+                range(v > 0.0 && v <= 1.0)?;
+                ax.limits.following_error_max_rad = v;
+            }
+            _ => return Err(ParamError::Unknown),
+        }
+        Ok(())
+    }
+
+    fn enter_safe_state(&mut self, faults: Faults) {
+        // The shell has latched these.
+        self.pending = Faults::NONE;
+        let _ = faults;
+        self.player.abort();
+        for a in &mut self.axes {
+            a.quick_stop();
+        }
+    }
+
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        self.pending = Faults::NONE;
+        self.reported = Faults::NONE;
+        self.player.abort();
+        let method = self.config.homing;
+        for c in 0..self.n() {
+            let a = &mut self.axes[c];
+            a.reset_fault();
+            if a.is_homed() {
+                a.enable().map_err(|e| e.fault())?;
+            } else {
+                a.home(method).map_err(|e| e.fault())?;
+            }
+        }
+        Ok(())
+    }
+
+    fn on_setpoint(&mut self, setpoint: &Setpoint) {
+        let Setpoint::Axis {
+            axis,
+            position_urad,
+            velocity_urad_s,
+        } = *setpoint
+        else {
+            self.rejected_setpoints += 1;
+            return;
+        };
+        let c = axis as usize;
+        if c >= self.n() || self.player.active() {
+            self.rejected_setpoints += 1;
+            return;
+        }
+        let a = &mut self.axes[c];
+        if a.state() == AxisState::QuickStop && a.is_homed() {
+            let _ = a.enable();
+        }
+        let r = a.set_target(
+            position_urad as f64 * 1e-6,
+            velocity_urad_s as f64 * 1e-6,
+            0.0,
+        );
+        if let Err(e) = r {
+            self.note_error(e);
+        }
+    }
+
+    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+        let now = self.next_tick_us.unwrap_or(0);
+        match *command {
+            ExecCommand::StartAtTick { tick } => {
+                if !self.ready_for_motion() {
+                    self.pending.insert(Faults::NOT_HOMED);
+                    return ExecStatus {
+                        state: ExecState::Idle,
+                        ..self.status()
+                    };
+                }
+                let Some(plan) = plan else {
+                    return self.status();
+                };
+                let start = match self.player.first_q_rad(plan) {
+                    Ok(q) => q,
+                    Err(PlayerError::Malformed) => {
+                        self.pending.insert(Faults::PLAN_INVALID);
+                        return self.status();
+                    }
+                    Err(_) => return self.status(),
+                };
+                let first = self.config.board.first_joint();
+                let far = (0..self.n()).any(|c| {
+                    libm::fabs(start[first + c] - self.axes[c].q_rad())
+                        > self.config.start_tolerance_rad
+                });
+                if far {
+                    return ExecStatus {
+                        state: ExecState::Idle,
+                        ..self.status()
+                    };
+                }
+                for a in &mut self.axes[..self.config.board.axes()] {
+                    if a.state() == AxisState::QuickStop {
+                        let _ = a.enable();
+                    }
+                }
+                if self.player.arm(plan, tick).is_err() {
+                    self.pending.insert(Faults::PLAN_INVALID);
+                }
+            }
+            ExecCommand::Pause => self.player.pause(now),
+            ExecCommand::Resume => self.player.resume(now),
+            ExecCommand::Abort => {
+                self.player.abort();
+                for a in &mut self.axes {
+                    a.quick_stop();
+                }
+            }
+        }
+        self.status()
+    }
+
+    fn on_plan_committed(&mut self, plan: &[u8]) {
+        if self.player.load(plan).is_err() {
+            self.pending.insert(Faults::PLAN_INVALID);
+        }
+    }
+
+    fn faults(&self) -> Faults {
+        self.pending
+    }
+
+    fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
+        self.sync = ctx.sync.map(|s| (s.tick, s.at_us));
+        self.drive = ctx.drive;
+        if ctx.drive == DriveState::Fault {
+            self.pending = Faults::NONE;
+        }
+        let period = self.config.loop_period_us.max(1) as u64;
+        let mut next = *self
+            .next_tick_us
+            .get_or_insert(now_us.div_ceil(period) * period);
+        let mut ran = 0;
+        while next <= now_us {
+            if ran >= MAX_CATCH_UP {
+                let skipped = (now_us - next) / period + 1;
+                self.overruns = self.overruns.saturating_add(skipped as u32);
+                next += skipped * period;
+                break;
+            }
+            let late = (now_us - next).min(u32::MAX as u64) as u32;
+            self.max_late_us = self.max_late_us.max(late);
+            self.tick(next, ctx.plan);
+            next += period;
+            ran += 1;
+        }
+        self.next_tick_us = Some(next);
+        if ctx.drive != DriveState::Enabled {
+            // After the stop ramp: brake and remove the current.
+            for a in &mut self.axes {
+                if a.state() == AxisState::QuickStop && a.stopped() {
+                    a.disable();
+                }
+            }
+        }
+        let state = self.player.state();
+        if state != self.last_exec_state {
+            self.last_exec_state = state;
+            ctx.outbox.push(&Message::ExecStatus(self.status()));
+        }
+        self.telemetry(now_us, ctx);
+    }
+}

@@ -1,0 +1,297 @@
+//! Plan player: reads the committed plan in place and interpolates this arm's joint
+//! angles at the trajectory rate (1 kHz).
+//!
+//! Interpolation is linear between plan steps (the rate feed-forward is the segment
+//! slope, the acceleration zero); before the first step it holds the first step,
+//! after the last it holds the last. Plan time starts at the sync tick of
+//! `StartAtTick`, extrapolated with the local clock from the latest sync
+//! (`start_us = sync.at_us - (sync.tick - start_tick) * sync_period_us`).
+
+use crate::ctc::JointReference;
+use protocol::messages::ExecState;
+use protocol::plan::{PlanHeader, PlanStep};
+
+/// Why a plan cannot be played.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlayerError {
+    /// No plan committed.
+    NoPlan,
+    /// The plan bytes do not decode (header or a step).
+    Malformed,
+    /// The plan's first step is too far from where the axes are.
+    StartTooFar,
+}
+
+impl core::fmt::Display for PlayerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            PlayerError::NoPlan => "no plan committed",
+            PlayerError::Malformed => "plan does not decode",
+            PlayerError::StartTooFar => "plan starts too far from the current position",
+        })
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for PlayerError {}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Knot {
+    t_s: f64,
+    q_rad: [f64; 6],
+}
+
+impl From<&PlanStep> for Knot {
+    fn from(s: &PlanStep) -> Self {
+        Knot {
+            t_s: s.t_s as f64,
+            q_rad: core::array::from_fn(|i| s.arm_joints_rad[i] as f64),
+        }
+    }
+}
+
+/// Location of the steps in a committed plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PlanInfo {
+    /// Number of steps.
+    pub step_count: u32,
+    /// Byte offset of the first step.
+    pub steps_offset: usize,
+    /// Total length of the plan, bytes.
+    pub len: usize,
+}
+
+impl PlanInfo {
+    /// Parse the header of an encoded plan.
+    pub fn parse(plan: &[u8]) -> Result<Self, PlayerError> {
+        let reader = protocol::plan::PlanReader::new(plan).map_err(|_| PlayerError::Malformed)?;
+        let (_, rest): (PlanHeader, _) =
+            postcard::take_from_bytes(plan).map_err(|_| PlayerError::Malformed)?;
+        Ok(PlanInfo {
+            step_count: reader.header().step_count,
+            steps_offset: plan.len() - rest.len(),
+            len: plan.len(),
+        })
+    }
+}
+
+fn decode_step(plan: &[u8], offset: usize) -> Result<(PlanStep, usize), PlayerError> {
+    let bytes = plan.get(offset..).ok_or(PlayerError::Malformed)?;
+    let (step, rest): (PlanStep, _) =
+        postcard::take_from_bytes(bytes).map_err(|_| PlayerError::Malformed)?;
+    Ok((step, plan.len() - rest.len()))
+}
+
+/// Interpolating reader of the committed plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanPlayer {
+    state: ExecState,
+    info: Option<PlanInfo>,
+    start_tick: u32,
+    start_us: Option<u64>,
+    paused_at_s: Option<f64>,
+    paused_us: u64,
+    pause_began_us: u64,
+    index: u32,
+    next_offset: usize,
+    a: Knot,
+    b: Knot,
+    t_s: f64,
+}
+
+impl Default for PlanPlayer {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl PlanPlayer {
+    /// Idle, without a plan.
+    pub const fn new() -> Self {
+        let k = Knot {
+            t_s: 0.0,
+            q_rad: [0.0; 6],
+        };
+        PlanPlayer {
+            state: ExecState::Idle,
+            info: None,
+            start_tick: 0,
+            start_us: None,
+            paused_at_s: None,
+            paused_us: 0,
+            pause_began_us: 0,
+            index: 0,
+            next_offset: 0,
+            a: k,
+            b: k,
+            t_s: 0.0,
+        }
+    }
+
+    /// Execution state.
+    pub fn state(&self) -> ExecState {
+        self.state
+    }
+    /// Index of the current plan step.
+    pub fn step(&self) -> u32 {
+        self.index
+    }
+    /// Plan time of the last sample, s.
+    pub fn t_s(&self) -> f64 {
+        self.t_s
+    }
+    /// Whether the player drives the axes (armed, running, paused or done).
+    pub fn active(&self) -> bool {
+        matches!(
+            self.state,
+            ExecState::Armed | ExecState::Running | ExecState::Paused | ExecState::Done
+        )
+    }
+
+    /// A plan was committed: remember where its steps are; any execution stops.
+    pub fn load(&mut self, plan: &[u8]) -> Result<(), PlayerError> {
+        self.state = ExecState::Idle;
+        self.info = None;
+        self.info = Some(PlanInfo::parse(plan)?);
+        Ok(())
+    }
+
+    /// First step's arm joint angles, rad.
+    pub fn first_q_rad(&self, plan: &[u8]) -> Result<[f64; 6], PlayerError> {
+        let info = self.checked_info(plan)?;
+        let (s, _) = decode_step(plan, info.steps_offset)?;
+        Ok(Knot::from(&s).q_rad)
+    }
+
+    fn checked_info(&self, plan: &[u8]) -> Result<PlanInfo, PlayerError> {
+        let info = self.info.ok_or(PlayerError::NoPlan)?;
+        if info.len != plan.len() {
+            return Err(PlayerError::NoPlan);
+        }
+        Ok(info)
+    }
+
+    /// Arm: start when the sync tick reaches `start_tick`.
+    pub fn arm(&mut self, plan: &[u8], start_tick: u32) -> Result<(), PlayerError> {
+        let info = self.checked_info(plan)?;
+        let (s0, off) = decode_step(plan, info.steps_offset)?;
+        self.a = Knot::from(&s0);
+        if info.step_count > 1 {
+            let (s1, off1) = decode_step(plan, off)?;
+            self.b = Knot::from(&s1);
+            self.next_offset = off1;
+        } else {
+            self.b = self.a;
+            self.next_offset = off;
+        }
+        self.index = 0;
+        self.start_tick = start_tick;
+        self.start_us = None;
+        self.paused_at_s = None;
+        self.paused_us = 0;
+        self.t_s = 0.0;
+        self.state = ExecState::Armed;
+        Ok(())
+    }
+
+    /// Pause (hold the current interpolated point).
+    pub fn pause(&mut self, now_us: u64) {
+        if self.state == ExecState::Running {
+            self.paused_at_s = Some(self.t_s);
+            self.pause_began_us = now_us;
+            self.state = ExecState::Paused;
+        } else if self.state == ExecState::Armed {
+            self.state = ExecState::Idle;
+        }
+    }
+
+    /// Resume after a pause.
+    pub fn resume(&mut self, now_us: u64) {
+        if self.state == ExecState::Paused {
+            self.paused_us += now_us.saturating_sub(self.pause_began_us);
+            self.paused_at_s = None;
+            self.state = ExecState::Running;
+        }
+    }
+
+    /// Drop the execution.
+    pub fn abort(&mut self) {
+        if self.state != ExecState::Idle {
+            self.state = ExecState::Aborted;
+        }
+    }
+
+    /// Advance to local time `now_us` with the latest sync point and sample the
+    /// reference into `out` (joints of the whole arm). Returns false while there is
+    /// nothing to play (idle, armed before the start, aborted).
+    pub fn sample(
+        &mut self,
+        plan: Option<&[u8]>,
+        now_us: u64,
+        sync: Option<(u32, u64)>,
+        sync_period_us: u32,
+        out: &mut JointReference,
+    ) -> bool {
+        if self.state == ExecState::Armed
+            && let Some((tick, at_us)) = sync
+        {
+            let ahead = tick.wrapping_sub(self.start_tick) as i32;
+            if ahead >= 0 {
+                let back = ahead as u64 * sync_period_us as u64;
+                self.start_us = Some(at_us.saturating_sub(back));
+                self.state = ExecState::Running;
+            }
+        }
+        let t = match (self.state, self.start_us) {
+            (ExecState::Running, Some(s)) => {
+                now_us.saturating_sub(s).saturating_sub(self.paused_us) as f64 * 1e-6
+            }
+            (ExecState::Paused, _) => self.paused_at_s.unwrap_or(self.t_s),
+            (ExecState::Done, _) => self.b.t_s,
+            _ => return false,
+        };
+        let Some(plan) = plan else {
+            self.state = ExecState::Aborted;
+            return false;
+        };
+        let Ok(info) = self.checked_info(plan) else {
+            self.state = ExecState::Aborted;
+            return false;
+        };
+        while t >= self.b.t_s && self.index + 2 < info.step_count {
+            match decode_step(plan, self.next_offset) {
+                Ok((s, off)) => {
+                    self.a = self.b;
+                    self.b = Knot::from(&s);
+                    self.next_offset = off;
+                    self.index += 1;
+                }
+                Err(_) => {
+                    self.state = ExecState::Aborted;
+                    return false;
+                }
+            }
+        }
+        self.t_s = t;
+        let dt = self.b.t_s - self.a.t_s;
+        let moving = self.state == ExecState::Running;
+        for i in 0..6 {
+            let (q, qd) = if t >= self.b.t_s || dt <= 0.0 {
+                (self.b.q_rad[i], 0.0)
+            } else if t <= self.a.t_s {
+                (self.a.q_rad[i], 0.0)
+            } else {
+                let slope = (self.b.q_rad[i] - self.a.q_rad[i]) / dt;
+                (self.a.q_rad[i] + slope * (t - self.a.t_s), slope)
+            };
+            out.q_rad[i] = q;
+            out.qd_rad_s[i] = if moving { qd } else { 0.0 };
+            out.qdd_rad_s2[i] = 0.0;
+        }
+        if moving && t >= self.b.t_s {
+            self.index = info.step_count - 1;
+            self.state = ExecState::Done;
+        }
+        true
+    }
+}

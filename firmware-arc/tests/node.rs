@@ -1,0 +1,89 @@
+//! Node level: the ARC application inside a node-shell `Node` on the virtual CAN bus,
+//! driven by host_link: upload, NMT, homing, sync, StartAtTick, telemetry; the host
+//! checks the tracking error from the telemetry alone.
+
+mod common;
+use common::*;
+use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+use protocol::Message;
+use protocol::messages::{ExecCommand, ExecState, NmtCommand, Telemetry};
+
+#[test]
+fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let mut node = arc_node(q0, &mut a, &mut b);
+    let mut rig = NodeRig::new();
+    rig.run(&mut node, 20_000);
+    let amp = [0.3, -0.2, 0.25, 0.4];
+    let (t_move, t_total) = (0.8, 1.0);
+    let plan = smooth_plan(q0, amp, t_move, t_total);
+    let bytes = plan.encode().unwrap();
+    rig.upload(&mut node, &bytes);
+    assert_eq!(node.plan(), Some(&bytes[..]));
+    // Operational, drives on: the axes home (index search and return).
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 1_200_000);
+    assert!(node.app().ready_for_motion(), "homing finished");
+    assert!(node.faults().is_empty(), "{:?}", node.faults());
+    // Index homing found the true absolute angles (plant truth, within 3 counts), and
+    // the axes returned to where they started.
+    for c in 0..4 {
+        let axis = node.app().axis(c).unwrap();
+        let truth = node.app().hw().plant.q_rad[c];
+        let count = axis.drive.rad_per_count().abs();
+        assert!((axis.q_measured_rad() - truth).abs() < 3.0 * count, "joint {c}");
+        assert!((truth - q0[c]).abs() < 2e-3, "joint {c} back at {truth}");
+    }
+    // Start 5 sync ticks ahead.
+    let start_tick = rig.tick + 5;
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick {
+        tick: start_tick,
+    }));
+    rig.received.clear();
+    rig.run(&mut node, 1_300_000);
+    let t0_us = rig
+        .sync_sent_us
+        .iter()
+        .find(|(t, _)| *t == start_tick)
+        .unwrap()
+        .1;
+    let mut errs = Vec::new();
+    let mut done = false;
+    for r in &rig.received {
+        match r.message().unwrap() {
+            Message::Telemetry(Telemetry::Axis {
+                axis,
+                position_urad,
+                ..
+            }) => {
+                let t = (r.at_us as f64 - t0_us as f64) * 1e-6;
+                if t < 0.0 {
+                    continue;
+                }
+                let want = plan_interp(&plan, axis as usize, t);
+                errs.push((position_urad as f64 * 1e-6 - want).abs());
+            }
+            Message::ExecStatus(s) if s.state == ExecState::Done => done = true,
+            _ => {}
+        }
+    }
+    let max = errs.iter().cloned().fold(0.0, f64::max);
+    let rms = rms(&errs);
+    println!(
+        "{} telemetry samples, tracking error RMS {rms:.2e} rad, max {max:.2e} rad",
+        errs.len()
+    );
+    assert!(done, "ExecStatus Done reported");
+    assert!(errs.len() > 400);
+    assert!(rms < 2e-4 && max < 1e-3, "rms {rms} max {max}");
+    // The arm itself (not just the telemetry) ended at the last step.
+    for c in 0..4 {
+        let q = node.app().hw().plant.q_rad[c];
+        assert!(
+            (q - plan_q(q0, amp, t_move, c, t_total)).abs() < 5e-4,
+            "joint {c} at {q}"
+        );
+    }
+}
