@@ -238,12 +238,12 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
             }
             let t0 = self.clock.now_ns();
             let from_plan = plan_tips.is_some();
-            let target = match plan_tips {
-                Some(t) => Some(t[f]),
-                None if self.ctrl.ready() => self.setpoints[f].take(),
-                None => None,
+            let (target, hint) = match plan_tips {
+                Some(t) => (Some(t.tips_palm_m[f]), Some(t.q_rad[f])),
+                None if self.ctrl.ready() => (self.setpoints[f].take(), None),
+                None => (None, None),
             };
-            if self.ctrl.kinematics(f, target).is_err() {
+            if self.ctrl.kinematics(f, target, hint).is_err() {
                 if from_plan {
                     self.pending_faults.insert(Faults::PLAN_INVALID);
                 } else {

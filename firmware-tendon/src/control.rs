@@ -18,6 +18,8 @@ use crate::{FINGERS, FirmwareError};
 
 /// Control period, s (1 kHz).
 pub const DT_S: f64 = 1e-3;
+/// Residual below which the damped least-squares IK fallback accepts a target, m.
+pub const DLS_TOLERANCE_M: f64 = 0.5e-3;
 
 /// Parameters of the control law (the controller's model of the hand plus gains).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -371,7 +373,16 @@ impl HandController {
     /// -> IK, choosing the solution closest to the current joint reference (branch
     /// continuity) -> rate-limited joint reference. `None` keeps the last target.
     /// In `Hold`/`Off` the target is ignored and the reference is frozen.
-    pub fn kinematics(&mut self, f: usize, tip_palm_m: Option<[f64; 3]>) -> Result<(), TargetError> {
+    ///
+    /// `q_hint_rad` (e.g. the plan's joint angles) selects the branch when given;
+    /// otherwise the solution nearest to the linear extrapolation of the previous
+    /// targets is taken.
+    pub fn kinematics(
+        &mut self,
+        f: usize,
+        tip_palm_m: Option<[f64; 3]>,
+        q_hint_rad: Option<[f64; JOINTS]>,
+    ) -> Result<(), TargetError> {
         if f >= FINGERS {
             return Err(TargetError::BadFinger);
         }
@@ -381,10 +392,17 @@ impl HandController {
         {
             match self.hand.ik_palm(f, &Vec3::new(tip[0], tip[1], tip[2])) {
                 Ok(sols) => {
-                    let q_ref = self.fingers[f].q_ref_rad;
-                    let mut best = (f64::INFINITY, q_ref);
+                    // Continuity to first order: the solution nearest to the linear
+                    // extrapolation of the target sequence. At the straight-finger
+                    // singularity both elbow branches meet; the extrapolation picks
+                    // the one the motion continues on.
+                    let fc = &self.fingers[f];
+                    let q_pred: [f64; JOINTS] = q_hint_rad.unwrap_or(core::array::from_fn(|j| {
+                        2.0 * fc.q_target_rad[j] - fc.q_target_prev_rad[j]
+                    }));
+                    let mut best = (f64::INFINITY, fc.q_target_rad);
                     for s in sols.iter() {
-                        let d: f64 = (0..JOINTS).map(|j| { let e = s.q_rad[j] - q_ref[j]; e * e }).sum();
+                        let d: f64 = (0..JOINTS).map(|j| { let e = s.q_rad[j] - q_pred[j]; e * e }).sum();
                         if d < best.0 {
                             best = (d, s.q_rad);
                         }
@@ -392,8 +410,16 @@ impl HandController {
                     self.fingers[f].q_target_rad = best.1;
                 }
                 Err(e) => {
-                    self.stats.ik_rejects += 1;
-                    result = Err(TargetError::Ik(e));
+                    // Near the workspace boundary (straight finger) the closed form can
+                    // miss by rounding; one damped least-squares step from the current
+                    // reference decides whether the target is reachable in practice.
+                    match self.dls_step(f, &tip, q_hint_rad) {
+                        Some(q) => self.fingers[f].q_target_rad = q,
+                        None => {
+                            self.stats.ik_rejects += 1;
+                            result = Err(TargetError::Ik(e));
+                        }
+                    }
                 }
             }
         }
@@ -408,6 +434,32 @@ impl HandController {
             self.fingers[f].q_target_rad =
                 core::array::from_fn(|j| q_rad[j].clamp(fp.q_min_rad[j], fp.q_max_rad[j]));
         }
+    }
+
+    /// Damped least-squares IK steps towards `tip` (palm frame) from the current
+    /// target; `Some` if the residual falls below [`DLS_TOLERANCE_M`].
+    fn dls_step(&self, f: usize, tip: &[f64; 3], hint: Option<[f64; JOINTS]>) -> Option<[f64; JOINTS]> {
+        let fp = &self.params.hand.finger;
+        let fc = &self.fingers[f];
+        let mut q = hint.unwrap_or(core::array::from_fn(|j| {
+            2.0 * fc.q_target_rad[j] - fc.q_target_prev_rad[j]
+        }));
+        let target = Vec3::new(tip[0], tip[1], tip[2]);
+        for _ in 0..4 {
+            let e = target - self.hand.tip_palm_m(f, &q)?;
+            if e.norm() < DLS_TOLERANCE_M * 0.1 {
+                break;
+            }
+            let j = self.hand.jacobian_palm(f, &q)?;
+            let lambda2 = 1e-6; // (1 mm)^2 per rad^2 of damping
+            let jjt = j * j.transpose() + Matrix3::identity() * lambda2;
+            let dq = j.transpose() * jjt.try_inverse()? * e;
+            for (k, qk) in q.iter_mut().enumerate() {
+                *qk = (*qk + dq[k]).clamp(fp.q_min_rad[k], fp.q_max_rad[k]);
+            }
+        }
+        let e = target - self.hand.tip_palm_m(f, &q)?;
+        (e.norm() < DLS_TOLERANCE_M).then_some(q)
     }
 
     fn shape_reference(&mut self, f: usize) {
@@ -458,7 +510,7 @@ impl HandController {
     /// One full tick of the hand: the three kinematics tasks then the control law.
     pub fn tick<IO: AnalogInput + AnalogOutput>(&mut self, io: &mut IO, tips_palm_m: &[Option<[f64; 3]>; FINGERS]) {
         for (f, tip) in tips_palm_m.iter().enumerate() {
-            let _ = self.kinematics(f, *tip);
+            let _ = self.kinematics(f, *tip, None);
         }
         self.control(io);
     }

@@ -70,16 +70,31 @@ fn decode_step(plan: &[u8], offset: usize) -> Result<(PlanStep, usize), PlanErro
     Ok((step, plan.len() - rest.len()))
 }
 
-fn lerp_tips(a: &PlanStep, b: &PlanStep, t_s: f64) -> [[f64; 3]; FINGERS] {
-    let (ta, tb) = (a.t_s as f64, b.t_s as f64);
-    let u = if tb > ta { ((t_s - ta) / (tb - ta)).clamp(0.0, 1.0) } else { 0.0 };
+/// Interpolated plan point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanTargets {
+    /// Fingertip centres in the palm frame, m.
+    pub tips_palm_m: [[f64; 3]; FINGERS],
+    /// The plan's joint angles (IK branch hint), rad.
+    pub q_rad: [[f64; 3]; FINGERS],
+}
+
+fn lerp3(a: &[[f32; 3]; FINGERS], b: &[[f32; 3]; FINGERS], u: f64) -> [[f64; 3]; FINGERS] {
     core::array::from_fn(|f| {
         core::array::from_fn(|i| {
-            let pa = a.fingertip_palm_m[f][i] as f64;
-            let pb = b.fingertip_palm_m[f][i] as f64;
+            let (pa, pb) = (a[f][i] as f64, b[f][i] as f64);
             pa + u * (pb - pa)
         })
     })
+}
+
+fn lerp_tips(a: &PlanStep, b: &PlanStep, t_s: f64) -> PlanTargets {
+    let (ta, tb) = (a.t_s as f64, b.t_s as f64);
+    let u = if tb > ta { ((t_s - ta) / (tb - ta)).clamp(0.0, 1.0) } else { 0.0 };
+    PlanTargets {
+        tips_palm_m: lerp3(&a.fingertip_palm_m, &b.fingertip_palm_m, u),
+        q_rad: lerp3(&a.finger_joints_rad, &b.finger_joints_rad, u),
+    }
 }
 
 impl PlanPlayer {
@@ -266,13 +281,13 @@ impl PlanPlayer {
     }
 
     /// One interpolation step at local time `now_us`: the fingertip targets (palm
-    /// frame, m) or `None` when the player has nothing to say (idle, done, aborted).
+    /// frame, m) with the plan's joint angles, or `None` when the player has nothing to say (idle, done, aborted).
     pub fn update(
         &mut self,
         now_us: u64,
         sync: Option<SyncPoint>,
         plan: Option<&[u8]>,
-    ) -> Result<Option<[[f64; 3]; FINGERS]>, PlanError> {
+    ) -> Result<Option<PlanTargets>, PlanError> {
         let Some(plan) = plan else {
             if !matches!(self.state, ExecState::Idle | ExecState::Done | ExecState::Aborted) {
                 self.stop();

@@ -11,6 +11,8 @@ use node_shell::{AppContext, Application, Outbox, SyncPoint};
 use protocol::messages::{DriveState, NodeState};
 use protocol::plan::{Plan, PlanStep, Pose};
 use robot_model::{Hand, HandParams};
+use firmware_tendon::hw::MOTORS;
+use protocol::messages::{ExecCommand, ExecState};
 
 /// Simulated time shared by the test loop and the application's clock; every
 /// reading charges `charge_ns`.
@@ -151,3 +153,65 @@ pub fn plan_tip_at(plan: &Plan, f: usize, t_s: f64) -> [f64; 3] {
 pub fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
+
+pub struct Outcome {
+    pub max_err_m: f64,
+    pub max_err_at: (u64, usize),
+    pub rms_err_m: f64,
+    pub t_min_seen: f64,
+    pub t_max_seen: f64,
+    pub done: bool,
+    pub faults: protocol::messages::Faults,
+}
+
+pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick: u32) -> Outcome {
+    let mut h = Harness::new(q_start);
+    h.plan = Some(plan.encode().unwrap());
+    h.app.on_plan_committed(h.plan.as_deref().unwrap());
+    h.enable();
+    let status = h
+        .app
+        .on_exec(&ExecCommand::StartAtTick { tick: start_tick }, h.plan.as_deref());
+    assert_eq!(status.state, ExecState::Armed);
+    let start_us = start_tick as u64 * 10_000;
+    let dur_us = (plan.header.duration_s as f64 * 1e6) as u64;
+    let (mut max_err, mut sq, mut n) = (0.0f64, 0.0, 0u32);
+    let mut max_at = (0, 0);
+    let (mut t_lo, mut t_hi) = (f64::INFINITY, 0.0f64);
+    let end = start_us + dur_us + 100_000;
+    while h.time.now_us() < end {
+        h.step_ms();
+        let now = h.time.now_us();
+        let plant = h.app.io();
+        // Tension bounds on every tick once the pretension was built up (50 ms).
+        if now > 50_000 {
+            for m in 0..MOTORS {
+                let t = plant.tension_n(m / 4)[m % 4];
+                t_lo = t_lo.min(t);
+                t_hi = t_hi.max(t);
+            }
+        }
+        if now > start_us && now <= start_us + dur_us {
+            let t_plan = (now - start_us) as f64 * 1e-6;
+            for f in 0..3 {
+                let e = dist(plant.tip_palm_m(f), plan_tip_at(plan, f, t_plan));
+                if e > max_err {
+                    max_err = e;
+                    max_at = (now, f);
+                }
+                sq += e * e;
+                n += 1;
+            }
+        }
+    }
+    Outcome {
+        max_err_m: max_err,
+        max_err_at: max_at,
+        faults: h.app.faults(),
+        rms_err_m: (sq / n.max(1) as f64).sqrt(),
+        t_min_seen: t_lo,
+        t_max_seen: t_hi,
+        done: h.app.player().state() == ExecState::Done,
+    }
+}
+
