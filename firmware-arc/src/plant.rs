@@ -19,8 +19,9 @@ use robot_model::{DriveTerms, Puma560};
 pub const PLANT_DT_S: f64 = 1.0e-4;
 /// Coulomb friction is `Tc * clamp(qd / v, -1, 1)` with this `v`, rad/s.
 pub const COULOMB_SMOOTHING_RAD_S: f64 = 0.01;
-/// Width of the simulated index pulse, encoder counts.
-pub const INDEX_WIDTH_COUNTS: f64 = 4.0;
+/// Width of the simulated index pulse, encoder counts (centred on the index angle;
+/// homing faster than this many counts per loop sample could miss it).
+pub const INDEX_WIDTH_COUNTS: f64 = 2.0;
 
 /// Smoothed Coulomb friction torque (same sign as `qd`); `tc_pos`, `tc_neg` are the
 /// magnitudes (>= 0) for positive and negative motion.
@@ -41,7 +42,9 @@ fn index_level(drive: &AxisDrive, q_rad: f64) -> bool {
     let m = motor_counts
         - libm::floor(motor_counts / drive.counts_per_motor_rev as f64)
             * drive.counts_per_motor_rev as f64;
-    m < INDEX_WIDTH_COUNTS
+    // Centred on motor angle 2 pi k, so the edge is within half a width of it in
+    // either direction of travel.
+    m < 0.5 * INDEX_WIDTH_COUNTS || m > drive.counts_per_motor_rev as f64 - 0.5 * INDEX_WIDTH_COUNTS
 }
 
 fn pot_reading(q_rad: f64, axis: usize) -> f64 {
