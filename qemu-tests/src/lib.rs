@@ -14,6 +14,7 @@ pub mod bus;
 pub mod cpio;
 pub mod node;
 pub mod paths;
+pub mod plans;
 pub mod proc;
 pub mod suite;
 pub mod vm;

@@ -56,6 +56,57 @@ fn boot_to_first_heartbeat() {
 
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn plan_upload_throughput() {
+    use host_link::{Clock, HostLink, SystemClock, Upload};
+    use protocol::messages::BulkTarget;
+    use socketcan::{CanSocket, Socket};
+    let sock = CanSocket::open(VCAN).expect("vcan0");
+    sock.set_nonblocking(true).expect("non-blocking");
+    let bus = HostBus::open(VCAN).expect("vcan0");
+    let _c = Cluster::start(&[NodeSpec::new("arc-node", 0x11)], VCAN, "fig-upload").expect("start");
+    bus.wait_boot(0x11, Duration::from_secs(30)).expect("boot");
+    drop(bus);
+    let plan = qemu_tests::plans::test_plan(500, 0.5)
+        .encode()
+        .expect("plan");
+    let mut host = HostLink::new(sock);
+    let mut clock = SystemClock::default();
+    let node = protocol::NodeId::new(0x11).expect("node id");
+    let t0 = clock.now_us();
+    let report = host
+        .upload(
+            Upload {
+                node,
+                target: BulkTarget::Plan,
+                content: &plan,
+                chunk_len: 1024,
+            },
+            &mut clock,
+            &mut |_| std::thread::sleep(Duration::from_micros(100)),
+            |_| {},
+        )
+        .expect("upload");
+    let secs = (clock.now_us() - t0) as f64 * 1e-6;
+    let stats = host.stats();
+    figure(
+        "plan upload to a firmware node (64 KiB, window 4): payload",
+        plan.len() as f64 / secs,
+        "B/s",
+    );
+    figure(
+        "plan upload: frames host to node",
+        stats.tx_frames as f64 / secs,
+        "frames/s",
+    );
+    figure(
+        "plan upload: retransmitted requests",
+        f64::from(report.bulk.retries),
+        "count",
+    );
+}
+
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn vcan_raw_throughput() {
     const N: usize = 20_000;
     let tx = HostBus::open(VCAN).expect("vcan0");

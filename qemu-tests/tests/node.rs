@@ -14,9 +14,9 @@ use protocol::messages::{
     BulkResponse, BulkStage, BulkTarget, DriveState, Faults, NackReason, NmtCommand, NodeKind,
     NodeState, ParamError, ParamId, ParamRequest, ParamValue,
 };
-use protocol::plan::{Plan, PlanStep, Pose};
 use protocol::{BulkRequest, Message, MessageClass, NodeId};
 use qemu_tests::node::{Cluster, NodeSpec};
+use qemu_tests::plans::test_plan;
 use qemu_tests::suite::{self, VCAN};
 use socketcan::{CanSocket, Socket};
 
@@ -255,27 +255,6 @@ fn boot_heartbeat_nmt_params_and_watchdog() {
     });
 }
 
-fn plan(steps: usize, seed: f32) -> Plan {
-    Plan::new(
-        (0..steps)
-            .map(|i| {
-                let t = i as f32 * 0.01;
-                PlanStep {
-                    t_s: t,
-                    object_pose_world: Pose {
-                        pos_m: [0.5, seed, 0.3 + t],
-                        quat_wxyz: [1.0, 0.0, 0.0, 0.0],
-                    },
-                    sliding_finger: (i % 3) as u8,
-                    fingertip_palm_m: [[0.03, 0.01 * t, 0.09]; 3],
-                    finger_joints_rad: [[0.1, 0.5 + t, 0.4]; 3],
-                    arm_joints_rad: [0.0, -0.6, 0.9, 0.0, 0.8 + t, seed],
-                }
-            })
-            .collect(),
-    )
-}
-
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn plan_uploads_verified_and_bad_ones_rejected() {
@@ -286,7 +265,7 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
     });
 
     // A 20 KiB plan, CRC verified on the node.
-    let good = plan(160, 0.25).encode().expect("encode plan");
+    let good = test_plan(160, 0.25).encode().expect("encode plan");
     assert!(good.len() >= 16 * 1024, "{}", good.len());
     let crc = protocol::crc::crc32(&good);
     let frames_before = r.host.stats();
@@ -338,7 +317,7 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         )
         .expect("node reports the verified plan");
 
-    let other = plan(140, -0.5).encode().expect("encode plan");
+    let other = test_plan(140, -0.5).encode().expect("encode plan");
     let keep = |r: &mut Rig, what: &str| {
         assert_eq!(
             r.param(arc, ParamRequest::Read(ParamId::PlanCrc32)),
