@@ -249,6 +249,8 @@ pub struct PumaPlant {
     pub step_us: u64,
     /// Holding brakes: a braked joint is locked at its angle.
     pub brake: [bool; 6],
+    /// Added to the encoder counts (fault injection: a non-zero step is a jump).
+    pub encoder_glitch_counts: [i32; 6],
     q_power_on_rad: [f64; 6],
     latched: [i32; 6],
 }
@@ -269,6 +271,7 @@ impl PumaPlant {
             now_us: 0,
             step_us: (PLANT_DT_S * 1e6) as u64,
             brake: [false; 6],
+            encoder_glitch_counts: [0; 6],
             q_power_on_rad: q_rad,
             latched: [0; 6],
         };
@@ -279,6 +282,7 @@ impl PumaPlant {
     fn latch_all(&mut self) {
         self.latched = core::array::from_fn(|i| {
             encoder_counts(&self.drives[i], self.q_rad[i], self.q_power_on_rad[i])
+                .wrapping_add(self.encoder_glitch_counts[i])
         });
     }
 

@@ -33,7 +33,11 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
         let axis = node.app().axis(c).unwrap();
         let truth = node.app().hw().plant.q_rad[c];
         let count = axis.drive.rad_per_count().abs();
-        assert!((axis.q_measured_rad() - truth).abs() < 3.0 * count, "joint {c}: {} vs {truth}, count {count}", axis.q_measured_rad());
+        assert!(
+            (axis.q_measured_rad() - truth).abs() < 3.0 * count,
+            "joint {c}: {} vs {truth}, count {count}",
+            axis.q_measured_rad()
+        );
         assert!((truth - q0[c]).abs() < 2e-3, "joint {c} back at {truth}");
     }
     // Start 5 sync ticks ahead.

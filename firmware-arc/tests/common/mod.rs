@@ -122,8 +122,17 @@ pub struct NodeRig {
 pub type ArcNode<'s> = Node<'s, ArcApp<SimBoard>, VirtualFrame>;
 
 pub fn arc_node<'s>(q0: [f64; 6], slot_a: &'s mut [u8], slot_b: &'s mut [u8]) -> ArcNode<'s> {
+    arc_node_with(q0, ArcConfig::new(BoardId::Arm0to3), slot_a, slot_b)
+}
+
+pub fn arc_node_with<'s>(
+    q0: [f64; 6],
+    config: ArcConfig,
+    slot_a: &'s mut [u8],
+    slot_b: &'s mut [u8],
+) -> ArcNode<'s> {
     let hw = SimBoard::new(BoardId::Arm0to3, q0);
-    let app = ArcApp::new(hw, ArcConfig::new(BoardId::Arm0to3));
+    let app = ArcApp::new(hw, config);
     Node::new(
         NodeConfig::new(NODE, NodeKind::ArcAxes),
         app,
