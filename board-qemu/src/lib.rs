@@ -23,8 +23,8 @@ mod boot;
 
 pub mod board;
 pub mod frame;
-pub mod node_runtime;
 pub mod fw_cfg;
+pub mod node_runtime;
 pub mod pci;
 pub mod port;
 pub mod rt;

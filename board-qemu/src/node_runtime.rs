@@ -49,7 +49,9 @@ impl<'a> EchoDiag<'a> {
         let raw = u16::from(node.raw());
         EchoDiag {
             can,
-            request_id: Id::Standard(StandardId::new(ECHO_REQUEST_BASE + raw).unwrap_or(StandardId::ZERO)),
+            request_id: Id::Standard(
+                StandardId::new(ECHO_REQUEST_BASE + raw).unwrap_or(StandardId::ZERO),
+            ),
             reply_raw: ECHO_REPLY_BASE + raw,
             pending: Deque::new(),
             echoed: 0,

@@ -14,5 +14,9 @@ fn main() -> ! {
     });
     // The control application arrives with the firmware crate's integration; until then
     // the node shell runs alone.
-    node_runtime::run(board, NodeKind::TendonHand, node_shell::ShellOnly::default())
+    node_runtime::run(
+        board,
+        NodeKind::TendonHand,
+        node_shell::ShellOnly::default(),
+    )
 }
