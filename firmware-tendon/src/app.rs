@@ -119,6 +119,11 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
         &mut self.io
     }
 
+    /// The clock.
+    pub fn clock(&self) -> &C {
+        &self.clock
+    }
+
     /// The clock, mutably.
     pub fn clock_mut(&mut self) -> &mut C {
         &mut self.clock

@@ -215,3 +215,165 @@ pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick:
     }
 }
 
+
+// ---------------------------------------------------------------------------------
+// Node-level rig: the application inside a node_shell::Node on the virtual bus,
+// driven by host_link::HostLink.
+
+use host_link::{HostLink, Received};
+use node_shell::{Node, NodeConfig};
+use protocol::messages::{NodeKind, Sync, Telemetry};
+use protocol::{Message, MessageClass, NodeId};
+use virtual_can::{FaultConfig, VirtualBus, VirtualCan, VirtualFrame};
+
+pub const HAND_NODE: NodeId = match NodeId::new(9) {
+    Some(n) => n,
+    None => unreachable!(),
+};
+
+/// host_link clock on the shared simulated time (advances `step_us` per reading).
+pub struct HostClock {
+    pub time: SimTime,
+    pub step_us: u64,
+}
+
+impl host_link::Clock for HostClock {
+    fn now_us(&mut self) -> u64 {
+        let t = self.time.now_us() + self.step_us;
+        self.time.set_us(t);
+        t
+    }
+}
+
+pub struct NodeRig {
+    pub _bus: VirtualBus,
+    pub host: HostLink<VirtualCan>,
+    pub port: VirtualCan,
+    pub node: Node<'static, SimApp, VirtualFrame>,
+    pub clock: HostClock,
+    pub tick: u32,
+    pub next_sync_us: u64,
+    pub sync_on: bool,
+    pub received: Vec<Received>,
+}
+
+impl NodeRig {
+    pub fn new(q0: [[f64; 3]; 3], charge_ns: u64) -> Self {
+        let bus = VirtualBus::new(FaultConfig::NONE);
+        let host = HostLink::new(bus.attach());
+        let port = bus.attach();
+        let time = SimTime {
+            ns: Default::default(),
+            charge_ns,
+        };
+        let a: &'static mut [u8] = Box::leak(vec![0u8; 65536].into_boxed_slice());
+        let b: &'static mut [u8] = Box::leak(vec![0u8; 65536].into_boxed_slice());
+        let node = Node::new(
+            NodeConfig::new(HAND_NODE, NodeKind::TendonHand),
+            app_at(q0, time.clone()),
+            a,
+            b,
+        );
+        NodeRig {
+            _bus: bus,
+            host,
+            port,
+            node,
+            clock: HostClock { time, step_us: 100 },
+            tick: 0,
+            next_sync_us: 0,
+            sync_on: true,
+            received: Vec::new(),
+        }
+    }
+
+    pub fn now_us(&self) -> u64 {
+        self.clock.time.now_us()
+    }
+
+    /// One node poll at `now` followed by the plant.
+    fn idle(node: &mut Node<'static, SimApp, VirtualFrame>, port: &mut VirtualCan, now: u64) {
+        node.poll(port, now);
+        let t = node.app().clock().now_us();
+        node.app_mut().io_mut().advance_to_us(t.max(now));
+    }
+
+    /// Run `us` of simulated time: host sends Sync every 10 ms (when on), node and
+    /// plant run every 100 us, everything received is kept in `received`.
+    pub fn run_us(&mut self, us: u64) {
+        use host_link::Clock as _;
+        let end = self.now_us() + us;
+        while self.now_us() < end {
+            let now = self.clock.now_us();
+            if self.sync_on && now >= self.next_sync_us {
+                self.host
+                    .send(HAND_NODE, &Message::Sync(Sync { tick: self.tick }))
+                    .unwrap();
+                self.tick += 1;
+                self.next_sync_us += 10_000;
+            }
+            Self::idle(&mut self.node, &mut self.port, now);
+            self.host.pump(now);
+            while let Some(r) = self.host.recv() {
+                self.received.push(r);
+            }
+        }
+    }
+
+    pub fn send(&mut self, m: &Message<'_>) {
+        self.host.send(HAND_NODE, m).unwrap();
+    }
+
+    /// Upload `bytes` as the plan.
+    pub fn upload(&mut self, bytes: &[u8]) {
+        let (node, port) = (&mut self.node, &mut self.port);
+        let mut idle = |now| Self::idle(node, port, now);
+        self.host
+            .upload(
+                host_link::Upload {
+                    node: HAND_NODE,
+                    target: protocol::messages::BulkTarget::Plan,
+                    content: bytes,
+                    chunk_len: 1024,
+                },
+                &mut self.clock,
+                &mut idle,
+                |_| {},
+            )
+            .unwrap();
+        while let Some(r) = self.host.recv() {
+            self.received.push(r);
+        }
+    }
+
+    pub fn telemetry(&self) -> Vec<(u64, Telemetry)> {
+        self.received
+            .iter()
+            .filter(|r| r.class == MessageClass::Telemetry)
+            .filter_map(|r| match r.message() {
+                Ok(Message::Telemetry(t)) => Some((r.at_us, t)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    pub fn heartbeats(&self) -> Vec<(u64, protocol::messages::Heartbeat)> {
+        self.received
+            .iter()
+            .filter_map(|r| match r.message() {
+                Ok(Message::Heartbeat(h)) => Some((r.at_us, h)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    pub fn exec_status(&self) -> Vec<(u64, protocol::messages::ExecStatus)> {
+        self.received
+            .iter()
+            .filter_map(|r| match r.message() {
+                Ok(Message::ExecStatus(s)) => Some((r.at_us, s)),
+                _ => None,
+            })
+            .collect()
+    }
+}
