@@ -1,1 +1,390 @@
-//! Placeholder (issue 7, in progress).
+//! Collision checks of the hand, the object, the table and the obstacles (parry3d, f32)
+//! and the workspace condition (finger IK, PUMA IK).
+//!
+//! Bodies: finger links 1..3 as capsules of radius `link_radius_m` between the chain
+//! points of robot-model's `points_palm_m` (segment 0, the slide, lies in the palm and is
+//! covered by the palm), fingertips as balls, the palm as a cylinder of radius
+//! `palm_radius + link_radius` and thickness `palm_thickness_m` behind the palm face
+//! (z_P in [-thickness, 0]), the object (ellipsoids as a circumscribed convex hull of 16x8
+//! samples, cylinders, rounded boxes, hulls), obstacles and the table slab.
+//!
+//! Pairs checked: object vs table/obstacles/palm/links/other fingers' tips, every
+//! finger body vs table/obstacles/palm (except its own links) and vs the bodies of the
+//! other fingers, each fingertip vs the object. A pair collides when the penetration
+//! depth exceeds `tolerance_m` (default 0.5 mm): fingertips are meant to touch the
+//! object and the object may rest on the table. A bounding-sphere test skips far pairs.
+
+use parry3d::math::{Pose as PPose, Vector as PVec};
+use parry3d::shape::SharedShape;
+use robot_model::Pose;
+
+use crate::contact::{Shape, Vec3};
+use crate::scene::Scene;
+
+/// A body of the scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Body {
+    /// The manipulated object.
+    Object,
+    /// The table.
+    Table,
+    /// Obstacle by index in [`Scene::obstacles`].
+    Obstacle(usize),
+    /// The palm.
+    Palm,
+    /// Link `link` (1..=3) of finger `finger`.
+    Link {
+        /// Finger 0..3.
+        finger: usize,
+        /// Link 1..=3.
+        link: usize,
+    },
+    /// Fingertip ball of finger `finger`.
+    Tip {
+        /// Finger 0..3.
+        finger: usize,
+    },
+}
+
+/// A colliding pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Collision {
+    /// First body.
+    pub a: Body,
+    /// Second body.
+    pub b: Body,
+    /// Penetration depth, m (> tolerance).
+    pub depth_m: f64,
+}
+
+struct Placed {
+    body: Body,
+    shape: SharedShape,
+    pose: PPose,
+    /// Bounding sphere centre (world) and radius.
+    centre: Vec3,
+    radius: f64,
+}
+
+/// Static part of the collision model built from a scene.
+pub struct CollisionModel {
+    object: (SharedShape, f64),
+    statics: Vec<Placed>,
+    palm: (SharedShape, f64),
+    link_radius_m: f64,
+    tip_radius_m: f64,
+    palm_thickness_m: f64,
+    /// Allowed penetration, m.
+    pub tolerance_m: f64,
+}
+
+fn pv(v: &Vec3) -> PVec {
+    PVec::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+fn ppose(p: &Pose) -> PPose {
+    let r = &p.rot;
+    let m = parry3d::math::Mat3::from_cols(
+        pv(&r.column(0).into_owned()),
+        pv(&r.column(1).into_owned()),
+        pv(&r.column(2).into_owned()),
+    );
+    PPose::from_parts(pv(&p.pos_m), parry3d::math::Rotation::from_mat3(&m))
+}
+
+/// parry shape of a scene shape (in the shape's frame) and its bounding radius.
+pub fn parry_shape(shape: &Shape) -> (SharedShape, f64) {
+    match shape {
+        Shape::Sphere { radius_m } => (SharedShape::ball(*radius_m as f32), *radius_m),
+        Shape::Ellipsoid { semi_axes_m: a } => {
+            let (nu, nv) = (8usize, 16usize);
+            // Circumscribe: scale the sampled hull by 1/(cos(pi/nv) cos(pi/(2 nu))).
+            let s = 1.0
+                / ((std::f64::consts::PI / nv as f64).cos()
+                    * (std::f64::consts::PI / (2 * nu) as f64).cos());
+            let mut pts = Vec::new();
+            for i in 0..=nu {
+                let u = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / nu as f64;
+                for j in 0..nv {
+                    let v = std::f64::consts::TAU * j as f64 / nv as f64;
+                    pts.push(pv(&Vec3::new(
+                        a[0] * u.cos() * v.cos(),
+                        a[1] * u.cos() * v.sin(),
+                        a[2] * u.sin(),
+                    )
+                    .scale(s)));
+                }
+            }
+            let r = a.iter().cloned().fold(0.0, f64::max) * s;
+            (
+                SharedShape::convex_hull(&pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
+                r,
+            )
+        }
+        Shape::Cylinder {
+            radius_m,
+            half_height_m,
+        } => {
+            // parry's cylinder axis is y; the scene's is z: rotate the points via a hull
+            // of the two rims (exact cylinder via a compound would need a pose).
+            let mut pts = Vec::new();
+            let n = 32;
+            let s = 1.0 / (std::f64::consts::PI / n as f64).cos();
+            for j in 0..n {
+                let v = std::f64::consts::TAU * j as f64 / n as f64;
+                for z in [-half_height_m, *half_height_m] {
+                    pts.push(pv(&Vec3::new(
+                        radius_m * s * v.cos(),
+                        radius_m * s * v.sin(),
+                        z,
+                    )));
+                }
+            }
+            let r = (radius_m * radius_m * s * s + half_height_m * half_height_m).sqrt();
+            (
+                SharedShape::convex_hull(&pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
+                r,
+            )
+        }
+        Shape::RoundedBox {
+            half_extents_m: h,
+            edge_radius_m: r,
+        } => {
+            let b = Vec3::from(*h).norm();
+            let shape = if *r > 0.0 {
+                SharedShape::round_cuboid(
+                    (h[0] - r) as f32,
+                    (h[1] - r) as f32,
+                    (h[2] - r) as f32,
+                    *r as f32,
+                )
+            } else {
+                SharedShape::cuboid(h[0] as f32, h[1] as f32, h[2] as f32)
+            };
+            (shape, b)
+        }
+        Shape::Polyhedron(p) => {
+            let pts: Vec<PVec> = p.vertices.iter().map(pv).collect();
+            let r = p.vertices.iter().fold(0.0f64, |s, v| s.max(v.norm()));
+            (
+                SharedShape::convex_hull(&pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
+                r,
+            )
+        }
+        Shape::Plane => (SharedShape::cuboid(1e3, 1e3, 1e-3), 2e3),
+    }
+}
+
+/// Hand configuration for a collision check: palm pose in world and the joint angles of
+/// each finger (`None`: finger not used, left out).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandConfig {
+    /// Palm frame in world.
+    pub palm_world: Pose,
+    /// Joint angles per finger, rad.
+    pub finger_q_rad: [Option<[f64; 3]>; robot_model::hand::FINGERS],
+}
+
+impl CollisionModel {
+    /// Builds the static bodies (table, obstacles) and the shapes of object and palm.
+    pub fn new(scene: &Scene) -> Self {
+        let mut statics = Vec::new();
+        if let Some(t) = &scene.table {
+            let half = Vec3::new(
+                t.half_extents_m[0],
+                t.half_extents_m[1],
+                t.thickness_m / 2.0,
+            );
+            let pose = t.pose_world.compose(&Pose::translation(Vec3::new(
+                0.0,
+                0.0,
+                -t.thickness_m / 2.0,
+            )));
+            statics.push(Placed {
+                body: Body::Table,
+                shape: SharedShape::cuboid(half.x as f32, half.y as f32, half.z as f32),
+                pose: ppose(&pose),
+                centre: pose.pos_m,
+                radius: half.norm(),
+            });
+        }
+        for (i, o) in scene.obstacles.iter().enumerate() {
+            let (shape, r) = parry_shape(&o.shape);
+            statics.push(Placed {
+                body: Body::Obstacle(i),
+                shape,
+                pose: ppose(&o.pose_world),
+                centre: o.pose_world.pos_m,
+                radius: r,
+            });
+        }
+        let pr = scene.hand.params().palm_radius_m + scene.link_radius_m;
+        let palm = (
+            SharedShape::convex_hull(
+                &(0..24)
+                    .flat_map(|j| {
+                        let v = std::f64::consts::TAU * j as f64 / 24.0;
+                        [0.0, -scene.palm_thickness_m]
+                            .map(|z| pv(&Vec3::new(pr * v.cos(), pr * v.sin(), z)))
+                    })
+                    .collect::<Vec<_>>(),
+            )
+            .unwrap_or_else(|| SharedShape::ball(pr as f32)),
+            (pr * pr + scene.palm_thickness_m * scene.palm_thickness_m).sqrt(),
+        );
+        Self {
+            object: parry_shape(&scene.object.shape),
+            statics,
+            palm,
+            link_radius_m: scene.link_radius_m,
+            tip_radius_m: scene.tip_radius_m(),
+            palm_thickness_m: scene.palm_thickness_m,
+            tolerance_m: 5e-4,
+        }
+    }
+
+    /// All colliding pairs for the object at `object_world` and the hand at `hand`.
+    pub fn check(&self, scene: &Scene, object_world: &Pose, hand: &HandConfig) -> Vec<Collision> {
+        let mut moving: Vec<Placed> = Vec::with_capacity(14);
+        moving.push(Placed {
+            body: Body::Object,
+            shape: self.object.0.clone(),
+            pose: ppose(object_world),
+            centre: object_world.pos_m,
+            radius: self.object.1,
+        });
+        let palm_c =
+            hand.palm_world
+                .transform_point(&Vec3::new(0.0, 0.0, -self.palm_thickness_m / 2.0));
+        moving.push(Placed {
+            body: Body::Palm,
+            shape: self.palm.0.clone(),
+            pose: ppose(&hand.palm_world),
+            centre: palm_c,
+            radius: self.palm.1,
+        });
+        for (f, q) in hand.finger_q_rad.iter().enumerate() {
+            let Some(q) = q else { continue };
+            let Some(pts) = scene.hand.points_palm_m(f, q) else {
+                continue;
+            };
+            let w: Vec<Vec3> = pts
+                .iter()
+                .map(|p| hand.palm_world.transform_point(p))
+                .collect();
+            for link in 1..=3 {
+                let (a, b) = (w[link], w[link + 1]);
+                moving.push(Placed {
+                    body: Body::Link { finger: f, link },
+                    shape: SharedShape::capsule(pv(&a), pv(&b), self.link_radius_m as f32),
+                    pose: PPose::IDENTITY,
+                    centre: (a + b) / 2.0,
+                    radius: (b - a).norm() / 2.0 + self.link_radius_m,
+                });
+            }
+            moving.push(Placed {
+                body: Body::Tip { finger: f },
+                shape: SharedShape::ball(self.tip_radius_m as f32),
+                pose: ppose(&Pose::translation(w[4])),
+                centre: w[4],
+                radius: self.tip_radius_m,
+            });
+        }
+        let mut out = Vec::new();
+        let finger_of = |b: &Body| match b {
+            Body::Link { finger, .. } | Body::Tip { finger } => Some(*finger),
+            _ => None,
+        };
+        for i in 0..moving.len() {
+            let a = &moving[i];
+            for s in &self.statics {
+                self.test(a, s, &mut out);
+            }
+            for b in &moving[i + 1..] {
+                let skip = match (a.body, b.body) {
+                    // Links are mounted on the palm.
+                    (Body::Palm, Body::Link { .. }) => true,
+                    _ => {
+                        let (fa, fb) = (finger_of(&a.body), finger_of(&b.body));
+                        fa.is_some() && fa == fb
+                    }
+                };
+                if !skip {
+                    self.test(a, b, &mut out);
+                }
+            }
+        }
+        out
+    }
+
+    fn test(&self, a: &Placed, b: &Placed, out: &mut Vec<Collision>) {
+        if (a.centre - b.centre).norm() > a.radius + b.radius + 1e-3 {
+            return;
+        }
+        if let Ok(Some(c)) =
+            parry3d::query::contact(&a.pose, a.shape.as_ref(), &b.pose, b.shape.as_ref(), 0.0)
+        {
+            let depth = -(c.dist as f64);
+            if depth > self.tolerance_m {
+                out.push(Collision {
+                    a: a.body,
+                    b: b.body,
+                    depth_m: depth,
+                });
+            }
+        }
+    }
+}
+
+/// Why a hand/arm configuration is outside the workspace.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorkspaceError {
+    /// A fingertip position has no finger IK solution.
+    #[error("finger {finger}: {reason}")]
+    Finger {
+        /// Finger 0..3.
+        finger: usize,
+        /// robot-model's reason.
+        reason: robot_model::hand::FingerIkError,
+    },
+    /// The palm pose has no PUMA IK solution.
+    #[error("arm: {0}")]
+    Arm(robot_model::puma560::IkError),
+}
+
+/// Workspace condition: joint angles of finger `finger` placing its tip centre at
+/// `tip_world` with the palm at `palm_world` (solution nearest to `q_prev`).
+pub fn finger_ik(
+    scene: &Scene,
+    palm_world: &Pose,
+    finger: usize,
+    tip_world: &Vec3,
+    q_prev: &[f64; 3],
+) -> Result<[f64; 3], WorkspaceError> {
+    let tip_palm = palm_world.inverse().transform_point(tip_world);
+    let sols = scene
+        .hand
+        .ik_palm(finger, &tip_palm)
+        .map_err(|reason| WorkspaceError::Finger { finger, reason })?;
+    Ok(crate::scene::nearest_finger_solution(sols.as_slice(), q_prev).unwrap_or(*q_prev))
+}
+
+/// Workspace condition for the arm: PUMA joint angles for the palm (tool) pose in world,
+/// nearest to `q_prev` (max-norm), q4 hint `q_prev[3]`.
+pub fn arm_ik(
+    scene: &Scene,
+    palm_world: &Pose,
+    q_prev: &[f64; 6],
+) -> Result<[f64; 6], WorkspaceError> {
+    let tool = scene.arm_base_world.inverse().compose(palm_world);
+    let sols = scene
+        .arm
+        .ik(&tool, q_prev[3])
+        .map_err(WorkspaceError::Arm)?;
+    let d = |q: &[f64; 6]| (0..6).map(|i| (q[i] - q_prev[i]).abs()).fold(0.0, f64::max);
+    Ok(sols
+        .iter()
+        .map(|s| s.q_rad)
+        .min_by(|a, b| d(a).total_cmp(&d(b)))
+        .unwrap_or(*q_prev))
+}

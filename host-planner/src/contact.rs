@@ -143,7 +143,11 @@ impl Patch {
                     rot * n,
                 )
             }
-            Patch::Cylinder { centre, rot, radius } => {
+            Patch::Cylinder {
+                centre,
+                rot,
+                radius,
+            } => {
                 let (su, cu) = u.sin_cos();
                 let p = Vec3::new(radius * cu, radius * su, v);
                 let pu = Vec3::new(-radius * su, radius * cu, 0.0);
@@ -151,7 +155,15 @@ impl Patch {
                 let puu = Vec3::new(-radius * cu, -radius * su, 0.0);
                 let z = Vec3::zeros();
                 let n = Vec3::new(cu, su, 0.0);
-                (centre + rot * p, rot * pu, rot * pv, rot * puu, z, z, rot * n)
+                (
+                    centre + rot * p,
+                    rot * pu,
+                    rot * pv,
+                    rot * puu,
+                    z,
+                    z,
+                    rot * n,
+                )
             }
         }
     }
@@ -173,13 +185,23 @@ impl Patch {
         let k = (k + k.transpose()) * 0.5;
         let lu = pu.norm();
         let t = RowVector2::new(y.dot(&puu) / lu, y.dot(&puv) / lu) * einv;
-        Geom { p, x, y, n, e, k, t }
+        Geom {
+            p,
+            x,
+            y,
+            n,
+            e,
+            k,
+            t,
+        }
     }
 
     /// Chart coordinates of a point on (or near) the patch.
     pub fn coords(&self, p: &Vec3) -> Vec2 {
         match *self {
-            Patch::Plane { origin, e1, e2 } => Vec2::new((p - origin).dot(&e1), (p - origin).dot(&e2)),
+            Patch::Plane { origin, e1, e2 } => {
+                Vec2::new((p - origin).dot(&e1), (p - origin).dot(&e2))
+            }
             Patch::Ellipsoid { centre, rot, semi } => {
                 let q = rot.transpose() * (p - centre);
                 let q = Vec3::new(q.x / semi.x, q.y / semi.y, q.z / semi.z);
@@ -227,7 +249,10 @@ impl Polyhedron {
         if n < 4 || n > 200 {
             return None;
         }
-        let scale = vertices.iter().fold(0.0f64, |s, v| s.max(v.norm())).max(1e-9);
+        let scale = vertices
+            .iter()
+            .fold(0.0f64, |s, v| s.max(v.norm()))
+            .max(1e-9);
         let tol = 1e-9 * scale;
         let mut faces: Vec<Face> = Vec::new();
         for i in 0..n {
@@ -255,8 +280,10 @@ impl Polyhedron {
                     if faces.iter().any(|f| (f.normal - nrm).norm() < 1e-9) {
                         continue;
                     }
-                    let on: Vec<&Vec3> =
-                        vertices.iter().filter(|v| (nrm.dot(v) - d).abs() <= tol).collect();
+                    let on: Vec<&Vec3> = vertices
+                        .iter()
+                        .filter(|v| (nrm.dot(v) - d).abs() <= tol)
+                        .collect();
                     let centre = on.iter().fold(Vec3::zeros(), |s, v| s + **v) / on.len() as f64;
                     faces.push(Face {
                         normal: nrm,
@@ -349,7 +376,11 @@ impl Shape {
     /// The chart of a region.
     pub fn patch(&self, region: Region) -> Patch {
         if let Some(semi) = self.ell_semi() {
-            let rot = if region == 0 { Mat3::identity() } else { rot_pole_x() };
+            let rot = if region == 0 {
+                Mat3::identity()
+            } else {
+                rot_pole_x()
+            };
             let semi = if region == 0 {
                 semi
             } else {
@@ -409,7 +440,11 @@ impl Shape {
     pub fn project(&self, p: &Vec3) -> (Vec3, Vec3) {
         match self {
             Shape::Sphere { radius_m } => {
-                let n = if p.norm() > 1e-300 { p.normalize() } else { Vec3::z() };
+                let n = if p.norm() > 1e-300 {
+                    p.normalize()
+                } else {
+                    Vec3::z()
+                };
                 (n * *radius_m, n)
             }
             Shape::Ellipsoid { semi_axes_m } => ellipsoid_project(semi_axes_m, p),
@@ -662,7 +697,11 @@ fn ellipsoid_project(semi: &[f64; 3], p: &Vec3) -> (Vec3, Vec3) {
     if f(lo) < 0.0 {
         // Degenerate (p on a principal plane inside): fall back to radial scaling.
         let q = Vec3::new(p.x / a.x, p.y / a.y, p.z / a.z);
-        let q = if q.norm() > 1e-300 { q.normalize() } else { Vec3::z() };
+        let q = if q.norm() > 1e-300 {
+            q.normalize()
+        } else {
+            Vec3::z()
+        };
         let s = a.component_mul(&q);
         let n = Vec3::new(s.x / (a.x * a.x), s.y / (a.y * a.y), s.z / (a.z * a.z)).normalize();
         return (s, n);
@@ -880,7 +919,9 @@ impl ContactKinematics {
     fn rk4(&self, s: &ContactState, phi: f64, v: &[f64; 2], w: &[f64; 3], h: f64) -> [f64; 6] {
         let po = self.object.patch(s.obj.region);
         let pf = self.tip.patch(s.tip.region);
-        let x0 = [s.obj.uv.x, s.obj.uv.y, s.tip.uv.x, s.tip.uv.y, s.psi_rad, phi];
+        let x0 = [
+            s.obj.uv.x, s.obj.uv.y, s.tip.uv.x, s.tip.uv.y, s.psi_rad, phi,
+        ];
         let add = |x: &[f64; 6], k: &[f64; 6], f: f64| -> [f64; 6] {
             core::array::from_fn(|i| x[i] + f * k[i])
         };
@@ -968,47 +1009,97 @@ impl ContactKinematics {
         duration_s: f64,
         steps: usize,
     ) -> Integration {
+        let tr = self.integrate_trace(start, motion, duration_s, steps, 1);
+        Integration {
+            state: *tr.states.last().unwrap_or(start),
+            event: tr.event,
+        }
+    }
+
+    /// As [`ContactKinematics::integrate`], recording the state at `samples` equally
+    /// spaced times (`states[0]` = start, `states[samples]` = end; `steps` is rounded up
+    /// to a multiple of `samples`). After a sharp-edge event the contact stays at the
+    /// edge, so the remaining samples repeat the stopped state.
+    pub fn integrate_trace(
+        &self,
+        start: &ContactState,
+        motion: RelativeMotion,
+        duration_s: f64,
+        steps: usize,
+        samples: usize,
+    ) -> Trace {
         let (v, w) = motion.twist();
-        let steps = steps.max(1);
+        let samples = samples.max(1);
+        let per = steps.max(1).div_ceil(samples);
+        let steps = per * samples;
         let h = duration_s / steps as f64;
         let mut s = *start;
         let mut phi = 0.0;
-        if matches!(motion, RelativeMotion::None) || duration_s == 0.0 {
-            return Integration { state: s, event: None };
-        }
-        for k in 0..steps {
-            let x = self.rk4(&s, phi, &v, &w, h);
-            match self.rechart(&s, &x) {
-                Some((n, p)) => {
-                    s = n;
-                    phi = p;
-                }
-                None => {
-                    // Bisect the step for the edge.
-                    let (mut lo, mut hi) = (0.0, h);
-                    let mut best = s;
-                    while hi - lo > 1e-6 * h {
-                        let mid = 0.5 * (lo + hi);
-                        let x = self.rk4(&s, phi, &v, &w, mid);
-                        match self.rechart(&s, &x) {
-                            Some((n, _)) => {
-                                lo = mid;
-                                best = n;
-                            }
-                            None => hi = mid,
-                        }
+        let mut states = Vec::with_capacity(samples + 1);
+        states.push(s);
+        let mut event = None;
+        let still = matches!(motion, RelativeMotion::None) || duration_s == 0.0;
+        'outer: for k in 0..steps {
+            if !still {
+                let x = self.rk4(&s, phi, &v, &w, h);
+                match self.rechart(&s, &x) {
+                    Some((n, p)) => {
+                        s = n;
+                        phi = p;
                     }
-                    return Integration {
-                        state: best,
-                        event: Some(ContactEvent::SharpEdge {
+                    None => {
+                        // Bisect the step for the edge.
+                        let (mut lo, mut hi) = (0.0, h);
+                        let mut best = (s, phi);
+                        while hi - lo > 1e-6 * h {
+                            let mid = 0.5 * (lo + hi);
+                            let x = self.rk4(&s, phi, &v, &w, mid);
+                            match self.rechart(&s, &x) {
+                                Some(n) => {
+                                    lo = mid;
+                                    best = n;
+                                }
+                                None => hi = mid,
+                            }
+                        }
+                        (s, phi) = best;
+                        event = Some(ContactEvent::SharpEdge {
                             t_s: k as f64 * h + lo,
-                        }),
-                    };
+                        });
+                        break 'outer;
+                    }
                 }
             }
+            if (k + 1) % per == 0 {
+                states.push(s);
+            }
         }
-        Integration { state: s, event: None }
+        while states.len() < samples + 1 {
+            states.push(s);
+        }
+        let g = self.object.geom(&s.obj);
+        let (sm, cm) = phi.sin_cos();
+        Trace {
+            states,
+            event,
+            motion_x: g.x * cm + g.y * sm,
+            motion_y: -g.x * sm + g.y * cm,
+        }
     }
+}
+
+/// Sampled result of an integration, see [`ContactKinematics::integrate_trace`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// States at the sample times (start included).
+    pub states: Vec<ContactState>,
+    /// Event that stopped the contact, if any.
+    pub event: Option<ContactEvent>,
+    /// Motion frame x axis at the end (object frame): the transported contact-frame x
+    /// axis of the interval start, the axis the twist components refer to.
+    pub motion_x: Vec3,
+    /// Motion frame y axis at the end (object frame).
+    pub motion_y: Vec3,
 }
 
 fn wrap(a: f64) -> f64 {

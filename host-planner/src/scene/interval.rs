@@ -1,0 +1,380 @@
+//! Evaluation of one planner interval: the quasi-static coupling of object motion,
+//! contact kinematics, finger/arm IK, collisions and contact forces.
+//!
+//! Given the grasp at the start of an interval, the relative motion of every contact
+//! (one entry of each row of the paper's velocity matrix V) and the object pose at the
+//! end of the interval:
+//!
+//! 1. each contact's relative motion is integrated on the object surface (object frame;
+//!    independent of how the object moves in the world);
+//! 2. the object pose is interpolated on SE(3) (position linear, rotation slerp) between
+//!    the start and end poses;
+//! 3. the palm follows the object rigidly ([`PalmMotion::FollowObject`], default), stays
+//!    ([`PalmMotion::Fixed`]) or is interpolated to a given pose ([`PalmMotion::To`]);
+//! 4. at each sample time, fingertip centre = object pose * (contact point + outward
+//!    normal * tip radius); finger IK in the palm frame and PUMA IK for the palm pose give
+//!    the joint angles (nearest branch to the previous sample) or a workspace error;
+//!    collisions are checked;
+//! 5. at the end pose the paper's LP (or the SOCP) gives the contact forces balancing
+//!    gravity (and an optional external wrench); sliding contacts are on the cone
+//!    boundary along the sliding direction.
+
+use robot_model::Pose;
+
+use crate::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
+use crate::contact::{ContactEvent, ContactKinematics, ContactState, Mat3, RelativeMotion, Vec3};
+use crate::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
+use crate::scene::Scene;
+
+/// One finger contact of a grasp state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FingerContact {
+    /// Finger index 0..3.
+    pub finger: usize,
+    /// Friction coefficient of this pair.
+    pub mu: f64,
+    /// Contact coordinates on object and fingertip.
+    pub state: ContactState,
+}
+
+/// The configuration at a subgoal or interval boundary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspState {
+    /// Object frame in world.
+    pub object_world: Pose,
+    /// Palm frame in world.
+    pub palm_world: Pose,
+    /// Finger contacts.
+    pub contacts: Vec<FingerContact>,
+    /// Finger joint angles per contact (same order), rad.
+    pub finger_q_rad: Vec<[f64; 3]>,
+    /// Arm joint angles, rad.
+    pub arm_q_rad: [f64; 6],
+}
+
+/// How the palm moves during an interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PalmMotion {
+    /// Rigidly with the object: `palm(t) = object(t) object(0)^-1 palm(0)`.
+    FollowObject,
+    /// The palm stays where it is.
+    Fixed,
+    /// Interpolated on SE(3) to this pose (world).
+    To(Pose),
+}
+
+/// Options of [`Mechanics::evaluate_interval`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntervalOptions {
+    /// Interval duration, s (the relative velocities are per second).
+    pub duration_s: f64,
+    /// RK4 steps for the contact equations over the interval.
+    pub rk4_steps: usize,
+    /// Sample times for IK and collision checks (end included, start excluded).
+    pub samples: usize,
+    /// Friction model for fixed contacts.
+    pub friction: Friction,
+    /// Force solver.
+    pub solver: Solver,
+    /// Palm motion.
+    pub palm: PalmMotion,
+    /// Additional external wrench on the object, object frame, about its origin.
+    pub external_wrench: [f64; 6],
+}
+
+impl Default for IntervalOptions {
+    /// 1 s, 20 RK4 steps, 4 samples, inscribed 8-sided pyramid (conservative) with the
+    /// simplex, palm following the object, no external wrench.
+    fn default() -> Self {
+        Self {
+            duration_s: 1.0,
+            rk4_steps: 20,
+            samples: 4,
+            friction: Friction::Inscribed(8),
+            solver: Solver::Simplex,
+            palm: PalmMotion::FollowObject,
+            external_wrench: [0.0; 6],
+        }
+    }
+}
+
+/// The configuration at one sample time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Time from the interval start, s.
+    pub t_s: f64,
+    /// Object frame in world.
+    pub object_world: Pose,
+    /// Palm frame in world.
+    pub palm_world: Pose,
+    /// Fingertip centres in world, per contact, m.
+    pub tip_centres_world: Vec<Vec3>,
+    /// Fingertip orientations in world, per contact (what rolling asks of the finger;
+    /// the 3-DOF fingers only place the centre).
+    pub tip_rotations_world: Vec<Mat3>,
+    /// Finger joint angles per contact (`None`: unreachable).
+    pub finger_q_rad: Vec<Option<[f64; 3]>>,
+    /// Arm joint angles (`None`: palm pose unreachable).
+    pub arm_q_rad: Option<[f64; 6]>,
+}
+
+/// Everything the planner needs to score an interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IntervalResult {
+    /// The grasp at the end of the interval (joint angles of the last sample; the
+    /// previous ones where unreachable).
+    pub end: GraspState,
+    /// Samples along the interval.
+    pub samples: Vec<Sample>,
+    /// Contact forces at the end pose.
+    pub forces: Result<ForceOutcome, ForceError>,
+    /// Colliding pairs with the sample time, s.
+    pub collisions: Vec<(f64, Collision)>,
+    /// Workspace violations with the sample time, s.
+    pub workspace: Vec<(f64, WorkspaceError)>,
+    /// Contacts stopped at sharp edges: (contact index, event).
+    pub edge_events: Vec<(usize, ContactEvent)>,
+}
+
+impl IntervalResult {
+    /// True if the interval satisfies every constraint: equilibrium with the friction
+    /// model, no collision, every sample in the workspace, no contact stopped at an edge.
+    pub fn admissible(&self) -> bool {
+        matches!(self.forces, Ok(ForceOutcome::Optimal(_)))
+            && self.collisions.is_empty()
+            && self.workspace.is_empty()
+            && self.edge_events.is_empty()
+    }
+
+    /// Sum of the normal forces at the end pose, if in equilibrium.
+    pub fn sum_fn(&self) -> Option<f64> {
+        match &self.forces {
+            Ok(ForceOutcome::Optimal(s)) => Some(s.sum_fn),
+            _ => None,
+        }
+    }
+}
+
+/// SE(3) interpolation: position linear, rotation slerp, `s` in [0, 1].
+pub fn interpolate_pose(a: &Pose, b: &Pose, s: f64) -> Pose {
+    use nalgebra::{Rotation3, UnitQuaternion};
+    let qa = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(a.rot));
+    let qb = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(b.rot));
+    let q = qa
+        .try_slerp(&qb, s, 1e-12)
+        .unwrap_or(if s < 0.5 { qa } else { qb });
+    Pose::new(
+        *q.to_rotation_matrix().matrix(),
+        a.pos_m + (b.pos_m - a.pos_m) * s,
+    )
+}
+
+/// Mechanics of a scene: contact kinematics, collision model, force LP.
+pub struct Mechanics<'a> {
+    /// The scene.
+    pub scene: &'a Scene,
+    /// Contact kinematics (object shape, fingertip radius).
+    pub kin: ContactKinematics,
+    /// Collision model.
+    pub collision: CollisionModel,
+}
+
+impl<'a> Mechanics<'a> {
+    /// Builds the models of a validated scene.
+    pub fn new(scene: &'a Scene) -> Self {
+        Self {
+            scene,
+            kin: ContactKinematics::new(scene.object.shape.clone(), scene.tip_radius_m()),
+            collision: CollisionModel::new(scene),
+        }
+    }
+
+    /// The initial grasp of the scene.
+    pub fn initial_state(&self) -> GraspState {
+        GraspState {
+            object_world: self.scene.object.pose_world,
+            palm_world: self.scene.palm_world,
+            contacts: self
+                .scene
+                .contacts
+                .iter()
+                .map(|c| FingerContact {
+                    finger: c.finger,
+                    mu: c.mu,
+                    state: self.kin.initial_state(&c.point_m),
+                })
+                .collect(),
+            finger_q_rad: self.scene.finger_q_rad.clone(),
+            arm_q_rad: self.scene.arm_q_rad,
+        }
+    }
+
+    /// Force contacts (object frame) of the given contact states; `sliding[i]` is the
+    /// sliding direction of contact i (object frame) or `None`.
+    pub fn force_contacts(
+        &self,
+        contacts: &[FingerContact],
+        sliding: &[Option<Vec3>],
+    ) -> Result<Vec<ForceContact>, ForceError> {
+        contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let g = self.kin.frame(&c.state);
+                let fc = ForceContact::checked(i, g.p, -g.n, Some(g.x), c.mu)?;
+                match sliding.get(i).copied().flatten() {
+                    Some(d) => fc.sliding(d).map_err(|_| ForceError::BadSlide(i)),
+                    None => Ok(fc),
+                }
+            })
+            .collect()
+    }
+
+    /// External wrench on the object at pose `object_world`: gravity (world) plus
+    /// `extra` (object frame), about the object origin, object frame.
+    pub fn load_wrench(&self, object_world: &Pose, extra: &[f64; 6]) -> [f64; 6] {
+        let g_obj = object_world.rot.transpose() * self.scene.gravity_world_m_s2;
+        let mut w =
+            forces::gravity_wrench(self.scene.object.mass_kg, &self.scene.object.com_m, &g_obj);
+        for k in 0..6 {
+            w[k] += extra[k];
+        }
+        w
+    }
+
+    /// Evaluates one interval (see the module docs). `motions[i]` is the relative motion
+    /// of `start.contacts[i]`; missing entries mean no relative motion.
+    pub fn evaluate_interval(
+        &self,
+        start: &GraspState,
+        motions: &[RelativeMotion],
+        object_end_world: &Pose,
+        opts: &IntervalOptions,
+    ) -> IntervalResult {
+        let n = start.contacts.len();
+        let samples = opts.samples.max(1);
+        let motion = |i: usize| motions.get(i).copied().unwrap_or(RelativeMotion::None);
+        let traces: Vec<_> = (0..n)
+            .map(|i| {
+                self.kin.integrate_trace(
+                    &start.contacts[i].state,
+                    motion(i),
+                    opts.duration_s,
+                    opts.rk4_steps,
+                    samples,
+                )
+            })
+            .collect();
+        let edge_events = traces
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| t.event.map(|e| (i, e)))
+            .collect();
+        let palm_end = match opts.palm {
+            PalmMotion::FollowObject => object_end_world
+                .compose(&start.object_world.inverse())
+                .compose(&start.palm_world),
+            PalmMotion::Fixed => start.palm_world,
+            PalmMotion::To(p) => p,
+        };
+        let mut q_f = start.finger_q_rad.clone();
+        q_f.resize(n, [0.0; 3]);
+        let mut q_arm = start.arm_q_rad;
+        let mut out_samples = Vec::with_capacity(samples);
+        let mut collisions = Vec::new();
+        let mut workspace = Vec::new();
+        for k in 1..=samples {
+            let s = k as f64 / samples as f64;
+            let t_s = s * opts.duration_s;
+            let obj = interpolate_pose(&start.object_world, object_end_world, s);
+            let palm = interpolate_pose(&start.palm_world, &palm_end, s);
+            let mut tips = Vec::with_capacity(n);
+            let mut rots = Vec::with_capacity(n);
+            let mut fq = Vec::with_capacity(n);
+            let mut cfg = HandConfig {
+                palm_world: palm,
+                finger_q_rad: [None; robot_model::hand::FINGERS],
+            };
+            for i in 0..n {
+                let st = &traces[i].states[k];
+                let tip = obj.transform_point(&self.kin.tip_centre(st));
+                tips.push(tip);
+                rots.push(obj.rot * self.kin.tip_rotation(st));
+                let f = start.contacts[i].finger;
+                match collision::finger_ik(self.scene, &palm, f, &tip, &q_f[i]) {
+                    Ok(q) => {
+                        q_f[i] = q;
+                        fq.push(Some(q));
+                        if f < cfg.finger_q_rad.len() {
+                            cfg.finger_q_rad[f] = Some(q);
+                        }
+                    }
+                    Err(e) => {
+                        workspace.push((t_s, e));
+                        fq.push(None);
+                    }
+                }
+            }
+            let arm = match collision::arm_ik(self.scene, &palm, &q_arm) {
+                Ok(q) => {
+                    q_arm = q;
+                    Some(q)
+                }
+                Err(e) => {
+                    workspace.push((t_s, e));
+                    None
+                }
+            };
+            for c in self.collision.check(self.scene, &obj, &cfg) {
+                collisions.push((t_s, c));
+            }
+            out_samples.push(Sample {
+                t_s,
+                object_world: obj,
+                palm_world: palm,
+                tip_centres_world: tips,
+                tip_rotations_world: rots,
+                finger_q_rad: fq,
+                arm_q_rad: arm,
+            });
+        }
+        let end_contacts: Vec<FingerContact> = (0..n)
+            .map(|i| FingerContact {
+                state: *traces[i].states.last().expect("samples"),
+                ..start.contacts[i]
+            })
+            .collect();
+        let sliding: Vec<Option<Vec3>> = (0..n)
+            .map(|i| {
+                let m = motion(i);
+                let stopped = traces[i].event.is_some();
+                (m.is_sliding() && !stopped).then(|| {
+                    let (v, _) = m.twist();
+                    traces[i].motion_x * v[0] + traces[i].motion_y * v[1]
+                })
+            })
+            .collect();
+        let forces = self.force_contacts(&end_contacts, &sliding).and_then(|fc| {
+            forces::solve(
+                &fc,
+                &self.load_wrench(object_end_world, &opts.external_wrench),
+                opts.friction,
+                opts.solver,
+            )
+        });
+        IntervalResult {
+            end: GraspState {
+                object_world: *object_end_world,
+                palm_world: palm_end,
+                contacts: end_contacts,
+                finger_q_rad: q_f,
+                arm_q_rad: q_arm,
+            },
+            samples: out_samples,
+            forces,
+            collisions,
+            workspace,
+            edge_events,
+        }
+    }
+}

@@ -1,0 +1,178 @@
+//! Scene files: the examples load, validation errors carry file, line and field, and an
+//! interval of the demo scene evaluates.
+
+use host_planner::contact::RelativeMotion;
+use host_planner::forces::ForceOutcome;
+use host_planner::scene::interval::{IntervalOptions, Mechanics};
+use host_planner::scene::{DEMO_SCENE, Scene};
+
+fn examples_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes")
+}
+
+#[test]
+fn example_scenes_load() {
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(examples_dir()).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = Scene::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            names.push(s.name.clone());
+            // The initial grasp holds the object (paper's LP with the inscribed pyramid).
+            let m = Mechanics::new(&s);
+            let g = m.initial_state();
+            let r = m.evaluate_interval(&g, &[], &s.object.pose_world, &IntervalOptions::default());
+            assert!(r.workspace.is_empty(), "{}: {:?}", s.name, r.workspace);
+            assert!(r.collisions.is_empty(), "{}: {:?}", s.name, r.collisions);
+            assert!(
+                matches!(r.forces, Ok(ForceOutcome::Optimal(_))),
+                "{}: {:?}",
+                s.name,
+                r.forces
+            );
+        }
+    }
+    names.sort();
+    for n in [
+        "box-lift",
+        "cylinder-turn",
+        "ellipsoid-regrasp",
+        "polyhedron",
+        "sphere-rotate",
+    ] {
+        assert!(names.iter().any(|x| x == n), "missing example {n}");
+    }
+}
+
+fn err_of(text: &str) -> host_planner::scene::SceneError {
+    let e = Scene::parse("test.toml", text).expect_err("must be rejected");
+    eprintln!("{e}");
+    e
+}
+
+/// Line (1-based) of the first occurrence of `needle` in `text`.
+fn line_of(text: &str, needle: &str) -> usize {
+    text[..text.find(needle).expect("needle")]
+        .matches('\n')
+        .count()
+        + 1
+}
+
+#[test]
+fn validation_errors_name_file_line_and_field() {
+    let demo = DEMO_SCENE;
+    // Unknown key / wrong unit.
+    let t = demo.replace("radius_m = 0.03", "radius_mm = 30");
+    let e = err_of(&t);
+    assert_eq!(e.file, "test.toml");
+    assert_eq!(e.line, line_of(&t, "radius_mm"));
+    assert!(
+        e.message.contains("radius_mm") && e.message.contains("metres"),
+        "{e}"
+    );
+    assert!(e.field.contains("object.shape"), "{e}");
+    // Wrong type.
+    let t = demo.replace("mass_kg = 0.1", "mass_kg = \"heavy\"");
+    let e = err_of(&t);
+    assert_eq!(e.line, line_of(&t, "mass_kg"), "{e}");
+    // Impossible mass.
+    let t = demo.replace("mass_kg = 0.1", "mass_kg = -1.0");
+    let e = err_of(&t);
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&t, "mass_kg"), "object.mass_kg"),
+        "{e}"
+    );
+    // Contact point not on the surface.
+    let t = demo.replace(
+        "point_m = [0.028191, 0.0, -0.010261]",
+        "point_m = [0.02, 0.0, -0.010261]",
+    );
+    let e = err_of(&t);
+    assert_eq!(e.line, line_of(&t, "point_m = [0.02,"), "{e}");
+    assert_eq!(e.field, "grasp.contacts[0].point_m");
+    assert!(e.message.contains("not on the object surface"), "{e}");
+    // Unreachable by the finger: contact on the top of the ball (towards the palm is
+    // fine, but the opposite side of finger 0 is behind the other fingers).
+    let t = demo.replace(
+        "point_m = [0.028191, 0.0, -0.010261]",
+        "point_m = [-0.03, 0.0, 0.0]",
+    );
+    let e = err_of(&t);
+    assert_eq!(e.line, line_of(&t, "point_m = [-0.03,"), "{e}");
+    assert!(e.message.contains("not reachable by finger 0"), "{e}");
+    // Object not in the hand workspace.
+    let t = demo.replace(
+        "position_m = [0.5, 0.1, 0.42], rpy_deg = [0.0, 0.0, 0.0] }",
+        "position_m = [0.5, 0.1, 0.2], rpy_deg = [0.0, 0.0, 0.0] }",
+    );
+    let e = err_of(&t);
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (
+            line_of(&t, "pose = { position_m = [0.5, 0.1, 0.2]"),
+            "object.pose"
+        ),
+        "{e}"
+    );
+    assert!(e.message.contains("not in the hand workspace"), "{e}");
+    // Palm pose out of the arm's reach.
+    let t = demo.replace(
+        "position_m = [0.5, 0.1, 0.5]",
+        "position_m = [2.5, 0.1, 0.5]",
+    );
+    let e = err_of(&t);
+    assert_eq!(
+        (e.line, e.field.as_str()),
+        (line_of(&t, "palm = "), "hand.palm"),
+        "{e}"
+    );
+    // Finger index twice, slide out of range, syntax error.
+    let t = demo.replace("finger = 2", "finger = 1");
+    let e = err_of(&t);
+    assert!(e.message.contains("used twice"), "{e}");
+    let t = demo.replace(
+        "slide_m = [0.01, 0.01, 0.01]",
+        "slide_m = [0.01, 0.05, 0.01]",
+    );
+    let e = err_of(&t);
+    assert_eq!(e.line, line_of(&t, "slide_m"), "{e}");
+    let t = demo.replace("[friction]", "[friction");
+    let e = err_of(&t);
+    assert_eq!(e.line, line_of(&t, "[friction"), "{e}");
+    // Display form.
+    assert!(e.to_string().starts_with(&format!("test.toml:{}:", e.line)));
+}
+
+#[test]
+fn demo_interval_rotates_the_ball() {
+    let s = Scene::demo();
+    let m = Mechanics::new(&s);
+    let g = m.initial_state();
+    // Turn 10 deg about z: the fingertips must move; they spin/roll relative to the ball.
+    let mut goal = s.object.pose_world;
+    goal.rot = host_planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
+    let opts = IntervalOptions {
+        palm: host_planner::scene::interval::PalmMotion::Fixed,
+        ..Default::default()
+    };
+    let r = m.evaluate_interval(
+        &g,
+        &[
+            RelativeMotion::SlideX(0.005),
+            RelativeMotion::None,
+            RelativeMotion::None,
+        ],
+        &goal,
+        &opts,
+    );
+    assert_eq!(r.samples.len(), opts.samples);
+    assert!(r.workspace.is_empty(), "{:?}", r.workspace);
+    let moved =
+        (r.samples.last().unwrap().tip_centres_world[1] - r.samples[0].tip_centres_world[1]).norm();
+    assert!(
+        moved > 1e-3,
+        "fixed contact must be carried by the object: {moved}"
+    );
+    assert!(r.sum_fn().is_some(), "{:?}", r.forces);
+}
