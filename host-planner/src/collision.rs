@@ -10,7 +10,8 @@
 //!
 //! Pairs checked: object vs table/obstacles/palm/links/other fingers' tips, every
 //! finger body vs table/obstacles/palm (except its own links) and vs the bodies of the
-//! other fingers, each fingertip vs the object. A pair collides when the penetration
+//! other fingers, each fingertip vs the object (exactly, with the signed distance of the
+//! object shape, not the parry approximation). A pair collides when the penetration
 //! depth exceeds `tolerance_m` (default 0.5 mm): fingertips are meant to touch the
 //! object and the object may rest on the table. A bounding-sphere test skips far pairs.
 
@@ -309,7 +310,18 @@ impl CollisionModel {
                         fa.is_some() && fa == fb
                     }
                 };
-                if !skip {
+                if let (Body::Object, Body::Tip { .. }) = (a.body, b.body) {
+                    // Exact: the fingertip is meant to touch the object.
+                    let c = object_world.inverse().transform_point(&b.centre);
+                    let depth = self.tip_radius_m - scene.object.shape.signed_distance(&c);
+                    if depth > self.tolerance_m {
+                        out.push(Collision {
+                            a: a.body,
+                            b: b.body,
+                            depth_m: depth,
+                        });
+                    }
+                } else if !skip {
                     self.test(a, b, &mut out);
                 }
             }
