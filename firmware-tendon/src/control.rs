@@ -18,6 +18,11 @@ use crate::{FINGERS, FirmwareError};
 
 /// Control period, s (1 kHz).
 pub const DT_S: f64 = 1e-3;
+/// Ticks of (nearly) still tendon references before the motor-load view of the
+/// tensions is trusted for slack detection.
+pub const QUASI_STATIC_TICKS: u16 = 200;
+/// First-order filter coefficient of the motor-load tension view (20 ms at 1 kHz).
+pub const LOAD_FILTER: f64 = 0.05;
 /// Residual below which the damped least-squares IK fallback accepts a target, m.
 pub const DLS_TOLERANCE_M: f64 = 0.5e-3;
 
@@ -55,6 +60,8 @@ pub struct ControlParams {
     pub motor_inertia_kg_m2: f64,
     /// Model motor viscous friction, N m s/rad.
     pub motor_damping_nm_s_per_rad: f64,
+    /// Model motor + gearbox Coulomb friction, N m.
+    pub motor_friction_nm: f64,
     /// Motor torque constant, N m/A.
     pub torque_constant_nm_per_a: f64,
     /// Position observer gain on the position residual (0..1).
@@ -67,6 +74,9 @@ pub struct ControlParams {
     pub dac: DacScaling,
     /// Estimated tension below which a tendon counts as slack, N.
     pub slack_threshold_n: f64,
+    /// Motor-load view threshold for slack (above `slack_threshold_n`: it carries the
+    /// motor friction uncertainty, about 1.3 N), N.
+    pub slack_threshold_load_n: f64,
     /// Tolerance of the tension-limit check on the estimate beyond `[T_min, T_max]`, N.
     pub tension_fault_tol_n: f64,
     /// Consecutive ticks a slack/limit condition must persist to raise a fault.
@@ -95,13 +105,15 @@ impl Default for ControlParams {
             motor_ki_a_per_rad: [0.5; MOTORS],
             motor_inertia_kg_m2: 1e-6,
             motor_damping_nm_s_per_rad: 1e-6,
+            motor_friction_nm: 1e-4,
             torque_constant_nm_per_a: 0.01,
             observer_alpha: 0.3,
             observer_beta: 0.05,
             pot: PotCalibration::DEFAULT,
             dac: DacScaling::DEFAULT,
             slack_threshold_n: 0.5,
-            tension_fault_tol_n: 1.5,
+            slack_threshold_load_n: 1.5,
+            tension_fault_tol_n: 0.5,
             fault_debounce_ticks: 5,
             fault_arm_ticks: 300,
             q_limit_margin_rad: 0.1,
@@ -171,6 +183,11 @@ pub struct FingerControl {
     pub tension_ref_n: [f64; TENDONS],
     /// Estimated tensions, N (may be negative: a slack tendon's missing stretch).
     pub tension_est_n: [f64; TENDONS],
+    /// Tensions seen from the motor side, N: `f_ref + (G / r_drum) K_t integ`, the
+    /// tension feed-forward corrected by the velocity-loop integrator (which settles
+    /// at the load mismatch); low-pass by the integrator, about 1.3 N of motor
+    /// friction uncertainty.
+    pub tension_load_n: [f64; TENDONS],
     /// Null-space pretension of the references, N.
     pub pretension_n: f64,
     /// Motor current commands, A.
@@ -178,6 +195,7 @@ pub struct FingerControl {
     /// Velocity-loop integrators, A.
     pub integ_a: [f64; TENDONS],
     slack_count: [u16; TENDONS],
+    still_ticks: u16,
     limit_count: [u16; TENDONS],
     qlim_count: u16,
 }
@@ -578,10 +596,19 @@ impl HandController {
             fc.integ_a = [0.0; TENDONS];
         }
         // 3. Checks (armed once the pretension is established).
+        let still = fc.qd_ref_rad_s.iter().all(|v| libm::fabs(*v) < 1e-2);
+        fc.still_ticks = if still { fc.still_ticks.saturating_add(1) } else { 0 };
+        let quasi_static = fc.still_ticks >= QUASI_STATIC_TICKS;
         let armed = mode != DriveMode::Off && self.armed_ticks >= p.fault_arm_ticks;
         for t in 0..TENDONS {
             let te = fc.tension_est_n[t];
-            let slack = armed && te < p.slack_threshold_n;
+            // Slack if either view sees it: the stretch (motor position vs the
+            // joint-implied length) or the motor load (a tendon that came off its
+            // pulley leaves the motor unloaded while its position stays put).
+            // The load view is used only while the references are quasi-static
+            // (the integrator also absorbs acceleration torques during motion).
+            let load = if quasi_static { fc.tension_load_n[t] } else { f64::INFINITY };
+            let slack = armed && (te < p.slack_threshold_n || load < p.slack_threshold_load_n);
             let limit = armed
                 && !slack
                 && (te < tp.t_min_n - p.tension_fault_tol_n || te > tp.t_max_n + p.tension_fault_tol_n);
@@ -606,6 +633,7 @@ impl HandController {
         if mode == DriveMode::Off {
             fc.current_a = [0.0; TENDONS];
             fc.integ_a = [0.0; TENDONS];
+            fc.tension_load_n = fc.tension_est_n;
             fc.x_ref_m = fc.x_hat_m;
             for t in 0..TENDONS {
                 self.dac[f * TENDONS + t] = DAC_ZERO;
@@ -679,7 +707,18 @@ impl HandController {
             let w_ff = g * fc.xd_ref_m_s[t];
             let w_cmd = w_ff + p.motor_kp_per_s[m] * g * (fc.x_ref_m[t] - fc.x_hat_m[t]);
             let e_w = w_cmd - g * fc.xd_hat_m_s[t];
-            let i_ff = (fc.tension_ref_n[t] / g + p.motor_damping_nm_s_per_rad * w_ff)
+            // Feed-forward from the (smooth) joint reference: motor inertia times the
+            // tendon acceleration A^T qdd_ref, viscous and Coulomb friction at the
+            // tendon rate A^T qd_ref, and the reference tension at the drum.
+            let xd_q = a[0][t] * fc.qd_ref_rad_s[0] + a[1][t] * fc.qd_ref_rad_s[1] + a[2][t] * fc.qd_ref_rad_s[2];
+            let xdd_q = a[0][t] * fc.qdd_ref_rad_s2[0]
+                + a[1][t] * fc.qdd_ref_rad_s2[1]
+                + a[2][t] * fc.qdd_ref_rad_s2[2];
+            let w_q = g * xd_q;
+            let i_ff = (fc.tension_ref_n[t] / g
+                + p.motor_inertia_kg_m2 * g * xdd_q
+                + p.motor_damping_nm_s_per_rad * w_q
+                + p.motor_friction_nm * w_q / (libm::fabs(w_q) + 1.0))
                 / p.torque_constant_nm_per_a;
             let i_lim = p.dac.i_max_a;
             let i_raw = p.motor_kv_a_s_per_rad[m] * e_w + fc.integ_a[t] + i_ff;
@@ -691,6 +730,8 @@ impl HandController {
             }
             let i = i_raw.clamp(-i_lim, i_lim);
             fc.current_a[t] = i;
+            let raw = fc.tension_ref_n[t] + g * p.torque_constant_nm_per_a * fc.integ_a[t];
+            fc.tension_load_n[t] += LOAD_FILTER * (raw - fc.tension_load_n[t]);
             self.dac[m] = p.dac.to_counts(i);
         }
     }

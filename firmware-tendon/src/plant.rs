@@ -97,6 +97,8 @@ pub enum MotorFault {
     Free,
     /// Amplifier stuck at +full-scale current (over-tensions the tendon).
     Runaway,
+    /// The tendon came off its pulleys / broke: zero tension whatever the stretch.
+    Snapped,
 }
 
 /// State of one simulated finger.
@@ -260,7 +262,8 @@ impl HandPlant {
                 let k_drum = tp.drum_radius_m[t] / tp.gear_ratio[t];
                 let s = st.motor_rad[t] * k_drum - x_q[t];
                 let sd = st.motor_rad_s[t] * k_drum - xd_q[t];
-                st.tension_n[t] = if s > 0.0 {
+                let snapped = self.faults[f * TENDONS + t] == MotorFault::Snapped;
+                st.tension_n[t] = if s > 0.0 && !snapped {
                     (p.tendon_stiffness_n_per_m * s + p.tendon_damping_n_s_per_m * sd).max(0.0)
                 } else {
                     0.0
@@ -271,7 +274,7 @@ impl HandPlant {
                 let m = f * TENDONS + t;
                 let k_drum = tp.drum_radius_m[t] / tp.gear_ratio[t];
                 let i_a = match self.faults[m] {
-                    MotorFault::None => self.current_a[m],
+                    MotorFault::None | MotorFault::Snapped => self.current_a[m],
                     MotorFault::Free => 0.0,
                     MotorFault::Runaway => p.dac.i_max_a,
                 };
