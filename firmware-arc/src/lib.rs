@@ -2,6 +2,7 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
+pub mod adaptive;
 pub mod app;
 pub mod axis;
 pub mod ctc;
