@@ -13,7 +13,7 @@ use crate::FINGERS;
 use crate::control::{ControlParams, DriveMode, HandController};
 use crate::hw::{AnalogInput, AnalogOutput, Clock, MOTORS};
 use crate::player::PlanPlayer;
-use crate::sched::{Executive, TaskId, TASKS};
+use crate::sched::{Executive, TASKS, TaskId};
 
 /// Configuration of the application.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -298,8 +298,10 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
     fn info_exchange(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         let state = self.player.state();
         self.status_counter += 1;
-        let periodic = matches!(state, ExecState::Running | ExecState::Paused | ExecState::Armed)
-            && self.status_counter >= 10;
+        let periodic = matches!(
+            state,
+            ExecState::Running | ExecState::Paused | ExecState::Armed
+        ) && self.status_counter >= 10;
         if state != self.last_status || periodic {
             self.status_counter = 0;
             self.last_status = state;

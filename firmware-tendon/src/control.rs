@@ -6,6 +6,9 @@
 //! `x` are metres of tendon taken up by the drum relative to "just taut at q = 0",
 //! motor angles are at the motor shaft (`theta = G x / r_drum`).
 
+// Index loops over joints/tendons mirror the equations (A[j][t]).
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Matrix3, SMatrix};
 use robot_model::tendon::{JOINTS, TENDONS};
 use robot_model::{Hand, HandParams, Vec3};
@@ -420,7 +423,12 @@ impl HandController {
                     }));
                     let mut best = (f64::INFINITY, fc.q_target_rad);
                     for s in sols.iter() {
-                        let d: f64 = (0..JOINTS).map(|j| { let e = s.q_rad[j] - q_pred[j]; e * e }).sum();
+                        let d: f64 = (0..JOINTS)
+                            .map(|j| {
+                                let e = s.q_rad[j] - q_pred[j];
+                                e * e
+                            })
+                            .sum();
                         if d < best.0 {
                             best = (d, s.q_rad);
                         }
@@ -456,7 +464,12 @@ impl HandController {
 
     /// Damped least-squares IK steps towards `tip` (palm frame) from the current
     /// target; `Some` if the residual falls below [`DLS_TOLERANCE_M`].
-    fn dls_step(&self, f: usize, tip: &[f64; 3], hint: Option<[f64; JOINTS]>) -> Option<[f64; JOINTS]> {
+    fn dls_step(
+        &self,
+        f: usize,
+        tip: &[f64; 3],
+        hint: Option<[f64; JOINTS]>,
+    ) -> Option<[f64; JOINTS]> {
         let fp = &self.params.hand.finger;
         let fc = &self.fingers[f];
         let mut q = hint.unwrap_or(core::array::from_fn(|j| {
@@ -493,7 +506,8 @@ impl HandController {
         // Second-order follower: target velocity feed-forward plus a braking-distance
         // law sqrt(2 a |e|), velocity and acceleration limited.
         for j in 0..JOINTS {
-            let v_tgt = ((fc.q_target_rad[j] - fc.q_target_prev_rad[j]) / DT_S).clamp(-v_max, v_max);
+            let v_tgt =
+                ((fc.q_target_rad[j] - fc.q_target_prev_rad[j]) / DT_S).clamp(-v_max, v_max);
             let e = fc.q_target_rad[j] - fc.q_ref_rad[j];
             let brake = libm::sqrt(2.0 * a_max * libm::fabs(e)).min(libm::fabs(e) / DT_S);
             let v_des = (v_tgt + libm::copysign(brake, e)).clamp(-v_max, v_max);
@@ -526,7 +540,12 @@ impl HandController {
     }
 
     /// One full tick of the hand: the three kinematics tasks then the control law.
-    pub fn tick<IO: AnalogInput + AnalogOutput>(&mut self, io: &mut IO, tips_palm_m: &[Option<[f64; 3]>; FINGERS]) {
+    #[inline(never)]
+    pub fn tick<IO: AnalogInput + AnalogOutput>(
+        &mut self,
+        io: &mut IO,
+        tips_palm_m: &[Option<[f64; 3]>; FINGERS],
+    ) {
         for (f, tip) in tips_palm_m.iter().enumerate() {
             let _ = self.kinematics(f, *tip, None);
         }
@@ -583,7 +602,8 @@ impl HandController {
             fc.qd_est_rad_s[j] = (0..TENDONS).map(|t| self.l[j][t] * fc.xd_hat_m_s[t]).sum();
         }
         for t in 0..TENDONS {
-            let xq = a[0][t] * fc.q_est_rad[0] + a[1][t] * fc.q_est_rad[1] + a[2][t] * fc.q_est_rad[2];
+            let xq =
+                a[0][t] * fc.q_est_rad[0] + a[1][t] * fc.q_est_rad[1] + a[2][t] * fc.q_est_rad[2];
             fc.tension_est_n[t] = k * (fc.x_hat_m[t] - xq);
         }
         if self.bumpless {
@@ -597,7 +617,11 @@ impl HandController {
         }
         // 3. Checks (armed once the pretension is established).
         let still = fc.qd_ref_rad_s.iter().all(|v| libm::fabs(*v) < 1e-2);
-        fc.still_ticks = if still { fc.still_ticks.saturating_add(1) } else { 0 };
+        fc.still_ticks = if still {
+            fc.still_ticks.saturating_add(1)
+        } else {
+            0
+        };
         let quasi_static = fc.still_ticks >= QUASI_STATIC_TICKS;
         let armed = mode != DriveMode::Off && self.armed_ticks >= p.fault_arm_ticks;
         for t in 0..TENDONS {
@@ -607,13 +631,26 @@ impl HandController {
             // pulley leaves the motor unloaded while its position stays put).
             // The load view is used only while the references are quasi-static
             // (the integrator also absorbs acceleration torques during motion).
-            let load = if quasi_static { fc.tension_load_n[t] } else { f64::INFINITY };
+            let load = if quasi_static {
+                fc.tension_load_n[t]
+            } else {
+                f64::INFINITY
+            };
             let slack = armed && (te < p.slack_threshold_n || load < p.slack_threshold_load_n);
             let limit = armed
                 && !slack
-                && (te < tp.t_min_n - p.tension_fault_tol_n || te > tp.t_max_n + p.tension_fault_tol_n);
-            fc.slack_count[t] = if slack { fc.slack_count[t].saturating_add(1) } else { 0 };
-            fc.limit_count[t] = if limit { fc.limit_count[t].saturating_add(1) } else { 0 };
+                && (te < tp.t_min_n - p.tension_fault_tol_n
+                    || te > tp.t_max_n + p.tension_fault_tol_n);
+            fc.slack_count[t] = if slack {
+                fc.slack_count[t].saturating_add(1)
+            } else {
+                0
+            };
+            fc.limit_count[t] = if limit {
+                fc.limit_count[t].saturating_add(1)
+            } else {
+                0
+            };
             if fc.slack_count[t] >= p.fault_debounce_ticks {
                 self.flags.slack = true;
             }
@@ -626,7 +663,11 @@ impl HandController {
             fc.q_est_rad[j] < fp.q_min_rad[j] - p.q_limit_margin_rad
                 || fc.q_est_rad[j] > fp.q_max_rad[j] + p.q_limit_margin_rad
         });
-        fc.qlim_count = if out && mode != DriveMode::Off { fc.qlim_count.saturating_add(1) } else { 0 };
+        fc.qlim_count = if out && mode != DriveMode::Off {
+            fc.qlim_count.saturating_add(1)
+        } else {
+            0
+        };
         if fc.qlim_count >= p.fault_debounce_ticks {
             self.flags.position_limit = true;
         }
@@ -671,7 +712,10 @@ impl HandController {
             Some(s) => s,
             None => {
                 tau = [0.0; JOINTS];
-                let alpha = null.iter().map(|n| lo / n).fold(f64::NEG_INFINITY, f64::max);
+                let alpha = null
+                    .iter()
+                    .map(|n| lo / n)
+                    .fold(f64::NEG_INFINITY, f64::max);
                 robot_model::tendon::TensionSolution {
                     f_n: null.map(|n| alpha * n),
                     alpha_n: alpha,
@@ -688,14 +732,20 @@ impl HandController {
         //    lagging joint can never make the references slacken or overload a tendon.
         let xstep = p.xd_max_m_s * DT_S;
         for t in 0..TENDONS {
-            let xq = a[0][t] * fc.q_ref_rad[0] + a[1][t] * fc.q_ref_rad[1] + a[2][t] * fc.q_ref_rad[2];
+            let xq =
+                a[0][t] * fc.q_ref_rad[0] + a[1][t] * fc.q_ref_rad[1] + a[2][t] * fc.q_ref_rad[2];
             let want = xq + sol.f_n[t] / k;
             let dx = (want - fc.x_ref_m[t]).clamp(-xstep, xstep);
-            let xq_est = a[0][t] * fc.q_est_rad[0] + a[1][t] * fc.q_est_rad[1] + a[2][t] * fc.q_est_rad[2];
+            let xq_est =
+                a[0][t] * fc.q_est_rad[0] + a[1][t] * fc.q_est_rad[1] + a[2][t] * fc.q_est_rad[2];
             let band_lo = xq_est + (tp.t_min_n + 0.5 * p.tension_margin_n) / k;
             let band_hi = xq_est + (tp.t_max_n - 0.5 * p.tension_margin_n) / k;
             let x_new = (fc.x_ref_m[t] + dx).clamp(band_lo, band_hi);
-            let dx = if self.bumpless { 0.0 } else { x_new - fc.x_ref_m[t] };
+            let dx = if self.bumpless {
+                0.0
+            } else {
+                x_new - fc.x_ref_m[t]
+            };
             fc.x_ref_m[t] += dx;
             fc.xd_ref_m_s[t] = dx / DT_S;
         }
@@ -710,7 +760,9 @@ impl HandController {
             // Feed-forward from the (smooth) joint reference: motor inertia times the
             // tendon acceleration A^T qdd_ref, viscous and Coulomb friction at the
             // tendon rate A^T qd_ref, and the reference tension at the drum.
-            let xd_q = a[0][t] * fc.qd_ref_rad_s[0] + a[1][t] * fc.qd_ref_rad_s[1] + a[2][t] * fc.qd_ref_rad_s[2];
+            let xd_q = a[0][t] * fc.qd_ref_rad_s[0]
+                + a[1][t] * fc.qd_ref_rad_s[1]
+                + a[2][t] * fc.qd_ref_rad_s[2];
             let xdd_q = a[0][t] * fc.qdd_ref_rad_s2[0]
                 + a[1][t] * fc.qdd_ref_rad_s2[1]
                 + a[2][t] * fc.qdd_ref_rad_s2[2];

@@ -94,3 +94,35 @@ impl DacScaling {
         (counts as f64 - DAC_ZERO as f64) / DAC_ZERO as f64 * self.i_max_a
     }
 }
+
+/// Converters with fixed inputs: the ADC returns `counts`, the DAC writes land in
+/// `dac`. For benchmarks, instruction counting and bring-up without hardware.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FixedIo {
+    /// What every ADC read returns.
+    pub counts: [u16; ADC_CHANNELS],
+    /// The last DAC write.
+    pub dac: [u16; DAC_CHANNELS],
+}
+
+impl FixedIo {
+    /// Inputs `counts`, DAC at zero current.
+    pub const fn new(counts: [u16; ADC_CHANNELS]) -> Self {
+        FixedIo {
+            counts,
+            dac: [DAC_ZERO; DAC_CHANNELS],
+        }
+    }
+}
+
+impl AnalogInput for FixedIo {
+    fn read_all(&mut self, counts: &mut [u16; ADC_CHANNELS]) {
+        *counts = self.counts;
+    }
+}
+
+impl AnalogOutput for FixedIo {
+    fn write_all(&mut self, counts: &[u16; DAC_CHANNELS]) {
+        self.dac = *counts;
+    }
+}

@@ -13,8 +13,8 @@ pub mod sched;
 pub use app::{AppConfig, TendonApp};
 pub use control::{ControlParams, DriveMode, HandController};
 pub use hw::{AnalogInput, AnalogOutput, Clock};
-pub use player::PlanPlayer;
 pub use plant::{HandPlant, MotorFault, PlantParams};
+pub use player::PlanPlayer;
 pub use sched::{Executive, TaskId};
 
 /// Fingers of the hand.

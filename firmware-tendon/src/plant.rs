@@ -12,6 +12,9 @@
 //! Simplification (documented): the joint inertia is a constant diagonal matrix, no
 //! gravity (the hand model has no link masses), no velocity-dependent coupling.
 
+// Index loops over joints/tendons mirror the equations (A[j][t]).
+#![allow(clippy::needless_range_loop)]
+
 use robot_model::tendon::{JOINTS, TENDONS};
 use robot_model::{Hand, HandParams};
 
@@ -133,7 +136,10 @@ fn smooth_sign(v: f64, eps: f64) -> f64 {
 impl HandPlant {
     /// A plant at rest in joint configuration `q0_rad` (per finger), every tendon just
     /// taut (zero stretch, zero tension) and zero current.
-    pub fn new(params: PlantParams, q0_rad: [[f64; JOINTS]; FINGERS]) -> Result<Self, FirmwareError> {
+    pub fn new(
+        params: PlantParams,
+        q0_rad: [[f64; JOINTS]; FINGERS],
+    ) -> Result<Self, FirmwareError> {
         let hand = Hand::new(params.hand).map_err(FirmwareError::Hand)?;
         if !(params.substep_s > 0.0
             && params.substep_s <= 1e-3
@@ -160,8 +166,8 @@ impl HandPlant {
             let st = &mut plant.fingers[f];
             st.q_rad = *q0;
             for t in 0..TENDONS {
-                st.motor_rad[t] = x[t] * params.hand.tendon.gear_ratio[t]
-                    / params.hand.tendon.drum_radius_m[t];
+                st.motor_rad[t] =
+                    x[t] * params.hand.tendon.gear_ratio[t] / params.hand.tendon.drum_radius_m[t];
             }
         }
         Ok(plant)

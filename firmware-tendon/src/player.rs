@@ -64,7 +64,9 @@ pub struct PlanPlayer {
 }
 
 fn decode_step(plan: &[u8], offset: usize) -> Result<(PlanStep, usize), PlanError> {
-    let bytes = plan.get(offset..).ok_or(PlanError::Malformed { step: None })?;
+    let bytes = plan
+        .get(offset..)
+        .ok_or(PlanError::Malformed { step: None })?;
     let (step, rest): (PlanStep, _) =
         postcard::take_from_bytes(bytes).map_err(|_| PlanError::Malformed { step: None })?;
     Ok((step, plan.len() - rest.len()))
@@ -90,7 +92,11 @@ fn lerp3(a: &[[f32; 3]; FINGERS], b: &[[f32; 3]; FINGERS], u: f64) -> [[f64; 3];
 
 fn lerp_tips(a: &PlanStep, b: &PlanStep, t_s: f64) -> PlanTargets {
     let (ta, tb) = (a.t_s as f64, b.t_s as f64);
-    let u = if tb > ta { ((t_s - ta) / (tb - ta)).clamp(0.0, 1.0) } else { 0.0 };
+    let u = if tb > ta {
+        ((t_s - ta) / (tb - ta)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     PlanTargets {
         tips_palm_m: lerp3(&a.fingertip_palm_m, &b.fingertip_palm_m, u),
         q_rad: lerp3(&a.finger_joints_rad, &b.finger_joints_rad, u),
@@ -289,7 +295,10 @@ impl PlanPlayer {
         plan: Option<&[u8]>,
     ) -> Result<Option<PlanTargets>, PlanError> {
         let Some(plan) = plan else {
-            if !matches!(self.state, ExecState::Idle | ExecState::Done | ExecState::Aborted) {
+            if !matches!(
+                self.state,
+                ExecState::Idle | ExecState::Done | ExecState::Aborted
+            ) {
                 self.stop();
             }
             return Ok(None);

@@ -11,7 +11,11 @@ impl XorShift64 {
     /// A generator from a seed (0 is mapped to a fixed non-zero state).
     pub const fn new(seed: u64) -> Self {
         XorShift64 {
-            state: if seed == 0 { 0x9E37_79B9_7F4A_7C15 } else { seed },
+            state: if seed == 0 {
+                0x9E37_79B9_7F4A_7C15
+            } else {
+                seed
+            },
         }
     }
 

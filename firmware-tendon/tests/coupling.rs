@@ -13,7 +13,13 @@ const COUPLING_MAX_RAD: f64 = 5e-3;
 /// reference arrived, rad.
 const SETTLE_ERR_RAD: f64 = 3e-3;
 
-fn run(ctrl: &mut HandController, plant: &mut HandPlant, t_us: &mut u64, ms: u32, mut each: impl FnMut(&HandPlant)) {
+fn run(
+    ctrl: &mut HandController,
+    plant: &mut HandPlant,
+    t_us: &mut u64,
+    ms: u32,
+    mut each: impl FnMut(&HandPlant),
+) {
     for _ in 0..ms {
         for f in 0..3 {
             ctrl.kinematics(f, None, None).unwrap();
@@ -60,7 +66,10 @@ fn one_joint_moves_the_others_stay() {
                 q[j],
                 target[j]
             );
-            assert!(dev < COUPLING_MAX_RAD, "finger {f} joint {j}: coupling {dev} rad");
+            assert!(
+                dev < COUPLING_MAX_RAD,
+                "finger {f} joint {j}: coupling {dev} rad"
+            );
             // The tendon references moved by A^T dq plus a pure pretension change
             // along the null vector n (structure matrix from robot-model).
             let q_ref_end = ctrl.finger(f).q_ref_rad;
@@ -69,8 +78,14 @@ fn one_joint_moves_the_others_stay() {
             let x_end = ctrl.finger(f).x_ref_m;
             let resid: [f64; 4] = core::array::from_fn(|t| x_end[t] - x_start[t] - ax[t]);
             let along: f64 = (0..4).map(|t| resid[t] * n[t]).sum();
-            let off: f64 = (0..4).map(|t| (resid[t] - along * n[t]).powi(2)).sum::<f64>().sqrt();
-            assert!(off < 20e-6, "finger {f} joint {j}: non-null residual {off} m");
+            let off: f64 = (0..4)
+                .map(|t| (resid[t] - along * n[t]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(
+                off < 20e-6,
+                "finger {f} joint {j}: non-null residual {off} m"
+            );
         }
     }
     println!("worst coupling {worst:.5} rad");

@@ -6,8 +6,8 @@
 mod common;
 
 use common::*;
-use protocol::messages::{ExecCommand, ExecState, NmtCommand, Telemetry};
 use protocol::Message;
+use protocol::messages::{ExecCommand, ExecState, NmtCommand, Telemetry};
 
 /// Documented bound: reported fingertip (FK of the joint estimate, micrometre wire
 /// resolution, up to one telemetry period of latency) vs the plan, m.
@@ -35,14 +35,19 @@ fn uploaded_plan_runs_from_the_start_tick_and_is_reported() {
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));
     rig.run_us(200_000);
     let start_tick = rig.tick + 20;
-    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick { tick: start_tick }));
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick {
+        tick: start_tick,
+    }));
     let t0_us = start_tick as u64 * 10_000;
     rig.run_us(t0_us - rig.now_us() + 1_300_000);
 
     // Progress: Armed, then Running, then Done.
     let states: Vec<ExecState> = rig.exec_status().iter().map(|(_, s)| s.state).collect();
     let pos = |s| states.iter().position(|x| *x == s);
-    assert!(pos(ExecState::Armed) < pos(ExecState::Running), "{states:?}");
+    assert!(
+        pos(ExecState::Armed) < pos(ExecState::Running),
+        "{states:?}"
+    );
     assert!(pos(ExecState::Running) < pos(ExecState::Done), "{states:?}");
     assert!(rig.heartbeats().iter().all(|(_, h)| h.faults.is_empty()));
 
@@ -50,7 +55,10 @@ fn uploaded_plan_runs_from_the_start_tick_and_is_reported() {
     let mut n = 0;
     let mut worst = 0.0f64;
     for (at_us, t) in rig.telemetry() {
-        if let Telemetry::Fingertip { finger, tip_palm_um } = t
+        if let Telemetry::Fingertip {
+            finger,
+            tip_palm_um,
+        } = t
             && at_us > t0_us + 20_000
             && at_us < t0_us + 1_000_000
         {
@@ -58,7 +66,12 @@ fn uploaded_plan_runs_from_the_start_tick_and_is_reported() {
             let t_plan = (at_us - t0_us) as f64 * 1e-6;
             // The report was sampled at most one telemetry period (20 ms) earlier.
             let e = (0..=20)
-                .map(|k| dist(tip, plan_tip_at(&plan, finger as usize, t_plan - k as f64 * 1e-3)))
+                .map(|k| {
+                    dist(
+                        tip,
+                        plan_tip_at(&plan, finger as usize, t_plan - k as f64 * 1e-3),
+                    )
+                })
                 .fold(f64::INFINITY, f64::min);
             worst = worst.max(e);
             n += 1;
@@ -69,11 +82,20 @@ fn uploaded_plan_runs_from_the_start_tick_and_is_reported() {
     assert!(worst < REPORTED_TIP_ERR_M, "worst {:.3} mm", worst * 1e3);
     // The plant really followed (truth at the end = last plan point).
     for f in 0..3 {
-        let e = dist(rig.node.app().io().tip_palm_m(f), plan_tip_at(&plan, f, 1.0));
+        let e = dist(
+            rig.node.app().io().tip_palm_m(f),
+            plan_tip_at(&plan, f, 1.0),
+        );
         assert!(e < 0.5e-3, "finger {f}: {e}");
     }
     // Tendon and timing telemetry arrived too.
     let tel = rig.telemetry();
-    assert!(tel.iter().any(|(_, t)| matches!(t, Telemetry::Tendons { .. })));
-    assert!(tel.iter().any(|(_, t)| matches!(t, Telemetry::Timing { task: 5, .. })));
+    assert!(
+        tel.iter()
+            .any(|(_, t)| matches!(t, Telemetry::Tendons { .. }))
+    );
+    assert!(
+        tel.iter()
+            .any(|(_, t)| matches!(t, Telemetry::Timing { task: 5, .. }))
+    );
 }

@@ -42,14 +42,25 @@ fn slow_information_exchange_is_reported_and_control_keeps_its_rate() {
         exec.max_control_gap_us()
     );
     // Detected: every run of the slow task is an overrun, measured >= 300 us.
-    assert!(info.runs >= 45 && info.overruns as u64 == info.runs, "{info:?}");
+    assert!(
+        info.runs >= 45 && info.overruns as u64 == info.runs,
+        "{info:?}"
+    );
     assert!(info.max_exec_ns >= 300_000);
     assert_eq!(ctrl.overruns, 0);
     // The control law kept its rate: one run per elapsed millisecond, no frame
     // missed, no gap longer than a frame plus the 100 us poll granularity.
     assert_eq!(exec.missed_frames(), 0);
-    assert!(ctrl.runs - runs0 + 1 >= elapsed_ms, "{} runs in {elapsed_ms} ms", ctrl.runs - runs0);
-    assert!(exec.max_control_gap_us() <= 1_200, "{}", exec.max_control_gap_us());
+    assert!(
+        ctrl.runs - runs0 + 1 >= elapsed_ms,
+        "{} runs in {elapsed_ms} ms",
+        ctrl.runs - runs0
+    );
+    assert!(
+        exec.max_control_gap_us() <= 1_200,
+        "{}",
+        exec.max_control_gap_us()
+    );
     // Reported in telemetry (task 6 = information exchange), and no fault raised.
     let reported = rig.telemetry().iter().any(|(_, t)| {
         matches!(t, Telemetry::Timing { task: 6, max_exec_us, overruns } if *max_exec_us >= 300 && *overruns > 0)
@@ -72,9 +83,17 @@ fn control_law_that_misses_its_frames_raises_loop_overrun() {
     let exec = rig.node.app().executive();
     assert!(exec.missed_frames() >= 3);
     assert!(exec.stats(TaskId::ControlLaw).overruns > 0);
-    assert!(rig.node.faults().contains(Faults::LOOP_OVERRUN), "{:?}", rig.node.faults());
+    assert!(
+        rig.node.faults().contains(Faults::LOOP_OVERRUN),
+        "{:?}",
+        rig.node.faults()
+    );
     assert_eq!(rig.node.drive(), DriveState::Fault);
     assert!(rig.node.app().is_safe());
     rig.run_us(200_000);
-    assert!(rig.heartbeats().iter().any(|(_, h)| h.faults.contains(Faults::LOOP_OVERRUN)));
+    assert!(
+        rig.heartbeats()
+            .iter()
+            .any(|(_, h)| h.faults.contains(Faults::LOOP_OVERRUN))
+    );
 }

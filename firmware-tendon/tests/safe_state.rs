@@ -31,14 +31,23 @@ fn assert_holding(plant: &firmware_tendon::HandPlant) {
     for f in 0..3 {
         let t = plant.tension_n(f);
         for k in 0..4 {
-            assert!((t[k] - HOLD_N[k]).abs() < HOLD_TOL_N, "finger {f} tendon {k}: {t:?}");
+            assert!(
+                (t[k] - HOLD_N[k]).abs() < HOLD_TOL_N,
+                "finger {f} tendon {k}: {t:?}"
+            );
         }
-        assert!(plant.qd_rad_s(f).iter().all(|v| v.abs() < HOLD_SPEED_RAD_S), "{:?}", plant.qd_rad_s(f));
+        assert!(
+            plant.qd_rad_s(f).iter().all(|v| v.abs() < HOLD_SPEED_RAD_S),
+            "{:?}",
+            plant.qd_rad_s(f)
+        );
     }
 }
 
 fn drift(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> f64 {
-    (0..9).map(|i| (a[i / 3][i % 3] - b[i / 3][i % 3]).abs()).fold(0.0, f64::max)
+    (0..9)
+        .map(|i| (a[i / 3][i % 3] - b[i / 3][i % 3]).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -56,17 +65,36 @@ fn heartbeat_loss_holds_position_at_minimum_pretension() {
         tip_palm_um: [tip.x, tip.y, tip.z].map(|v| (v * 1e6) as i32),
     }));
     rig.run_us(100_000);
-    assert!(rig.node.app().io().qd_rad_s(0).iter().any(|v| v.abs() > 0.1), "moving");
+    assert!(
+        rig.node
+            .app()
+            .io()
+            .qd_rad_s(0)
+            .iter()
+            .any(|v| v.abs() > 0.1),
+        "moving"
+    );
     // The host goes silent.
     rig.sync_on = false;
     let silent_from = rig.now_us();
     while rig.node.drive() != DriveState::Fault {
         rig.run_us(1_000);
-        assert!(rig.now_us() - silent_from < 700_000, "no heartbeat-loss detection");
+        assert!(
+            rig.now_us() - silent_from < 700_000,
+            "no heartbeat-loss detection"
+        );
     }
     let fault_at = rig.now_us();
-    assert!(fault_at - silent_from <= 500_000 + 2_000, "{}", fault_at - silent_from);
-    assert!(rig.node.faults().contains(Faults::HEARTBEAT_LOSS), "{:?}", rig.node.faults());
+    assert!(
+        fault_at - silent_from <= 500_000 + 2_000,
+        "{}",
+        fault_at - silent_from
+    );
+    assert!(
+        rig.node.faults().contains(Faults::HEARTBEAT_LOSS),
+        "{:?}",
+        rig.node.faults()
+    );
     assert!(rig.node.app().is_safe());
     rig.run_us(HOLD_TIME_US);
     assert_holding(rig.node.app().io());
@@ -80,14 +108,21 @@ fn heartbeat_loss_holds_position_at_minimum_pretension() {
 #[test]
 fn abort_ramps_down_then_holds_at_minimum_pretension() {
     let q = |t: f64| -> [[f64; 3]; 3] {
-        core::array::from_fn(|_| [0.2 * (3.0 * t).sin(), 0.5 + 0.4 * t, 0.6 + 0.3 * (2.0 * t).sin()])
+        core::array::from_fn(|_| {
+            [
+                0.2 * (3.0 * t).sin(),
+                0.5 + 0.4 * t,
+                0.6 + 0.3 * (2.0 * t).sin(),
+            ]
+        })
     };
     let plan = plan_from_joint_path(1.0, 0.01, q);
     let mut hn = Harness::new(q(0.0));
     hn.plan = Some(plan.encode().unwrap());
     hn.app.on_plan_committed(hn.plan.as_deref().unwrap());
     hn.enable();
-    hn.app.on_exec(&ExecCommand::StartAtTick { tick: 10 }, hn.plan.as_deref());
+    hn.app
+        .on_exec(&ExecCommand::StartAtTick { tick: 10 }, hn.plan.as_deref());
     hn.run_ms(100 + 400);
     assert_eq!(hn.app.player().state(), ExecState::Running);
     let st = hn.app.on_exec(&ExecCommand::Abort, hn.plan.as_deref());
@@ -127,7 +162,11 @@ fn detect(fault: MotorFault, expect: Faults) -> u32 {
     while !hn.app.faults().contains(expect) {
         hn.step_ms();
         ms += 1;
-        assert!(ms <= DETECT_MS, "{expect:?} not detected within {DETECT_MS} ms: {:?}", hn.app.faults());
+        assert!(
+            ms <= DETECT_MS,
+            "{expect:?} not detected within {DETECT_MS} ms: {:?}",
+            hn.app.faults()
+        );
     }
     println!("{fault:?} detected after {ms} ms: {:?}", hn.app.faults());
     ms

@@ -50,12 +50,23 @@ struct JointWave {
 }
 
 fn joint_wave(lo: f64, hi: f64) -> impl Strategy<Value = JointWave> {
-    (0.0f64..1.0, 0.0f64..1.0, 0.5f64..3.0, 0.0f64..6.283).prop_map(move |(uc, ua, w, phase)| {
-        let (lo, hi) = (lo + 0.1, hi - 0.1);
-        let c = lo + uc * (hi - lo);
-        let a_max = (c - lo).min(hi - c).min(2.0 / w);
-        JointWave { c, a: ua * a_max, w, phase }
-    })
+    (
+        0.0f64..1.0,
+        0.0f64..1.0,
+        0.5f64..3.0,
+        0.0f64..std::f64::consts::TAU,
+    )
+        .prop_map(move |(uc, ua, w, phase)| {
+            let (lo, hi) = (lo + 0.1, hi - 0.1);
+            let c = lo + uc * (hi - lo);
+            let a_max = (c - lo).min(hi - c).min(2.0 / w);
+            JointWave {
+                c,
+                a: ua * a_max,
+                w,
+                phase,
+            }
+        })
 }
 
 fn hand_waves() -> impl Strategy<Value = [[JointWave; 3]; 3]> {

@@ -6,13 +6,13 @@ use std::rc::Rc;
 
 use firmware_tendon::app::{AppConfig, TendonApp};
 use firmware_tendon::hw::Clock;
+use firmware_tendon::hw::MOTORS;
 use firmware_tendon::plant::{HandPlant, PlantParams};
 use node_shell::{AppContext, Application, Outbox, SyncPoint};
 use protocol::messages::{DriveState, NodeState};
+use protocol::messages::{ExecCommand, ExecState};
 use protocol::plan::{Plan, PlanStep, Pose};
 use robot_model::{Hand, HandParams};
-use firmware_tendon::hw::MOTORS;
-use protocol::messages::{ExecCommand, ExecState};
 
 /// Simulated time shared by the test loop and the application's clock; every
 /// reading charges `charge_ns`.
@@ -106,11 +106,7 @@ pub fn hand() -> Hand {
 }
 
 /// A plan whose fingertips are the FK of `q_of_t` sampled every `dt_s` up to `dur_s`.
-pub fn plan_from_joint_path(
-    dur_s: f64,
-    dt_s: f64,
-    q_of_t: impl Fn(f64) -> [[f64; 3]; 3],
-) -> Plan {
+pub fn plan_from_joint_path(dur_s: f64, dt_s: f64, q_of_t: impl Fn(f64) -> [[f64; 3]; 3]) -> Plan {
     let h = hand();
     let n = (dur_s / dt_s).round() as usize;
     let steps = (0..=n)
@@ -169,9 +165,10 @@ pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick:
     h.plan = Some(plan.encode().unwrap());
     h.app.on_plan_committed(h.plan.as_deref().unwrap());
     h.enable();
-    let status = h
-        .app
-        .on_exec(&ExecCommand::StartAtTick { tick: start_tick }, h.plan.as_deref());
+    let status = h.app.on_exec(
+        &ExecCommand::StartAtTick { tick: start_tick },
+        h.plan.as_deref(),
+    );
     assert_eq!(status.state, ExecState::Armed);
     let start_us = start_tick as u64 * 10_000;
     let dur_us = (plan.header.duration_s as f64 * 1e6) as u64;
@@ -214,7 +211,6 @@ pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick:
         done: h.app.player().state() == ExecState::Done,
     }
 }
-
 
 // ---------------------------------------------------------------------------------
 // Node-level rig: the application inside a node_shell::Node on the virtual bus,
