@@ -10,6 +10,7 @@ pub mod collision;
 pub mod contact;
 pub mod demo;
 pub mod forces;
+pub mod global;
 pub mod kin;
 pub mod mechanics_cli;
 pub mod scene;

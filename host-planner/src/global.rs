@@ -1,0 +1,483 @@
+//! The global planner: A* over the object's quantized configuration space among static
+//! obstacles, producing the subgoals for the local planner (paper, section 3).
+//!
+//! ## Lattice
+//! A configuration is the object pose in the world frame, on the grid
+//! `p = p_start + step_m * (i, j, k)`, `R = R_start * Rz(c s) * Ry(b s) * Rx(a s)` with
+//! `s = step_rad` and integers `i, j, k, a, b, c` (intrinsic z-y-x angles relative to the
+//! start orientation, so the start is a lattice node); the angles wrap at a full turn,
+//! so `step_rad` must divide 2 pi and the rotation lattice is finite.
+//! A move changes one of the six integers by one: a translation of `step_m` along a
+//! world axis or a rotation step about one of the three intrinsic axes.
+//!
+//! ## Metric and heuristic
+//! `d(a, b) = |p_a - p_b| + rot_weight_m * angle(R_a^T R_b)`: a metric on SE(3) (the
+//! geodesic angle is a metric on SO(3)). An edge costs exactly `d` of its endpoints, so
+//! `h(x) = d(x, goal)` is admissible and consistent (triangle inequality) and A*
+//! returns a shortest lattice path.
+//!
+//! ## Goal
+//! The goal is reached at a lattice node within half a step of the goal pose in both
+//! position and angle; the exact goal is then appended (its segment is checked too).
+//! Subgoals are the path's corners: consecutive moves of the same kind are merged, up to
+//! `max_subgoal_moves` per subgoal, so the local planner gets segments of bounded length.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+/// A rigid pose of the object in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObjectPose {
+    /// Object origin in the world frame, metres.
+    pub pos_m: Vector3<f64>,
+    /// Object orientation in the world frame.
+    pub rot: UnitQuaternion<f64>,
+}
+
+impl ObjectPose {
+    /// A pose from position and orientation.
+    pub fn new(pos_m: Vector3<f64>, rot: UnitQuaternion<f64>) -> Self {
+        ObjectPose { pos_m, rot }
+    }
+
+    /// As an isometry (object frame to world frame).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        nalgebra::Isometry3::from_parts(Translation3::from(self.pos_m), self.rot)
+    }
+
+    /// Pose at fraction `s` in [0, 1] from `self` to `other` (linear position, slerp).
+    pub fn interpolate(&self, other: &ObjectPose, s: f64) -> ObjectPose {
+        ObjectPose {
+            pos_m: self.pos_m.lerp(&other.pos_m, s),
+            rot: self.rot.slerp(&other.rot, s),
+        }
+    }
+
+    /// Rotation angle between the two orientations, radians.
+    pub fn angle_to(&self, other: &ObjectPose) -> f64 {
+        self.rot.angle_to(&other.rot)
+    }
+}
+
+/// Which configurations and motions are free of collisions.
+pub trait FreeSpace {
+    /// Whether the object at `pose` collides with nothing.
+    fn is_free(&self, pose: &ObjectPose) -> bool;
+
+    /// Whether the straight motion from `a` to `b` is free; by default checked at
+    /// `samples` interpolated poses (both ends included).
+    fn is_motion_free(&self, a: &ObjectPose, b: &ObjectPose, samples: usize) -> bool {
+        let n = samples.max(2);
+        (0..n).all(|i| self.is_free(&a.interpolate(b, i as f64 / (n - 1) as f64)))
+    }
+}
+
+/// Lattice and search settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GlobalOptions {
+    /// Translation step, metres.
+    pub step_m: f64,
+    /// Rotation step, radians.
+    pub step_rad: f64,
+    /// Weight of rotation in the metric, metres per radian.
+    pub rot_weight_m: f64,
+    /// Lower corner of the allowed region of object positions, world frame.
+    pub bounds_min_m: Vector3<f64>,
+    /// Upper corner of the allowed region of object positions, world frame.
+    pub bounds_max_m: Vector3<f64>,
+    /// Poses checked along every edge.
+    pub edge_samples: usize,
+    /// Search gives up after expanding this many nodes.
+    pub max_expansions: usize,
+    /// Longest run of equal moves merged into one subgoal.
+    pub max_subgoal_moves: usize,
+}
+
+impl Default for GlobalOptions {
+    fn default() -> Self {
+        GlobalOptions {
+            step_m: 0.01,
+            step_rad: 15f64.to_radians(),
+            rot_weight_m: 0.1,
+            bounds_min_m: Vector3::new(-1.0, -1.0, 0.0),
+            bounds_max_m: Vector3::new(1.0, 1.0, 1.5),
+            edge_samples: 4,
+            max_expansions: 200_000,
+            max_subgoal_moves: 4,
+        }
+    }
+}
+
+/// Why no path was found.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GlobalError {
+    /// Start collides.
+    #[error("the start pose collides with an obstacle")]
+    StartInCollision,
+    /// Goal collides.
+    #[error("the goal pose collides with an obstacle")]
+    GoalInCollision,
+    /// Start or goal outside the allowed region.
+    #[error("{0} pose outside the planning bounds")]
+    OutOfBounds(&'static str),
+    /// The reachable lattice holds no path.
+    #[error("no collision-free path exists on the lattice ({expanded} nodes explored)")]
+    NoPath {
+        /// Nodes expanded before the frontier ran empty.
+        expanded: usize,
+    },
+    /// The search budget ran out.
+    #[error("search budget of {0} expansions exhausted")]
+    BudgetExhausted(usize),
+    /// Bad options.
+    #[error("invalid global planner options: {0}")]
+    BadOptions(&'static str),
+}
+
+/// A global plan: the lattice path and the subgoals taken from it.
+#[derive(Clone, Debug)]
+pub struct GlobalPlan {
+    /// Every pose of the path, start and goal included.
+    pub path: Vec<ObjectPose>,
+    /// Subgoals for the local planner (start excluded, goal included).
+    pub subgoals: Vec<ObjectPose>,
+    /// Path length in the planner's metric.
+    pub cost: f64,
+    /// Nodes expanded.
+    pub expanded: usize,
+}
+
+/// Lattice indices: position steps and intrinsic z-y-x rotation steps.
+type Key = ([i64; 3], [i64; 3]);
+
+#[derive(Clone, Copy, PartialEq)]
+struct Open {
+    f: f64,
+    g: f64,
+    node: usize,
+}
+
+impl Eq for Open {}
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        // Min-heap on f, ties broken towards larger g (deeper nodes).
+        other.f.total_cmp(&self.f).then(self.g.total_cmp(&other.g))
+    }
+}
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// Planner metric between two poses.
+pub fn distance(a: &ObjectPose, b: &ObjectPose, rot_weight_m: f64) -> f64 {
+    (a.pos_m - b.pos_m).norm() + rot_weight_m * a.angle_to(b)
+}
+
+/// Plan from `start` to `goal`.
+pub fn plan(
+    start: &ObjectPose,
+    goal: &ObjectPose,
+    space: &impl FreeSpace,
+    options: &GlobalOptions,
+) -> Result<GlobalPlan, GlobalError> {
+    if !(options.step_m > 0.0 && options.step_rad > 0.0 && options.rot_weight_m >= 0.0) {
+        return Err(GlobalError::BadOptions(
+            "steps must be positive, rotation weight non-negative",
+        ));
+    }
+    let turns = std::f64::consts::TAU / options.step_rad;
+    let steps_per_turn = turns.round() as i64;
+    if (turns - steps_per_turn as f64).abs() > 1e-6 || steps_per_turn < 2 {
+        return Err(GlobalError::BadOptions("the rotation step must divide a full turn"));
+    }
+    let inside = |p: &Vector3<f64>| {
+        (0..3).all(|i| {
+            p[i] >= options.bounds_min_m[i] - 1e-12 && p[i] <= options.bounds_max_m[i] + 1e-12
+        })
+    };
+    if !inside(&start.pos_m) {
+        return Err(GlobalError::OutOfBounds("start"));
+    }
+    if !inside(&goal.pos_m) {
+        return Err(GlobalError::OutOfBounds("goal"));
+    }
+    if !space.is_free(start) {
+        return Err(GlobalError::StartInCollision);
+    }
+    if !space.is_free(goal) {
+        return Err(GlobalError::GoalInCollision);
+    }
+    let w = options.rot_weight_m;
+    let orientation = |e: &[i64; 3]| -> UnitQuaternion<f64> {
+        let s = options.step_rad;
+        start.rot
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), e[2] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), e[1] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), e[0] as f64 * s)
+    };
+    // Nodes: pose, lattice indices, parent and the move that led to it.
+    let mut poses = vec![*start];
+    let mut keys: Vec<Key> = vec![([0; 3], [0; 3])];
+    let mut parents: Vec<Option<(usize, usize)>> = vec![None];
+    let mut best_g: HashMap<Key, f64> = HashMap::new();
+    best_g.insert(keys[0], 0.0);
+    let mut open = BinaryHeap::new();
+    open.push(Open {
+        f: distance(start, goal, w),
+        g: 0.0,
+        node: 0,
+    });
+    let mut expanded = 0;
+    let reached = |p: &ObjectPose| {
+        (p.pos_m - goal.pos_m).norm() <= options.step_m / 2.0 + 1e-12
+            && p.angle_to(goal) <= options.step_rad / 2.0 + 1e-9
+    };
+    while let Some(Open { g, node, .. }) = open.pop() {
+        let here = poses[node];
+        if best_g.get(&keys[node]).is_some_and(|&bg| bg < g - 1e-12) {
+            continue; // stale entry
+        }
+        if reached(&here) && space.is_motion_free(&here, goal, options.edge_samples) {
+            return Ok(finish(
+                node,
+                goal,
+                &poses,
+                &parents,
+                g + distance(&here, goal, w),
+                expanded,
+                options,
+            ));
+        }
+        expanded += 1;
+        if expanded > options.max_expansions {
+            return Err(GlobalError::BudgetExhausted(options.max_expansions));
+        }
+        for kind in 0..12 {
+            let (mut grid, mut euler) = keys[node];
+            let step = if kind % 2 == 0 { 1 } else { -1 };
+            let axis = (kind / 2) % 3;
+            if kind < 6 {
+                grid[axis] += step;
+            } else {
+                euler[axis] = (euler[axis] + step).rem_euclid(steps_per_turn);
+            }
+            let pos_m = start.pos_m
+                + Vector3::new(grid[0] as f64, grid[1] as f64, grid[2] as f64) * options.step_m;
+            if !inside(&pos_m) {
+                continue;
+            }
+            let next = ObjectPose::new(
+                pos_m,
+                if kind < 6 {
+                    here.rot
+                } else {
+                    orientation(&euler)
+                },
+            );
+            let ng = g + distance(&here, &next, w);
+            let k = (grid, euler);
+            if best_g.get(&k).is_some_and(|&bg| bg <= ng + 1e-12) {
+                continue;
+            }
+            if !space.is_motion_free(&here, &next, options.edge_samples) {
+                continue;
+            }
+            let id = poses.len();
+            poses.push(next);
+            keys.push(k);
+            parents.push(Some((node, kind)));
+            best_g.insert(k, ng);
+            open.push(Open {
+                f: ng + distance(&next, goal, w),
+                g: ng,
+                node: id,
+            });
+        }
+    }
+    Err(GlobalError::NoPath { expanded })
+}
+
+fn finish(
+    last: usize,
+    goal: &ObjectPose,
+    poses: &[ObjectPose],
+    parents: &[Option<(usize, usize)>],
+    cost: f64,
+    expanded: usize,
+    options: &GlobalOptions,
+) -> GlobalPlan {
+    // Node chain from the start to the last lattice node, with the kind of move that
+    // led to each node (`None` for the start).
+    let mut chain = vec![last];
+    while let Some((parent, _)) = parents[*chain.last().expect("non-empty")] {
+        chain.push(parent);
+    }
+    chain.reverse();
+    let kinds: Vec<Option<usize>> = chain
+        .iter()
+        .map(|&id| parents[id].map(|(_, k)| k))
+        .collect();
+    let mut path: Vec<ObjectPose> = chain.iter().map(|&id| poses[id]).collect();
+    // Subgoals: the end of every run of equal moves, runs cut at max_subgoal_moves. The
+    // last lattice node always ends a run.
+    let mut subgoals = Vec::new();
+    let mut run = 0;
+    for i in 1..chain.len() {
+        run += 1;
+        let next_kind = kinds.get(i + 1).copied().flatten();
+        if next_kind != kinds[i] || run >= options.max_subgoal_moves.max(1) {
+            subgoals.push(path[i]);
+            run = 0;
+        }
+    }
+    let at_goal = path
+        .last()
+        .is_some_and(|p| distance(p, goal, options.rot_weight_m) < 1e-9);
+    if at_goal {
+        // The lattice hit the goal up to rounding: use the exact goal pose.
+        *path.last_mut().expect("non-empty") = *goal;
+    } else {
+        // The last lattice node lies within half a step of the goal: the exact goal
+        // follows it on the path and takes its place as the final subgoal.
+        path.push(*goal);
+    }
+    match subgoals.last_mut() {
+        Some(last) => *last = *goal,
+        None => subgoals.push(*goal),
+    }
+    GlobalPlan {
+        path,
+        subgoals,
+        cost,
+        expanded,
+    }
+}
+
+/// Free space made of spheres: the object is a sphere of `object_radius_m` around its
+/// origin; obstacles are spheres and the table a half space `z <= table_z_m`.
+#[derive(Clone, Debug)]
+pub struct SphereWorld {
+    /// Object bounding radius, metres.
+    pub object_radius_m: f64,
+    /// Obstacle centres and radii, world frame, metres.
+    pub obstacles: Vec<(Vector3<f64>, f64)>,
+    /// Table surface height, metres (`None`: no table).
+    pub table_z_m: Option<f64>,
+}
+
+impl FreeSpace for SphereWorld {
+    fn is_free(&self, pose: &ObjectPose) -> bool {
+        let r = self.object_radius_m;
+        self.table_z_m.is_none_or(|z| pose.pos_m.z - r >= z)
+            && self
+                .obstacles
+                .iter()
+                .all(|(c, rc)| (pose.pos_m - c).norm() >= r + rc)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64, z: f64) -> ObjectPose {
+        ObjectPose::new(Vector3::new(x, y, z), UnitQuaternion::identity())
+    }
+
+    fn open_world() -> SphereWorld {
+        SphereWorld {
+            object_radius_m: 0.03,
+            obstacles: vec![],
+            table_z_m: Some(0.0),
+        }
+    }
+
+    #[test]
+    fn straight_line_in_free_space_is_optimal() {
+        let o = GlobalOptions::default();
+        let p = plan(&at(0.0, 0.0, 0.3), &at(0.1, 0.0, 0.3), &open_world(), &o).unwrap();
+        assert!((p.cost - 0.1).abs() < 1e-9, "{}", p.cost);
+        assert_eq!(p.path.len(), 11);
+        // Ten equal moves, merged in runs of four: 4 + 4 + 2.
+        assert_eq!(p.subgoals.len(), 3);
+        assert_eq!(p.subgoals.last().unwrap(), &at(0.1, 0.0, 0.3));
+    }
+
+    #[test]
+    fn manhattan_cost_for_diagonal_goal() {
+        // Lattice moves are axis aligned: the shortest lattice path has the L1 length.
+        let o = GlobalOptions::default();
+        let p = plan(&at(0.0, 0.0, 0.3), &at(0.05, 0.03, 0.32), &open_world(), &o).unwrap();
+        assert!((p.cost - 0.10).abs() < 1e-9, "{}", p.cost);
+    }
+
+    #[test]
+    fn rotation_goal_uses_rotation_moves() {
+        let o = GlobalOptions::default();
+        let goal = ObjectPose::new(
+            Vector3::new(0.0, 0.0, 0.3),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 90f64.to_radians()),
+        );
+        let p = plan(&at(0.0, 0.0, 0.3), &goal, &open_world(), &o).unwrap();
+        // Six 15-degree steps about z.
+        assert_eq!(p.path.len(), 7);
+        assert!((p.cost - o.rot_weight_m * std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        assert!(p.path.last().unwrap().angle_to(&goal) < 1e-9);
+    }
+
+    #[test]
+    fn path_goes_around_an_obstacle_and_stays_free() {
+        let mut world = open_world();
+        world.obstacles.push((Vector3::new(0.1, 0.0, 0.3), 0.04));
+        let o = GlobalOptions::default();
+        let start = at(0.0, 0.0, 0.3);
+        let goal = at(0.2, 0.0, 0.3);
+        let p = plan(&start, &goal, &world, &o).unwrap();
+        assert!(p.cost > 0.2 + 0.05, "must detour: {}", p.cost);
+        for w in p.path.windows(2) {
+            assert!(world.is_motion_free(&w[0], &w[1], 10));
+        }
+        // Admissibility: never shorter than the straight distance.
+        assert!(p.cost >= distance(&start, &goal, o.rot_weight_m));
+    }
+
+    #[test]
+    fn blocked_goal_and_walled_in_start_are_reported() {
+        let mut world = open_world();
+        world.obstacles.push((Vector3::new(0.2, 0.0, 0.3), 0.05));
+        let o = GlobalOptions::default();
+        assert_eq!(
+            plan(&at(0.0, 0.0, 0.3), &at(0.2, 0.0, 0.3), &world, &o).unwrap_err(),
+            GlobalError::GoalInCollision
+        );
+        // A goal above the bounds.
+        assert_eq!(
+            plan(&at(0.0, 0.0, 0.3), &at(0.0, 0.0, 2.0), &world, &o).unwrap_err(),
+            GlobalError::OutOfBounds("goal")
+        );
+        // Start inside a closed shell of overlapping spheres: no path out.
+        let centre = Vector3::new(0.0, 0.0, 0.3);
+        let mut shell = open_world();
+        shell.object_radius_m = 0.005;
+        for dx in -2i32..=2 {
+            for dy in -2i32..=2 {
+                for dz in -2i32..=2 {
+                    if dx.abs().max(dy.abs()).max(dz.abs()) == 2 {
+                        let offset = Vector3::new(dx as f64, dy as f64, dz as f64) * 0.02;
+                        shell.obstacles.push((centre + offset, 0.012));
+                    }
+                }
+            }
+        }
+        let coarse = GlobalOptions {
+            step_rad: std::f64::consts::PI,
+            ..o
+        };
+        let err = plan(&at(0.0, 0.0, 0.3), &at(0.0, 0.0, 0.6), &shell, &coarse).unwrap_err();
+        assert!(matches!(err, GlobalError::NoPath { .. }), "{err:?}");
+    }
+}
