@@ -1,0 +1,1 @@
+//! Placeholder (issue 8, in progress).
