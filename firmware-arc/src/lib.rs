@@ -8,6 +8,7 @@ pub mod axis;
 pub mod ctc;
 pub mod drive;
 pub mod hw;
+pub mod hybrid;
 pub mod plant;
 pub mod player;
 
