@@ -98,6 +98,13 @@ proptest! {
         };
         let plan = plan_from_joint_path(1.0, 0.01, q);
         let o = run_plan(q(0.0), &plan, 10);
+        println!(
+            "case: max {:.3} mm rms {:.3} mm tensions {:.2}..{:.2} N",
+            o.max_err_m * 1e3,
+            o.rms_err_m * 1e3,
+            o.t_min_seen,
+            o.t_max_seen
+        );
         prop_assert!(o.done);
         prop_assert!(o.max_err_m < TIP_ERR_MAX_M, "max error {:.3} mm at {:?}, faults {:?}", o.max_err_m * 1e3, o.max_err_at, o.faults);
         prop_assert!(o.rms_err_m < TIP_ERR_RMS_M, "rms error {:.3} mm", o.rms_err_m * 1e3);
