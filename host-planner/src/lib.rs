@@ -19,3 +19,4 @@ pub mod report;
 pub mod scene;
 pub mod sim;
 pub mod suite;
+pub mod trace;

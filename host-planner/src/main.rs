@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use host_planner::demo::{self, DemoOptions};
 use host_planner::kin::{self, KinModel};
+use host_planner::trace;
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser, Debug)]
@@ -39,6 +40,20 @@ enum Command {
         /// Number of plan steps.
         #[arg(long, default_value_t = DemoOptions::default().steps)]
         steps: usize,
+    },
+    /// Decode a `candump -L` log file into readable protocol messages.
+    Decode {
+        /// The log file.
+        log: std::path::PathBuf,
+    },
+    /// Decode live traffic of a SocketCAN interface into readable protocol messages.
+    Monitor {
+        /// SocketCAN interface, e.g. can0 or vcan0.
+        #[arg(long)]
+        iface: String,
+        /// Stop after this many frames.
+        #[arg(long)]
+        frames: Option<usize>,
     },
     /// Kinematics and dynamics queries: JSON lines on stdin, one JSON answer per line.
     Kin {
@@ -95,6 +110,34 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("host-planner demo: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Decode { log } => {
+            let file = match std::fs::File::open(&log) {
+                Ok(f) => f,
+                Err(e) => {
+                    eprintln!("host-planner decode: cannot open {}: {e}", log.display());
+                    return ExitCode::FAILURE;
+                }
+            };
+            match trace::decode_log(io::BufReader::new(file), io::stdout().lock()) {
+                Ok((frames, bad)) => {
+                    eprintln!("{frames} frames decoded, {bad} lines skipped");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("host-planner decode: reading {} failed: {e}", log.display());
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Monitor { iface, frames } => {
+            match trace::monitor(&iface, frames, io::stdout().lock()) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("host-planner monitor: {e}");
                     ExitCode::FAILURE
                 }
             }
