@@ -13,15 +13,26 @@ use host_planner::scene::Scene;
 use host_planner::scene::interval::{IntervalOptions, Mechanics};
 
 fn kinematics(c: &mut Criterion) {
-    let ell = ContactKinematics::new(Shape::Ellipsoid { semi_axes_m: [0.05, 0.035, 0.025] }, 0.008);
+    let ell = ContactKinematics::new(
+        Shape::Ellipsoid {
+            semi_axes_m: [0.05, 0.035, 0.025],
+        },
+        0.008,
+    );
     let s0 = ell.initial_state(&ell.object.project(&Vec3::new(0.3, 0.5, 0.2)).0);
-    let m = RelativeMotion::Twist { v: [0.004, 0.003], w: [0.3, 0.2, -0.4] };
+    let m = RelativeMotion::Twist {
+        v: [0.004, 0.003],
+        w: [0.3, 0.2, -0.4],
+    };
     // One RK4 step (integrate with steps = 1).
     c.bench_function("contact_rk4_step_ellipsoid", |b| {
         b.iter(|| ell.integrate(black_box(&s0), m, 0.01, 1))
     });
     let bx = ContactKinematics::new(
-        Shape::RoundedBox { half_extents_m: [0.03, 0.02, 0.02], edge_radius_m: 0.005 },
+        Shape::RoundedBox {
+            half_extents_m: [0.03, 0.02, 0.02],
+            edge_radius_m: 0.005,
+        },
         0.008,
     );
     let s1 = bx.initial_state(&Vec3::new(0.0, 0.0, 0.02));
@@ -39,7 +50,10 @@ fn grasp() -> (Vec<ForceContact>, [f64; 6]) {
             ForceContact::new(p, -p, None, 0.5).unwrap()
         })
         .collect();
-    (c, gravity_wrench(0.1, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -9.81)))
+    (
+        c,
+        gravity_wrench(0.1, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -9.81)),
+    )
 }
 
 fn forces(c: &mut Criterion) {
@@ -65,7 +79,10 @@ fn collisions(c: &mut Criterion) {
     for (ct, qf) in s.contacts.iter().zip(&s.finger_q_rad) {
         q[ct.finger] = Some(*qf);
     }
-    let cfg = HandConfig { palm_world: s.palm_world, finger_q_rad: q };
+    let cfg = HandConfig {
+        palm_world: s.palm_world,
+        finger_q_rad: q,
+    };
     c.bench_function("collision_full_hand", |b| {
         b.iter(|| m.check(&s, black_box(&s.object.pose_world), &cfg))
     });
@@ -73,7 +90,11 @@ fn collisions(c: &mut Criterion) {
     let g = mech.initial_state();
     let mut goal = s.object.pose_world;
     goal.rot = host_planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
-    let motions = [RelativeMotion::SlideX(0.005), RelativeMotion::RollY(0.2), RelativeMotion::None];
+    let motions = [
+        RelativeMotion::SlideX(0.005),
+        RelativeMotion::RollY(0.2),
+        RelativeMotion::None,
+    ];
     let opts = IntervalOptions::default();
     c.bench_function("interval_demo_20rk4_4samples", |b| {
         b.iter(|| mech.evaluate_interval(black_box(&g), &motions, &goal, &opts))

@@ -246,7 +246,7 @@ impl Polyhedron {
     /// dozen vertices of a scene object). `None` if fewer than 4 non-coplanar vertices.
     pub fn from_vertices(vertices: Vec<Vec3>) -> Option<Self> {
         let n = vertices.len();
-        if n < 4 || n > 200 {
+        if !(4..=200).contains(&n) {
             return None;
         }
         let scale = vertices

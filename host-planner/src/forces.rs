@@ -173,7 +173,9 @@ impl ForceContact {
                 }
                 Friction::Inscribed(m) => {
                     if m < 3 {
-                        return Err(ForceError::Unsupported("inscribed pyramid needs >= 3 sides"));
+                        return Err(ForceError::Unsupported(
+                            "inscribed pyramid needs >= 3 sides",
+                        ));
                     }
                     for j in 0..m {
                         let phi = 2.0 * std::f64::consts::PI * j as f64 / m as f64;
@@ -181,7 +183,9 @@ impl ForceContact {
                     }
                 }
                 Friction::Cone => {
-                    return Err(ForceError::Unsupported("the simplex cannot handle the exact cone"));
+                    return Err(ForceError::Unsupported(
+                        "the simplex cannot handle the exact cone",
+                    ));
                 }
             },
         }
@@ -191,7 +195,11 @@ impl ForceContact {
 
 /// A unit vector perpendicular to `n` (unit), deterministic.
 pub fn any_perpendicular(n: &Vec3) -> Vec3 {
-    let a = if n.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+    let a = if n.x.abs() < 0.9 {
+        Vec3::x()
+    } else {
+        Vec3::y()
+    };
     (a - n * n.dot(&a)).normalize()
 }
 
@@ -489,7 +497,10 @@ fn solve_clarabel(
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut b: Vec<f64> = Vec::new();
     // Torque rows scaled by the grasp size (conditioning of the interior point method).
-    let len = contacts.iter().fold(0.0f64, |s, c| s.max(c.p_m.norm())).max(1e-6);
+    let len = contacts
+        .iter()
+        .fold(0.0f64, |s, c| s.max(c.p_m.norm()))
+        .max(1e-6);
     for r in 0..6 {
         let sc = if r < 3 { 1.0 } else { 1.0 / len };
         let mut row = vec![0.0; nv];
@@ -538,7 +549,9 @@ fn solve_clarabel(
                 }
                 Friction::Inscribed(m) => {
                     if m < 3 {
-                        return Err(ForceError::Unsupported("inscribed pyramid needs >= 3 sides"));
+                        return Err(ForceError::Unsupported(
+                            "inscribed pyramid needs >= 3 sides",
+                        ));
                     }
                     let half = std::f64::consts::PI / m as f64;
                     let mut r = vec![0.0; nv];

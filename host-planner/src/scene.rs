@@ -381,7 +381,10 @@ impl Src<'_> {
 
     /// Offset of the first line at or after `from` whose key is `key`.
     fn find_key(&self, from: usize, key: &str) -> Option<usize> {
-        let mut off = self.text[..from.min(self.text.len())].rfind('\n').map(|i| i + 1).unwrap_or(0);
+        let mut off = self.text[..from.min(self.text.len())]
+            .rfind('\n')
+            .map(|i| i + 1)
+            .unwrap_or(0);
         for line in self.text[off..].split_inclusive('\n') {
             let t = line.trim_start();
             if let Some((k, _)) = t.split_once('=')
@@ -540,7 +543,8 @@ impl Scene {
             let mut span = e.span();
             // Errors inside tagged tables (shapes) carry the table's span: find the key.
             if let (Some(key), Some(sp)) = (
-                msg.strip_prefix("unknown field `").and_then(|k| k.split('`').next()),
+                msg.strip_prefix("unknown field `")
+                    .and_then(|k| k.split('`').next()),
                 &span,
             ) && let Some(off) = src.find_key(sp.start, key)
             {
@@ -605,7 +609,8 @@ impl Scene {
             Some(t) => {
                 let he = t.half_extents_m.get_ref();
                 if !he.iter().all(|x| x.is_finite() && *x > 0.0)
-                    || !(t.thickness_m.is_finite() && t.thickness_m > 0.0)
+                    || !t.thickness_m.is_finite()
+                    || t.thickness_m <= 0.0
                     || !pose_ok(&t.pose)
                 {
                     return Err(src.err(

@@ -2,7 +2,8 @@
 //! pyramid against cone, and the JSON-lines command.
 
 use host_planner::forces::{
-    ForceContact, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap, equilibrium_residual, gravity_wrench, solve,
+    ForceContact, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap, equilibrium_residual,
+    gravity_wrench, solve,
 };
 
 /// Symmetric three-finger grasp of a sphere at latitude -beta with tangent `t1` rotated
@@ -35,8 +36,14 @@ fn symmetric_sphere_grasp_known_optimum() {
         (Friction::Cone, Solver::Clarabel),
     ] {
         let s = solve(&c, &w, fr, solver).unwrap();
-        let s = s.solution().unwrap_or_else(|| panic!("{fr:?} {solver:?} infeasible"));
-        assert!((s.sum_fn - exact).abs() < 1e-6 * exact, "{fr:?} {solver:?}: {} vs {exact}", s.sum_fn);
+        let s = s
+            .solution()
+            .unwrap_or_else(|| panic!("{fr:?} {solver:?} infeasible"));
+        assert!(
+            (s.sum_fn - exact).abs() < 1e-6 * exact,
+            "{fr:?} {solver:?}: {} vs {exact}",
+            s.sum_fn
+        );
         assert!(equilibrium_residual(&c, &s.f_n, &w) < 1e-7);
     }
     // Tangents at 45 deg: the circumscribed pyramid allows sqrt(2) mu along the meridian.
@@ -84,15 +91,34 @@ fn one_hemisphere_against_gravity_is_infeasible() {
         (Friction::Pyramid4, Solver::Clarabel),
         (Friction::Cone, Solver::Clarabel),
     ] {
-        assert_eq!(solve(&c, &w, fr, solver).unwrap(), ForceOutcome::Infeasible, "{fr:?} {solver:?}");
+        assert_eq!(
+            solve(&c, &w, fr, solver).unwrap(),
+            ForceOutcome::Infeasible,
+            "{fr:?} {solver:?}"
+        );
     }
     // Two contacts cannot resist a torque about the line through them.
     let c2 = vec![
-        ForceContact::new(Vec3::new(0.03, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.0), None, 0.5).unwrap(),
-        ForceContact::new(Vec3::new(-0.03, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), None, 0.5).unwrap(),
+        ForceContact::new(
+            Vec3::new(0.03, 0.0, 0.0),
+            Vec3::new(-1.0, 0.0, 0.0),
+            None,
+            0.5,
+        )
+        .unwrap(),
+        ForceContact::new(
+            Vec3::new(-0.03, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            None,
+            0.5,
+        )
+        .unwrap(),
     ];
     let torque = [0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
-    assert_eq!(solve(&c2, &torque, Friction::Pyramid4, Solver::Simplex).unwrap(), ForceOutcome::Infeasible);
+    assert_eq!(
+        solve(&c2, &torque, Friction::Pyramid4, Solver::Simplex).unwrap(),
+        ForceOutcome::Infeasible
+    );
     // ...but they can squeeze-hold against a small force along their line? No: against
     // gravity along y with mu 0.5 they can.
     let gy = [0.0, -1.0, 0.0, 0.0, 0.0, 0.0];
@@ -111,7 +137,11 @@ impl Rng {
     }
     fn unit(&mut self) -> Vec3 {
         loop {
-            let v = Vec3::new(self.next() * 2.0 - 1.0, self.next() * 2.0 - 1.0, self.next() * 2.0 - 1.0);
+            let v = Vec3::new(
+                self.next() * 2.0 - 1.0,
+                self.next() * 2.0 - 1.0,
+                self.next() * 2.0 - 1.0,
+            );
             if v.norm() > 0.1 && v.norm() < 1.0 {
                 return v.normalize();
             }
@@ -142,7 +172,11 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
     let n = 2000;
     for i in 0..n {
         let (c, w) = random_grasp(&mut rng);
-        let fr = if i % 2 == 0 { Friction::Pyramid4 } else { Friction::Inscribed(6) };
+        let fr = if i % 2 == 0 {
+            Friction::Pyramid4
+        } else {
+            Friction::Inscribed(6)
+        };
         let a = solve(&c, &w, fr, Solver::Simplex).unwrap();
         let b = match solve(&c, &w, fr, Solver::Clarabel) {
             Ok(b) => b,
@@ -158,7 +192,12 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
         match (&a, &b) {
             (ForceOutcome::Optimal(x), ForceOutcome::Optimal(y)) => {
                 feasible += 1;
-                assert!((x.sum_fn - y.sum_fn).abs() <= 1e-5 * (1.0 + y.sum_fn), "case {i}: {} vs {}", x.sum_fn, y.sum_fn);
+                assert!(
+                    (x.sum_fn - y.sum_fn).abs() <= 1e-5 * (1.0 + y.sum_fn),
+                    "case {i}: {} vs {}",
+                    x.sum_fn,
+                    y.sum_fn
+                );
                 assert!(equilibrium_residual(&c, &x.f_n, &w) < 1e-8);
             }
             (ForceOutcome::Infeasible, ForceOutcome::Infeasible) => {}
@@ -166,7 +205,10 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
         }
     }
     assert_eq!(mismatch, 0, "feasibility verdicts differ");
-    assert!(no_verdict <= n / 50, "{no_verdict} cases without a clarabel verdict");
+    assert!(
+        no_verdict <= n / 50,
+        "{no_verdict} cases without a clarabel verdict"
+    );
     println!("{n} grasps: {feasible} feasible, clarabel without verdict in {no_verdict}");
     assert!(feasible > n / 10, "only {feasible} feasible cases");
 }
@@ -186,12 +228,16 @@ fn pyramids_bracket_the_cone() {
         let outer = solve(&c, &w, Friction::Pyramid4, Solver::Simplex).unwrap();
         let inner = solve(&c, &w, Friction::Inscribed(8), Solver::Simplex).unwrap();
         if let Some(i) = inner.solution() {
-            let co = cone.solution().expect("inscribed feasible => cone feasible");
+            let co = cone
+                .solution()
+                .expect("inscribed feasible => cone feasible");
             assert!(co.sum_fn <= i.sum_fn + 1e-6 * (1.0 + i.sum_fn));
             diffs.push((i.sum_fn - co.sum_fn) / co.sum_fn.max(1e-9));
         }
         if let Some(co) = cone.solution() {
-            let o = outer.solution().expect("cone feasible => circumscribed feasible");
+            let o = outer
+                .solution()
+                .expect("cone feasible => circumscribed feasible");
             assert!(o.sum_fn <= co.sum_fn + 1e-6 * (1.0 + co.sum_fn));
         }
     }
@@ -218,8 +264,11 @@ fn forces_command_json_lines() {
     );
     let mut out = Vec::new();
     host_planner::mechanics_cli::run_forces(input.as_bytes(), &mut out).unwrap();
-    let lines: Vec<serde_json::Value> =
-        String::from_utf8(out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<serde_json::Value> = String::from_utf8(out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(lines.len(), 4);
     assert_eq!(lines[0]["status"], "optimal");
     assert!((lines[0]["sum_fn"].as_f64().unwrap() - 2.0).abs() < 1e-9);
