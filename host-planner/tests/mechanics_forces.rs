@@ -217,6 +217,7 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
 fn pyramids_bracket_the_cone() {
     let mut rng = Rng(42);
     let mut diffs = Vec::new();
+    let mut outer_diffs = Vec::new();
     let mut errors = 0;
     for _ in 0..300 {
         let (mut c, w) = random_grasp(&mut rng);
@@ -239,6 +240,7 @@ fn pyramids_bracket_the_cone() {
                 .solution()
                 .expect("cone feasible => circumscribed feasible");
             assert!(o.sum_fn <= co.sum_fn + 1e-6 * (1.0 + co.sum_fn));
+            outer_diffs.push((co.sum_fn - o.sum_fn) / co.sum_fn.max(1e-9));
         }
     }
     assert!(errors <= 3, "{errors} clarabel failures");
@@ -249,6 +251,13 @@ fn pyramids_bracket_the_cone() {
         diffs[diffs.len() / 2],
         diffs[diffs.len() - 1],
         diffs.len()
+    );
+    outer_diffs.sort_by(f64::total_cmp);
+    println!(
+        "cone over circumscribed pyramid4 optimum: median {:.4}, max {:.4} ({} cases)",
+        outer_diffs[outer_diffs.len() / 2],
+        outer_diffs[outer_diffs.len() - 1],
+        outer_diffs.len()
     );
 }
 
