@@ -20,3 +20,4 @@ pub mod scene;
 pub mod sim;
 pub mod suite;
 pub mod trace;
+pub mod upload;

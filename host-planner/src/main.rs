@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use host_planner::demo::{self, DemoOptions};
 use host_planner::kin::{self, KinModel};
-use host_planner::trace;
+use host_planner::{trace, upload};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser, Debug)]
@@ -41,6 +41,14 @@ enum Command {
         #[arg(long, default_value_t = DemoOptions::default().steps)]
         steps: usize,
     },
+    /// Upload a plan file to the boards and verify what each board stored.
+    Upload {
+        /// SocketCAN interface; without it, simulated boards on the in-process bus.
+        #[arg(long)]
+        iface: Option<String>,
+        /// The plan (postcard form, as written by `plan`).
+        plan: std::path::PathBuf,
+    },
     /// Decode a `candump -L` log file into readable protocol messages.
     Decode {
         /// The log file.
@@ -65,6 +73,19 @@ enum Command {
     },
 }
 
+/// A byte progress bar on a terminal, nothing otherwise.
+fn progress_bar() -> Option<ProgressBar> {
+    io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template("{msg:32} [{bar:40}] {bytes}/{total_bytes}")
+                .expect("static template")
+                .progress_chars("=> "),
+        );
+        bar
+    })
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -82,17 +103,7 @@ fn main() -> ExitCode {
                 window,
                 steps,
             };
-            let bar = if io::stderr().is_terminal() {
-                let bar = ProgressBar::new(0);
-                bar.set_style(
-                    ProgressStyle::with_template("{msg:32} [{bar:40}] {bytes}/{total_bytes}")
-                        .expect("static template")
-                        .progress_chars("=> "),
-                );
-                Some(bar)
-            } else {
-                None
-            };
+            let bar = progress_bar();
             let result = demo::run(options, |name, done, total| {
                 if let Some(bar) = &bar {
                     bar.set_length(total as u64);
@@ -110,6 +121,47 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("host-planner demo: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Upload { iface, plan } => {
+            let (_, bytes) = match upload::read_plan(&plan) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("host-planner upload: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            let bar = progress_bar();
+            let progress = |node: protocol::NodeId, done: usize, total: usize| {
+                if let Some(bar) = &bar {
+                    bar.set_length(total as u64);
+                    bar.set_position(done as u64);
+                    bar.set_message(format!("board {:#04x}", node.raw()));
+                }
+            };
+            let result = match &iface {
+                Some(iface) => {
+                    upload::upload_socketcan(iface, &upload::system_nodes(), &bytes, progress)
+                }
+                None => upload::upload_in_process(&bytes, progress),
+            };
+            if let Some(bar) = &bar {
+                bar.finish_and_clear();
+            }
+            match result {
+                Ok(results) => {
+                    for r in results {
+                        println!(
+                            "board {:#04x}: {} bytes verified (CRC and length read back), {} retries, {:.2} s",
+                            r.node, r.bytes, r.retries, r.seconds
+                        );
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("host-planner upload: {e}");
                     ExitCode::FAILURE
                 }
             }
