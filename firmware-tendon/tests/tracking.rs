@@ -7,10 +7,12 @@ use common::*;
 use proptest::prelude::*;
 
 /// Documented bound: fingertip (plant truth) vs the plan's interpolated path, m,
-/// while the plan runs (after the start).
+/// while the plan runs (from `START_TRANSIENT_US` after the start to its end).
 const TIP_ERR_MAX_M: f64 = 1.0e-3;
 /// Documented bound: RMS of the same error, m.
 const TIP_ERR_RMS_M: f64 = 0.4e-3;
+/// Documented bound: estimated (no force sensor) vs true tension while running, N.
+const TENSION_EST_ERR_N: f64 = 2.0;
 
 #[test]
 fn tracks_a_smooth_joint_path() {
@@ -37,6 +39,8 @@ fn tracks_a_smooth_joint_path() {
     assert!(o.max_err_m < TIP_ERR_MAX_M);
     assert!(o.rms_err_m < TIP_ERR_RMS_M);
     assert!(o.t_min_seen >= 2.0 && o.t_max_seen <= 100.0);
+    println!("tension estimate error {:.2} N", o.est_err_n);
+    assert!(o.est_err_n < TENSION_EST_ERR_N);
 }
 
 /// One joint of a random path: `c + a sin(w t + phase)`, inside the limits with a
@@ -83,7 +87,17 @@ fn hand_waves() -> impl Strategy<Value = [[JointWave; 3]; 3]> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    // Fixed seed: the suite is reproducible; TENDON_PROPTEST_SEED=<u64> explores others.
+    #![proptest_config(ProptestConfig {
+        cases: 32,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(
+            std::env::var("TENDON_PROPTEST_SEED")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(0x7e4d_0a11),
+        ),
+        ..ProptestConfig::default()
+    })]
 
     /// Random feasible paths (joint-space sinusoids through FK): the fingertips follow
     /// within the documented error and every tendon stays in [T_min, T_max] = [2, 100] N
@@ -99,12 +113,14 @@ proptest! {
         let plan = plan_from_joint_path(1.0, 0.01, q);
         let o = run_plan(q(0.0), &plan, 10);
         println!(
-            "case: max {:.3} mm rms {:.3} mm tensions {:.2}..{:.2} N",
+            "case: max {:.3} mm rms {:.3} mm tensions {:.2}..{:.2} N est {:.2} N",
             o.max_err_m * 1e3,
             o.rms_err_m * 1e3,
             o.t_min_seen,
-            o.t_max_seen
+            o.t_max_seen,
+            o.est_err_n
         );
+        prop_assert!(o.est_err_n < TENSION_EST_ERR_N, "estimate error {:.2} N", o.est_err_n);
         prop_assert!(o.done);
         prop_assert!(o.max_err_m < TIP_ERR_MAX_M, "max error {:.3} mm at {:?}, faults {:?}", o.max_err_m * 1e3, o.max_err_at, o.faults);
         prop_assert!(o.rms_err_m < TIP_ERR_RMS_M, "rms error {:.3} mm", o.rms_err_m * 1e3);

@@ -158,7 +158,14 @@ pub struct Outcome {
     pub t_max_seen: f64,
     pub done: bool,
     pub faults: protocol::messages::Faults,
+    /// Largest |estimated - true| tension while running, N.
+    pub est_err_n: f64,
 }
+
+/// Tracking errors are measured from this long after the plan start: the reference
+/// follower accelerates (60 rad/s^2) from rest to the plan's initial velocity (up to
+/// 2 rad/s on the random paths), a lag of up to v^2 / 2a = 33 mrad for ~70 ms.
+pub const START_TRANSIENT_US: u64 = 100_000;
 
 pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick: u32) -> Outcome {
     let mut h = Harness::new(q_start);
@@ -174,6 +181,7 @@ pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick:
     let dur_us = (plan.header.duration_s as f64 * 1e6) as u64;
     let (mut max_err, mut sq, mut n) = (0.0f64, 0.0, 0u32);
     let mut max_at = (0, 0);
+    let mut est_err = 0.0f64;
     let (mut t_lo, mut t_hi) = (f64::INFINITY, 0.0f64);
     let end = start_us + dur_us + 100_000;
     while h.time.now_us() < end {
@@ -188,7 +196,14 @@ pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick:
                 t_hi = t_hi.max(t);
             }
         }
-        if now > start_us && now <= start_us + dur_us {
+        if now > start_us + START_TRANSIENT_US && now <= start_us + dur_us {
+            for f in 0..3 {
+                let est = h.app.controller().finger(f).tension_est_n;
+                let tru = plant.tension_n(f);
+                for k in 0..4 {
+                    est_err = est_err.max((est[k] - tru[k]).abs());
+                }
+            }
             let t_plan = (now - start_us) as f64 * 1e-6;
             for f in 0..3 {
                 let e = dist(plant.tip_palm_m(f), plan_tip_at(plan, f, t_plan));
@@ -204,6 +219,7 @@ pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick:
     Outcome {
         max_err_m: max_err,
         max_err_at: max_at,
+        est_err_n: est_err,
         faults: h.app.faults(),
         rms_err_m: (sq / n.max(1) as f64).sqrt(),
         t_min_seen: t_lo,
