@@ -272,6 +272,9 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
             if flags.position_limit {
                 self.pending_faults.insert(Faults::POSITION_LIMIT);
             }
+            if flags.overcurrent {
+                self.pending_faults.insert(Faults::OVERCURRENT);
+            }
             if self.exec.loop_overrun() {
                 self.pending_faults.insert(Faults::LOOP_OVERRUN);
             }

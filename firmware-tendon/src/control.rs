@@ -86,6 +86,8 @@ pub struct ControlParams {
     pub fault_debounce_ticks: u16,
     /// Ticks after enabling before slack/tension checks arm (pretension build-up).
     pub fault_arm_ticks: u16,
+    /// Ticks a motor may stay saturated before OVERCURRENT.
+    pub saturation_fault_ticks: u16,
     /// Joint limit violation margin of the estimate, rad.
     pub q_limit_margin_rad: f64,
 }
@@ -120,6 +122,7 @@ impl Default for ControlParams {
             fault_debounce_ticks: 5,
             fault_arm_ticks: 300,
             q_limit_margin_rad: 0.1,
+            saturation_fault_ticks: 100,
         }
     }
 }
@@ -144,6 +147,8 @@ pub struct ControlFlags {
     pub tension_limit: bool,
     /// A joint estimate left its limits (+ margin).
     pub position_limit: bool,
+    /// A motor stayed at its current limit (or integrator clamp) too long.
+    pub overcurrent: bool,
 }
 
 /// Why a kinematics target was not accepted.
@@ -198,6 +203,7 @@ pub struct FingerControl {
     /// Velocity-loop integrators, A.
     pub integ_a: [f64; TENDONS],
     slack_count: [u16; TENDONS],
+    sat_count: [u16; TENDONS],
     still_ticks: u16,
     limit_count: [u16; TENDONS],
     qlim_count: u16,
@@ -782,6 +788,19 @@ impl HandController {
             }
             let i = i_raw.clamp(-i_lim, i_lim);
             fc.current_a[t] = i;
+            // A drive that stays at its current limit or with its integrator wound to
+            // the clamp does not follow (dead amplifier, jammed tendon): OVERCURRENT.
+            let stuck =
+                libm::fabs(i_raw) >= i_lim || libm::fabs(fc.integ_a[t]) >= 0.5 * i_lim - 1e-9;
+            fc.sat_count[t] = if stuck {
+                fc.sat_count[t].saturating_add(1)
+            } else {
+                0
+            };
+            if fc.sat_count[t] >= p.saturation_fault_ticks && self.armed_ticks >= p.fault_arm_ticks
+            {
+                self.flags.overcurrent = true;
+            }
             let raw = fc.tension_ref_n[t] + g * p.torque_constant_nm_per_a * fc.integ_a[t];
             fc.tension_load_n[t] += LOAD_FILTER * (raw - fc.tension_load_n[t]);
             self.dac[m] = p.dac.to_counts(i);

@@ -173,6 +173,13 @@ fn detect(fault: MotorFault, expect: Faults) -> u32 {
 }
 
 #[test]
+fn dead_drive_is_detected_as_overcurrent() {
+    // No torque: the tendon unwinds slowly against the motor friction (it does not go
+    // slack), the position loop winds its integrator to the clamp.
+    detect(MotorFault::Free, Faults::OVERCURRENT);
+}
+
+#[test]
 fn snapped_tendon_is_detected_as_slack() {
     detect(MotorFault::Snapped, Faults::TENDON_SLACK);
 }

@@ -36,6 +36,7 @@ fn tracks_a_smooth_joint_path() {
         o.t_max_seen
     );
     assert!(o.done);
+    assert!(o.faults.is_empty(), "{:?}", o.faults);
     assert!(o.max_err_m < TIP_ERR_MAX_M);
     assert!(o.rms_err_m < TIP_ERR_RMS_M);
     assert!(o.t_min_seen >= 2.0 && o.t_max_seen <= 100.0);
@@ -122,6 +123,7 @@ proptest! {
         );
         prop_assert!(o.est_err_n < TENSION_EST_ERR_N, "estimate error {:.2} N", o.est_err_n);
         prop_assert!(o.done);
+        prop_assert!(o.faults.is_empty(), "faults {:?}", o.faults);
         prop_assert!(o.max_err_m < TIP_ERR_MAX_M, "max error {:.3} mm at {:?}, faults {:?}", o.max_err_m * 1e3, o.max_err_at, o.faults);
         prop_assert!(o.rms_err_m < TIP_ERR_RMS_M, "rms error {:.3} mm", o.rms_err_m * 1e3);
         prop_assert!(o.t_min_seen >= 2.0, "min tension {:.2} N", o.t_min_seen);
