@@ -449,3 +449,39 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         Ok(ParamValue::U32(ocrc))
     );
 }
+
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn host_planner_upload_and_monitor_on_three_boards() {
+    use host_planner::upload;
+    let specs = [
+        NodeSpec::new("arc-node", 0x11),
+        NodeSpec::new("arc-node", 0x12),
+        NodeSpec::new("tendon-node", 0x20),
+    ];
+    let mut r = rig(&specs, "node-cli");
+    for n in [0x11, 0x12, 0x20] {
+        r.wait("boot message", BOOT_TIMEOUT_US, |m| {
+            m.node == node(n) && m.class == MessageClass::Boot
+        });
+    }
+    // The `monitor` command's engine decodes live traffic: heartbeats of all three.
+    let mut out = Vec::new();
+    host_planner::trace::monitor(VCAN, Some(12), &mut out).expect("monitor");
+    let text = String::from_utf8(out).expect("utf-8");
+    println!("{text}");
+    assert!(text.contains("Heartbeat: PreOperational"), "{text}");
+    // The `upload` command's engine: every board stores and reports the plan's CRC.
+    let bytes = test_plan(120, 0.75).encode().expect("plan");
+    let results = upload::upload_socketcan(VCAN, &upload::system_nodes(), &bytes, |_, _, _| {})
+        .expect("upload");
+    assert_eq!(results.len(), 3);
+    let crc = protocol::crc::crc32(&bytes);
+    for n in &mut r.cluster.nodes {
+        n.wait_serial(
+            &format!("plan committed: {} bytes, crc32 0x{crc:08x}", bytes.len()),
+            Duration::from_secs(5),
+        )
+        .expect("board reports the plan");
+    }
+}
