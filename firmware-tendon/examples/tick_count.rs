@@ -12,6 +12,14 @@ use firmware_tendon::control::{ControlParams, DriveMode, HandController};
 use firmware_tendon::hw::{AnalogInput, FixedIo};
 use firmware_tendon::plant::{HandPlant, PlantParams};
 
+/// A clock type for the size report.
+struct Ns;
+impl firmware_tendon::hw::Clock for Ns {
+    fn now_ns(&mut self) -> u64 {
+        0
+    }
+}
+
 fn main() {
     let n: usize = std::env::args()
         .nth(1)
@@ -47,6 +55,12 @@ fn main() {
         firmware_tendon::hw::AnalogOutput::write_all(&mut plant, &io.dac);
         plant.step(1e-3);
     }
+    println!(
+        "sizes: HandController {} B, HandPlant {} B, TendonApp<HandPlant, _> {} B",
+        core::mem::size_of::<HandController>(),
+        core::mem::size_of::<HandPlant>(),
+        core::mem::size_of::<firmware_tendon::TendonApp<HandPlant, Ns>>(),
+    );
     println!(
         "{n} ticks, last DAC {:?}, ik rejects {}",
         io.dac,
