@@ -5,7 +5,8 @@
 //! quantisation, index pulses, potentiometers and an optional stiff wall).
 //!
 //! Integration: semi-implicit (symplectic) Euler at a fixed step
-//! (`v += a dt; q += v dt`), [`PLANT_DT_S`] by default. Coulomb friction is smoothed
+//! (`v += a dt; q += v dt`), [`PLANT_DT_S`] by default; the PUMA's bias torques
+//! `C qd + g` every step, its mass matrix every [`DEFAULT_MASS_UPDATE_EVERY`] steps. Coulomb friction is smoothed
 //! linearly below [`COULOMB_SMOOTHING_RAD_S`] to keep the fixed-step integration free
 //! of chatter. The current loops are ideal (the DAC reference is the motor current),
 //! saturated at each drive's current limit.
@@ -17,6 +18,8 @@ use robot_model::{DriveTerms, Puma560};
 
 /// Default plant integration step, s (10 kHz, the axis loop rate).
 pub const PLANT_DT_S: f64 = 1.0e-4;
+/// Default steps between mass-matrix updates of [`PumaPlant`] (0.4 ms at 10 kHz).
+pub const DEFAULT_MASS_UPDATE_EVERY: u32 = 4;
 /// Coulomb friction is `Tc * clamp(qd / v, -1, 1)` with this `v`, rad/s.
 pub const COULOMB_SMOOTHING_RAD_S: f64 = 0.01;
 /// Width of the simulated index pulse, encoder counts (centred on the index angle;
@@ -251,6 +254,13 @@ pub struct PumaPlant {
     pub brake: [bool; 6],
     /// Added to the encoder counts (fault injection: a non-zero step is a jump).
     pub encoder_glitch_counts: [i32; 6],
+    /// Steps between mass-matrix updates (1 = every step). The bias torques
+    /// `C qd + g` are evaluated every step; M changes slowly with q.
+    pub mass_update_every: u32,
+    /// Last bias torque `C(q, qd) qd + g(q)`, N m.
+    pub bias_nm: [f64; 6],
+    mass: robot_model::puma560::Mat6,
+    steps: u64,
     q_power_on_rad: [f64; 6],
     latched: [i32; 6],
 }
@@ -272,6 +282,10 @@ impl PumaPlant {
             step_us: (PLANT_DT_S * 1e6) as u64,
             brake: [false; 6],
             encoder_glitch_counts: [0; 6],
+            mass_update_every: DEFAULT_MASS_UPDATE_EVERY,
+            bias_nm: [0.0; 6],
+            mass: robot_model::puma560::Mat6::identity(),
+            steps: 0,
             q_power_on_rad: q_rad,
             latched: [0; 6],
         };
@@ -350,23 +364,30 @@ impl PumaPlant {
         let fr = self.friction_nm();
         let ext = self.contact_torque_nm();
         let tau: [f64; 6] = core::array::from_fn(|i| tau_m[i] - fr[i] + ext[i]);
-        let terms = DriveTerms {
-            motor_inertia: true,
-            friction: false,
-        };
-        if let Ok(qdd) = self
+        if !tau.iter().chain(&self.q_rad).chain(&self.qd_rad_s).all(|v| v.is_finite()) {
+            return;
+        }
+        // M qdd = tau - (C qd + g), M with the rotor inertia, by Cholesky.
+        self.bias_nm = self
             .arm
-            .forward_dynamics(&self.q_rad, &self.qd_rad_s, &tau, terms)
-        {
-            for i in 0..6 {
-                if self.brake[i] {
-                    // Locked joint (the reaction on the other joints is neglected).
-                    self.qd_rad_s[i] = 0.0;
-                    continue;
-                }
-                self.qd_rad_s[i] += qdd[i] * dt_s;
-                self.q_rad[i] += self.qd_rad_s[i] * dt_s;
+            .inverse_dynamics(&self.q_rad, &self.qd_rad_s, &[0.0; 6], DriveTerms::RIGID);
+        if self.steps % self.mass_update_every.max(1) as u64 == 0 {
+            self.mass = self.arm.mass_matrix(&self.q_rad, true);
+        }
+        self.steps += 1;
+        let rhs = SVector::<f64, 6>::from_fn(|i, _| tau[i] - self.bias_nm[i]);
+        let Some(chol) = self.mass.cholesky() else {
+            return;
+        };
+        let qdd = chol.solve(&rhs);
+        for i in 0..6 {
+            if self.brake[i] {
+                // Locked joint (the reaction on the other joints is neglected).
+                self.qd_rad_s[i] = 0.0;
+                continue;
             }
+            self.qd_rad_s[i] += qdd[i] * dt_s;
+            self.q_rad[i] += self.qd_rad_s[i] * dt_s;
         }
     }
 
@@ -460,8 +481,9 @@ impl SimBoard {
 
     fn hold_foreign(&mut self) {
         let p = &mut self.plant;
-        // Gravity plus friction plus a stiff PD for the joints of the other board.
-        let g = p.arm.gravity_torque(&p.q_rad);
+        // Bias (gravity, Coriolis) plus friction plus a stiff PD for the joints of the
+        // other board (the bias of the previous step).
+        let g = p.bias_nm;
         let fr = p.friction_nm();
         let m = p.arm.motor_inertia_link_side();
         for j in 0..6 {

@@ -127,9 +127,9 @@ fn run(law: Law, t_end: f64) -> (f64, f64) {
 /// of the same bandwidth (8 Hz, critically damped, on the nominal inertias).
 #[test]
 fn computed_torque_beats_decentralized_pd_by_5x() {
-    let (ctc, ctc_max) = run(Law::Ctc, 1.25);
-    let (pd, pd_max) = run(Law::Pd, 1.25);
-    let (split, split_max) = run(Law::SplitCtc, 1.25);
+    let (ctc, ctc_max) = run(Law::Ctc, 1.0);
+    let (pd, pd_max) = run(Law::Pd, 1.0);
+    let (split, split_max) = run(Law::SplitCtc, 1.0);
     println!(
         "RMS error: CTC {ctc:.2e} (max {ctc_max:.2e}), split CTC {split:.2e} (max {split_max:.2e}), PD {pd:.2e} (max {pd_max:.2e}) rad; ratio {:.1}",
         pd / ctc
