@@ -337,3 +337,73 @@ impl AnalogOutput for HandPlant {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const Q0: [[f64; 3]; 3] = [[0.0, 0.5, 0.6]; 3];
+
+    #[test]
+    fn at_rest_without_current_nothing_moves_and_tendons_carry_nothing() {
+        let mut p = HandPlant::new(PlantParams::default(), Q0).unwrap();
+        p.step(0.2);
+        for f in 0..FINGERS {
+            assert!(p.tension_n(f).iter().all(|t| *t == 0.0));
+            for j in 0..3 {
+                assert!((p.q_rad(f)[j] - Q0[f][j]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn slack_tendons_carry_no_tension_and_stretched_ones_follow_k_s() {
+        let mut p = HandPlant::new(PlantParams::default(), Q0).unwrap();
+        // Pay out tendon 0 of finger 0 (slack) and pull in tendon 2 by 0.1 mm.
+        let g = 64.0 / 0.005;
+        p.fingers[0].motor_rad[0] -= 1e-3 * g;
+        p.fingers[0].motor_rad[2] += 1e-4 * g;
+        p.substep(1e-9);
+        let t = p.tension_n(0);
+        assert_eq!(t[0], 0.0);
+        assert!((t[2] - 50_000.0 * 1e-4).abs() < 1e-6, "{t:?}");
+    }
+
+    #[test]
+    fn pots_are_deterministic_per_seed_and_calibrated() {
+        let mut a = HandPlant::new(PlantParams::default(), Q0).unwrap();
+        let mut b = HandPlant::new(PlantParams::default(), Q0).unwrap();
+        let (mut ca, mut cb) = ([0u16; ADC_CHANNELS], [0u16; ADC_CHANNELS]);
+        for _ in 0..10 {
+            a.read_all(&mut ca);
+            b.read_all(&mut cb);
+            assert_eq!(ca, cb);
+        }
+        let cal = PotCalibration::DEFAULT;
+        for m in 0..MOTORS {
+            assert!((cal.to_m(ca[m]) - a.excursion_m(m)).abs() < 3.0 * cal.m_per_count());
+        }
+        let mut c = HandPlant::new(
+            PlantParams {
+                seed: 2,
+                ..PlantParams::default()
+            },
+            Q0,
+        )
+        .unwrap();
+        let mut cc = [0u16; ADC_CHANNELS];
+        c.read_all(&mut cc);
+        a.read_all(&mut ca);
+        assert_ne!(ca, cc);
+    }
+
+    #[test]
+    fn dac_scaling_round_trip() {
+        let d = DacScaling::DEFAULT;
+        assert_eq!(d.to_counts(0.0), crate::hw::DAC_ZERO);
+        assert_eq!(d.to_counts(5.0), COUNTS_MAX);
+        assert_eq!(d.to_counts(-5.0), 0);
+        assert!((d.to_a(d.to_counts(0.7)) - 0.7).abs() < 1e-3);
+        assert_eq!(d.to_counts(f64::NAN), crate::hw::DAC_ZERO);
+    }
+}
