@@ -103,6 +103,29 @@ fn heartbeat_loss_holds_position_at_minimum_pretension() {
     assert_holding(rig.node.app().io());
     let q_end: [[f64; 3]; 3] = core::array::from_fn(|f| rig.node.app().io().q_rad(f));
     assert!(drift(q_hold, q_end) < HOLD_DRIFT_RAD);
+    // Recovery: the host is back, clears the faults and re-enables; the restart is
+    // bumpless (the hand stays where it held) and no new fault appears.
+    rig.sync_on = true;
+    rig.next_sync_us = rig.now_us();
+    rig.send(&Message::Nmt(NmtCommand::ClearFaults));
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run_us(400_000);
+    assert_eq!(rig.node.drive(), DriveState::Enabled);
+    assert!(rig.node.faults().is_empty(), "{:?}", rig.node.faults());
+    assert!(!rig.node.app().is_safe());
+    let q_back: [[f64; 3]; 3] = core::array::from_fn(|f| rig.node.app().io().q_rad(f));
+    assert!(drift(q_end, q_back) < HOLD_DRIFT_RAD);
+    for f in 0..3 {
+        assert!(
+            rig.node
+                .app()
+                .io()
+                .tension_n(f)
+                .iter()
+                .all(|t| (2.0..=100.0).contains(t))
+        );
+    }
 }
 
 #[test]
