@@ -64,6 +64,9 @@ fn forces(c: &mut Criterion) {
     c.bench_function("force_simplex_inscribed8", |b| {
         b.iter(|| solve(black_box(&k), &w, Friction::Inscribed(8), Solver::Simplex).unwrap())
     });
+    c.bench_function("force_microlp_pyramid4", |b| {
+        b.iter(|| solve(black_box(&k), &w, Friction::Pyramid4, Solver::Microlp).unwrap())
+    });
     c.bench_function("force_clarabel_lp_pyramid4", |b| {
         b.iter(|| solve(black_box(&k), &w, Friction::Pyramid4, Solver::Clarabel).unwrap())
     });

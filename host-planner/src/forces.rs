@@ -14,10 +14,11 @@
 //! All vectors are in the **object frame**, metres and newtons; `n` is the inward unit
 //! normal of the object surface (the direction a pushing finger applies force).
 //!
-//! Two solvers: [`Solver::Clarabel`] (interior point, LP and SOCP, the reference) and
+//! Solvers: [`Solver::Clarabel`] (interior point, LP and SOCP, the reference),
 //! [`Solver::Simplex`] (a dense two-phase simplex with Bland's rule over the pyramid edge
 //! generators, for the polyhedral models only; a test compares it with clarabel on
-//! thousands of random grasps).
+//! thousands of random grasps) and [`Solver::Microlp`] (microlp on the same edge LP, for
+//! comparison).
 
 use nalgebra::{DMatrix, Vector3};
 
@@ -57,6 +58,9 @@ pub enum Solver {
     Simplex,
     /// clarabel interior point (LP for pyramids, SOCP for the cone).
     Clarabel,
+    /// microlp simplex over the same edge generators as [`Solver::Simplex`]
+    /// (polyhedral models only; for comparison).
+    Microlp,
 }
 
 /// One point contact with friction, object frame.
@@ -259,6 +263,7 @@ pub fn solve(
     match solver {
         Solver::Simplex => solve_simplex(contacts, wrench, friction),
         Solver::Clarabel => solve_clarabel(contacts, wrench, friction, false).map(|r| r.0),
+        Solver::Microlp => solve_microlp(contacts, wrench, friction),
     }
 }
 
@@ -288,11 +293,11 @@ fn wrench_col(p: &Vec3, g: &Vec3) -> [f64; 6] {
     [g.x, g.y, g.z, t.x, t.y, t.z]
 }
 
-fn solve_simplex(
+/// Edge generators of all contacts and the contact owning each.
+fn all_generators(
     contacts: &[ForceContact],
-    wrench: &[f64; 6],
     friction: Friction,
-) -> Result<ForceOutcome, ForceError> {
+) -> Result<(Vec<Vec3>, Vec<usize>), ForceError> {
     let mut gens = Vec::new();
     let mut owner = Vec::new();
     for (i, c) in contacts.iter().enumerate() {
@@ -300,6 +305,73 @@ fn solve_simplex(
         c.generators(friction, &mut gens)?;
         owner.extend(std::iter::repeat_n(i, gens.len() - before));
     }
+    Ok((gens, owner))
+}
+
+fn solve_microlp(
+    contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<ForceOutcome, ForceError> {
+    use microlp::{ComparisonOp, OptimizationDirection, Problem};
+    let (gens, owner) = all_generators(contacts, friction)?;
+    let mut p = Problem::new(OptimizationDirection::Minimize);
+    let vars: Vec<_> = gens
+        .iter()
+        .map(|_| p.add_var(1.0, (0.0, f64::INFINITY)))
+        .collect();
+    let cols: Vec<[f64; 6]> = gens
+        .iter()
+        .zip(&owner)
+        .map(|(g, &i)| wrench_col(&contacts[i].p_m, g))
+        .collect();
+    // Torque rows scaled by the grasp size, as for clarabel.
+    let len = contacts
+        .iter()
+        .fold(0.0f64, |s, c| s.max(c.p_m.norm()))
+        .max(1e-6);
+    for r in 0..6 {
+        let sc = if r < 3 { 1.0 } else { 1.0 / len };
+        let terms: Vec<_> = vars
+            .iter()
+            .zip(&cols)
+            .filter(|(_, c)| c[r] != 0.0)
+            .map(|(v, c)| (*v, sc * c[r]))
+            .collect();
+        p.add_constraint(terms.as_slice(), ComparisonOp::Eq, -sc * wrench[r]);
+    }
+    match p.solve() {
+        Ok(out) => {
+            let sol = out
+                .into_solution()
+                .map_err(|_| ForceError::Solver("microlp interrupted".into()))?;
+            let mut f = vec![Vec3::zeros(); contacts.len()];
+            let mut sum_fn = 0.0;
+            for (j, v) in vars.iter().enumerate() {
+                let l = sol.var_value(*v).max(0.0);
+                f[owner[j]] += gens[j] * l;
+                sum_fn += l;
+            }
+            // microlp can return a "solution" far off on near-degenerate problems.
+            let scale = 1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            if equilibrium_residual(contacts, &f, wrench) > 1e-6 * scale {
+                return Err(ForceError::Solver(
+                    "microlp: returned point violates equilibrium".into(),
+                ));
+            }
+            Ok(ForceOutcome::Optimal(ForceSolution { f_n: f, sum_fn }))
+        }
+        Err(microlp::Error::Infeasible) => Ok(ForceOutcome::Infeasible),
+        Err(e) => Err(ForceError::Solver(format!("microlp: {e:?}"))),
+    }
+}
+
+fn solve_simplex(
+    contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<ForceOutcome, ForceError> {
+    let (gens, owner) = all_generators(contacts, friction)?;
     let n = gens.len();
     let mut a = DMatrix::<f64>::zeros(6, n);
     for (j, g) in gens.iter().enumerate() {

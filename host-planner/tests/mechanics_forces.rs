@@ -30,6 +30,7 @@ fn symmetric_sphere_grasp_known_optimum() {
     let c = sym_grasp(0.03, beta, mu, 0.0);
     for (fr, solver) in [
         (Friction::Pyramid4, Solver::Simplex),
+        (Friction::Pyramid4, Solver::Microlp),
         (Friction::Pyramid4, Solver::Clarabel),
         (Friction::Inscribed(4), Solver::Simplex),
         (Friction::Inscribed(4), Solver::Clarabel),
@@ -63,10 +64,10 @@ fn sliding_contact_force_on_cone_boundary() {
     // Finger 0 slides upwards (drags the object up): f0 = fn (n + mu up).
     let up = c[0].t1;
     c[0] = c[0].sliding(up).unwrap();
-    for solver in [Solver::Simplex, Solver::Clarabel] {
+    for solver in [Solver::Simplex, Solver::Microlp, Solver::Clarabel] {
         let s = solve(&c, &w, Friction::Cone, solver);
         let s = match solver {
-            Solver::Simplex => {
+            Solver::Simplex | Solver::Microlp => {
                 assert!(s.is_err(), "simplex must refuse the cone");
                 solve(&c, &w, Friction::Pyramid4, solver).unwrap()
             }
@@ -169,6 +170,7 @@ fn random_grasp(rng: &mut Rng) -> (Vec<ForceContact>, [f64; 6]) {
 fn simplex_agrees_with_clarabel_on_random_grasps() {
     let mut rng = Rng(0x1234_5678_9abc_def1);
     let (mut feasible, mut mismatch, mut no_verdict) = (0, 0, 0);
+    let mut microlp_errors = 0;
     let n = 2000;
     for i in 0..n {
         let (c, w) = random_grasp(&mut rng);
@@ -178,6 +180,37 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
             Friction::Inscribed(6)
         };
         let a = solve(&c, &w, fr, Solver::Simplex).unwrap();
+        // microlp on the same edge LP (checked on a subset: it is the slowest here).
+        if i % 4 == 0 {
+            match solve(&c, &w, fr, Solver::Microlp) {
+                Ok(ForceOutcome::Optimal(m)) => {
+                    let Some(s) = a.solution() else {
+                        panic!(
+                            "case {i}: microlp optimal {} (residual {:e}), simplex infeasible, clarabel {:?}, gap {:?}",
+                            m.sum_fn,
+                            equilibrium_residual(&c, &m.f_n, &w),
+                            solve(&c, &w, fr, Solver::Clarabel)
+                                .map(|o| o.solution().map(|s| s.sum_fn)),
+                            equilibrium_gap(&c, &w, fr)
+                        )
+                    };
+                    assert!(
+                        (m.sum_fn - s.sum_fn).abs() <= 1e-6 * (1.0 + s.sum_fn),
+                        "case {i}"
+                    );
+                }
+                Ok(ForceOutcome::Infeasible) => assert!(a.solution().is_none(), "case {i}"),
+                Err(_) => {
+                    // microlp fails (InternalError, or a point off equilibrium that
+                    // solve() rejects) on some infeasible grasps; never on feasible ones.
+                    assert!(
+                        a.solution().is_none(),
+                        "case {i}: microlp failed on a feasible grasp"
+                    );
+                    microlp_errors += 1
+                }
+            }
+        }
         let b = match solve(&c, &w, fr, Solver::Clarabel) {
             Ok(b) => b,
             Err(_) => {
@@ -209,7 +242,14 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
         no_verdict <= n / 50,
         "{no_verdict} cases without a clarabel verdict"
     );
-    println!("{n} grasps: {feasible} feasible, clarabel without verdict in {no_verdict}");
+    assert!(
+        microlp_errors <= n / 4 / 5,
+        "{microlp_errors} microlp failures"
+    );
+    println!(
+        "{n} grasps: {feasible} feasible, clarabel without verdict in {no_verdict}; microlp failed on {microlp_errors} of {}",
+        n / 4
+    );
     assert!(feasible > n / 10, "only {feasible} feasible cases");
 }
 
