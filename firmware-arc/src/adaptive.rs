@@ -169,9 +169,8 @@ impl Rls {
         if denom <= 0.0 || !denom.is_finite() {
             return e;
         }
-        for i in 0..PARAMS {
-            let k = pphi[i] / denom;
-            self.theta[i] += k * e;
+        for (th, pp) in self.theta.iter_mut().zip(&pphi) {
+            *th += pp / denom * e;
         }
         for i in 0..PARAMS {
             for j in 0..PARAMS {

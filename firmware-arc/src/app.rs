@@ -129,8 +129,10 @@ impl<H: BoardIo> ArcApp<H> {
         let max_current_a = core::array::from_fn(|c| {
             drives[(config.board.first_joint() + c).min(5)].current_limit_a
         });
-        let mut reference = JointReference::default();
-        reference.q_rad = config.foreign_q_rad;
+        let reference = JointReference {
+            q_rad: config.foreign_q_rad,
+            ..JointReference::default()
+        };
         ArcApp {
             hw,
             config,
@@ -237,7 +239,10 @@ impl<H: BoardIo> ArcApp<H> {
             };
             self.axes[c].sense(&input);
         }
-        if self.ticks % self.config.trajectory_divider.max(1) as u64 == 0 {
+        if self
+            .ticks
+            .is_multiple_of(self.config.trajectory_divider.max(1) as u64)
+        {
             self.trajectory(t_us, plan);
         }
         for c in 0..CHANNELS {
@@ -359,7 +364,7 @@ impl<H: BoardIo> ArcApp<H> {
             }));
         }
         self.telemetry_count += 1;
-        if self.telemetry_count % 10 == 0 {
+        if self.telemetry_count.is_multiple_of(10) {
             ctx.outbox.push(&Message::Telemetry(Telemetry::Timing {
                 task: 0,
                 max_exec_us: self.max_late_us,

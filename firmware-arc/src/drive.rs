@@ -88,7 +88,14 @@ impl AxisDrive {
 }
 
 /// The nominal pose used for the default tuning: arm bent, elbow up, forearm horizontal.
-pub const PUMA_NOMINAL_Q_RAD: [f64; 6] = [0.0, 0.7854, -2.356, 0.0, 0.7854, 0.0];
+pub const PUMA_NOMINAL_Q_RAD: [f64; 6] = [
+    0.0,
+    core::f64::consts::FRAC_PI_4,
+    -3.0 * core::f64::consts::FRAC_PI_4,
+    0.0,
+    core::f64::consts::FRAC_PI_4,
+    0.0,
+];
 
 /// Drives of all six PUMA joints evaluated at [`PUMA_NOMINAL_Q_RAD`].
 pub fn puma560_drives(arm: &Puma560) -> [AxisDrive; 6] {

@@ -364,14 +364,22 @@ impl PumaPlant {
         let fr = self.friction_nm();
         let ext = self.contact_torque_nm();
         let tau: [f64; 6] = core::array::from_fn(|i| tau_m[i] - fr[i] + ext[i]);
-        if !tau.iter().chain(&self.q_rad).chain(&self.qd_rad_s).all(|v| v.is_finite()) {
+        if !tau
+            .iter()
+            .chain(&self.q_rad)
+            .chain(&self.qd_rad_s)
+            .all(|v| v.is_finite())
+        {
             return;
         }
         // M qdd = tau - (C qd + g), M with the rotor inertia, by Cholesky.
-        self.bias_nm = self
-            .arm
-            .inverse_dynamics(&self.q_rad, &self.qd_rad_s, &[0.0; 6], DriveTerms::RIGID);
-        if self.steps % self.mass_update_every.max(1) as u64 == 0 {
+        self.bias_nm =
+            self.arm
+                .inverse_dynamics(&self.q_rad, &self.qd_rad_s, &[0.0; 6], DriveTerms::RIGID);
+        if self
+            .steps
+            .is_multiple_of(self.mass_update_every.max(1) as u64)
+        {
             self.mass = self.arm.mass_matrix(&self.q_rad, true);
         }
         self.steps += 1;

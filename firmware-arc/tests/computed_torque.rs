@@ -1,5 +1,6 @@
 //! Computed torque on the simulated PUMA 560 against decentralized PD of the same
 //! bandwidth, and the two-board split of the model evaluation.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains};
@@ -9,7 +10,7 @@ use firmware_arc::plant::{BoardId, PumaPlant};
 use robot_model::Puma560;
 use std::f64::consts::PI;
 
-const Q0: [f64; 6] = [0.0, 0.7854, -2.356, 0.0, 0.7854, 0.0];
+const Q0: [f64; 6] = firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
 const AMP: [f64; 6] = [0.6, 0.4, 0.5, 0.8, 0.6, 0.8];
 const FREQ_HZ: f64 = 0.8;
 const OMEGA: f64 = 2.0 * PI * 8.0;

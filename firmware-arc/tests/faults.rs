@@ -7,6 +7,7 @@
 //! last host frame; encoder jump and following error: 150 ms after the event
 //! (detection in the same 100 us loop sample, stop ramp at 20 rad/s^2 from at most
 //! 2 rad/s = 100 ms, then the brakes).
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::*;

@@ -1,4 +1,5 @@
 //! Hybrid position/force control on the simulated PUMA 560 against a stiff wall.
+#![allow(clippy::needless_range_loop)]
 
 use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains};
 use firmware_arc::drive::{PUMA_NOMINAL_Q_RAD, puma560_drives};
@@ -172,5 +173,9 @@ fn force_within_5_percent_while_free_directions_track() {
     assert!(f_err <= 0.05 * F_PRESS, "force error {f_err} N");
     assert!(x_err < 1e-3 && y_err < 1e-3, "{x_err} {y_err}");
     assert!(out.switch_jump_nm < 4.0, "{}", out.switch_jump_nm);
-    assert!(plain.switch_jump_nm > 5.0 * out.switch_jump_nm, "{}", plain.switch_jump_nm);
+    assert!(
+        plain.switch_jump_nm > 5.0 * out.switch_jump_nm,
+        "{}",
+        plain.switch_jump_nm
+    );
 }

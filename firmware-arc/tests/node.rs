@@ -1,6 +1,7 @@
 //! Node level: the ARC application inside a node-shell `Node` on the virtual CAN bus,
 //! driven by host_link: upload, NMT, homing, sync, StartAtTick, telemetry; the host
 //! checks the tracking error from the telemetry alone.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::*;

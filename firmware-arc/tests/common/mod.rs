@@ -24,7 +24,7 @@ impl AxisRig {
         let sim = AxisBoardSim::new([plant; 4], 20);
         let mut gains = CascadeGains::default_for(&params.drive);
         gains.anti_windup = anti_windup;
-        let mut axis = Axis::new(
+        let axis = Axis::new(
             params.drive,
             gains,
             AxisLimits::default(),
@@ -39,8 +39,6 @@ impl AxisRig {
         rig.axis.shutdown().unwrap();
         rig.axis.set_absolute(q0);
         rig.axis.enable().unwrap();
-        axis = rig.axis;
-        rig.axis = axis;
         rig
     }
 
