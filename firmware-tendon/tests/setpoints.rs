@@ -1,6 +1,7 @@
 //! Setpoint steps (Setpoint::Fingertip, no plan): large jumps across the workspace are
 //! shaped by the reference follower; every tendon stays in [T_min, T_max] on every
 //! tick and the fingertip settles on the target.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
