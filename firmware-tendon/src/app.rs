@@ -360,6 +360,22 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
     }
 }
 
+impl<C: Clock> TendonApp<crate::plant::HandPlant, C> {
+    /// The application on a simulated hand at rest in `q0_rad` (default plant
+    /// parameters, plant clock at `now_us`): what a board image without converters runs.
+    /// Step the plant after every node poll with
+    /// `node.app_mut().io_mut().advance_to_us(now_us)`.
+    pub fn simulated(
+        clock: C,
+        q0_rad: [[f64; 3]; FINGERS],
+        now_us: u64,
+    ) -> Result<Self, crate::FirmwareError> {
+        let mut plant = crate::plant::HandPlant::new(crate::plant::PlantParams::default(), q0_rad)?;
+        plant.set_time_us(now_us);
+        Self::new(plant, clock, AppConfig::default())
+    }
+}
+
 impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> {
     fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
         let p = self.ctrl.params();

@@ -246,6 +246,17 @@ impl HandPlant {
         }
     }
 
+    /// Set the simulated clock to `now_us` without integrating (align the plant with
+    /// the board clock once at start-up, before the first [`HandPlant::advance_to_us`]).
+    pub fn set_time_us(&mut self, now_us: u64) {
+        self.time_us = now_us;
+    }
+
+    /// Simulated time, us.
+    pub fn time_us(&self) -> u64 {
+        self.time_us
+    }
+
     /// Integrate `dt_s` seconds in fixed substeps.
     pub fn step(&mut self, dt_s: f64) {
         let target = self.time_us + libm::round(dt_s * 1e6) as u64;
