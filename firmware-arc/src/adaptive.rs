@@ -357,7 +357,9 @@ impl SelfTuning {
         outcome
     }
 
-    fn apply(&self, axis: &mut Axis) {
+    /// Write the velocity-loop gains designed from the current estimate into `axis`
+    /// (no-op while the estimate is not valid).
+    pub fn apply(&self, axis: &mut Axis) {
         if !self.valid() {
             return;
         }
@@ -376,24 +378,26 @@ impl SelfTuning {
     /// One estimator sample with the interval-mean rate `v_rad_s` and normalised
     /// torque `u` (public for benchmarks and tests).
     pub fn estimate(&mut self, v_rad_s: f64, u: f64) -> RlsOutcome {
+        let v_prev = self.v_prev;
+        self.v_prev = v_rad_s;
         let c = &self.config;
-        let sign = if self.v_prev > 0.0 {
+        let sign = if v_prev > 0.0 {
             1.0
-        } else if self.v_prev < 0.0 {
+        } else if v_prev < 0.0 {
             -1.0
         } else {
             0.0
         };
         let phi = [u, 1.0, sign];
-        let v_rad_s = v_rad_s - self.v_prev;
+        let dv = v_rad_s - v_prev;
         let du = u - self.u_prev;
         self.u_prev = u;
         self.excitation = 0.98 * self.excitation + 0.02 * du * du;
-        let e = self.rls.error(&phi, v_rad_s);
+        let e = self.rls.error(&phi, dv);
         self.last_error_rad_s = e;
         if self.excitation < c.excitation_min
-            || libm::fabs(self.v_prev) < c.rate_dead_band_rad_s
-            || libm::fabs(v_rad_s + self.v_prev) < c.rate_dead_band_rad_s
+            || libm::fabs(v_prev) < c.rate_dead_band_rad_s
+            || libm::fabs(v_rad_s) < c.rate_dead_band_rad_s
         {
             return RlsOutcome::NotExcited;
         }
@@ -413,7 +417,7 @@ impl SelfTuning {
         } else {
             self.large_errors = 0;
         }
-        self.rls.update(&phi, v_rad_s, c.forgetting);
+        self.rls.update(&phi, dv, c.forgetting);
         self.rls.bound_trace(c.trace_min, c.trace_max);
         if self.project() && outcome == RlsOutcome::Updated {
             outcome = RlsOutcome::Projected;
