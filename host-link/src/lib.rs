@@ -172,9 +172,17 @@ pub struct HostLink<C: embedded_can::nb::Can> {
     stats: LinkStats,
     /// Flow control wait before a transfer gives up, microseconds.
     pub flow_timeout_us: u64,
+    /// Wait for a node's response to a bulk request before resending it, microseconds.
+    pub response_timeout_us: u64,
+    /// Consecutive failures of one bulk request before an upload gives up.
+    pub max_failures: u32,
 }
 
 impl<C: embedded_can::nb::Can> HostLink<C> {
+    /// Default flow control and response timeout: generous, because a node under
+    /// emulation (or a loaded bus) answers late far more often than frames are lost.
+    pub const DEFAULT_TIMEOUT_US: u64 = 500_000;
+
     /// A link over `can`.
     pub fn new(can: C) -> Self {
         HostLink {
@@ -183,7 +191,9 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
             inbox: VecDeque::new(),
             flow: HashMap::new(),
             stats: LinkStats::default(),
-            flow_timeout_us: Segmenter::DEFAULT_TIMEOUT_US,
+            flow_timeout_us: Self::DEFAULT_TIMEOUT_US,
+            response_timeout_us: Self::DEFAULT_TIMEOUT_US,
+            max_failures: 20,
         }
     }
 
@@ -360,7 +370,9 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
             error,
         };
         let start = clock.now_us();
-        let mut sender = BulkSender::new(target, content, chunk_len).map_err(upload_err)?;
+        let mut sender = BulkSender::new(target, content, chunk_len)
+            .map_err(upload_err)?
+            .with_retry(self.response_timeout_us, self.max_failures);
         let mut transport_failures = 0;
         let mut buf = vec![0u8; chunk_len + protocol::messages::CHUNK_OVERHEAD + 64];
         let is_response = |r: &Received| r.node == node && r.class == MessageClass::BulkFromNode;

@@ -448,6 +448,10 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         r.param(arc, ParamRequest::Read(ParamId::PlanCrc32)),
         Ok(ParamValue::U32(ocrc))
     );
+    std::thread::sleep(Duration::from_millis(1100));
+    let serial = r.cluster.nodes[0].serial();
+    let stats = serial.lines().rev().find(|l| l.starts_with("stats"));
+    println!("node after the uploads: {}", stats.unwrap_or("no stats line"));
 }
 
 #[test]
