@@ -40,8 +40,9 @@ pub enum ControlMode {
     /// Cascade plus model torque feed-forward `M(q_d) qdd_d + C qd_d + g(q_d) + F(qd_d)`
     /// evaluated on the plan-desired state of the whole arm (default).
     CascadeModelFeedforward,
-    /// Computed torque at the trajectory rate (own joints measured, the other board's
-    /// from the plan, see [`crate::ctc`]).
+    /// Computed torque at the trajectory rate while a plan plays (own joints measured,
+    /// the other board's from the plan, see [`crate::ctc`]); holding, homing and
+    /// setpoints use the cascade with model feed-forward.
     ComputedTorque,
 }
 
@@ -113,6 +114,7 @@ pub struct ArcApp<H: BoardIo> {
     telemetry_period_ms: u32,
     rejected_setpoints: u32,
     last_exec_state: ExecState,
+    playing: bool,
 }
 
 impl<H: BoardIo> ArcApp<H> {
@@ -156,6 +158,7 @@ impl<H: BoardIo> ArcApp<H> {
             telemetry_period_ms: 10,
             rejected_setpoints: 0,
             last_exec_state: ExecState::Idle,
+            playing: false,
         }
     }
 
@@ -252,8 +255,9 @@ impl<H: BoardIo> ArcApp<H> {
                 continue;
             }
             let a = &mut self.axes[c];
-            let torque_mode =
-                self.config.mode == ControlMode::ComputedTorque && a.state() == AxisState::Enabled;
+            let torque_mode = self.playing
+                && self.config.mode == ControlMode::ComputedTorque
+                && a.state() == AxisState::Enabled;
             let i = if torque_mode {
                 a.current_a()
             } else {
@@ -290,8 +294,9 @@ impl<H: BoardIo> ArcApp<H> {
                 self.reference.qdd_rad_s2[first + c] = 0.0;
             }
         }
+        self.playing = playing;
         match self.config.mode {
-            ControlMode::ComputedTorque => {
+            ControlMode::ComputedTorque if playing => {
                 let q: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].q_rad());
                 let qd: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].qd_rad_s());
                 let (qm, qdm) = mix_state(self.config.board, &q[..n], &qd[..n], &self.reference);
@@ -311,7 +316,7 @@ impl<H: BoardIo> ArcApp<H> {
                 }
             }
             mode => {
-                let tau = if mode == ControlMode::CascadeModelFeedforward {
+                let tau = if mode != ControlMode::Cascade {
                     let mut t = self.arm.inverse_dynamics(
                         &self.reference.q_rad,
                         &self.reference.qd_rad_s,

@@ -559,3 +559,54 @@ impl ForceSensor for PumaPlant {
         self.contact_force_base_n
     }
 }
+
+/// One board's port onto a simulated arm shared by both boards (no foreign-joint
+/// stand-in: the other board drives its own joints through its own port). The plant
+/// integrates to the latest latch time of either board.
+#[derive(Clone, Copy, Debug)]
+pub struct SharedArmPort<'a> {
+    /// The shared arm.
+    pub plant: &'a core::cell::RefCell<PumaPlant>,
+    /// Which joints this port's channels map to.
+    pub board: BoardId,
+}
+
+impl SharedArmPort<'_> {
+    fn joint(&self, axis: usize) -> Option<usize> {
+        (axis < self.board.axes()).then(|| self.board.first_joint() + axis)
+    }
+}
+
+impl EncoderInput for SharedArmPort<'_> {
+    fn latch(&mut self, now_us: u64) {
+        self.plant.borrow_mut().latch(now_us);
+    }
+    fn counts(&self, axis: usize) -> i32 {
+        self.joint(axis)
+            .map_or(0, |j| self.plant.borrow().counts(j))
+    }
+}
+
+impl CurrentOutput for SharedArmPort<'_> {
+    fn set_current_a(&mut self, axis: usize, current_a: f64) {
+        if let Some(j) = self.joint(axis) {
+            self.plant.borrow_mut().set_current_a(j, current_a);
+        }
+    }
+    fn set_brake(&mut self, axis: usize, engaged: bool) {
+        if let Some(j) = self.joint(axis) {
+            self.plant.borrow_mut().brake[j] = engaged;
+        }
+    }
+}
+
+impl IndexSensor for SharedArmPort<'_> {
+    fn index_pulse(&self, axis: usize) -> bool {
+        self.joint(axis)
+            .is_some_and(|j| self.plant.borrow().index_pulse(j))
+    }
+    fn potentiometer_rad(&self, axis: usize) -> f64 {
+        self.joint(axis)
+            .map_or(0.0, |j| self.plant.borrow().potentiometer_rad(j))
+    }
+}
