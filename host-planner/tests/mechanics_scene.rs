@@ -176,3 +176,40 @@ fn demo_interval_rotates_the_ball() {
     );
     assert!(r.sum_fn().is_some(), "{:?}", r.forces);
 }
+
+#[test]
+fn sliding_finger_force_follows_the_sliding_direction() {
+    let s = Scene::demo();
+    let m = Mechanics::new(&s);
+    let g = m.initial_state();
+    let opts = IntervalOptions {
+        friction: host_planner::forces::Friction::Cone,
+        solver: host_planner::forces::Solver::Clarabel,
+        ..Default::default()
+    };
+    // Finger 0 slides along the contact-frame y axis (horizontal here): its force is on
+    // the cone boundary along that direction, the other two hold the ball.
+    let motion = RelativeMotion::SlideY(0.003);
+    let r = m.evaluate_interval(
+        &g,
+        &[motion, RelativeMotion::None, RelativeMotion::None],
+        &s.object.pose_world,
+        &opts,
+    );
+    let tr = m
+        .kin
+        .integrate_trace(&g.contacts[0].state, motion, 1.0, 20, 4);
+    let dir = tr.motion_y;
+    let Ok(ForceOutcome::Optimal(sol)) = &r.forces else {
+        panic!("{:?}", r.forces);
+    };
+    let fr = m.kin.frame(&r.end.contacts[0].state);
+    let f0 = sol.f_n[0];
+    let fn0 = -f0.dot(&fr.n);
+    let ft = f0 - fr.n * f0.dot(&fr.n);
+    assert!(fn0 > 0.0);
+    assert!(
+        (ft - dir * (s.contacts[0].mu * fn0)).norm() < 1e-6 * (1.0 + fn0),
+        "{ft:?} vs {dir:?}"
+    );
+}
