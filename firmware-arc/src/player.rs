@@ -1,9 +1,11 @@
 //! Plan player: reads the committed plan in place and interpolates this arm's joint
 //! angles at the trajectory rate (1 kHz).
 //!
-//! Interpolation is linear between plan steps (the rate feed-forward is the segment
-//! slope, the acceleration zero); before the first step it holds the first step,
-//! after the last it holds the last. Plan time starts at the sync tick of
+//! Interpolation is a cubic Hermite spline through the plan steps (Catmull-Rom knot
+//! rates `(q_{i+1} - q_{i-1}) / (t_{i+1} - t_{i-1})`, zero at the first and last step:
+//! a plan starts and ends at rest), so angle and rate are continuous and the
+//! acceleration feed-forward is piecewise linear. Before the first step it holds the
+//! first step, after the last it holds the last. Plan time starts at the sync tick of
 //! `StartAtTick`, extrapolated with the local clock from the latest sync
 //! (`start_us = sync.at_us - (sync.tick - start_tick) * sync_period_us`).
 
@@ -39,6 +41,26 @@ impl std::error::Error for PlayerError {}
 struct Knot {
     t_s: f64,
     q_rad: [f64; 6],
+}
+
+/// Cubic Hermite segment of length `h` (s) at `s` in [0, 1]: angle, rate, acceleration.
+fn hermite(qa: f64, va: f64, qb: f64, vb: f64, h: f64, s: f64) -> (f64, f64, f64) {
+    let (s2, s3) = (s * s, s * s * s);
+    let q = (2.0 * s3 - 3.0 * s2 + 1.0) * qa
+        + (s3 - 2.0 * s2 + s) * h * va
+        + (-2.0 * s3 + 3.0 * s2) * qb
+        + (s3 - s2) * h * vb;
+    let qd = ((6.0 * s2 - 6.0 * s) * qa
+        + (3.0 * s2 - 4.0 * s + 1.0) * h * va
+        + (-6.0 * s2 + 6.0 * s) * qb
+        + (3.0 * s2 - 2.0 * s) * h * vb)
+        / h;
+    let qdd = ((12.0 * s - 6.0) * qa
+        + (6.0 * s - 4.0) * h * va
+        + (-12.0 * s + 6.0) * qb
+        + (6.0 * s - 2.0) * h * vb)
+        / (h * h);
+    (q, qd, qdd)
 }
 
 impl From<&PlanStep> for Knot {
@@ -94,8 +116,10 @@ pub struct PlanPlayer {
     pause_began_us: u64,
     index: u32,
     next_offset: usize,
+    p: Knot,
     a: Knot,
     b: Knot,
+    n: Knot,
     t_s: f64,
 }
 
@@ -122,8 +146,10 @@ impl PlanPlayer {
             pause_began_us: 0,
             index: 0,
             next_offset: 0,
+            p: k,
             a: k,
             b: k,
+            n: k,
             t_s: 0.0,
         }
     }
@@ -174,16 +200,23 @@ impl PlanPlayer {
     /// Arm: start when the sync tick reaches `start_tick`.
     pub fn arm(&mut self, plan: &[u8], start_tick: u32) -> Result<(), PlayerError> {
         let info = self.checked_info(plan)?;
-        let (s0, off) = decode_step(plan, info.steps_offset)?;
+        let (s0, mut off) = decode_step(plan, info.steps_offset)?;
         self.a = Knot::from(&s0);
+        self.p = self.a;
+        self.b = self.a;
+        self.n = self.a;
         if info.step_count > 1 {
-            let (s1, off1) = decode_step(plan, off)?;
+            let (s1, o) = decode_step(plan, off)?;
             self.b = Knot::from(&s1);
-            self.next_offset = off1;
-        } else {
-            self.b = self.a;
-            self.next_offset = off;
+            self.n = self.b;
+            off = o;
         }
+        if info.step_count > 2 {
+            let (s2, o) = decode_step(plan, off)?;
+            self.n = Knot::from(&s2);
+            off = o;
+        }
+        self.next_offset = off;
         self.index = 0;
         self.start_tick = start_tick;
         self.start_us = None;
@@ -259,34 +292,56 @@ impl PlanPlayer {
             return false;
         };
         while t >= self.b.t_s && self.index + 2 < info.step_count {
-            match decode_step(plan, self.next_offset) {
-                Ok((s, off)) => {
-                    self.a = self.b;
-                    self.b = Knot::from(&s);
-                    self.next_offset = off;
-                    self.index += 1;
-                }
-                Err(_) => {
-                    self.state = ExecState::Aborted;
-                    return false;
+            self.p = self.a;
+            self.a = self.b;
+            self.b = self.n;
+            self.index += 1;
+            if self.index + 2 < info.step_count {
+                match decode_step(plan, self.next_offset) {
+                    Ok((s, off)) => {
+                        self.n = Knot::from(&s);
+                        self.next_offset = off;
+                    }
+                    Err(_) => {
+                        self.state = ExecState::Aborted;
+                        return false;
+                    }
                 }
             }
         }
         self.t_s = t;
-        let dt = self.b.t_s - self.a.t_s;
+        let h = self.b.t_s - self.a.t_s;
         let moving = self.state == ExecState::Running;
+        let first = self.index == 0;
+        let last = self.index + 2 >= info.step_count;
         for i in 0..6 {
-            let (q, qd) = if t >= self.b.t_s || dt <= 0.0 {
-                (self.b.q_rad[i], 0.0)
+            let (q, qd, qdd) = if t >= self.b.t_s || h <= 0.0 {
+                (self.b.q_rad[i], 0.0, 0.0)
             } else if t <= self.a.t_s {
-                (self.a.q_rad[i], 0.0)
+                (self.a.q_rad[i], 0.0, 0.0)
             } else {
-                let slope = (self.b.q_rad[i] - self.a.q_rad[i]) / dt;
-                (self.a.q_rad[i] + slope * (t - self.a.t_s), slope)
+                let va = if first {
+                    0.0
+                } else {
+                    (self.b.q_rad[i] - self.p.q_rad[i]) / (self.b.t_s - self.p.t_s)
+                };
+                let vb = if last {
+                    0.0
+                } else {
+                    (self.n.q_rad[i] - self.a.q_rad[i]) / (self.n.t_s - self.a.t_s)
+                };
+                hermite(
+                    self.a.q_rad[i],
+                    va,
+                    self.b.q_rad[i],
+                    vb,
+                    h,
+                    (t - self.a.t_s) / h,
+                )
             };
             out.q_rad[i] = q;
             out.qd_rad_s[i] = if moving { qd } else { 0.0 };
-            out.qdd_rad_s2[i] = 0.0;
+            out.qdd_rad_s2[i] = if moving { qdd } else { 0.0 };
         }
         if moving && t >= self.b.t_s {
             self.index = info.step_count - 1;

@@ -82,7 +82,7 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
     );
     assert!(done, "ExecStatus Done reported");
     assert!(errs.len() > 400);
-    assert!(rms < 2e-4 && max < 1e-3, "rms {rms} max {max}");
+    assert!(rms < 1e-4 && max < 5e-4, "rms {rms} max {max}");
     // The arm itself (not just the telemetry) ended at the last step.
     for c in 0..4 {
         let q = node.app().hw().plant.q_rad[c];

@@ -147,21 +147,6 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
             .unwrap();
     }
     step(&mut rig, &mut n1, &mut n2, &mut port2, 1_200_000);
-    for n in [&n1, &n2] {
-        let axes: Vec<_> = (0..4)
-            .filter_map(|c| {
-                n.app()
-                    .axis(c)
-                    .map(|a| (a.state(), a.is_homed(), a.moving(), a.faults()))
-            })
-            .collect();
-        println!(
-            "state {:?} drive {:?} faults {:?} axes {axes:?}",
-            n.state(),
-            n.drive(),
-            n.faults()
-        );
-    }
     assert!(
         n1.app().ready_for_motion() && n2.app().ready_for_motion(),
         "both homed"
@@ -202,7 +187,7 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
     println!("max tracking error per joint from telemetry {err:?}, samples {count:?}");
     for j in 0..6 {
         assert!(count[j] > 80, "joint {j} telemetry");
-        assert!(err[j] < 3e-3, "joint {j}: {}", err[j]);
+        assert!(err[j] < 5e-4, "joint {j}: {}", err[j]);
         let q = arm.borrow().q_rad[j];
         assert!((q - q_of(j, T_TOTAL)).abs() < 5e-4, "joint {j} ends at {q}");
     }
