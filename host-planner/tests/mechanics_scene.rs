@@ -213,3 +213,34 @@ fn sliding_finger_force_follows_the_sliding_direction() {
         "{ft:?} vs {dir:?}"
     );
 }
+
+#[test]
+fn table_carries_the_box_before_the_lift() {
+    let s = Scene::load(&examples_dir().join("box-lift.toml")).unwrap();
+    let m = Mechanics::new(&s);
+    let g = m.initial_state();
+    let table = m.table_support_contacts(&s.object.pose_world, 5e-4);
+    assert_eq!(table.len(), 4, "four bottom corners of the rounded box");
+    let mut fc = m.force_contacts(&g.contacts, &[]).unwrap();
+    fc.extend(table);
+    let w = m.load_wrench(&s.object.pose_world, &[0.0; 6]);
+    let out = host_planner::forces::solve(
+        &fc,
+        &w,
+        host_planner::forces::Friction::Pyramid4,
+        host_planner::forces::Solver::Simplex,
+    )
+    .unwrap();
+    let sol = out.solution().unwrap();
+    // The cheapest equilibrium lets the table carry the weight, fingers idle.
+    assert!(
+        (sol.sum_fn - s.object.mass_kg * 9.81).abs() < 1e-9,
+        "{}",
+        sol.sum_fn
+    );
+    assert!(sol.f_n[..3].iter().all(|f| f.norm() < 1e-9));
+    // Lifted by 1 mm: no table contact.
+    let mut up = s.object.pose_world;
+    up.pos_m.z += 1e-3;
+    assert!(m.table_support_contacts(&up, 5e-4).is_empty());
+}

@@ -155,6 +155,68 @@ impl IntervalResult {
     }
 }
 
+/// Extreme points of `shape` (object frame) in the direction `d` (unit), those within
+/// `tol_m` of the extreme support value.
+pub fn support_points(shape: &crate::contact::Shape, d: &Vec3, tol_m: f64) -> Vec<Vec3> {
+    use crate::contact::Shape;
+    let pick = |cands: Vec<Vec3>, offset: f64| -> Vec<Vec3> {
+        let best = cands
+            .iter()
+            .map(|p| p.dot(d))
+            .fold(f64::NEG_INFINITY, f64::max);
+        cands
+            .into_iter()
+            .filter(|p| p.dot(d) >= best - tol_m)
+            .map(|p| p + d * offset)
+            .collect()
+    };
+    match shape {
+        Shape::Sphere { radius_m } => vec![d * *radius_m],
+        Shape::Ellipsoid { semi_axes_m: a } => {
+            let a2 = Vec3::new(a[0] * a[0], a[1] * a[1], a[2] * a[2]);
+            let q = a2.component_mul(d);
+            vec![q / d.dot(&q).sqrt()]
+        }
+        Shape::RoundedBox {
+            half_extents_m: h,
+            edge_radius_m: r,
+        } => {
+            let hi = Vec3::from(*h) - Vec3::repeat(*r);
+            let corners = (0..8)
+                .map(|i| {
+                    Vec3::new(
+                        if i & 1 == 0 { -hi.x } else { hi.x },
+                        if i & 2 == 0 { -hi.y } else { hi.y },
+                        if i & 4 == 0 { -hi.z } else { hi.z },
+                    )
+                })
+                .collect();
+            let mut v = pick(corners, *r);
+            v.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
+            v
+        }
+        Shape::Cylinder {
+            radius_m,
+            half_height_m,
+        } => {
+            let rim = (0..64)
+                .map(|j| {
+                    let a = std::f64::consts::TAU * (j % 32) as f64 / 32.0;
+                    let z = if j < 32 {
+                        *half_height_m
+                    } else {
+                        -half_height_m
+                    };
+                    Vec3::new(radius_m * a.cos(), radius_m * a.sin(), z)
+                })
+                .collect();
+            pick(rim, 0.0)
+        }
+        Shape::Polyhedron(p) => pick(p.vertices.clone(), 0.0),
+        Shape::Plane => Vec::new(),
+    }
+}
+
 /// SE(3) interpolation: position linear, rotation slerp, `s` in [0, 1].
 pub fn interpolate_pose(a: &Pose, b: &Pose, s: f64) -> Pose {
     use nalgebra::{Rotation3, UnitQuaternion};
@@ -228,6 +290,43 @@ impl<'a> Mechanics<'a> {
                 }
             })
             .collect()
+    }
+
+    /// Support contacts of the table (the additional contact surface) on the object at
+    /// `object_world`, object frame, friction `friction.object_table`: the object's
+    /// lowest points towards the table top (within `tol_m` of the lowest; vertices of a
+    /// polyhedron, corners of a rounded box's inner box, 32 rim points per cylinder cap,
+    /// the single support point of spheres and ellipsoids) if that lowest point lies
+    /// within `tol_m` of the table plane and inside the top's extent. Empty without a
+    /// table or when the object is lifted. Append them to [`Mechanics::force_contacts`]
+    /// to let the table carry load in the LP.
+    pub fn table_support_contacts(&self, object_world: &Pose, tol_m: f64) -> Vec<ForceContact> {
+        let Some(t) = &self.scene.table else {
+            return Vec::new();
+        };
+        // Table normal (up) and top point in the object frame.
+        let inv = object_world.inverse();
+        let up = inv.rot * t.pose_world.rot.column(2).into_owned();
+        let top = inv.transform_point(&t.pose_world.pos_m);
+        let d = -up; // direction of the table from the object
+        let pts = support_points(&self.scene.object.shape, &d, tol_m);
+        let mut out = Vec::new();
+        for p in pts {
+            let gap = (p - top).dot(&up);
+            let in_table = t
+                .pose_world
+                .inverse()
+                .transform_point(&object_world.transform_point(&p));
+            if gap.abs() <= tol_m
+                && in_table.x.abs() <= t.half_extents_m[0]
+                && in_table.y.abs() <= t.half_extents_m[1]
+                && let Ok(c) =
+                    ForceContact::checked(out.len(), p, up, None, self.scene.friction.object_table)
+            {
+                out.push(c);
+            }
+        }
+        out
     }
 
     /// External wrench on the object at pose `object_world`: gravity (world) plus
