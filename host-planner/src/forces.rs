@@ -262,7 +262,19 @@ pub fn solve(
     }
     match solver {
         Solver::Simplex => solve_simplex(contacts, wrench, friction),
-        Solver::Clarabel => solve_clarabel(contacts, wrench, friction, false).map(|r| r.0),
+        Solver::Clarabel => match solve_clarabel(contacts, wrench, friction, false) {
+            Ok(r) => Ok(r.0),
+            // clarabel sometimes stalls on infeasible problems without a certificate:
+            // decide with the (always feasible) elastic problem.
+            Err(ForceError::Solver(msg)) => {
+                let tol = 1e-6 * (1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs())));
+                match equilibrium_gap(contacts, wrench, friction) {
+                    Ok(gap) if gap > tol => Ok(ForceOutcome::Infeasible),
+                    _ => Err(ForceError::Solver(msg)),
+                }
+            }
+            Err(e) => Err(e),
+        },
         Solver::Microlp => solve_microlp(contacts, wrench, friction),
     }
 }

@@ -213,12 +213,11 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
         }
         let b = match solve(&c, &w, fr, Solver::Clarabel) {
             Ok(b) => b,
-            Err(_) => {
-                // clarabel stalls on some infeasible problems (no certificate); the
-                // elastic problem (always feasible) decides independently.
+            Err(e) => {
+                // solve() falls back to the elastic problem when clarabel stalls on
+                // an infeasible problem (14 of these 2000 without the fallback).
+                eprintln!("case {i}: clarabel {e}");
                 no_verdict += 1;
-                let gap = equilibrium_gap(&c, &w, fr).unwrap();
-                assert_eq!(gap > 1e-6, a.solution().is_none(), "case {i}: gap {gap}");
                 continue;
             }
         };
@@ -239,7 +238,7 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
     }
     assert_eq!(mismatch, 0, "feasibility verdicts differ");
     assert!(
-        no_verdict <= n / 50,
+        no_verdict == 0,
         "{no_verdict} cases without a clarabel verdict"
     );
     assert!(
