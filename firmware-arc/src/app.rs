@@ -18,7 +18,11 @@
 //! (`enter_safe_state` or drive state `Fault`), so `ClearFaults` works with the
 //! existing shell.
 
-use crate::axis::{Axis, AxisError, AxisInput, AxisLimits, AxisState, CascadeGains, HomingMethod};
+use crate::adaptive::{AdaptiveConfig, SelfTuning};
+use crate::axis::{
+    Axis, AxisError, AxisInput, AxisLimits, AxisState, CascadeGains, DEFAULT_OMEGA_V_RAD_S,
+    HomingMethod,
+};
 use crate::ctc::{ComputedTorque, CtcGains, JointReference, mix_state};
 use crate::drive::{AxisDrive, PUMA_NOMINAL_Q_RAD, puma560_drives};
 use crate::hw::{BoardIo, CHANNELS};
@@ -67,6 +71,9 @@ pub struct ArcConfig {
     pub foreign_q_rad: [f64; 6],
     /// Largest distance between the axes and the plan's first step at start, rad.
     pub start_tolerance_rad: f64,
+    /// Run the self-tuning regulator ([`crate::adaptive`]) on every enabled axis in
+    /// the cascade modes: the velocity-loop gains follow the identified inertia.
+    pub adaptive: bool,
 }
 
 impl ArcConfig {
@@ -83,6 +90,7 @@ impl ArcConfig {
             ctc_omega_rad_s: 2.0 * core::f64::consts::PI * 8.0,
             foreign_q_rad: PUMA_NOMINAL_Q_RAD,
             start_tolerance_rad: 0.05,
+            adaptive: false,
         }
     }
 }
@@ -96,6 +104,7 @@ pub struct ArcApp<H: BoardIo> {
     config: ArcConfig,
     arm: Puma560,
     axes: [Axis; CHANNELS],
+    tuners: [SelfTuning; CHANNELS],
     max_current_a: [f64; CHANNELS],
     ctc: ComputedTorque,
     player: PlanPlayer,
@@ -128,6 +137,13 @@ impl<H: BoardIo> ArcApp<H> {
             let d: AxisDrive = drives[j];
             Axis::new(d, CascadeGains::default_for(&d), config.limits, dt)
         });
+        let tuners = core::array::from_fn(|c: usize| {
+            let a: &Axis = &axes[c];
+            SelfTuning::new(
+                a,
+                AdaptiveConfig::new(a.drive.inertia_nominal_kgm2, DEFAULT_OMEGA_V_RAD_S),
+            )
+        });
         let max_current_a = core::array::from_fn(|c| {
             drives[(config.board.first_joint() + c).min(5)].current_limit_a
         });
@@ -140,6 +156,7 @@ impl<H: BoardIo> ArcApp<H> {
             config,
             arm,
             axes,
+            tuners,
             max_current_a,
             ctc: ComputedTorque::new(CtcGains::bandwidth(config.ctc_omega_rad_s, 1.0)),
             player: PlanPlayer::new(),
@@ -182,6 +199,10 @@ impl<H: BoardIo> ArcApp<H> {
     pub fn axis_mut(&mut self, c: usize) -> Option<&mut Axis> {
         let n = self.n();
         self.axes[..n].get_mut(c)
+    }
+    /// Self-tuning regulator of channel `c` (active with [`ArcConfig::adaptive`]).
+    pub fn tuner(&self, c: usize) -> Option<&SelfTuning> {
+        self.tuners[..self.n()].get(c)
     }
     /// Plan player.
     pub fn player(&self) -> &PlanPlayer {
@@ -263,6 +284,9 @@ impl<H: BoardIo> ArcApp<H> {
             } else {
                 a.control()
             };
+            if self.config.adaptive && !torque_mode && a.state() == AxisState::Enabled {
+                self.tuners[c].update(a);
+            }
             let brake = a.braked();
             let f = a.faults();
             self.hw.set_brake(c, brake);

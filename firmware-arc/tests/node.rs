@@ -76,6 +76,12 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
     }
     let max = errs.iter().cloned().fold(0.0, f64::max);
     let rms = rms(&errs);
+    let tuner = node.app().tuner(1).unwrap();
+    println!(
+        "tuner: {} updates, {} resets",
+        tuner.updates(),
+        tuner.resets()
+    );
     println!(
         "{} telemetry samples, tracking error RMS {rms:.2e} rad, max {max:.2e} rad",
         errs.len()
@@ -91,4 +97,75 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
             "joint {c} at {q}"
         );
     }
+}
+
+/// Tracking RMS (rad, from telemetry) and the final joint-2 inertia estimate of a
+/// board with a 5 kg payload its model does not know.
+fn payload_run(adaptive: bool) -> (f64, f64, f64) {
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let mut config = firmware_arc::app::ArcConfig::new(firmware_arc::plant::BoardId::Arm0to3);
+    config.adaptive = adaptive;
+    config.homing = firmware_arc::axis::HomingMethod::Potentiometer;
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let mut node = arc_node_with(q0, config, &mut a, &mut b);
+    node.app_mut().hw_mut().plant.arm.links[5].mass_kg += 5.0;
+    let j_true = node.app().hw().plant.arm.mass_matrix(&q0, true)[(1, 1)];
+    let mut rig = NodeRig::new();
+    rig.run(&mut node, 20_000);
+    let amp = [0.3, -0.2, 0.25, 0.4];
+    let plan = smooth_plan(q0, amp, 0.8, 1.0);
+    rig.upload(&mut node, &plan.encode().unwrap());
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 100_000);
+    assert!(node.app().ready_for_motion());
+    let start_tick = rig.tick + 3;
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick {
+        tick: start_tick,
+    }));
+    rig.received.clear();
+    rig.run(&mut node, 1_100_000);
+    assert!(node.faults().is_empty(), "{:?}", node.faults());
+    let t0_us = rig
+        .sync_sent_us
+        .iter()
+        .find(|(t, _)| *t == start_tick)
+        .unwrap()
+        .1;
+    let errs: Vec<f64> = rig
+        .received
+        .iter()
+        .filter_map(|r| match r.message() {
+            Ok(Message::Telemetry(Telemetry::Axis {
+                axis,
+                position_urad,
+                ..
+            })) => {
+                let t = (r.at_us as f64 - t0_us as f64) * 1e-6;
+                (t >= 0.0).then(|| {
+                    (position_urad as f64 * 1e-6 - plan_interp(&plan, axis as usize, t)).abs()
+                })
+            }
+            _ => None,
+        })
+        .collect();
+    let j_hat = node.app().tuner(1).unwrap().model().inertia_kgm2;
+    (rms(&errs), j_hat, j_true)
+}
+
+/// The same host flow with a 5 kg payload the board's model does not know, with and
+/// without the self-tuning regulator: both track within 3e-4 rad RMS, and the
+/// identified shoulder inertia (joint 2) moves from the nominal value towards the
+/// true one (at least half way).
+#[test]
+fn adaptive_board_with_an_unknown_payload() {
+    let (rms_fixed, _, _) = payload_run(false);
+    let (rms_ad, j_hat, j_true) = payload_run(true);
+    let j_nominal = firmware_arc::drive::puma560_drives(&robot_model::Puma560::standard())[1]
+        .inertia_nominal_kgm2;
+    println!(
+        "payload 5 kg: tracking RMS fixed {rms_fixed:.2e}, adaptive {rms_ad:.2e} rad; joint 2 inertia nominal {j_nominal:.2}, true {j_true:.2} (at the start pose), estimate {j_hat:.2} kg m^2"
+    );
+    assert!(rms_fixed < 3e-4 && rms_ad < 3e-4);
+    assert!(j_hat - j_nominal > 0.5 * (j_true - j_nominal), "{j_hat}");
 }
