@@ -7,7 +7,8 @@
 //! ```
 //!
 //! Run it with N and 2N and divide the difference of the totals by N (removes the
-//! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc` (6 joints).
+//! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc` (6 joints); `sizes`
+//! prints the memory footprint of the board application and the plant.
 
 use firmware_arc::bench_support::{AdaptiveFixture, CascadeFixture, CtcFixture};
 use std::hint::black_box;
@@ -36,8 +37,18 @@ fn main() {
                 acc += black_box(f.update());
             }
         }
+        "sizes" => {
+            use firmware_arc::{ArcApp, SimBoard, axis::Axis, plant::PumaPlant};
+            println!(
+                "size_of: ArcApp<SimBoard> {} B, SimBoard {} B, PumaPlant {} B, Axis {} B",
+                core::mem::size_of::<ArcApp<SimBoard>>(),
+                core::mem::size_of::<SimBoard>(),
+                core::mem::size_of::<PumaPlant>(),
+                core::mem::size_of::<Axis>()
+            );
+        }
         other => {
-            eprintln!("unknown kind {other}: cascade | adaptive | ctc");
+            eprintln!("unknown kind {other}: cascade | adaptive | ctc | sizes");
             std::process::exit(2);
         }
     }
