@@ -165,7 +165,10 @@ fn force_within_5_percent_while_free_directions_track() {
         .iter()
         .max_by(|a, b| (a.1 - F_PRESS).abs().total_cmp(&(b.1 - F_PRESS).abs()))
         .unwrap();
-    println!("worst force sample at t = {:.3} s: {:.3} N", worst.0, worst.1);
+    println!(
+        "worst force sample at t = {:.3} s: {:.3} N",
+        worst.0, worst.1
+    );
     let plain = run(false);
     println!(
         "force error max {f_err:.3} N ({:.2} %), x error {:.3} mm, y error {:.3} mm; torque change across the switch {:.3} N m (uninitialised {:.3})",
