@@ -98,7 +98,9 @@ pub struct AsaParams {
     pub t_heat: f64,
     /// Evaluations per heating period.
     pub heat_len: usize,
-    /// Rejected moves in a row that make a freeze phase stop at a local minimum.
+    /// Rejected moves in a row that make a freeze phase stop at a local minimum (0: the
+    /// neighbourhood size, i.e. a true local minimum of the one-move neighbourhood, since
+    /// the freeze phase tries the moves in a random permutation).
     pub patience: usize,
     /// Fraction of equal elements that makes V "close" to a remembered minimum (0.9).
     pub similarity: f64,
@@ -107,9 +109,9 @@ pub struct AsaParams {
 impl Default for AsaParams {
     fn default() -> Self {
         Self {
-            t_heat: 1.0,
-            heat_len: 8,
-            patience: 30,
+            t_heat: 0.2,
+            heat_len: 5,
+            patience: 0,
             similarity: 0.9,
         }
     }
@@ -127,7 +129,7 @@ pub struct SaParams {
 impl Default for SaParams {
     fn default() -> Self {
         Self {
-            t0: 2.0,
+            t0: 0.5,
             t_end: 0.01,
         }
     }
@@ -758,7 +760,11 @@ pub fn run(
     let mut cur = p.evaluate_from(&v0, None, 0);
     let mut best = cur.clone();
     let mut trace = vec![(1, cur.energy, best.energy)];
-    let mut asa = AsaController::new(p.options().asa);
+    let mut asa_params = p.options().asa;
+    if asa_params.patience == 0 {
+        asa_params.patience = p.neighbourhood();
+    }
+    let mut asa = AsaController::new(asa_params);
     let sa = p.options().sa;
     let stall_limit = p.options().stall;
     let budget = budget.max(1);
@@ -767,6 +773,8 @@ pub fn run(
     let nb = p.neighbourhood();
     let mut scan = 0usize;
     let mut scanned = 0usize;
+    let mut perm: Vec<usize> = (0..nb).collect();
+    let mut perm_pos = 0usize;
     let done = |best: &Evaluated, used: usize, since: usize| {
         used >= budget
             || target.is_some_and(|t| best.energy <= t)
@@ -778,6 +786,16 @@ pub fn run(
             Algorithm::Greedy => {
                 let m = (scan + scanned) % nb;
                 scanned += 1;
+                m
+            }
+            // Freeze phase: stochastic descent over a random permutation of the
+            // neighbourhood (every move tried once before any repeats).
+            Algorithm::Accelerated if asa.freezing() => {
+                if perm_pos == 0 {
+                    shuffle(&mut perm, rng);
+                }
+                let m = perm[perm_pos];
+                perm_pos = (perm_pos + 1) % nb;
                 m
             }
             _ => p.random_move(rng),
@@ -829,6 +847,13 @@ pub fn run(
         simulated: p.simulated - s0,
         reheats: (asa.minimum_reheats, asa.memory_reheats),
         restart: 0,
+    }
+}
+
+fn shuffle(v: &mut [usize], rng: &mut impl Rng) {
+    for i in (1..v.len()).rev() {
+        let j = rng.random_range(0..=i);
+        v.swap(i, j);
     }
 }
 

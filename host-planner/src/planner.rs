@@ -185,6 +185,10 @@ pub struct Diagnostics {
     pub algorithm: String,
     /// Intervals per segment.
     pub intervals_per_segment: usize,
+    /// Bounding radius of the object, m (report drawings).
+    pub object_radius_m: f64,
+    /// Fingertip radius, m.
+    pub tip_radius_m: f64,
     /// Global planner figures.
     pub global: GlobalStats,
     /// Subgoal poses (goal included).
@@ -466,6 +470,8 @@ pub fn plan_scene(
         seed: lopts.seed,
         algorithm: lopts.algorithm.to_string(),
         intervals_per_segment: n,
+        object_radius_m: collision::parry_shape(&scene.object.shape).1,
+        tip_radius_m: scene.tip_radius_m(),
         global: global_stats,
         subgoals: gplan.subgoals.iter().map(|p| pose_record(&model_pose(p))).collect(),
         segments,

@@ -1,1 +1,445 @@
-//! Placeholder (issue 8, in progress).
+//! Reports of a planning run: SVG plots (plotters, SVG backend, no fonts needed) and a
+//! markdown summary.
+//!
+//! Files written to `out_dir`:
+//! * `energy.svg`: current and best energy per evaluation of every segment's best run;
+//! * `forces.svg`: contact force magnitude per contact and the LP objective per interval;
+//! * `trajectories.svg`: object centre and fingertip centres over time (world x, y, z);
+//! * `motion.svg`: a figure like the paper's Fig. 3: the motion sequence, one panel per
+//!   interval end, projected on the world x-y plane: object outline (bounding circle) with
+//!   its x axis as a radial line, fingertips as circles, contact force arrows;
+//! * `summary.md`: the figures as tables.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use protocol::plan::Plan;
+
+use crate::planner::Diagnostics;
+
+/// Report failures.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// File system.
+    #[error("report i/o: {0}")]
+    Io(#[from] std::io::Error),
+    /// Drawing.
+    #[error("plot {file}: {message}")]
+    Plot {
+        /// Which file.
+        file: String,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// The files written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportFiles {
+    /// Energy plot.
+    pub energy_svg: PathBuf,
+    /// Force plot.
+    pub forces_svg: PathBuf,
+    /// Trajectory plot.
+    pub trajectories_svg: PathBuf,
+    /// Motion sequence (Fig. 3).
+    pub motion_svg: PathBuf,
+    /// Summary tables.
+    pub summary_md: PathBuf,
+}
+
+impl ReportFiles {
+    /// All paths.
+    pub fn all(&self) -> [&Path; 5] {
+        [
+            &self.energy_svg,
+            &self.forces_svg,
+            &self.trajectories_svg,
+            &self.motion_svg,
+            &self.summary_md,
+        ]
+    }
+}
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(80, 80, 80),
+];
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-6);
+    (lo - pad, hi + pad)
+}
+
+fn plot_err(file: &Path) -> impl Fn(String) -> ReportError + '_ {
+    move |message| ReportError::Plot {
+        file: file.display().to_string(),
+        message,
+    }
+}
+
+fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let xmax = d
+        .segments
+        .iter()
+        .flat_map(|s| s.energy_trace.iter().map(|t| t.0 as f64))
+        .fold(1.0, f64::max);
+    let (ylo, yhi) = range(d.segments.iter().flat_map(|s| s.energy_trace.iter().map(|t| t.2)));
+    // Current energy can spike far above the best (infeasible moves): clip the axis.
+    let yhi = yhi.max(ylo + 1e-3) + (yhi - ylo);
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Energy per evaluation (best run of each segment)", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..xmax, ylo..yhi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("energy evaluations")
+        .y_desc("energy E(V)")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, s) in d.segments.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                s.energy_trace.iter().map(|t| (t.0 as f64, t.1.min(yhi))),
+                c.mix(0.35),
+            ))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(LineSeries::new(
+                s.energy_trace.iter().map(|t| (t.0 as f64, t.2)),
+                c.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("segment {} best (light: current)", s.index))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    let xmax = d.intervals.len().max(1) as f64;
+    let (_, yhi) = range(
+        d.intervals
+            .iter()
+            .flat_map(|i| i.forces_obj_n.iter().map(norm).chain([i.sum_fn_n])),
+    );
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Contact forces per interval (LP, eq. 1)", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..xmax, 0.0..yhi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("interval (all segments)")
+        .y_desc("force, N")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let k = d.intervals.iter().map(|i| i.forces_obj_n.len()).max().unwrap_or(0);
+    for c in 0..k {
+        let col = COLOURS[c % COLOURS.len()];
+        let finger = d.intervals.first().and_then(|i| i.fingers.get(c)).copied().unwrap_or(c);
+        chart
+            .draw_series(LineSeries::new(
+                d.intervals.iter().enumerate().filter_map(|(x, i)| {
+                    i.forces_obj_n.get(c).map(|f| (x as f64 + 1.0, norm(f)))
+                }),
+                col.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("|f| finger {finger}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        // Sliding intervals of this finger marked with a dot.
+        chart
+            .draw_series(d.intervals.iter().enumerate().filter_map(|(x, i)| {
+                (i.sliding_finger == Some(finger))
+                    .then(|| i.forces_obj_n.get(c).map(|f| Circle::new((x as f64 + 1.0, norm(f)), 4, col.filled())))
+                    .flatten()
+            }))
+            .map_err(|e| e.to_string())?;
+    }
+    let grey = COLOURS[5];
+    chart
+        .draw_series(LineSeries::new(
+            d.intervals.iter().enumerate().map(|(x, i)| (x as f64 + 1.0, i.sum_fn_n)),
+            grey.stroke_width(1),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("sum of normal forces (dots: sliding finger)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((3, 1));
+    let tmax = plan.steps.last().map_or(1.0, |s| s.t_s as f64).max(1e-3);
+    for (axis, area) in panels.iter().enumerate() {
+        let name = ["x", "y", "z"][axis];
+        // Object centre from the plan; fingertips (world) from the interval ends.
+        let obj: Vec<(f64, f64)> = plan
+            .steps
+            .iter()
+            .map(|s| (s.t_s as f64, s.object_pose_world.pos_m[axis] as f64))
+            .collect();
+        let k = d.intervals.iter().map(|i| i.tips_world_m.len()).max().unwrap_or(0);
+        let tips: Vec<Vec<(f64, f64)>> = (0..k)
+            .map(|c| {
+                d.intervals
+                    .iter()
+                    .filter_map(|i| i.tips_world_m.get(c).map(|p| (i.t_end_s, p[axis])))
+                    .collect()
+            })
+            .collect();
+        let (lo, hi) = range(
+            obj.iter()
+                .map(|p| p.1)
+                .chain(tips.iter().flat_map(|t| t.iter().map(|p| p.1))),
+        );
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("world {name} of object centre and fingertip centres"), ("sans-serif", 14))
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..tmax, lo..hi)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("t, s")
+            .y_desc(format!("{name}, m"))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let black = COLOURS[5];
+        chart
+            .draw_series(LineSeries::new(obj, black.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label("object")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(2)));
+        for (c, t) in tips.into_iter().enumerate() {
+            let col = COLOURS[c % COLOURS.len()];
+            chart
+                .draw_series(LineSeries::new(t, col))
+                .map_err(|e| e.to_string())?
+                .label(format!("tip {c}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let n = d.intervals.len().clamp(1, 12);
+    let cols = n.min(4);
+    let rows = n.div_ceil(cols);
+    let root = SVGBackend::new(path, (260 * cols as u32, 280 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((rows, cols));
+    // Evenly chosen intervals if there are more than 12.
+    let picks: Vec<usize> = (0..n)
+        .map(|p| if d.intervals.len() <= 12 { p } else { p * (d.intervals.len() - 1) / (n - 1) })
+        .collect();
+    let half = (d.object_radius_m + 3.0 * d.tip_radius_m).max(1e-3) * 1.3;
+    let fmax = d
+        .intervals
+        .iter()
+        .flat_map(|i| i.forces_world_n.iter().map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt()))
+        .fold(1e-9, f64::max);
+    let arrow_scale = 0.6 * half / fmax;
+    for (panel, &ii) in panels.iter().zip(&picks) {
+        let iv = &d.intervals[ii];
+        let c = iv.object_world.pos_m;
+        let mut chart = ChartBuilder::on(panel)
+            .caption(
+                format!(
+                    "seg {} int {} slide f{}",
+                    iv.segment,
+                    iv.interval,
+                    iv.sliding_finger.map_or("-".into(), |f| f.to_string())
+                ),
+                ("sans-serif", 13),
+            )
+            .margin(6)
+            .build_cartesian_2d(c[0] - half..c[0] + half, c[1] - half..c[1] + half)
+            .map_err(|e| e.to_string())?;
+        // Object outline and its x axis (rotation about world z shows as a radial line).
+        let ring: Vec<(f64, f64)> = (0..=48)
+            .map(|j| {
+                let a = std::f64::consts::TAU * j as f64 / 48.0;
+                (c[0] + d.object_radius_m * a.cos(), c[1] + d.object_radius_m * a.sin())
+            })
+            .collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(ring, BLACK)))
+            .map_err(|e| e.to_string())?;
+        let q = iv.object_world.quat_wxyz;
+        let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+        let xa = rot * nalgebra::Vector3::x();
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(c[0], c[1]), (c[0] + d.object_radius_m * xa.x, c[1] + d.object_radius_m * xa.y)],
+                BLACK,
+            )))
+            .map_err(|e| e.to_string())?;
+        for (k, tip) in iv.tips_world_m.iter().enumerate() {
+            let col = COLOURS[iv.fingers.get(k).copied().unwrap_or(k) % COLOURS.len()];
+            let tip_ring: Vec<(f64, f64)> = (0..=24)
+                .map(|j| {
+                    let a = std::f64::consts::TAU * j as f64 / 24.0;
+                    (tip[0] + d.tip_radius_m * a.cos(), tip[1] + d.tip_radius_m * a.sin())
+                })
+                .collect();
+            let sliding = iv.sliding_finger == iv.fingers.get(k).copied();
+            let style = if sliding { col.stroke_width(3) } else { col.stroke_width(1) };
+            chart
+                .draw_series(std::iter::once(PathElement::new(tip_ring, style)))
+                .map_err(|e| e.to_string())?;
+            if let (Some(p), Some(f)) = (iv.contact_points_world_m.get(k), iv.forces_world_n.get(k)) {
+                let e = (p[0] + f[0] * arrow_scale, p[1] + f[1] * arrow_scale);
+                let (dx, dy) = (e.0 - p[0], e.1 - p[1]);
+                let l = (dx * dx + dy * dy).sqrt().max(1e-12);
+                let (ux, uy) = (dx / l, dy / l);
+                let h = 0.25 * l.min(half * 0.3);
+                let head = |s: f64| (e.0 - h * (ux * 0.87 - s * uy * 0.5), e.1 - h * (uy * 0.87 + s * ux * 0.5));
+                chart
+                    .draw_series([
+                        PathElement::new(vec![(p[0], p[1]), e], col.stroke_width(2)),
+                        PathElement::new(vec![head(1.0), e, head(-1.0)], col.stroke_width(2)),
+                    ])
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+/// The markdown summary.
+pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Plan report: {}\n", d.scene);
+    let _ = writeln!(
+        s,
+        "Seed {}, optimiser {}, {} intervals per segment; {} plan steps over {:.2} s; total energy {:.3}; planning time {:.1} ms.\n",
+        d.seed,
+        d.algorithm,
+        d.intervals_per_segment,
+        plan.steps.len(),
+        plan.header.duration_s,
+        d.energy_total,
+        d.time_s * 1e3
+    );
+    let _ = writeln!(
+        s,
+        "Global planner: {} lattice poses, cost {:.4}, {} nodes expanded, {:.1} ms; {} subgoals.\n",
+        d.global.path_len,
+        d.global.cost,
+        d.global.expanded,
+        d.global.time_s * 1e3,
+        d.subgoals.len()
+    );
+    let _ = writeln!(s, "| segment | energy | evaluations | intervals simulated | time ms | reheats (minimum / memory) |");
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|");
+    for g in &d.segments {
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {} | {} | {:.1} | {} / {} |",
+            g.index, g.energy, g.evaluations, g.simulated, g.time_s * 1e3, g.reheats[0], g.reheats[1]
+        );
+    }
+    let _ = writeln!(s, "\n| segment | interval | t end s | sliding finger | motions V | sum f_n N | equilibrium residual | admissible |");
+    let _ = writeln!(s, "|---:|---:|---:|---:|---|---:|---:|:-:|");
+    for iv in &d.intervals {
+        let v = d
+            .segments
+            .get(iv.segment)
+            .and_then(|g| g.v.get(iv.interval))
+            .map(|r| r.join(" "))
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.2} | {} | {} | {:.3} | {:.1e} | {} |",
+            iv.segment,
+            iv.interval,
+            iv.t_end_s,
+            iv.sliding_finger.map_or("-".into(), |f| f.to_string()),
+            v,
+            iv.sum_fn_n,
+            iv.equilibrium_residual,
+            if iv.admissible { "yes" } else { "NO" }
+        );
+    }
+    s
+}
+
+/// Writes the report files into `out_dir` (created if missing).
+pub fn write_report(plan: &Plan, diagnostics: &Diagnostics, out_dir: &Path) -> Result<ReportFiles, ReportError> {
+    std::fs::create_dir_all(out_dir)?;
+    let files = ReportFiles {
+        energy_svg: out_dir.join("energy.svg"),
+        forces_svg: out_dir.join("forces.svg"),
+        trajectories_svg: out_dir.join("trajectories.svg"),
+        motion_svg: out_dir.join("motion.svg"),
+        summary_md: out_dir.join("summary.md"),
+    };
+    energy_svg(diagnostics, &files.energy_svg).map_err(plot_err(&files.energy_svg))?;
+    forces_svg(diagnostics, &files.forces_svg).map_err(plot_err(&files.forces_svg))?;
+    trajectories_svg(plan, diagnostics, &files.trajectories_svg)
+        .map_err(plot_err(&files.trajectories_svg))?;
+    motion_svg(diagnostics, &files.motion_svg).map_err(plot_err(&files.motion_svg))?;
+    std::fs::write(&files.summary_md, summary_markdown(plan, diagnostics))?;
+    Ok(files)
+}
+
+/// Writes the diagnostics as JSON (for `host-planner report PLAN`: the planner writes
+/// `PLAN.diag.json` next to the plan).
+pub fn write_diagnostics(diagnostics: &Diagnostics, path: &Path) -> std::io::Result<()> {
+    let json = serde_json::to_vec_pretty(diagnostics).map_err(std::io::Error::other)?;
+    crate::planner::write_atomic(path, &json)
+}
+
+/// Reads diagnostics JSON.
+pub fn read_diagnostics(path: &Path) -> std::io::Result<Diagnostics> {
+    let bytes = std::fs::read(path)?;
+    serde_json::from_slice(&bytes).map_err(std::io::Error::other)
+}

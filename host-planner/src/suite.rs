@@ -1,1 +1,321 @@
-//! Placeholder (issue 8, in progress).
+//! The benchmark suite (`host-planner bench`): every built-in scene planned for every
+//! seed, with success rate, planning-time percentiles and final energies, and the
+//! comparison of accelerated SA, plain SA and greedy on the first segment of every scene
+//! (same energy, same move set, same seed).
+
+use std::fmt;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::global::{self};
+use crate::local::{self, Algorithm, SegmentProblem};
+use crate::planner::{self, PlanOptions, SceneSpace, plan_scene};
+use crate::scene::Scene;
+use crate::scene::interval::Mechanics;
+
+/// The built-in scenes: (file name, TOML text).
+pub const SUITE: [(&str, &str); 5] = [
+    (
+        "examples/scenes/sphere-rotate.toml",
+        include_str!("../../examples/scenes/sphere-rotate.toml"),
+    ),
+    (
+        "examples/scenes/box-lift.toml",
+        include_str!("../../examples/scenes/box-lift.toml"),
+    ),
+    (
+        "examples/scenes/cylinder-turn.toml",
+        include_str!("../../examples/scenes/cylinder-turn.toml"),
+    ),
+    (
+        "examples/scenes/ellipsoid-regrasp.toml",
+        include_str!("../../examples/scenes/ellipsoid-regrasp.toml"),
+    ),
+    (
+        "examples/scenes/polyhedron.toml",
+        include_str!("../../examples/scenes/polyhedron.toml"),
+    ),
+];
+
+/// The parsed built-in scenes.
+pub fn suite_scenes() -> Vec<Scene> {
+    SUITE
+        .iter()
+        .map(|(f, t)| Scene::parse(f, t).expect("built-in scene is valid"))
+        .collect()
+}
+
+/// Suite options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SuiteOptions {
+    /// Planner options (the seed is replaced by each suite seed).
+    pub plan: PlanOptions,
+    /// Evaluation budget of the optimiser comparison (per algorithm and run).
+    pub compare_budget: usize,
+    /// Run the optimiser comparison.
+    pub compare: bool,
+}
+
+impl Default for SuiteOptions {
+    fn default() -> Self {
+        Self {
+            plan: PlanOptions::default(),
+            compare_budget: 1500,
+            compare: true,
+        }
+    }
+}
+
+/// One planning run of the suite.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneRun {
+    /// Scene name.
+    pub scene: String,
+    /// Seed.
+    pub seed: u64,
+    /// Planned successfully.
+    pub ok: bool,
+    /// Error message.
+    pub error: Option<String>,
+    /// End-to-end wall time, s.
+    pub time_s: f64,
+    /// Total energy.
+    pub energy: f64,
+    /// Segments.
+    pub segments: usize,
+    /// Per-segment local planner wall times, s.
+    pub segment_times_s: Vec<f64>,
+    /// Plan steps.
+    pub steps: usize,
+}
+
+/// The optimiser comparison on one scene's first segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// Scene name.
+    pub scene: String,
+    /// Seed.
+    pub seed: u64,
+    /// Plain SA: best energy after the budget.
+    pub plain_energy: f64,
+    /// Plain SA: evaluations used.
+    pub plain_evaluations: usize,
+    /// Accelerated SA: evaluations to reach the plain SA's energy (`None`: not within
+    /// the budget).
+    pub asa_evaluations_to_plain: Option<usize>,
+    /// Accelerated SA: best energy after the full budget.
+    pub asa_energy: f64,
+    /// Greedy: final energy.
+    pub greedy_energy: f64,
+    /// Greedy: evaluations until it stopped.
+    pub greedy_evaluations: usize,
+}
+
+impl Comparison {
+    /// `asa_evaluations_to_plain / plain_evaluations` (infinite if never reached).
+    pub fn ratio(&self) -> f64 {
+        self.asa_evaluations_to_plain
+            .map_or(f64::INFINITY, |e| e as f64 / self.plain_evaluations.max(1) as f64)
+    }
+}
+
+/// The suite's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteReport {
+    /// Every run.
+    pub runs: Vec<SceneRun>,
+    /// Fraction of successful runs.
+    pub success_rate: f64,
+    /// End-to-end time percentiles (50, 90, 100), s.
+    pub time_percentiles_s: [f64; 3],
+    /// Segment time percentiles (50, 90, 100), s.
+    pub segment_time_percentiles_s: [f64; 3],
+    /// Optimiser comparisons.
+    pub comparisons: Vec<Comparison>,
+    /// Median of [`Comparison::ratio`].
+    pub median_asa_ratio: f64,
+    /// Worst [`Comparison::ratio`].
+    pub max_asa_ratio: f64,
+}
+
+/// Percentile (nearest rank) of unsorted values.
+pub fn percentile(values: &[f64], p: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * v.len() as f64).ceil().max(1.0) as usize;
+    v[rank.min(v.len()) - 1]
+}
+
+/// Runs the comparison on the first segment of `scene`.
+pub fn compare_first_segment(scene: &Scene, options: &SuiteOptions, seed: u64) -> Option<Comparison> {
+    let mech = Mechanics::new(scene);
+    let state = mech.initial_state();
+    let space = SceneSpace::new(scene);
+    let g = global::plan(
+        &planner::object_pose(&scene.object.pose_world),
+        &planner::object_pose(&scene.object.goal_world),
+        &space,
+        &options.plan.global.unwrap_or_else(|| planner::global_options(scene)),
+    )
+    .ok()?;
+    let goal = planner::model_pose(g.subgoals.first()?);
+    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let mut opts = options.plan.local.clone();
+    opts.seed = seed;
+    opts.stall = 0;
+    let budget = options.compare_budget;
+    let go = |alg: Algorithm, target: Option<f64>| {
+        let mut p = SegmentProblem::new(&mech, state.clone(), &goal, reference.clone(), &opts).ok()?;
+        let mut rng = local::restart_rng(seed, 0);
+        Some(local::run(&mut p, alg, None, &mut rng, budget, target))
+    };
+    let plain = go(Algorithm::Plain, None)?;
+    let asa_full = go(Algorithm::Accelerated, None)?;
+    let greedy = go(Algorithm::Greedy, None)?;
+    let target = plain.best.energy;
+    let reach = asa_full
+        .trace
+        .iter()
+        .find(|(_, _, best)| *best <= target)
+        .map(|(e, _, _)| *e);
+    Some(Comparison {
+        scene: scene.name.clone(),
+        seed,
+        plain_energy: plain.best.energy,
+        plain_evaluations: plain.evaluations,
+        asa_evaluations_to_plain: reach,
+        asa_energy: asa_full.best.energy,
+        greedy_energy: greedy.best.energy,
+        greedy_evaluations: greedy.evaluations,
+    })
+}
+
+/// Runs the suite over the built-in scenes for every seed.
+pub fn run_suite(seeds: &[u64], options: &SuiteOptions) -> SuiteReport {
+    let scenes = suite_scenes();
+    let mut runs = Vec::new();
+    let mut comparisons = Vec::new();
+    for scene in &scenes {
+        for &seed in seeds {
+            let mut po = options.plan.clone();
+            po.local.seed = seed;
+            let t = Instant::now();
+            let r = plan_scene(scene, &po, &mut |_| {});
+            let time_s = t.elapsed().as_secs_f64();
+            runs.push(match r {
+                Ok(o) => SceneRun {
+                    scene: scene.name.clone(),
+                    seed,
+                    ok: true,
+                    error: None,
+                    time_s,
+                    energy: o.diagnostics.energy_total,
+                    segments: o.diagnostics.segments.len(),
+                    segment_times_s: o.diagnostics.segments.iter().map(|s| s.time_s).collect(),
+                    steps: o.plan.steps.len(),
+                },
+                Err(e) => SceneRun {
+                    scene: scene.name.clone(),
+                    seed,
+                    ok: false,
+                    error: Some(e.to_string()),
+                    time_s,
+                    energy: f64::NAN,
+                    segments: 0,
+                    segment_times_s: Vec::new(),
+                    steps: 0,
+                },
+            });
+            if options.compare
+                && let Some(c) = compare_first_segment(scene, options, seed)
+            {
+                comparisons.push(c);
+            }
+        }
+    }
+    let ok = runs.iter().filter(|r| r.ok).count();
+    let times: Vec<f64> = runs.iter().filter(|r| r.ok).map(|r| r.time_s).collect();
+    let seg: Vec<f64> = runs.iter().flat_map(|r| r.segment_times_s.clone()).collect();
+    let pct = |v: &[f64]| [percentile(v, 50.0), percentile(v, 90.0), percentile(v, 100.0)];
+    let ratios: Vec<f64> = comparisons.iter().map(Comparison::ratio).collect();
+    SuiteReport {
+        success_rate: ok as f64 / runs.len().max(1) as f64,
+        time_percentiles_s: pct(&times),
+        segment_time_percentiles_s: pct(&seg),
+        median_asa_ratio: percentile(&ratios, 50.0),
+        max_asa_ratio: ratios.iter().cloned().fold(f64::NAN, f64::max),
+        runs,
+        comparisons,
+    }
+}
+
+impl fmt::Display for SuiteReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "| scene | seed | ok | time ms | segments | median segment ms | energy | steps |")?;
+        writeln!(f, "|---|---:|:-:|---:|---:|---:|---:|---:|")?;
+        for r in &self.runs {
+            writeln!(
+                f,
+                "| {} | {} | {} | {:.1} | {} | {:.1} | {:.3} | {} |",
+                r.scene,
+                r.seed,
+                if r.ok { "yes" } else { "NO" },
+                r.time_s * 1e3,
+                r.segments,
+                percentile(&r.segment_times_s, 50.0) * 1e3,
+                r.energy,
+                r.steps
+            )?;
+            if let Some(e) = &r.error {
+                writeln!(f, "|   error: {e} | | | | | | | |")?;
+            }
+        }
+        writeln!(f)?;
+        writeln!(
+            f,
+            "success rate {:.1}% ({} runs); end-to-end time p50/p90/max {:.1}/{:.1}/{:.1} ms; segment time p50/p90/max {:.1}/{:.1}/{:.1} ms",
+            self.success_rate * 100.0,
+            self.runs.len(),
+            self.time_percentiles_s[0] * 1e3,
+            self.time_percentiles_s[1] * 1e3,
+            self.time_percentiles_s[2] * 1e3,
+            self.segment_time_percentiles_s[0] * 1e3,
+            self.segment_time_percentiles_s[1] * 1e3,
+            self.segment_time_percentiles_s[2] * 1e3,
+        )?;
+        if !self.comparisons.is_empty() {
+            writeln!(f)?;
+            writeln!(f, "First segment, same energy/moves/seed: plain SA vs accelerated SA vs greedy")?;
+            writeln!(f)?;
+            writeln!(f, "| scene | seed | plain SA energy (evals) | ASA evals to reach it | ratio | ASA energy | greedy energy (evals) |")?;
+            writeln!(f, "|---|---:|---:|---:|---:|---:|---:|")?;
+            for c in &self.comparisons {
+                writeln!(
+                    f,
+                    "| {} | {} | {:.3} ({}) | {} | {:.3} | {:.3} | {:.3} ({}) |",
+                    c.scene,
+                    c.seed,
+                    c.plain_energy,
+                    c.plain_evaluations,
+                    c.asa_evaluations_to_plain
+                        .map_or("not reached".to_string(), |e| e.to_string()),
+                    c.ratio(),
+                    c.asa_energy,
+                    c.greedy_energy,
+                    c.greedy_evaluations
+                )?;
+            }
+            writeln!(f)?;
+            writeln!(
+                f,
+                "ASA evaluations / plain SA evaluations: median {:.3}, worst {:.3} (goal <= 0.333)",
+                self.median_asa_ratio, self.max_asa_ratio
+            )?;
+        }
+        Ok(())
+    }
+}
