@@ -1,0 +1,119 @@
+//! The CiA 402-like axis state machine, typed errors and the position-limit monitor,
+//! on the single-axis plant.
+
+mod common;
+use common::*;
+use firmware_arc::axis::{
+    AntiWindup, Axis, AxisError, AxisLimits, AxisState, CascadeGains, HomingMethod,
+};
+use firmware_arc::hw::EncoderInput;
+use protocol::messages::Faults;
+
+#[test]
+fn no_motion_before_homing_then_potentiometer_homing() {
+    let mut rig = AxisRig::new(0, 0.3, AntiWindup::BackCalculation);
+    // A fresh axis on the same plant, not homed.
+    let d = rig.axis.drive;
+    let mut axis = Axis::new(
+        d,
+        CascadeGains::default_for(&d),
+        AxisLimits::default(),
+        1e-4,
+    );
+    assert_eq!(axis.state(), AxisState::Disabled);
+    assert_eq!(axis.set_target(0.3, 0.0, 0.0), Err(AxisError::NotHomed));
+    assert_eq!(axis.enable(), Err(AxisError::NotHomed));
+    assert_eq!(axis.move_to(0.4, 0.1), Err(AxisError::NotHomed));
+    assert_eq!(AxisError::NotHomed.fault(), Faults::NOT_HOMED);
+    axis.sense(&rig.input());
+    axis.home(HomingMethod::Potentiometer).unwrap();
+    assert_eq!(axis.state(), AxisState::Homing);
+    rig.sim.latch(rig.now_us + 100);
+    axis.sense(&rig.input());
+    assert_eq!(axis.state(), AxisState::Enabled);
+    assert!(axis.is_homed());
+    // Within the potentiometer's accuracy.
+    assert!((axis.q_rad() - 0.3).abs() < 5e-3, "{}", axis.q_rad());
+    assert_eq!(axis.set_target(10.0, 0.0, 0.0), Err(AxisError::OutOfLimits));
+    assert_eq!(
+        axis.set_target(f64::NAN, 0.0, 0.0),
+        Err(AxisError::NotFinite)
+    );
+    assert!(axis.set_target(0.31, 0.0, 0.0).is_ok());
+}
+
+#[test]
+fn quick_stop_ramps_to_zero_and_holds() {
+    let mut rig = AxisRig::new(0, 0.0, AntiWindup::BackCalculation);
+    rig.axis.move_to(1.0, 1.0).unwrap();
+    for _ in 0..3000 {
+        rig.tick();
+    }
+    let v0 = rig.sim.axes[0].qd_rad_s;
+    assert!((v0 - 1.0).abs() < 0.05, "moving at {v0}");
+    rig.axis.quick_stop();
+    assert_eq!(rig.axis.state(), AxisState::QuickStop);
+    assert_eq!(
+        rig.axis.set_target(0.5, 0.0, 0.0),
+        Err(AxisError::NotEnabled)
+    );
+    // 1 rad/s at 20 rad/s^2: the ramp ends after 50 ms; at rest 50 ms later.
+    for _ in 0..1000 {
+        rig.tick();
+    }
+    assert!(rig.axis.stopped());
+    assert!(rig.sim.axes[0].qd_rad_s.abs() < 0.02);
+    let q_hold = rig.q();
+    for _ in 0..2000 {
+        rig.tick();
+    }
+    assert!((rig.q() - q_hold).abs() < 1e-3, "holds");
+    // Enable again from quick stop: holding where it is.
+    rig.axis.enable().unwrap();
+    assert_eq!(rig.axis.state(), AxisState::Enabled);
+}
+
+#[test]
+fn position_limit_fault_stops_brakes_and_needs_reset() {
+    // Joint 1 near its upper limit (2.79 rad), pushed beyond it by an external torque
+    // larger than the current limit allows.
+    let mut rig = AxisRig::new(0, 2.75, AntiWindup::BackCalculation);
+    rig.sim.axes[0].disturbance_nm = 150.0;
+    let mut faulted_at = None;
+    for k in 0..5000 {
+        rig.tick();
+        if rig.axis.state() == AxisState::Fault && faulted_at.is_none() {
+            faulted_at = Some(k);
+        }
+        if rig.axis.braked() {
+            break;
+        }
+    }
+    assert!(faulted_at.is_some());
+    assert!(rig.axis.faults().contains(Faults::POSITION_LIMIT));
+    let max = rig.axis.drive.q_max_rad + rig.axis.limits.position_margin_rad;
+    assert!(rig.axis.q_rad() > max - 1e-3);
+    assert_eq!(rig.axis.set_target(2.7, 0.0, 0.0), Err(AxisError::InFault));
+    assert_eq!(rig.axis.enable(), Err(AxisError::InFault));
+    rig.axis.reset_fault();
+    assert_eq!(rig.axis.state(), AxisState::Ready);
+    assert!(rig.axis.faults().is_empty());
+    assert!(rig.axis.is_homed(), "a limit fault keeps the homing");
+    rig.axis.enable().unwrap();
+}
+
+#[test]
+fn encoder_jump_is_detected_in_one_sample_and_unhomes() {
+    let mut rig = AxisRig::new(1, 0.5, AntiWindup::BackCalculation);
+    for _ in 0..100 {
+        rig.tick();
+    }
+    let mut input = rig.input();
+    input.counts = rig.sim.counts(0).wrapping_add(500);
+    rig.axis.sense(&input);
+    assert_eq!(rig.axis.state(), AxisState::Fault);
+    assert!(rig.axis.faults().contains(Faults::ENCODER_JUMP));
+    assert!(rig.axis.braked(), "brake at once: the position is unknown");
+    assert_eq!(rig.axis.control(), 0.0);
+    assert!(!rig.axis.is_homed());
+}
