@@ -77,12 +77,16 @@ impl Board {
         let node_id = fw_cfg::read_u32("opt/node_id")
             .and_then(|v| u8::try_from(v).ok())
             .unwrap_or(info.default_node_id);
+        if let Some(scale) = fw_cfg::read_u32("opt/time_scale") {
+            time::set_time_scale(u64::from(scale));
+        }
         println!(
-            "{} node_id=0x{:02x} tsc_hz={} time_source={:?}",
+            "{} node_id=0x{:02x} tsc_hz={} time_source={:?} time_scale={}",
             info.name,
             node_id,
             time::tsc_hz(),
-            source
+            source,
+            time::time_scale()
         );
         let base = find_kvaser(0)?;
         println!("kvaser_pci sja1000 at io 0x{:04x}", base);

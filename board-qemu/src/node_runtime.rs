@@ -101,7 +101,18 @@ impl Can for EchoDiag<'_> {
 }
 
 /// Run the node forever: `app` is the firmware's application.
-pub fn run<A: Application>(mut board: Board, kind: NodeKind, app: A) -> ! {
+pub fn run<A: Application>(board: Board, kind: NodeKind, app: A) -> ! {
+    run_with(board, kind, app, |_, _| {})
+}
+
+/// Like [`run`], with `after_poll(app, now_us)` called after every node poll (a
+/// simulated plant follows the real time there).
+pub fn run_with<A: Application>(
+    mut board: Board,
+    kind: NodeKind,
+    app: A,
+    mut after_poll: impl FnMut(&mut A, u64),
+) -> ! {
     let Some(node_id) = NodeId::new(board.node_id).filter(|n| !n.is_broadcast()) else {
         println!("invalid node id 0x{:02x} (1..=127)", board.node_id);
         crate::exit(3)
@@ -126,9 +137,12 @@ pub fn run<A: Application>(mut board: Board, kind: NodeKind, app: A) -> ! {
     let mut plans_seen = 0;
     let mut overruns_seen = 0;
     let mut can = EchoDiag::new(&mut board.can, node_id);
+    let mut loops: u32 = 0;
     loop {
+        loops = loops.wrapping_add(1);
         let now = clock.now_us();
         node.poll(&mut can, now);
+        after_poll(node.app_mut(), now);
         let stats = node.stats();
         if stats.plans_committed != plans_seen {
             plans_seen = stats.plans_committed;
@@ -143,8 +157,9 @@ pub fn run<A: Application>(mut board: Board, kind: NodeKind, app: A) -> ! {
                 println!("overrun: total {}", stats.rx_overruns);
             }
             println!(
-                "stats t_ms={} state={:?} drive={:?} faults=0x{:04x} rx={} ignored={} transport_errors={} decode_errors={} overruns={} plans={} refused={} echo={} tx_dropped={}",
+                "stats t_ms={} loops={} state={:?} drive={:?} faults=0x{:04x} rx={} ignored={} transport_errors={} decode_errors={} overruns={} plans={} refused={} echo={} tx_dropped={}",
                 now / 1000,
+                loops,
                 node.state(),
                 node.drive(),
                 node.faults().0,
@@ -158,6 +173,7 @@ pub fn run<A: Application>(mut board: Board, kind: NodeKind, app: A) -> ! {
                 can.echoed,
                 stats.tx_dropped,
             );
+            loops = 0;
         }
     }
 }

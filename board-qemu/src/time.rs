@@ -110,14 +110,30 @@ pub fn tsc_hz() -> u64 {
     TSC_HZ.load(Ordering::Relaxed)
 }
 
-/// Microseconds since [`init`] (monotonic, wraps after ~584,000 years).
+static TIME_SCALE: AtomicU64 = AtomicU64::new(1);
+
+/// Run the board clock `scale` times slower than real time (1 = real time). A board
+/// whose emulation cannot keep its control rate in real time (two levels of TCG in the
+/// test VM) runs in consistent slow motion instead; the host scales its own timing
+/// by the same factor. Set once at boot (fw_cfg `opt/time_scale`), before time is read.
+pub fn set_time_scale(scale: u64) {
+    TIME_SCALE.store(scale.max(1), Ordering::Relaxed);
+}
+
+/// The board clock's slow-down factor (see [`set_time_scale`]).
+pub fn time_scale() -> u64 {
+    TIME_SCALE.load(Ordering::Relaxed)
+}
+
+/// Board microseconds since [`init`]: real time divided by [`time_scale`] (monotonic,
+/// wraps after ~584,000 years).
 pub fn now_us() -> u64 {
     let hz = TSC_HZ.load(Ordering::Relaxed);
     if hz == 0 {
         return 0;
     }
     let ticks = rdtsc().wrapping_sub(TSC_ZERO.load(Ordering::Relaxed));
-    (ticks as u128 * 1_000_000 / hz as u128) as u64
+    (ticks as u128 * 1_000_000 / (hz as u128 * TIME_SCALE.load(Ordering::Relaxed) as u128)) as u64
 }
 
 /// Busy-waits for `us` microseconds.

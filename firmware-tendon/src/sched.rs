@@ -7,7 +7,8 @@
 //! timed with the [`Clock`]; a run longer than its budget counts as an overrun. The
 //! control law runs in every frame in which the executive gets the processor; frames
 //! the executive never saw (the main loop came late) are counted as missed, and a run
-//! of [`Executive::MISSED_FRAMES_FAULT`] consecutive misses raises `LOOP_OVERRUN`.
+//! of [`Executive::missed_frames_fault`] consecutive misses (default
+//! [`Executive::MISSED_FRAMES_FAULT`]) raises `LOOP_OVERRUN`.
 
 use crate::hw::Clock;
 
@@ -97,6 +98,7 @@ pub struct Executive {
     frame: u64,
     missed_frames: u64,
     consecutive_missed: u32,
+    missed_frames_fault: u32,
     injected_ns: [u64; TASKS],
     last_control_us: Option<u64>,
     max_control_gap_us: u64,
@@ -105,7 +107,7 @@ pub struct Executive {
 impl Executive {
     /// Minor frame length, us (1 kHz control rate).
     pub const FRAME_US: u64 = 1000;
-    /// Consecutive missed frames that raise `LOOP_OVERRUN`.
+    /// Default number of consecutive missed frames that raise `LOOP_OVERRUN`.
     pub const MISSED_FRAMES_FAULT: u32 = 3;
 
     /// The default task table (see the README): everything at 1 kHz except the
@@ -132,6 +134,7 @@ impl Executive {
             frame: 0,
             missed_frames: 0,
             consecutive_missed: 0,
+            missed_frames_fault: Self::MISSED_FRAMES_FAULT,
             injected_ns: [0; TASKS],
             last_control_us: None,
             max_control_gap_us: 0,
@@ -171,9 +174,21 @@ impl Executive {
         self.max_control_gap_us
     }
 
+    /// Consecutive missed frames that raise `LOOP_OVERRUN`.
+    pub fn missed_frames_fault(&self) -> u32 {
+        self.missed_frames_fault
+    }
+
+    /// Change how many consecutive missed frames raise `LOOP_OVERRUN` (at least 1).
+    /// A board under emulation, whose host may deschedule it for milliseconds, needs
+    /// more than real hardware.
+    pub fn set_missed_frames_fault(&mut self, frames: u32) {
+        self.missed_frames_fault = frames.max(1);
+    }
+
     /// Whether `LOOP_OVERRUN` is due (too many consecutive missed frames).
     pub fn loop_overrun(&self) -> bool {
-        self.consecutive_missed >= Self::MISSED_FRAMES_FAULT
+        self.consecutive_missed >= self.missed_frames_fault
     }
 
     /// Test hook: make `task` busy-wait `ns` nanoseconds (measured with the clock)

@@ -63,6 +63,9 @@ enum Command {
         #[arg(long)]
         frames: Option<usize>,
     },
+    /// Minimal contact forces: JSON lines on stdin (contacts, wrench, friction model),
+    /// one JSON answer per line (see host-planner/MECHANICS.md).
+    Forces,
     /// Kinematics and dynamics queries: JSON lines on stdin, one JSON answer per line.
     Kin {
         /// Which model.
@@ -190,6 +193,15 @@ fn main() -> ExitCode {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("host-planner monitor: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Forces => {
+            match host_planner::mechanics_cli::run_forces(io::stdin().lock(), io::stdout().lock()) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("host-planner forces: {e}");
                     ExitCode::FAILURE
                 }
             }

@@ -14,6 +14,8 @@ pub struct NodeSpec {
     pub image: String,
     /// Node id passed as fw_cfg `opt/node_id`.
     pub node_id: u8,
+    /// Board clock slow-down (fw_cfg `opt/time_scale`, 1 = real time).
+    pub time_scale: u32,
 }
 
 impl NodeSpec {
@@ -22,7 +24,14 @@ impl NodeSpec {
         NodeSpec {
             image: image.to_string(),
             node_id,
+            time_scale: 1,
         }
+    }
+
+    /// Run the board's clock `scale` times slower than real time.
+    pub fn with_time_scale(mut self, scale: u32) -> Self {
+        self.time_scale = scale.max(1);
+        self
     }
 }
 
@@ -83,6 +92,8 @@ impl Node {
         .args(["-device", "kvaser_pci,canbus=cbus"])
         .arg("-fw_cfg")
         .arg(format!("name=opt/node_id,string={}", spec.node_id))
+        .arg("-fw_cfg")
+        .arg(format!("name=opt/time_scale,string={}", spec.time_scale))
         .arg("-kernel")
         .arg(&image)
         .stdin(Stdio::null())

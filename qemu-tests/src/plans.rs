@@ -23,3 +23,49 @@ pub fn test_plan(steps: usize, seed: f32) -> Plan {
             .collect(),
     )
 }
+
+/// A plan whose fingertip targets follow the joint path `q_of_t` (finger joint angles,
+/// rad, as a function of time, s) through the hand's forward kinematics: feasible by
+/// construction. `dur_s` long, a step every `dt_s`.
+pub fn finger_plan(dur_s: f64, dt_s: f64, q_of_t: impl Fn(f64) -> [[f64; 3]; 3]) -> Plan {
+    let hand = robot_model::Hand::new(robot_model::HandParams::default()).expect("default hand");
+    let n = (dur_s / dt_s).round() as usize;
+    Plan::new(
+        (0..=n)
+            .map(|i| {
+                let t = i as f64 * dt_s;
+                let q = q_of_t(t);
+                let tips: [[f32; 3]; 3] = core::array::from_fn(|f| {
+                    let p = hand.tip_palm_m(f, &q[f]).expect("finger index");
+                    [p.x as f32, p.y as f32, p.z as f32]
+                });
+                PlanStep {
+                    t_s: t as f32,
+                    object_pose_world: Pose::IDENTITY,
+                    sliding_finger: protocol::plan::NO_SLIDING_FINGER,
+                    fingertip_palm_m: tips,
+                    finger_joints_rad: q.map(|qf| qf.map(|v| v as f32)),
+                    arm_joints_rad: [0.0; 6],
+                }
+            })
+            .collect(),
+    )
+}
+
+/// Fingertip of finger `f` at plan time `t_s`, linearly interpolated (palm frame, m).
+pub fn plan_tip_at(plan: &Plan, f: usize, t_s: f64) -> [f64; 3] {
+    let s = &plan.steps;
+    let at = |k: usize| s[k].fingertip_palm_m[f].map(f64::from);
+    if t_s <= f64::from(s[0].t_s) {
+        return at(0);
+    }
+    for k in 1..s.len() {
+        let (t0, t1) = (f64::from(s[k - 1].t_s), f64::from(s[k].t_s));
+        if t_s <= t1 {
+            let u = (t_s - t0) / (t1 - t0);
+            let (a, b) = (at(k - 1), at(k));
+            return core::array::from_fn(|i| a[i] + u * (b[i] - a[i]));
+        }
+    }
+    at(s.len() - 1)
+}

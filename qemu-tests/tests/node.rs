@@ -451,7 +451,10 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
     std::thread::sleep(Duration::from_millis(1100));
     let serial = r.cluster.nodes[0].serial();
     let stats = serial.lines().rev().find(|l| l.starts_with("stats"));
-    println!("node after the uploads: {}", stats.unwrap_or("no stats line"));
+    println!(
+        "node after the uploads: {}",
+        stats.unwrap_or("no stats line")
+    );
 }
 
 #[test]

@@ -1,0 +1,228 @@
+//! Plan execution on the firmware images: a plan uploaded over CAN, started on a sync
+//! tick, executed on the board's simulated plant, and the achieved path checked from
+//! the telemetry the board streams.
+//!
+//! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
+//! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
+
+use std::time::Duration;
+
+use host_link::{Clock, HostLink, Received, SystemClock, Upload};
+use protocol::messages::{BulkTarget, ExecCommand, ExecState, NmtCommand, Telemetry};
+use protocol::{Message, MessageClass, NodeId, Sync};
+use qemu_tests::node::{Cluster, NodeSpec};
+use qemu_tests::plans::{finger_plan, plan_tip_at};
+use qemu_tests::suite::{self, VCAN};
+use socketcan::{CanSocket, Socket};
+
+/// Sync tick period the boards assume (parameter `SyncPeriodUs` default), board us.
+const SYNC_PERIOD_US: u64 = 10_000;
+/// The board runs this many times slower than real time: inside the test VM its
+/// emulation is two levels of TCG deep and cannot hold a 1 kHz control loop in real
+/// time (measured: about 140 main-loop iterations per second). Host timing below is
+/// in board time and scaled by this factor.
+const TIME_SCALE: u64 = 40;
+
+#[test]
+fn vm_suite() {
+    suite::outer_test(&["tendon-node"], Duration::from_secs(600));
+}
+
+fn nap(_: u64) {
+    std::thread::sleep(Duration::from_micros(200));
+}
+
+/// The host during execution: sends a sync tick every 10 ms and collects everything.
+struct SyncedHost {
+    host: HostLink<CanSocket>,
+    clock: SystemClock,
+    tick: u32,
+    next_sync_us: u64,
+    /// Host time of each tick sent.
+    tick_times_us: Vec<(u32, u64)>,
+    received: Vec<Received>,
+}
+
+impl SyncedHost {
+    fn new() -> Self {
+        let sock = CanSocket::open(VCAN).expect("open vcan0");
+        sock.set_nonblocking(true).expect("non-blocking");
+        SyncedHost {
+            host: HostLink::new(sock),
+            clock: SystemClock::default(),
+            tick: 0,
+            next_sync_us: 0,
+            tick_times_us: Vec::new(),
+            received: Vec::new(),
+        }
+    }
+
+    /// Run for `us` of board time, keeping the sync schedule.
+    fn run_us(&mut self, us: u64) {
+        let end = self.clock.now_us() + us * TIME_SCALE;
+        loop {
+            let now = self.clock.now_us();
+            if now >= end {
+                break;
+            }
+            if now >= self.next_sync_us {
+                self.tick += 1;
+                self.host
+                    .send(NodeId::BROADCAST, &Message::Sync(Sync { tick: self.tick }))
+                    .expect("send sync");
+                self.tick_times_us.push((self.tick, now));
+                self.next_sync_us = now.max(self.next_sync_us) + SYNC_PERIOD_US * TIME_SCALE;
+            }
+            self.host.pump(now);
+            while let Some(r) = self.host.recv() {
+                self.received.push(r);
+            }
+            nap(now);
+        }
+    }
+
+    fn send(&mut self, node: NodeId, m: &Message<'_>) {
+        self.host.send(node, m).expect("send");
+    }
+
+    /// Host time of `tick` (host us).
+    fn tick_time_us(&self, tick: u32) -> u64 {
+        let (t0, at) = self.tick_times_us[0];
+        at + u64::from(tick - t0) * SYNC_PERIOD_US * TIME_SCALE
+    }
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Documented bound for the QEMU run: reported fingertip vs plan, m. The host library
+/// test holds 1.5 mm; here the emulator's host deschedules the board for milliseconds
+/// at a time (frames missed, telemetry late), so the bound is twice that.
+const QEMU_TIP_ERR_M: f64 = 3.0e-3;
+
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn tendon_board_executes_an_uploaded_plan() {
+    let n = NodeId::new(0x20).expect("node id");
+    let mut sh = SyncedHost::new();
+    let cluster = Cluster::start(
+        &[NodeSpec::new("tendon-node", 0x20).with_time_scale(TIME_SCALE as u32)],
+        VCAN,
+        "exec-tendon",
+    )
+    .expect("start");
+    let boot = sh.host.wait_for(&mut sh.clock, 30_000_000, &mut nap, |m| {
+        m.node == n && m.class == MessageClass::Boot
+    });
+    assert!(boot.is_some(), "no boot message");
+
+    // A 1 s plan of smooth finger motions, feasible by construction.
+    let q = |t: f64| -> [[f64; 3]; 3] {
+        core::array::from_fn(|f| {
+            let ph = f as f64 * 0.7;
+            [
+                0.15 * (2.0 * t + ph).sin(),
+                0.5 + 0.25 * (1.8 * t + ph).sin(),
+                0.7 + 0.3 * (2.2 * t + ph).cos(),
+            ]
+        })
+    };
+    let plan = finger_plan(1.0, 0.01, q);
+    let bytes = plan.encode().expect("encode");
+    sh.host
+        .upload(
+            Upload {
+                node: n,
+                target: BulkTarget::Plan,
+                content: &bytes,
+                chunk_len: 1024,
+            },
+            &mut sh.clock,
+            &mut nap,
+            |_| {},
+        )
+        .expect("upload");
+    sh.send(n, &Message::Nmt(NmtCommand::EnterOperational));
+    sh.send(n, &Message::Nmt(NmtCommand::EnableDrives));
+    sh.run_us(300_000);
+    let start_tick = sh.tick + 20;
+    sh.send(
+        n,
+        &Message::ExecCommand(ExecCommand::StartAtTick { tick: start_tick }),
+    );
+    sh.run_us(20 * SYNC_PERIOD_US + 1_500_000);
+    let t0_us = sh.tick_time_us(start_tick);
+
+    let statuses: Vec<ExecState> = sh
+        .received
+        .iter()
+        .filter_map(|r| match r.message() {
+            Ok(Message::ExecStatus(s)) if r.node == n => Some(s.state),
+            _ => None,
+        })
+        .collect();
+    println!("execution states: {statuses:?}");
+    let pos = |s| statuses.iter().position(|x| *x == s);
+    if !(pos(ExecState::Running).is_some() && pos(ExecState::Running) < pos(ExecState::Done)) {
+        cluster.dump_logs();
+        panic!("plan did not run to the end: {statuses:?}");
+    }
+    let mut reports = 0;
+    let mut worst = 0.0f64;
+    for r in &sh.received {
+        let Ok(Message::Telemetry(Telemetry::Fingertip {
+            finger,
+            tip_palm_um,
+        })) = r.message()
+        else {
+            continue;
+        };
+        if r.node != n
+            || r.at_us < t0_us + 50_000 * TIME_SCALE
+            || r.at_us > t0_us + 1_000_000 * TIME_SCALE
+        {
+            continue;
+        }
+        let tip = tip_palm_um.map(|v| f64::from(v) * 1e-6);
+        // Plan time (board seconds) of the report's arrival.
+        let t = (r.at_us - t0_us) as f64 * 1e-6 / TIME_SCALE as f64;
+        // The report was sampled up to one telemetry period (20 ms) plus the bus and
+        // scheduling latency earlier: the closest plan point in the last 40 ms.
+        let e = (0..=40)
+            .map(|k| {
+                dist(
+                    tip,
+                    plan_tip_at(&plan, usize::from(finger), t - f64::from(k) * 1e-3),
+                )
+            })
+            .fold(f64::INFINITY, f64::min);
+        worst = worst.max(e);
+        reports += 1;
+    }
+    let tensions = sh
+        .received
+        .iter()
+        .filter(|r| {
+            matches!(
+                r.message(),
+                Ok(Message::Telemetry(Telemetry::Tendons { .. }))
+            )
+        })
+        .count();
+    println!(
+        "{reports} fingertip reports during the run, worst {:.3} mm from the plan; {tensions} tension reports",
+        worst * 1e3
+    );
+    println!(
+        "FIGURE|tendon board under QEMU: worst fingertip error vs plan|{:.3}|mm",
+        worst * 1e3
+    );
+    if reports < 3 * 20 || worst >= QEMU_TIP_ERR_M || tensions == 0 {
+        cluster.dump_logs();
+        panic!(
+            "{reports} reports, worst {:.3} mm, {tensions} tension reports",
+            worst * 1e3
+        );
+    }
+}
