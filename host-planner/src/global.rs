@@ -192,7 +192,9 @@ pub fn plan(
     let turns = std::f64::consts::TAU / options.step_rad;
     let steps_per_turn = turns.round() as i64;
     if (turns - steps_per_turn as f64).abs() > 1e-6 || steps_per_turn < 2 {
-        return Err(GlobalError::BadOptions("the rotation step must divide a full turn"));
+        return Err(GlobalError::BadOptions(
+            "the rotation step must divide a full turn",
+        ));
     }
     let inside = |p: &Vector3<f64>| {
         (0..3).all(|i| {
