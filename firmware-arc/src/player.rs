@@ -7,7 +7,11 @@
 //! acceleration feed-forward is piecewise linear. Before the first step it holds the
 //! first step, after the last it holds the last. Plan time starts at the sync tick of
 //! `StartAtTick`, extrapolated with the local clock from the latest sync
-//! (`start_us = sync.at_us - (sync.tick - start_tick) * sync_period_us`).
+//! (`start_us = sync.at_us - (sync.tick - start_tick) * sync_period_us`), then advances
+//! with the local clock at a time-scale rate of 1. Pause ramps the rate to 0 over
+//! [`TIME_SCALE_RAMP_S`] (the arm decelerates along the path instead of stopping
+//! dead), Resume ramps it back; the rate and its change scale the rate and
+//! acceleration feed-forward (`qd = r q'`, `qdd = r^2 q'' + r' q'`).
 
 use crate::ctc::JointReference;
 use protocol::messages::ExecState;
@@ -72,6 +76,10 @@ impl From<&PlanStep> for Knot {
     }
 }
 
+/// Time over which a pause slows plan time from real time to a stop (and a resume
+/// back), s.
+pub const TIME_SCALE_RAMP_S: f64 = 0.1;
+
 /// Location of the steps in a committed plan.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PlanInfo {
@@ -111,9 +119,9 @@ pub struct PlanPlayer {
     info: Option<PlanInfo>,
     start_tick: u32,
     start_us: Option<u64>,
-    paused_at_s: Option<f64>,
-    paused_us: u64,
-    pause_began_us: u64,
+    last_us: u64,
+    rate: f64,
+    rate_change_1_s2: f64,
     index: u32,
     next_offset: usize,
     p: Knot,
@@ -141,9 +149,9 @@ impl PlanPlayer {
             info: None,
             start_tick: 0,
             start_us: None,
-            paused_at_s: None,
-            paused_us: 0,
-            pause_began_us: 0,
+            last_us: 0,
+            rate: 0.0,
+            rate_change_1_s2: 0.0,
             index: 0,
             next_offset: 0,
             p: k,
@@ -220,29 +228,26 @@ impl PlanPlayer {
         self.index = 0;
         self.start_tick = start_tick;
         self.start_us = None;
-        self.paused_at_s = None;
-        self.paused_us = 0;
+        self.rate = 0.0;
+        self.rate_change_1_s2 = 0.0;
         self.t_s = 0.0;
         self.state = ExecState::Armed;
         Ok(())
     }
 
-    /// Pause (hold the current interpolated point).
-    pub fn pause(&mut self, now_us: u64) {
+    /// Pause: plan time slows to a stop over [`TIME_SCALE_RAMP_S`] (the motion
+    /// decelerates along the path) and holds.
+    pub fn pause(&mut self, _now_us: u64) {
         if self.state == ExecState::Running {
-            self.paused_at_s = Some(self.t_s);
-            self.pause_began_us = now_us;
             self.state = ExecState::Paused;
         } else if self.state == ExecState::Armed {
             self.state = ExecState::Idle;
         }
     }
 
-    /// Resume after a pause.
-    pub fn resume(&mut self, now_us: u64) {
+    /// Resume after a pause (plan time speeds up to real time over the same ramp).
+    pub fn resume(&mut self, _now_us: u64) {
         if self.state == ExecState::Paused {
-            self.paused_us += now_us.saturating_sub(self.pause_began_us);
-            self.paused_at_s = None;
             self.state = ExecState::Running;
         }
     }
@@ -271,16 +276,39 @@ impl PlanPlayer {
             let ahead = tick.wrapping_sub(self.start_tick) as i32;
             if ahead >= 0 {
                 let back = ahead as u64 * sync_period_us as u64;
-                self.start_us = Some(at_us.saturating_sub(back));
+                let start = at_us.saturating_sub(back);
+                self.start_us = Some(start);
+                self.t_s = now_us.saturating_sub(start) as f64 * 1e-6;
+                self.last_us = now_us;
+                self.rate = 1.0;
                 self.state = ExecState::Running;
             }
         }
-        let t = match (self.state, self.start_us) {
-            (ExecState::Running, Some(s)) => {
-                now_us.saturating_sub(s).saturating_sub(self.paused_us) as f64 * 1e-6
+        let t = match self.state {
+            ExecState::Running | ExecState::Paused => {
+                // Plan time advances at `rate` (1 = real time), ramped for pauses.
+                let dt = now_us.saturating_sub(self.last_us) as f64 * 1e-6;
+                self.last_us = now_us;
+                let target = if self.state == ExecState::Running {
+                    1.0
+                } else {
+                    0.0
+                };
+                let step = dt / TIME_SCALE_RAMP_S;
+                let old = self.rate;
+                self.rate = if target > old {
+                    (old + step).min(target)
+                } else {
+                    (old - step).max(target)
+                };
+                self.rate_change_1_s2 = if dt > 0.0 {
+                    (self.rate - old) / dt
+                } else {
+                    0.0
+                };
+                self.t_s + 0.5 * (old + self.rate) * dt
             }
-            (ExecState::Paused, _) => self.paused_at_s.unwrap_or(self.t_s),
-            (ExecState::Done, _) => self.b.t_s,
+            ExecState::Done => self.b.t_s,
             _ => return false,
         };
         let Some(plan) = plan else {
@@ -311,7 +339,7 @@ impl PlanPlayer {
         }
         self.t_s = t;
         let h = self.b.t_s - self.a.t_s;
-        let moving = self.state == ExecState::Running;
+        let moving = matches!(self.state, ExecState::Running | ExecState::Paused);
         let first = self.index == 0;
         let last = self.index + 2 >= info.step_count;
         for i in 0..6 {
@@ -339,9 +367,14 @@ impl PlanPlayer {
                     (t - self.a.t_s) / h,
                 )
             };
+            // d/dt of q(tau(t)) with d tau/dt = rate.
             out.q_rad[i] = q;
-            out.qd_rad_s[i] = if moving { qd } else { 0.0 };
-            out.qdd_rad_s2[i] = if moving { qdd } else { 0.0 };
+            out.qd_rad_s[i] = if moving { self.rate * qd } else { 0.0 };
+            out.qdd_rad_s2[i] = if moving {
+                self.rate * self.rate * qdd + self.rate_change_1_s2 * qd
+            } else {
+                0.0
+            };
         }
         if moving && t >= self.b.t_s {
             self.index = info.step_count - 1;

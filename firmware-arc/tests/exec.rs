@@ -1,0 +1,124 @@
+//! Plan execution commands at node level: Pause holds the interpolated point, Resume
+//! continues to the end, Abort stops; Timing telemetry reports no overruns.
+
+mod common;
+use common::*;
+use firmware_arc::app::ArcConfig;
+use firmware_arc::axis::HomingMethod;
+use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+use firmware_arc::plant::BoardId;
+use protocol::Message;
+use protocol::messages::{ExecCommand, ExecState, NmtCommand, Telemetry};
+
+fn started<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> (ArcNode<'s>, [f64; 4]) {
+    let mut config = ArcConfig::new(BoardId::Arm0to3);
+    config.homing = HomingMethod::Potentiometer;
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let mut node = arc_node_with(q0, config, a, b);
+    rig.run(&mut node, 10_000);
+    let amp = [0.3, -0.2, 0.25, 0.4];
+    rig.upload(&mut node, &smooth_plan(q0, amp, 0.8, 1.0).encode().unwrap());
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 50_000);
+    let tick = rig.tick + 2;
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick { tick }));
+    rig.received.clear();
+    rig.run(&mut node, 30_000);
+    assert_eq!(node.app().player().state(), ExecState::Running);
+    (node, amp)
+}
+
+fn statuses(rig: &NodeRig) -> Vec<ExecState> {
+    rig.received
+        .iter()
+        .filter_map(|r| match r.message() {
+            Ok(Message::ExecStatus(s)) => Some(s.state),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn pause_holds_and_resume_completes() {
+    let mut rig = NodeRig::new();
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let (mut node, amp) = started(&mut rig, &mut a, &mut b);
+    rig.run(&mut node, 300_000);
+    rig.send(&Message::ExecCommand(ExecCommand::Pause));
+    rig.run(&mut node, 100_000);
+    let t_paused = node.app().player().t_s();
+    let q_paused = node.app().hw().plant.q_rad;
+    rig.run(&mut node, 300_000);
+    assert_eq!(node.app().player().state(), ExecState::Paused);
+    assert_eq!(node.app().player().t_s(), t_paused, "plan time frozen");
+    for c in 0..4 {
+        let q = node.app().hw().plant.q_rad[c];
+        assert!(
+            (q - q_paused[c]).abs() < 2e-4,
+            "joint {c} holds while paused"
+        );
+    }
+    rig.send(&Message::ExecCommand(ExecCommand::Resume));
+    rig.run(&mut node, 1_500_000);
+    assert_eq!(node.app().player().state(), ExecState::Done);
+    // The board's own angle (potentiometer homing: the plant differs by the pot error).
+    for c in 0..4 {
+        let q = node.app().axis(c).unwrap().q_measured_rad();
+        let want = plan_q(PUMA_NOMINAL_Q_RAD, amp, 0.8, c, 1.0);
+        assert!(
+            (q - want).abs() < 5e-4,
+            "joint {c} at the end: {q} vs {want}"
+        );
+    }
+    let s = statuses(&rig);
+    assert!(
+        s.contains(&ExecState::Paused) && s.contains(&ExecState::Done),
+        "{s:?}"
+    );
+    // Timing telemetry: the 10 kHz loop never skipped a sample.
+    let timing: Vec<_> = rig
+        .received
+        .iter()
+        .filter_map(|r| match r.message() {
+            Ok(Message::Telemetry(Telemetry::Timing {
+                overruns,
+                max_exec_us,
+                ..
+            })) => Some((overruns, max_exec_us)),
+            _ => None,
+        })
+        .collect();
+    assert!(timing.len() >= 10, "{}", timing.len());
+    assert!(
+        // Lateness is the poll jitter of the host loop (the upload polls less often).
+        timing.iter().all(|(o, late)| *o == 0 && *late <= 1000),
+        "{timing:?}"
+    );
+}
+
+#[test]
+fn abort_stops_and_holds() {
+    let mut rig = NodeRig::new();
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let (mut node, _) = started(&mut rig, &mut a, &mut b);
+    rig.run(&mut node, 350_000);
+    assert!(node.app().hw().plant.qd_rad_s[3].abs() > 0.3, "moving");
+    rig.send(&Message::ExecCommand(ExecCommand::Abort));
+    rig.run(&mut node, 150_000);
+    assert_eq!(node.app().player().state(), ExecState::Aborted);
+    let q = node.app().hw().plant.q_rad;
+    rig.run(&mut node, 200_000);
+    for c in 0..4 {
+        assert!(
+            node.app().hw().plant.qd_rad_s[c].abs() < 0.02,
+            "joint {c} at rest"
+        );
+        assert!(
+            (node.app().hw().plant.q_rad[c] - q[c]).abs() < 2e-3,
+            "joint {c} holds"
+        );
+    }
+    assert!(statuses(&rig).contains(&ExecState::Aborted));
+    assert!(node.faults().is_empty(), "abort is not a fault");
+}
