@@ -1,5 +1,6 @@
 //! Plan execution commands at node level: Pause holds the interpolated point, Resume
 //! continues to the end, Abort stops; Timing telemetry reports no overruns.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::*;
