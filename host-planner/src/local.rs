@@ -34,7 +34,10 @@ use robot_model::Pose;
 use serde::{Deserialize, Serialize};
 
 use crate::contact::{RelativeMotion, Vec3};
-use crate::forces::{ForceOutcome, Friction, Solver};
+use crate::forces::{self, ForceOutcome, Friction, Solver};
+
+/// Largest accepted equilibrium residual of an LP solution, N / N m.
+pub const EQUILIBRIUM_TOL: f64 = 1e-6;
 use crate::scene::interval::{
     GraspState, IntervalOptions, IntervalResult, Mechanics, PalmMotion, interpolate_pose,
 };
@@ -164,6 +167,9 @@ pub struct LocalOptions {
     pub algorithm: Algorithm,
     /// Energy evaluations per restart.
     pub budget: usize,
+    /// While no admissible matrix is found, a restart continues past `budget` up to this
+    /// many evaluations (0: stop at `budget`).
+    pub max_budget: usize,
     /// Stop a restart after this many evaluations without improvement of its best, once
     /// its best is admissible (0: never).
     pub stall: usize,
@@ -197,6 +203,7 @@ impl Default for LocalOptions {
             tau_max_nm: 0.5,
             algorithm: Algorithm::Accelerated,
             budget: 400,
+            max_budget: 3000,
             stall: 120,
             restarts: 1,
             threads: 1,
@@ -239,7 +246,12 @@ impl IntervalCost {
 /// The energy from its parts (the definition; [`SegmentProblem`] uses it).
 /// `changes` = number of velocity changes, `grasp_dist_m` = sum of distances of the final
 /// contacts from the reference grasp.
-pub fn energy_from_parts(w: &Weights, costs: &[IntervalCost], changes: usize, grasp_dist_m: f64) -> f64 {
+pub fn energy_from_parts(
+    w: &Weights,
+    costs: &[IntervalCost],
+    changes: usize,
+    grasp_dist_m: f64,
+) -> f64 {
     let mut e = 0.0;
     for c in costs {
         e += w.k_c * c.collision as u8 as f64
@@ -285,9 +297,9 @@ impl MinimaMemory {
     /// True if `v` has at least `similarity` of its elements equal to some minimum.
     pub fn is_near(&self, v: &[u8]) -> bool {
         let need = (self.similarity * v.len() as f64 - 1e-9).ceil() as usize;
-        self.minima.iter().any(|m| {
-            m.len() == v.len() && m.iter().zip(v).filter(|(a, b)| a == b).count() >= need
-        })
+        self.minima
+            .iter()
+            .any(|m| m.len() == v.len() && m.iter().zip(v).filter(|(a, b)| a == b).count() >= need)
     }
 
     /// Remembers `v` (if not already remembered exactly).
@@ -483,9 +495,7 @@ impl<'a> SegmentProblem<'a> {
             .iter()
             .position(|m| matches!(m, RelativeMotion::None))
             .or_else(|| sliding_value.iter().position(|s| !s));
-        if opts.one_sliding
-            && (rest_value.is_none() || !sliding_value.iter().any(|&s| s))
-        {
+        if opts.one_sliding && (rest_value.is_none() || !sliding_value.iter().any(|&s| s)) {
             return Err(LocalError::BadOptions(
                 "one_sliding needs sliding and non-sliding values in the set".into(),
             ));
@@ -652,7 +662,18 @@ impl<'a> SegmentProblem<'a> {
         let r = self
             .mech
             .evaluate_interval(start, &motions, &self.ends[j], &self.iopts);
-        let eq = matches!(r.forces, Ok(ForceOutcome::Optimal(_)));
+        // Equilibrium of the reported forces at the reported end contacts (a guard on
+        // the LP result: a solution that does not balance the load counts as none).
+        let eq = match &r.forces {
+            Ok(ForceOutcome::Optimal(sol)) => {
+                let load = self.mech.load_wrench(&r.end.object_world, &[0.0; 6]);
+                self.mech
+                    .force_contacts(&r.end.contacts, &[])
+                    .map(|fc| forces::equilibrium_residual(&fc, &sol.f_n, &load) <= EQUILIBRIUM_TOL)
+                    .unwrap_or(false)
+            }
+            _ => false,
+        };
         let torque = torques_ok(self.mech, &r, self.opts.tau_max_nm);
         let cost = IntervalCost {
             collision: !r.collisions.is_empty(),
@@ -683,7 +704,12 @@ impl<'a> SegmentProblem<'a> {
             .zip(&self.reference)
             .map(|(c, r)| (self.mech.kin.frame(&c.state).p - r).norm())
             .sum();
-        energy_from_parts(&self.opts.weights, &costs, velocity_changes(v, self.k), dist)
+        energy_from_parts(
+            &self.opts.weights,
+            &costs,
+            velocity_changes(v, self.k),
+            dist,
+        )
     }
 
     /// Full evaluation (simulates every interval, memo disabled for this call).
@@ -745,13 +771,17 @@ pub fn restart_rng(seed: u64, r: usize) -> ChaCha8Rng {
     rng
 }
 
-/// One optimiser run from `init` (or the neutral matrix) with the given generator.
+/// One optimiser run from `init` (or the neutral matrix) with the given generator:
+/// `budget` evaluations (up to `max_budget` while the best is not admissible), fewer if
+/// `target` energy is reached or (without a target) the best is admissible and has not
+/// improved for `stall` evaluations.
 pub fn run(
     p: &mut SegmentProblem,
     algorithm: Algorithm,
     init: Option<Vec<u8>>,
     rng: &mut ChaCha8Rng,
     budget: usize,
+    max_budget: usize,
     target: Option<f64>,
 ) -> RunResult {
     let e0 = p.evaluations;
@@ -775,8 +805,10 @@ pub fn run(
     let mut scanned = 0usize;
     let mut perm: Vec<usize> = (0..nb).collect();
     let mut perm_pos = 0usize;
+    let hard = max_budget.max(budget);
     let done = |best: &Evaluated, used: usize, since: usize| {
-        used >= budget
+        used >= hard
+            || (used >= budget && best.admissible())
             || target.is_some_and(|t| best.energy <= t)
             || (stall_limit > 0 && since >= stall_limit && best.admissible() && target.is_none())
     };
@@ -890,7 +922,7 @@ pub fn plan_segment(
             .expect("validated");
         let mut rng = restart_rng(opts.seed, r);
         let init = (r > 0).then(|| p.random(&mut rng));
-        let mut res = run(&mut p, opts.algorithm, init, &mut rng, opts.budget, None);
+        let mut res = run(&mut p, opts.algorithm, init, &mut rng, opts.budget, opts.max_budget, None);
         res.restart = r;
         res
     };

@@ -356,12 +356,12 @@ pub fn plan_scene(
     let start = object_pose(&scene.object.pose_world);
     let goal = object_pose(&scene.object.goal_world);
     let gplan = global::plan(&start, &goal, &space, &gopts).map_err(|e| match e {
-        GlobalError::StartInCollision => PlanError::InfeasibleTask(
-            "the start pose collides or is out of the arm's reach".into(),
-        ),
-        GlobalError::GoalInCollision => PlanError::InfeasibleTask(
-            "the goal pose collides or is out of the arm's reach".into(),
-        ),
+        GlobalError::StartInCollision => {
+            PlanError::InfeasibleTask("the start pose collides or is out of the arm's reach".into())
+        }
+        GlobalError::GoalInCollision => {
+            PlanError::InfeasibleTask("the goal pose collides or is out of the arm's reach".into())
+        }
         GlobalError::OutOfBounds(w) => {
             PlanError::InfeasibleTask(format!("{w} pose outside the planning bounds"))
         }
@@ -394,8 +394,13 @@ pub fn plan_scene(
         let goal_pose = model_pose(sub);
         let res = local::plan_segment(&mech, &state, &goal_pose, &reference, &seg_opts)?;
         let best = &res.best.best;
-        let problem =
-            local::SegmentProblem::new(&mech, state.clone(), &goal_pose, reference.clone(), &seg_opts)?;
+        let problem = local::SegmentProblem::new(
+            &mech,
+            state.clone(),
+            &goal_pose,
+            reference.clone(),
+            &seg_opts,
+        )?;
         let k = problem.k();
         progress(Progress::Segment {
             index: si,
@@ -406,7 +411,11 @@ pub fn plan_scene(
             return Err(PlanError::LocalFailure {
                 segment: si,
                 best_energy: best.energy,
-                inadmissible: best.intervals.iter().filter(|i| !i.cost.admissible()).count(),
+                inadmissible: best
+                    .intervals
+                    .iter()
+                    .filter(|i| !i.cost.admissible())
+                    .count(),
                 intervals: n,
             });
         }
@@ -447,7 +456,10 @@ pub fn plan_scene(
                     if c.finger >= 3 {
                         continue;
                     }
-                    let tip = s.palm_world.inverse().transform_point(&s.tip_centres_world[i]);
+                    let tip = s
+                        .palm_world
+                        .inverse()
+                        .transform_point(&s.tip_centres_world[i]);
                     step.fingertip_palm_m[c.finger] = arr(&tip).map(|x| x as f32);
                     let q = s.finger_q_rad[i].unwrap_or(r.end.finger_q_rad[i]);
                     step.finger_joints_rad[c.finger] = q.map(|x| x as f32);
@@ -473,7 +485,11 @@ pub fn plan_scene(
         object_radius_m: collision::parry_shape(&scene.object.shape).1,
         tip_radius_m: scene.tip_radius_m(),
         global: global_stats,
-        subgoals: gplan.subgoals.iter().map(|p| pose_record(&model_pose(p))).collect(),
+        subgoals: gplan
+            .subgoals
+            .iter()
+            .map(|p| pose_record(&model_pose(p)))
+            .collect(),
         segments,
         intervals,
         energy_total,
@@ -507,7 +523,9 @@ fn initial_step(scene: &Scene, mech: &Mechanics, s: &GraspState) -> PlanStep {
         if c.finger >= 3 {
             continue;
         }
-        let tip_w = s.object_world.transform_point(&mech.kin.tip_centre(&c.state));
+        let tip_w = s
+            .object_world
+            .transform_point(&mech.kin.tip_centre(&c.state));
         let tip = s.palm_world.inverse().transform_point(&tip_w);
         step.fingertip_palm_m[c.finger] = arr(&tip).map(|x| x as f32);
         step.finger_joints_rad[c.finger] = s.finger_q_rad[i].map(|x| x as f32);
@@ -526,7 +544,11 @@ fn interval_record(
     let r = &iv.result;
     let end = &r.end;
     let obj = &end.object_world;
-    let geoms: Vec<_> = end.contacts.iter().map(|c| mech.kin.frame(&c.state)).collect();
+    let geoms: Vec<_> = end
+        .contacts
+        .iter()
+        .map(|c| mech.kin.frame(&c.state))
+        .collect();
     let load = mech.load_wrench(obj, &[0.0; 6]);
     let (f_obj, sum_fn, resid) = match &r.forces {
         Ok(ForceOutcome::Optimal(sol)) => {
@@ -545,7 +567,10 @@ fn interval_record(
         object_world: pose_record(obj),
         contact_points_obj_m: geoms.iter().map(|g| arr(&g.p)).collect(),
         normals_obj: geoms.iter().map(|g| arr(&-g.n)).collect(),
-        contact_points_world_m: geoms.iter().map(|g| arr(&obj.transform_point(&g.p))).collect(),
+        contact_points_world_m: geoms
+            .iter()
+            .map(|g| arr(&obj.transform_point(&g.p)))
+            .collect(),
         tips_world_m: end
             .contacts
             .iter()

@@ -99,11 +99,18 @@ fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .iter()
         .flat_map(|s| s.energy_trace.iter().map(|t| t.0 as f64))
         .fold(1.0, f64::max);
-    let (ylo, yhi) = range(d.segments.iter().flat_map(|s| s.energy_trace.iter().map(|t| t.2)));
+    let (ylo, yhi) = range(
+        d.segments
+            .iter()
+            .flat_map(|s| s.energy_trace.iter().map(|t| t.2)),
+    );
     // Current energy can spike far above the best (infeasible moves): clip the axis.
     let yhi = yhi.max(ylo + 1e-3) + (yhi - ylo);
     let mut chart = ChartBuilder::on(&root)
-        .caption("Energy per evaluation (best run of each segment)", ("sans-serif", 18))
+        .caption(
+            "Energy per evaluation (best run of each segment)",
+            ("sans-serif", 18),
+        )
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
@@ -152,7 +159,10 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
             .flat_map(|i| i.forces_obj_n.iter().map(norm).chain([i.sum_fn_n])),
     );
     let mut chart = ChartBuilder::on(&root)
-        .caption("Contact forces per interval (LP, eq. 1)", ("sans-serif", 18))
+        .caption(
+            "Contact forces per interval (LP, eq. 1)",
+            ("sans-serif", 18),
+        )
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
@@ -164,15 +174,26 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .y_desc("force, N")
         .draw()
         .map_err(|e| e.to_string())?;
-    let k = d.intervals.iter().map(|i| i.forces_obj_n.len()).max().unwrap_or(0);
+    let k = d
+        .intervals
+        .iter()
+        .map(|i| i.forces_obj_n.len())
+        .max()
+        .unwrap_or(0);
     for c in 0..k {
         let col = COLOURS[c % COLOURS.len()];
-        let finger = d.intervals.first().and_then(|i| i.fingers.get(c)).copied().unwrap_or(c);
+        let finger = d
+            .intervals
+            .first()
+            .and_then(|i| i.fingers.get(c))
+            .copied()
+            .unwrap_or(c);
         chart
             .draw_series(LineSeries::new(
-                d.intervals.iter().enumerate().filter_map(|(x, i)| {
-                    i.forces_obj_n.get(c).map(|f| (x as f64 + 1.0, norm(f)))
-                }),
+                d.intervals
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(x, i)| i.forces_obj_n.get(c).map(|f| (x as f64 + 1.0, norm(f)))),
                 col.stroke_width(2),
             ))
             .map_err(|e| e.to_string())?
@@ -182,7 +203,11 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         chart
             .draw_series(d.intervals.iter().enumerate().filter_map(|(x, i)| {
                 (i.sliding_finger == Some(finger))
-                    .then(|| i.forces_obj_n.get(c).map(|f| Circle::new((x as f64 + 1.0, norm(f)), 4, col.filled())))
+                    .then(|| {
+                        i.forces_obj_n
+                            .get(c)
+                            .map(|f| Circle::new((x as f64 + 1.0, norm(f)), 4, col.filled()))
+                    })
                     .flatten()
             }))
             .map_err(|e| e.to_string())?;
@@ -190,7 +215,10 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
     let grey = COLOURS[5];
     chart
         .draw_series(LineSeries::new(
-            d.intervals.iter().enumerate().map(|(x, i)| (x as f64 + 1.0, i.sum_fn_n)),
+            d.intervals
+                .iter()
+                .enumerate()
+                .map(|(x, i)| (x as f64 + 1.0, i.sum_fn_n)),
             grey.stroke_width(1),
         ))
         .map_err(|e| e.to_string())?
@@ -218,7 +246,12 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
             .iter()
             .map(|s| (s.t_s as f64, s.object_pose_world.pos_m[axis] as f64))
             .collect();
-        let k = d.intervals.iter().map(|i| i.tips_world_m.len()).max().unwrap_or(0);
+        let k = d
+            .intervals
+            .iter()
+            .map(|i| i.tips_world_m.len())
+            .max()
+            .unwrap_or(0);
         let tips: Vec<Vec<(f64, f64)>> = (0..k)
             .map(|c| {
                 d.intervals
@@ -233,7 +266,10 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
                 .chain(tips.iter().flat_map(|t| t.iter().map(|p| p.1))),
         );
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("world {name} of object centre and fingertip centres"), ("sans-serif", 14))
+            .caption(
+                format!("world {name} of object centre and fingertip centres"),
+                ("sans-serif", 14),
+            )
             .margin(8)
             .x_label_area_size(28)
             .y_label_area_size(60)
@@ -250,7 +286,9 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
             .draw_series(LineSeries::new(obj, black.stroke_width(2)))
             .map_err(|e| e.to_string())?
             .label("object")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(2))
+            });
         for (c, t) in tips.into_iter().enumerate() {
             let col = COLOURS[c % COLOURS.len()];
             chart
@@ -278,13 +316,23 @@ fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
     let panels = root.split_evenly((rows, cols));
     // Evenly chosen intervals if there are more than 12.
     let picks: Vec<usize> = (0..n)
-        .map(|p| if d.intervals.len() <= 12 { p } else { p * (d.intervals.len() - 1) / (n - 1) })
+        .map(|p| {
+            if d.intervals.len() <= 12 {
+                p
+            } else {
+                p * (d.intervals.len() - 1) / (n - 1)
+            }
+        })
         .collect();
     let half = (d.object_radius_m + 3.0 * d.tip_radius_m).max(1e-3) * 1.3;
     let fmax = d
         .intervals
         .iter()
-        .flat_map(|i| i.forces_world_n.iter().map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt()))
+        .flat_map(|i| {
+            i.forces_world_n
+                .iter()
+                .map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt())
+        })
         .fold(1e-9, f64::max);
     let arrow_scale = 0.6 * half / fmax;
     for (panel, &ii) in panels.iter().zip(&picks) {
@@ -307,18 +355,29 @@ fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         let ring: Vec<(f64, f64)> = (0..=48)
             .map(|j| {
                 let a = std::f64::consts::TAU * j as f64 / 48.0;
-                (c[0] + d.object_radius_m * a.cos(), c[1] + d.object_radius_m * a.sin())
+                (
+                    c[0] + d.object_radius_m * a.cos(),
+                    c[1] + d.object_radius_m * a.sin(),
+                )
             })
             .collect();
         chart
             .draw_series(std::iter::once(PathElement::new(ring, BLACK)))
             .map_err(|e| e.to_string())?;
         let q = iv.object_world.quat_wxyz;
-        let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+        let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            q[0], q[1], q[2], q[3],
+        ));
         let xa = rot * nalgebra::Vector3::x();
         chart
             .draw_series(std::iter::once(PathElement::new(
-                vec![(c[0], c[1]), (c[0] + d.object_radius_m * xa.x, c[1] + d.object_radius_m * xa.y)],
+                vec![
+                    (c[0], c[1]),
+                    (
+                        c[0] + d.object_radius_m * xa.x,
+                        c[1] + d.object_radius_m * xa.y,
+                    ),
+                ],
                 BLACK,
             )))
             .map_err(|e| e.to_string())?;
@@ -327,21 +386,34 @@ fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
             let tip_ring: Vec<(f64, f64)> = (0..=24)
                 .map(|j| {
                     let a = std::f64::consts::TAU * j as f64 / 24.0;
-                    (tip[0] + d.tip_radius_m * a.cos(), tip[1] + d.tip_radius_m * a.sin())
+                    (
+                        tip[0] + d.tip_radius_m * a.cos(),
+                        tip[1] + d.tip_radius_m * a.sin(),
+                    )
                 })
                 .collect();
             let sliding = iv.sliding_finger == iv.fingers.get(k).copied();
-            let style = if sliding { col.stroke_width(3) } else { col.stroke_width(1) };
+            let style = if sliding {
+                col.stroke_width(3)
+            } else {
+                col.stroke_width(1)
+            };
             chart
                 .draw_series(std::iter::once(PathElement::new(tip_ring, style)))
                 .map_err(|e| e.to_string())?;
-            if let (Some(p), Some(f)) = (iv.contact_points_world_m.get(k), iv.forces_world_n.get(k)) {
+            if let (Some(p), Some(f)) = (iv.contact_points_world_m.get(k), iv.forces_world_n.get(k))
+            {
                 let e = (p[0] + f[0] * arrow_scale, p[1] + f[1] * arrow_scale);
                 let (dx, dy) = (e.0 - p[0], e.1 - p[1]);
                 let l = (dx * dx + dy * dy).sqrt().max(1e-12);
                 let (ux, uy) = (dx / l, dy / l);
                 let h = 0.25 * l.min(half * 0.3);
-                let head = |s: f64| (e.0 - h * (ux * 0.87 - s * uy * 0.5), e.1 - h * (uy * 0.87 + s * ux * 0.5));
+                let head = |s: f64| {
+                    (
+                        e.0 - h * (ux * 0.87 - s * uy * 0.5),
+                        e.1 - h * (uy * 0.87 + s * ux * 0.5),
+                    )
+                };
                 chart
                     .draw_series([
                         PathElement::new(vec![(p[0], p[1]), e], col.stroke_width(2)),
@@ -378,16 +450,28 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
         d.global.time_s * 1e3,
         d.subgoals.len()
     );
-    let _ = writeln!(s, "| segment | energy | evaluations | intervals simulated | time ms | reheats (minimum / memory) |");
+    let _ = writeln!(
+        s,
+        "| segment | energy | evaluations | intervals simulated | time ms | reheats (minimum / memory) |"
+    );
     let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|");
     for g in &d.segments {
         let _ = writeln!(
             s,
             "| {} | {:.3} | {} | {} | {:.1} | {} / {} |",
-            g.index, g.energy, g.evaluations, g.simulated, g.time_s * 1e3, g.reheats[0], g.reheats[1]
+            g.index,
+            g.energy,
+            g.evaluations,
+            g.simulated,
+            g.time_s * 1e3,
+            g.reheats[0],
+            g.reheats[1]
         );
     }
-    let _ = writeln!(s, "\n| segment | interval | t end s | sliding finger | motions V | sum f_n N | equilibrium residual | admissible |");
+    let _ = writeln!(
+        s,
+        "\n| segment | interval | t end s | sliding finger | motions V | sum f_n N | equilibrium residual | admissible |"
+    );
     let _ = writeln!(s, "|---:|---:|---:|---:|---|---:|---:|:-:|");
     for iv in &d.intervals {
         let v = d
@@ -413,7 +497,11 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
 }
 
 /// Writes the report files into `out_dir` (created if missing).
-pub fn write_report(plan: &Plan, diagnostics: &Diagnostics, out_dir: &Path) -> Result<ReportFiles, ReportError> {
+pub fn write_report(
+    plan: &Plan,
+    diagnostics: &Diagnostics,
+    out_dir: &Path,
+) -> Result<ReportFiles, ReportError> {
     std::fs::create_dir_all(out_dir)?;
     let files = ReportFiles {
         energy_svg: out_dir.join("energy.svg"),

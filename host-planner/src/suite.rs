@@ -115,8 +115,9 @@ pub struct Comparison {
 impl Comparison {
     /// `asa_evaluations_to_plain / plain_evaluations` (infinite if never reached).
     pub fn ratio(&self) -> f64 {
-        self.asa_evaluations_to_plain
-            .map_or(f64::INFINITY, |e| e as f64 / self.plain_evaluations.max(1) as f64)
+        self.asa_evaluations_to_plain.map_or(f64::INFINITY, |e| {
+            e as f64 / self.plain_evaluations.max(1) as f64
+        })
     }
 }
 
@@ -151,7 +152,11 @@ pub fn percentile(values: &[f64], p: f64) -> f64 {
 }
 
 /// Runs the comparison on the first segment of `scene`.
-pub fn compare_first_segment(scene: &Scene, options: &SuiteOptions, seed: u64) -> Option<Comparison> {
+pub fn compare_first_segment(
+    scene: &Scene,
+    options: &SuiteOptions,
+    seed: u64,
+) -> Option<Comparison> {
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
     let space = SceneSpace::new(scene);
@@ -159,7 +164,10 @@ pub fn compare_first_segment(scene: &Scene, options: &SuiteOptions, seed: u64) -
         &planner::object_pose(&scene.object.pose_world),
         &planner::object_pose(&scene.object.goal_world),
         &space,
-        &options.plan.global.unwrap_or_else(|| planner::global_options(scene)),
+        &options
+            .plan
+            .global
+            .unwrap_or_else(|| planner::global_options(scene)),
     )
     .ok()?;
     let goal = planner::model_pose(g.subgoals.first()?);
@@ -169,9 +177,10 @@ pub fn compare_first_segment(scene: &Scene, options: &SuiteOptions, seed: u64) -
     opts.stall = 0;
     let budget = options.compare_budget;
     let go = |alg: Algorithm, target: Option<f64>| {
-        let mut p = SegmentProblem::new(&mech, state.clone(), &goal, reference.clone(), &opts).ok()?;
+        let mut p =
+            SegmentProblem::new(&mech, state.clone(), &goal, reference.clone(), &opts).ok()?;
         let mut rng = local::restart_rng(seed, 0);
-        Some(local::run(&mut p, alg, None, &mut rng, budget, target))
+        Some(local::run(&mut p, alg, None, &mut rng, budget, 0, target))
     };
     let plain = go(Algorithm::Plain, None)?;
     let asa_full = go(Algorithm::Accelerated, None)?;
@@ -196,10 +205,14 @@ pub fn compare_first_segment(scene: &Scene, options: &SuiteOptions, seed: u64) -
 
 /// Runs the suite over the built-in scenes for every seed.
 pub fn run_suite(seeds: &[u64], options: &SuiteOptions) -> SuiteReport {
-    let scenes = suite_scenes();
+    run_suite_on(&suite_scenes(), seeds, options)
+}
+
+/// Runs the suite over the given scenes for every seed.
+pub fn run_suite_on(scenes: &[Scene], seeds: &[u64], options: &SuiteOptions) -> SuiteReport {
     let mut runs = Vec::new();
     let mut comparisons = Vec::new();
-    for scene in &scenes {
+    for scene in scenes {
         for &seed in seeds {
             let mut po = options.plan.clone();
             po.local.seed = seed;
@@ -239,8 +252,17 @@ pub fn run_suite(seeds: &[u64], options: &SuiteOptions) -> SuiteReport {
     }
     let ok = runs.iter().filter(|r| r.ok).count();
     let times: Vec<f64> = runs.iter().filter(|r| r.ok).map(|r| r.time_s).collect();
-    let seg: Vec<f64> = runs.iter().flat_map(|r| r.segment_times_s.clone()).collect();
-    let pct = |v: &[f64]| [percentile(v, 50.0), percentile(v, 90.0), percentile(v, 100.0)];
+    let seg: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.segment_times_s.clone())
+        .collect();
+    let pct = |v: &[f64]| {
+        [
+            percentile(v, 50.0),
+            percentile(v, 90.0),
+            percentile(v, 100.0),
+        ]
+    };
     let ratios: Vec<f64> = comparisons.iter().map(Comparison::ratio).collect();
     SuiteReport {
         success_rate: ok as f64 / runs.len().max(1) as f64,
@@ -255,7 +277,10 @@ pub fn run_suite(seeds: &[u64], options: &SuiteOptions) -> SuiteReport {
 
 impl fmt::Display for SuiteReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "| scene | seed | ok | time ms | segments | median segment ms | energy | steps |")?;
+        writeln!(
+            f,
+            "| scene | seed | ok | time ms | segments | median segment ms | energy | steps |"
+        )?;
         writeln!(f, "|---|---:|:-:|---:|---:|---:|---:|---:|")?;
         for r in &self.runs {
             writeln!(
@@ -289,9 +314,15 @@ impl fmt::Display for SuiteReport {
         )?;
         if !self.comparisons.is_empty() {
             writeln!(f)?;
-            writeln!(f, "First segment, same energy/moves/seed: plain SA vs accelerated SA vs greedy")?;
+            writeln!(
+                f,
+                "First segment, same energy/moves/seed: plain SA vs accelerated SA vs greedy"
+            )?;
             writeln!(f)?;
-            writeln!(f, "| scene | seed | plain SA energy (evals) | ASA evals to reach it | ratio | ASA energy | greedy energy (evals) |")?;
+            writeln!(
+                f,
+                "| scene | seed | plain SA energy (evals) | ASA evals to reach it | ratio | ASA energy | greedy energy (evals) |"
+            )?;
             writeln!(f, "|---|---:|---:|---:|---:|---:|---:|")?;
             for c in &self.comparisons {
                 writeln!(

@@ -1,20 +1,184 @@
-use host_planner::planner::{PlanOptions, plan_scene};
+//! The planned demo scene end to end: a plan the hardware can execute.
+
+use host_planner::collision::{CollisionModel, HandConfig};
+use host_planner::contact::Vec3;
+use host_planner::global;
+use host_planner::planner::{self, PlanError, PlanOptions, SceneSpace, plan_scene};
+use host_planner::report;
 use host_planner::scene::Scene;
+use nalgebra::{Quaternion, UnitQuaternion};
+use protocol::plan::{NO_SLIDING_FINGER, Plan};
+use robot_model::Pose;
+
+fn pose_of(p: &protocol::plan::Pose) -> Pose {
+    let q = p.quat_wxyz.map(|x| x as f64);
+    let r = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+    Pose::new(
+        *r.to_rotation_matrix().matrix(),
+        Vec3::new(p.pos_m[0] as f64, p.pos_m[1] as f64, p.pos_m[2] as f64),
+    )
+}
 
 #[test]
-fn demo_scene_plans() {
+fn demo_plan_is_executable() {
     let scene = Scene::demo();
-    let t = std::time::Instant::now();
-    let out = plan_scene(&scene, &PlanOptions::default(), &mut |p| eprintln!("{p:?}"));
-    eprintln!("time {:?}", t.elapsed());
-    match &out {
-        Ok(o) => {
-            for s in &o.diagnostics.segments {
-                eprintln!("seg {} E {} evals {} sim {} t {}", s.index, s.energy, s.evaluations, s.simulated, s.time_s);
-                eprintln!("{:?}", s.v);
-            }
+    let mut events = Vec::new();
+    let out = plan_scene(&scene, &PlanOptions::default(), &mut |p| events.push(p)).unwrap();
+    let plan = &out.plan;
+    let d = &out.diagnostics;
+    assert!(!events.is_empty());
+    assert_eq!(plan.header.step_count as usize, plan.steps.len());
+    let n = d.intervals_per_segment;
+    assert_eq!(d.intervals.len(), n * d.segments.len());
+    let model = CollisionModel::new(&scene);
+    let used: Vec<usize> = scene.contacts.iter().map(|c| c.finger).collect();
+    for (si, step) in plan.steps.iter().enumerate() {
+        // One finger slides in every interval (the first step is the initial grasp).
+        if si == 0 {
+            assert_eq!(step.sliding_finger, NO_SLIDING_FINGER);
+        } else {
+            assert!(used.contains(&(step.sliding_finger as usize)), "step {si}");
         }
-        Err(e) => eprintln!("{e}"),
+        // Fingertip targets are reachable and the joint targets realise them.
+        let mut fq = [None; 3];
+        for &f in &used {
+            let tip = step.fingertip_palm_m[f].map(|x| x as f64);
+            let tip = Vec3::from(tip);
+            assert!(scene.hand.ik_palm(f, &tip).is_ok(), "step {si} finger {f}");
+            let q = step.finger_joints_rad[f].map(|x| x as f64);
+            let fk = scene.hand.tip_palm_m(f, &q).unwrap();
+            assert!(
+                (fk - tip).norm() < 1e-4,
+                "step {si} finger {f}: {}",
+                (fk - tip).norm()
+            );
+            fq[f] = Some(q);
+        }
+        // Arm joints place the palm; no collisions with that palm and those fingers.
+        let q_arm = step.arm_joints_rad.map(|x| x as f64);
+        let palm = scene.arm_base_world.compose(&scene.arm.fk(&q_arm));
+        let obj = pose_of(&step.object_pose_world);
+        let hand = HandConfig {
+            palm_world: palm,
+            finger_q_rad: fq,
+        };
+        let coll = model.check(&scene, &obj, &hand);
+        assert!(coll.is_empty(), "step {si}: {coll:?}");
+        // The fingertips touch the object: |tip - object surface| = tip radius.
+        for &f in &used {
+            let tip_w = palm.transform_point(&scene.hand.tip_palm_m(f, &fq[f].unwrap()).unwrap());
+            let sd = scene
+                .object
+                .shape
+                .signed_distance(&obj.inverse().transform_point(&tip_w));
+            assert!(
+                (sd - scene.tip_radius_m()).abs() < 2e-4,
+                "step {si} finger {f}: {sd}"
+            );
+        }
     }
-    out.unwrap();
+    // Forces in equilibrium within tolerance and inside the friction cone.
+    let mu = scene.friction.finger_object;
+    for iv in &d.intervals {
+        assert!(iv.admissible);
+        let mut r = iv.load_wrench_obj;
+        for (k, f) in iv.forces_obj_n.iter().enumerate() {
+            let f = Vec3::from(*f);
+            let p = Vec3::from(iv.contact_points_obj_m[k]);
+            let t = p.cross(&f);
+            for a in 0..3 {
+                r[a] += f[a];
+                r[a + 3] += t[a];
+            }
+            let nrm = Vec3::from(iv.normals_obj[k]);
+            let fnorm = f.dot(&nrm);
+            let ft = (f - nrm * fnorm).norm();
+            assert!(
+                fnorm >= -1e-9 && ft <= mu * fnorm + 1e-6,
+                "cone: {fnorm} {ft}"
+            );
+        }
+        let resid = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if resid > 1e-6 {
+            eprintln!(
+                "rec resid {} r {:?} iv {:?}",
+                iv.equilibrium_residual, r, iv
+            );
+        }
+        assert!(resid < 1e-6, "equilibrium residual {resid}");
+        assert!(iv.sliding_finger.is_some());
+    }
+    // The object is at the global planner's subgoals at the segment ends.
+    let g = global::plan(
+        &planner::object_pose(&scene.object.pose_world),
+        &planner::object_pose(&scene.object.goal_world),
+        &SceneSpace::new(&scene),
+        &planner::global_options(&scene),
+    )
+    .unwrap();
+    assert_eq!(g.subgoals.len(), d.segments.len());
+    let per_segment = (plan.steps.len() - 1) / d.segments.len();
+    for (s, sub) in g.subgoals.iter().enumerate() {
+        let step = &plan.steps[(s + 1) * per_segment];
+        let p = planner::object_pose(&pose_of(&step.object_pose_world));
+        assert!((p.pos_m - sub.pos_m).norm() < 1e-6, "segment {s}");
+        assert!(p.angle_to(sub) < 1e-5, "segment {s}");
+    }
+    let last = planner::object_pose(&pose_of(&plan.steps.last().unwrap().object_pose_world));
+    let goal = planner::object_pose(&scene.object.goal_world);
+    assert!((last.pos_m - goal.pos_m).norm() < 1e-6 && last.angle_to(&goal) < 1e-5);
+    // Time increases.
+    assert!(plan.steps.windows(2).all(|w| w[1].t_s > w[0].t_s));
+
+    // Plan files: postcard + JSON, decodable; report files.
+    let dir = std::env::temp_dir().join(format!("planner-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("demo.plan");
+    planner::write_plan(plan, &path).unwrap();
+    let back = Plan::decode(&std::fs::read(&path).unwrap()).unwrap();
+    assert_eq!(back.steps.len(), plan.steps.len());
+    let json: Plan =
+        serde_json::from_slice(&std::fs::read(dir.join("demo.plan.json")).unwrap()).unwrap();
+    assert_eq!(&json, plan);
+    let files = report::write_report(plan, d, &dir.join("report")).unwrap();
+    for f in files.all() {
+        let text = std::fs::read_to_string(f).unwrap();
+        assert!(text.len() > 100, "{}", f.display());
+    }
+    assert!(
+        std::fs::read_to_string(&files.motion_svg)
+            .unwrap()
+            .contains("<svg")
+    );
+    report::write_diagnostics(d, &dir.join("demo.diag.json")).unwrap();
+    assert_eq!(
+        &report::read_diagnostics(&dir.join("demo.diag.json")).unwrap(),
+        d
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn goal_inside_the_table_is_an_infeasible_task() {
+    let text = host_planner::scene::DEMO_SCENE.replace(
+        "goal = { position_m = [0.5, 0.1, 0.42]",
+        "goal = { position_m = [0.5, 0.1, 0.21]",
+    );
+    let scene = Scene::parse("goal-in-table.toml", &text).unwrap();
+    let err = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).unwrap_err();
+    assert!(matches!(err, PlanError::InfeasibleTask(_)), "{err}");
+}
+
+#[test]
+fn frictionless_grasp_that_cannot_hold_is_an_infeasible_task() {
+    // Contacts on the equator of a frictionless ball cannot carry its weight.
+    let text = host_planner::scene::DEMO_SCENE
+        .replace("finger_object = 0.6", "finger_object = 0.0")
+        .replace("-0.010261]", "0.0]")
+        .replace("[0.028191, 0.0,", "[0.03, 0.0,")
+        .replace("[-0.014095, -0.024414,", "[-0.015, -0.0259808,")
+        .replace("[-0.014095, 0.024414,", "[-0.015, 0.0259808,");
+    let scene = Scene::parse("frictionless.toml", &text).unwrap();
+    let err = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).unwrap_err();
+    assert!(matches!(err, PlanError::InfeasibleTask(_)), "{err}");
 }
