@@ -1,1 +1,44 @@
-fn main() {}
+//! Planner benches: one local-planner segment (n = 10, k = 3, accelerated SA, one
+//! restart, one thread) and the demo scene end to end.
+//!
+//! `cargo bench -p host-planner --bench planner -- --quick`
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use host_planner::local::{self, LocalOptions};
+use host_planner::planner::{self, PlanOptions, SceneSpace, plan_scene};
+use host_planner::scene::Scene;
+use host_planner::scene::interval::Mechanics;
+
+fn segment(c: &mut Criterion) {
+    let scene = Scene::demo();
+    let mech = Mechanics::new(&scene);
+    let g = host_planner::global::plan(
+        &planner::object_pose(&scene.object.pose_world),
+        &planner::object_pose(&scene.object.goal_world),
+        &SceneSpace::new(&scene),
+        &planner::global_options(&scene),
+    )
+    .expect("demo scene has a global path");
+    let goal = planner::model_pose(&g.subgoals[0]);
+    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let start = mech.initial_state();
+    let opts = LocalOptions::default();
+    assert_eq!((opts.intervals, start.contacts.len()), (10, 3));
+    let mut group = c.benchmark_group("planner");
+    group.sample_size(20);
+    group.bench_function("local_segment_n10_k3", |b| {
+        b.iter(|| {
+            local::plan_segment(&mech, black_box(&start), &goal, &reference, &opts)
+                .expect("valid options")
+        })
+    });
+    group.bench_function("demo_scene_end_to_end", |b| {
+        b.iter(|| plan_scene(black_box(&scene), &PlanOptions::default(), &mut |_| {}).expect("demo plans"))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, segment);
+criterion_main!(benches);

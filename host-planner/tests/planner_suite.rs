@@ -69,3 +69,13 @@ fn percentiles_use_nearest_rank() {
     assert_eq!(percentile(&v, 100.0), 5.0);
     assert_eq!(percentile(&v, 0.0), 1.0);
 }
+
+/// The bench figures of PLANNER.md (release):
+/// `cargo test --release -p host-planner --test planner_suite -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn full_suite_figures() {
+    let r = host_planner::suite::run_suite(&[1, 2, 3, 4, 5], &SuiteOptions::default());
+    println!("{r}");
+    assert_eq!(r.success_rate, 1.0);
+}
