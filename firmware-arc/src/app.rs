@@ -74,6 +74,9 @@ pub struct ArcConfig {
     /// Run the self-tuning regulator ([`crate::adaptive`]) on every enabled axis in
     /// the cascade modes: the velocity-loop gains follow the identified inertia.
     pub adaptive: bool,
+    /// Axis samples skipped in one poll (beyond [`MAX_CATCH_UP`] late ones) that
+    /// latch `Faults::LOOP_OVERRUN`; 0 = never (e.g. under a slow emulator).
+    pub overrun_fault_samples: u32,
 }
 
 impl ArcConfig {
@@ -91,6 +94,7 @@ impl ArcConfig {
             foreign_q_rad: PUMA_NOMINAL_Q_RAD,
             start_tolerance_rad: 0.05,
             adaptive: false,
+            overrun_fault_samples: 10,
         }
     }
 }
@@ -673,6 +677,10 @@ impl<H: BoardIo> Application for ArcApp<H> {
             if ran >= MAX_CATCH_UP {
                 let skipped = (now_us - next) / period + 1;
                 self.overruns = self.overruns.saturating_add(skipped as u32);
+                let limit = self.config.overrun_fault_samples as u64;
+                if limit > 0 && skipped >= limit {
+                    self.pending.insert(Faults::LOOP_OVERRUN);
+                }
                 next += skipped * period;
                 break;
             }

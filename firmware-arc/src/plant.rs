@@ -519,6 +519,17 @@ impl SimBoard {
     fn joint(&self, axis: usize) -> Option<usize> {
         (axis < self.board.axes()).then(|| self.board.first_joint() + axis)
     }
+
+    /// Simulated time, microseconds.
+    pub fn time_us(&self) -> u64 {
+        self.plant.now_us
+    }
+
+    /// Jump the simulated time to `now_us` without integrating (the simulated world
+    /// pauses, e.g. while an emulator is descheduled); never moves time back.
+    pub fn set_time_us(&mut self, now_us: u64) {
+        self.plant.now_us = self.plant.now_us.max(now_us);
+    }
 }
 
 impl EncoderInput for SimBoard {

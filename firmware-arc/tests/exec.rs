@@ -123,3 +123,31 @@ fn abort_stops_and_holds() {
     assert!(statuses(&rig).contains(&ExecState::Aborted));
     assert!(node.faults().is_empty(), "abort is not a fault");
 }
+
+/// A poll that comes 10 ms late skips samples: counted, and `LOOP_OVERRUN` latched
+/// (threshold `overrun_fault_samples` = 10 by default); 0 disables the fault.
+#[test]
+fn late_poll_counts_overruns_and_latches_loop_overrun() {
+    use firmware_arc::app::ArcApp;
+    use firmware_arc::plant::SimBoard;
+    use node_shell::{AppContext, Application, Outbox};
+    use protocol::messages::{DriveState, Faults, NodeState};
+    for (threshold, fault) in [(10, true), (0, false)] {
+        let mut config = ArcConfig::new(BoardId::Arm0to3);
+        config.overrun_fault_samples = threshold;
+        let mut app = ArcApp::new(SimBoard::new(BoardId::Arm0to3, PUMA_NOMINAL_Q_RAD), config);
+        let mut outbox = Outbox::default();
+        for now_us in [100, 200, 10_200] {
+            let mut ctx = AppContext {
+                plan: None,
+                sync: None,
+                state: NodeState::PreOperational,
+                drive: DriveState::Disabled,
+                outbox: &mut outbox,
+            };
+            app.poll(now_us, &mut ctx);
+        }
+        assert!(app.overruns() >= 80, "{}", app.overruns());
+        assert_eq!(app.faults().contains(Faults::LOOP_OVERRUN), fault);
+    }
+}
