@@ -7,8 +7,10 @@
 //! ```
 //!
 //! Run it with N and 2N and divide the difference of the totals by N (removes the
-//! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc` (6 joints); `sizes`
-//! prints the memory footprint of the board application and the plant.
+//! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc` (6 joints); `board`
+//! (N = milliseconds of the whole board application on the simulated arm, plant
+//! included); `sizes` prints the memory footprint of the board application and the
+//! plant.
 
 use firmware_arc::bench_support::{AdaptiveFixture, CascadeFixture, CtcFixture};
 use std::hint::black_box;
@@ -37,6 +39,31 @@ fn main() {
                 acc += black_box(f.update());
             }
         }
+        "board" => {
+            // The board application on the simulated arm (board 1), drives enabled,
+            // holding; polled every 50 us for n ms of simulated time.
+            use firmware_arc::{ArcApp, ArcConfig, BoardId, SimBoard, axis::HomingMethod};
+            use node_shell::{AppContext, Application, Outbox};
+            use protocol::messages::{DriveState, NodeState};
+            let mut config = ArcConfig::new(BoardId::Arm0to3);
+            config.homing = HomingMethod::Potentiometer;
+            let hw = SimBoard::new(BoardId::Arm0to3, firmware_arc::drive::PUMA_NOMINAL_Q_RAD);
+            let mut app = ArcApp::new(hw, config);
+            let _ = app.enable_drives();
+            let mut outbox = Outbox::default();
+            for k in 1..=n * 20 {
+                let mut ctx = AppContext {
+                    plan: None,
+                    sync: None,
+                    state: NodeState::Operational,
+                    drive: DriveState::Enabled,
+                    outbox: &mut outbox,
+                };
+                app.poll(k * 50, &mut ctx);
+                outbox = Outbox::default();
+            }
+            acc += app.hw().plant.q_rad[1];
+        }
         "sizes" => {
             use firmware_arc::{ArcApp, SimBoard, axis::Axis, plant::PumaPlant};
             println!(
@@ -48,7 +75,7 @@ fn main() {
             );
         }
         other => {
-            eprintln!("unknown kind {other}: cascade | adaptive | ctc | sizes");
+            eprintln!("unknown kind {other}: cascade | adaptive | ctc | board | sizes");
             std::process::exit(2);
         }
     }

@@ -260,10 +260,16 @@ impl<H: BoardIo> ArcApp<H> {
         self.hw.latch(t_us);
         let n = self.n();
         for c in 0..n {
+            // Index and potentiometer only matter while homing.
+            let homing = self.axes[c].state() == AxisState::Homing;
             let input = AxisInput {
                 counts: self.hw.counts(c),
-                index: self.hw.index_pulse(c),
-                potentiometer_rad: self.hw.potentiometer_rad(c),
+                index: homing && self.hw.index_pulse(c),
+                potentiometer_rad: if homing {
+                    self.hw.potentiometer_rad(c)
+                } else {
+                    0.0
+                },
             };
             self.axes[c].sense(&input);
         }
