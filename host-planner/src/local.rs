@@ -175,6 +175,9 @@ pub struct LocalOptions {
     pub stall: usize,
     /// Independent restarts.
     pub restarts: usize,
+    /// If no restart found an admissible matrix, up to this many further restarts (from
+    /// random matrices, in batches of `threads`) are run.
+    pub retry_restarts: usize,
     /// Worker threads for the restarts (results do not depend on it).
     pub threads: usize,
     /// Seed.
@@ -206,6 +209,7 @@ impl Default for LocalOptions {
             max_budget: 3000,
             stall: 120,
             restarts: 1,
+            retry_restarts: 6,
             threads: 1,
             seed: 1,
             asa: AsaParams::default(),
@@ -904,7 +908,9 @@ pub struct SegmentResult {
 
 /// Plans one segment: `opts.restarts` independent runs of `opts.algorithm` (restart 0
 /// from the neutral matrix, the others from random matrices), in parallel on
-/// `opts.threads` threads; each restart builds its own [`Mechanics`] of the scene.
+/// `opts.threads` threads (each worker builds its own [`Mechanics`] of the scene); if none
+/// is admissible, up to `opts.retry_restarts` more. Restart `r` uses the ChaCha8 stream
+/// `r` of `opts.seed`, so the result does not depend on the thread count.
 pub fn plan_segment(
     mech: &Mechanics,
     start: &GraspState,
@@ -926,29 +932,38 @@ pub fn plan_segment(
         res.restart = r;
         res
     };
-    let mut results: Vec<RunResult> = if threads == 1 {
-        (0..restarts).map(|r| one(r, mech)).collect()
-    } else {
-        let scene = mech.scene;
-        std::thread::scope(|s| {
-            let handles: Vec<_> = (0..threads)
-                .map(|w| {
-                    let one = &one;
-                    s.spawn(move || {
-                        let m = Mechanics::new(scene);
-                        (w..restarts)
-                            .step_by(threads)
-                            .map(|r| one(r, &m))
-                            .collect::<Vec<_>>()
+    let batch = |from: usize, to: usize| -> Vec<RunResult> {
+        if threads == 1 || to - from == 1 {
+            (from..to).map(|r| one(r, mech)).collect()
+        } else {
+            let scene = mech.scene;
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|w| {
+                        let one = &one;
+                        s.spawn(move || {
+                            let m = Mechanics::new(scene);
+                            (from + w..to)
+                                .step_by(threads)
+                                .map(|r| one(r, &m))
+                                .collect::<Vec<_>>()
+                        })
                     })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().expect("restart worker panicked"))
-                .collect()
-        })
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().expect("restart worker panicked"))
+                    .collect()
+            })
+        }
     };
+    let mut results = batch(0, restarts);
+    let mut next = restarts;
+    while !results.iter().any(|r| r.best.admissible()) && next < restarts + opts.retry_restarts {
+        let to = (next + threads).min(restarts + opts.retry_restarts);
+        results.extend(batch(next, to));
+        next = to;
+    }
     results.sort_by_key(|r| r.restart);
     let evaluations = results.iter().map(|r| r.evaluations).sum();
     let restart_energies = results.iter().map(|r| r.best.energy).collect();
