@@ -35,7 +35,9 @@ fn segment(c: &mut Criterion) {
         })
     });
     group.bench_function("demo_scene_end_to_end", |b| {
-        b.iter(|| plan_scene(black_box(&scene), &PlanOptions::default(), &mut |_| {}).expect("demo plans"))
+        b.iter(|| {
+            plan_scene(black_box(&scene), &PlanOptions::default(), &mut |_| {}).expect("demo plans")
+        })
     });
     group.finish();
 }

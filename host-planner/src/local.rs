@@ -107,6 +107,8 @@ pub struct AsaParams {
     pub patience: usize,
     /// Fraction of equal elements that makes V "close" to a remembered minimum (0.9).
     pub similarity: f64,
+    /// After a local minimum worse than the best so far, heat from the best.
+    pub reheat_from_best: bool,
 }
 
 impl Default for AsaParams {
@@ -116,6 +118,7 @@ impl Default for AsaParams {
             heat_len: 5,
             patience: 0,
             similarity: 0.9,
+            reheat_from_best: true,
         }
     }
 }
@@ -504,11 +507,9 @@ impl<'a> SegmentProblem<'a> {
                 "one_sliding needs sliding and non-sliding values in the set".into(),
             ));
         }
-        let ends = (1..=n)
+        let mut ends = (1..=n)
             .map(|j| interpolate_pose(&start.object_world, goal_world, j as f64 / n as f64))
-            .map(|p| p)
             .collect::<Vec<_>>();
-        let mut ends = ends;
         *ends.last_mut().expect("n > 0") = *goal_world;
         let iopts = IntervalOptions {
             duration_s: opts.segment_duration_s / n as f64,
@@ -865,8 +866,13 @@ pub fn run(
                 break;
             }
         }
-        if algorithm == Algorithm::Accelerated {
-            asa.after_move(&cur.v, improved);
+        if algorithm == Algorithm::Accelerated
+            && asa.after_move(&cur.v, improved) == Some(Reheat::LocalMinimum)
+            && asa_params.reheat_from_best
+            && best.energy < cur.energy
+        {
+            // Heat from the best minimum found so far rather than from a worse one.
+            cur = best.clone();
         }
         if cur.energy < best.energy {
             best = cur.clone();
@@ -928,7 +934,15 @@ pub fn plan_segment(
             .expect("validated");
         let mut rng = restart_rng(opts.seed, r);
         let init = (r > 0).then(|| p.random(&mut rng));
-        let mut res = run(&mut p, opts.algorithm, init, &mut rng, opts.budget, opts.max_budget, None);
+        let mut res = run(
+            &mut p,
+            opts.algorithm,
+            init,
+            &mut rng,
+            opts.budget,
+            opts.max_budget,
+            None,
+        );
         res.restart = r;
         res
     };

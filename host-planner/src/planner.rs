@@ -24,22 +24,13 @@ use crate::scene::Scene;
 use crate::scene::interval::{GraspState, Mechanics, PalmMotion};
 
 /// Options of [`plan_scene`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct PlanOptions {
     /// Global planner settings; `None`: defaults with bounds of 0.15 m around start and
     /// goal and 20 000 expansions.
     pub global: Option<GlobalOptions>,
     /// Local planner settings.
     pub local: LocalOptions,
-}
-
-impl Default for PlanOptions {
-    fn default() -> Self {
-        Self {
-            global: None,
-            local: LocalOptions::default(),
-        }
-    }
 }
 
 /// Why planning failed.

@@ -75,7 +75,8 @@ fn segment_energy_is_the_sum_of_its_terms() {
     let goal = first_subgoal(&scene);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let opts = small_opts(4);
-    let mut p = SegmentProblem::new(&mech, mech.initial_state(), &goal, reference.clone(), &opts).unwrap();
+    let mut p =
+        SegmentProblem::new(&mech, mech.initial_state(), &goal, reference.clone(), &opts).unwrap();
     let v = p.initial();
     let ev = p.evaluate_full(&v);
     let costs: Vec<IntervalCost> = ev.intervals.iter().map(|i| i.cost).collect();
@@ -106,7 +107,12 @@ fn moves_keep_exactly_one_sliding_finger() {
     let p = SegmentProblem::new(&mech, mech.initial_state(), &goal, vec![], &opts).unwrap();
     let v0 = p.initial();
     let one = |v: &[u8]| {
-        (0..p.n()).all(|j| (0..p.k()).filter(|&i| p.is_sliding_value(v[j * p.k() + i])).count() == 1)
+        (0..p.n()).all(|j| {
+            (0..p.k())
+                .filter(|&i| p.is_sliding_value(v[j * p.k() + i]))
+                .count()
+                == 1
+        })
     };
     assert!(one(&v0));
     for mv in 0..p.neighbourhood() {
@@ -180,6 +186,7 @@ fn reheating_triggers_exactly_when_it_should() {
         heat_len: 3,
         patience: 4,
         similarity: 0.9,
+        reheat_from_best: false,
     };
     let mut c = AsaController::new(params);
     let a = vec![0u8; 10];
@@ -225,8 +232,10 @@ fn optimisers_are_reproducible_from_a_seed() {
             restarts: 2,
             ..LocalOptions::default()
         };
-        let a = local::plan_segment(&mech, &mech.initial_state(), &goal, &reference, &opts).unwrap();
-        let b = local::plan_segment(&mech, &mech.initial_state(), &goal, &reference, &opts).unwrap();
+        let a =
+            local::plan_segment(&mech, &mech.initial_state(), &goal, &reference, &opts).unwrap();
+        let b =
+            local::plan_segment(&mech, &mech.initial_state(), &goal, &reference, &opts).unwrap();
         assert_eq!(a.best.best.v, b.best.best.v, "{alg}");
         assert_eq!(a.best.trace, b.best.trace, "{alg}");
         assert_eq!(a.restart_energies, b.restart_energies, "{alg}");
@@ -236,11 +245,17 @@ fn optimisers_are_reproducible_from_a_seed() {
             &mech.initial_state(),
             &goal,
             &reference,
-            &LocalOptions { threads: 2, ..opts.clone() },
+            &LocalOptions {
+                threads: 2,
+                ..opts.clone()
+            },
         )
         .unwrap();
         assert_eq!(a.best.best.v, c.best.best.v, "{alg} threads");
         assert_eq!(a.restart_energies, c.restart_energies, "{alg} threads");
-        assert!(a.best.best.energy <= a.best.trace[0].1, "{alg} never worse than its start");
+        assert!(
+            a.best.best.energy <= a.best.trace[0].1,
+            "{alg} never worse than its start"
+        );
     }
 }

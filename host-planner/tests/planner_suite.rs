@@ -1,6 +1,8 @@
 //! The benchmark suite's engine (fast settings; `host-planner bench` runs the full one).
 
-use host_planner::suite::{SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes};
+use host_planner::suite::{
+    SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes,
+};
 
 /// One scene of the suite with a reduced budget (debug builds are slow); the full
 /// budget runs in `host-planner bench`.
