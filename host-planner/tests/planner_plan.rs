@@ -155,6 +155,10 @@ fn demo_plan_is_executable() {
         &report::read_diagnostics(&dir.join("demo.diag.json")).unwrap(),
         d
     );
+    // PLANNER_REPORT_DIR keeps a copy of the report for a look.
+    if let Some(keep) = std::env::var_os("PLANNER_REPORT_DIR") {
+        report::write_report(plan, d, std::path::Path::new(&keep)).unwrap();
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
