@@ -109,6 +109,9 @@ pub struct AsaParams {
     pub similarity: f64,
     /// After a local minimum worse than the best so far, heat from the best.
     pub reheat_from_best: bool,
+    /// Freeze phase order: a cyclic sweep over the moves in interval order, from a random
+    /// position after every heating (true), or a random permutation (false).
+    pub sweep: bool,
 }
 
 impl Default for AsaParams {
@@ -119,6 +122,7 @@ impl Default for AsaParams {
             patience: 0,
             similarity: 0.9,
             reheat_from_best: true,
+            sweep: false,
         }
     }
 }
@@ -810,6 +814,9 @@ pub fn run(
     let mut scanned = 0usize;
     let mut perm: Vec<usize> = (0..nb).collect();
     let mut perm_pos = 0usize;
+    let mut sweep_pos = 0usize;
+    // The first freeze phase sweeps from the first move (interval 0 first).
+    let mut was_freezing = true;
     let hard = max_budget.max(budget);
     let done = |best: &Evaluated, used: usize, since: usize| {
         used >= hard
@@ -827,6 +834,15 @@ pub fn run(
             }
             // Freeze phase: stochastic descent over a random permutation of the
             // neighbourhood (every move tried once before any repeats).
+            Algorithm::Accelerated if asa.freezing() && asa_params.sweep => {
+                if !was_freezing {
+                    // A new freeze phase sweeps from a random position.
+                    sweep_pos = rng.random_range(0..nb);
+                }
+                let m = sweep_pos;
+                sweep_pos = (sweep_pos + 1) % nb;
+                m
+            }
             Algorithm::Accelerated if asa.freezing() => {
                 if perm_pos == 0 {
                     shuffle(&mut perm, rng);
@@ -866,6 +882,7 @@ pub fn run(
                 break;
             }
         }
+        was_freezing = asa.freezing();
         if algorithm == Algorithm::Accelerated
             && asa.after_move(&cur.v, improved) == Some(Reheat::LocalMinimum)
             && asa_params.reheat_from_best

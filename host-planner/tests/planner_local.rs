@@ -187,6 +187,7 @@ fn reheating_triggers_exactly_when_it_should() {
         patience: 4,
         similarity: 0.9,
         reheat_from_best: false,
+        sweep: true,
     };
     let mut c = AsaController::new(params);
     let a = vec![0u8; 10];
