@@ -586,18 +586,70 @@ pub fn parse_algorithm(s: &str) -> Option<Algorithm> {
     }
 }
 
-/// Writes the plan as postcard (`path`) and JSON (`path` with `.json` appended) without
-/// leaving a partial file on error (write to a temporary file, then rename).
+/// `path` with `suffix` appended (`plan.bin` -> `plan.bin.json`).
+pub fn with_suffix(path: &std::path::Path, suffix: &str) -> std::path::PathBuf {
+    let mut p = path.as_os_str().to_owned();
+    p.push(suffix);
+    std::path::PathBuf::from(p)
+}
+
+/// Where [`write_outputs`] puts the diagnostics of the plan at `plan_path`.
+pub fn diagnostics_path(plan_path: &std::path::Path) -> std::path::PathBuf {
+    with_suffix(plan_path, ".diag.json")
+}
+
+/// Writes the plan as postcard (`path`) and JSON (`path.json`) without leaving a partial
+/// file on error (everything is written to temporary files first, then renamed).
 pub fn write_plan(plan: &Plan, path: &std::path::Path) -> std::io::Result<()> {
+    write_files(&plan_files(plan, path)?)
+}
+
+/// Writes `path` (postcard plan), `path.json` (plan as JSON) and `path.diag.json`
+/// ([`Diagnostics`] as JSON, the input of `report::report_plan_file`), all or nothing as
+/// far as the file system allows (temporary files, then renames).
+pub fn write_outputs(out: &PlanOutput, path: &std::path::Path) -> std::io::Result<()> {
+    let mut files = plan_files(&out.plan, path)?;
+    files.push((
+        diagnostics_path(path),
+        serde_json::to_vec_pretty(&out.diagnostics).map_err(std::io::Error::other)?,
+    ));
+    write_files(&files)
+}
+
+fn plan_files(
+    plan: &Plan,
+    path: &std::path::Path,
+) -> std::io::Result<Vec<(std::path::PathBuf, Vec<u8>)>> {
     let bytes = plan
         .encode()
         .map_err(|e| std::io::Error::other(format!("plan encoding: {e:?}")))?;
     let json = serde_json::to_vec_pretty(plan).map_err(std::io::Error::other)?;
-    let mut json_path = path.as_os_str().to_owned();
-    json_path.push(".json");
-    let json_path = std::path::PathBuf::from(json_path);
-    write_atomic(path, &bytes)?;
-    write_atomic(&json_path, &json)
+    Ok(vec![
+        (path.to_path_buf(), bytes),
+        (with_suffix(path, ".json"), json),
+    ])
+}
+
+fn write_files(files: &[(std::path::PathBuf, Vec<u8>)]) -> std::io::Result<()> {
+    let tmps: Vec<_> = files.iter().map(|(p, _)| with_suffix(p, ".tmp")).collect();
+    let cleanup = |tmps: &[std::path::PathBuf]| {
+        for t in tmps {
+            let _ = std::fs::remove_file(t);
+        }
+    };
+    for ((_, bytes), tmp) in files.iter().zip(&tmps) {
+        if let Err(e) = std::fs::write(tmp, bytes) {
+            cleanup(&tmps);
+            return Err(e);
+        }
+    }
+    for ((path, _), tmp) in files.iter().zip(&tmps) {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            cleanup(&tmps);
+            return Err(e);
+        }
+    }
+    Ok(())
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory.

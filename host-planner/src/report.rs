@@ -24,6 +24,9 @@ pub enum ReportError {
     /// File system.
     #[error("report i/o: {0}")]
     Io(#[from] std::io::Error),
+    /// The plan or its diagnostics cannot be read.
+    #[error("{0}")]
+    Input(String),
     /// Drawing.
     #[error("plot {file}: {message}")]
     Plot {
@@ -530,4 +533,25 @@ pub fn write_diagnostics(diagnostics: &Diagnostics, path: &Path) -> std::io::Res
 pub fn read_diagnostics(path: &Path) -> std::io::Result<Diagnostics> {
     let bytes = std::fs::read(path)?;
     serde_json::from_slice(&bytes).map_err(std::io::Error::other)
+}
+
+/// `host-planner report PLAN`: reads the postcard plan at `plan_path` and its diagnostics
+/// (`PLAN.diag.json`, written by `planner::write_outputs`) and writes the report into
+/// `out_dir` (default `PLAN.report/`).
+pub fn report_plan_file(
+    plan_path: &Path,
+    out_dir: Option<&Path>,
+) -> Result<ReportFiles, ReportError> {
+    let bytes = std::fs::read(plan_path)
+        .map_err(|e| ReportError::Input(format!("{}: {e}", plan_path.display())))?;
+    let plan = Plan::decode(&bytes).map_err(|e| {
+        ReportError::Input(format!("{}: not a valid plan: {e:?}", plan_path.display()))
+    })?;
+    let diag_path = crate::planner::diagnostics_path(plan_path);
+    let diagnostics = read_diagnostics(&diag_path)
+        .map_err(|e| ReportError::Input(format!("{}: {e}", diag_path.display())))?;
+    let dir = out_dir
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| crate::planner::with_suffix(plan_path, ".report"));
+    write_report(&plan, &diagnostics, &dir)
 }

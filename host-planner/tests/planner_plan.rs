@@ -155,6 +155,19 @@ fn demo_plan_is_executable() {
         &report::read_diagnostics(&dir.join("demo.diag.json")).unwrap(),
         d
     );
+    // The CLI path: plan + JSON + diagnostics, then the report from the plan file.
+    let cli = dir.join("cli.plan");
+    planner::write_outputs(&out, &cli).unwrap();
+    let files = report::report_plan_file(&cli, None).unwrap();
+    assert!(files.summary_md.starts_with(dir.join("cli.plan.report")));
+    assert!(
+        std::fs::read_dir(&dir).unwrap().all(|e| !e
+            .unwrap()
+            .path()
+            .to_string_lossy()
+            .ends_with(".tmp"))
+    );
+    assert!(report::report_plan_file(&dir.join("missing.plan"), None).is_err());
     // PLANNER_REPORT_DIR keeps a copy of the report for a look.
     if let Some(keep) = std::env::var_os("PLANNER_REPORT_DIR") {
         report::write_report(plan, d, std::path::Path::new(&keep)).unwrap();
