@@ -1,13 +1,16 @@
 //! `host-planner demo`: the end-to-end demonstration run.
 //!
-//! Today it exercises the whole communication path: build the demo plan, encode it
-//! (postcard), upload it to the three simulated boards (two ARC axis boards and the
-//! tendon hand controller) over the in-memory CAN bus with fault injection on, let
-//! each board reassemble, CRC-check and validate it, verify the stored bytes, and
-//! report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
-//! really crossed the bus. The plan itself is a smooth synthetic trajectory (object
-//! turned a quarter turn about the world z axis while fingertips follow it) until the
-//! planner (issue 8) produces real plans.
+//! 1. Plan the built-in demo scene ([`crate::scene::Scene::demo`]) with the global and
+//!    local planners ([`crate::planner::plan_scene`]).
+//! 2. Encode the plan (postcard) and upload it to the three simulated boards (two ARC
+//!    axis boards and the tendon hand controller) over the in-memory CAN bus with fault
+//!    injection on; each board reassembles, CRC-checks and validates it, and the host
+//!    verifies the stored bytes.
+//! 3. Report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
+//!    really crossed the bus.
+//!
+//! With `--synthetic STEPS` a smooth synthetic plan of that many steps is uploaded
+//! instead of the planned one (500 steps make 64 KiB, the transport's design case).
 
 use std::fmt;
 
@@ -32,8 +35,9 @@ pub struct DemoOptions {
     pub chunk_len: usize,
     /// Flow control window the boards announce, frames.
     pub window: u8,
-    /// Plan steps (the default gives a plan of about 64 KiB).
-    pub steps: usize,
+    /// Upload a synthetic plan of this many steps instead of planning the scene
+    /// (500 steps make about 64 KiB).
+    pub synthetic_steps: Option<usize>,
 }
 
 impl Default for DemoOptions {
@@ -43,7 +47,7 @@ impl Default for DemoOptions {
             fault_rate: 0.0002,
             chunk_len: 1024,
             window: 32,
-            steps: 500,
+            synthetic_steps: None,
         }
     }
 }
@@ -51,6 +55,9 @@ impl Default for DemoOptions {
 /// Errors of the demo.
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
+    /// Planning the demo scene failed.
+    #[error("planning the demo scene failed: {0}")]
+    Planning(#[from] crate::planner::PlanError),
     /// The plan could not be encoded.
     #[error("plan encoding failed: {0}")]
     Plan(#[from] PlanError),
@@ -88,6 +95,21 @@ pub struct BoardUpload {
     pub report: UploadReport,
 }
 
+/// What planning the demo scene produced.
+#[derive(Clone, Debug)]
+pub struct PlanningSummary {
+    /// Scene name.
+    pub scene: String,
+    /// Local planner segments (subgoals).
+    pub segments: usize,
+    /// Total energy of the local plans.
+    pub energy_total: f64,
+    /// Planning wall time, s.
+    pub time_s: f64,
+    /// Plan duration, s.
+    pub duration_s: f32,
+}
+
 /// Traffic of one class group on the bus.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Traffic {
@@ -116,6 +138,8 @@ impl Traffic {
 pub struct DemoReport {
     /// Options used.
     pub options: DemoOptions,
+    /// Planning figures, when the scene was planned.
+    pub planning: Option<PlanningSummary>,
     /// Plan steps.
     pub steps: usize,
     /// Encoded plan bytes.
@@ -210,7 +234,25 @@ fn fault_free_data_bytes(content: &[u8], chunk_len: usize) -> u64 {
     total
 }
 
-/// Run the demo.
+/// Plan the built-in demo scene.
+pub fn plan_demo_scene(
+    progress: &mut dyn FnMut(crate::planner::Progress),
+) -> Result<(Plan, PlanningSummary), DemoError> {
+    let scene = crate::scene::Scene::demo();
+    let out =
+        crate::planner::plan_scene(&scene, &crate::planner::PlanOptions::default(), progress)?;
+    let d = &out.diagnostics;
+    let summary = PlanningSummary {
+        scene: d.scene.clone(),
+        segments: d.segments.len(),
+        energy_total: d.energy_total,
+        time_s: d.time_s,
+        duration_s: out.plan.header.duration_s,
+    };
+    Ok((out.plan, summary))
+}
+
+/// Run the demo: plan the scene (or take the synthetic plan), then upload and verify.
 pub fn run(
     options: DemoOptions,
     mut progress: impl FnMut(&'static str, usize, usize),
@@ -228,7 +270,23 @@ pub fn run(
             node_shell::CHUNK_MAX
         )));
     }
-    let plan = demo_plan(options.steps);
+    let (plan, planning) = match options.synthetic_steps {
+        Some(steps) => (demo_plan(steps), None),
+        None => {
+            let (plan, summary) = plan_demo_scene(&mut |_| {})?;
+            (plan, Some(summary))
+        }
+    };
+    upload_plan(options, &plan, planning, &mut progress)
+}
+
+/// Upload `plan` to the three simulated boards over the faulty bus and verify it.
+pub fn upload_plan(
+    options: DemoOptions,
+    plan: &Plan,
+    planning: Option<PlanningSummary>,
+    progress: &mut dyn FnMut(&'static str, usize, usize),
+) -> Result<DemoReport, DemoError> {
     let bytes = plan.encode()?;
     let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
     bus.record();
@@ -289,7 +347,7 @@ pub fn run(
             }
         }
         let decoded = Plan::decode(&stored.unwrap_or_default())?;
-        if decoded != plan {
+        if decoded != *plan {
             return Err(DemoError::Mismatch {
                 node: node.raw(),
                 detail: "decoded plan differs".into(),
@@ -314,6 +372,7 @@ pub fn run(
     }
     Ok(DemoReport {
         options,
+        planning,
         steps: plan.steps.len(),
         plan_bytes: bytes.len(),
         crc32: protocol::crc::crc32(&bytes),
@@ -329,9 +388,17 @@ pub fn run(
 impl fmt::Display for DemoReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let o = &self.options;
+        match &self.planning {
+            Some(p) => writeln!(
+                f,
+                "planned scene {:?}: {} segments, total energy {:.3}, {:.2} s of motion, planned in {:.3} s",
+                p.scene, p.segments, p.energy_total, p.duration_s, p.time_s
+            )?,
+            None => writeln!(f, "synthetic plan (--synthetic): no planning")?,
+        }
         writeln!(
             f,
-            "demo plan: {} steps, {} bytes encoded, CRC-32 {:#010x}",
+            "plan: {} steps, {} bytes encoded, CRC-32 {:#010x}",
             self.steps, self.plan_bytes, self.crc32
         )?;
         writeln!(
@@ -429,8 +496,17 @@ mod tests {
     }
 
     #[test]
+    fn planned_demo_scene_is_uploaded_and_verified() {
+        let report = run(DemoOptions::default(), |_, _, _| {}).unwrap();
+        let planning = report.planning.as_ref().expect("the scene was planned");
+        assert!(planning.segments >= 1);
+        assert!(report.steps >= 2);
+        assert_eq!(report.boards.len(), 3);
+    }
+
+    #[test]
     fn default_demo_plan_is_about_64_kib_and_valid() {
-        let plan = demo_plan(DemoOptions::default().steps);
+        let plan = demo_plan(500);
         let bytes = plan.encode().unwrap();
         assert!((60_000..70_000).contains(&bytes.len()), "{}", bytes.len());
         assert_eq!(Plan::decode(&bytes).unwrap(), plan);

@@ -22,8 +22,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run the end-to-end demo: build the demo plan, upload it to the simulated boards
-    /// over the in-memory CAN bus with faults, verify it, print transfer figures.
+    /// Run the end-to-end demo: plan the built-in scene, upload the plan to the
+    /// simulated boards over the in-memory CAN bus with faults, verify it, print figures.
     Demo {
         /// Seed of the bus fault generator.
         #[arg(long, default_value_t = DemoOptions::default().seed)]
@@ -37,9 +37,42 @@ enum Command {
         /// Flow control window of the boards, frames (0 = unlimited).
         #[arg(long, default_value_t = DemoOptions::default().window)]
         window: u8,
-        /// Number of plan steps.
-        #[arg(long, default_value_t = DemoOptions::default().steps)]
-        steps: usize,
+        /// Upload a synthetic plan of this many steps instead of planning the scene
+        /// (500 steps make about 64 KiB).
+        #[arg(long)]
+        synthetic: Option<usize>,
+    },
+    /// Plan a scene file: writes PLAN (postcard), PLAN.json and PLAN.diag.json.
+    Plan {
+        /// Scene file (TOML, see examples/scenes/).
+        scene: std::path::PathBuf,
+        /// Output plan file (default: the scene's name with extension .plan).
+        #[arg(short, long)]
+        output: Option<std::path::PathBuf>,
+        /// Seed of the local planner.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Local optimiser: accelerated-sa, plain-sa or greedy.
+        #[arg(long, default_value = "accelerated-sa")]
+        algorithm: String,
+    },
+    /// Write a report (SVG plots and a summary table) for a plan written by `plan`.
+    Report {
+        /// The plan file (its PLAN.diag.json is read too).
+        plan: std::path::PathBuf,
+        /// Output directory (default: PLAN.report).
+        #[arg(short, long)]
+        output: Option<std::path::PathBuf>,
+    },
+    /// Plan the built-in scene suite for several seeds; print success rate, planning
+    /// times, energies and the optimiser comparison as tables (and JSON).
+    Bench {
+        /// Seeds 1..=N.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Also write the report as JSON to this file.
+        #[arg(long)]
+        json: Option<std::path::PathBuf>,
     },
     /// Upload a plan file to the boards and verify what each board stored.
     Upload {
@@ -76,6 +109,85 @@ enum Command {
     },
 }
 
+/// `host-planner plan`.
+fn plan_command(
+    scene_path: &std::path::Path,
+    output: Option<std::path::PathBuf>,
+    seed: Option<u64>,
+    algorithm: &str,
+) -> ExitCode {
+    use host_planner::planner::{self, PlanOptions, Progress};
+    let scene = match host_planner::scene::Scene::load(scene_path) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("host-planner plan: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let Some(algorithm) = planner::parse_algorithm(algorithm) else {
+        eprintln!(
+            "host-planner plan: unknown algorithm {algorithm:?} (accelerated-sa, plain-sa, greedy)"
+        );
+        return ExitCode::from(2);
+    };
+    let mut options = PlanOptions::default();
+    options.local.algorithm = algorithm;
+    if let Some(seed) = seed {
+        options.local.seed = seed;
+    }
+    let output = output.unwrap_or_else(|| {
+        let stem = scene_path
+            .file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
+        std::path::PathBuf::from(format!("{stem}.plan"))
+    });
+    let bar = io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} segments")
+                .expect("static template"),
+        );
+        bar
+    });
+    let result = planner::plan_scene(&scene, &options, &mut |p| {
+        if let Some(bar) = &bar {
+            match p {
+                Progress::Global { subgoals, .. } => bar.set_length(subgoals as u64),
+                Progress::Segment { index, energy, .. } => {
+                    bar.set_position(index as u64 + 1);
+                    bar.set_message(format!("energy {energy:.3}"));
+                }
+            }
+        }
+    });
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let out = match result {
+        Ok(out) => out,
+        Err(e) => {
+            eprintln!("host-planner plan: {}: {e}", scene_path.display());
+            return ExitCode::FAILURE;
+        }
+    };
+    if let Err(e) = planner::write_outputs(&out, &output) {
+        eprintln!("host-planner plan: cannot write {}: {e}", output.display());
+        return ExitCode::FAILURE;
+    }
+    let d = &out.diagnostics;
+    println!(
+        "{}: {} segments, {} steps, {:.2} s of motion, total energy {:.3}, planned in {:.3} s -> {}",
+        scene_path.display(),
+        d.segments.len(),
+        out.plan.steps.len(),
+        out.plan.header.duration_s,
+        d.energy_total,
+        d.time_s,
+        output.display()
+    );
+    ExitCode::SUCCESS
+}
+
 /// A byte progress bar on a terminal, nothing otherwise.
 fn progress_bar() -> Option<ProgressBar> {
     io::stderr().is_terminal().then(|| {
@@ -97,14 +209,14 @@ fn main() -> ExitCode {
             fault_rate,
             chunk,
             window,
-            steps,
+            synthetic,
         } => {
             let options = DemoOptions {
                 seed,
                 fault_rate,
                 chunk_len: chunk,
                 window,
-                steps,
+                synthetic_steps: synthetic,
             };
             let bar = progress_bar();
             let result = demo::run(options, |name, done, total| {
@@ -127,6 +239,50 @@ fn main() -> ExitCode {
                     ExitCode::FAILURE
                 }
             }
+        }
+        Command::Plan {
+            scene,
+            output,
+            seed,
+            algorithm,
+        } => plan_command(&scene, output, seed, &algorithm),
+        Command::Report { plan, output } => {
+            match host_planner::report::report_plan_file(&plan, output.as_deref()) {
+                Ok(files) => {
+                    println!("{files:#?}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("host-planner report: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Bench { seeds, json } => {
+            let seeds: Vec<u64> = (1..=seeds.max(1)).collect();
+            let report = host_planner::suite::run_suite(
+                &seeds,
+                &host_planner::suite::SuiteOptions::default(),
+            );
+            println!("{report}");
+            if let Some(path) = json {
+                let text = match serde_json::to_string_pretty(&report) {
+                    Ok(t) => t,
+                    Err(e) => {
+                        eprintln!("host-planner bench: cannot encode the report: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                };
+                if let Err(e) = std::fs::write(&path, text) {
+                    eprintln!("host-planner bench: cannot write {}: {e}", path.display());
+                    return ExitCode::FAILURE;
+                }
+            }
+            if report.success_rate < 1.0 {
+                eprintln!("host-planner bench: not every scene was planned for every seed");
+                return ExitCode::FAILURE;
+            }
+            ExitCode::SUCCESS
         }
         Command::Upload { iface, plan } => {
             let (_, bytes) = match upload::read_plan(&plan) {
