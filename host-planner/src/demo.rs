@@ -481,7 +481,7 @@ mod tests {
     fn demo_uploads_verified_plans_under_faults() {
         let report = run(
             DemoOptions {
-                steps: 120,
+                synthetic_steps: Some(120),
                 ..DemoOptions::default()
             },
             |_, _, _| {},
