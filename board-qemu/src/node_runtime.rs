@@ -100,6 +100,14 @@ impl Can for EchoDiag<'_> {
     }
 }
 
+/// Whether the image should run its control application (fw_cfg `opt/application`,
+/// default 1). With 0 the node runs the node shell alone ([`node_shell::ShellOnly`]):
+/// the bus behaviour without control loops, for protocol tests on emulators too slow
+/// to hold the loops' rates in real time (two levels of TCG in the test VM).
+pub fn application_enabled() -> bool {
+    crate::fw_cfg::read_u32("opt/application") != Some(0)
+}
+
 /// Run the node forever: `app` is the firmware's application.
 pub fn run<A: Application>(board: Board, kind: NodeKind, app: A) -> ! {
     run_with(board, kind, app, |_, _| {})

@@ -16,6 +16,9 @@ pub struct NodeSpec {
     pub node_id: u8,
     /// Board clock slow-down (fw_cfg `opt/time_scale`, 1 = real time).
     pub time_scale: u32,
+    /// Run the image's control application (fw_cfg `opt/application`); without it
+    /// the node shell runs alone.
+    pub application: bool,
 }
 
 impl NodeSpec {
@@ -25,12 +28,17 @@ impl NodeSpec {
             image: image.to_string(),
             node_id,
             time_scale: 1,
+            application: false,
         }
     }
 
-    /// Run the board's clock `scale` times slower than real time.
-    pub fn with_time_scale(mut self, scale: u32) -> Self {
-        self.time_scale = scale.max(1);
+    /// Run the image's control application on its simulated plant, with the board's
+    /// clock `time_scale` times slower than real time: nested in the test VM the
+    /// emulation cannot hold the control rates in real time. Without this the node
+    /// shell runs alone (bus behaviour only), in real time.
+    pub fn with_application(mut self, time_scale: u32) -> Self {
+        self.application = true;
+        self.time_scale = time_scale.max(1);
         self
     }
 }
@@ -94,6 +102,11 @@ impl Node {
         .arg(format!("name=opt/node_id,string={}", spec.node_id))
         .arg("-fw_cfg")
         .arg(format!("name=opt/time_scale,string={}", spec.time_scale))
+        .arg("-fw_cfg")
+        .arg(format!(
+            "name=opt/application,string={}",
+            u8::from(spec.application)
+        ))
         .arg("-kernel")
         .arg(&image)
         .stdin(Stdio::null())

@@ -17,10 +17,10 @@ use socketcan::{CanSocket, Socket};
 
 /// Sync tick period the boards assume (parameter `SyncPeriodUs` default), board us.
 const SYNC_PERIOD_US: u64 = 10_000;
-/// The board runs this many times slower than real time: inside the test VM its
-/// emulation is two levels of TCG deep and cannot hold a 1 kHz control loop in real
-/// time (measured: about 140 main-loop iterations per second). Host timing below is
-/// in board time and scaled by this factor.
+/// The tendon board runs this many times slower than real time: inside the test VM
+/// its emulation is two levels of TCG deep and cannot hold a 1 kHz control loop in
+/// real time (measured: about 140 main-loop iterations per second). Host timing
+/// below is in board time and scaled by this factor.
 const TIME_SCALE: u64 = 40;
 
 #[test]
@@ -35,6 +35,7 @@ fn nap(_: u64) {
 /// The host during execution: sends a sync tick every 10 ms and collects everything.
 struct SyncedHost {
     host: HostLink<CanSocket>,
+    time_scale: u64,
     clock: SystemClock,
     tick: u32,
     next_sync_us: u64,
@@ -44,11 +45,12 @@ struct SyncedHost {
 }
 
 impl SyncedHost {
-    fn new() -> Self {
+    fn new(time_scale: u64) -> Self {
         let sock = CanSocket::open(VCAN).expect("open vcan0");
         sock.set_nonblocking(true).expect("non-blocking");
         SyncedHost {
             host: HostLink::new(sock),
+            time_scale,
             clock: SystemClock::default(),
             tick: 0,
             next_sync_us: 0,
@@ -59,7 +61,7 @@ impl SyncedHost {
 
     /// Run for `us` of board time, keeping the sync schedule.
     fn run_us(&mut self, us: u64) {
-        let end = self.clock.now_us() + us * TIME_SCALE;
+        let end = self.clock.now_us() + us * self.time_scale;
         loop {
             let now = self.clock.now_us();
             if now >= end {
@@ -71,7 +73,7 @@ impl SyncedHost {
                     .send(NodeId::BROADCAST, &Message::Sync(Sync { tick: self.tick }))
                     .expect("send sync");
                 self.tick_times_us.push((self.tick, now));
-                self.next_sync_us = now.max(self.next_sync_us) + SYNC_PERIOD_US * TIME_SCALE;
+                self.next_sync_us = now.max(self.next_sync_us) + SYNC_PERIOD_US * self.time_scale;
             }
             self.host.pump(now);
             while let Some(r) = self.host.recv() {
@@ -88,7 +90,7 @@ impl SyncedHost {
     /// Host time of `tick` (host us).
     fn tick_time_us(&self, tick: u32) -> u64 {
         let (t0, at) = self.tick_times_us[0];
-        at + u64::from(tick - t0) * SYNC_PERIOD_US * TIME_SCALE
+        at + u64::from(tick - t0) * SYNC_PERIOD_US * self.time_scale
     }
 }
 
@@ -105,9 +107,9 @@ const QEMU_TIP_ERR_M: f64 = 3.0e-3;
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn tendon_board_executes_an_uploaded_plan() {
     let n = NodeId::new(0x20).expect("node id");
-    let mut sh = SyncedHost::new();
+    let mut sh = SyncedHost::new(TIME_SCALE);
     let cluster = Cluster::start(
-        &[NodeSpec::new("tendon-node", 0x20).with_time_scale(TIME_SCALE as u32)],
+        &[NodeSpec::new("tendon-node", 0x20).with_application(TIME_SCALE as u32)],
         VCAN,
         "exec-tendon",
     )

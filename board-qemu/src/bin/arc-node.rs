@@ -1,18 +1,53 @@
-//! ARC node image: board init, then the node runtime.
+//! ARC axis board image: board init, then the node runtime with the ARC application
+//! driving a simulated PUMA 560 (the plant stands in for the encoders, index pulses,
+//! potentiometers, brakes and the current-loop references, and follows the board's
+//! time; the joints of the other ARC board are held by the plant's stand-in).
+//!
+//! Node id 0x12 is the second board (PUMA joints 5-6); any other id is the first
+//! (joints 1-4). Under single-level QEMU TCG the board keeps its 10 kHz axis rate;
+//! nested in the test VM it runs with a slowed board clock (fw_cfg `opt/time_scale`).
 #![no_std]
 #![no_main]
 
 use board_qemu::{Board, ImageInfo, node_runtime};
+use firmware_arc::app::{ArcApp, ArcConfig};
+use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+use firmware_arc::plant::{BoardId, SimBoard};
 use protocol::messages::NodeKind;
 
 board_qemu::entry!(main);
+
+/// Node id of the second ARC board.
+const SECOND_BOARD_NODE_ID: u8 = 0x12;
+/// Most plant time simulated per main-loop iteration, us: the simulated arm pauses
+/// while the emulator is descheduled instead of spending ever longer catching up.
+const MAX_CATCH_UP_US: u64 = 2_000;
+/// Skipped 100 us samples that count as a loop fault under emulation (real hardware
+/// uses the library default of 10).
+const EMULATION_OVERRUN_FAULT_SAMPLES: u32 = 500;
 
 fn main() -> ! {
     let board = Board::init_or_exit(ImageInfo {
         name: "arc-node",
         default_node_id: 0x10,
     });
-    // The control application arrives with the firmware crate's integration; until then
-    // the node shell runs alone.
-    node_runtime::run(board, NodeKind::ArcAxes, node_shell::ShellOnly::default())
+    if !node_runtime::application_enabled() {
+        node_runtime::run(board, NodeKind::ArcAxes, node_shell::ShellOnly::default())
+    }
+    let id = if board.node_id == SECOND_BOARD_NODE_ID {
+        BoardId::Arm4to5
+    } else {
+        BoardId::Arm0to3
+    };
+    let mut hw = SimBoard::new(id, PUMA_NOMINAL_Q_RAD);
+    hw.set_time_us(board.clock.now_us());
+    let mut config = ArcConfig::new(id);
+    config.overrun_fault_samples = EMULATION_OVERRUN_FAULT_SAMPLES;
+    let app = ArcApp::new(hw, config);
+    node_runtime::run_with(board, NodeKind::ArcAxes, app, |app, now_us| {
+        let hw = app.hw_mut();
+        if now_us > hw.time_us() + MAX_CATCH_UP_US {
+            hw.set_time_us(now_us - MAX_CATCH_UP_US);
+        }
+    })
 }

@@ -38,6 +38,13 @@ fn main() -> ! {
         name: "tendon-node",
         default_node_id: 0x20,
     });
+    if !node_runtime::application_enabled() {
+        node_runtime::run(
+            board,
+            NodeKind::TendonHand,
+            node_shell::ShellOnly::default(),
+        )
+    }
     let app = match TendonApp::simulated(BoardClock, Q0_RAD, board.clock.now_us()) {
         Ok(mut app) => {
             // The emulator's host deschedules this CPU for a few milliseconds now and
