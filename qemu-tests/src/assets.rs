@@ -186,8 +186,10 @@ mount -t overlay overlay -o lowerdir=/host,upperdir=/ovl/up,workdir=/ovl/work /n
 mount -t proc proc /newroot/proc
 mount -t sysfs sysfs /newroot/sys
 mount -t devtmpfs devtmpfs /newroot/dev
-mount -t tmpfs tmpfs /newroot/tmp
+# No tmpfs over /tmp: the project (and so the read-write target dir) may live under the
+# host's /tmp (CI clones there); writes to /tmp land in the overlay's tmpfs anyway.
 if [ -n "$qt_rw" ]; then
+    mkdir -p "/newroot$qt_rw"
     mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 rw "/newroot$qt_rw" || result 122
 fi
 IP="chroot /newroot /usr/sbin/ip"
