@@ -50,24 +50,56 @@ fn calibrate_pm() -> Option<u64> {
     if !changed || inl(PM_TIMER_PORT) == 0xFFFF_FFFF {
         return None;
     }
-    // 10 ms window.
-    let ticks_window: u32 = (PM_TIMER_HZ / 100) as u32;
-    let start = pm_timer();
-    let t0 = rdtsc();
-    let mut elapsed;
-    let mut spins = 0u64;
-    loop {
-        elapsed = pm_timer().wrapping_sub(start) & 0x00FF_FFFF;
-        if elapsed >= ticks_window {
+    // Several 10 ms windows; each edge of a window is bracketed by two TSC reads, and a
+    // window whose bracket is wide (the emulator was descheduled while reading the
+    // timer) is measured again. The median of the good windows is the result.
+    const WINDOWS: usize = 5;
+    let mut good = [0u64; WINDOWS];
+    let mut n = 0;
+    for _ in 0..4 * WINDOWS {
+        if n == WINDOWS {
             break;
+        }
+        if let Some(hz) = pm_window() {
+            good[n] = hz;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return None;
+    }
+    let good = &mut good[..n];
+    good.sort_unstable();
+    Some(good[n / 2])
+}
+
+/// One bracketed 10 ms measurement of the TSC rate against the PM timer; `None` when a
+/// bracket is wider than 1/2000 of the window (a stall) or the timer never advances.
+fn pm_window() -> Option<u64> {
+    let ticks_window: u32 = (PM_TIMER_HZ / 100) as u32;
+    let a0 = rdtsc();
+    let start = pm_timer();
+    let a1 = rdtsc();
+    let mut spins = 0u64;
+    let (b0, elapsed, b1) = loop {
+        let b0 = rdtsc();
+        let elapsed = pm_timer().wrapping_sub(start) & 0x00FF_FFFF;
+        let b1 = rdtsc();
+        if elapsed >= ticks_window {
+            break (b0, elapsed, b1);
         }
         spins += 1;
         if spins > 100_000_000 {
             return None;
         }
+    };
+    let t0 = a0 / 2 + a1 / 2;
+    let t1 = b0 / 2 + b1 / 2;
+    let span = t1.checked_sub(t0)?;
+    if (a1 - a0).max(b1 - b0) > span / 2000 {
+        return None;
     }
-    let t1 = rdtsc();
-    Some(((t1 - t0) as u128 * PM_TIMER_HZ as u128 / elapsed as u128) as u64)
+    Some((span as u128 * PM_TIMER_HZ as u128 / elapsed as u128) as u64)
 }
 
 fn calibrate_pit() -> Option<u64> {
