@@ -69,3 +69,36 @@ pub fn plan_tip_at(plan: &Plan, f: usize, t_s: f64) -> [f64; 3] {
     }
     at(s.len() - 1)
 }
+
+/// A plan that moves PUMA joints 1-4 from `q0_rad` by `amp_rad` along a cosine
+/// profile in `t_move_s`, then holds until `t_total_s` (steps 10 ms apart); joints 5-6
+/// stay at `q0_rad`.
+pub fn arm_plan(q0_rad: [f64; 6], amp_rad: [f64; 4], t_move_s: f64, t_total_s: f64) -> Plan {
+    let n = (t_total_s / 0.01).round() as usize + 1;
+    Plan::new(
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                PlanStep {
+                    t_s: t as f32,
+                    object_pose_world: Pose::IDENTITY,
+                    sliding_finger: protocol::plan::NO_SLIDING_FINGER,
+                    fingertip_palm_m: [[0.0; 3]; 3],
+                    finger_joints_rad: [[0.0; 3]; 3],
+                    arm_joints_rad: core::array::from_fn(|j| {
+                        arm_plan_q(q0_rad, amp_rad, t_move_s, j, t) as f32
+                    }),
+                }
+            })
+            .collect(),
+    )
+}
+
+/// The continuous joint motion [`arm_plan`] samples, rad.
+pub fn arm_plan_q(q0_rad: [f64; 6], amp_rad: [f64; 4], t_move_s: f64, j: usize, t_s: f64) -> f64 {
+    if j >= 4 {
+        return q0_rad[j];
+    }
+    let s = (t_s / t_move_s).clamp(0.0, 1.0);
+    q0_rad[j] + amp_rad[j] * 0.5 * (1.0 - (std::f64::consts::PI * s).cos())
+}

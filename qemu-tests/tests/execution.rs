@@ -25,7 +25,7 @@ const TIME_SCALE: u64 = 40;
 
 #[test]
 fn vm_suite() {
-    suite::outer_test(&["tendon-node"], Duration::from_secs(600));
+    suite::outer_test(&["tendon-node", "arc-node"], Duration::from_secs(900));
 }
 
 fn nap(_: u64) {
@@ -225,6 +225,116 @@ fn tendon_board_executes_an_uploaded_plan() {
         panic!(
             "{reports} reports, worst {:.3} mm, {tensions} tension reports",
             worst * 1e3
+        );
+    }
+}
+
+/// The ARC board's slow-down: its 10 kHz axis loops and the simulated arm's dynamics
+/// cost about 160,000 instructions per board millisecond natively.
+const ARC_TIME_SCALE: u64 = 20;
+
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn arc_board_executes_an_uploaded_joint_trajectory() {
+    use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+    use qemu_tests::plans::{arm_plan, arm_plan_q};
+    let n = NodeId::new(0x11).expect("node id");
+    let scale = ARC_TIME_SCALE;
+    let mut sh = SyncedHost::new(scale);
+    let spec = NodeSpec::new("arc-node", 0x11).with_application(scale as u32);
+    let cluster = Cluster::start(&[spec], VCAN, "exec-arc").expect("start");
+    let boot = sh.host.wait_for(&mut sh.clock, 30_000_000, &mut nap, |m| {
+        m.node == n && m.class == MessageClass::Boot
+    });
+    assert!(boot.is_some(), "no boot message");
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let amp = [0.3, -0.2, 0.25, 0.4];
+    let (t_move, t_total) = (0.8, 1.0);
+    let plan = arm_plan(q0, amp, t_move, t_total);
+    let bytes = plan.encode().expect("encode");
+    let upload = Upload {
+        node: n,
+        target: BulkTarget::Plan,
+        content: &bytes,
+        chunk_len: 1024,
+    };
+    sh.host
+        .upload(upload, &mut sh.clock, &mut nap, |_| {})
+        .expect("upload");
+    sh.send(n, &Message::Nmt(NmtCommand::EnterOperational));
+    sh.send(n, &Message::Nmt(NmtCommand::EnableDrives));
+    // Index homing (search and return) takes about 1.2 s of board time.
+    sh.run_us(1_400_000);
+    let start_tick = sh.tick + 5;
+    sh.send(
+        n,
+        &Message::ExecCommand(ExecCommand::StartAtTick { tick: start_tick }),
+    );
+    sh.run_us(5 * SYNC_PERIOD_US + 1_100_000);
+    let t0_us = sh.tick_time_us(start_tick);
+    let statuses: Vec<ExecState> = sh
+        .received
+        .iter()
+        .filter_map(|r| match r.message() {
+            Ok(Message::ExecStatus(s)) if r.node == n => Some(s.state),
+            _ => None,
+        })
+        .collect();
+    println!("execution states: {statuses:?}");
+    // (plan time at arrival, axis, measured angle) of every axis report during the plan.
+    let samples: Vec<(f64, usize, f64)> = sh
+        .received
+        .iter()
+        .filter(|r| r.node == n && r.at_us >= t0_us)
+        .filter_map(|r| match r.message() {
+            Ok(Message::Telemetry(Telemetry::Axis {
+                axis,
+                position_urad,
+                ..
+            })) => Some((
+                (r.at_us - t0_us) as f64 * 1e-6 / scale as f64,
+                usize::from(axis),
+                f64::from(position_urad) * 1e-6,
+            )),
+            _ => None,
+        })
+        .filter(|&(t, _, _)| t <= t_total)
+        .collect();
+    // The host knows plan time only from when it sent the start tick, the board from
+    // when that tick arrived, and reports arrive a little after they were taken: one
+    // constant offset for the whole run. Take the offset (within 20 ms) that fits
+    // best, then judge every sample at it.
+    let errors_at = |offset_s: f64| -> Vec<f64> {
+        samples
+            .iter()
+            .map(|&(t, axis, q)| (q - arm_plan_q(q0, amp, t_move, axis, t - offset_s)).abs())
+            .collect()
+    };
+    let rms_of = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt();
+    let offset_s = (-40..=40)
+        .map(|k| f64::from(k) * 0.5e-3)
+        .min_by(|a, b| rms_of(&errors_at(*a)).total_cmp(&rms_of(&errors_at(*b))))
+        .unwrap_or(0.0);
+    let errs = errors_at(offset_s);
+    let max = errs.iter().copied().fold(0.0, f64::max);
+    let rms = rms_of(&errs);
+    let serial = cluster.nodes[0].serial();
+    let stats = serial.lines().rev().find(|l| l.starts_with("stats"));
+    println!("board: {}", stats.unwrap_or("no stats line"));
+    println!("clock offset host/board {:.1} ms", offset_s * 1e3);
+    println!(
+        "{} axis samples during the plan, tracking error RMS {rms:.2e} rad, max {max:.2e} rad",
+        errs.len()
+    );
+    println!("FIGURE|ARC board under QEMU: tracking error RMS|{rms:.2e}|rad");
+    let ran = statuses.contains(&ExecState::Running) && statuses.contains(&ExecState::Done);
+    // Documented bound: the host-side node test holds 1e-4 rad RMS and 5e-4 max; under
+    // nested emulation samples are missed when the emulator stalls: twice that.
+    if !ran || errs.len() < 4 * 60 || rms > 2e-4 || max > 1e-3 {
+        cluster.dump_logs();
+        panic!(
+            "ran {ran}, {} samples, rms {rms:.2e}, max {max:.2e}",
+            errs.len()
         );
     }
 }
