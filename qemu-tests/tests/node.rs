@@ -106,22 +106,59 @@ impl Rig {
         (last - t0) as f64 / 10.0 / 1000.0
     }
 
+    /// A parameter access, sent again (it is idempotent) when no answer comes within
+    /// 1.5 s: the emulated bus loses a frame now and then.
     fn param(&mut self, n: NodeId, request: ParamRequest) -> Result<ParamValue, ParamError> {
-        self.forget();
-        self.host
-            .send(n, &Message::ParamRequest(request))
-            .expect("send param request");
-        let r = self.wait("parameter response", STEP_US, |m| {
-            m.node == n && m.class == MessageClass::ParamResponse
-        });
-        let Ok(Message::ParamResponse(p)) = r.message() else {
-            panic!("bad parameter response {r:?}")
-        };
-        p.result
+        for _ in 0..4 {
+            self.forget();
+            self.host
+                .send(n, &Message::ParamRequest(request))
+                .expect("send param request");
+            let answer = self
+                .host
+                .wait_for(&mut self.clock, 1_500_000, &mut nap, |m| {
+                    m.node == n && m.class == MessageClass::ParamResponse
+                });
+            if let Some(r) = answer {
+                let Ok(Message::ParamResponse(p)) = r.message() else {
+                    panic!("bad parameter response {r:?}")
+                };
+                return p.result;
+            }
+        }
+        self.cluster.dump_logs();
+        panic!("no parameter response to {request:?} after 4 tries");
     }
 
     fn nmt(&mut self, n: NodeId, cmd: NmtCommand) {
         self.host.send(n, &Message::Nmt(cmd)).expect("send NMT");
+    }
+
+    /// Send an NMT command until a heartbeat satisfying `pred` shows its effect (NMT
+    /// commands are idempotent; a lost frame is sent again after 1.5 s).
+    fn nmt_until(
+        &mut self,
+        n: NodeId,
+        cmd: NmtCommand,
+        what: &str,
+        mut pred: impl FnMut(&protocol::Heartbeat) -> bool,
+    ) -> (protocol::Heartbeat, u64) {
+        for _ in 0..4 {
+            self.nmt(n, cmd);
+            let r = self
+                .host
+                .wait_for(&mut self.clock, 1_500_000, &mut nap, |m| {
+                    m.node == n && matches!(m.message(), Ok(Message::Heartbeat(h)) if pred(&h))
+                });
+            if let Some(r) = r {
+                let Ok(Message::Heartbeat(h)) = r.message() else {
+                    unreachable!()
+                };
+                return (h, r.at_us);
+            }
+        }
+        self.cluster.dump_logs();
+        panic!("timed out waiting for {what} after {cmd:?}");
     }
 
     /// One bulk request as a flow-controlled transfer, and the node's response.
@@ -133,15 +170,20 @@ impl Rig {
             .encode(&mut buf)
             .expect("encode")
             .to_vec();
-        self.host
-            .transfer(
-                n,
-                MessageClass::BulkToNode,
-                &bytes,
-                &mut self.clock,
-                &mut nap,
-            )
-            .expect("bulk transfer");
+        // A frame lost on the emulated bus stalls a flow-controlled transfer; the node
+        // then drops the partial request, so sending it again is safe (the uploader in
+        // host-link does the same).
+        let mut attempts = 0;
+        while let Err(e) = self.host.transfer(
+            n,
+            MessageClass::BulkToNode,
+            &bytes,
+            &mut self.clock,
+            &mut nap,
+        ) {
+            attempts += 1;
+            assert!(attempts < 5, "bulk transfer failed {attempts} times: {e}");
+        }
         let r = self.wait("bulk response", STEP_US, |m| {
             m.node == n && m.class == MessageClass::BulkFromNode
         });
@@ -183,8 +225,7 @@ fn boot_heartbeat_nmt_params_and_watchdog() {
         (NmtCommand::Stop, NodeState::Stopped),
         (NmtCommand::EnterPreOperational, NodeState::PreOperational),
     ] {
-        r.nmt(arc, cmd);
-        r.heartbeat_where(arc, "heartbeat after NMT", |h| h.state == state);
+        r.nmt_until(arc, cmd, "heartbeat after NMT", |h| h.state == state);
     }
 
     // Parameters: write and read back, the heartbeat period really changes, typed errors.
@@ -232,11 +273,13 @@ fn boot_heartbeat_nmt_params_and_watchdog() {
     // Watchdog: drives enabled, then the host falls silent. The node must latch
     // heartbeat loss and go to the fault state within the 500 ms timeout plus one
     // heartbeat period (100 ms) plus scheduling slack of the emulation.
-    r.nmt(arc, NmtCommand::EnterOperational);
-    r.nmt(arc, NmtCommand::EnableDrives);
+    r.nmt_until(arc, NmtCommand::EnterOperational, "operational", |h| {
+        h.state == NodeState::Operational
+    });
     r.forget();
-    let (_, enabled_at) =
-        r.heartbeat_where(arc, "enabled heartbeat", |h| h.drive == DriveState::Enabled);
+    let (_, enabled_at) = r.nmt_until(arc, NmtCommand::EnableDrives, "enabled heartbeat", |h| {
+        h.drive == DriveState::Enabled
+    });
     let (h, lost_at) = r.heartbeat_where(arc, "heartbeat-loss fault", |h| {
         h.faults.contains(Faults::HEARTBEAT_LOSS)
     });
@@ -249,8 +292,7 @@ fn boot_heartbeat_nmt_params_and_watchdog() {
     r.heartbeat_where(arc, "still faulted", |h| {
         h.state == NodeState::PreOperational && h.drive == DriveState::Fault
     });
-    r.nmt(arc, NmtCommand::ClearFaults);
-    r.heartbeat_where(arc, "fault cleared", |h| {
+    r.nmt_until(arc, NmtCommand::ClearFaults, "fault cleared", |h| {
         h.faults.is_empty() && h.drive == DriveState::Disabled
     });
 }
