@@ -231,7 +231,7 @@ fn tendon_board_executes_an_uploaded_plan() {
 
 /// The ARC board's slow-down: its 10 kHz axis loops and the simulated arm's dynamics
 /// cost about 160,000 instructions per board millisecond natively.
-const ARC_TIME_SCALE: u64 = 20;
+const ARC_TIME_SCALE: u64 = 40;
 
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
