@@ -8,7 +8,9 @@
 use std::time::Duration;
 
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
-use protocol::messages::{BulkTarget, ExecCommand, ExecState, NmtCommand, Telemetry};
+use protocol::messages::{
+    BulkTarget, DriveState, ExecCommand, ExecState, NmtCommand, NodeState, Telemetry,
+};
 use protocol::{Message, MessageClass, NodeId, Sync};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::plans::{finger_plan, plan_tip_at};
@@ -83,6 +85,30 @@ impl SyncedHost {
         }
     }
 
+    /// Operational with drives enabled, seen in a heartbeat; the commands are sent again
+    /// when the emulated bus lost one (only then: no heartbeat shows the state within
+    /// 200 ms of board time).
+    fn operational_with_drives(&mut self, node: NodeId) {
+        for _ in 0..4 {
+            self.send(node, &Message::Nmt(NmtCommand::EnterOperational));
+            self.send(node, &Message::Nmt(NmtCommand::EnableDrives));
+            let from = self.received.len();
+            self.run_us(200_000);
+            let enabled = self.received[from..].iter().any(|r| {
+                r.node == node
+                    && matches!(r.message(), Ok(Message::Heartbeat(h))
+                        if h.state == NodeState::Operational && h.drive == DriveState::Enabled)
+            });
+            if enabled {
+                return;
+            }
+        }
+        panic!(
+            "node {:#04x} never reported operational with drives enabled",
+            node.raw()
+        );
+    }
+
     fn send(&mut self, node: NodeId, m: &Message<'_>) {
         self.host.send(node, m).expect("send");
     }
@@ -145,8 +171,7 @@ fn tendon_board_executes_an_uploaded_plan() {
             |_| {},
         )
         .expect("upload");
-    sh.send(n, &Message::Nmt(NmtCommand::EnterOperational));
-    sh.send(n, &Message::Nmt(NmtCommand::EnableDrives));
+    sh.operational_with_drives(n);
     sh.run_us(300_000);
     let start_tick = sh.tick + 20;
     sh.send(
@@ -261,8 +286,7 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     sh.host
         .upload(upload, &mut sh.clock, &mut nap, |_| {})
         .expect("upload");
-    sh.send(n, &Message::Nmt(NmtCommand::EnterOperational));
-    sh.send(n, &Message::Nmt(NmtCommand::EnableDrives));
+    sh.operational_with_drives(n);
     // Index homing (search and return) takes about 1.2 s of board time.
     sh.run_us(1_400_000);
     let start_tick = sh.tick + 5;
