@@ -1,10 +1,10 @@
 //! # host-planner: the host side of the hand/arm system
 //!
-//! Today: the scriptable kinematics interface ([`kin`]), the mechanics the planner
-//! evaluates ([`scene`], [`contact`], [`forces`], [`collision`]), and the end-to-end
-//! demo of the communication path ([`demo`]) with simulated boards ([`sim`]). The
-//! planners and the upload to real buses arrive with later issues (see
-//! ARCHITECTURE.md).
+//! The mechanics the planners evaluate ([`scene`], [`contact`], [`forces`],
+//! [`collision`]), the planners ([`global`], [`local`], [`planner`]), reports and the
+//! bench suite ([`report`], [`suite`]), the bus tools ([`upload`], [`trace`]), the
+//! end-to-end demo ([`demo`]) with simulated boards ([`sim`]), and the JSON-lines
+//! interfaces ([`kin`], [`mechanics_cli`]). See ARCHITECTURE.md.
 
 pub mod collision;
 pub mod contact;
