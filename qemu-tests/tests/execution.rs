@@ -109,6 +109,30 @@ impl SyncedHost {
         );
     }
 
+    /// Upload `plan` (encoded) to `node` as a plan.
+    fn upload(&mut self, node: NodeId, plan: &[u8]) {
+        let upload = Upload {
+            node,
+            target: BulkTarget::Plan,
+            content: plan,
+            chunk_len: 1024,
+        };
+        self.host
+            .upload(upload, &mut self.clock, &mut nap, |_| {})
+            .expect("upload");
+    }
+
+    /// Execution states `node` reported so far, in order.
+    fn exec_states(&self, node: NodeId) -> Vec<ExecState> {
+        self.received
+            .iter()
+            .filter_map(|r| match r.message() {
+                Ok(Message::ExecStatus(s)) if r.node == node => Some(s.state),
+                _ => None,
+            })
+            .collect()
+    }
+
     fn send(&mut self, node: NodeId, m: &Message<'_>) {
         self.host.send(node, m).expect("send");
     }
@@ -158,19 +182,7 @@ fn tendon_board_executes_an_uploaded_plan() {
     };
     let plan = finger_plan(1.0, 0.01, q);
     let bytes = plan.encode().expect("encode");
-    sh.host
-        .upload(
-            Upload {
-                node: n,
-                target: BulkTarget::Plan,
-                content: &bytes,
-                chunk_len: 1024,
-            },
-            &mut sh.clock,
-            &mut nap,
-            |_| {},
-        )
-        .expect("upload");
+    sh.upload(n, &bytes);
     sh.operational_with_drives(n);
     sh.run_us(300_000);
     let start_tick = sh.tick + 20;
@@ -181,14 +193,7 @@ fn tendon_board_executes_an_uploaded_plan() {
     sh.run_us(20 * SYNC_PERIOD_US + 1_500_000);
     let t0_us = sh.tick_time_us(start_tick);
 
-    let statuses: Vec<ExecState> = sh
-        .received
-        .iter()
-        .filter_map(|r| match r.message() {
-            Ok(Message::ExecStatus(s)) if r.node == n => Some(s.state),
-            _ => None,
-        })
-        .collect();
+    let statuses = sh.exec_states(n);
     println!("execution states: {statuses:?}");
     let pos = |s| statuses.iter().position(|x| *x == s);
     if !(pos(ExecState::Running).is_some() && pos(ExecState::Running) < pos(ExecState::Done)) {
@@ -277,15 +282,7 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     let (t_move, t_total) = (0.8, 1.0);
     let plan = arm_plan(q0, amp, t_move, t_total);
     let bytes = plan.encode().expect("encode");
-    let upload = Upload {
-        node: n,
-        target: BulkTarget::Plan,
-        content: &bytes,
-        chunk_len: 1024,
-    };
-    sh.host
-        .upload(upload, &mut sh.clock, &mut nap, |_| {})
-        .expect("upload");
+    sh.upload(n, &bytes);
     sh.operational_with_drives(n);
     // Index homing (search and return) takes about 1.2 s of board time.
     sh.run_us(1_400_000);
@@ -296,14 +293,7 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     );
     sh.run_us(5 * SYNC_PERIOD_US + 1_100_000);
     let t0_us = sh.tick_time_us(start_tick);
-    let statuses: Vec<ExecState> = sh
-        .received
-        .iter()
-        .filter_map(|r| match r.message() {
-            Ok(Message::ExecStatus(s)) if r.node == n => Some(s.state),
-            _ => None,
-        })
-        .collect();
+    let statuses = sh.exec_states(n);
     println!("execution states: {statuses:?}");
     // (plan time at arrival, axis, measured angle) of every axis report during the plan.
     let samples: Vec<(f64, usize, f64)> = sh
