@@ -95,6 +95,9 @@ enum Command {
         /// Stop after this many frames.
         #[arg(long)]
         frames: Option<usize>,
+        /// Fail when no frame arrives for this many seconds (default: wait forever).
+        #[arg(long)]
+        silence_s: Option<f64>,
     },
     /// Minimal contact forces: JSON lines on stdin (contacts, wrench, friction model),
     /// one JSON answer per line (see host-planner/MECHANICS.md).
@@ -344,8 +347,22 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Monitor { iface, frames } => {
-            match trace::monitor(&iface, frames, io::stdout().lock()) {
+        Command::Monitor {
+            iface,
+            frames,
+            silence_s,
+        } => {
+            let silence = match silence_s.map(std::time::Duration::try_from_secs_f64) {
+                None => None,
+                Some(Ok(d)) if !d.is_zero() => Some(d),
+                Some(_) => {
+                    eprintln!(
+                        "host-planner monitor: --silence-s must be a positive number of seconds"
+                    );
+                    return ExitCode::FAILURE;
+                }
+            };
+            match trace::monitor(&iface, frames, silence, io::stdout().lock()) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("host-planner monitor: {e}");

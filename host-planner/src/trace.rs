@@ -228,20 +228,41 @@ pub fn decode_log(input: impl BufRead, mut out: impl Write) -> std::io::Result<(
     Ok((frames, bad))
 }
 
-/// Print live traffic of `iface` until `max_frames` frames (or forever with `None`).
+/// Print live traffic of `iface` until `max_frames` frames (or forever with `None`);
+/// fails with [`MonitorError::Silent`] when the bus stays quiet for `silence_limit`
+/// (`None`: wait forever).
 pub fn monitor(
     iface: &str,
     max_frames: Option<usize>,
+    silence_limit: Option<std::time::Duration>,
     mut out: impl Write,
 ) -> Result<(), MonitorError> {
     use embedded_can::Frame as _;
     use socketcan::{CanSocket, Socket};
     let sock = CanSocket::open(iface).map_err(|e| MonitorError::Open(iface.to_string(), e))?;
+    if let Some(limit) = silence_limit {
+        sock.set_read_timeout(limit).map_err(MonitorError::Read)?;
+    }
     let start = std::time::Instant::now();
     let mut decoder = Decoder::default();
     let mut n = 0;
     while max_frames.is_none_or(|m| n < m) {
-        let frame = sock.read_frame().map_err(MonitorError::Read)?;
+        let frame = match sock.read_frame() {
+            Ok(f) => f,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return Err(MonitorError::Silent {
+                    iface: iface.to_string(),
+                    seconds: silence_limit.map_or(0.0, |d| d.as_secs_f64()),
+                    frames: n,
+                });
+            }
+            Err(e) => return Err(MonitorError::Read(e)),
+        };
         n += 1;
         let f = LoggedFrame {
             t_s: start.elapsed().as_secs_f64(),
@@ -267,6 +288,18 @@ pub enum MonitorError {
     /// Reading failed.
     #[error("reading from the bus failed: {0}")]
     Read(std::io::Error),
+    /// No frame arrived within the silence limit.
+    #[error(
+        "no frame on {iface} for {seconds} s (after {frames} frames): are the nodes powered and the bus terminated?"
+    )]
+    Silent {
+        /// The interface.
+        iface: String,
+        /// The silence limit.
+        seconds: f64,
+        /// Frames seen before the silence.
+        frames: usize,
+    },
     /// Writing the output failed.
     #[error("writing the output failed: {0}")]
     Write(std::io::Error),

@@ -245,6 +245,9 @@ pub struct BulkStats {
     pub restarts: u32,
 }
 
+/// Restarts from `Begin` (failed commits) after which an upload gives up.
+pub const MAX_RESTARTS: u32 = 3;
+
 /// Host side: drives one upload.
 #[derive(Debug)]
 pub struct BulkSender<'c> {
@@ -375,22 +378,27 @@ impl<'c> BulkSender<'c> {
         self.outstanding_since = None;
         match response {
             BulkResponse::Ack { stage, next_offset } => {
-                self.failures = 0;
                 match (self.step, stage) {
                     (Step::Begin, BulkStage::Begun) => {
                         self.step = Step::Chunk;
                         self.offset = 0;
                     }
-                    (Step::Chunk, BulkStage::Receiving) => {
-                        self.offset = (next_offset as usize).min(self.content.len());
+                    (Step::Chunk, BulkStage::Receiving)
+                        if next_offset as usize > self.offset
+                            && next_offset as usize <= self.content.len() =>
+                    {
+                        self.offset = next_offset as usize;
                         if self.offset == self.content.len() {
                             self.step = Step::Commit;
                         }
                     }
                     (Step::Commit, BulkStage::Committed) => self.step = Step::Done,
-                    // An ack for another step (stale duplicate): resend ours.
-                    _ => {}
+                    // An ack that moves nothing forward (a stale duplicate, or a node
+                    // that keeps acknowledging without progress): resend ours, and
+                    // count it, so a misbehaving node cannot keep the upload alive.
+                    _ => return self.fail_once(),
                 }
+                self.failures = 0;
                 Ok(())
             }
             BulkResponse::Nack {
@@ -410,6 +418,11 @@ impl<'c> BulkSender<'c> {
                     self.step = Step::Begin;
                     self.offset = 0;
                     self.stats.restarts += 1;
+                    // Each restart resets the per-request count when `Begin` is
+                    // acknowledged: bound the restarts themselves too.
+                    if self.stats.restarts > MAX_RESTARTS {
+                        return Err(BulkError::RetriesExhausted);
+                    }
                     self.fail_once()
                 }
                 other => Err(BulkError::Rejected(other)),
@@ -459,6 +472,65 @@ mod tests {
         let stats = run(&second, &mut rx, 3).unwrap();
         assert!(stats.retries > 0);
         assert_eq!(rx.current(), Some(&second[..]));
+    }
+
+    /// Drive a sender against a scripted node until it finishes or gives up.
+    fn against(node: impl Fn(&BulkRequest<'_>) -> BulkResponse) -> (Result<(), BulkError>, u32) {
+        let content = [7u8; 300];
+        let mut tx = BulkSender::new(BulkTarget::Plan, &content, 100)
+            .unwrap()
+            .with_retry(10, 5);
+        for t in 0..100_000 {
+            let step = match tx.poll_request(t) {
+                Ok(Some(req)) => tx.on_response(node(&req)),
+                Ok(None) if tx.is_done() => return (Ok(()), tx.stats().requests),
+                Ok(None) => Ok(()),
+                Err(e) => Err(e),
+            };
+            if let Err(e) = step {
+                return (Err(e), tx.stats().requests);
+            }
+        }
+        panic!("the sender neither finished nor gave up");
+    }
+
+    #[test]
+    fn a_node_that_acks_without_progress_exhausts_the_retries() {
+        let (result, requests) = against(|req| match req {
+            BulkRequest::Begin { .. } => BulkResponse::Ack {
+                stage: BulkStage::Begun,
+                next_offset: 0,
+            },
+            _ => BulkResponse::Ack {
+                stage: BulkStage::Receiving,
+                next_offset: 0,
+            },
+        });
+        assert_eq!(result, Err(BulkError::RetriesExhausted));
+        // Begin, then the first chunk and its 5 retransmissions.
+        assert_eq!(requests, 1 + 1 + 5);
+    }
+
+    #[test]
+    fn a_commit_that_always_fails_gives_up_after_the_restart_limit() {
+        let (result, requests) = against(|req| match req {
+            BulkRequest::Begin { .. } => BulkResponse::Ack {
+                stage: BulkStage::Begun,
+                next_offset: 0,
+            },
+            BulkRequest::Chunk { offset, data } => BulkResponse::Ack {
+                stage: BulkStage::Receiving,
+                next_offset: offset + data.len() as u32,
+            },
+            BulkRequest::Commit => BulkResponse::Nack {
+                reason: NackReason::CrcMismatch,
+                next_offset: 0,
+            },
+            BulkRequest::Activate | BulkRequest::Abort => unreachable!(),
+        });
+        assert_eq!(result, Err(BulkError::RetriesExhausted));
+        // Each attempt is Begin + 3 chunks + Commit; the fourth failed commit gives up.
+        assert_eq!(requests, (MAX_RESTARTS + 1) * 5);
     }
 
     #[test]

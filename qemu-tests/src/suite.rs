@@ -124,7 +124,9 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
         VmOutcome::Exited(0) => {}
         VmOutcome::Exited(n) => {
             return Err(Error::Failed(format!(
-                "inner tests failed in the VM (status {n}), {passed} passed, {failed} failed"
+                "inner tests failed in the VM (status {n}), {passed} passed, {failed} failed; \
+                 the failures:\n{}",
+                failure_lines(&run.console)
             )));
         }
         VmOutcome::NoResult(code) => {
@@ -141,6 +143,28 @@ pub fn run_suite(required_images: &[&str], timeout: Duration) -> Result<SuiteRep
         vm_ready: run.ready_after,
         output: run.console,
     })
+}
+
+/// The console lines that tell which scenarios failed and why (panic messages and
+/// libtest's failure list), so they come last in the output CI shows.
+fn failure_lines(console: &str) -> String {
+    let lines: Vec<&str> = console.lines().collect();
+    let mut picked: Vec<&str> = Vec::new();
+    for (i, &line) in lines.iter().enumerate() {
+        if line.contains("panicked at") {
+            // The message follows on the next lines, up to the backtrace.
+            picked.extend(
+                lines[i..]
+                    .iter()
+                    .take(6)
+                    .take_while(|l| !l.contains("stack backtrace"))
+                    .copied(),
+            );
+        } else if line.starts_with("test ") && line.ends_with("FAILED") {
+            picked.push(line);
+        }
+    }
+    picked.join("\n")
 }
 
 /// The standard body of an outer `#[test]`: skip unless enabled, run, panic on failure,
@@ -176,5 +200,14 @@ mod tests {
     fn parses_libtest_summary() {
         let out = "test result: ok. 5 passed; 0 failed; 1 ignored\nvm| test result: FAILED. 2 passed; 1 failed; 0 ignored";
         assert_eq!(super::parse_libtest(out), (7, 1));
+    }
+
+    #[test]
+    fn failure_lines_keep_panic_messages_and_failed_tests() {
+        let console = "test a ... ok\ntest b ... \nthread 'b' panicked at tests/node.rs:5:9:\ntimed out waiting for boot\nstack backtrace:\n   0: x\ntest b ... FAILED\n";
+        assert_eq!(
+            super::failure_lines(console),
+            "thread 'b' panicked at tests/node.rs:5:9:\ntimed out waiting for boot\ntest b ... FAILED"
+        );
     }
 }

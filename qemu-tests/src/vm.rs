@@ -178,7 +178,17 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     }
     let _ = std::fs::remove_file(&script_path);
     let console = console.lock().map(|c| c.clone()).unwrap_or_default();
-    let status = status?;
+    let status = match status {
+        Ok(s) => s,
+        // A hung scenario: say where it hung (CI shows only the end of the output).
+        Err(Error::Timeout(after, what)) => {
+            return Err(Error::Timeout(
+                after,
+                format!("{what}; last console lines:\n{}", tail(&console, 60)),
+            ));
+        }
+        Err(e) => return Err(e),
+    };
     let code = status.code().unwrap_or(-1);
     let outcome = if code > 0 && code % 2 == 1 {
         VmOutcome::Exited(u8::try_from((code - 1) / 2).unwrap_or(u8::MAX))
@@ -192,6 +202,12 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         wall: start.elapsed(),
         ready_after,
     })
+}
+
+/// The last `n` lines of `text`.
+fn tail(text: &str, n: usize) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
 fn unique() -> u64 {

@@ -516,7 +516,8 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     }
     // The `monitor` command's engine decodes live traffic: heartbeats of all three.
     let mut out = Vec::new();
-    host_planner::trace::monitor(VCAN, Some(12), &mut out).expect("monitor");
+    host_planner::trace::monitor(VCAN, Some(12), Some(Duration::from_secs(5)), &mut out)
+        .expect("monitor");
     let text = String::from_utf8(out).expect("utf-8");
     println!("{text}");
     assert!(text.contains("Heartbeat: PreOperational"), "{text}");
