@@ -444,6 +444,7 @@ impl<H: BoardIo> Application for ArcApp<H> {
         match id {
             ParamId::SyncPeriodUs => Ok(ParamValue::U32(self.sync_period_us)),
             ParamId::TelemetryPeriodMs => Ok(ParamValue::U32(self.telemetry_period_ms)),
+            ParamId::ReadyForMotion => Ok(ParamValue::U32(u32::from(self.ready_for_motion()))),
             ParamId::PositionGain(a) => f(self.axes[self.channel(a)?].cascade.gains.kp_1_s),
             ParamId::VelocityGain(a) => {
                 let ax = &self.axes[self.channel(a)?];

@@ -384,6 +384,9 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
             ParamId::TensionMinN => f(p.hand.tendon.t_min_n),
             ParamId::TensionMaxN => f(p.hand.tendon.t_max_n),
             ParamId::TelemetryPeriodMs => Ok(ParamValue::U32(self.telemetry_period_ms)),
+            ParamId::ReadyForMotion => Ok(ParamValue::U32(u32::from(
+                !self.safe && self.ctrl.mode() == DriveMode::Track,
+            ))),
             ParamId::SyncPeriodUs => Ok(ParamValue::U32(self.player.sync_period_us())),
             ParamId::PositionGain(m) if (m as usize) < MOTORS => f(p.motor_kp_per_s[m as usize]),
             ParamId::VelocityGain(m) if (m as usize) < MOTORS => {

@@ -16,6 +16,7 @@ pub mod local;
 pub mod mechanics_cli;
 pub mod planner;
 pub mod report;
+pub mod run;
 pub mod scene;
 pub mod sim;
 pub mod suite;

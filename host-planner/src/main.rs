@@ -82,6 +82,31 @@ enum Command {
         /// The plan (postcard form, as written by `plan`).
         plan: std::path::PathBuf,
     },
+    /// Execute a plan: upload, bring the boards up, start them on a common sync tick,
+    /// monitor, stop everything on the first fault; writes a run report.
+    Run {
+        /// SocketCAN interface; without it, the simulated system on the in-process bus.
+        #[arg(long)]
+        iface: Option<String>,
+        /// The plan (postcard form, as written by `plan`).
+        plan: std::path::PathBuf,
+        /// Report directory (default: PLAN.run/).
+        #[arg(short, long)]
+        out: Option<std::path::PathBuf>,
+        /// Board clocks run this many times slower than real time (emulated boards).
+        #[arg(long, default_value_t = 1)]
+        time_scale: u64,
+        /// Operator emergency stop at this plan time, s.
+        #[arg(long)]
+        stop_at: Option<f64>,
+        /// In-process only: cut a board's power, NODE@SECONDS of plan time (e.g. 0x12@1.0).
+        #[arg(long)]
+        kill: Option<String>,
+        /// In-process only: probability of each bus fault (drop, duplicate, reorder, bit
+        /// flip) per frame.
+        #[arg(long, default_value_t = 0.0)]
+        fault_rate: f64,
+    },
     /// Decode a `candump -L` log file into readable protocol messages.
     Decode {
         /// The log file.
@@ -287,6 +312,15 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Command::Run {
+            iface,
+            plan,
+            out,
+            time_scale,
+            stop_at,
+            kill,
+            fault_rate,
+        } => run_command(iface, &plan, out, time_scale, stop_at, kill, fault_rate),
         Command::Upload { iface, plan } => {
             let (_, bytes) = match upload::read_plan(&plan) {
                 Ok(p) => p,
@@ -389,5 +423,131 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+/// Parse `NODE@SECONDS` (node decimal or 0x hex).
+fn parse_kill(text: &str) -> Result<(protocol::NodeId, f64), String> {
+    let bad = || format!("--kill {text:?}: expected NODE@SECONDS, e.g. 0x12@1.0");
+    let (node, t) = text.split_once('@').ok_or_else(bad)?;
+    let raw = match node.strip_prefix("0x") {
+        Some(hex) => u8::from_str_radix(hex, 16),
+        None => node.parse(),
+    }
+    .map_err(|_| bad())?;
+    let node = protocol::NodeId::new(raw)
+        .filter(|n| !n.is_broadcast())
+        .ok_or_else(|| format!("--kill {text:?}: node id must be 1..=127"))?;
+    let t: f64 = t.parse().map_err(|_| bad())?;
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(bad());
+    }
+    Ok((node, t))
+}
+
+fn run_command(
+    iface: Option<String>,
+    plan_path: &std::path::Path,
+    out: Option<std::path::PathBuf>,
+    time_scale: u64,
+    stop_at: Option<f64>,
+    kill: Option<String>,
+    fault_rate: f64,
+) -> ExitCode {
+    use host_planner::run;
+    let fail = |msg: String| {
+        eprintln!("host-planner run: {msg}");
+        ExitCode::FAILURE
+    };
+    let (plan, _) = match upload::read_plan(plan_path) {
+        Ok(p) => p,
+        Err(e) => return fail(e.to_string()),
+    };
+    let kill = match kill.as_deref().map(parse_kill).transpose() {
+        Ok(k) => k,
+        Err(e) => return fail(e),
+    };
+    if !(0.0..0.5).contains(&fault_rate) {
+        return fail(format!("--fault-rate {fault_rate}: must be in [0, 0.5)"));
+    }
+    if iface.is_some() && (kill.is_some() || fault_rate > 0.0) {
+        return fail("--kill and --fault-rate inject faults into the simulated system; they cannot be used with --iface".into());
+    }
+    if time_scale == 0 {
+        return fail("--time-scale must be at least 1".into());
+    }
+    let opts = run::RunOptions {
+        time_scale,
+        operator_stop_at_s: stop_at,
+        ..run::RunOptions::default()
+    };
+    let bar = progress_bar();
+    let mut on_event = |e: &run::RunEvent| match e {
+        run::RunEvent::UploadProgress { node, done, total } => {
+            if let Some(bar) = &bar {
+                bar.set_length(*total as u64);
+                bar.set_position(*done as u64);
+                bar.set_message(format!("upload to board {node:#04x}"));
+            }
+        }
+        run::RunEvent::Uploaded { node, bytes } => {
+            if let Some(bar) = &bar {
+                bar.println(format!(
+                    "board {node:#04x}: {bytes} bytes uploaded and verified"
+                ));
+            }
+        }
+        run::RunEvent::Phase(p) => {
+            if let Some(bar) = &bar {
+                bar.set_message((*p).to_string());
+            }
+        }
+        run::RunEvent::Progress { t_s, duration_s } => {
+            if let Some(bar) = &bar {
+                bar.set_length((duration_s * 1000.0) as u64);
+                bar.set_position((t_s * 1000.0) as u64);
+                bar.set_message("executing (plan ms)");
+            }
+        }
+        run::RunEvent::Started { .. } => {}
+        run::RunEvent::Fault(f) => {
+            if let Some(bar) = &bar {
+                bar.println(format!("fault: {f}; emergency stop"));
+            }
+        }
+    };
+    let result = match &iface {
+        Some(iface) => run::run_socketcan(iface, &plan, &opts, &mut on_event),
+        None => {
+            let inject = run::Injection {
+                kill,
+                bus: virtual_can::FaultConfig::uniform(1, fault_rate),
+            };
+            run::run_in_process(&plan, &opts, &inject, &mut on_event)
+        }
+    };
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => return fail(e.to_string()),
+    };
+    let dir = out.unwrap_or_else(|| {
+        let mut p = plan_path.as_os_str().to_owned();
+        p.push(".run");
+        p.into()
+    });
+    if let Err(e) = run::write_report(&report, &dir) {
+        return fail(format!(
+            "writing the report to {} failed: {e}",
+            dir.display()
+        ));
+    }
+    print!("{}", report.to_markdown());
+    println!("\nreport: {}", dir.display());
+    match report.outcome {
+        run::Outcome::Completed => ExitCode::SUCCESS,
+        run::Outcome::Stopped { .. } => ExitCode::from(2),
     }
 }

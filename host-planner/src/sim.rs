@@ -1,11 +1,20 @@
-//! Simulated boards for the in-process bus: `node-shell` nodes running the shell alone
-//! ([`node_shell::ShellOnly`]): the boards' bus behaviour (boot, heartbeat, NMT,
-//! parameters, plan upload and verification) without their control loops.
+//! Simulated boards for the in-process bus: [`SimBoard`], a `node-shell` node running
+//! the shell alone ([`node_shell::ShellOnly`]: boot, heartbeat, NMT, parameters, plan
+//! upload and verification, no control loops), and [`SystemSim`], the whole system with
+//! the firmware applications on simulated plants (what `host-planner run` drives
+//! without `--iface`).
 
+use std::cell::{Cell, RefCell};
+use std::rc::Rc;
+
+use firmware_arc::plant::{BoardId, PumaPlant, SharedArmPort};
+use firmware_arc::{ArcApp, ArcConfig};
+use firmware_tendon::{HandPlant, TendonApp};
 use node_shell::{Node, NodeConfig, ShellOnly};
 use protocol::NodeId;
 use protocol::messages::NodeKind;
-use virtual_can::{VirtualCan, VirtualFrame};
+use protocol::plan::Plan;
+use virtual_can::{VirtualBus, VirtualCan, VirtualFrame};
 
 /// A simulated board: its node, its bus port and its plan storage.
 pub struct SimBoard {
@@ -24,8 +33,7 @@ impl SimBoard {
         upload_window: u8,
         port: VirtualCan,
     ) -> Self {
-        let slot_a: &'static mut [u8] = Box::leak(vec![0u8; plan_capacity].into_boxed_slice());
-        let slot_b: &'static mut [u8] = Box::leak(vec![0u8; plan_capacity].into_boxed_slice());
+        let (slot_a, slot_b) = leaked_slots(plan_capacity);
         let mut config = NodeConfig::new(node_id, kind);
         config.upload_window = upload_window;
         SimBoard {
@@ -38,4 +46,129 @@ impl SimBoard {
     pub fn poll(&mut self, now_us: u64) {
         self.node.poll(&mut self.port, now_us);
     }
+}
+
+/// A simulated board running its control application.
+enum AppBoard {
+    /// An ARC axis board on the shared simulated arm.
+    Arc(Node<'static, ArcApp<SharedArmPort<'static>>, VirtualFrame>),
+    /// The tendon hand controller on its simulated hand.
+    Hand(Node<'static, TendonApp<HandPlant, SimNanos>, VirtualFrame>),
+}
+
+/// The tendon controller's clock in the simulation: the simulated time.
+#[derive(Clone, Debug, Default)]
+pub struct SimNanos(Rc<Cell<u64>>);
+
+impl firmware_tendon::Clock for SimNanos {
+    fn now_ns(&mut self) -> u64 {
+        self.0.get() * 1000
+    }
+}
+
+/// Why the simulated system could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The plan has no steps to start from.
+    #[error("the plan has no steps")]
+    EmptyPlan,
+    /// The tendon controller rejected its configuration.
+    #[error("tendon controller configuration rejected: {0}")]
+    Tendon(firmware_tendon::FirmwareError),
+}
+
+/// The whole system in one process, as the firmware images run it: the two ARC axis
+/// boards (ArcApp, default control mode) sharing one simulated PUMA 560, and the
+/// tendon hand controller (TendonApp) on its simulated hand, each behind its node
+/// shell on its own port of `bus`. The arm and the fingers start at rest at the
+/// plan's first step. [`SystemSim::kill`] cuts a board's power (fault injection).
+pub struct SystemSim {
+    boards: Vec<(NodeId, AppBoard, VirtualCan, bool)>,
+    time: SimNanos,
+}
+
+impl SystemSim {
+    /// The system of [`crate::demo::BOARDS`] on `bus`, plan slots of `plan_capacity`
+    /// bytes, at rest at `plan`'s first step.
+    pub fn new(bus: &VirtualBus, plan: &Plan, plan_capacity: usize) -> Result<Self, SimError> {
+        let first = plan.steps.first().ok_or(SimError::EmptyPlan)?;
+        let arm_q0_rad = first.arm_joints_rad.map(f64::from);
+        let finger_q0_rad = first.finger_joints_rad.map(|f| f.map(f64::from));
+        let arm: &'static RefCell<PumaPlant> =
+            Box::leak(Box::new(RefCell::new(PumaPlant::new(arm_q0_rad))));
+        let time = SimNanos::default();
+        let mut boards = Vec::new();
+        for &(id, kind, _) in &crate::demo::BOARDS {
+            let Some(node_id) = NodeId::new(id) else {
+                continue;
+            };
+            let config = NodeConfig::new(node_id, kind);
+            let (slot_a, slot_b) = leaked_slots(plan_capacity);
+            let board = match kind {
+                NodeKind::TendonHand => {
+                    let app = TendonApp::simulated(time.clone(), finger_q0_rad, 0)
+                        .map_err(SimError::Tendon)?;
+                    AppBoard::Hand(Node::new(config, app, slot_a, slot_b))
+                }
+                _ => {
+                    let board = if id == 0x12 {
+                        BoardId::Arm4to5
+                    } else {
+                        BoardId::Arm0to3
+                    };
+                    let port = SharedArmPort { plant: arm, board };
+                    let mut arc = ArcConfig::new(board);
+                    arc.foreign_q_rad = arm_q0_rad;
+                    AppBoard::Arc(Node::new(config, ArcApp::new(port, arc), slot_a, slot_b))
+                }
+            };
+            boards.push((node_id, board, bus.attach(), true));
+        }
+        Ok(SystemSim { boards, time })
+    }
+
+    /// Run every powered board once at `now_us` (the plants follow).
+    pub fn poll(&mut self, now_us: u64) {
+        self.time.0.set(now_us);
+        for (_, board, port, powered) in &mut self.boards {
+            if !*powered {
+                continue;
+            }
+            match board {
+                AppBoard::Arc(node) => node.poll(port, now_us),
+                AppBoard::Hand(node) => {
+                    node.poll(port, now_us);
+                    node.app_mut().io_mut().advance_to_us(now_us);
+                }
+            }
+        }
+    }
+
+    /// Cut the power of board `node`: it is never polled again (fault injection).
+    pub fn kill(&mut self, node: NodeId) {
+        for (id, _, _, powered) in &mut self.boards {
+            if *id == node {
+                *powered = false;
+            }
+        }
+    }
+
+    /// Whether board `node` reports its drives in a safe state (not enabled), as its
+    /// application sees it.
+    pub fn drive_state(&self, node: NodeId) -> Option<protocol::messages::DriveState> {
+        self.boards
+            .iter()
+            .find(|b| b.0 == node)
+            .map(|b| match &b.1 {
+                AppBoard::Arc(n) => n.drive(),
+                AppBoard::Hand(n) => n.drive(),
+            })
+    }
+}
+
+fn leaked_slots(capacity: usize) -> (&'static mut [u8], &'static mut [u8]) {
+    (
+        Box::leak(vec![0u8; capacity].into_boxed_slice()),
+        Box::leak(vec![0u8; capacity].into_boxed_slice()),
+    )
 }

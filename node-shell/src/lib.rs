@@ -188,6 +188,9 @@ pub struct Node<'s, A: Application, F: Frame> {
     faults: Faults,
     boot_us: Option<u64>,
     last_heartbeat_us: u64,
+    /// Drive state in the last heartbeat sent: a change (a fault, an emergency stop)
+    /// is announced at once, not only at the next period.
+    announced_drive: DriveState,
     last_host_us: u64,
     plan: BulkReceiver<'s>,
     bulk_rx: Reassembler<BULK_RX_BUF>,
@@ -223,6 +226,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             faults: Faults::NONE,
             boot_us: None,
             last_heartbeat_us: 0,
+            announced_drive: DriveState::Disabled,
             last_host_us: 0,
             plan: BulkReceiver::new(
                 protocol::messages::BulkTarget::Plan,
@@ -330,6 +334,12 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         }
     }
 
+    fn send_heartbeat(&mut self, now_us: u64) {
+        self.last_heartbeat_us = now_us;
+        self.announced_drive = self.drive;
+        self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+    }
+
     fn watchdog_armed(&self) -> bool {
         self.state == NodeState::Operational || self.drive == DriveState::Enabled
     }
@@ -345,8 +355,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 version: self.config.version,
             }));
             self.state = NodeState::PreOperational;
-            self.last_heartbeat_us = now_us;
-            self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+            self.send_heartbeat(now_us);
         }
         // Bounded: a flood cannot starve the watchdog and heartbeat below.
         for _ in 0..32 {
@@ -397,9 +406,10 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             self.send_encoded(*class, bytes);
         }
         let period_us = self.config.heartbeat_period_ms as u64 * 1000;
-        if now_us.saturating_sub(self.last_heartbeat_us) >= period_us {
-            self.last_heartbeat_us = now_us;
-            self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+        if now_us.saturating_sub(self.last_heartbeat_us) >= period_us
+            || self.drive != self.announced_drive
+        {
+            self.send_heartbeat(now_us);
             if self.stats.rx_overruns != self.reported_overruns {
                 // Overruns are reported, not latched as a fault: the protocol's
                 // transfers recover from lost frames on their own.
@@ -550,8 +560,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             }
         }
         // State changes are visible at once, not only at the next period.
-        self.last_heartbeat_us = now_us;
-        self.send(&Message::Heartbeat(self.heartbeat(now_us)));
+        self.send_heartbeat(now_us);
     }
 
     fn disable(&mut self, faults: Faults) {

@@ -300,6 +300,9 @@ pub enum ParamId {
     PlanCrc32,
     /// Length in bytes of the committed plan, 0 when none (u32, read only).
     PlanLength,
+    /// 1 when the board's application can start a plan now (ARC: drives enabled and
+    /// the axes homed; tendon: controller running), else 0 (u32, read only).
+    ReadyForMotion,
 }
 
 /// The type of a parameter's value.
@@ -321,7 +324,8 @@ impl ParamId {
             | ParamId::TelemetryPeriodMs
             | ParamId::FirmwareVersion
             | ParamId::PlanCrc32
-            | ParamId::PlanLength => ValueType::U32,
+            | ParamId::PlanLength
+            | ParamId::ReadyForMotion => ValueType::U32,
             _ => ValueType::F32,
         }
     }
@@ -330,7 +334,10 @@ impl ParamId {
     pub const fn read_only(self) -> bool {
         matches!(
             self,
-            ParamId::FirmwareVersion | ParamId::PlanCrc32 | ParamId::PlanLength
+            ParamId::FirmwareVersion
+                | ParamId::PlanCrc32
+                | ParamId::PlanLength
+                | ParamId::ReadyForMotion
         )
     }
 }

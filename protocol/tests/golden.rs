@@ -168,6 +168,15 @@ fn params() {
         }),
         &[12, 1, 3],
     );
+    // The read-only parameters after the plan's: PlanCrc32 = 14, PlanLength = 15,
+    // ReadyForMotion = 16.
+    check(
+        Message::ParamResponse(ParamResponse {
+            id: ParamId::ReadyForMotion,
+            result: Ok(ParamValue::U32(1)),
+        }),
+        &[16, 0, 0, 1],
+    );
 }
 
 #[test]

@@ -32,6 +32,7 @@ fn param_id() -> impl Strategy<Value = ParamId> {
         Just(ParamId::FirmwareVersion),
         Just(ParamId::PlanCrc32),
         Just(ParamId::PlanLength),
+        Just(ParamId::ReadyForMotion),
     ]
 }
 
