@@ -102,6 +102,9 @@ impl ArcConfig {
 /// Most loop samples run in one poll to catch up; beyond that they are skipped.
 pub const MAX_CATCH_UP: u32 = 20;
 
+/// Period at which the execution status is repeated, us.
+pub const STATUS_PERIOD_US: u64 = 100_000;
+
 /// The ARC board application.
 pub struct ArcApp<H: BoardIo> {
     hw: H,
@@ -127,6 +130,8 @@ pub struct ArcApp<H: BoardIo> {
     telemetry_period_ms: u32,
     rejected_setpoints: u32,
     last_exec_state: ExecState,
+    /// When the execution status is repeated next (a lost report is not final).
+    next_status_us: u64,
     playing: bool,
 }
 
@@ -179,6 +184,7 @@ impl<H: BoardIo> ArcApp<H> {
             telemetry_period_ms: 10,
             rejected_setpoints: 0,
             last_exec_state: ExecState::Idle,
+            next_status_us: 0,
             playing: false,
         }
     }
@@ -706,9 +712,13 @@ impl<H: BoardIo> Application for ArcApp<H> {
                 }
             }
         }
+        // Reported on every change and repeated every STATUS_PERIOD_US while there is
+        // an execution (done and aborted included): a lost frame is not final.
         let state = self.player.state();
-        if state != self.last_exec_state {
+        let repeat = state != ExecState::Idle && now_us >= self.next_status_us;
+        if state != self.last_exec_state || repeat {
             self.last_exec_state = state;
+            self.next_status_us = now_us + STATUS_PERIOD_US;
             ctx.outbox.push(&Message::ExecStatus(self.status()));
         }
         self.telemetry(now_us, ctx);

@@ -301,10 +301,9 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
     fn info_exchange(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         let state = self.player.state();
         self.status_counter += 1;
-        let periodic = matches!(
-            state,
-            ExecState::Running | ExecState::Paused | ExecState::Armed
-        ) && self.status_counter >= 10;
+        // Repeated while there is an execution, done and aborted included: a lost
+        // report is not final.
+        let periodic = state != ExecState::Idle && self.status_counter >= 10;
         if state != self.last_status || periodic {
             self.status_counter = 0;
             self.last_status = state;

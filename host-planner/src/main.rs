@@ -102,6 +102,9 @@ enum Command {
         /// In-process only: cut a board's power, NODE@SECONDS of plan time (e.g. 0x12@1.0).
         #[arg(long)]
         kill: Option<String>,
+        /// In-process only: the host stalls, AT,SECONDS (plan time, duration), e.g. 1.0,0.8.
+        #[arg(long)]
+        host_stall: Option<String>,
         /// In-process only: probability of each bus fault (drop, duplicate, reorder, bit
         /// flip) per frame.
         #[arg(long, default_value_t = 0.0)]
@@ -319,8 +322,20 @@ fn main() -> ExitCode {
             time_scale,
             stop_at,
             kill,
+            host_stall,
             fault_rate,
-        } => run_command(iface, &plan, out, time_scale, stop_at, kill, fault_rate),
+        } => run_command(
+            iface,
+            &plan,
+            out,
+            time_scale,
+            stop_at,
+            Faults {
+                kill,
+                host_stall,
+                fault_rate,
+            },
+        ),
         Command::Upload { iface, plan } => {
             let (_, bytes) = match upload::read_plan(&plan) {
                 Ok(p) => p,
@@ -445,15 +460,40 @@ fn parse_kill(text: &str) -> Result<(protocol::NodeId, f64), String> {
     Ok((node, t))
 }
 
+/// Parse `AT,SECONDS` (both non-negative seconds).
+fn parse_stall(text: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("--host-stall {text:?}: expected AT,SECONDS, e.g. 1.0,0.8");
+    let (at, d) = text.split_once(',').ok_or_else(bad)?;
+    let (at, d): (f64, f64) = (
+        at.parse().map_err(|_| bad())?,
+        d.parse().map_err(|_| bad())?,
+    );
+    if !(at.is_finite() && d.is_finite() && at >= 0.0 && d > 0.0 && d < 60.0) {
+        return Err(bad());
+    }
+    Ok((at, d))
+}
+
+/// The fault-injection flags of `run`.
+struct Faults {
+    kill: Option<String>,
+    host_stall: Option<String>,
+    fault_rate: f64,
+}
+
 fn run_command(
     iface: Option<String>,
     plan_path: &std::path::Path,
     out: Option<std::path::PathBuf>,
     time_scale: u64,
     stop_at: Option<f64>,
-    kill: Option<String>,
-    fault_rate: f64,
+    faults: Faults,
 ) -> ExitCode {
+    let Faults {
+        kill,
+        host_stall,
+        fault_rate,
+    } = faults;
     use host_planner::run;
     let fail = |msg: String| {
         eprintln!("host-planner run: {msg}");
@@ -470,8 +510,12 @@ fn run_command(
     if !(0.0..0.5).contains(&fault_rate) {
         return fail(format!("--fault-rate {fault_rate}: must be in [0, 0.5)"));
     }
-    if iface.is_some() && (kill.is_some() || fault_rate > 0.0) {
-        return fail("--kill and --fault-rate inject faults into the simulated system; they cannot be used with --iface".into());
+    let host_stall = match host_stall.as_deref().map(parse_stall).transpose() {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    if iface.is_some() && (kill.is_some() || host_stall.is_some() || fault_rate > 0.0) {
+        return fail("--kill, --host-stall and --fault-rate inject faults into the simulated system; they cannot be used with --iface".into());
     }
     if time_scale == 0 {
         return fail("--time-scale must be at least 1".into());
@@ -521,6 +565,7 @@ fn run_command(
         None => {
             let inject = run::Injection {
                 kill,
+                host_stall,
                 bus: virtual_can::FaultConfig::uniform(1, fault_rate),
             };
             run::run_in_process(&plan, &opts, &inject, &mut on_event)

@@ -24,13 +24,14 @@
 //! [`run_in_process`] drives the simulated system ([`crate::sim::SystemSim`]) on the
 //! in-process bus, with fault injection ([`Injection`]); [`run_socketcan`] a real bus.
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
 use firmware_arc::ctc::JointReference;
 use firmware_arc::player::PlanPlayer;
-use host_link::{Clock, HostLink, Received, SimClock, SystemClock};
+use host_link::{Clock, HostLink, Received, SystemClock};
 use protocol::messages::{
     DriveState, EmergencyStop, ExecCommand, ExecState, Faults, Heartbeat, NmtCommand, NodeState,
     ParamId, ParamRequest, ParamValue, StopReason, Telemetry,
@@ -427,7 +428,14 @@ struct Session<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> {
     /// Host time of the last frame from each node.
     last_heard_us: BTreeMap<u8, u64>,
     now_us: u64,
+    /// Host times of the first step after the host did not read for longer than
+    /// [`HOST_GAP_US`]: messages stamped then have no reliable arrival time.
+    gaps: Vec<u64>,
 }
+
+/// A pause of the host loop longer than this (board time) makes the arrival times of
+/// the messages read after it unreliable; they are left out of the tracking analysis.
+const HOST_GAP_US: u64 = 20_000;
 
 impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
     /// Host us for `board_us` of board time.
@@ -438,6 +446,10 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
     /// One iteration: the sync tick if due, receive, let the world run.
     fn step(&mut self) -> Result<(), RunError> {
         let now = self.clock.now_us();
+        if now.saturating_sub(self.now_us) > self.host_us(HOST_GAP_US) {
+            // Everything read now arrived at some time during the gap.
+            self.gaps.push(now);
+        }
         self.now_us = now;
         if now >= self.next_sync_us {
             self.tick = self.tick.wrapping_add(1);
@@ -537,20 +549,19 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
         Ok(None)
     }
 
-    /// The first fault in the log from `from` on, or a silent node, or the operator.
+    /// The first fault reported in the log from `from` on, else an aborted execution,
+    /// a silent node or the operator's stop.
     fn check(&self, from: usize, start_us: Option<u64>) -> Option<RunFault> {
         for r in &self.log[from..] {
             match r.message() {
-                Ok(Message::Heartbeat(h)) if self.nodes.contains(&r.node) => {
-                    if !h.faults.is_empty() || h.drive == DriveState::Fault {
-                        return Some(RunFault::NodeFault {
-                            node: r.node.raw(),
-                            faults: fault_names(h.faults),
-                        });
-                    }
-                }
-                Ok(Message::ExecStatus(s)) if s.state == ExecState::Aborted => {
-                    return Some(RunFault::Aborted { node: r.node.raw() });
+                Ok(Message::Heartbeat(h))
+                    if self.nodes.contains(&r.node)
+                        && (!h.faults.is_empty() || h.drive == DriveState::Fault) =>
+                {
+                    return Some(RunFault::NodeFault {
+                        node: r.node.raw(),
+                        faults: fault_names(h.faults),
+                    });
                 }
                 Ok(Message::EmergencyStop(e)) => {
                     let faults = match e.reason {
@@ -564,6 +575,13 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
                 }
                 _ => {}
             }
+        }
+        // An abort is the consequence of a fault a board reports in the same batch
+        // (its status comes before its heartbeat): the faults are looked at first.
+        if let Some(r) = self.log[from..].iter().find(
+            |r| matches!(r.message(), Ok(Message::ExecStatus(s)) if s.state == ExecState::Aborted),
+        ) {
+            return Some(RunFault::Aborted { node: r.node.raw() });
         }
         let timeout = self.host_us(self.opts.heartbeat_timeout_us);
         for n in &self.nodes {
@@ -600,7 +618,17 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
             RunFault::NodeSilent { node, .. } => vec![*node],
             _ => Vec::new(),
         };
+        // Boards whose latest heartbeat already shows a safe drive state are safe now.
         let mut safe: BTreeMap<u8, u64> = BTreeMap::new();
+        for n in &self.nodes {
+            let latest = self.log.iter().rev().find_map(|r| match r.message() {
+                Ok(Message::Heartbeat(h)) if r.node == *n => Some(h.drive),
+                _ => None,
+            });
+            if latest.is_some_and(|d| d != DriveState::Enabled) {
+                safe.insert(n.raw(), 0);
+            }
+        }
         let deadline = t0 + self.host_us(self.opts.safe_deadline_us);
         let resend = self.host_us(20_000);
         let mut sent = 0;
@@ -679,6 +707,7 @@ pub fn execute<C: embedded_can::nb::Can>(
         log: Vec::new(),
         last_heard_us: BTreeMap::new(),
         now_us: t_begin,
+        gaps: Vec::new(),
     };
     for n in &nodes {
         s.last_heard_us.insert(n.raw(), t_begin);
@@ -841,6 +870,7 @@ pub fn execute<C: embedded_can::nb::Can>(
     let mut report = analyse(
         plan,
         &s.log,
+        &s.gaps,
         start_us,
         opts,
         outcome,
@@ -914,6 +944,7 @@ fn rms_max(e: &[f64]) -> (f64, f64) {
 fn analyse(
     plan: &Plan,
     log: &[Received],
+    gaps: &[u64],
     start_us: Option<u64>,
     opts: &RunOptions,
     outcome: Outcome,
@@ -943,6 +974,9 @@ fn analyse(
         let Ok(Message::Telemetry(t)) = r.message() else {
             continue;
         };
+        if gaps.contains(&r.at_us) {
+            continue;
+        }
         let Some(ts) = plan_t(r.at_us) else { continue };
         match t {
             Telemetry::Tendons { tension_cn, .. } => {
@@ -1161,6 +1195,9 @@ fn analyse(
 pub struct Injection {
     /// Cut the power of board `node` at plan time `t_s`.
     pub kill: Option<(NodeId, f64)>,
+    /// The host stalls at plan time `.0` for `.1` seconds: it sends and reads nothing
+    /// while the boards run on (heartbeat loss on the boards' side).
+    pub host_stall: Option<(f64, f64)>,
     /// Bus faults (drops, duplicates, reordering, bit flips, with their seed) from the
     /// start, upload included.
     pub bus: FaultConfig,
@@ -1170,13 +1207,14 @@ impl Default for Injection {
     fn default() -> Self {
         Injection {
             kill: None,
+            host_stall: None,
             bus: FaultConfig::NONE,
         }
     }
 }
 
 /// Run `plan` on the simulated system ([`crate::sim::SystemSim`]) on the in-process
-/// bus, with `inject`ed faults. Simulated time advances 20 us per host step.
+/// bus, with `inject`ed faults. Simulated time advances [`SIM_STEP_US`] per host step.
 pub fn run_in_process(
     plan: &Plan,
     opts: &RunOptions,
@@ -1190,19 +1228,35 @@ pub fn run_in_process(
     let mut host = HostLink::new(bus.attach());
     let mut sim = crate::sim::SystemSim::new(&bus, plan, bytes.len().max(1024))?;
     bus.set_faults(inject.bus);
-    let mut clock = SimClock {
-        now_us: 0,
-        step_us: 20,
+    let time_us = Cell::new(0u64);
+    let mut clock = SharedClock {
+        now_us: &time_us,
+        step_us: SIM_STEP_US,
     };
-    let started = std::cell::Cell::new(None::<u64>);
+    let started = Cell::new(None::<u64>);
+    let mut stall = inject.host_stall;
     let kill = inject.kill;
     let mut idle = |now: u64| {
-        if let (Some((node, t_s)), Some(t0)) = (kill, started.get())
-            && now >= t0 + (t_s * 1e6) as u64
+        let plan_us = |t_s: f64| started.get().map(|t0| t0 + (t_s * 1e6) as u64);
+        if let Some((node, t_s)) = kill
+            && plan_us(t_s).is_some_and(|t| now >= t)
         {
             sim.kill(node);
         }
         sim.poll(now);
+        if let Some((at_s, for_s)) = stall
+            && plan_us(at_s).is_some_and(|t| now >= t)
+        {
+            // The boards run on while the host is away; its clock jumps.
+            stall = None;
+            let end = now + (for_s * 1e6) as u64;
+            let mut t = now;
+            while t < end {
+                t += SIM_STEP_US;
+                sim.poll(t);
+            }
+            time_us.set(end);
+        }
     };
     let mut events = |e: &RunEvent| {
         if let RunEvent::Started { at_us } = e {
@@ -1219,6 +1273,22 @@ pub fn run_in_process(
         opts,
         &mut events,
     )
+}
+
+/// Simulated time per host step of an in-process run, us.
+const SIM_STEP_US: u64 = 20;
+
+/// A simulated clock that fault injection can move forward (a host stall).
+struct SharedClock<'a> {
+    now_us: &'a Cell<u64>,
+    step_us: u64,
+}
+
+impl Clock for SharedClock<'_> {
+    fn now_us(&mut self) -> u64 {
+        self.now_us.set(self.now_us.get() + self.step_us);
+        self.now_us.get()
+    }
 }
 
 /// Run `plan` on the boards on SocketCAN interface `iface`.

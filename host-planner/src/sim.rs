@@ -51,9 +51,9 @@ impl SimBoard {
 /// A simulated board running its control application.
 enum AppBoard {
     /// An ARC axis board on the shared simulated arm.
-    Arc(Node<'static, ArcApp<SharedArmPort<'static>>, VirtualFrame>),
+    Arc(Box<Node<'static, ArcApp<SharedArmPort<'static>>, VirtualFrame>>),
     /// The tendon hand controller on its simulated hand.
-    Hand(Node<'static, TendonApp<HandPlant, SimNanos>, VirtualFrame>),
+    Hand(Box<Node<'static, TendonApp<HandPlant, SimNanos>, VirtualFrame>>),
 }
 
 /// The tendon controller's clock in the simulation: the simulated time.
@@ -108,7 +108,7 @@ impl SystemSim {
                 NodeKind::TendonHand => {
                     let app = TendonApp::simulated(time.clone(), finger_q0_rad, 0)
                         .map_err(SimError::Tendon)?;
-                    AppBoard::Hand(Node::new(config, app, slot_a, slot_b))
+                    AppBoard::Hand(Box::new(Node::new(config, app, slot_a, slot_b)))
                 }
                 _ => {
                     let board = if id == 0x12 {
@@ -119,7 +119,12 @@ impl SystemSim {
                     let port = SharedArmPort { plant: arm, board };
                     let mut arc = ArcConfig::new(board);
                     arc.foreign_q_rad = arm_q0_rad;
-                    AppBoard::Arc(Node::new(config, ArcApp::new(port, arc), slot_a, slot_b))
+                    AppBoard::Arc(Box::new(Node::new(
+                        config,
+                        ArcApp::new(port, arc),
+                        slot_a,
+                        slot_b,
+                    )))
                 }
             };
             boards.push((node_id, board, bus.attach(), true));

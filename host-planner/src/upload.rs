@@ -115,13 +115,20 @@ fn read_u32_param<C: embedded_can::nb::Can>(
         node: node.raw(),
         source,
     };
-    host.send(node, &Message::ParamRequest(ParamRequest::Read(id)))
-        .map_err(link)?;
-    let answer = host.wait_for(clock, 1_000_000, idle, |m| {
-        m.node == node
-            && m.class == MessageClass::ParamResponse
-            && matches!(m.message(), Ok(Message::ParamResponse(p)) if p.id == id)
-    });
+    // Idempotent: asked again when the request or the answer was lost.
+    let mut answer = None;
+    for _ in 0..3 {
+        host.send(node, &Message::ParamRequest(ParamRequest::Read(id)))
+            .map_err(link)?;
+        answer = host.wait_for(clock, 500_000, idle, |m| {
+            m.node == node
+                && m.class == MessageClass::ParamResponse
+                && matches!(m.message(), Ok(Message::ParamResponse(p)) if p.id == id)
+        });
+        if answer.is_some() {
+            break;
+        }
+    }
     match answer.as_ref().map(|r| r.message()) {
         Some(Ok(Message::ParamResponse(p))) => match p.result {
             Ok(ParamValue::U32(v)) => Ok(v),

@@ -1,0 +1,217 @@
+//! `host-planner run` on the in-process system: the planned demo scene executed by the
+//! two ARC applications (one shared simulated PUMA 560) and the tendon application (its
+//! simulated hand) behind their node shells, and the run stopped safely under injected
+//! faults: a board killed, the host stalled (heartbeat loss), an operator e-stop, a
+//! lossy bus.
+
+use std::sync::OnceLock;
+
+use host_planner::planner::{PlanOptions, plan_scene};
+use host_planner::run::{
+    self, Injection, Outcome, RunEvent, RunFault, RunOptions, RunReport, SAFE_DEADLINE_US,
+};
+use host_planner::scene::Scene;
+use protocol::NodeId;
+use protocol::plan::Plan;
+use virtual_can::FaultConfig;
+
+/// Documented tracking bounds of an in-process run (the host-side node tests of the
+/// firmware crates hold the same orders): arm joints against the boards' interpolated
+/// reference, fingertips against the plan's linearly interpolated tips.
+const JOINT_BOUND_RAD: f64 = 5e-4;
+const TIP_BOUND_M: f64 = 0.5e-3;
+
+fn demo_plan() -> &'static Plan {
+    static PLAN: OnceLock<Plan> = OnceLock::new();
+    PLAN.get_or_init(|| {
+        plan_scene(&Scene::demo(), &PlanOptions::default(), &mut |_| {})
+            .expect("the demo scene plans")
+            .plan
+    })
+}
+
+fn run_with(opts: &RunOptions, inject: &Injection) -> (RunReport, Vec<RunEvent>) {
+    let mut events = Vec::new();
+    let report = run::run_in_process(demo_plan(), opts, inject, &mut |e| events.push(e.clone()))
+        .expect("the run starts");
+    println!("{}", report.to_markdown());
+    (report, events)
+}
+
+fn board(r: &RunReport, node: u8) -> &run::BoardRun {
+    r.boards.iter().find(|b| b.node == node).expect("board")
+}
+
+fn stopped(r: &RunReport) -> (&RunFault, f64, bool) {
+    match &r.outcome {
+        Outcome::Stopped {
+            fault,
+            at_plan_s,
+            all_safe_in_time,
+        } => (fault, *at_plan_s, *all_safe_in_time),
+        Outcome::Completed => panic!("the run was expected to stop"),
+    }
+}
+
+#[test]
+fn the_demo_plan_runs_to_the_end_in_lockstep_within_the_tracking_bounds() {
+    let (r, events) = run_with(&RunOptions::default(), &Injection::default());
+    assert_eq!(r.outcome, Outcome::Completed);
+    for b in &r.boards {
+        assert_eq!(&b.exec_states[..3], ["Armed", "Running", "Done"], "{b:?}");
+        assert!(b.faults_seen.is_empty(), "{b:?}");
+        assert!(b.heartbeats >= 10, "{b:?}");
+    }
+    // Every joint and fingertip tracked, sampled over the whole plan.
+    assert_eq!(r.joints.len(), 6);
+    assert_eq!(r.fingertips.len(), 3);
+    let plan_s = r.plan_duration_s;
+    assert!(r.joints.iter().all(|j| j.samples as f64 >= 80.0 * plan_s));
+    assert!(
+        r.max_joint_error_rad() < JOINT_BOUND_RAD,
+        "{}",
+        r.max_joint_error_rad()
+    );
+    assert!(
+        r.max_fingertip_error_m() < TIP_BOUND_M,
+        "{}",
+        r.max_fingertip_error_m()
+    );
+    // Host and boards share one simulated clock: the best offset is (almost) zero,
+    // which also shows that every board started on the start tick.
+    assert!(r.clock_offset_ms.abs() <= 1.0, "{}", r.clock_offset_ms);
+    // The paths in the report are the compared ones: the planned column is the
+    // reference, the achieved column follows it.
+    let last = r.joint_path.last().expect("joint path");
+    for j in 0..6 {
+        assert!((last.planned[j] - last.achieved[j]).abs() < JOINT_BOUND_RAD);
+    }
+    assert!(
+        r.tension_range_n
+            .is_some_and(|(lo, hi)| lo >= 0.0 && hi > lo)
+    );
+    assert!(r.bus_load_percent > 1.0 && r.bus_load_percent < 100.0);
+    // Progress events reach the end of the plan.
+    let uploads = events
+        .iter()
+        .filter(|e| matches!(e, RunEvent::Uploaded { .. }))
+        .count();
+    assert_eq!(uploads, 3);
+    assert!(events.iter().any(|e| matches!(e, RunEvent::Started { .. })));
+}
+
+#[test]
+fn a_board_killed_mid_run_is_detected_and_the_others_go_safe_in_time() {
+    let opts = RunOptions::default();
+    let kill_at_s = 0.8;
+    let node = NodeId::new(0x12).unwrap();
+    let (r, _) = run_with(
+        &opts,
+        &Injection {
+            kill: Some((node, kill_at_s)),
+            ..Injection::default()
+        },
+    );
+    let (fault, at_s, all_safe) = stopped(&r);
+    assert!(
+        matches!(fault, RunFault::NodeSilent { node: 0x12, .. }),
+        "{fault:?}"
+    );
+    // Silent = no frame for the heartbeat timeout; its last heartbeat came up to one
+    // period (100 ms) before the kill.
+    let timeout_s = opts.heartbeat_timeout_us as f64 * 1e-6;
+    assert!(
+        at_s > kill_at_s + timeout_s - 0.1 && at_s < kill_at_s + timeout_s + 0.01,
+        "{at_s}"
+    );
+    assert!(all_safe);
+    assert!(board(&r, 0x12).lost);
+    for n in [0x11, 0x20] {
+        let b = board(&r, n);
+        assert!(!b.lost);
+        assert!(
+            b.safe_after_ms
+                .is_some_and(|ms| ms <= SAFE_DEADLINE_US as f64 / 1000.0),
+            "{b:?}"
+        );
+        assert!(b.faults_seen.iter().any(|f| f == "emergency-stop"), "{b:?}");
+        assert_eq!(b.exec_states.last().map(String::as_str), Some("Aborted"));
+    }
+}
+
+#[test]
+fn an_operator_stop_puts_every_board_in_its_safe_state_at_once() {
+    let (r, _) = run_with(
+        &RunOptions {
+            operator_stop_at_s: Some(0.5),
+            ..RunOptions::default()
+        },
+        &Injection::default(),
+    );
+    let (fault, at_s, all_safe) = stopped(&r);
+    assert_eq!(fault, &RunFault::OperatorStop);
+    assert!((at_s - 0.5).abs() < 0.001, "{at_s}");
+    assert!(all_safe);
+    for b in &r.boards {
+        // The stop is handled in the board's next poll and announced at once.
+        assert!(b.safe_after_ms.is_some_and(|ms| ms < 1.0), "{b:?}");
+        assert!(b.faults_seen.iter().any(|f| f == "emergency-stop"), "{b:?}");
+    }
+    // The tracking analysis stops at the stop.
+    assert!(r.joint_path.last().is_some_and(|p| p.t_s <= 0.5 + 1e-9));
+}
+
+#[test]
+fn a_stalled_host_is_caught_by_every_boards_watchdog() {
+    let (r, _) = run_with(
+        &RunOptions::default(),
+        &Injection {
+            host_stall: Some((0.5, 0.8)),
+            ..Injection::default()
+        },
+    );
+    let (fault, at_s, all_safe) = stopped(&r);
+    assert!(
+        matches!(fault, RunFault::NodeFault { faults, .. } if faults.iter().any(|f| f == "heartbeat-loss")),
+        "{fault:?}"
+    );
+    // The host notices when it is back: at the end of its stall.
+    assert!((at_s - 1.3).abs() < 0.01, "{at_s}");
+    assert!(all_safe);
+    for b in &r.boards {
+        assert!(b.faults_seen.iter().any(|f| f == "heartbeat-loss"), "{b:?}");
+        // They were safe before the host came back.
+        assert_eq!(b.safe_after_ms, Some(0.0), "{b:?}");
+    }
+}
+
+#[test]
+fn a_lossy_bus_still_uploads_verified_plans_and_runs_them() {
+    // Every kind of fault on one frame in 500 per receiver (upload included): the
+    // protocol resends what was lost, the boards repeat their status reports.
+    let (r, _) = run_with(
+        &RunOptions::default(),
+        &Injection {
+            bus: FaultConfig::uniform(7, 0.002),
+            ..Injection::default()
+        },
+    );
+    assert_eq!(r.outcome, Outcome::Completed, "{:?}", r.outcome);
+    assert!(r.max_joint_error_rad() < JOINT_BOUND_RAD);
+    assert!(r.max_fingertip_error_m() < TIP_BOUND_M);
+}
+
+#[test]
+fn bad_options_are_refused_before_anything_starts() {
+    let err = run::run_in_process(
+        demo_plan(),
+        &RunOptions {
+            time_scale: 0,
+            ..RunOptions::default()
+        },
+        &Injection::default(),
+        &mut |_| {},
+    )
+    .expect_err("time scale 0");
+    assert!(err.to_string().contains("time scale"), "{err}");
+}
