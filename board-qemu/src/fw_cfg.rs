@@ -112,9 +112,64 @@ pub fn read_u32(name: &str) -> Option<u32> {
     parse_u32(&buf[..size.min(buf.len())])
 }
 
+/// Parses a comma-separated list of signed decimal integers into `out`; `None` unless
+/// it holds exactly `out.len()` well-formed values (surrounding whitespace is ignored).
+pub fn parse_i32_list(text: &[u8], out: &mut [i32]) -> Option<()> {
+    let mut n = 0;
+    for item in trim(text).split(|&c| c == b',') {
+        let t = trim(item);
+        let (negative, digits) = match t {
+            [b'-', rest @ ..] => (true, rest),
+            _ => (false, t),
+        };
+        if digits.is_empty() || n >= out.len() {
+            return None;
+        }
+        let mut v: i64 = 0;
+        for &c in digits {
+            v = v * 10 + i64::from((c as char).to_digit(10)?);
+            if v > i64::from(i32::MAX) + 1 {
+                return None;
+            }
+        }
+        out[n] = i32::try_from(if negative { -v } else { v }).ok()?;
+        n += 1;
+    }
+    (n == out.len()).then_some(())
+}
+
+/// The simulated robot's start pose (fw_cfg `opt/start_pose`): 15 comma-separated
+/// angles in micro-radians, the six PUMA joints then the three fingers' three joints.
+/// `None` when absent or malformed (the images then use their built-in rest pose).
+pub fn read_start_pose() -> Option<([f64; 6], [[f64; 3]; 3])> {
+    let mut buf = [0u8; 256];
+    let size = read_file("opt/start_pose", &mut buf).ok()?;
+    let mut v = [0i32; 15];
+    parse_i32_list(&buf[..size.min(buf.len())], &mut v)?;
+    let rad = |i: usize| f64::from(v[i]) * 1e-6;
+    Some((
+        core::array::from_fn(rad),
+        core::array::from_fn(|f| core::array::from_fn(|j| rad(6 + 3 * f + j))),
+    ))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::parse_u32;
+    use super::{parse_i32_list, parse_u32};
+
+    #[test]
+    fn parses_integer_lists_of_the_exact_length() {
+        let mut v = [0i32; 3];
+        assert_eq!(parse_i32_list(b" 1,-20, 300 \0", &mut v), Some(()));
+        assert_eq!(v, [1, -20, 300]);
+        assert_eq!(parse_i32_list(b"1,2", &mut v), None);
+        assert_eq!(parse_i32_list(b"1,2,3,4", &mut v), None);
+        assert_eq!(parse_i32_list(b"1,,3", &mut v), None);
+        assert_eq!(parse_i32_list(b"1,x,3", &mut v), None);
+        assert_eq!(parse_i32_list(b"1,2,2147483648", &mut v), None);
+        assert_eq!(parse_i32_list(b"1,2,-2147483648", &mut v), Some(()));
+        assert_eq!(v[2], i32::MIN);
+    }
 
     #[test]
     fn parses_decimal_and_hex() {

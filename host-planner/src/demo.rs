@@ -8,6 +8,9 @@
 //!    verifies the stored bytes.
 //! 3. Report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
 //!    really crossed the bus.
+//! 4. Execute the plan on the simulated system ([`crate::run::run_in_process`]: the
+//!    ARC and tendon applications on simulated plants, the same faulty bus) and print
+//!    the run report: tracking errors, tensions, bus load.
 //!
 //! With `--synthetic STEPS` a smooth synthetic plan of that many steps is uploaded
 //! instead of the planned one (500 steps make 64 KiB, the transport's design case).
@@ -72,6 +75,9 @@ pub enum DemoError {
         /// What differs.
         detail: String,
     },
+    /// Executing the plan on the simulated system failed to start.
+    #[error("executing the plan failed: {0}")]
+    Run(#[from] crate::run::RunError),
     /// Bad option.
     #[error("invalid option: {0}")]
     Option(String),
@@ -158,6 +164,8 @@ pub struct DemoReport {
     pub faults: BusStats,
     /// Data bytes the plan chunks of one upload take without any fault.
     pub fault_free_data_bytes: u64,
+    /// The planned plan executed on the simulated system (not for synthetic plans).
+    pub execution: Option<crate::run::RunReport>,
 }
 
 impl DemoReport {
@@ -277,7 +285,32 @@ pub fn run(
             (plan, Some(summary))
         }
     };
-    upload_plan(options, &plan, planning, &mut progress)
+    let mut report = upload_plan(options, &plan, planning, &mut progress)?;
+    if options.synthetic_steps.is_none() {
+        // 4. Execute it: the firmware applications on the simulated robot, the same
+        //    faulty bus (`host-planner run` without `--iface`).
+        let inject = crate::run::Injection {
+            bus: FaultConfig::uniform(options.seed, options.fault_rate),
+            ..crate::run::Injection::default()
+        };
+        let mut on_event = |e: &crate::run::RunEvent| {
+            if let crate::run::RunEvent::Progress { t_s, duration_s } = e {
+                progress(
+                    "executing (plan ms)",
+                    (t_s * 1e3) as usize,
+                    (duration_s * 1e3) as usize,
+                );
+            }
+        };
+        let run = crate::run::run_in_process(
+            &plan,
+            &crate::run::RunOptions::default(),
+            &inject,
+            &mut on_event,
+        )?;
+        report.execution = Some(run);
+    }
+    Ok(report)
 }
 
 /// Upload `plan` to the three simulated boards over the faulty bus and verify it.
@@ -382,6 +415,7 @@ pub fn upload_plan(
         other,
         faults: bus.stats(),
         fault_free_data_bytes: fault_free_data_bytes(&bytes, options.chunk_len),
+        execution: None,
     })
 }
 
@@ -469,7 +503,16 @@ impl fmt::Display for DemoReport {
             "without faults one upload takes {} data bytes in chunk frames: efficiency {:.3}",
             self.fault_free_data_bytes,
             self.fault_free_efficiency()
-        )
+        )?;
+        if let Some(run) = &self.execution {
+            writeln!(f, "\n")?;
+            writeln!(
+                f,
+                "execution on the simulated system (ARC applications on one simulated PUMA 560, tendon application on the simulated hand, same faulty bus):"
+            )?;
+            write!(f, "{}", run.to_markdown().trim_end())?;
+        }
+        Ok(())
     }
 }
 

@@ -1,7 +1,7 @@
 //! `host-planner run [--iface IFACE] PLAN`: execute a plan on the boards.
 //!
-//! 1. Upload the plan to every board and verify each board's CRC and length
-//!    ([`crate::upload::upload_to`]).
+//! 1. Wait until every board is heard on the bus, then upload the plan to every board
+//!    and verify each board's CRC and length ([`crate::upload::upload_to`]).
 //! 2. Start the sync schedule (a broadcast `Sync` every `sync_period_us`), bring every
 //!    board to operational with drives enabled, and wait until each reports
 //!    `ReadyForMotion` (the ARC boards home their axes first).
@@ -69,6 +69,9 @@ pub struct RunOptions {
     pub operator_stop_at_s: Option<f64>,
     /// Time allowed beyond the plan's duration for every board to report done, us.
     pub finish_margin_us: u64,
+    /// Longest wait for every board to be heard on the bus before anything starts, us
+    /// (heartbeats come every 100 ms).
+    pub discovery_timeout_us: u64,
 }
 
 impl Default for RunOptions {
@@ -82,6 +85,7 @@ impl Default for RunOptions {
             time_scale: 1,
             operator_stop_at_s: None,
             finish_margin_us: 1_000_000,
+            discovery_timeout_us: 1_000_000,
         }
     }
 }
@@ -408,6 +412,9 @@ pub enum RunError {
     /// The bus refused a frame.
     #[error("sending on the bus failed: {0}")]
     Link(#[from] host_link::LinkError),
+    /// Boards that were not heard on the bus; nothing was sent to any board.
+    #[error("boards not on the bus (no boot message or heartbeat): {}", .0.iter().map(|n| format!("{n:#04x}")).collect::<Vec<_>>().join(", "))]
+    Missing(Vec<u8>),
     /// Bad option.
     #[error("invalid run option: {0}")]
     Option(String),
@@ -679,6 +686,21 @@ pub fn execute<C: embedded_can::nb::Can>(
         ));
     }
     let nodes = crate::upload::system_nodes();
+    // Every board must be on the bus (a boot message or a heartbeat) before anything
+    // is sent to any of them.
+    on_event(&RunEvent::Phase("discovery"));
+    let mut missing = Vec::new();
+    let start = clock.now_us();
+    let limit = opts.discovery_timeout_us * opts.time_scale;
+    for &n in &nodes {
+        let left = limit.saturating_sub(clock.now_us() - start);
+        if host.wait_for(clock, left, idle, |m| m.node == n).is_none() {
+            missing.push(n.raw());
+        }
+    }
+    if !missing.is_empty() {
+        return Err(RunError::Missing(missing));
+    }
     on_event(&RunEvent::Phase("upload"));
     let uploads = upload_to(host, &nodes, bytes, clock, idle, |n, done, total| {
         on_event(&RunEvent::UploadProgress {
@@ -831,6 +853,7 @@ pub fn execute<C: embedded_can::nb::Can>(
     };
     let mut safe_after = BTreeMap::new();
     let mut all_safe = true;
+    let mut completed_at_us = None;
     let stop_us = s.now_us;
     if let Some(f) = &fault {
         on_event(&RunEvent::Fault(f.clone()));
@@ -844,6 +867,7 @@ pub fn execute<C: embedded_can::nb::Can>(
             Some(n.raw()) == lost || safe_after.get(&n.raw()).is_some_and(|&t| t <= deadline)
         });
     } else {
+        completed_at_us = Some(s.now_us);
         // Leave the system at rest: drives off, configuration state.
         for &n in &nodes {
             s.send(n, &Message::Nmt(NmtCommand::DisableDrives))?;
@@ -871,6 +895,7 @@ pub fn execute<C: embedded_can::nb::Can>(
         plan,
         &s.log,
         &s.gaps,
+        completed_at_us,
         start_us,
         opts,
         outcome,
@@ -945,6 +970,7 @@ fn analyse(
     plan: &Plan,
     log: &[Received],
     gaps: &[u64],
+    concluded_us: Option<u64>,
     start_us: Option<u64>,
     opts: &RunOptions,
     outcome: Outcome,
@@ -979,10 +1005,10 @@ fn analyse(
         }
         let Some(ts) = plan_t(r.at_us) else { continue };
         match t {
+            _ if ts < 0.0 || ts > end_s => {}
             Telemetry::Tendons { tension_cn, .. } => {
                 tensions.extend(tension_cn.iter().map(|&c| f64::from(c) * 0.01));
             }
-            _ if ts < 0.0 || ts > end_s => {}
             Telemetry::Axis {
                 axis: a,
                 position_urad,
@@ -1128,6 +1154,9 @@ fn analyse(
             let (mut overruns, mut max_exec_us) = (0, 0);
             for r in mine() {
                 match r.message() {
+                    // After a completed run the host disables the drives: what the
+                    // players report then is not part of the run.
+                    Ok(Message::ExecStatus(_)) if concluded_us.is_some_and(|t| r.at_us > t) => {}
                     Ok(Message::ExecStatus(st)) => {
                         let name = format!("{:?}", st.state);
                         if exec_states.last() != Some(&name) {

@@ -215,3 +215,43 @@ fn bad_options_are_refused_before_anything_starts() {
     .expect_err("time scale 0");
     assert!(err.to_string().contains("time scale"), "{err}");
 }
+
+#[test]
+fn a_missing_board_is_named_before_anything_is_sent() {
+    let mut plan = demo_plan().clone();
+    plan.steps.truncate(2);
+    let bus = virtual_can::VirtualBus::default();
+    let mut host = host_link::HostLink::new(bus.attach());
+    let mut clock = host_link::SimClock {
+        now_us: 0,
+        step_us: 20,
+    };
+    // Only the tendon controller is on this bus, and it never answers: its node is
+    // polled once (boot message and heartbeat) and then left alone.
+    let mut hand = host_planner::sim::SimBoard::new(
+        NodeId::new(0x20).unwrap(),
+        protocol::messages::NodeKind::TendonHand,
+        4096,
+        8,
+        bus.attach(),
+    );
+    hand.poll(0);
+    let bytes = plan.encode().unwrap();
+    let err = run::execute(
+        &mut host,
+        &mut clock,
+        &mut |_| {},
+        &plan,
+        &bytes,
+        &RunOptions::default(),
+        &mut |_| {},
+    )
+    .expect_err("two boards are missing");
+    assert!(
+        matches!(&err, run::RunError::Missing(m) if m == &[0x11, 0x12]),
+        "{err}"
+    );
+    assert!(err.to_string().contains("0x11, 0x12"), "{err}");
+    // Nothing but the host's own silence: no frame was sent to any board.
+    assert_eq!(host.stats().tx_frames, 0);
+}

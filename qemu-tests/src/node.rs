@@ -19,6 +19,9 @@ pub struct NodeSpec {
     /// Run the image's control application (fw_cfg `opt/application`); without it
     /// the node shell runs alone.
     pub application: bool,
+    /// Where the simulated robot rests at boot (fw_cfg `opt/start_pose`): the six PUMA
+    /// joints, then the fingers' joints, rad; `None`: the image's built-in rest pose.
+    pub start_pose_rad: Option<[f64; 15]>,
 }
 
 impl NodeSpec {
@@ -29,7 +32,15 @@ impl NodeSpec {
             node_id,
             time_scale: 1,
             application: false,
+            start_pose_rad: None,
         }
+    }
+
+    /// The simulated arm and hand start at rest at `pose_rad` (PUMA joints 1-6, then
+    /// fingers 1-3 joints 1-3).
+    pub fn with_start_pose(mut self, pose_rad: [f64; 15]) -> Self {
+        self.start_pose_rad = Some(pose_rad);
+        self
     }
 
     /// Run the image's control application on its simulated plant, with the board's
@@ -107,6 +118,17 @@ impl Node {
             "name=opt/application,string={}",
             u8::from(spec.application)
         ))
+        .args(spec.start_pose_rad.iter().flat_map(|pose| {
+            // Micro-radians; QEMU's option syntax escapes a comma as two.
+            let urad: Vec<String> = pose
+                .iter()
+                .map(|q| ((q * 1e6).round() as i32).to_string())
+                .collect();
+            [
+                "-fw_cfg".to_string(),
+                format!("name=opt/start_pose,string={}", urad.join(",,")),
+            ]
+        }))
         .arg("-kernel")
         .arg(&image)
         .stdin(Stdio::null())

@@ -39,9 +39,12 @@ fn main() -> ! {
     } else {
         BoardId::Arm0to3
     };
-    let mut hw = SimBoard::new(id, PUMA_NOMINAL_Q_RAD);
+    // The simulated arm rests where the test puts it (fw_cfg `opt/start_pose`).
+    let q0_rad = board_qemu::fw_cfg::read_start_pose().map_or(PUMA_NOMINAL_Q_RAD, |(arm, _)| arm);
+    let mut hw = SimBoard::new(id, q0_rad);
     hw.set_time_us(board.clock.now_us());
     let mut config = ArcConfig::new(id);
+    config.foreign_q_rad = q0_rad;
     config.overrun_fault_samples = EMULATION_OVERRUN_FAULT_SAMPLES;
     let app = ArcApp::new(hw, config);
     node_runtime::run_with(board, NodeKind::ArcAxes, app, |app, now_us| {

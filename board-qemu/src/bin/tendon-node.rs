@@ -45,7 +45,9 @@ fn main() -> ! {
             node_shell::ShellOnly::default(),
         )
     }
-    let app = match TendonApp::simulated(BoardClock, Q0_RAD, board.clock.now_us()) {
+    // The simulated hand rests where the test puts it (fw_cfg `opt/start_pose`).
+    let q0_rad = board_qemu::fw_cfg::read_start_pose().map_or(Q0_RAD, |(_, fingers)| fingers);
+    let app = match TendonApp::simulated(BoardClock, q0_rad, board.clock.now_us()) {
         Ok(mut app) => {
             // The emulator's host deschedules this CPU for a few milliseconds now and
             // then (measured: 4 ms stalls on a loaded 2-core host); only a stall of

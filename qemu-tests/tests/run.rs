@@ -1,0 +1,186 @@
+//! `host-planner run` against the firmware images: the planned demo scene executed by
+//! two ARC images and one tendon image on one SocketCAN bus, started on one sync tick;
+//! then the way back, with a board killed mid-run.
+//!
+//! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
+//! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
+
+use std::time::Duration;
+
+use host_planner::planner::{PlanOptions, plan_scene};
+use host_planner::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
+use host_planner::scene::Scene;
+use protocol::plan::{Plan, PlanStep};
+use qemu_tests::node::{Cluster, NodeSpec};
+use qemu_tests::suite::{self, VCAN};
+
+/// Board clocks run this many times slower than real time: three images with their
+/// control loops share the test VM's two emulated CPUs, two levels of TCG deep.
+const TIME_SCALE: u64 = 60;
+
+/// Documented bounds of a run on the emulated boards: twice the in-process bounds
+/// (host-planner/tests/run.rs), since the emulator's host deschedules a board for
+/// milliseconds now and then (samples late, frames missed).
+const QEMU_JOINT_BOUND_RAD: f64 = 1e-3;
+const QEMU_TIP_BOUND_M: f64 = 1e-3;
+
+#[test]
+fn vm_suite() {
+    suite::outer_test(&["arc-node", "tendon-node"], Duration::from_secs(1500));
+}
+
+fn demo_plan() -> Plan {
+    plan_scene(&Scene::demo(), &PlanOptions::default(), &mut |_| {})
+        .expect("the demo scene plans")
+        .plan
+}
+
+/// The plan backwards: from its last step to its first, same timing.
+fn reversed(plan: &Plan) -> Plan {
+    let end = plan.steps.last().map_or(0.0, |s| s.t_s);
+    Plan::new(
+        plan.steps
+            .iter()
+            .rev()
+            .map(|s| PlanStep {
+                t_s: end - s.t_s,
+                ..*s
+            })
+            .collect(),
+    )
+}
+
+/// PUMA joints then finger joints of a step, rad.
+fn pose_of(step: &PlanStep) -> [f64; 15] {
+    let mut pose = [0.0; 15];
+    for (j, q) in step.arm_joints_rad.iter().enumerate() {
+        pose[j] = f64::from(*q);
+    }
+    for (f, joints) in step.finger_joints_rad.iter().enumerate() {
+        for (j, q) in joints.iter().enumerate() {
+            pose[6 + 3 * f + j] = f64::from(*q);
+        }
+    }
+    pose
+}
+
+fn boards(pose: [f64; 15]) -> Vec<NodeSpec> {
+    [
+        ("arc-node", 0x11),
+        ("arc-node", 0x12),
+        ("tendon-node", 0x20),
+    ]
+    .iter()
+    .map(|&(image, id)| {
+        NodeSpec::new(image, id)
+            .with_application(TIME_SCALE as u32)
+            .with_start_pose(pose)
+    })
+    .collect()
+}
+
+fn opts() -> RunOptions {
+    RunOptions {
+        time_scale: TIME_SCALE,
+        // Boot and homing of three nested emulators: allow more than on hardware.
+        ready_timeout_us: 10_000_000,
+        ..RunOptions::default()
+    }
+}
+
+fn check_tracking(r: &RunReport, cluster: &Cluster) {
+    println!(
+        "FIGURE|demo plan on 3 QEMU boards: worst joint error|{:.2e}|rad",
+        r.max_joint_error_rad()
+    );
+    println!(
+        "FIGURE|demo plan on 3 QEMU boards: worst fingertip error|{:.3}|mm",
+        r.max_fingertip_error_m() * 1e3
+    );
+    let enough =
+        r.joints.len() == 6 && r.fingertips.len() == 3 && r.joints.iter().all(|j| j.samples >= 20);
+    if !enough
+        || r.max_joint_error_rad() >= QEMU_JOINT_BOUND_RAD
+        || r.max_fingertip_error_m() >= QEMU_TIP_BOUND_M
+    {
+        cluster.dump_logs();
+        panic!(
+            "tracking: {} joints, {} tips, worst {:.2e} rad, {:.3} mm",
+            r.joints.len(),
+            r.fingertips.len(),
+            r.max_joint_error_rad(),
+            r.max_fingertip_error_m() * 1e3
+        );
+    }
+}
+
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_back() {
+    let plan = demo_plan();
+    let mut cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-demo")
+        .expect("start the boards");
+    let t = std::time::Instant::now();
+    let report = match run::run_socketcan(VCAN, &plan, &opts(), &mut |_| {}) {
+        Ok(r) => r,
+        Err(e) => {
+            cluster.dump_logs();
+            panic!("run failed: {e}");
+        }
+    };
+    println!("{}", report.to_markdown());
+    println!("run took {:.1} s", t.elapsed().as_secs_f64());
+    if report.outcome != Outcome::Completed {
+        cluster.dump_logs();
+        panic!("the demo plan did not complete: {:?}", report.outcome);
+    }
+    for b in &report.boards {
+        assert_eq!(&b.exec_states[..3], ["Armed", "Running", "Done"], "{b:?}");
+    }
+    check_tracking(&report, &cluster);
+
+    // The way back, with ARC board 2 losing power a third of the way: the host sees it
+    // fall silent, stops the others, and they report safe within the deadline.
+    let back = reversed(&plan);
+    let kill_at_s = back.header.duration_s as f64 / 3.0;
+    let victim = cluster
+        .nodes
+        .iter()
+        .position(|n| n.spec.node_id == 0x12)
+        .expect("board 0x12");
+    let mut victim = Some(cluster.nodes.remove(victim));
+    let report = run::run_socketcan(VCAN, &back, &opts(), &mut |e| {
+        if let RunEvent::Progress { t_s, .. } = e
+            && *t_s >= kill_at_s
+            && let Some(mut node) = victim.take()
+        {
+            node.stop();
+        }
+    })
+    .expect("second run");
+    println!("{}", report.to_markdown());
+    let Outcome::Stopped {
+        fault,
+        all_safe_in_time,
+        ..
+    } = &report.outcome
+    else {
+        cluster.dump_logs();
+        panic!("the way back was not stopped: {:?}", report.outcome);
+    };
+    assert!(
+        matches!(fault, RunFault::NodeSilent { node: 0x12, .. }),
+        "{fault:?}"
+    );
+    if !all_safe_in_time {
+        cluster.dump_logs();
+        panic!("not every remaining board reported safe in time: {report:?}");
+    }
+    for n in [0x11, 0x20] {
+        let b = report.boards.iter().find(|b| b.node == n).expect("board");
+        println!(
+            "FIGURE|QEMU board {n:#04x} safe after a board was lost|{:.1}|ms",
+            b.safe_after_ms.unwrap_or(f64::NAN)
+        );
+    }
+}
