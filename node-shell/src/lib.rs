@@ -10,6 +10,23 @@
 //! runs on the QEMU board's SJA1000 driver, on SocketCAN and on the in-memory
 //! `virtual-can` bus in host tests. Time comes from the caller (`now_us`).
 //!
+//! ## Signed uploads
+//! With [`NodeConfig::upload_key`] set, a plan upload is accepted only when it is
+//! sealed with that key for this node and carries an upload counter above the last
+//! accepted one ([`protocol::auth`]): the commit checks the signature first, then
+//! the plan inside; an unsigned, wrongly signed or replayed upload is refused with
+//! [`NackReason::Unsigned`], [`NackReason::BadSignature`] or [`NackReason::Replayed`]
+//! and the committed plan stays as it was, byte for byte (the staging slot took the
+//! upload). The last accepted counter is the read-only parameter
+//! `ParamId::UploadCounter(BulkTarget::Plan)`. It lives in RAM: a board without
+//! non-volatile storage starts again at 0 after power-up (and without a plan), so
+//! an upload recorded before could be accepted once more then; a board with storage
+//! restores it with [`Node::restore_upload_counter`].
+//!
+//! With `upload_key: None` (development mode, the default of [`NodeConfig::new`])
+//! nothing is verified: a plain plan is accepted as before, and a sealed one has its
+//! trailer stripped unchecked (so the same host can talk to both kinds of boards).
+//!
 //! ## Host liveness
 //! The host sends `Sync` periodically. While the node is operational or its drives
 //! are enabled, no frame from the host for `host_timeout_ms` latches
@@ -20,11 +37,12 @@
 
 use embedded_can::Frame;
 use heapless::Deque;
+use protocol::auth::PublicKey;
 use protocol::bulk::BulkReceiver;
 use protocol::messages::{
-    Boot, BulkResponse, DriveState, EmergencyStop, ExecCommand, ExecStatus, Faults, Heartbeat,
-    NackReason, NmtCommand, NodeKind, NodeState, ParamError, ParamId, ParamRequest, ParamResponse,
-    ParamValue, Setpoint, StopReason,
+    Boot, BulkResponse, BulkTarget, DriveState, EmergencyStop, ExecCommand, ExecStatus, Faults,
+    Heartbeat, NackReason, NmtCommand, NodeKind, NodeState, ParamError, ParamId, ParamRequest,
+    ParamResponse, ParamValue, Setpoint, StopReason,
 };
 use protocol::transport::{Mode, Reassembler, RxError, Segmenter};
 use protocol::{BulkRequest, FrameId, Message, MessageClass, NodeId};
@@ -51,10 +69,14 @@ pub struct NodeConfig {
     pub host_timeout_ms: u32,
     /// Flow control window announced for uploads (frames).
     pub upload_window: u8,
+    /// Key that plan uploads must be signed with; `None` is the development mode
+    /// (nothing verified, see the crate docs).
+    pub upload_key: Option<PublicKey>,
 }
 
 impl NodeConfig {
-    /// Defaults: heartbeat 100 ms, host timeout 500 ms, upload window 8 frames.
+    /// Defaults: heartbeat 100 ms, host timeout 500 ms, upload window 8 frames, no
+    /// upload key (development mode).
     pub const fn new(node_id: NodeId, kind: NodeKind) -> Self {
         NodeConfig {
             node_id,
@@ -63,7 +85,14 @@ impl NodeConfig {
             heartbeat_period_ms: 100,
             host_timeout_ms: 500,
             upload_window: 8,
+            upload_key: None,
         }
+    }
+
+    /// The same configuration requiring uploads signed with `key`.
+    pub const fn with_upload_key(mut self, key: PublicKey) -> Self {
+        self.upload_key = Some(key);
+        self
     }
 }
 
@@ -177,6 +206,8 @@ pub struct NodeStats {
     pub plans_committed: u32,
     /// Upload requests refused.
     pub uploads_refused: u32,
+    /// Commits refused because of the signature (unsigned, bad or replayed).
+    pub uploads_unauthenticated: u32,
 }
 
 /// One board's bus node.
@@ -190,6 +221,8 @@ pub struct Node<'s, A: Application, F: Frame> {
     last_heartbeat_us: u64,
     last_host_us: u64,
     plan: BulkReceiver<'s>,
+    /// Last upload counter accepted for plans.
+    plan_upload_counter: u32,
     bulk_rx: Reassembler<BULK_RX_BUF>,
     param_rx: Reassembler<64>,
     setpoint_rx: Reassembler<64>,
@@ -203,6 +236,29 @@ pub struct Node<'s, A: Application, F: Frame> {
 
 fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
     protocol::plan::validate(bytes).map_err(|_| NackReason::Invalid)
+}
+
+/// The commit check of plan uploads: the signature (when a key is configured), then
+/// the plan inside. Returns the payload length and the counter to record.
+fn check_plan_upload(
+    key: Option<&PublicKey>,
+    node: NodeId,
+    last_counter: u32,
+    content: &[u8],
+) -> Result<(usize, Option<u32>), NackReason> {
+    let (payload, counter) = match key {
+        Some(key) => {
+            let opened = protocol::auth::open(key, BulkTarget::Plan, node, last_counter, content)?;
+            (opened.payload, Some(opened.counter))
+        }
+        // Development mode: strip a trailer unverified, record no counter.
+        None => match protocol::auth::split(content) {
+            Some((payload, _)) => (payload, None),
+            None => (content, None),
+        },
+    };
+    plan_validator(payload)?;
+    Ok((payload.len(), counter))
 }
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
@@ -230,6 +286,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 plan_slot_b,
                 plan_validator,
             ),
+            plan_upload_counter: 0,
             bulk_rx,
             param_rx: Reassembler::new(),
             setpoint_rx: Reassembler::new(),
@@ -282,9 +339,25 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         self.sync
     }
 
-    /// The committed plan, if any.
+    /// The committed plan, if any (without its signature trailer).
     pub fn plan(&self) -> Option<&[u8]> {
         self.plan.current()
+    }
+
+    /// The committed plan content as uploaded (signature trailer included).
+    pub fn plan_content(&self) -> Option<&[u8]> {
+        self.plan.current_content()
+    }
+
+    /// Last upload counter accepted for plans (0 when none).
+    pub fn upload_counter(&self) -> u32 {
+        self.plan_upload_counter
+    }
+
+    /// Raise the plan upload counter to `counter` (never lowers it): a board that
+    /// keeps the counter in non-volatile storage restores it at boot.
+    pub fn restore_upload_counter(&mut self, counter: u32) {
+        self.plan_upload_counter = self.plan_upload_counter.max(counter);
     }
 
     /// Latch faults and go to the safe state.
@@ -565,10 +638,12 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
 
     fn on_param(&mut self, req: &ParamRequest) -> ParamResponse {
         let committed = self.plan.committed();
+        let upload_counter = self.plan_upload_counter;
         let shell_value = |id: ParamId, cfg: &NodeConfig| -> Option<ParamValue> {
             Some(ParamValue::U32(match id {
                 ParamId::PlanCrc32 => committed.map_or(0, |c| c.crc32),
                 ParamId::PlanLength => committed.map_or(0, |c| c.len as u32),
+                ParamId::UploadCounter(BulkTarget::Plan) => upload_counter,
                 ParamId::HeartbeatPeriodMs => cfg.heartbeat_period_ms,
                 ParamId::HostTimeoutMs => cfg.host_timeout_ms,
                 ParamId::FirmwareVersion => {
@@ -626,18 +701,37 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 next_offset: 0,
             };
         }
-        let response = self.plan.handle(req);
+        let key = self.config.upload_key;
+        let node = self.config.node_id;
+        let last = self.plan_upload_counter;
+        let mut accepted_counter = None;
+        let response = self.plan.handle_with(req, |content| {
+            let (payload_len, counter) = check_plan_upload(key.as_ref(), node, last, content)?;
+            accepted_counter = counter;
+            Ok(payload_len)
+        });
         match response {
             BulkResponse::Ack {
                 stage: protocol::messages::BulkStage::Committed,
                 ..
             } if matches!(req, BulkRequest::Commit) => {
+                if let Some(counter) = accepted_counter {
+                    self.plan_upload_counter = counter;
+                }
                 if let Some(plan) = self.plan.current() {
                     self.stats.plans_committed += 1;
                     self.app.on_plan_committed(plan);
                 }
             }
-            BulkResponse::Nack { .. } => self.stats.uploads_refused += 1,
+            BulkResponse::Nack { reason, .. } => {
+                self.stats.uploads_refused += 1;
+                if matches!(
+                    reason,
+                    NackReason::Unsigned | NackReason::BadSignature | NackReason::Replayed
+                ) {
+                    self.stats.uploads_unauthenticated += 1;
+                }
+            }
             _ => {}
         }
         response
@@ -714,3 +808,6 @@ impl Application for ShellOnly {
         Faults::NONE
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -7,6 +7,12 @@
 //! the CRC-32 and the content check right, so a corrupted, truncated or aborted upload
 //! never touches the content already stored. Retransmitted requests (after a lost
 //! ack) are answered idempotently.
+//!
+//! The content check can also strip a suffix: [`BulkReceiver::handle_with`] takes a
+//! check that returns the payload length, so a signed upload (`payload || trailer`,
+//! see [`crate::auth`]) is verified whole and [`BulkReceiver::current`] then gives
+//! the payload alone, while [`Committed`] keeps the length and CRC-32 of the content
+//! as uploaded (what the host reads back to verify its upload).
 
 use crate::crc::CRC32;
 use crate::messages::{BulkRequest, BulkResponse, BulkStage, BulkTarget, NackReason};
@@ -26,10 +32,12 @@ struct Session {
 pub struct Committed {
     /// Slot index (0 or 1).
     pub slot: usize,
-    /// Length in bytes.
+    /// Length in bytes of the content as uploaded.
     pub len: usize,
-    /// CRC-32 of the content.
+    /// CRC-32 of the content as uploaded.
     pub crc32: u32,
+    /// Length of the payload prefix the content check kept (`len` when it kept all).
+    pub payload_len: usize,
 }
 
 /// Node side: receives one kind of content into two slots (current and staging).
@@ -67,8 +75,14 @@ impl<'s> BulkReceiver<'s> {
         self.slots[0].len().min(self.slots[1].len())
     }
 
-    /// The current (last committed) content.
+    /// The current (last committed) payload: the content without what the content
+    /// check stripped (a signature trailer).
     pub fn current(&self) -> Option<&[u8]> {
+        self.current.map(|c| &self.slots[c.slot][..c.payload_len])
+    }
+
+    /// The current content as uploaded (trailer included).
+    pub fn current_content(&self) -> Option<&[u8]> {
         self.current.map(|c| &self.slots[c.slot][..c.len])
     }
 
@@ -107,8 +121,24 @@ impl<'s> BulkReceiver<'s> {
         }
     }
 
-    /// Handle one request and return the response to send.
+    /// Handle one request with the validator given at construction.
     pub fn handle(&mut self, request: &BulkRequest<'_>) -> BulkResponse {
+        let validator = self.validator;
+        self.handle_with(request, |content| {
+            validator(content).map(|()| content.len())
+        })
+    }
+
+    /// Handle one request and return the response to send. On `Commit`, after the
+    /// length and CRC-32 matched, `check` sees the whole staged content and returns
+    /// the length of the payload prefix to make current, or why it is refused; the
+    /// content becomes current exactly when `check` returns `Ok` (a length above the
+    /// content's is refused as [`NackReason::Invalid`]). Other requests ignore it.
+    pub fn handle_with(
+        &mut self,
+        request: &BulkRequest<'_>,
+        check: impl FnOnce(&[u8]) -> Result<usize, NackReason>,
+    ) -> BulkResponse {
         let was_committed = core::mem::replace(&mut self.just_committed, false);
         match *request {
             BulkRequest::Begin {
@@ -169,14 +199,22 @@ impl<'s> BulkReceiver<'s> {
                     self.session = None;
                     return self.nack(NackReason::CrcMismatch);
                 }
-                if let Err(reason) = (self.validator)(content) {
-                    self.session = None;
-                    return self.nack(reason);
-                }
+                let payload_len = match check(content) {
+                    Ok(n) if n <= s.total_len => n,
+                    Ok(_) => {
+                        self.session = None;
+                        return self.nack(NackReason::Invalid);
+                    }
+                    Err(reason) => {
+                        self.session = None;
+                        return self.nack(reason);
+                    }
+                };
                 self.current = Some(Committed {
                     slot,
                     len: s.total_len,
                     crc32: s.crc32,
+                    payload_len,
                 });
                 self.session = None;
                 self.just_committed = true;
@@ -625,5 +663,49 @@ mod tests {
             Err(BulkError::Rejected(NackReason::Invalid))
         );
         assert_eq!(rx.current(), None);
+    }
+
+    fn send_all(rx: &mut BulkReceiver<'_>, content: &[u8]) {
+        let begin = BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: content.len() as u32,
+            crc32: CRC32.checksum(content),
+        };
+        assert!(matches!(rx.handle(&begin), BulkResponse::Ack { .. }));
+        let chunk = BulkRequest::Chunk {
+            offset: 0,
+            data: content,
+        };
+        assert!(matches!(rx.handle(&chunk), BulkResponse::Ack { .. }));
+    }
+
+    #[test]
+    fn a_check_can_strip_a_trailer_and_refuse_without_touching_the_current() {
+        let (mut a, mut b) = ([0u8; 64], [0u8; 64]);
+        let mut rx = BulkReceiver::new(BulkTarget::Plan, &mut a, &mut b, accept);
+        send_all(&mut rx, b"payloadTRAILER");
+        let r = rx.handle_with(&BulkRequest::Commit, |c| Ok(c.len() - 7));
+        assert!(matches!(
+            r,
+            BulkResponse::Ack {
+                stage: BulkStage::Committed,
+                next_offset: 14
+            }
+        ));
+        assert_eq!(rx.current(), Some(&b"payload"[..]));
+        assert_eq!(rx.current_content(), Some(&b"payloadTRAILER"[..]));
+        let committed = rx.committed().unwrap();
+        assert_eq!((committed.len, committed.payload_len), (14, 7));
+        assert_eq!(committed.crc32, crate::crc::crc32(b"payloadTRAILER"));
+        // Refused by the check, or a payload length past the content: nothing changes.
+        for refuse in [Err(NackReason::Replayed), Ok(99)] {
+            send_all(&mut rx, b"second upload");
+            let r = rx.handle_with(&BulkRequest::Commit, |_| refuse);
+            let expected = refuse.err().unwrap_or(NackReason::Invalid);
+            assert!(matches!(r, BulkResponse::Nack { reason, .. } if reason == expected));
+            assert_eq!(rx.committed(), Some(committed));
+            assert_eq!(rx.current_content(), Some(&b"payloadTRAILER"[..]));
+            assert!(!rx.in_progress());
+        }
     }
 }

@@ -13,6 +13,8 @@
 //!    flow control windows for bulk data, end-to-end CRC-32, timeouts.
 //! 4. [`bulk`]: plan and firmware upload sessions (begin, chunks, commit, ack/nack).
 //! 5. [`plan`]: the versioned plan format.
+//! 6. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
+//!    counter and payload); boards accept only content sealed with their key.
 //!
 //! [`bittiming`] computes frame lengths on the wire (exact and worst-case stuffing) for
 //! bus time and load figures.
@@ -70,6 +72,7 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
+pub mod auth;
 pub mod bittiming;
 pub mod bulk;
 pub mod crc;

@@ -300,6 +300,9 @@ pub enum ParamId {
     PlanCrc32,
     /// Length in bytes of the committed plan, 0 when none (u32, read only).
     PlanLength,
+    /// Last upload counter accepted for a target, 0 when none (u32, read only); a
+    /// signed upload must carry a higher one (see [`crate::auth`]).
+    UploadCounter(BulkTarget),
 }
 
 /// The type of a parameter's value.
@@ -321,7 +324,8 @@ impl ParamId {
             | ParamId::TelemetryPeriodMs
             | ParamId::FirmwareVersion
             | ParamId::PlanCrc32
-            | ParamId::PlanLength => ValueType::U32,
+            | ParamId::PlanLength
+            | ParamId::UploadCounter(_) => ValueType::U32,
             _ => ValueType::F32,
         }
     }
@@ -330,7 +334,10 @@ impl ParamId {
     pub const fn read_only(self) -> bool {
         matches!(
             self,
-            ParamId::FirmwareVersion | ParamId::PlanCrc32 | ParamId::PlanLength
+            ParamId::FirmwareVersion
+                | ParamId::PlanCrc32
+                | ParamId::PlanLength
+                | ParamId::UploadCounter(_)
         )
     }
 }
@@ -388,7 +395,7 @@ pub struct ParamResponse {
 }
 
 /// What a bulk transfer writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum BulkTarget {
     /// A motion plan (see [`crate::plan`]).
     Plan,
@@ -460,8 +467,14 @@ pub enum NackReason {
     CrcMismatch,
     /// Content failed validation (e.g. plan header or schema).
     Invalid,
-    /// Signature missing or wrong.
+    /// The signature does not verify with the node's key (wrong key, tampered
+    /// payload or trailer).
     BadSignature,
+    /// The node requires signed uploads and the content carries no signature trailer.
+    Unsigned,
+    /// Correctly signed, but not for this node, target or time: the counter is not
+    /// above the last accepted one, or it was sealed for another node or target.
+    Replayed,
 }
 
 /// Bulk response (class `BulkFromNode`).

@@ -168,6 +168,25 @@ fn params() {
         }),
         &[12, 1, 3],
     );
+    // UploadCounter is variant 16, then BulkTarget::Plan = 0 / Firmware = 1.
+    check(
+        Message::ParamRequest(ParamRequest::Read(ParamId::UploadCounter(
+            BulkTarget::Firmware,
+        ))),
+        &[0, 16, 1],
+    );
+    check(
+        Message::ParamResponse(ParamResponse {
+            id: ParamId::UploadCounter(BulkTarget::Plan),
+            result: Ok(ParamValue::U32(300)),
+        }),
+        &[16, 0, 0, 0, 0xAC, 0x02],
+    );
+    // Appending it left the earlier variants' codes as they were.
+    check(
+        Message::ParamRequest(ParamRequest::Read(ParamId::PlanLength)),
+        &[0, 15],
+    );
 }
 
 #[test]
@@ -205,6 +224,21 @@ fn bulk() {
         }),
         &[1, 7, 0],
     );
+    // The reasons of signed uploads were appended: BadSignature keeps 9.
+    for (reason, code) in [
+        (NackReason::Invalid, 8),
+        (NackReason::BadSignature, 9),
+        (NackReason::Unsigned, 10),
+        (NackReason::Replayed, 11),
+    ] {
+        check(
+            Message::BulkResponse(BulkResponse::Nack {
+                reason,
+                next_offset: 130,
+            }),
+            &[1, code, 0x82, 0x01],
+        );
+    }
 }
 
 #[test]

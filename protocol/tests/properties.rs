@@ -32,6 +32,8 @@ fn param_id() -> impl Strategy<Value = ParamId> {
         Just(ParamId::FirmwareVersion),
         Just(ParamId::PlanCrc32),
         Just(ParamId::PlanLength),
+        Just(ParamId::UploadCounter(BulkTarget::Plan)),
+        Just(ParamId::UploadCounter(BulkTarget::Firmware)),
     ]
 }
 

@@ -1,0 +1,234 @@
+//! Signed plan uploads through the node's bulk handling: every refusal has its reason
+//! and leaves the committed plan as it was, byte for byte.
+
+use super::*;
+use proptest::prelude::*;
+use protocol::auth::{DEV_PUBLIC_KEY, SigningKey, seal};
+use protocol::messages::BulkStage;
+use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep, Pose};
+use virtual_can::VirtualFrame;
+
+const N: NodeId = match NodeId::new(0x11) {
+    Some(n) => n,
+    None => panic!(),
+};
+
+fn plan_bytes(steps: usize, seed: f32) -> Vec<u8> {
+    let steps = (0..steps)
+        .map(|i| PlanStep {
+            t_s: 0.1 * (i + 1) as f32,
+            object_pose_world: Pose::IDENTITY,
+            sliding_finger: NO_SLIDING_FINGER,
+            fingertip_palm_m: [[0.01 * seed; 3]; 3],
+            finger_joints_rad: [[0.1 * i as f32; 3]; 3],
+            arm_joints_rad: [seed; 6],
+        })
+        .collect();
+    Plan::new(steps).encode().unwrap()
+}
+
+type TestNode = Node<'static, ShellOnly, VirtualFrame>;
+
+fn node(key: Option<protocol::auth::PublicKey>) -> TestNode {
+    let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let b: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let mut config = NodeConfig::new(N, NodeKind::ArcAxes);
+    config.upload_key = key;
+    Node::new(config, ShellOnly::default(), a, b)
+}
+
+/// Begin, one chunk, commit; the commit's response.
+fn upload(node: &mut TestNode, content: &[u8]) -> BulkResponse {
+    let begin = BulkRequest::Begin {
+        target: BulkTarget::Plan,
+        total_len: content.len() as u32,
+        crc32: protocol::crc::crc32(content),
+    };
+    assert!(matches!(node.on_bulk(&begin), BulkResponse::Ack { .. }));
+    let chunk = BulkRequest::Chunk {
+        offset: 0,
+        data: content,
+    };
+    assert!(matches!(node.on_bulk(&chunk), BulkResponse::Ack { .. }));
+    node.on_bulk(&BulkRequest::Commit)
+}
+
+fn read_u32(node: &mut TestNode, id: ParamId) -> u32 {
+    match node.on_param(&ParamRequest::Read(id)).result {
+        Ok(ParamValue::U32(v)) => v,
+        other => panic!("{id:?}: {other:?}"),
+    }
+}
+
+fn nack_reason(r: BulkResponse) -> Option<NackReason> {
+    match r {
+        BulkResponse::Nack { reason, .. } => Some(reason),
+        BulkResponse::Ack { .. } => None,
+    }
+}
+
+const COUNTER: ParamId = ParamId::UploadCounter(BulkTarget::Plan);
+
+#[test]
+fn a_sealed_plan_is_committed_and_its_counter_recorded() {
+    let mut node = node(Some(DEV_PUBLIC_KEY));
+    assert_eq!(read_u32(&mut node, COUNTER), 0);
+    let plan = plan_bytes(5, 1.0);
+    let sealed = seal(&SigningKey::dev(), BulkTarget::Plan, N, 1, &plan).unwrap();
+    assert_eq!(
+        upload(&mut node, &sealed),
+        BulkResponse::Ack {
+            stage: BulkStage::Committed,
+            next_offset: sealed.len() as u32
+        }
+    );
+    // The application sees the plan alone; the host reads back the sealed content's
+    // CRC and length (what it sent) and the counter.
+    assert_eq!(node.plan(), Some(&plan[..]));
+    assert_eq!(node.plan_content(), Some(&sealed[..]));
+    assert_eq!(node.app().committed_len, Some(plan.len()));
+    assert_eq!(
+        read_u32(&mut node, ParamId::PlanCrc32),
+        protocol::crc::crc32(&sealed)
+    );
+    assert_eq!(
+        read_u32(&mut node, ParamId::PlanLength),
+        sealed.len() as u32
+    );
+    assert_eq!(read_u32(&mut node, COUNTER), 1);
+    assert_eq!(node.upload_counter(), 1);
+    // Read only, and the firmware counter is not the shell's.
+    let write = node.on_param(&ParamRequest::Write(COUNTER, ParamValue::U32(0)));
+    assert_eq!(write.result, Err(ParamError::ReadOnly));
+    let fw = node.on_param(&ParamRequest::Read(ParamId::UploadCounter(
+        BulkTarget::Firmware,
+    )));
+    assert_eq!(fw.result, Err(ParamError::Unknown));
+}
+
+#[test]
+fn unsigned_wrong_key_tampered_and_replayed_uploads_change_nothing() {
+    let mut node = node(Some(DEV_PUBLIC_KEY));
+    let dev = SigningKey::dev();
+    let first = plan_bytes(5, 1.0);
+    let first_sealed = seal(&dev, BulkTarget::Plan, N, 3, &first).unwrap();
+    assert_eq!(nack_reason(upload(&mut node, &first_sealed)), None);
+    let crc = read_u32(&mut node, ParamId::PlanCrc32);
+
+    let other = plan_bytes(7, 2.0);
+    let other_key = SigningKey::from_seed([0x42; 32]).unwrap();
+    let mut tampered = seal(&dev, BulkTarget::Plan, N, 4, &other).unwrap();
+    tampered[20] ^= 0x01; // a plan byte, after sealing (the Begin CRC covers it)
+    let other_node = NodeId::new(0x12).unwrap();
+    let cases: [(&str, Vec<u8>, NackReason); 7] = [
+        ("unsigned", other.clone(), NackReason::Unsigned),
+        (
+            "other key",
+            seal(&other_key, BulkTarget::Plan, N, 4, &other).unwrap(),
+            NackReason::BadSignature,
+        ),
+        ("tampered", tampered, NackReason::BadSignature),
+        (
+            "same upload again",
+            first_sealed.clone(),
+            NackReason::Replayed,
+        ),
+        (
+            "same counter, other plan",
+            seal(&dev, BulkTarget::Plan, N, 3, &other).unwrap(),
+            NackReason::Replayed,
+        ),
+        (
+            "older counter",
+            seal(&dev, BulkTarget::Plan, N, 2, &other).unwrap(),
+            NackReason::Replayed,
+        ),
+        (
+            "sealed for another node",
+            seal(&dev, BulkTarget::Plan, other_node, 4, &other).unwrap(),
+            NackReason::Replayed,
+        ),
+    ];
+    for (i, (what, content, reason)) in cases.iter().enumerate() {
+        assert_eq!(
+            nack_reason(upload(&mut node, content)),
+            Some(*reason),
+            "{what}"
+        );
+        assert_eq!(node.plan_content(), Some(&first_sealed[..]), "{what}");
+        assert_eq!(node.plan(), Some(&first[..]), "{what}");
+        assert_eq!(read_u32(&mut node, ParamId::PlanCrc32), crc, "{what}");
+        assert_eq!(read_u32(&mut node, COUNTER), 3, "{what}");
+        assert_eq!(node.stats().uploads_unauthenticated, i as u32 + 1);
+    }
+    assert_eq!(node.stats().plans_committed, 1);
+    assert_eq!(node.app().committed_len, Some(first.len()));
+    // Correctly signed but not a valid plan: Invalid, the counter is not consumed.
+    let junk = seal(&dev, BulkTarget::Plan, N, 4, b"VPLN not a plan").unwrap();
+    assert_eq!(
+        nack_reason(upload(&mut node, &junk)),
+        Some(NackReason::Invalid)
+    );
+    assert_eq!(read_u32(&mut node, COUNTER), 3);
+    // The next counter is accepted, and counters may skip ahead.
+    let next = seal(&dev, BulkTarget::Plan, N, 4, &other).unwrap();
+    assert_eq!(nack_reason(upload(&mut node, &next)), None);
+    assert_eq!(node.plan(), Some(&other[..]));
+    let ahead = seal(&dev, BulkTarget::Plan, N, 100, &first).unwrap();
+    assert_eq!(nack_reason(upload(&mut node, &ahead)), None);
+    assert_eq!(read_u32(&mut node, COUNTER), 100);
+    node.restore_upload_counter(50);
+    assert_eq!(node.upload_counter(), 100);
+}
+
+#[test]
+fn development_mode_accepts_plain_and_sealed_plans_unverified() {
+    let mut node = node(None);
+    let plan = plan_bytes(3, 1.0);
+    assert_eq!(nack_reason(upload(&mut node, &plan)), None);
+    assert_eq!(node.plan(), Some(&plan[..]));
+    let other = plan_bytes(4, 3.0);
+    let foreign = seal(
+        &SigningKey::from_seed([7; 32]).unwrap(),
+        BulkTarget::Plan,
+        N,
+        9,
+        &other,
+    )
+    .unwrap();
+    assert_eq!(nack_reason(upload(&mut node, &foreign)), None);
+    assert_eq!(node.plan(), Some(&other[..]));
+    assert_eq!(read_u32(&mut node, COUNTER), 0);
+    assert_eq!(
+        nack_reason(upload(&mut node, b"junk")),
+        Some(NackReason::Invalid)
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// A sealed upload with any one byte flipped, cut or added is refused and the
+    /// committed plan stays byte for byte.
+    #[test]
+    fn a_mutated_sealed_upload_is_never_committed(
+        index in any::<prop::sample::Index>(),
+        flip in 1u8..,
+        kind in 0u8..3,
+    ) {
+        let mut node = node(Some(DEV_PUBLIC_KEY));
+        let dev = SigningKey::dev();
+        let first = seal(&dev, BulkTarget::Plan, N, 1, &plan_bytes(2, 1.0)).unwrap();
+        prop_assert_eq!(nack_reason(upload(&mut node, &first)), None);
+        let mut m = seal(&dev, BulkTarget::Plan, N, 2, &plan_bytes(3, 2.0)).unwrap();
+        let i = index.index(m.len());
+        match kind {
+            0 => m[i] ^= flip,
+            1 => { m.remove(i); }
+            _ => m.insert(i, flip),
+        }
+        prop_assert!(nack_reason(upload(&mut node, &m)).is_some());
+        prop_assert_eq!(node.plan_content(), Some(&first[..]));
+        prop_assert_eq!(node.upload_counter(), 1);
+    }
+}
