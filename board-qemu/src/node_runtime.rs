@@ -14,6 +14,7 @@ use embedded_can::{Frame, Id, StandardId};
 use heapless::Deque;
 use node_shell::{Application, Node, NodeConfig};
 use protocol::NodeId;
+use protocol::auth::PublicKey;
 use protocol::messages::NodeKind;
 
 /// Plan storage per slot (two slots: current and staging).
@@ -108,6 +109,26 @@ pub fn application_enabled() -> bool {
     crate::fw_cfg::read_u32("opt/application") != Some(0)
 }
 
+/// The key plan uploads must be signed with: fw_cfg `opt/upload_key` (the Ed25519
+/// public key as 64 hex digits) if given, else the development key compiled in
+/// ([`protocol::auth::DEV_PUBLIC_KEY`]). `Err` when the option is present but not a
+/// valid key: the image then refuses to run rather than fall back to another key.
+pub fn upload_key() -> Result<PublicKey, ()> {
+    let mut buf = [0u8; 80];
+    match crate::fw_cfg::read_file("opt/upload_key", &mut buf) {
+        Ok(n) if n <= buf.len() => {
+            // fw_cfg strings may carry a trailing NUL.
+            let text = &buf[..n];
+            let text = text.strip_suffix(&[0]).unwrap_or(text);
+            PublicKey::from_hex(text)
+                .filter(PublicKey::is_valid)
+                .ok_or(())
+        }
+        Ok(_) => Err(()),
+        Err(_) => Ok(protocol::auth::DEV_PUBLIC_KEY),
+    }
+}
+
 /// Run the node forever: `app` is the firmware's application.
 pub fn run<A: Application>(board: Board, kind: NodeKind, app: A) -> ! {
     run_with(board, kind, app, |_, _| {})
@@ -128,9 +149,26 @@ pub fn run_with<A: Application>(
     // SAFETY: `run` never returns and is called once per image, so these are the only
     // references to the plan slots for the rest of the program.
     let [slot_a, slot_b] = unsafe { &mut *core::ptr::addr_of_mut!(PLAN_SLOTS) };
-    let mut config = NodeConfig::new(node_id, kind);
+    let Ok(key) = upload_key() else {
+        println!("invalid fw_cfg opt/upload_key (64 hex digits of an Ed25519 public key)");
+        crate::exit(3)
+    };
+    let mut config = NodeConfig::new(node_id, kind).with_upload_key(key);
     config.upload_window = UPLOAD_WINDOW;
     let mut node: Node<'_, A, CanFrame> = Node::new(config, app, slot_a, slot_b);
+    let id = key.key_id();
+    println!(
+        "upload key id {:02x}{:02x}{:02x}{:02x}{}",
+        id[0],
+        id[1],
+        id[2],
+        id[3],
+        if key == protocol::auth::DEV_PUBLIC_KEY {
+            " (development key)"
+        } else {
+            ""
+        }
+    );
     println!(
         "{} node 0x{:02x} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}",
         board.info.name,
@@ -155,7 +193,12 @@ pub fn run_with<A: Application>(
         if stats.plans_committed != plans_seen {
             plans_seen = stats.plans_committed;
             if let Some(c) = node.committed_plan() {
-                println!("plan committed: {} bytes, crc32 0x{:08x}", c.len, c.crc32);
+                println!(
+                    "plan committed: {} bytes, crc32 0x{:08x}, upload counter {}",
+                    c.len,
+                    c.crc32,
+                    node.upload_counter()
+                );
             }
         }
         if now >= next_stats {

@@ -4,8 +4,10 @@
 //!    local planners ([`crate::planner::plan_scene`]).
 //! 2. Encode the plan (postcard) and upload it to the three simulated boards (two ARC
 //!    axis boards and the tendon hand controller) over the in-memory CAN bus with fault
-//!    injection on; each board reassembles, CRC-checks and validates it, and the host
-//!    verifies the stored bytes.
+//!    injection on, sealed per board with the development key (the host reads each
+//!    board's upload counter and signs plan, board and counter + 1); each board
+//!    reassembles, CRC-checks, verifies the signature and validates the plan, and the
+//!    host verifies the stored bytes.
 //! 3. Report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
 //!    really crossed the bus.
 //!
@@ -64,6 +66,9 @@ pub enum DemoError {
     /// The upload failed.
     #[error(transparent)]
     Link(#[from] LinkError),
+    /// Reading a board's upload counter or sealing the plan failed.
+    #[error(transparent)]
+    Seal(#[from] crate::upload::UploadError),
     /// A board stored something else than what was sent.
     #[error("board {node}: stored plan differs from the uploaded one ({detail})")]
     Mismatch {
@@ -288,6 +293,7 @@ pub fn upload_plan(
     progress: &mut dyn FnMut(&'static str, usize, usize),
 ) -> Result<DemoReport, DemoError> {
     let bytes = plan.encode()?;
+    let key = crate::upload::dev_signing_key();
     let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
     bus.record();
     let mut host = HostLink::new(bus.attach());
@@ -299,7 +305,7 @@ pub fn upload_plan(
                 SimBoard::new(
                     node,
                     kind,
-                    bytes.len().max(1024),
+                    bytes.len().max(1024) + protocol::auth::TRAILER_LEN,
                     options.window,
                     bus.attach(),
                 ),
@@ -313,6 +319,7 @@ pub fn upload_plan(
         step_us: 20,
     };
     let mut uploads = Vec::new();
+    let mut last_sealed = Vec::new();
     for i in 0..boards.len() {
         let node = NodeId::new(BOARDS[i].0).expect("7-bit");
         let name = boards[i].1;
@@ -321,15 +328,23 @@ pub fn upload_plan(
                 b.poll(now);
             }
         };
+        let counter = crate::upload::next_counter(&mut host, node, &mut clock, &mut idle)?;
+        let sealed = crate::upload::seal_for(&key, node, counter, &bytes)?;
         let upload = Upload {
             node,
             target: BulkTarget::Plan,
-            content: &bytes,
+            content: &sealed,
             chunk_len: options.chunk_len,
         };
         let report = host.upload(upload, &mut clock, &mut idle, |done| {
-            progress(name, done, bytes.len())
+            progress(name, done, sealed.len())
         })?;
+        if boards[i].0.node.plan_content() != Some(&sealed[..]) {
+            return Err(DemoError::Mismatch {
+                node: node.raw(),
+                detail: "stored content differs from the sealed upload".into(),
+            });
+        }
         let stored = boards[i].0.node.plan().map(<[u8]>::to_vec);
         match stored {
             Some(ref s) if *s == bytes => {}
@@ -353,6 +368,7 @@ pub fn upload_plan(
                 detail: "decoded plan differs".into(),
             });
         }
+        last_sealed = sealed;
         uploads.push(BoardUpload {
             name,
             node: node.raw(),
@@ -381,7 +397,7 @@ pub fn upload_plan(
         bulk_from_nodes,
         other,
         faults: bus.stats(),
-        fault_free_data_bytes: fault_free_data_bytes(&bytes, options.chunk_len),
+        fault_free_data_bytes: fault_free_data_bytes(&last_sealed, options.chunk_len),
     })
 }
 
@@ -434,7 +450,8 @@ impl fmt::Display for DemoReport {
         }
         writeln!(
             f,
-            "every board verified: stored bytes identical, CRC and plan schema checked on the board"
+            "every board verified: sealed per board ({} B Ed25519 trailer, development key), signature, CRC and plan schema checked on the board, stored bytes identical",
+            protocol::auth::TRAILER_LEN
         )?;
         writeln!(f)?;
         writeln!(

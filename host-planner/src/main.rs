@@ -79,6 +79,10 @@ enum Command {
         /// SocketCAN interface; without it, simulated boards on the in-process bus.
         #[arg(long)]
         iface: Option<String>,
+        /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Without it the
+        /// public development key (never for production) signs.
+        #[arg(long)]
+        key: Option<std::path::PathBuf>,
         /// The plan (postcard form, as written by `plan`).
         plan: std::path::PathBuf,
     },
@@ -287,12 +291,27 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Command::Upload { iface, plan } => {
+        Command::Upload { iface, key, plan } => {
             let (_, bytes) = match upload::read_plan(&plan) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("host-planner upload: {e}");
                     return ExitCode::FAILURE;
+                }
+            };
+            let key = match &key {
+                Some(path) => match upload::load_signing_key(path) {
+                    Ok(k) => k,
+                    Err(e) => {
+                        eprintln!("host-planner upload: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                },
+                None => {
+                    eprintln!(
+                        "host-planner upload: signing with the development key (public, never for production); use --key FILE"
+                    );
+                    upload::dev_signing_key()
                 }
             };
             let bar = progress_bar();
@@ -305,9 +324,9 @@ fn main() -> ExitCode {
             };
             let result = match &iface {
                 Some(iface) => {
-                    upload::upload_socketcan(iface, &upload::system_nodes(), &bytes, progress)
+                    upload::upload_socketcan(iface, &upload::system_nodes(), &bytes, &key, progress)
                 }
-                None => upload::upload_in_process(&bytes, progress),
+                None => upload::upload_in_process(&bytes, &key, progress),
             };
             if let Some(bar) = &bar {
                 bar.finish_and_clear();
@@ -316,8 +335,8 @@ fn main() -> ExitCode {
                 Ok(results) => {
                     for r in results {
                         println!(
-                            "board {:#04x}: {} bytes verified (CRC and length read back), {} retries, {:.2} s",
-                            r.node, r.bytes, r.retries, r.seconds
+                            "board {:#04x}: {} bytes sealed with counter {} and verified (CRC and length read back), {} retries, {:.2} s",
+                            r.node, r.bytes, r.counter, r.retries, r.seconds
                         );
                     }
                     ExitCode::SUCCESS

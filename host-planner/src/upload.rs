@@ -1,16 +1,26 @@
-//! `host-planner upload [--iface IFACE] PLAN`: upload a plan file to the boards.
+//! `host-planner upload [--iface IFACE] [--key FILE] PLAN`: upload a plan file to the
+//! boards.
 //!
 //! Every board gets the whole plan (each firmware reads the fields it needs: the ARC
-//! boards the arm joints of their axes, the hand controller the fingertip targets).
-//! After each upload the host reads the board's `PlanCrc32` and `PlanLength`
-//! parameters back and compares them with the file, so a board that acknowledged but
-//! stored something else is caught. Without `--iface` the boards are simulated on the
-//! in-process bus.
+//! boards the arm joints of their axes, the hand controller the fingertip targets),
+//! sealed for that board ([`protocol::auth`]): the host reads the board's last
+//! accepted upload counter (`ParamId::UploadCounter`), signs plan, board id and
+//! counter + 1, and uploads `plan || trailer`. After each upload the host reads the
+//! board's `PlanCrc32` and `PlanLength` parameters back and compares them with the
+//! sealed content, so a board that acknowledged but stored something else is caught.
+//! Without `--iface` the boards are simulated on the in-process bus.
+//!
+//! The signing key is a file holding the 32-byte Ed25519 seed as 64 hex digits
+//! ([`load_signing_key`]); without `--key` the development key
+//! ([`DEV_SIGNING_KEY`], public, never for production) is used, which the simulated
+//! boards and the QEMU images accept by default.
 
 use std::path::Path;
 
 use host_link::{Clock, HostLink, LinkError, SimClock, SystemClock, Upload};
-use protocol::messages::{BulkTarget, ParamId, ParamRequest, ParamValue};
+use protocol::auth::{SealError, SigningKey};
+use protocol::bulk::BulkError;
+use protocol::messages::{BulkTarget, NackReason, ParamId, ParamRequest, ParamValue};
 use protocol::plan::{Plan, PlanError};
 use protocol::{Message, MessageClass, NodeId};
 
@@ -19,6 +29,14 @@ use crate::sim::SimBoard;
 
 /// Chunk size of plan uploads, bytes.
 pub const CHUNK_LEN: usize = 1024;
+
+/// Seed of the development signing key: RFC 8032's first test key, public, **never
+/// for production** (see [`protocol::auth::DEV_SIGNING_SEED`]).
+pub const DEV_SIGNING_KEY: [u8; 32] = protocol::auth::DEV_SIGNING_SEED;
+
+/// Parameter reads are resent this many times when no answer comes (reads are
+/// idempotent; a lossy bus may drop the request or the response).
+const PARAM_READ_TRIES: u32 = 3;
 
 /// Errors of an upload.
 #[derive(Debug, thiserror::Error)]
@@ -75,6 +93,35 @@ pub enum UploadError {
         /// Board node id.
         node: u8,
     },
+    /// The board did not answer the upload counter read (a firmware without signed
+    /// uploads answers `Unknown`).
+    #[error("board {node:#04x} did not report its upload counter")]
+    NoCounter {
+        /// Board node id.
+        node: u8,
+    },
+    /// The board's upload counter is at its maximum: it accepts no further upload.
+    #[error("board {node:#04x}: upload counter exhausted")]
+    CounterExhausted {
+        /// Board node id.
+        node: u8,
+    },
+    /// The signing key file could not be read or is malformed.
+    #[error("signing key {path}: {reason}")]
+    Key {
+        /// The file.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// The plan could not be sealed for the board.
+    #[error("board {node:#04x}: cannot seal the plan: {source}")]
+    Seal {
+        /// Board node id.
+        node: u8,
+        /// Why.
+        source: SealError,
+    },
 }
 
 /// Result per board.
@@ -82,8 +129,10 @@ pub enum UploadError {
 pub struct BoardResult {
     /// Board node id.
     pub node: u8,
-    /// Bytes uploaded.
+    /// Bytes uploaded (the sealed content: plan and signature trailer).
     pub bytes: usize,
+    /// Upload counter the plan was sealed with.
+    pub counter: u32,
     /// Retransmitted requests.
     pub retries: u32,
     /// Wall (or simulated) seconds.
@@ -115,32 +164,113 @@ fn read_u32_param<C: embedded_can::nb::Can>(
         node: node.raw(),
         source,
     };
-    host.send(node, &Message::ParamRequest(ParamRequest::Read(id)))
-        .map_err(link)?;
-    let answer = host.wait_for(clock, 1_000_000, idle, |m| {
-        m.node == node
-            && m.class == MessageClass::ParamResponse
-            && matches!(m.message(), Ok(Message::ParamResponse(p)) if p.id == id)
-    });
-    match answer.as_ref().map(|r| r.message()) {
-        Some(Ok(Message::ParamResponse(p))) => match p.result {
-            Ok(ParamValue::U32(v)) => Ok(v),
-            _ => Err(UploadError::NoAnswer { node: node.raw() }),
-        },
-        _ => Err(UploadError::NoAnswer { node: node.raw() }),
+    for _ in 0..PARAM_READ_TRIES {
+        host.send(node, &Message::ParamRequest(ParamRequest::Read(id)))
+            .map_err(link)?;
+        let answer = host.wait_for(clock, 1_000_000, idle, |m| {
+            m.node == node
+                && m.class == MessageClass::ParamResponse
+                && matches!(m.message(), Ok(Message::ParamResponse(p)) if p.id == id)
+        });
+        match answer.as_ref().map(|r| r.message()) {
+            Some(Ok(Message::ParamResponse(p))) => {
+                return match p.result {
+                    Ok(ParamValue::U32(v)) => Ok(v),
+                    _ => Err(UploadError::NoAnswer { node: node.raw() }),
+                };
+            }
+            _ => continue,
+        }
     }
+    Err(UploadError::NoAnswer { node: node.raw() })
 }
 
-/// Upload `bytes` to every node of `nodes` over `host`, verifying each board.
+/// Read a signing key file: the 32-byte Ed25519 seed as 64 hex digits (whitespace
+/// around them allowed).
+pub fn load_signing_key(path: &Path) -> Result<SigningKey, UploadError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read(path).map_err(|e| UploadError::Key {
+        path: shown.clone(),
+        reason: e.to_string(),
+    })?;
+    protocol::auth::parse_hex32(&text)
+        .and_then(SigningKey::from_seed)
+        .ok_or(UploadError::Key {
+            path: shown,
+            reason: "expected a non-zero 32-byte seed as 64 hex digits".into(),
+        })
+}
+
+/// The development signing key ([`DEV_SIGNING_KEY`]): public, never for production.
+pub fn dev_signing_key() -> SigningKey {
+    SigningKey::dev()
+}
+
+/// Seal `plan` (encoded) for `node` with upload `counter`: `plan || trailer`.
+pub fn seal_for(
+    key: &SigningKey,
+    node: NodeId,
+    counter: u32,
+    plan: &[u8],
+) -> Result<Vec<u8>, UploadError> {
+    protocol::auth::seal(key, BulkTarget::Plan, node, counter, plan).map_err(|source| {
+        UploadError::Seal {
+            node: node.raw(),
+            source,
+        }
+    })
+}
+
+/// The counter to seal the next plan upload to `node` with: its last accepted
+/// counter (read from the board) + 1.
+pub fn next_counter<C: embedded_can::nb::Can>(
+    host: &mut HostLink<C>,
+    node: NodeId,
+    clock: &mut impl Clock,
+    idle: &mut impl FnMut(u64),
+) -> Result<u32, UploadError> {
+    let id = ParamId::UploadCounter(BulkTarget::Plan);
+    let last = read_u32_param(host, node, id, clock, idle)
+        .map_err(|_| UploadError::NoCounter { node: node.raw() })?;
+    last.checked_add(1)
+        .ok_or(UploadError::CounterExhausted { node: node.raw() })
+}
+
+/// Upload `bytes` (an encoded plan) to every node of `nodes` over `host`, sealed with
+/// the development key ([`DEV_SIGNING_KEY`]), verifying each board. Boards
+/// configured with another key refuse it ([`NackReason::BadSignature`]); use
+/// [`upload_to_with_key`] to sign with a configured key.
 pub fn upload_to<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     nodes: &[NodeId],
     bytes: &[u8],
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
+    progress: impl FnMut(NodeId, usize, usize),
+) -> Result<Vec<BoardResult>, UploadError> {
+    upload_to_with_key(
+        host,
+        nodes,
+        bytes,
+        &dev_signing_key(),
+        clock,
+        idle,
+        progress,
+    )
+}
+
+/// Upload `bytes` (an encoded plan) to every node of `nodes` over `host`: per board,
+/// read its upload counter, seal with `key` for that board and counter + 1, upload,
+/// and read CRC and length back.
+pub fn upload_to_with_key<C: embedded_can::nb::Can>(
+    host: &mut HostLink<C>,
+    nodes: &[NodeId],
+    bytes: &[u8],
+    key: &SigningKey,
+    clock: &mut impl Clock,
+    idle: &mut impl FnMut(u64),
     mut progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
-    let expected = protocol::crc::crc32(bytes);
     let mut results = Vec::new();
     for &node in nodes {
         let link = |source| UploadError::Link {
@@ -148,16 +278,30 @@ pub fn upload_to<C: embedded_can::nb::Can>(
             source,
         };
         let t0 = clock.now_us();
+        let counter = next_counter(host, node, clock, idle)?;
+        let sealed = seal_for(key, node, counter, bytes)?;
+        let expected = protocol::crc::crc32(&sealed);
         let upload = Upload {
             node,
             target: BulkTarget::Plan,
-            content: bytes,
+            content: &sealed,
             chunk_len: CHUNK_LEN,
         };
-        let report = match host.upload(upload, clock, idle, |done| {
-            progress(node, done, bytes.len())
-        }) {
-            Ok(r) => r,
+        let outcome = host.upload(upload, clock, idle, |done| {
+            progress(node, done, sealed.len())
+        });
+        let retries = match outcome {
+            Ok(report) => report.bulk.retries,
+            // The commit went through but its ack was lost and the resent upload now
+            // reads as a replay: the read-back below decides.
+            Err(LinkError::Upload {
+                error: BulkError::Rejected(NackReason::Replayed),
+                ..
+            }) if read_u32_param(host, node, ParamId::PlanCrc32, clock, idle)
+                .is_ok_and(|crc| crc == expected) =>
+            {
+                0
+            }
             Err(e) => {
                 // Leave the board clean: drop whatever it staged (the current plan stays).
                 let abort = Message::BulkRequest(protocol::BulkRequest::Abort);
@@ -167,7 +311,7 @@ pub fn upload_to<C: embedded_can::nb::Can>(
         };
         let reported = read_u32_param(host, node, ParamId::PlanCrc32, clock, idle)?;
         let len = read_u32_param(host, node, ParamId::PlanLength, clock, idle)?;
-        if reported != expected || len as usize != bytes.len() {
+        if reported != expected || len as usize != sealed.len() {
             return Err(UploadError::Verify {
                 node: node.raw(),
                 reported,
@@ -177,8 +321,9 @@ pub fn upload_to<C: embedded_can::nb::Can>(
         }
         results.push(BoardResult {
             node: node.raw(),
-            bytes: bytes.len(),
-            retries: report.bulk.retries,
+            bytes: sealed.len(),
+            counter,
+            retries,
             seconds: (clock.now_us() - t0) as f64 * 1e-6,
         });
     }
@@ -193,11 +338,12 @@ pub fn system_nodes() -> Vec<NodeId> {
         .collect()
 }
 
-/// Upload over a SocketCAN interface.
+/// Upload over a SocketCAN interface, sealed with `key`.
 pub fn upload_socketcan(
     iface: &str,
     nodes: &[NodeId],
     bytes: &[u8],
+    key: &SigningKey,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     use socketcan::{CanSocket, Socket};
@@ -210,12 +356,16 @@ pub fn upload_socketcan(
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
     let mut idle = |_| std::thread::sleep(std::time::Duration::from_micros(100));
-    upload_to(&mut host, nodes, bytes, &mut clock, &mut idle, progress)
+    upload_to_with_key(
+        &mut host, nodes, bytes, key, &mut clock, &mut idle, progress,
+    )
 }
 
-/// Upload to simulated boards on the in-process bus (no faults).
+/// Upload to simulated boards on the in-process bus (no faults), sealed with `key`;
+/// the boards accept the development key ([`crate::sim::SimBoard::new`]).
 pub fn upload_in_process(
     bytes: &[u8],
+    key: &SigningKey,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     let bus = virtual_can::VirtualBus::default();
@@ -226,7 +376,7 @@ pub fn upload_in_process(
             Some(SimBoard::new(
                 NodeId::new(id)?,
                 kind,
-                bytes.len().max(1024),
+                bytes.len().max(1024) + protocol::auth::TRAILER_LEN,
                 32,
                 bus.attach(),
             ))
@@ -241,10 +391,11 @@ pub fn upload_in_process(
             b.poll(now);
         }
     };
-    upload_to(
+    upload_to_with_key(
         &mut host,
         &system_nodes(),
         bytes,
+        key,
         &mut clock,
         &mut idle,
         progress,
@@ -259,13 +410,153 @@ mod tests {
     fn in_process_upload_verifies_every_board() {
         let bytes = crate::demo::demo_plan(100).encode().unwrap();
         let mut seen = std::collections::BTreeSet::new();
-        let results = upload_in_process(&bytes, |n, _, _| {
+        let results = upload_in_process(&bytes, &dev_signing_key(), |n, _, _| {
             seen.insert(n.raw());
         })
         .unwrap();
         assert_eq!(results.len(), 3);
-        assert!(results.iter().all(|r| r.bytes == bytes.len()));
+        let sealed_len = bytes.len() + protocol::auth::TRAILER_LEN;
+        assert!(
+            results
+                .iter()
+                .all(|r| r.bytes == sealed_len && r.counter == 1)
+        );
         assert_eq!(seen.len(), 3);
+    }
+
+    /// Two simulated boards on one bus: node 0x11 requires `key`, node 0x12 requires
+    /// the development key.
+    fn two_boards(
+        key: protocol::auth::PublicKey,
+    ) -> (HostLink<virtual_can::VirtualCan>, Vec<SimBoard>) {
+        let bus = virtual_can::VirtualBus::default();
+        let host = HostLink::new(bus.attach());
+        let n1 = NodeId::new(0x11).unwrap();
+        let n2 = NodeId::new(0x12).unwrap();
+        let kind = protocol::messages::NodeKind::ArcAxes;
+        let config = node_shell::NodeConfig::new(n1, kind).with_upload_key(key);
+        let boards = vec![
+            SimBoard::with_config(config, 8192, bus.attach()),
+            SimBoard::new(n2, kind, 8192, 32, bus.attach()),
+        ];
+        (host, boards)
+    }
+
+    #[test]
+    fn counters_advance_and_only_the_configured_key_is_accepted() {
+        let mine = SigningKey::from_seed([0x5a; 32]).unwrap();
+        let (mut host, mut boards) = two_boards(mine.public_key());
+        let nodes = [NodeId::new(0x11).unwrap()];
+        let first = crate::demo::demo_plan(20).encode().unwrap();
+        let second = crate::demo::demo_plan(30).encode().unwrap();
+        let mut clock = SimClock {
+            now_us: 0,
+            step_us: 20,
+        };
+        let mut idle = |now: u64| boards.iter_mut().for_each(|b| b.poll(now));
+        for (round, plan) in [&first, &second, &first].into_iter().enumerate() {
+            let r = upload_to_with_key(
+                &mut host,
+                &nodes,
+                plan,
+                &mine,
+                &mut clock,
+                &mut idle,
+                |_, _, _| {},
+            )
+            .unwrap();
+            assert_eq!(r[0].counter, round as u32 + 1);
+        }
+        // The development key (upload_to) is refused by this board: nothing changes.
+        let e = upload_to(
+            &mut host,
+            &nodes,
+            &second,
+            &mut clock,
+            &mut idle,
+            |_, _, _| {},
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                UploadError::Link {
+                    node: 0x11,
+                    source: LinkError::Upload {
+                        error: BulkError::Rejected(NackReason::BadSignature),
+                        ..
+                    }
+                }
+            ),
+            "{e}"
+        );
+        assert_eq!(boards[0].node.plan(), Some(&first[..]));
+        assert_eq!(boards[0].node.upload_counter(), 3);
+    }
+
+    #[test]
+    fn a_lost_commit_ack_is_recognised_by_the_read_back() {
+        // The board committed counter 1 but the host never saw the ack: uploading the
+        // same sealed content again reads as a replay, and the read-back shows the
+        // board holds exactly it.
+        let (mut host, mut boards) = two_boards(protocol::auth::DEV_PUBLIC_KEY);
+        let node = NodeId::new(0x12).unwrap();
+        let plan = crate::demo::demo_plan(10).encode().unwrap();
+        let sealed = seal_for(&dev_signing_key(), node, 1, &plan).unwrap();
+        let mut clock = SimClock {
+            now_us: 0,
+            step_us: 20,
+        };
+        let mut idle = |now: u64| boards.iter_mut().for_each(|b| b.poll(now));
+        let upload = Upload {
+            node,
+            target: BulkTarget::Plan,
+            content: &sealed,
+            chunk_len: CHUNK_LEN,
+        };
+        host.upload(upload, &mut clock, &mut idle, |_| {}).unwrap();
+        let again = host.upload(upload, &mut clock, &mut idle, |_| {});
+        assert!(matches!(
+            again,
+            Err(LinkError::Upload {
+                error: BulkError::Rejected(NackReason::Replayed),
+                ..
+            })
+        ));
+        let crc = read_u32_param(&mut host, node, ParamId::PlanCrc32, &mut clock, &mut idle);
+        assert_eq!(crc.unwrap(), protocol::crc::crc32(&sealed));
+        // A fresh upload_to reads the counter and seals with 2.
+        let r = upload_to(
+            &mut host,
+            &[node],
+            &plan,
+            &mut clock,
+            &mut idle,
+            |_, _, _| {},
+        )
+        .unwrap();
+        assert_eq!(r[0].counter, 2);
+    }
+
+    #[test]
+    fn key_files_are_64_hex_digits() {
+        let dir = std::env::temp_dir().join(format!("upload-key-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let good = dir.join("good.key");
+        let hex: String = DEV_SIGNING_KEY.iter().map(|b| format!("{b:02x}")).collect();
+        std::fs::write(&good, format!("{hex}\n")).unwrap();
+        let key = load_signing_key(&good).unwrap();
+        assert_eq!(key.public_key(), protocol::auth::DEV_PUBLIC_KEY);
+        for (name, text) in [("short.key", &hex[..62]), ("zero.key", &"0".repeat(64)[..])] {
+            let path = dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            let e = load_signing_key(&path).unwrap_err();
+            assert!(matches!(e, UploadError::Key { .. }), "{e}");
+            assert!(e.to_string().contains(name), "{e}");
+        }
+        let e = load_signing_key(&dir.join("missing.key")).unwrap_err();
+        assert!(e.to_string().contains("missing.key"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -1,6 +1,15 @@
 //! Plans for upload tests: smooth, valid, and distinct per `seed`.
 
+use protocol::NodeId;
+use protocol::auth::{SigningKey, seal};
+use protocol::messages::BulkTarget;
 use protocol::plan::{Plan, PlanStep, Pose};
+
+/// `plan` (encoded) sealed for `node` with upload `counter` and the development key,
+/// which the images accept by default.
+pub fn sealed(node: NodeId, counter: u32, plan: &[u8]) -> Vec<u8> {
+    seal(&SigningKey::dev(), BulkTarget::Plan, node, counter, plan).expect("counter and node")
+}
 
 /// A valid plan of `steps` steps 10 ms apart; `seed` changes the content.
 pub fn test_plan(steps: usize, seed: f32) -> Plan {

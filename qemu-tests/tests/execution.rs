@@ -109,12 +109,17 @@ impl SyncedHost {
         );
     }
 
-    /// Upload `plan` (encoded) to `node` as a plan.
+    /// Upload `plan` (encoded) to `node` as a plan, sealed with the development key
+    /// and the board's next upload counter.
     fn upload(&mut self, node: NodeId, plan: &[u8]) {
+        let counter =
+            host_planner::upload::next_counter(&mut self.host, node, &mut self.clock, &mut nap)
+                .expect("upload counter");
+        let content = qemu_tests::plans::sealed(node, counter, plan);
         let upload = Upload {
             node,
             target: BulkTarget::Plan,
-            content: plan,
+            content: &content,
             chunk_len: 1024,
         };
         self.host

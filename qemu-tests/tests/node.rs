@@ -1,22 +1,24 @@
 //! Node scenarios: the node shell in the real firmware images, driven over SocketCAN by
 //! the host side of the protocol (`host-link`): boot and heartbeat messages, NMT
 //! transitions, parameters, the host-loss watchdog, and plan uploads (a good one, a
-//! corrupted one, a truncated one, an invalid one) with the node's stored plan checked
-//! after each.
+//! corrupted one, a truncated one, an invalid one; unsigned, wrongly signed, tampered
+//! and replayed ones) with the node's stored plan checked after each.
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
 
 use std::time::{Duration, Instant};
 
-use host_link::{Clock, HostLink, Received, SystemClock, Upload};
+use host_link::{Clock, HostLink, LinkError, Received, SystemClock, Upload};
+use protocol::auth::{SigningKey, seal};
+use protocol::bulk::BulkError;
 use protocol::messages::{
     BulkResponse, BulkStage, BulkTarget, DriveState, Faults, NackReason, NmtCommand, NodeKind,
     NodeState, ParamError, ParamId, ParamRequest, ParamValue,
 };
 use protocol::{BulkRequest, Message, MessageClass, NodeId};
 use qemu_tests::node::{Cluster, NodeSpec};
-use qemu_tests::plans::test_plan;
+use qemu_tests::plans::{sealed, test_plan};
 use qemu_tests::suite::{self, VCAN};
 use socketcan::{CanSocket, Socket};
 
@@ -297,6 +299,31 @@ fn boot_heartbeat_nmt_params_and_watchdog() {
     });
 }
 
+/// Upload `content` as a plan and return why the node refused it.
+fn refused(r: &mut Rig, n: NodeId, content: &[u8]) -> NackReason {
+    let err = r
+        .host
+        .upload(
+            Upload {
+                node: n,
+                target: BulkTarget::Plan,
+                content,
+                chunk_len: 1024,
+            },
+            &mut r.clock,
+            &mut nap,
+            |_| {},
+        )
+        .expect_err("the upload must be refused");
+    match err {
+        LinkError::Upload {
+            error: BulkError::Rejected(reason),
+            ..
+        } => reason,
+        other => panic!("refused for another cause: {other}"),
+    }
+}
+
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn plan_uploads_verified_and_bad_ones_rejected() {
@@ -306,9 +333,16 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         m.node == arc && m.class == MessageClass::Boot
     });
 
-    // A 20 KiB plan, CRC verified on the node.
-    let good = test_plan(160, 0.25).encode().expect("encode plan");
-    assert!(good.len() >= 16 * 1024, "{}", good.len());
+    // A 20 KiB plan, sealed for the board with the next counter, CRC and signature
+    // verified on the node.
+    let counter_id = ParamId::UploadCounter(BulkTarget::Plan);
+    assert_eq!(
+        r.param(arc, ParamRequest::Read(counter_id)),
+        Ok(ParamValue::U32(0))
+    );
+    let good_plan = test_plan(160, 0.25).encode().expect("encode plan");
+    assert!(good_plan.len() >= 16 * 1024, "{}", good_plan.len());
+    let good = sealed(arc, 1, &good_plan);
     let crc = protocol::crc::crc32(&good);
     let frames_before = r.host.stats();
     let t0 = r.clock.now_us();
@@ -358,6 +392,10 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
             Duration::from_secs(5),
         )
         .expect("node reports the verified plan");
+    assert_eq!(
+        r.param(arc, ParamRequest::Read(counter_id)),
+        Ok(ParamValue::U32(1))
+    );
 
     let other = test_plan(140, -0.5).encode().expect("encode plan");
     let keep = |r: &mut Rig, what: &str| {
@@ -434,24 +472,46 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         }
     ));
     keep(&mut r, "truncated upload");
-    // Right CRC, but not a plan: the node's content check refuses it.
+    // Right CRC and signature, but not a plan: the node's content check refuses it.
     let junk: Vec<u8> = (0..3000u32).map(|i| (i * 7 + 1) as u8).collect();
-    let err = r
-        .host
-        .upload(
-            Upload {
-                node: arc,
-                target: BulkTarget::Plan,
-                content: &junk,
-                chunk_len: 1024,
-            },
-            &mut r.clock,
-            &mut nap,
-            |_| {},
-        )
-        .expect_err("junk must be refused");
-    assert!(err.to_string().contains("Invalid"), "{err}");
+    assert_eq!(
+        refused(&mut r, arc, &sealed(arc, 2, &junk)),
+        NackReason::Invalid
+    );
     keep(&mut r, "invalid content");
+    // Signed uploads: each refusal has its reason and changes nothing.
+    let other_key = SigningKey::from_seed([0x42; 32]).expect("non-zero seed");
+    let mut tampered = sealed(arc, 2, &other);
+    tampered[100] ^= 0x01;
+    let cases = [
+        ("unsigned", other.clone(), NackReason::Unsigned),
+        (
+            "other key",
+            seal(&other_key, BulkTarget::Plan, arc, 2, &other).expect("seal"),
+            NackReason::BadSignature,
+        ),
+        ("tampered", tampered, NackReason::BadSignature),
+        ("replayed", good.clone(), NackReason::Replayed),
+        (
+            "same counter, other plan",
+            sealed(arc, 1, &other),
+            NackReason::Replayed,
+        ),
+        (
+            "sealed for another node",
+            sealed(node(0x12), 2, &other),
+            NackReason::Replayed,
+        ),
+    ];
+    for (what, content, reason) in cases {
+        assert_eq!(refused(&mut r, arc, &content), reason, "{what}");
+        keep(&mut r, what);
+        assert_eq!(
+            r.param(arc, ParamRequest::Read(counter_id)),
+            Ok(ParamValue::U32(1)),
+            "{what}: counter changed"
+        );
+    }
     // Too large for the node's storage.
     let begin = BulkRequest::Begin {
         target: BulkTarget::Plan,
@@ -466,7 +526,9 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         }
     ));
     keep(&mut r, "oversized upload");
-    // And a second good plan replaces the first.
+    // And a second good plan, sealed with the next counter, replaces the first.
+    let other = sealed(arc, 2, &other);
+    let ocrc = protocol::crc::crc32(&other);
     let t = Instant::now();
     r.host
         .upload(
@@ -489,6 +551,10 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
     assert_eq!(
         r.param(arc, ParamRequest::Read(ParamId::PlanCrc32)),
         Ok(ParamValue::U32(ocrc))
+    );
+    assert_eq!(
+        r.param(arc, ParamRequest::Read(counter_id)),
+        Ok(ParamValue::U32(2))
     );
     std::thread::sleep(Duration::from_millis(1100));
     let serial = r.cluster.nodes[0].serial();
@@ -521,15 +587,20 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     let text = String::from_utf8(out).expect("utf-8");
     println!("{text}");
     assert!(text.contains("Heartbeat: PreOperational"), "{text}");
-    // The `upload` command's engine: every board stores and reports the plan's CRC.
+    // The `upload` command's engine: every board gets the plan sealed for it, stores
+    // it and reports the sealed content's CRC.
     let bytes = test_plan(120, 0.75).encode().expect("plan");
-    let results = upload::upload_socketcan(VCAN, &upload::system_nodes(), &bytes, |_, _, _| {})
-        .expect("upload");
+    let key = upload::dev_signing_key();
+    let results =
+        upload::upload_socketcan(VCAN, &upload::system_nodes(), &bytes, &key, |_, _, _| {})
+            .expect("upload");
     assert_eq!(results.len(), 3);
-    let crc = protocol::crc::crc32(&bytes);
-    for n in &mut r.cluster.nodes {
+    for (n, result) in r.cluster.nodes.iter_mut().zip(&results) {
+        assert_eq!(result.counter, 1);
+        let content = sealed(node(result.node), result.counter, &bytes);
+        let crc = protocol::crc::crc32(&content);
         n.wait_serial(
-            &format!("plan committed: {} bytes, crc32 0x{crc:08x}", bytes.len()),
+            &format!("plan committed: {} bytes, crc32 0x{crc:08x}", content.len()),
             Duration::from_secs(5),
         )
         .expect("board reports the plan");
