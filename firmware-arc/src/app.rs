@@ -690,6 +690,9 @@ impl<H: BoardIo> Application for ArcApp<H> {
             if ran >= MAX_CATCH_UP {
                 let skipped = (now_us - next) / period + 1;
                 self.overruns = self.overruns.saturating_add(skipped as u32);
+                for a in &mut self.axes {
+                    a.samples_skipped(skipped.min(u64::from(u32::MAX)) as u32);
+                }
                 let limit = self.config.overrun_fault_samples as u64;
                 if limit > 0 && skipped >= limit {
                     self.pending.insert(Faults::LOOP_OVERRUN);

@@ -346,6 +346,9 @@ pub struct Axis {
     offset_rad: f64,
     position_counts: i64,
     last_counts: Option<i32>,
+    /// Samples the loop skipped since the last sensed one (late polls): the encoder
+    /// moved for that much longer.
+    skipped_samples: u32,
     q_ref_rad: f64,
     qd_ff_rad_s: f64,
     torque_ff_nm: f64,
@@ -370,6 +373,7 @@ impl Axis {
             offset_rad: 0.0,
             position_counts: 0,
             last_counts: None,
+            skipped_samples: 0,
             q_ref_rad: 0.0,
             qd_ff_rad_s: 0.0,
             torque_ff_nm: 0.0,
@@ -647,12 +651,19 @@ impl Axis {
         Ok(())
     }
 
+    /// The loop skipped `n` samples (it was polled too late): the next sample's encoder
+    /// change spans `n + 1` periods, which the jump monitor allows for.
+    pub fn samples_skipped(&mut self, n: u32) {
+        self.skipped_samples = self.skipped_samples.saturating_add(n);
+    }
+
     /// Process one sample of the inputs (encoder, index, pot) without computing an
     /// output: updates the position, observer and monitors.
     pub fn sense(&mut self, input: &AxisInput) {
         if let Some(last) = self.last_counts {
             let delta = input.counts.wrapping_sub(last) as i64;
-            let jump_limit = self.limits.speed_plausible_rad_s * self.dt_s
+            let elapsed_s = self.dt_s * f64::from(self.skipped_samples.saturating_add(1));
+            let jump_limit = self.limits.speed_plausible_rad_s * elapsed_s
                 / libm::fabs(self.drive.rad_per_count());
             if libm::fabs(delta as f64) > jump_limit.max(2.0) {
                 self.raise_fault(Faults::ENCODER_JUMP);
@@ -663,6 +674,7 @@ impl Axis {
             self.observer.reset(self.q_measured_rad(), 0.0);
         }
         self.last_counts = Some(input.counts);
+        self.skipped_samples = 0;
         self.observer.update(self.q_measured_rad(), self.dt_s);
         if self.homed && matches!(self.state, AxisState::Enabled | AxisState::QuickStop) {
             let q = self.observer.q_rad;

@@ -117,3 +117,39 @@ fn encoder_jump_is_detected_in_one_sample_and_unhomes() {
     assert_eq!(rig.axis.control(), 0.0);
     assert!(!rig.axis.is_homed());
 }
+
+/// The encoder-jump monitor allows `speed_plausible_rad_s` over the time since the
+/// last sensed sample: after the loop skipped samples (a late poll) a move that spans
+/// them is plausible, the same move within one period is a jump.
+#[test]
+fn encoder_jump_monitor_allows_for_skipped_samples() {
+    use firmware_arc::axis::AxisInput;
+    let rig = AxisRig::new(0, 0.3, AntiWindup::BackCalculation);
+    let d = rig.axis.drive;
+    let limits = AxisLimits::default();
+    let dt_s = 1e-4;
+    // Counts moved in 10 periods at 80% of the plausible speed.
+    let counts =
+        (0.8 * limits.speed_plausible_rad_s * 10.0 * dt_s / d.rad_per_count().abs()).round() as i32;
+    let input = |c: i32| AxisInput {
+        counts: c,
+        index: false,
+        potentiometer_rad: 0.3,
+    };
+    for (skipped, jump) in [(9, false), (0, true)] {
+        let mut axis = Axis::new(d, CascadeGains::default_for(&d), limits, dt_s);
+        axis.sense(&input(1000));
+        axis.samples_skipped(skipped);
+        axis.sense(&input(1000 + counts));
+        assert_eq!(
+            axis.faults().contains(Faults::ENCODER_JUMP),
+            jump,
+            "{skipped} skipped"
+        );
+        // The allowance is for one sample: the next one is judged per period again.
+        if !jump {
+            axis.sense(&input(1000 + 2 * counts));
+            assert!(axis.faults().contains(Faults::ENCODER_JUMP));
+        }
+    }
+}

@@ -79,6 +79,10 @@ enum Command {
         /// SocketCAN interface; without it, simulated boards on the in-process bus.
         #[arg(long)]
         iface: Option<String>,
+        /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Without it the
+        /// public development key (never for production) signs.
+        #[arg(long)]
+        key: Option<std::path::PathBuf>,
         /// The plan (postcard form, as written by `plan`).
         plan: std::path::PathBuf,
     },
@@ -93,6 +97,10 @@ enum Command {
         /// Report directory (default: PLAN.run/).
         #[arg(short, long)]
         out: Option<std::path::PathBuf>,
+        /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Without it the
+        /// public development key (never for production) signs.
+        #[arg(long)]
+        key: Option<std::path::PathBuf>,
         /// Board clocks run this many times slower than real time (emulated boards).
         #[arg(long, default_value_t = 1)]
         time_scale: u64,
@@ -319,6 +327,7 @@ fn main() -> ExitCode {
             iface,
             plan,
             out,
+            key,
             time_scale,
             stop_at,
             kill,
@@ -328,6 +337,7 @@ fn main() -> ExitCode {
             iface,
             &plan,
             out,
+            key,
             time_scale,
             stop_at,
             Faults {
@@ -336,12 +346,27 @@ fn main() -> ExitCode {
                 fault_rate,
             },
         ),
-        Command::Upload { iface, plan } => {
+        Command::Upload { iface, key, plan } => {
             let (_, bytes) = match upload::read_plan(&plan) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("host-planner upload: {e}");
                     return ExitCode::FAILURE;
+                }
+            };
+            let key = match &key {
+                Some(path) => match upload::load_signing_key(path) {
+                    Ok(k) => k,
+                    Err(e) => {
+                        eprintln!("host-planner upload: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                },
+                None => {
+                    eprintln!(
+                        "host-planner upload: signing with the development key (public, never for production); use --key FILE"
+                    );
+                    upload::dev_signing_key()
                 }
             };
             let bar = progress_bar();
@@ -354,9 +379,9 @@ fn main() -> ExitCode {
             };
             let result = match &iface {
                 Some(iface) => {
-                    upload::upload_socketcan(iface, &upload::system_nodes(), &bytes, progress)
+                    upload::upload_socketcan(iface, &upload::system_nodes(), &bytes, &key, progress)
                 }
-                None => upload::upload_in_process(&bytes, progress),
+                None => upload::upload_in_process(&bytes, &key, progress),
             };
             if let Some(bar) = &bar {
                 bar.finish_and_clear();
@@ -365,8 +390,8 @@ fn main() -> ExitCode {
                 Ok(results) => {
                     for r in results {
                         println!(
-                            "board {:#04x}: {} bytes verified (CRC and length read back), {} retries, {:.2} s",
-                            r.node, r.bytes, r.retries, r.seconds
+                            "board {:#04x}: {} bytes sealed with counter {} and verified (CRC and length read back), {} retries, {:.2} s",
+                            r.node, r.bytes, r.counter, r.retries, r.seconds
                         );
                     }
                     ExitCode::SUCCESS
@@ -485,6 +510,7 @@ fn run_command(
     iface: Option<String>,
     plan_path: &std::path::Path,
     out: Option<std::path::PathBuf>,
+    key: Option<std::path::PathBuf>,
     time_scale: u64,
     stop_at: Option<f64>,
     faults: Faults,
@@ -502,6 +528,20 @@ fn run_command(
     let (plan, _) = match upload::read_plan(plan_path) {
         Ok(p) => p,
         Err(e) => return fail(e.to_string()),
+    };
+    let key = match &key {
+        Some(path) => match upload::load_signing_key(path) {
+            Ok(k) => k,
+            Err(e) => return fail(e.to_string()),
+        },
+        None => {
+            if iface.is_some() {
+                eprintln!(
+                    "host-planner run: signing with the development key (public, never for production); use --key FILE"
+                );
+            }
+            upload::dev_signing_key()
+        }
     };
     let kill = match kill.as_deref().map(parse_kill).transpose() {
         Ok(k) => k,
@@ -561,14 +601,14 @@ fn run_command(
         }
     };
     let result = match &iface {
-        Some(iface) => run::run_socketcan(iface, &plan, &opts, &mut on_event),
+        Some(iface) => run::run_socketcan(iface, &plan, &key, &opts, &mut on_event),
         None => {
             let inject = run::Injection {
                 kill,
                 host_stall,
                 bus: virtual_can::FaultConfig::uniform(1, fault_rate),
             };
-            run::run_in_process(&plan, &opts, &inject, &mut on_event)
+            run::run_in_process(&plan, &key, &opts, &inject, &mut on_event)
         }
     };
     if let Some(bar) = &bar {

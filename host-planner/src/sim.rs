@@ -2,7 +2,8 @@
 //! the shell alone ([`node_shell::ShellOnly`]: boot, heartbeat, NMT, parameters, plan
 //! upload and verification, no control loops), and [`SystemSim`], the whole system with
 //! the firmware applications on simulated plants (what `host-planner run` drives
-//! without `--iface`).
+//! without `--iface`). Both require uploads signed with the development key
+//! ([`protocol::auth::DEV_PUBLIC_KEY`]), as the QEMU images do by default.
 
 use std::cell::{Cell, RefCell};
 use std::rc::Rc;
@@ -25,7 +26,8 @@ pub struct SimBoard {
 }
 
 impl SimBoard {
-    /// A board with `plan_capacity` bytes per plan slot, attached to `port`.
+    /// A board with `plan_capacity` bytes per plan slot, attached to `port`, that
+    /// accepts plans signed with the development key.
     pub fn new(
         node_id: NodeId,
         kind: NodeKind,
@@ -33,9 +35,15 @@ impl SimBoard {
         upload_window: u8,
         port: VirtualCan,
     ) -> Self {
-        let (slot_a, slot_b) = leaked_slots(plan_capacity);
         let mut config = NodeConfig::new(node_id, kind);
         config.upload_window = upload_window;
+        config.upload_key = Some(protocol::auth::DEV_PUBLIC_KEY);
+        Self::with_config(config, plan_capacity, port)
+    }
+
+    /// A board of any configuration (another upload key, or none: development mode).
+    pub fn with_config(config: NodeConfig, plan_capacity: usize, port: VirtualCan) -> Self {
+        let (slot_a, slot_b) = leaked_slots(plan_capacity);
         SimBoard {
             node: Node::new(config, ShellOnly::default(), slot_a, slot_b),
             port,
@@ -102,7 +110,8 @@ impl SystemSim {
             let Some(node_id) = NodeId::new(id) else {
                 continue;
             };
-            let config = NodeConfig::new(node_id, kind);
+            let mut config = NodeConfig::new(node_id, kind);
+            config.upload_key = Some(protocol::auth::DEV_PUBLIC_KEY);
             let (slot_a, slot_b) = leaked_slots(plan_capacity);
             let board = match kind {
                 NodeKind::TendonHand => {

@@ -32,8 +32,11 @@ fn demo_plan() -> &'static Plan {
 
 fn run_with(opts: &RunOptions, inject: &Injection) -> (RunReport, Vec<RunEvent>) {
     let mut events = Vec::new();
-    let report = run::run_in_process(demo_plan(), opts, inject, &mut |e| events.push(e.clone()))
-        .expect("the run starts");
+    let key = host_planner::upload::dev_signing_key();
+    let report = run::run_in_process(demo_plan(), &key, opts, inject, &mut |e| {
+        events.push(e.clone())
+    })
+    .expect("the run starts");
     println!("{}", report.to_markdown());
     (report, events)
 }
@@ -205,6 +208,7 @@ fn a_lossy_bus_still_uploads_verified_plans_and_runs_them() {
 fn bad_options_are_refused_before_anything_starts() {
     let err = run::run_in_process(
         demo_plan(),
+        &host_planner::upload::dev_signing_key(),
         &RunOptions {
             time_scale: 0,
             ..RunOptions::default()
@@ -243,6 +247,7 @@ fn a_missing_board_is_named_before_anything_is_sent() {
         &mut |_| {},
         &plan,
         &bytes,
+        &host_planner::upload::dev_signing_key(),
         &RunOptions::default(),
         &mut |_| {},
     )

@@ -300,6 +300,9 @@ pub enum ParamId {
     PlanCrc32,
     /// Length in bytes of the committed plan, 0 when none (u32, read only).
     PlanLength,
+    /// Last upload counter accepted for a target, 0 when none (u32, read only); a
+    /// signed upload must carry a higher one (see [`crate::auth`]).
+    UploadCounter(BulkTarget),
     /// 1 when the board's application can start a plan now (ARC: drives enabled and
     /// the axes homed; tendon: controller running), else 0 (u32, read only).
     ReadyForMotion,
@@ -325,6 +328,7 @@ impl ParamId {
             | ParamId::FirmwareVersion
             | ParamId::PlanCrc32
             | ParamId::PlanLength
+            | ParamId::UploadCounter(_)
             | ParamId::ReadyForMotion => ValueType::U32,
             _ => ValueType::F32,
         }
@@ -337,6 +341,7 @@ impl ParamId {
             ParamId::FirmwareVersion
                 | ParamId::PlanCrc32
                 | ParamId::PlanLength
+                | ParamId::UploadCounter(_)
                 | ParamId::ReadyForMotion
         )
     }
@@ -395,7 +400,7 @@ pub struct ParamResponse {
 }
 
 /// What a bulk transfer writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum BulkTarget {
     /// A motion plan (see [`crate::plan`]).
     Plan,
@@ -467,8 +472,14 @@ pub enum NackReason {
     CrcMismatch,
     /// Content failed validation (e.g. plan header or schema).
     Invalid,
-    /// Signature missing or wrong.
+    /// The signature does not verify with the node's key (wrong key, tampered
+    /// payload or trailer).
     BadSignature,
+    /// The node requires signed uploads and the content carries no signature trailer.
+    Unsigned,
+    /// Correctly signed, but not for this node, target or time: the counter is not
+    /// above the last accepted one, or it was sealed for another node or target.
+    Replayed,
 }
 
 /// Bulk response (class `BulkFromNode`).

@@ -121,7 +121,8 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
     let mut cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-demo")
         .expect("start the boards");
     let t = std::time::Instant::now();
-    let report = match run::run_socketcan(VCAN, &plan, &opts(), &mut |_| {}) {
+    let key = host_planner::upload::dev_signing_key();
+    let report = match run::run_socketcan(VCAN, &plan, &key, &opts(), &mut |_| {}) {
         Ok(r) => r,
         Err(e) => {
             cluster.dump_logs();
@@ -149,7 +150,7 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         .position(|n| n.spec.node_id == 0x12)
         .expect("board 0x12");
     let mut victim = Some(cluster.nodes.remove(victim));
-    let report = run::run_socketcan(VCAN, &back, &opts(), &mut |e| {
+    let report = run::run_socketcan(VCAN, &back, &key, &opts(), &mut |e| {
         if let RunEvent::Progress { t_s, .. } = e
             && *t_s >= kill_at_s
             && let Some(mut node) = victim.take()

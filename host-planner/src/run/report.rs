@@ -1,0 +1,518 @@
+//! The run report: what each board did, planned vs achieved joint and fingertip paths
+//! from the boards' telemetry, tensions, overruns, bus load; markdown and JSON.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use firmware_arc::ctc::JointReference;
+use firmware_arc::player::PlanPlayer;
+use host_link::Received;
+use protocol::Message;
+use protocol::messages::{Faults, Heartbeat, Telemetry};
+use protocol::plan::Plan;
+use serde::Serialize;
+
+use super::{Outcome, RunFault, RunOptions, SAFE_DEADLINE_US, fault_names};
+use crate::demo::BOARDS;
+
+/// Per-board result of a run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BoardRun {
+    /// Node id.
+    pub node: u8,
+    /// What it is.
+    pub name: String,
+    /// Upload retransmissions.
+    pub upload_retries: u32,
+    /// Execution states reported, in order (repeats collapsed).
+    pub exec_states: Vec<String>,
+    /// Heartbeats received.
+    pub heartbeats: usize,
+    /// Faults reported at any time.
+    pub faults_seen: Vec<String>,
+    /// Whether it went silent.
+    pub lost: bool,
+    /// After a stop: time until its heartbeat showed a safe drive state, ms.
+    pub safe_after_ms: Option<f64>,
+    /// Largest loop-overrun count any of its tasks reported.
+    pub loop_overruns: u32,
+    /// Worst task execution time reported, us.
+    pub max_exec_us: u32,
+}
+
+/// Tracking of one joint or fingertip.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Tracking {
+    /// Joint index (0..6) or finger index (0..3).
+    pub index: usize,
+    /// Samples compared.
+    pub samples: usize,
+    /// RMS error, rad or m.
+    pub rms: f64,
+    /// Largest error, rad or m.
+    pub max: f64,
+}
+
+/// One telemetry sample against the plan: plan time, planned and achieved value.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PathSample {
+    /// Plan time, s.
+    pub t_s: f64,
+    /// Planned (the boards' interpolated reference).
+    pub planned: Vec<f64>,
+    /// Achieved (telemetry).
+    pub achieved: Vec<f64>,
+}
+
+/// The run report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunReport {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Plan duration, s.
+    pub plan_duration_s: f64,
+    /// Sync tick of plan time 0 (0 if never started).
+    pub start_tick: u32,
+    /// Per board.
+    pub boards: Vec<BoardRun>,
+    /// Arm joints (world-frame PUMA joint angles), rad.
+    pub joints: Vec<Tracking>,
+    /// Fingertip centres (palm frame), m.
+    pub fingertips: Vec<Tracking>,
+    /// Host/board clock offset used for the comparison, ms.
+    pub clock_offset_ms: f64,
+    /// Smallest and largest tendon tension reported, N.
+    pub tension_range_n: Option<(f64, f64)>,
+    /// Tendon tension reports.
+    pub tension_samples: usize,
+    /// Frames on the bus during the run (seen by the host, its own included).
+    pub bus_frames: u64,
+    /// Bus load at 1 Mbit/s over the run, percent (exact stuffed frame lengths).
+    pub bus_load_percent: f64,
+    /// Run duration, s (board time).
+    pub duration_s: f64,
+    /// Joint paths: (plan time, planned 6 joints, achieved 6 joints), 10 ms apart.
+    pub joint_path: Vec<PathSample>,
+    /// Fingertip paths: (plan time, planned 9 coordinates, achieved 9), m.
+    pub fingertip_path: Vec<PathSample>,
+}
+
+impl RunReport {
+    /// Worst joint error, rad.
+    pub fn max_joint_error_rad(&self) -> f64 {
+        self.joints.iter().map(|t| t.max).fold(0.0, f64::max)
+    }
+
+    /// Worst fingertip error, m.
+    pub fn max_fingertip_error_m(&self) -> f64 {
+        self.fingertips.iter().map(|t| t.max).fold(0.0, f64::max)
+    }
+
+    /// The report as markdown.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "# Run report\n");
+        match &self.outcome {
+            Outcome::Completed => {
+                let _ = writeln!(s, "Outcome: **completed** (every board reported done).\n");
+            }
+            Outcome::Stopped {
+                fault,
+                at_plan_s,
+                all_safe_in_time,
+            } => {
+                let _ = writeln!(
+                    s,
+                    "Outcome: **stopped** at plan time {at_plan_s:.3} s: {fault}. Remaining boards safe within {} ms: {}.\n",
+                    SAFE_DEADLINE_US / 1000,
+                    if *all_safe_in_time { "yes" } else { "**no**" }
+                );
+            }
+        }
+        let _ = writeln!(
+            s,
+            "Plan {:.2} s, start tick {}, run {:.2} s, {} frames, bus load {:.1} % at 1 Mbit/s, clock offset {:.1} ms.\n",
+            self.plan_duration_s,
+            self.start_tick,
+            self.duration_s,
+            self.bus_frames,
+            self.bus_load_percent,
+            self.clock_offset_ms
+        );
+        let _ = writeln!(
+            s,
+            "| board | node | execution | heartbeats | faults | lost | safe after | overruns | max exec |"
+        );
+        let _ = writeln!(s, "|---|---|---|---:|---|:-:|---:|---:|---:|");
+        for b in &self.boards {
+            let _ = writeln!(
+                s,
+                "| {} | {:#04x} | {} | {} | {} | {} | {} | {} | {} us |",
+                b.name,
+                b.node,
+                b.exec_states.join(" > "),
+                b.heartbeats,
+                if b.faults_seen.is_empty() {
+                    "none".to_string()
+                } else {
+                    b.faults_seen.join(", ")
+                },
+                if b.lost { "yes" } else { "no" },
+                b.safe_after_ms
+                    .map_or("-".to_string(), |ms| format!("{ms:.1} ms")),
+                b.loop_overruns,
+                b.max_exec_us
+            );
+        }
+        let _ = writeln!(s, "\n| tracked | samples | RMS | max |");
+        let _ = writeln!(s, "|---|---:|---:|---:|");
+        for t in &self.joints {
+            let _ = writeln!(
+                s,
+                "| joint {} | {} | {:.2e} rad | {:.2e} rad |",
+                t.index + 1,
+                t.samples,
+                t.rms,
+                t.max
+            );
+        }
+        for t in &self.fingertips {
+            let _ = writeln!(
+                s,
+                "| fingertip {} | {} | {:.3} mm | {:.3} mm |",
+                t.index + 1,
+                t.samples,
+                t.rms * 1e3,
+                t.max * 1e3
+            );
+        }
+        if let Some((lo, hi)) = self.tension_range_n {
+            let _ = writeln!(
+                s,
+                "\nTendon tensions: {lo:.2} to {hi:.2} N ({} reports).",
+                self.tension_samples
+            );
+        }
+        s
+    }
+}
+
+/// The planned arm reference the ARC boards interpolate, sampled every millisecond.
+fn arm_reference(plan: &Plan, bytes: &[u8]) -> Vec<[f64; 6]> {
+    let mut player = PlanPlayer::default();
+    if player.load(bytes).is_err() || player.arm(bytes, 0).is_err() {
+        return Vec::new();
+    }
+    let n = (f64::from(plan.header.duration_s) * 1000.0).ceil() as usize + 1;
+    let mut out = Vec::with_capacity(n);
+    let mut r = JointReference::default();
+    for k in 0..n {
+        let now_us = k as u64 * 1000;
+        player.sample(Some(bytes), now_us, Some((0, 0)), 10_000, &mut r);
+        out.push(r.q_rad);
+    }
+    out
+}
+
+/// The planned fingertip centre of `finger` at plan time `t_s` (palm frame, m): the
+/// plan's steps linearly interpolated, as the tendon controller's player does.
+pub fn planned_tip_m(plan: &Plan, finger: usize, t_s: f64) -> [f64; 3] {
+    let s = &plan.steps;
+    let at = |k: usize| s[k].fingertip_palm_m[finger].map(f64::from);
+    if s.is_empty() {
+        return [0.0; 3];
+    }
+    if t_s <= f64::from(s[0].t_s) {
+        return at(0);
+    }
+    for k in 1..s.len() {
+        let (t0, t1) = (f64::from(s[k - 1].t_s), f64::from(s[k].t_s));
+        if t_s <= t1 {
+            let u = if t1 > t0 { (t_s - t0) / (t1 - t0) } else { 1.0 };
+            let (a, b) = (at(k - 1), at(k));
+            return core::array::from_fn(|i| a[i] + u * (b[i] - a[i]));
+        }
+    }
+    at(s.len() - 1)
+}
+
+fn joint_of(node: u8, axis: u8) -> Option<usize> {
+    match node {
+        0x11 if axis < 4 => Some(usize::from(axis)),
+        0x12 if axis < 2 => Some(4 + usize::from(axis)),
+        _ => None,
+    }
+}
+
+fn rms_max(e: &[f64]) -> (f64, f64) {
+    let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt();
+    (rms, e.iter().copied().fold(0.0, f64::max))
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn analyse(
+    plan: &Plan,
+    log: &[Received],
+    gaps: &[u64],
+    concluded_us: Option<u64>,
+    start_us: Option<u64>,
+    opts: &RunOptions,
+    outcome: Outcome,
+    start_tick: u32,
+    safe_after: &BTreeMap<u8, u64>,
+    uploads: &[crate::upload::BoardResult],
+) -> RunReport {
+    let scale = opts.time_scale.max(1) as f64;
+    let duration_s = f64::from(plan.header.duration_s);
+    let plan_t = |at_us: u64| start_us.map(|t0| (at_us as f64 - t0 as f64) * 1e-6 / scale);
+    let lost = match &outcome {
+        Outcome::Stopped {
+            fault: RunFault::NodeSilent { node, .. },
+            ..
+        } => Some(*node),
+        _ => None,
+    };
+    let end_s = match &outcome {
+        Outcome::Stopped { at_plan_s, .. } => at_plan_s.min(duration_s),
+        Outcome::Completed => duration_s,
+    };
+    // Samples during the plan (and before any stop).
+    let mut axis: Vec<(f64, usize, f64)> = Vec::new();
+    let mut tips: Vec<(f64, usize, [f64; 3])> = Vec::new();
+    let mut tensions: Vec<f64> = Vec::new();
+    for r in log {
+        let Ok(Message::Telemetry(t)) = r.message() else {
+            continue;
+        };
+        if gaps.contains(&r.at_us) {
+            continue;
+        }
+        let Some(ts) = plan_t(r.at_us) else { continue };
+        match t {
+            _ if ts < 0.0 || ts > end_s => {}
+            Telemetry::Tendons { tension_cn, .. } => {
+                tensions.extend(tension_cn.iter().map(|&c| f64::from(c) * 0.01));
+            }
+            Telemetry::Axis {
+                axis: a,
+                position_urad,
+                ..
+            } => {
+                if let Some(j) = joint_of(r.node.raw(), a) {
+                    axis.push((ts, j, f64::from(position_urad) * 1e-6));
+                }
+            }
+            Telemetry::Fingertip {
+                finger,
+                tip_palm_um,
+            } if usize::from(finger) < 3 => {
+                tips.push((
+                    ts,
+                    usize::from(finger),
+                    tip_palm_um.map(|v| f64::from(v) * 1e-6),
+                ));
+            }
+            _ => {}
+        }
+    }
+    let bytes = plan.encode().unwrap_or_default();
+    let reference = arm_reference(plan, &bytes);
+    let ref_at = |t: f64, j: usize| -> f64 {
+        if reference.is_empty() {
+            return 0.0;
+        }
+        let k = ((t * 1000.0).round().max(0.0) as usize).min(reference.len() - 1);
+        reference[k][j]
+    };
+    // One constant host/board offset (the host knows plan time from when it sent the
+    // start tick, the boards from when it arrived; reports arrive a little after they
+    // were taken): the best within +-20 ms, in 0.5 ms steps, from the joints if any.
+    let joint_errors = |off: f64| -> Vec<f64> {
+        axis.iter()
+            .map(|&(t, j, q)| (q - ref_at(t - off, j)).abs())
+            .collect()
+    };
+    let tip_errors = |off: f64| -> Vec<f64> {
+        tips.iter()
+            .map(|(t, f, p)| {
+                let q = planned_tip_m(plan, *f, t - off);
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+            })
+            .collect()
+    };
+    let best = |err: &dyn Fn(f64) -> Vec<f64>| -> f64 {
+        (-40..=40)
+            .map(|k| f64::from(k) * 0.5e-3)
+            .min_by(|a, b| rms_max(&err(*a)).0.total_cmp(&rms_max(&err(*b)).0))
+            .unwrap_or(0.0)
+    };
+    let off_joints = if axis.is_empty() {
+        0.0
+    } else {
+        best(&joint_errors)
+    };
+    let off_tips = if tips.is_empty() {
+        0.0
+    } else {
+        best(&tip_errors)
+    };
+    let je = joint_errors(off_joints);
+    let te = tip_errors(off_tips);
+    let joints = (0..6)
+        .filter_map(|j| {
+            let e: Vec<f64> = axis
+                .iter()
+                .zip(&je)
+                .filter(|((_, jj, _), _)| *jj == j)
+                .map(|(_, e)| *e)
+                .collect();
+            (!e.is_empty()).then(|| {
+                let (rms, max) = rms_max(&e);
+                Tracking {
+                    index: j,
+                    samples: e.len(),
+                    rms,
+                    max,
+                }
+            })
+        })
+        .collect();
+    let fingertips = (0..3)
+        .filter_map(|f| {
+            let e: Vec<f64> = tips
+                .iter()
+                .zip(&te)
+                .filter(|((_, ff, _), _)| *ff == f)
+                .map(|(_, e)| *e)
+                .collect();
+            (!e.is_empty()).then(|| {
+                let (rms, max) = rms_max(&e);
+                Tracking {
+                    index: f,
+                    samples: e.len(),
+                    rms,
+                    max,
+                }
+            })
+        })
+        .collect();
+    // Paths on a 10 ms grid: the latest sample of each joint / tip up to that time.
+    let mut joint_path = Vec::new();
+    let mut fingertip_path = Vec::new();
+    let mut last_q = [f64::NAN; 6];
+    let mut last_tip = [[f64::NAN; 3]; 3];
+    let (mut ia, mut it) = (0, 0);
+    let mut t = 0.0;
+    while t <= end_s + 1e-9 {
+        while ia < axis.len() && axis[ia].0 - off_joints <= t {
+            last_q[axis[ia].1] = axis[ia].2;
+            ia += 1;
+        }
+        while it < tips.len() && tips[it].0 - off_tips <= t {
+            last_tip[tips[it].1] = tips[it].2;
+            it += 1;
+        }
+        if !axis.is_empty() {
+            joint_path.push(PathSample {
+                t_s: t,
+                planned: (0..6).map(|j| ref_at(t, j)).collect(),
+                achieved: last_q.to_vec(),
+            });
+        }
+        if !tips.is_empty() {
+            fingertip_path.push(PathSample {
+                t_s: t,
+                planned: (0..3).flat_map(|f| planned_tip_m(plan, f, t)).collect(),
+                achieved: last_tip.iter().flatten().copied().collect(),
+            });
+        }
+        t += 0.01;
+    }
+    let boards = BOARDS
+        .iter()
+        .map(|&(id, _, name)| {
+            let mine = || log.iter().filter(move |r| r.node.raw() == id);
+            let mut exec_states: Vec<String> = Vec::new();
+            let mut faults = Faults::NONE;
+            let mut heartbeats = 0;
+            let (mut overruns, mut max_exec_us) = (0, 0);
+            for r in mine() {
+                match r.message() {
+                    // After a completed run the host disables the drives: what the
+                    // players report then is not part of the run.
+                    Ok(Message::ExecStatus(_)) if concluded_us.is_some_and(|t| r.at_us > t) => {}
+                    Ok(Message::ExecStatus(st)) => {
+                        let name = format!("{:?}", st.state);
+                        if exec_states.last() != Some(&name) {
+                            exec_states.push(name);
+                        }
+                    }
+                    Ok(Message::Heartbeat(Heartbeat { faults: f, .. })) => {
+                        heartbeats += 1;
+                        faults.insert(f);
+                    }
+                    Ok(Message::Telemetry(Telemetry::Timing {
+                        max_exec_us: e,
+                        overruns: o,
+                        ..
+                    })) => {
+                        overruns = overruns.max(o);
+                        max_exec_us = max_exec_us.max(e);
+                    }
+                    _ => {}
+                }
+            }
+            BoardRun {
+                node: id,
+                name: name.to_string(),
+                upload_retries: uploads
+                    .iter()
+                    .find(|u| u.node == id)
+                    .map_or(0, |u| u.retries),
+                exec_states,
+                heartbeats,
+                faults_seen: fault_names(faults),
+                lost: lost == Some(id),
+                safe_after_ms: safe_after.get(&id).map(|&us| us as f64 / scale / 1000.0),
+                loop_overruns: overruns,
+                max_exec_us,
+            }
+        })
+        .collect();
+    let tension_range_n = (!tensions.is_empty()).then(|| {
+        (
+            tensions.iter().copied().fold(f64::INFINITY, f64::min),
+            tensions.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
+    });
+    RunReport {
+        outcome,
+        plan_duration_s: duration_s,
+        start_tick,
+        boards,
+        joints,
+        fingertips,
+        clock_offset_ms: off_joints * 1e3,
+        tension_range_n,
+        tension_samples: tensions.len(),
+        bus_frames: 0,
+        bus_load_percent: 0.0,
+        duration_s: 0.0,
+        joint_path,
+        fingertip_path,
+    }
+}
+
+/// Write `report` as `run.json` and `summary.md` into `dir` (created), each through
+/// a temporary file and a rename.
+pub fn write_report(report: &RunReport, dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let json = serde_json::to_string_pretty(report).map_err(std::io::Error::other)?;
+    for (name, text) in [("run.json", json), ("summary.md", report.to_markdown())] {
+        let tmp = dir.join(format!(".{name}.tmp"));
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, dir.join(name))?;
+    }
+    Ok(())
+}
