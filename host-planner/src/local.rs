@@ -24,7 +24,7 @@
 //!   (first-improvement descent), all over the same energy and move set, reproducible
 //!   from a seed (ChaCha8), restarts in parallel on `threads` cores.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -112,6 +112,14 @@ pub struct AsaParams {
     /// Freeze phase order: a cyclic sweep over the moves in interval order, from a random
     /// position after every heating (true), or a random permutation (false).
     pub sweep: bool,
+    /// Freeze phase: after an improving move that set entry `(j, i)` to value `x`, first
+    /// try `x` at `(j + 1, i)` and `(j - 1, i)` (propagates a good motion along the
+    /// finger's row and removes the velocity changes it created).
+    pub follow: bool,
+    /// Freeze phase with don't-look bits (`Some(r)`): a rejected move is not tried again
+    /// until an accepted change within `r` intervals of its interval; the phase ends at a
+    /// local minimum when every move is marked (instead of after `patience` rejections).
+    pub dont_look: Option<usize>,
 }
 
 impl Default for AsaParams {
@@ -123,6 +131,8 @@ impl Default for AsaParams {
             similarity: 0.9,
             reheat_from_best: true,
             sweep: false,
+            follow: true,
+            dont_look: Some(0),
         }
     }
 }
@@ -139,8 +149,8 @@ pub struct SaParams {
 impl Default for SaParams {
     fn default() -> Self {
         Self {
-            t0: 0.5,
-            t_end: 0.01,
+            t0: 0.2,
+            t_end: 0.001,
         }
     }
 }
@@ -375,6 +385,17 @@ impl AsaController {
         }
     }
 
+    /// The freeze phase reached a local minimum `v` (by the patience rule or when the
+    /// caller knows, e.g. every move is marked by a don't-look bit): remember it and heat.
+    pub fn reached_minimum(&mut self, v: &[u8]) -> Reheat {
+        self.memory.insert(v);
+        self.minimum_reheats += 1;
+        self.hot_streak = 0;
+        self.heat_left = self.params.heat_len.max(1);
+        self.stall = 0;
+        Reheat::LocalMinimum
+    }
+
     /// Called after each evaluated move with the current matrix and whether the move
     /// lowered the current energy. Returns the reheat it triggered, if any.
     pub fn after_move(&mut self, v: &[u8], improved: bool) -> Option<Reheat> {
@@ -391,12 +412,7 @@ impl AsaController {
             self.stall += 1;
         }
         if self.stall >= self.params.patience {
-            self.memory.insert(v);
-            self.minimum_reheats += 1;
-            self.hot_streak = 0;
-            self.heat_left = self.params.heat_len.max(1);
-            self.stall = 0;
-            return Some(Reheat::LocalMinimum);
+            return Some(self.reached_minimum(v));
         }
         if self.memory.is_near(v) {
             self.memory_reheats += 1;
@@ -654,6 +670,26 @@ impl<'a> SegmentProblem<'a> {
         j
     }
 
+    /// The move that sets entry `cell` of `v` to value `x` (`None` if it already is).
+    pub fn move_setting(&self, v: &[u8], cell: usize, x: u8) -> Option<usize> {
+        let m = self.motions.len();
+        let old = v[cell] as usize;
+        (old != x as usize).then(|| cell * (m - 1) + (x as usize + m - old - 1) % m)
+    }
+
+    /// Follow-up moves of move `mv` that produced `v`: the value `mv` set at `(j, i)`,
+    /// put at `(j + 1, i)` and then at `(j - 1, i)` (where it differs).
+    pub fn follow_moves(&self, v: &[u8], mv: usize) -> Vec<usize> {
+        let cell = mv / (self.motions.len() - 1);
+        let (j, i) = (cell / self.k, cell % self.k);
+        let x = v[cell];
+        [j + 1, j.wrapping_sub(1)]
+            .into_iter()
+            .filter(|&jj| jj < self.n())
+            .filter_map(|jj| self.move_setting(v, jj * self.k + i, x))
+            .collect()
+    }
+
     /// A random move index.
     pub fn random_move(&self, rng: &mut impl Rng) -> usize {
         rng.random_range(0..self.neighbourhood())
@@ -815,6 +851,17 @@ pub fn run(
     let mut perm: Vec<usize> = (0..nb).collect();
     let mut perm_pos = 0usize;
     let mut sweep_pos = 0usize;
+    // Freeze-phase move ordering of the accelerated SA: follow-up moves first, then the
+    // permutation, skipping moves marked by don't-look bits.
+    let dont_look = asa_params.dont_look;
+    if dont_look.is_some() {
+        // The bits decide when a freeze phase is at a local minimum.
+        asa_params.patience = usize::MAX;
+        asa = AsaController::new(asa_params);
+    }
+    let mut pending: VecDeque<usize> = VecDeque::new();
+    let mut looks = DontLook::new(p.n(), nb / p.n());
+    let mut heat_changed: Vec<usize> = Vec::new();
     // The first freeze phase sweeps from the first move (interval 0 first).
     let mut was_freezing = true;
     let hard = max_budget.max(budget);
@@ -844,12 +891,35 @@ pub fn run(
                 m
             }
             Algorithm::Accelerated if asa.freezing() => {
-                if perm_pos == 0 {
-                    shuffle(&mut perm, rng);
+                if !was_freezing {
+                    // A new freeze phase: the follow-ups of the last phase are stale; the
+                    // intervals the heating changed (and their neighbours) are looked at
+                    // again.
+                    pending.clear();
+                    if let Some(r) = dont_look {
+                        for &jj in &heat_changed {
+                            looks.clear_around(jj, r);
+                        }
+                    }
+                    heat_changed.clear();
                 }
-                let m = perm[perm_pos];
-                perm_pos = (perm_pos + 1) % nb;
-                m
+                if looks.all() {
+                    looks.clear_all();
+                }
+                if let Some(m) = pending.pop_front() {
+                    m
+                } else {
+                    loop {
+                        if perm_pos == 0 {
+                            shuffle(&mut perm, rng);
+                        }
+                        let m = perm[perm_pos];
+                        perm_pos = (perm_pos + 1) % nb;
+                        if !looks.marked(m) {
+                            break m;
+                        }
+                    }
+                }
             }
             _ => p.random_move(rng),
         };
@@ -883,13 +953,38 @@ pub fn run(
             }
         }
         was_freezing = asa.freezing();
-        if algorithm == Algorithm::Accelerated
-            && asa.after_move(&cur.v, improved) == Some(Reheat::LocalMinimum)
-            && asa_params.reheat_from_best
-            && best.energy < cur.energy
-        {
-            // Heat from the best minimum found so far rather than from a worse one.
-            cur = best.clone();
+        if algorithm == Algorithm::Accelerated {
+            if !was_freezing {
+                if accept {
+                    heat_changed.push(j);
+                }
+            } else if improved {
+                if let Some(r) = dont_look {
+                    looks.clear_around(j, r);
+                }
+                if asa_params.follow {
+                    for f in p.follow_moves(&cur.v, mv).into_iter().rev() {
+                        pending.push_front(f);
+                    }
+                }
+            } else if dont_look.is_some() {
+                looks.mark(mv);
+            }
+            let mut reheat = asa.after_move(&cur.v, improved);
+            if reheat.is_none() && was_freezing && dont_look.is_some() && looks.all() {
+                reheat = Some(asa.reached_minimum(&cur.v));
+            }
+            if reheat == Some(Reheat::LocalMinimum)
+                && asa_params.reheat_from_best
+                && best.energy < cur.energy
+            {
+                // Heat from the best minimum found so far rather than from a worse one
+                // (it was the end of a freeze phase: every move there was looked at).
+                cur = best.clone();
+                if dont_look.is_some() {
+                    looks.mark_all();
+                }
+            }
         }
         if cur.energy < best.energy {
             best = cur.clone();
@@ -906,6 +1001,68 @@ pub fn run(
         simulated: p.simulated - s0,
         reheats: (asa.minimum_reheats, asa.memory_reheats),
         restart: 0,
+    }
+}
+
+/// Don't-look bits of the freeze phase: one per move, grouped by interval.
+#[derive(Debug, Clone)]
+pub struct DontLook {
+    bits: Vec<bool>,
+    per_interval: usize,
+    marked: usize,
+}
+
+impl DontLook {
+    /// No move marked; `per_interval` moves per interval.
+    pub fn new(intervals: usize, per_interval: usize) -> Self {
+        Self {
+            bits: vec![false; intervals * per_interval],
+            per_interval,
+            marked: 0,
+        }
+    }
+
+    /// True if move `mv` is marked.
+    pub fn marked(&self, mv: usize) -> bool {
+        self.bits[mv]
+    }
+
+    /// Marks move `mv` (rejected).
+    pub fn mark(&mut self, mv: usize) {
+        if !self.bits[mv] {
+            self.bits[mv] = true;
+            self.marked += 1;
+        }
+    }
+
+    /// Every move marked: the current matrix is a local minimum.
+    pub fn all(&self) -> bool {
+        self.marked == self.bits.len()
+    }
+
+    /// Marks every move.
+    pub fn mark_all(&mut self) {
+        self.bits.fill(true);
+        self.marked = self.bits.len();
+    }
+
+    /// Clears every mark.
+    pub fn clear_all(&mut self) {
+        self.bits.fill(false);
+        self.marked = 0;
+    }
+
+    /// Clears the marks of the moves in intervals `j - r ..= j + r`.
+    pub fn clear_around(&mut self, j: usize, r: usize) {
+        let n = self.bits.len() / self.per_interval.max(1);
+        for jj in j.saturating_sub(r)..=(j + r).min(n.saturating_sub(1)) {
+            for b in &mut self.bits[jj * self.per_interval..(jj + 1) * self.per_interval] {
+                if *b {
+                    *b = false;
+                    self.marked -= 1;
+                }
+            }
+        }
     }
 }
 

@@ -1,8 +1,8 @@
 //! Local planner: energy, incremental evaluation, memory of minima, reproducibility.
 
 use host_planner::local::{
-    self, Algorithm, AsaController, AsaParams, IntervalCost, LocalOptions, MinimaMemory, Reheat,
-    SegmentProblem, Weights, energy_from_parts, velocity_changes,
+    self, Algorithm, AsaController, AsaParams, DontLook, IntervalCost, LocalOptions, MinimaMemory,
+    Reheat, SegmentProblem, Weights, energy_from_parts, velocity_changes,
 };
 use host_planner::planner::{self, SceneSpace};
 use host_planner::scene::Scene;
@@ -129,6 +129,93 @@ fn moves_keep_exactly_one_sliding_finger() {
     }
 }
 
+#[test]
+fn follow_moves_put_the_new_value_in_the_neighbouring_intervals() {
+    let scene = Scene::demo();
+    let mech = Mechanics::new(&scene);
+    let goal = first_subgoal(&scene);
+    let opts = small_opts(3);
+    let p = SegmentProblem::new(&mech, mech.initial_state(), &goal, vec![], &opts).unwrap();
+    // Values 0..9 (1..=4 slide), 8 moves per entry. Neutral V for n = 3, k = 3: finger j
+    // slides (+vx = 1) in interval j.
+    let v0 = p.initial();
+    assert_eq!(v0, vec![1, 0, 0, 0, 1, 0, 0, 0, 1]);
+    // Entry (1, 0) = cell 3 from 0 to 5 (+wx, rolling): move 3 * 8 + (5 - 0 - 1) = 28.
+    assert_eq!(p.move_setting(&v0, 3, 5), Some(28));
+    assert_eq!(p.move_setting(&v0, 3, 0), None);
+    let mut v = v0.clone();
+    assert_eq!(p.apply_move(&mut v, 28), 1);
+    assert_eq!(v, vec![1, 0, 0, 5, 1, 0, 0, 0, 1]);
+    // Follow-ups: 5 at (2, 0) = cell 6 (from 0: 6 * 8 + 4 = 52), then at (0, 0) = cell 0
+    // (from 1: 0 * 8 + (5 - 1 - 1) = 3).
+    assert_eq!(p.follow_moves(&v, 28), vec![52, 3]);
+    let mut a = v.clone();
+    p.apply_move(&mut a, 52);
+    assert_eq!(a, vec![1, 0, 0, 5, 1, 0, 5, 0, 1]);
+    let mut b = v.clone();
+    p.apply_move(&mut b, 3);
+    // Finger 0 stops sliding in interval 0: finger 1 takes over its value.
+    assert_eq!(b, vec![5, 1, 0, 5, 1, 0, 0, 0, 1]);
+    // Last interval: only the previous one; (2, 1) = cell 7 to 5 is move 60, the
+    // follow-up sets 5 at (1, 1) = cell 4 (from 1: 4 * 8 + 3 = 35).
+    let mut c = v0.clone();
+    p.apply_move(&mut c, 60);
+    assert_eq!(c[7], 5);
+    assert_eq!(p.follow_moves(&c, 60), vec![35]);
+    // No follow-up where a neighbour already holds the value: after 35, (2, 1) is 5
+    // already, only (0, 1) = cell 1 (from 0: 1 * 8 + 4 = 12) remains.
+    let mut d = c.clone();
+    p.apply_move(&mut d, 35);
+    assert_eq!(p.follow_moves(&d, 35), vec![12]);
+}
+
+#[test]
+fn dont_look_bits_mark_moves_and_clear_by_interval() {
+    // 3 intervals, 4 moves each.
+    let mut d = DontLook::new(3, 4);
+    assert!(!d.all());
+    for mv in 0..12 {
+        d.mark(mv);
+        d.mark(mv);
+    }
+    assert!(d.all());
+    // Radius 0 around interval 1: moves 4..8 only.
+    d.clear_around(1, 0);
+    assert!(!d.all());
+    assert!((0..12).all(|m| d.marked(m) != (4..8).contains(&m)));
+    for mv in 4..8 {
+        d.mark(mv);
+    }
+    assert!(d.all());
+    // Radius 1 around interval 0: intervals 0 and 1 (no underflow).
+    d.clear_around(0, 1);
+    assert!((0..12).all(|m| d.marked(m) == (m >= 8)));
+    // Radius 1 around the last interval: intervals 1 and 2 (no overflow).
+    d.mark_all();
+    d.clear_around(2, 1);
+    assert!((0..12).all(|m| d.marked(m) == (m < 4)));
+    d.clear_all();
+    assert!((0..12).all(|m| !d.marked(m)));
+}
+
+#[test]
+fn a_known_minimum_is_remembered_and_heats() {
+    let mut c = AsaController::new(AsaParams {
+        heat_len: 2,
+        patience: usize::MAX,
+        ..AsaParams::default()
+    });
+    let a = vec![3u8; 10];
+    assert_eq!(c.after_move(&a, false), None);
+    assert_eq!(c.reached_minimum(&a), Reheat::LocalMinimum);
+    assert!(!c.freezing());
+    assert_eq!(c.memory.minima, vec![a.clone()]);
+    assert_eq!(c.minimum_reheats, 1);
+    assert_eq!(c.after_move(&a, false), None);
+    assert_eq!(c.after_move(&a, false), None);
+    assert!(c.freezing());
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
     #[test]
@@ -188,6 +275,7 @@ fn reheating_triggers_exactly_when_it_should() {
         similarity: 0.9,
         reheat_from_best: false,
         sweep: true,
+        ..AsaParams::default()
     };
     let mut c = AsaController::new(params);
     let a = vec![0u8; 10];
