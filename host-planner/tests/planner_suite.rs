@@ -81,3 +81,17 @@ fn full_suite_figures() {
     println!("{r}");
     assert_eq!(r.success_rate, 1.0);
 }
+
+/// The comparison against the previous plain SA schedule (T0 = 0.5 -> 0.01), PLANNER.md:
+/// `cargo test --release -p host-planner --test planner_suite -- --ignored --nocapture previous_plain`
+#[test]
+#[ignore]
+fn comparison_against_the_previous_plain_schedule() {
+    let mut opts = SuiteOptions::default();
+    opts.plan.local.sa = host_planner::local::SaParams {
+        t0: 0.5,
+        t_end: 0.01,
+    };
+    let r = host_planner::suite::run_suite(&[1, 2, 3, 4, 5], &opts);
+    println!("{r}");
+}
