@@ -107,8 +107,21 @@ fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
             .iter()
             .flat_map(|s| s.energy_trace.iter().map(|t| t.2)),
     );
-    // Current energy can spike far above the best (infeasible moves): clip the axis.
-    let yhi = yhi.max(ylo + 1e-3) + (yhi - ylo);
+    // Penalties (100 per inadmissible interval) dwarf the admissible energies (~10):
+    // a log axis shows both. Current energy can spike far above the best (infeasible
+    // moves): clip the axis at twice the best's maximum.
+    let best_min = d
+        .segments
+        .iter()
+        .flat_map(|s| s.energy_trace.iter().map(|t| t.2))
+        .filter(|e| *e > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let ylo = if best_min.is_finite() {
+        0.8 * best_min
+    } else {
+        ylo.max(1e-3)
+    };
+    let yhi = (2.0 * yhi).max(ylo * 10.0);
     let mut chart = ChartBuilder::on(&root)
         .caption(
             "Energy per evaluation (best run of each segment)",
@@ -117,25 +130,29 @@ fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..xmax, ylo..yhi)
+        .build_cartesian_2d(0.0..xmax, (ylo..yhi).log_scale())
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .x_desc("energy evaluations")
-        .y_desc("energy E(V)")
+        .y_desc("energy E(V), log scale")
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, s) in d.segments.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         chart
             .draw_series(LineSeries::new(
-                s.energy_trace.iter().map(|t| (t.0 as f64, t.1.min(yhi))),
+                s.energy_trace
+                    .iter()
+                    .map(|t| (t.0 as f64, t.1.clamp(ylo, yhi))),
                 c.mix(0.35),
             ))
             .map_err(|e| e.to_string())?;
         chart
             .draw_series(LineSeries::new(
-                s.energy_trace.iter().map(|t| (t.0 as f64, t.2)),
+                s.energy_trace
+                    .iter()
+                    .map(|t| (t.0 as f64, t.2.clamp(ylo, yhi))),
                 c.stroke_width(2),
             ))
             .map_err(|e| e.to_string())?
