@@ -88,6 +88,16 @@ fn opts() -> RunOptions {
     }
 }
 
+/// Print the run's phases (the scenario takes minutes; this shows where it is).
+fn show(e: &RunEvent) {
+    match e {
+        RunEvent::Phase(p) => println!("run: {p}"),
+        RunEvent::Fault(f) => println!("run: fault: {f}"),
+        RunEvent::Uploaded { node, bytes } => println!("run: board {node:#04x}: {bytes} bytes"),
+        _ => {}
+    }
+}
+
 fn check_tracking(r: &RunReport, cluster: &Cluster) {
     println!(
         "FIGURE|demo plan on 3 QEMU boards: worst joint error|{:.2e}|rad",
@@ -122,7 +132,7 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         .expect("start the boards");
     let t = std::time::Instant::now();
     let key = host_planner::upload::dev_signing_key();
-    let report = match run::run_socketcan(VCAN, &plan, &key, &opts(), &mut |_| {}) {
+    let report = match run::run_socketcan(VCAN, &plan, &key, &opts(), &mut show) {
         Ok(r) => r,
         Err(e) => {
             cluster.dump_logs();
@@ -151,6 +161,7 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         .expect("board 0x12");
     let mut victim = Some(cluster.nodes.remove(victim));
     let report = run::run_socketcan(VCAN, &back, &key, &opts(), &mut |e| {
+        show(e);
         if let RunEvent::Progress { t_s, .. } = e
             && *t_s >= kill_at_s
             && let Some(mut node) = victim.take()
