@@ -113,8 +113,9 @@ enum Command {
         /// In-process only: the host stalls, AT,SECONDS (plan time, duration), e.g. 1.0,0.8.
         #[arg(long)]
         host_stall: Option<String>,
-        /// In-process only: probability of each bus fault (drop, duplicate, reorder, bit
-        /// flip) per frame.
+        /// Probability of each bus fault per frame: in process drop, duplicate, reorder
+        /// and bit flip on the simulated bus; with --iface drop and duplicate at the host
+        /// side (both directions).
         #[arg(long, default_value_t = 0.0)]
         fault_rate: f64,
     },
@@ -554,8 +555,8 @@ fn run_command(
         Ok(s) => s,
         Err(e) => return fail(e),
     };
-    if iface.is_some() && (kill.is_some() || host_stall.is_some() || fault_rate > 0.0) {
-        return fail("--kill, --host-stall and --fault-rate inject faults into the simulated system; they cannot be used with --iface".into());
+    if iface.is_some() && (kill.is_some() || host_stall.is_some()) {
+        return fail("--kill and --host-stall inject faults into the simulated system; they cannot be used with --iface".into());
     }
     if time_scale == 0 {
         return fail("--time-scale must be at least 1".into());
@@ -601,7 +602,14 @@ fn run_command(
         }
     };
     let result = match &iface {
-        Some(iface) => run::run_socketcan(iface, &plan, &key, &opts, &mut on_event),
+        Some(iface) => {
+            let host_faults = virtual_can::FaultConfig {
+                drop: fault_rate,
+                duplicate: fault_rate,
+                ..virtual_can::FaultConfig::uniform(1, 0.0)
+            };
+            run::run_socketcan(iface, &plan, &key, &opts, host_faults, &mut on_event)
+        }
         None => {
             let inject = run::Injection {
                 kill,

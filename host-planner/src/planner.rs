@@ -184,6 +184,9 @@ pub struct Diagnostics {
     pub global: GlobalStats,
     /// Subgoal poses (goal included).
     pub subgoals: Vec<PoseRecord>,
+    /// Fingertip centres of the initial grasp in the world frame, m (plan time 0).
+    #[serde(default)]
+    pub initial_tips_world_m: Vec<[f64; 3]>,
     /// Per segment.
     pub segments: Vec<SegmentStats>,
     /// Per interval of the plan.
@@ -376,6 +379,16 @@ pub fn plan_scene(
     let mut steps = vec![initial_step(scene, &mech, &start_state)];
     let mut segments = Vec::new();
     let mut intervals = Vec::new();
+    let initial_tips_world_m: Vec<[f64; 3]> = start_state
+        .contacts
+        .iter()
+        .map(|c| {
+            let t = start_state
+                .object_world
+                .transform_point(&mech.kin.tip_centre(&c.state));
+            [t.x, t.y, t.z]
+        })
+        .collect();
     let mut state = start_state;
     let mut energy_total = 0.0;
     let nseg = gplan.subgoals.len();
@@ -481,6 +494,7 @@ pub fn plan_scene(
             .iter()
             .map(|p| pose_record(&model_pose(p)))
             .collect(),
+        initial_tips_world_m,
         segments,
         intervals,
         energy_total,

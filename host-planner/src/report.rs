@@ -74,6 +74,9 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(80, 80, 80),
 ];
 
+/// Fraction of the data range added above the curves, where the legend goes.
+const LEGEND_HEADROOM: f64 = 0.45;
+
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
@@ -161,6 +164,7 @@ fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -186,7 +190,7 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..xmax, 0.0..yhi)
+        .build_cartesian_2d(0.0..xmax, 0.0..yhi * (1.0 + LEGEND_HEADROOM))
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
@@ -246,6 +250,7 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
@@ -272,11 +277,18 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
             .map(|i| i.tips_world_m.len())
             .max()
             .unwrap_or(0);
+        // From the initial grasp (t = 0) through every interval end.
         let tips: Vec<Vec<(f64, f64)>> = (0..k)
             .map(|c| {
-                d.intervals
-                    .iter()
-                    .filter_map(|i| i.tips_world_m.get(c).map(|p| (i.t_end_s, p[axis])))
+                d.initial_tips_world_m
+                    .get(c)
+                    .map(|p| (0.0, p[axis]))
+                    .into_iter()
+                    .chain(
+                        d.intervals
+                            .iter()
+                            .filter_map(|i| i.tips_world_m.get(c).map(|p| (i.t_end_s, p[axis]))),
+                    )
                     .collect()
             })
             .collect();
@@ -293,7 +305,8 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
             .margin(8)
             .x_label_area_size(28)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..tmax, lo..hi)
+            // Headroom above the curves for the legend.
+            .build_cartesian_2d(0.0..tmax, lo..hi + LEGEND_HEADROOM * (hi - lo))
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
@@ -319,6 +332,7 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
         }
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()

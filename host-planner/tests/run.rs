@@ -80,9 +80,12 @@ fn the_demo_plan_runs_to_the_end_in_lockstep_within_the_tracking_bounds() {
         "{}",
         r.max_fingertip_error_m()
     );
-    // Host and boards share one simulated clock: the best offset is (almost) zero,
-    // which also shows that every board started on the start tick.
-    assert!(r.clock_offset_ms.abs() <= 1.0, "{}", r.clock_offset_ms);
+    // Host and boards share one simulated clock: compared without any offset.
+    assert_eq!(r.clock_offsets_ms, [0.0; 3]);
+    // Lockstep: every board started on the common start tick.
+    for b in &r.boards {
+        assert_eq!(b.started_at_tick, Some(r.start_tick), "{b:?}");
+    }
     // The paths in the report are the compared ones: the planned column is the
     // reference, the achieved column follows it.
     let last = r.joint_path.last().expect("joint path");

@@ -1,6 +1,7 @@
 //! `host-planner run` against the firmware images: the planned demo scene executed by
 //! two ARC images and one tendon image on one SocketCAN bus, started on one sync tick;
-//! then the way back, with a board killed mid-run.
+//! then the way back, with frames dropped and duplicated at the host side and a board
+//! killed mid-run.
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
@@ -13,6 +14,7 @@ use host_planner::scene::Scene;
 use protocol::plan::{Plan, PlanStep};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::suite::{self, VCAN};
+use virtual_can::FaultConfig;
 
 /// Board clocks run this many times slower than real time: three images with their
 /// control loops share the test VM's two emulated CPUs, two levels of TCG deep.
@@ -132,7 +134,8 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         .expect("start the boards");
     let t = std::time::Instant::now();
     let key = host_planner::upload::dev_signing_key();
-    let report = match run::run_socketcan(VCAN, &plan, &key, &opts(), &mut show) {
+    let report = match run::run_socketcan(VCAN, &plan, &key, &opts(), FaultConfig::NONE, &mut show)
+    {
         Ok(r) => r,
         Err(e) => {
             cluster.dump_logs();
@@ -150,8 +153,9 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
     }
     check_tracking(&report, &cluster);
 
-    // The way back, with ARC board 2 losing power a third of the way: the host sees it
-    // fall silent, stops the others, and they report safe within the deadline.
+    // The way back, on a lossy link, with ARC board 2 losing power a third of the way:
+    // the host sees it fall silent, stops the others, and they report safe within the
+    // deadline.
     let back = reversed(&plan);
     let kill_at_s = back.header.duration_s as f64 / 3.0;
     let victim = cluster
@@ -160,7 +164,13 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         .position(|n| n.spec.node_id == 0x12)
         .expect("board 0x12");
     let mut victim = Some(cluster.nodes.remove(victim));
-    let report = run::run_socketcan(VCAN, &back, &key, &opts(), &mut |e| {
+    // And the host side loses and duplicates 1 % of the frames it sends and receives.
+    let host_faults = FaultConfig {
+        drop: 0.01,
+        duplicate: 0.01,
+        ..FaultConfig::uniform(11, 0.0)
+    };
+    let report = run::run_socketcan(VCAN, &back, &key, &opts(), host_faults, &mut |e| {
         show(e);
         if let RunEvent::Progress { t_s, .. } = e
             && *t_s >= kill_at_s

@@ -429,6 +429,79 @@ impl embedded_can::blocking::Can for VirtualCan {
     }
 }
 
+/// Fault injection around any CAN device (a SocketCAN socket, for example): frames the
+/// host sends or receives are dropped or duplicated with the configured probabilities
+/// ([`FaultConfig::drop`], [`FaultConfig::duplicate`]; the others are ignored), from a
+/// seeded generator, so the faults of a real bus can be injected at the host side.
+#[derive(Debug)]
+pub struct FaultyCan<C: embedded_can::nb::Can> {
+    inner: C,
+    faults: FaultConfig,
+    rng: ChaCha8Rng,
+    duplicate_rx: Option<C::Frame>,
+    /// Frames dropped so far (both directions).
+    pub dropped: u64,
+    /// Frames duplicated so far (both directions).
+    pub duplicated: u64,
+}
+
+impl<C: embedded_can::nb::Can> FaultyCan<C> {
+    /// `inner` with `faults`.
+    pub fn new(inner: C, faults: FaultConfig) -> Self {
+        FaultyCan {
+            inner,
+            faults,
+            rng: ChaCha8Rng::seed_from_u64(faults.seed),
+            duplicate_rx: None,
+            dropped: 0,
+            duplicated: 0,
+        }
+    }
+
+    /// The wrapped device.
+    pub fn inner_mut(&mut self) -> &mut C {
+        &mut self.inner
+    }
+}
+
+impl<C: embedded_can::nb::Can> embedded_can::nb::Can for FaultyCan<C>
+where
+    C::Frame: Clone,
+{
+    type Frame = C::Frame;
+    type Error = C::Error;
+
+    fn transmit(&mut self, frame: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+        if self.rng.random_bool(self.faults.drop) {
+            self.dropped += 1;
+            return Ok(None);
+        }
+        let out = self.inner.transmit(frame)?;
+        if self.rng.random_bool(self.faults.duplicate) && self.inner.transmit(frame).is_ok() {
+            self.duplicated += 1;
+        }
+        Ok(out)
+    }
+
+    fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+        if let Some(f) = self.duplicate_rx.take() {
+            return Ok(f);
+        }
+        loop {
+            let f = self.inner.receive()?;
+            if self.rng.random_bool(self.faults.drop) {
+                self.dropped += 1;
+                continue;
+            }
+            if self.rng.random_bool(self.faults.duplicate) {
+                self.duplicated += 1;
+                self.duplicate_rx = Some(f.clone());
+            }
+            return Ok(f);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -463,6 +536,55 @@ mod tests {
             .map(|f| f.data()[0])
             .collect();
         assert_eq!(at_a, vec![3, 4]);
+    }
+
+    #[test]
+    fn faulty_can_drops_and_duplicates_at_the_configured_rates_both_ways() {
+        let bus = VirtualBus::default();
+        let mut far = bus.attach();
+        let faults = FaultConfig {
+            drop: 0.1,
+            duplicate: 0.05,
+            ..FaultConfig::uniform(3, 0.0)
+        };
+        let mut near = FaultyCan::new(bus.attach(), faults);
+        let n = 4000u32;
+        let frame = |i: u32| VirtualFrame::new(sid(0x100), &i.to_le_bytes()).unwrap();
+        // Host to far side (read as they come: the receive queues are bounded).
+        let mut got: Vec<u32> = Vec::new();
+        for i in 0..n {
+            near.transmit(&frame(i)).unwrap();
+            got.extend(
+                std::iter::from_fn(|| far.receive().ok())
+                    .map(|f| u32::from_le_bytes(f.data().try_into().unwrap())),
+            );
+        }
+        let tx_dropped = near.dropped;
+        let tx_duplicated = near.duplicated;
+        assert_eq!(got.len() as u64, u64::from(n) - tx_dropped + tx_duplicated);
+        // Order kept; a duplicate follows its original.
+        assert!(got.windows(2).all(|w| w[0] <= w[1]));
+        // Far side to host.
+        let mut back = 0u64;
+        for i in 0..n {
+            far.transmit(&frame(i)).unwrap();
+            back += std::iter::from_fn(|| near.receive().ok()).count() as u64;
+        }
+        let rx_dropped = near.dropped - tx_dropped;
+        let rx_duplicated = near.duplicated - tx_duplicated;
+        assert_eq!(back, u64::from(n) - rx_dropped + rx_duplicated);
+        // Binomial counts within 5 standard deviations of n p.
+        let within = |k: u64, p: f64| {
+            let (m, sd) = (f64::from(n) * p, (f64::from(n) * p * (1.0 - p)).sqrt());
+            (k as f64 - m).abs() < 5.0 * sd
+        };
+        for (k, p) in [(tx_dropped, 0.1), (rx_dropped, 0.1)] {
+            assert!(within(k, p), "{k} drops");
+        }
+        // Duplicates are drawn for the frames not dropped.
+        for (k, p) in [(tx_duplicated, 0.05 * 0.9), (rx_duplicated, 0.05 * 0.9)] {
+            assert!(within(k, p), "{k} duplicates");
+        }
     }
 
     #[test]

@@ -39,7 +39,7 @@ use protocol::messages::{
 use protocol::plan::Plan;
 use protocol::{Message, MessageClass, NodeId, Sync};
 use serde::Serialize;
-use virtual_can::{FaultConfig, VirtualBus};
+use virtual_can::{FaultConfig, FaultyCan, VirtualBus};
 
 pub use report::{BoardRun, PathSample, RunReport, Tracking, planned_tip_m, write_report};
 
@@ -73,6 +73,10 @@ pub struct RunOptions {
     /// Longest wait for every board to be heard on the bus before anything starts, us
     /// (heartbeats come every 100 ms).
     pub discovery_timeout_us: u64,
+    /// Telemetry is stamped with its arrival time at the host: per board, the constant
+    /// offset within +-this that fits the plan best is taken out before comparing, us
+    /// (0: none; in process the arrival time is the sample time).
+    pub max_clock_offset_us: u64,
 }
 
 impl Default for RunOptions {
@@ -87,6 +91,7 @@ impl Default for RunOptions {
             operator_stop_at_s: None,
             finish_margin_us: 1_000_000,
             discovery_timeout_us: 1_000_000,
+            max_clock_offset_us: 20_000,
         }
     }
 }
@@ -812,6 +817,11 @@ pub fn run_in_process(
         }
         on_event(e);
     };
+    // One simulated clock for host and boards: telemetry arrives when it was taken.
+    let opts = RunOptions {
+        max_clock_offset_us: 0,
+        ..*opts
+    };
     execute(
         &mut host,
         &mut clock,
@@ -819,7 +829,7 @@ pub fn run_in_process(
         plan,
         &bytes,
         key,
-        opts,
+        &opts,
         &mut events,
     )
 }
@@ -840,12 +850,15 @@ impl Clock for SharedClock<'_> {
     }
 }
 
-/// Run `plan` on the boards on SocketCAN interface `iface`.
+/// Run `plan` on the boards on SocketCAN interface `iface`; `host_faults` drops and
+/// duplicates frames at the host side (both directions; [`FaultConfig::NONE`] for a
+/// plain run).
 pub fn run_socketcan(
     iface: &str,
     plan: &Plan,
     key: &SigningKey,
     opts: &RunOptions,
+    host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
     use socketcan::{CanSocket, Socket};
@@ -860,7 +873,7 @@ pub fn run_socketcan(
     };
     let sock = CanSocket::open(iface).map_err(open)?;
     sock.set_nonblocking(true).map_err(open)?;
-    let mut host = HostLink::new(sock);
+    let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
     let mut clock = SystemClock::default();
     let mut idle = |_| std::thread::sleep(std::time::Duration::from_micros(100));
     execute(

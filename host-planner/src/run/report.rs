@@ -27,6 +27,9 @@ pub struct BoardRun {
     pub upload_retries: u32,
     /// Execution states reported, in order (repeats collapsed).
     pub exec_states: Vec<String>,
+    /// Sync tick of its first `Running` report (the common start tick when it started
+    /// in lockstep).
+    pub started_at_tick: Option<u32>,
     /// Heartbeats received.
     pub heartbeats: usize,
     /// Faults reported at any time.
@@ -80,8 +83,9 @@ pub struct RunReport {
     pub joints: Vec<Tracking>,
     /// Fingertip centres (palm frame), m.
     pub fingertips: Vec<Tracking>,
-    /// Host/board clock offset used for the comparison, ms.
-    pub clock_offset_ms: f64,
+    /// Host/board clock offsets used for the comparison, ms: ARC board 1, ARC board
+    /// 2, tendon controller.
+    pub clock_offsets_ms: [f64; 3],
     /// Smallest and largest tendon tension reported, N.
     pub tension_range_n: Option<(f64, f64)>,
     /// Tendon tension reports.
@@ -132,13 +136,15 @@ impl RunReport {
         }
         let _ = writeln!(
             s,
-            "Plan {:.2} s, start tick {}, run {:.2} s, {} frames, bus load {:.1} % at 1 Mbit/s, clock offset {:.1} ms.\n",
+            "Plan {:.2} s, start tick {}, run {:.2} s, {} frames, bus load {:.1} % at 1 Mbit/s, clock offsets (ARC 1, ARC 2, hand) {:.1} / {:.1} / {:.1} ms.\n",
             self.plan_duration_s,
             self.start_tick,
             self.duration_s,
             self.bus_frames,
             self.bus_load_percent,
-            self.clock_offset_ms
+            self.clock_offsets_ms[0],
+            self.clock_offsets_ms[1],
+            self.clock_offsets_ms[2]
         );
         let _ = writeln!(
             s,
@@ -325,40 +331,43 @@ pub(super) fn analyse(
         let k = ((t * 1000.0).round().max(0.0) as usize).min(reference.len() - 1);
         reference[k][j]
     };
-    // One constant host/board offset (the host knows plan time from when it sent the
-    // start tick, the boards from when it arrived; reports arrive a little after they
-    // were taken): the best within +-20 ms, in 0.5 ms steps, from the joints if any.
-    let joint_errors = |off: f64| -> Vec<f64> {
-        axis.iter()
-            .map(|&(t, j, q)| (q - ref_at(t - off, j)).abs())
-            .collect()
+    // One constant host/board offset per board (the host knows plan time from when it
+    // sent the start tick, each board from when the tick arrived there; its reports
+    // arrive a little after they were taken): the best within +-`max_clock_offset_us`,
+    // in 0.5 ms steps.
+    let joint_error = |off: f64, &(t, j, q): &(f64, usize, f64)| (q - ref_at(t - off, j)).abs();
+    let tip_error = |off: f64, (t, f, p): &(f64, usize, [f64; 3])| {
+        let q = planned_tip_m(plan, *f, t - off);
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
     };
-    let tip_errors = |off: f64| -> Vec<f64> {
-        tips.iter()
-            .map(|(t, f, p)| {
-                let q = planned_tip_m(plan, *f, t - off);
-                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-            })
-            .collect()
-    };
+    let steps = (opts.max_clock_offset_us / 500) as i32;
     let best = |err: &dyn Fn(f64) -> Vec<f64>| -> f64 {
-        (-40..=40)
+        (-steps..=steps)
             .map(|k| f64::from(k) * 0.5e-3)
             .min_by(|a, b| rms_max(&err(*a)).0.total_cmp(&rms_max(&err(*b)).0))
             .unwrap_or(0.0)
     };
-    let off_joints = if axis.is_empty() {
-        0.0
-    } else {
-        best(&joint_errors)
-    };
+    // Joints 0-3 are board 0x11's, 4-5 board 0x12's.
+    let board_of_joint = |j: usize| usize::from(j >= 4);
+    let off_arm: [f64; 2] = core::array::from_fn(|b| {
+        let mine: Vec<_> = axis.iter().filter(|s| board_of_joint(s.1) == b).collect();
+        if mine.is_empty() {
+            0.0
+        } else {
+            best(&|off| mine.iter().map(|s| joint_error(off, s)).collect())
+        }
+    });
     let off_tips = if tips.is_empty() {
         0.0
     } else {
-        best(&tip_errors)
+        best(&|off| tips.iter().map(|s| tip_error(off, s)).collect())
     };
-    let je = joint_errors(off_joints);
-    let te = tip_errors(off_tips);
+    let off_joint = |j: usize| off_arm[board_of_joint(j)];
+    let je: Vec<f64> = axis
+        .iter()
+        .map(|s| joint_error(off_joint(s.1), s))
+        .collect();
+    let te: Vec<f64> = tips.iter().map(|s| tip_error(off_tips, s)).collect();
     let joints = (0..6)
         .filter_map(|j| {
             let e: Vec<f64> = axis
@@ -405,7 +414,7 @@ pub(super) fn analyse(
     let (mut ia, mut it) = (0, 0);
     let mut t = 0.0;
     while t <= end_s + 1e-9 {
-        while ia < axis.len() && axis[ia].0 - off_joints <= t {
+        while ia < axis.len() && axis[ia].0 - off_joint(axis[ia].1) <= t {
             last_q[axis[ia].1] = axis[ia].2;
             ia += 1;
         }
@@ -437,12 +446,18 @@ pub(super) fn analyse(
             let mut faults = Faults::NONE;
             let mut heartbeats = 0;
             let (mut overruns, mut max_exec_us) = (0, 0);
+            let mut started_at_tick = None;
             for r in mine() {
                 match r.message() {
                     // After a completed run the host disables the drives: what the
                     // players report then is not part of the run.
                     Ok(Message::ExecStatus(_)) if concluded_us.is_some_and(|t| r.at_us > t) => {}
                     Ok(Message::ExecStatus(st)) => {
+                        if st.state == protocol::messages::ExecState::Running
+                            && started_at_tick.is_none()
+                        {
+                            started_at_tick = Some(st.tick);
+                        }
                         let name = format!("{:?}", st.state);
                         if exec_states.last() != Some(&name) {
                             exec_states.push(name);
@@ -471,6 +486,7 @@ pub(super) fn analyse(
                     .find(|u| u.node == id)
                     .map_or(0, |u| u.retries),
                 exec_states,
+                started_at_tick,
                 heartbeats,
                 faults_seen: fault_names(faults),
                 lost: lost == Some(id),
@@ -493,7 +509,7 @@ pub(super) fn analyse(
         boards,
         joints,
         fingertips,
-        clock_offset_ms: off_joints * 1e3,
+        clock_offsets_ms: [off_arm[0] * 1e3, off_arm[1] * 1e3, off_tips * 1e3],
         tension_range_n,
         tension_samples: tensions.len(),
         bus_frames: 0,
@@ -515,4 +531,98 @@ pub fn write_report(report: &RunReport, dir: &Path) -> std::io::Result<()> {
         std::fs::rename(&tmp, dir.join(name))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::plan::{PlanStep, Pose};
+    use protocol::{MessageClass, NodeId};
+
+    /// Joint 1 sweeps 0.6 rad in 1 s (steps every 50 ms), everything else at rest.
+    fn sweep_plan() -> Plan {
+        Plan::new(
+            (0..=20)
+                .map(|i| {
+                    let t = i as f32 * 0.05;
+                    let mut arm = [0.0, -0.5, 0.5, 0.0, 0.3, 0.0];
+                    arm[0] = 0.3 * (1.0 - (std::f32::consts::PI * t).cos());
+                    PlanStep {
+                        t_s: t,
+                        object_pose_world: Pose::IDENTITY,
+                        sliding_finger: protocol::plan::NO_SLIDING_FINGER,
+                        fingertip_palm_m: [[0.05, 0.0, 0.1]; 3],
+                        finger_joints_rad: [[0.0, 0.5, 0.6]; 3],
+                        arm_joints_rad: arm,
+                    }
+                })
+                .collect(),
+        )
+    }
+
+    fn axis_report(at_us: u64, axis: u8, q_rad: f64) -> Received {
+        let m = Message::Telemetry(Telemetry::Axis {
+            axis,
+            position_urad: (q_rad * 1e6).round() as i32,
+            velocity_urad_s: 0,
+            current_ma: 0,
+        });
+        let mut buf = [0u8; 32];
+        Received {
+            node: NodeId::new(0x11).unwrap(),
+            class: MessageClass::Telemetry,
+            bytes: m.encode(&mut buf).unwrap().to_vec(),
+            at_us,
+        }
+    }
+
+    /// Telemetry that is exactly the boards' reference, arriving 6 ms after it was
+    /// taken: the fit finds the 6 ms and the errors vanish (to the telemetry's 1 urad
+    /// quantisation); without the fit the lag shows as error of the joint's speed x
+    /// 6 ms.
+    #[test]
+    fn the_clock_offset_fit_recovers_a_constant_telemetry_delay() {
+        let plan = sweep_plan();
+        let bytes = plan.encode().unwrap();
+        let reference = arm_reference(&plan, &bytes);
+        let t0_us = 1_000_000;
+        let delay_us = 6_000;
+        let log: Vec<Received> = (0..1000)
+            .step_by(5)
+            .map(|ms| axis_report(t0_us + ms * 1000 + delay_us, 0, reference[ms as usize][0]))
+            .collect();
+        let analyse_with = |max_offset_us| {
+            let opts = RunOptions {
+                max_clock_offset_us: max_offset_us,
+                ..RunOptions::default()
+            };
+            analyse(
+                &plan,
+                &log,
+                &[],
+                None,
+                Some(t0_us),
+                &opts,
+                Outcome::Completed,
+                0,
+                &BTreeMap::new(),
+                &[],
+            )
+        };
+        let fitted = analyse_with(20_000);
+        assert!(
+            (fitted.clock_offsets_ms[0] - 6.0).abs() < 1e-9,
+            "{:?}",
+            fitted.clock_offsets_ms
+        );
+        assert!(fitted.joints[0].max < 2e-6, "{:?}", fitted.joints);
+        // Peak speed 0.3 pi rad/s: about 5.7e-3 rad in 6 ms.
+        let raw = analyse_with(0);
+        assert_eq!(raw.clock_offsets_ms[0], 0.0);
+        assert!(
+            raw.joints[0].max > 4e-3 && raw.joints[0].max < 6e-3,
+            "{:?}",
+            raw.joints
+        );
+    }
 }
