@@ -60,6 +60,7 @@ fn stopped(r: &RunReport) -> (&RunFault, f64, bool) {
 fn the_demo_plan_runs_to_the_end_in_lockstep_within_the_tracking_bounds() {
     let (r, events) = run_with(&RunOptions::default(), &Injection::default());
     assert_eq!(r.outcome, Outcome::Completed);
+    assert!(r.not_at_rest.is_empty(), "{:?}", r.not_at_rest);
     for b in &r.boards {
         assert_eq!(&b.exec_states[..3], ["Armed", "Running", "Done"], "{b:?}");
         assert!(b.faults_seen.is_empty(), "{b:?}");

@@ -174,6 +174,7 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
     for b in &report.boards {
         assert_eq!(&b.exec_states[..3], ["Armed", "Running", "Done"], "{b:?}");
     }
+    assert!(report.not_at_rest.is_empty(), "{:?}", report.not_at_rest);
     check_tracking(&report, &cluster);
 
     // The way back, on a lossy link, with ARC board 2 losing power a third of the way:

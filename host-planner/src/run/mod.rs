@@ -357,6 +357,27 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
         Ok(false)
     }
 
+    /// Drives disabled and pre-operational, seen in a heartbeat (commands resent when
+    /// lost, up to 5 times); false if the board never showed it.
+    fn rest(&mut self, node: NodeId) -> Result<bool, RunError> {
+        for _ in 0..5 {
+            let from = self.log.len();
+            self.send(node, &Message::Nmt(NmtCommand::DisableDrives))?;
+            self.send(node, &Message::Nmt(NmtCommand::EnterPreOperational))?;
+            let at_rest = self.run_until(300_000, from, |log| {
+                log.iter().any(|r| {
+                    r.node == node
+                        && matches!(r.message(), Ok(Message::Heartbeat(h))
+                            if h.state == NodeState::PreOperational && h.drive != DriveState::Enabled)
+                })
+            })?;
+            if at_rest {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
     /// Read a u32 parameter (resent once per 200 ms, up to 5 times).
     fn read_u32(&mut self, node: NodeId, id: ParamId) -> Result<Option<u32>, RunError> {
         for _ in 0..5 {
@@ -681,6 +702,7 @@ pub fn execute<C: embedded_can::nb::Can>(
     let mut safe_after = BTreeMap::new();
     let mut all_safe = true;
     let mut completed_at_us = None;
+    let mut not_at_rest = Vec::new();
     let stop_us = s.now_us;
     if let Some(f) = &fault {
         on_event(&RunEvent::Fault(f.clone()));
@@ -695,13 +717,13 @@ pub fn execute<C: embedded_can::nb::Can>(
         });
     } else {
         completed_at_us = Some(s.now_us);
-        // Leave the system at rest: drives off, configuration state.
+        // Leave the system at rest: drives off, configuration state (each board's
+        // heartbeat shows it; commands resent when lost).
         for &n in &nodes {
-            s.send(n, &Message::Nmt(NmtCommand::DisableDrives))?;
-            s.send(n, &Message::Nmt(NmtCommand::EnterPreOperational))?;
+            if !s.rest(n)? {
+                not_at_rest.push(n.raw());
+            }
         }
-        let from = s.log.len();
-        s.run_until(50_000, from, |_| false)?;
     }
     let outcome = match fault {
         None => Outcome::Completed,
@@ -731,6 +753,7 @@ pub fn execute<C: embedded_can::nb::Can>(
         &uploads,
     );
     report.duration_s = run_s;
+    report.not_at_rest = not_at_rest;
     report.bus_frames = frames;
     report.bus_load_percent = if run_s > 0.0 {
         bits as f64 / (run_s * 1e6) * 100.0

@@ -96,6 +96,8 @@ pub struct RunReport {
     pub bus_load_percent: f64,
     /// Run duration, s (board time).
     pub duration_s: f64,
+    /// Boards that never showed drives off and pre-operational after a completed run.
+    pub not_at_rest: Vec<u8>,
     /// Joint paths: (plan time, planned 6 joints, achieved 6 joints), 10 ms apart.
     pub joint_path: Vec<PathSample>,
     /// Fingertip paths: (plan time, planned 9 coordinates, achieved 9), m.
@@ -120,6 +122,13 @@ impl RunReport {
         match &self.outcome {
             Outcome::Completed => {
                 let _ = writeln!(s, "Outcome: **completed** (every board reported done).\n");
+                if !self.not_at_rest.is_empty() {
+                    let _ = writeln!(
+                        s,
+                        "**Warning**: boards {:02x?} did not confirm drives off and pre-operational after the run.\n",
+                        self.not_at_rest
+                    );
+                }
             }
             Outcome::Stopped {
                 fault,
@@ -515,6 +524,7 @@ pub(super) fn analyse(
         bus_frames: 0,
         bus_load_percent: 0.0,
         duration_s: 0.0,
+        not_at_rest: Vec::new(),
         joint_path,
         fingertip_path,
     }
