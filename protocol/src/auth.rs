@@ -188,27 +188,71 @@ pub fn open<'a>(
     content: &'a [u8],
 ) -> Result<Opened<'a>, NackReason> {
     let (payload, trailer) = split(content).ok_or(NackReason::Unsigned)?;
-    if trailer.key_id != key.key_id() {
-        return Err(NackReason::BadSignature);
+    let mut verifier = StreamVerifier::new(key, trailer)?;
+    verifier.absorb(payload);
+    let counter = verifier.finish(target, node, last_counter)?;
+    Ok(Opened { payload, counter })
+}
+
+/// Incremental verification of a signed upload whose payload is not in one slice
+/// (a firmware image read back from flash block by block): parse the trailer with
+/// [`split`] or [`parse_trailer`], feed the payload in order with
+/// [`absorb`](Self::absorb), then [`finish`](Self::finish). Same checks and order
+/// as [`open`].
+pub struct StreamVerifier {
+    state: ed25519_compact::VerifyingState,
+    trailer: Trailer,
+}
+
+impl core::fmt::Debug for StreamVerifier {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("StreamVerifier")
+            .field("trailer", &self.trailer)
+            .finish_non_exhaustive()
     }
-    let signature = ed25519_compact::Signature::new(trailer.signature);
-    let mut state = ed25519_compact::PublicKey::new(key.0)
-        .verify_incremental(&signature)
-        .map_err(|_| NackReason::BadSignature)?;
-    state.absorb(SIGNATURE_DOMAIN);
-    state.absorb(trailer.header_bytes());
-    state.absorb(payload);
-    state.verify().map_err(|_| NackReason::BadSignature)?;
-    if trailer.target != target_code(target)
-        || trailer.node != node.raw()
-        || trailer.counter <= last_counter
-    {
-        return Err(NackReason::Replayed);
+}
+
+impl StreamVerifier {
+    /// Start verifying content carrying `trailer` with `key`: refuses a foreign key
+    /// id or a malformed signature ([`NackReason::BadSignature`]).
+    pub fn new(key: &PublicKey, trailer: Trailer) -> Result<Self, NackReason> {
+        if trailer.key_id != key.key_id() {
+            return Err(NackReason::BadSignature);
+        }
+        let signature = ed25519_compact::Signature::new(trailer.signature);
+        let mut state = ed25519_compact::PublicKey::new(key.0)
+            .verify_incremental(&signature)
+            .map_err(|_| NackReason::BadSignature)?;
+        state.absorb(SIGNATURE_DOMAIN);
+        state.absorb(trailer.header_bytes());
+        Ok(StreamVerifier { state, trailer })
     }
-    Ok(Opened {
-        payload,
-        counter: trailer.counter,
-    })
+
+    /// Feed the next payload bytes.
+    pub fn absorb(&mut self, payload_part: &[u8]) {
+        self.state.absorb(payload_part);
+    }
+
+    /// Check the signature over everything absorbed, then target, node and counter;
+    /// returns the accepted counter.
+    pub fn finish(
+        self,
+        target: BulkTarget,
+        node: NodeId,
+        last_counter: u32,
+    ) -> Result<u32, NackReason> {
+        self.state.verify().map_err(|_| NackReason::BadSignature)?;
+        let t = self.trailer;
+        if t.target != target_code(target) || t.node != node.raw() || t.counter <= last_counter {
+            return Err(NackReason::Replayed);
+        }
+        Ok(t.counter)
+    }
+}
+
+/// Parse a trailer from exactly [`TRAILER_LEN`] bytes; `None` without the magic.
+pub fn parse_trailer(bytes: &[u8; TRAILER_LEN]) -> Option<Trailer> {
+    split(bytes).map(|(_, t)| t)
 }
 
 /// Signing a content failed (host side).

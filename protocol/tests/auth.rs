@@ -6,8 +6,8 @@ use ed25519_dalek::{Signer, Verifier};
 use proptest::prelude::*;
 use protocol::NodeId;
 use protocol::auth::{
-    DEV_PUBLIC_KEY, DEV_SIGNING_SEED, PublicKey, SealError, SigningKey, TRAILER_LEN, open, seal,
-    signed_message, split,
+    DEV_PUBLIC_KEY, DEV_SIGNING_SEED, PublicKey, SealError, SigningKey, StreamVerifier,
+    TRAILER_LEN, open, seal, signed_message, split,
 };
 use protocol::messages::{BulkTarget, NackReason};
 
@@ -236,5 +236,42 @@ proptest! {
         }
         prop_assert_ne!(&m, &sealed);
         prop_assert!(open(&DEV_PUBLIC_KEY, BulkTarget::Plan, n, counter - 1, &m).is_err());
+    }
+
+    /// Streaming verification in arbitrary pieces gives the same verdict as `open`
+    /// on the whole content, for a genuine seal and for one with a flipped payload
+    /// byte, and a seal dalek made over the same message streams through as valid.
+    #[test]
+    fn streaming_verification_agrees_with_open(
+        payload in proptest::collection::vec(any::<u8>(), 1..400),
+        piece in 1usize..64,
+        flip_at in any::<prop::sample::Index>(),
+    ) {
+        let n = node(0x21);
+        let sealed = seal(&SigningKey::dev(), BulkTarget::Firmware, n, 5, &payload).unwrap();
+        let mut damaged = sealed.clone();
+        damaged[flip_at.index(payload.len())] ^= 0x40;
+        for content in [&sealed, &damaged] {
+            let whole = open(&DEV_PUBLIC_KEY, BulkTarget::Firmware, n, 4, content).map(|o| o.counter);
+            let (body, trailer) = split(content).unwrap();
+            let mut v = StreamVerifier::new(&DEV_PUBLIC_KEY, trailer).unwrap();
+            for part in body.chunks(piece) {
+                v.absorb(part);
+            }
+            prop_assert_eq!(v.finish(BulkTarget::Firmware, n, 4), whole);
+        }
+        prop_assert_eq!(
+            open(&DEV_PUBLIC_KEY, BulkTarget::Firmware, n, 4, &damaged),
+            Err(NackReason::BadSignature)
+        );
+        let dalek = ed25519_dalek::SigningKey::from_bytes(&DEV_SIGNING_SEED);
+        let (_, trailer) = split(&sealed).unwrap();
+        let dalek_sig = dalek.sign(&signed_message(&trailer.header_bytes(), &payload));
+        let mut v = StreamVerifier::new(&DEV_PUBLIC_KEY, protocol::auth::Trailer {
+            signature: dalek_sig.to_bytes(),
+            ..trailer
+        }).unwrap();
+        v.absorb(&payload);
+        prop_assert_eq!(v.finish(BulkTarget::Firmware, n, 4), Ok(5));
     }
 }

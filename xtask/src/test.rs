@@ -19,10 +19,11 @@ pub const PACKAGES: [&str; 6] = [
 ];
 
 /// Crates whose `--no-default-features` build proves they are no_std.
-pub const NO_STD_CRATES: [&str; 5] = [
+pub const NO_STD_CRATES: [&str; 6] = [
     "protocol",
     "robot-model",
     "node-shell",
+    "bootloader",
     "firmware-arc",
     "firmware-tendon",
 ];
