@@ -27,6 +27,13 @@
 //! nothing is verified: a plain plan is accepted as before, and a sealed one has its
 //! trailer stripped unchecked (so the same host can talk to both kinds of boards).
 //!
+//! ## Firmware uploads
+//! Bulk requests for target `Firmware` (a `Begin` naming it, `Activate`, and the
+//! chunks, commit and abort of a firmware transfer) go to
+//! [`Application::on_firmware_request`]; plan transfers stay with the shell. A
+//! board with a bootloader answers them from `bootloader::FirmwareReceiver`; the
+//! default refuses them with `BadTarget`, as before.
+//!
 //! ## Host liveness
 //! The host sends `Sync` periodically. While the node is operational or its drives
 //! are enabled, no frame from the host for `host_timeout_ms` latches
@@ -120,6 +127,15 @@ pub trait Application {
     fn on_plan_committed(&mut self, plan: &[u8]);
     /// Faults the application detects on its own (latched by the shell).
     fn faults(&self) -> Faults;
+    /// A firmware upload request: `Begin` with target `Firmware`, `Activate`, and
+    /// `Chunk`/`Commit`/`Abort` while a firmware transfer is the open one. Return
+    /// the response (a board with a bootloader feeds it to
+    /// `bootloader::FirmwareReceiver`); `None`, the default, answers `BadTarget`.
+    /// The shell's state checks (no uploads while executing or stopped) come first.
+    fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
+        let _ = request;
+        None
+    }
     /// Called on every [`Node::poll`] after the received frames were handled: run
     /// what is due (control, plan player) and queue telemetry in `ctx`.
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
@@ -226,6 +242,8 @@ pub struct Node<'s, A: Application, F: Frame> {
     plan: BulkReceiver<'s>,
     /// Last upload counter accepted for plans.
     plan_upload_counter: u32,
+    /// The open bulk transfer is a firmware one (routed to the application).
+    firmware_transfer: bool,
     bulk_rx: Reassembler<BULK_RX_BUF>,
     param_rx: Reassembler<64>,
     setpoint_rx: Reassembler<64>,
@@ -291,6 +309,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 plan_validator,
             ),
             plan_upload_counter: 0,
+            firmware_transfer: false,
             bulk_rx,
             param_rx: Reassembler::new(),
             setpoint_rx: Reassembler::new(),
@@ -710,6 +729,25 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 next_offset: 0,
             };
         }
+        let to_firmware = match req {
+            BulkRequest::Begin { target, .. } => {
+                self.firmware_transfer = *target == BulkTarget::Firmware;
+                self.firmware_transfer
+            }
+            BulkRequest::Activate => true,
+            _ => self.firmware_transfer,
+        };
+        if to_firmware {
+            let response = self
+                .app
+                .on_firmware_request(req)
+                .unwrap_or(BulkResponse::Nack {
+                    reason: NackReason::BadTarget,
+                    next_offset: 0,
+                });
+            self.count_refusal(&response);
+            return response;
+        }
         let key = self.config.upload_key;
         let node = self.config.node_id;
         let last = self.plan_upload_counter;
@@ -732,18 +770,22 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                     self.app.on_plan_committed(plan);
                 }
             }
-            BulkResponse::Nack { reason, .. } => {
-                self.stats.uploads_refused += 1;
-                if matches!(
-                    reason,
-                    NackReason::Unsigned | NackReason::BadSignature | NackReason::Replayed
-                ) {
-                    self.stats.uploads_unauthenticated += 1;
-                }
-            }
+            BulkResponse::Nack { .. } => self.count_refusal(&response),
             _ => {}
         }
         response
+    }
+
+    fn count_refusal(&mut self, response: &BulkResponse) {
+        if let BulkResponse::Nack { reason, .. } = response {
+            self.stats.uploads_refused += 1;
+            if matches!(
+                reason,
+                NackReason::Unsigned | NackReason::BadSignature | NackReason::Replayed
+            ) {
+                self.stats.uploads_unauthenticated += 1;
+            }
+        }
     }
 
     /// Raise an emergency stop on the bus (from the node) and go safe.

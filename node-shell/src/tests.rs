@@ -232,3 +232,93 @@ proptest! {
         prop_assert_eq!(node.upload_counter(), 1);
     }
 }
+
+/// An application that takes firmware requests and records what it saw.
+#[derive(Default)]
+struct FirmwareApp {
+    shell: ShellOnly,
+    seen: Vec<String>,
+}
+
+impl Application for FirmwareApp {
+    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
+        self.shell.read_param(id)
+    }
+    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
+        self.shell.write_param(id, v, s)
+    }
+    fn enter_safe_state(&mut self, f: Faults) {
+        self.shell.enter_safe_state(f)
+    }
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        self.shell.enable_drives()
+    }
+    fn on_setpoint(&mut self, sp: &Setpoint) {
+        self.shell.on_setpoint(sp)
+    }
+    fn on_exec(&mut self, c: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+        self.shell.on_exec(c, plan)
+    }
+    fn on_plan_committed(&mut self, plan: &[u8]) {
+        self.shell.on_plan_committed(plan)
+    }
+    fn faults(&self) -> Faults {
+        Faults::NONE
+    }
+    fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
+        self.seen
+            .push(format!("{request:?}").chars().take(5).collect());
+        Some(BulkResponse::Ack {
+            stage: BulkStage::Begun,
+            next_offset: 0,
+        })
+    }
+}
+
+#[test]
+fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
+    // The default application refuses firmware as before.
+    let mut plain = node(None);
+    let begin_fw = BulkRequest::Begin {
+        target: BulkTarget::Firmware,
+        total_len: 4,
+        crc32: 0,
+    };
+    assert_eq!(
+        nack_reason(plain.on_bulk(&begin_fw)),
+        Some(NackReason::BadTarget)
+    );
+    assert_eq!(
+        nack_reason(plain.on_bulk(&BulkRequest::Activate)),
+        Some(NackReason::BadTarget)
+    );
+    let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let b: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let config = NodeConfig::new(N, NodeKind::ArcAxes);
+    let mut n: Node<'static, FirmwareApp, VirtualFrame> =
+        Node::new(config, FirmwareApp::default(), a, b);
+    let chunk = BulkRequest::Chunk {
+        offset: 0,
+        data: &[1, 2, 3, 4],
+    };
+    for req in [begin_fw, chunk, BulkRequest::Commit, BulkRequest::Activate] {
+        assert_eq!(nack_reason(n.on_bulk(&req)), None);
+    }
+    assert_eq!(n.app().seen, ["Begin", "Chunk", "Commi", "Activ"]);
+    // A plan transfer afterwards is the shell's: the application sees none of it.
+    let plan = plan_bytes(3, 0.5);
+    let begin_plan = BulkRequest::Begin {
+        target: BulkTarget::Plan,
+        total_len: plan.len() as u32,
+        crc32: protocol::crc::crc32(&plan),
+    };
+    assert_eq!(nack_reason(n.on_bulk(&begin_plan)), None);
+    let chunk = BulkRequest::Chunk {
+        offset: 0,
+        data: &plan,
+    };
+    assert_eq!(nack_reason(n.on_bulk(&chunk)), None);
+    assert_eq!(nack_reason(n.on_bulk(&BulkRequest::Commit)), None);
+    assert_eq!(n.plan(), Some(&plan[..]));
+    assert_eq!(n.app().seen.len(), 4);
+}
