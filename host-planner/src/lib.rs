@@ -9,6 +9,7 @@
 pub mod collision;
 pub mod contact;
 pub mod demo;
+pub mod flash;
 pub mod forces;
 pub mod global;
 pub mod kin;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use host_planner::demo::{self, DemoOptions};
 use host_planner::kin::{self, KinModel};
-use host_planner::{trace, upload};
+use host_planner::{flash, trace, upload};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser, Debug)]
@@ -117,6 +117,30 @@ enum Command {
         /// flip) per frame.
         #[arg(long, default_value_t = 0.0)]
         fault_rate: f64,
+    },
+    /// Update a board's firmware over CAN: seal the image for the board, upload it
+    /// into the inactive slot, activate, wait for the board to boot the new version
+    /// and watch for a rollback.
+    Flash {
+        /// SocketCAN interface; without it, a simulated bootloader board on the
+        /// in-process bus with a file-backed flash in a temporary directory.
+        #[arg(long)]
+        iface: Option<String>,
+        /// The board's node id (decimal or 0x hex).
+        #[arg(long, value_parser = parse_node)]
+        node: protocol::NodeId,
+        /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Without it the
+        /// public development key (never for production) signs.
+        #[arg(long)]
+        key: Option<std::path::PathBuf>,
+        /// IMAGE is a raw binary: put an image info with this version (X.Y.Z) in front.
+        #[arg(long)]
+        wrap: Option<String>,
+        /// How long to watch for a rollback after the new image booted, ms.
+        #[arg(long, default_value_t = 3000)]
+        health_window_ms: u64,
+        /// The firmware image (starting with its VFW1 image info, unless --wrap).
+        image: std::path::PathBuf,
     },
     /// Decode a `candump -L` log file into readable protocol messages.
     Decode {
@@ -238,6 +262,83 @@ fn progress_bar() -> Option<ProgressBar> {
         );
         bar
     })
+}
+
+fn parse_node(text: &str) -> Result<protocol::NodeId, String> {
+    let value = match text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) {
+        Some(hex) => u8::from_str_radix(hex, 16),
+        None => text.parse::<u8>(),
+    }
+    .map_err(|e| format!("{text}: {e}"))?;
+    protocol::NodeId::new(value)
+        .filter(|n| !n.is_broadcast())
+        .ok_or_else(|| format!("{text}: node ids are 1..=127"))
+}
+
+fn run_flash(
+    iface: Option<String>,
+    node: protocol::NodeId,
+    key: Option<std::path::PathBuf>,
+    wrap: Option<String>,
+    health_window_ms: u64,
+    image: std::path::PathBuf,
+) -> Result<flash::FlashReport, String> {
+    let wrap = match &wrap {
+        Some(text) => {
+            Some(flash::parse_version(text).ok_or(format!("--wrap {text}: expected X.Y.Z"))?)
+        }
+        None => None,
+    };
+    let image = flash::read_image(&image, wrap).map_err(|e| e.to_string())?;
+    let key = match &key {
+        Some(path) => upload::load_signing_key(path).map_err(|e| e.to_string())?,
+        None => {
+            eprintln!(
+                "host-planner flash: signing with the development key (public, never for production); use --key FILE"
+            );
+            upload::dev_signing_key()
+        }
+    };
+    let bar = progress_bar();
+    let progress = |done: usize, total: usize| {
+        if let Some(bar) = &bar {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(format!("board {:#04x}", node.raw()));
+        }
+    };
+    let job = flash::FlashJob {
+        node,
+        image: &image,
+        key: &key,
+        health_window_us: health_window_ms * 1000,
+    };
+    let result = match &iface {
+        Some(iface) => flash::flash_socketcan(iface, job, progress),
+        None => {
+            let dir =
+                std::env::temp_dir().join(format!("host-planner-flash-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            eprintln!(
+                "host-planner flash: simulated board {:#04x} (factory image {}.{}.{}), flash file in {}",
+                node.raw(),
+                flash::SIM_FACTORY_VERSION[0],
+                flash::SIM_FACTORY_VERSION[1],
+                flash::SIM_FACTORY_VERSION[2],
+                dir.display()
+            );
+            let r = flash::SimBench::new(node, &dir, image.len().max(4096)).and_then(|mut b| {
+                b.health_window_us = job.health_window_us;
+                b.flash(&image, &key, progress)
+            });
+            let _ = std::fs::remove_dir_all(&dir);
+            r
+        }
+    };
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    result.map_err(|e| e.to_string())
 }
 
 fn main() -> ExitCode {
@@ -402,6 +503,33 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Flash {
+            iface,
+            node,
+            key,
+            wrap,
+            health_window_ms,
+            image,
+        } => match run_flash(iface, node, key, wrap, health_window_ms, image) {
+            Ok(r) => {
+                println!(
+                    "board {:#04x}: {} bytes sealed with counter {}, booted version {}.{}.{} and stayed up through the health window, {} retries, {:.2} s",
+                    r.node,
+                    r.bytes,
+                    r.counter,
+                    r.version[0],
+                    r.version[1],
+                    r.version[2],
+                    r.retries,
+                    r.seconds
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("host-planner flash: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Decode { log } => {
             let file = match std::fs::File::open(&log) {
                 Ok(f) => f,

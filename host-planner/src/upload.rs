@@ -153,7 +153,8 @@ pub fn read_plan(path: &Path) -> Result<(Plan, Vec<u8>), UploadError> {
     Ok((plan, bytes))
 }
 
-fn read_u32_param<C: embedded_can::nb::Can>(
+/// Read a u32 parameter of `node`, resending the request when no answer comes.
+pub(crate) fn read_u32_param<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     node: NodeId,
     id: ParamId,
