@@ -13,6 +13,11 @@ const READ_BLOCK: usize = 256;
 /// Largest write granularity supported (the records are 32 bytes).
 const MAX_WRITE: usize = RECORD_LEN;
 
+/// Whether sequence `a` is after `b` (serial number arithmetic: survives the wrap).
+fn newer(a: u32, b: u32) -> bool {
+    (a.wrapping_sub(b) as i32) > 0
+}
+
 /// What the manager checks images against.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Config {
@@ -187,7 +192,7 @@ impl<F: NorFlash> SlotManager<F> {
             let mut r = [0u8; RECORD_LEN];
             manager.read(layout.state_offset(copy), &mut r)?;
             if let Some(s) = BootState::decode(&r)
-                && (manager.state_copy.is_none() || s.sequence > manager.state.sequence)
+                && (manager.state_copy.is_none() || newer(s.sequence, manager.state.sequence))
             {
                 manager.state = s;
                 manager.state_copy = Some(copy);
@@ -599,5 +604,42 @@ impl<F: NorFlash> SlotManager<F> {
     /// Whether a verified image waits to be booted (pending and not running).
     pub fn activation_ready(&self) -> bool {
         self.state.pending.is_some() && self.state.pending != self.running
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::RamFlash;
+
+    #[test]
+    fn the_newer_copy_wins_even_across_the_sequence_wrap() {
+        assert!(newer(1, 0) && newer(0, u32::MAX) && !newer(u32::MAX, 0) && !newer(5, 5));
+        for (first, second) in [(7u32, 8u32), (u32::MAX, 0)] {
+            let mut flash = RamFlash::new(6);
+            let old = BootState {
+                sequence: first,
+                confirmed: Some(Slot::A),
+                ..BootState::default()
+            };
+            let new = BootState {
+                sequence: second,
+                confirmed: Some(Slot::B),
+                ..BootState::default()
+            };
+            // Newer copy in either position.
+            for (a, b) in [(old, new), (new, old)] {
+                flash.erase(0, 2 * 4096).unwrap();
+                flash.write(0, &a.encode()).unwrap();
+                flash.write(4096, &b.encode()).unwrap();
+                let config = Config {
+                    key: protocol::auth::DEV_PUBLIC_KEY,
+                    node: NodeId::new(1).unwrap(),
+                    max_trial_boots: 1,
+                };
+                let m = SlotManager::open(flash.clone(), config).unwrap();
+                assert_eq!(m.state(), new);
+            }
+        }
     }
 }

@@ -829,7 +829,6 @@ mod tests {
     /// Refusals leave the flash file byte for byte and the board running its image.
     fn assert_refused(
         b: &mut SimBench,
-        dir: &Path,
         result: Result<FlashReport, FlashError>,
         reason: NackReason,
     ) {
@@ -844,7 +843,34 @@ mod tests {
             (state.confirmed, state.pending, state.firmware_counter),
             (Some(bootloader::Slot::A), None, 1)
         );
-        let _ = dir;
+    }
+
+    fn sealed_ok(image: &[u8]) -> Vec<u8> {
+        protocol::auth::seal(&SigningKey::dev(), BulkTarget::Firmware, node(), 2, image).unwrap()
+    }
+
+    /// Send one bulk request over the bus and return the board's answer.
+    fn raw_request(b: &mut SimBench, request: &BulkRequest<'_>) -> BulkResponse {
+        let mut buf = vec![0u8; 4096];
+        let bytes = Message::BulkRequest(*request)
+            .encode(&mut buf)
+            .unwrap()
+            .to_vec();
+        let SimBench {
+            host, board, clock, ..
+        } = b;
+        let mut idle = |now: u64| board.poll(now);
+        host.transfer(node(), MessageClass::BulkToNode, &bytes, clock, &mut idle)
+            .unwrap();
+        let answer = host
+            .wait_for(clock, 500_000, &mut idle, |m| {
+                m.node == node() && m.class == MessageClass::BulkFromNode
+            })
+            .unwrap();
+        match answer.message() {
+            Ok(Message::BulkResponse(r)) => r,
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
@@ -859,7 +885,7 @@ mod tests {
         // Signed with a key the board does not trust.
         let other = SigningKey::from_seed([0x77; 32]).unwrap();
         let r = b.flash(&image(v, true), &other, |_, _| {});
-        assert_refused(&mut b, &dir, r, NackReason::BadSignature);
+        assert_refused(&mut b, r, NackReason::BadSignature);
         // Correctly sealed, then damaged (one bit) before the upload.
         let good = image(v, true);
         let mut sealed =
@@ -874,16 +900,46 @@ mod tests {
             health_window_us: HEALTH_WINDOW_US,
         };
         let r = b.flash_sealed(job(&sealed));
-        assert_refused(&mut b, &dir, r, NackReason::BadSignature);
+        assert_refused(&mut b, r, NackReason::BadSignature);
         // Truncated: the trailer is gone.
         let r = b.flash_sealed(job(&sealed[..good.len()]));
-        assert_refused(&mut b, &dir, r, NackReason::Unsigned);
+        assert_refused(&mut b, r, NackReason::Unsigned);
         // An old counter (the factory image's).
         let replay =
             protocol::auth::seal(&SigningKey::dev(), BulkTarget::Firmware, node(), 1, &good)
                 .unwrap();
         let r = b.flash_sealed(job(&replay));
-        assert_refused(&mut b, &dir, r, NackReason::Replayed);
+        assert_refused(&mut b, r, NackReason::Replayed);
+        // A CRC announced in Begin that the stored bytes do not have (sent request
+        // by request over the bus: the host's BulkSender always announces the right one).
+        let begin = BulkRequest::Begin {
+            target: BulkTarget::Firmware,
+            total_len: replay.len() as u32,
+            crc32: protocol::crc::crc32(&sealed_ok(&good)) ^ 1,
+        };
+        assert!(matches!(
+            raw_request(&mut b, &begin),
+            BulkResponse::Ack { .. }
+        ));
+        let content = sealed_ok(&good);
+        for (i, part) in content.chunks(CHUNK_LEN).enumerate() {
+            let chunk = BulkRequest::Chunk {
+                offset: (i * CHUNK_LEN) as u32,
+                data: part,
+            };
+            assert!(matches!(
+                raw_request(&mut b, &chunk),
+                BulkResponse::Ack { .. }
+            ));
+        }
+        assert_eq!(
+            raw_request(&mut b, &BulkRequest::Commit),
+            BulkResponse::Nack {
+                reason: NackReason::CrcMismatch,
+                next_offset: 0
+            }
+        );
+        assert_eq!(b.board.boots, [FACTORY]);
         // The confirmed slot and the boot state are untouched in the file itself.
         let after = std::fs::read(&path).unwrap();
         let confirmed = state_sectors..state_sectors + slot_len;
