@@ -440,14 +440,17 @@ impl<F: NorFlash> SlotManager<F> {
 
     /// The slot a new image goes to: never the confirmed one, never the running one.
     fn staging_slot(&self) -> Result<Slot, NackReason> {
+        if self.in_trial() {
+            // Confirm (or roll back) first: while on trial, the other slot is the
+            // fallback (or, for a first image, the trial would lose its pending mark).
+            return Err(NackReason::WrongState);
+        }
         let slot = match (self.state.confirmed, self.running) {
             (Some(c), _) => c.other(),
             (None, Some(r)) => r.other(),
             (None, None) => Slot::A,
         };
         if Some(slot) == self.running {
-            // Running a trial image while the other slot is the confirmed fallback:
-            // confirm (or roll back) first.
             return Err(NackReason::WrongState);
         }
         Ok(slot)

@@ -210,16 +210,17 @@ impl NorFlash for FileFlash {
 #[derive(Debug)]
 pub struct PowerCutFlash<F> {
     inner: F,
-    ops_left: Option<usize>,
+    cut_at: Option<usize>,
     ops: usize,
 }
 
 impl<F> PowerCutFlash<F> {
-    /// Cut at operation `cut_at`; `None` never cuts (counts operations only).
+    /// Cut at operation `cut_at` (0 = the first erase or write); `None` never cuts
+    /// (counts operations only).
     pub fn new(inner: F, cut_at: Option<usize>) -> Self {
         PowerCutFlash {
             inner,
-            ops_left: cut_at,
+            cut_at,
             ops: 0,
         }
     }
@@ -231,7 +232,7 @@ impl<F> PowerCutFlash<F> {
 
     /// Whether the power was cut.
     pub fn cut(&self) -> bool {
-        self.ops_left == Some(0) && self.ops > 0
+        self.cut_at.is_some_and(|n| self.ops > n)
     }
 
     /// The flash as the cut left it.
@@ -239,20 +240,15 @@ impl<F> PowerCutFlash<F> {
         self.inner
     }
 
-    /// Count one operation; `Err` when this one is cut (or the power is off).
+    /// Count one operation: `Ok` to apply it, `Err(true)` for the one cut halfway,
+    /// `Err(false)` after the cut.
     fn tick(&mut self) -> Result<(), bool> {
+        let index = self.ops;
         self.ops += 1;
-        match self.ops_left {
-            Some(0) => Err(false),
-            Some(1) => {
-                self.ops_left = Some(0);
-                Err(true)
-            }
-            Some(ref mut n) => {
-                *n -= 1;
-                Ok(())
-            }
-            None => Ok(()),
+        match self.cut_at {
+            Some(n) if index == n => Err(true),
+            Some(n) if index > n => Err(false),
+            _ => Ok(()),
         }
     }
 }
@@ -310,5 +306,41 @@ impl<F: NorFlash<Error = SimFlashError>> NorFlash for PowerCutFlash<F> {
                 Err(SimFlashError::PowerCut)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cut_applies_half_of_its_operation_and_nothing_after() {
+        let mut f = PowerCutFlash::new(RamFlash::new(4), Some(1));
+        f.write(0, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
+        assert!(!f.cut());
+        // Operation 1: only the first of its two words lands.
+        assert_eq!(f.write(8, &[9; 8]), Err(SimFlashError::PowerCut));
+        assert_eq!(f.erase(0, 4096), Err(SimFlashError::PowerCut));
+        assert!(f.cut());
+        let raw = f.into_inner();
+        assert_eq!(
+            raw.data()[..16],
+            [1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 9, 0xFF, 0xFF, 0xFF, 0xFF]
+        );
+        // A two-sector erase cut halfway erases the first sector only.
+        let mut full = RamFlash::new(4);
+        full.data_mut().fill(0);
+        let mut f = PowerCutFlash::new(full, Some(0));
+        assert_eq!(f.erase(0, 8192), Err(SimFlashError::PowerCut));
+        let raw = f.into_inner();
+        assert!(raw.data()[..4096].iter().all(|&b| b == 0xFF));
+        assert!(raw.data()[4096..].iter().all(|&b| b == 0));
+        // NOR rules: no write over programmed bytes, alignment enforced.
+        let mut r = RamFlash::new(2);
+        r.write(0, &[0; 4]).unwrap();
+        assert_eq!(r.write(0, &[0; 4]), Err(SimFlashError::NotErased));
+        assert_eq!(r.write(2, &[0; 4]), Err(SimFlashError::NotAligned));
+        assert_eq!(r.erase(0, 100), Err(SimFlashError::NotAligned));
+        assert_eq!(r.write(8192, &[0; 4]), Err(SimFlashError::OutOfBounds));
     }
 }

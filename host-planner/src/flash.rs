@@ -479,6 +479,8 @@ pub struct SimBoot {
 /// that image's version. A trial image confirms itself after
 /// [`SIM_CONFIRM_AFTER_US`] unless its body starts with [`SIM_UNHEALTHY_MARKER`];
 /// one that has not confirmed by [`SIM_TRIAL_DEADLINE_US`] resets the board.
+/// Each reset leaks the new node's two 256-byte plan slots (the node borrows them
+/// for `'static`): fine for a simulation of a few hundred resets.
 pub struct SimFlashNode {
     path: PathBuf,
     sectors: usize,
