@@ -349,6 +349,11 @@ fn the_file_backed_flash_keeps_the_state_across_restarts() {
         booted(&mut m),
         (Slot::A, V1, BootMode::Trial { attempt: 1 })
     );
+    // A first image on trial is not displaced by another upload either.
+    assert_eq!(
+        m.begin_image(100),
+        Err(Error::Refused(NackReason::WrongState))
+    );
     m.confirm_healthy().unwrap();
     drop(m);
     let mut m = open();
