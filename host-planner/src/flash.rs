@@ -1001,6 +1001,48 @@ mod tests {
     }
 
     #[test]
+    fn an_nmt_reset_also_boots_the_pending_image() {
+        let dir = temp_dir("nmt");
+        let mut b = bench(&dir);
+        let v = [5, 0, 0];
+        let content = sealed_ok(&image(v, true));
+        let SimBench {
+            host, board, clock, ..
+        } = &mut b;
+        let mut idle = |now: u64| board.poll(now);
+        let upload = Upload {
+            node: node(),
+            target: BulkTarget::Firmware,
+            content: &content,
+            chunk_len: CHUNK_LEN,
+        };
+        host.upload(upload, clock, &mut idle, |_| {}).unwrap();
+        // The factory image's Boot is still in the inbox.
+        while host
+            .take_matching(|m| m.class == MessageClass::Boot)
+            .is_some()
+        {}
+        host.send(node(), &Message::Nmt(protocol::messages::NmtCommand::Reset))
+            .unwrap();
+        let boot = host.wait_for(clock, BOOT_TIMEOUT_US, &mut idle, |m| {
+            m.node == node() && m.class == MessageClass::Boot
+        });
+        let boot = boot.map(|r| r.message().map(|m| format!("{m:?}")));
+        assert!(
+            matches!(&boot, Some(Ok(m)) if m.contains("version: [5, 0, 0]")),
+            "{boot:?}"
+        );
+        assert_eq!(
+            b.board.boots.last(),
+            Some(&SimBoot {
+                version: v,
+                mode: Some(BootMode::Trial { attempt: 1 })
+            })
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn versions_parse_and_raw_binaries_are_wrapped() {
         assert_eq!(parse_version("1.2.3"), Some([1, 2, 3]));
         for bad in ["1.2", "1.2.3.4", "1.256.0", "a.b.c", ""] {
