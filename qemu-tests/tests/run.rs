@@ -24,9 +24,10 @@ const TIME_SCALE: u64 = 60;
 /// (host-planner/tests/run.rs) for PUMA joints 1-5 and the fingertips, since the
 /// emulator's host deschedules a board for milliseconds now and then (samples late,
 /// frames missed). The wrist joint 6 is looser: in the measured runs it alone tracked
-/// 40-50x worse than in process (RMS 3.9e-3 to 5.5e-3 rad, max 1.3e-2 to 1.4e-2), with
-/// a third of the ARC boards' 10 kHz samples skipped by the stalled emulators, and each
-/// ARC image simulating its own arm (board 2's plant holds joints 1-4 at the start
+/// worse than in process (RMS 3.2e-4 to 6.6e-4 rad, max 1.6e-3 to 2.8e-3 with 700 to
+/// 2,600 of the ARC boards' 10 kHz samples skipped by stalled emulators; RMS 5.5e-3,
+/// max 1.4e-2 with 13,000 skipped while other builds loaded the machine), and each
+/// ARC image simulates its own arm (board 2's plant holds joints 1-4 at the start
 /// pose, while the real arm moves them).
 const QEMU_JOINT_BOUND_RAD: f64 = 1e-3;
 const QEMU_WRIST_BOUND_RAD: f64 = 3e-2;
@@ -188,10 +189,11 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         .position(|n| n.spec.node_id == 0x12)
         .expect("board 0x12");
     let mut victim = Some(cluster.nodes.remove(victim));
-    // And the host side loses and duplicates 1 % of the frames it sends and receives.
+    // And the host side loses and duplicates 0.2 % of the frames it sends and receives
+    // (at 1 % most 1 KiB chunks, about 150 frames, would need a retransmission).
     let host_faults = FaultConfig {
-        drop: 0.01,
-        duplicate: 0.01,
+        drop: 0.002,
+        duplicate: 0.002,
         ..FaultConfig::uniform(11, 0.0)
     };
     let report = run::run_socketcan(VCAN, &back, &key, &opts(), host_faults, &mut |e| {

@@ -260,6 +260,29 @@ fn joint_of(node: u8, axis: u8) -> Option<usize> {
     }
 }
 
+/// RMS and largest error per index `0..n` of `(index, error)` samples (indices
+/// without samples are left out).
+fn tracking(n: usize, errors: impl Iterator<Item = (usize, f64)> + Clone) -> Vec<Tracking> {
+    (0..n)
+        .filter_map(|index| {
+            let e: Vec<f64> = errors
+                .clone()
+                .filter(|(i, _)| *i == index)
+                .map(|(_, e)| e)
+                .collect();
+            (!e.is_empty()).then(|| {
+                let (rms, max) = rms_max(&e);
+                Tracking {
+                    index,
+                    samples: e.len(),
+                    rms,
+                    max,
+                }
+            })
+        })
+        .collect()
+}
+
 fn rms_max(e: &[f64]) -> (f64, f64) {
     let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt();
     (rms, e.iter().copied().fold(0.0, f64::max))
@@ -377,44 +400,8 @@ pub(super) fn analyse(
         .map(|s| joint_error(off_joint(s.1), s))
         .collect();
     let te: Vec<f64> = tips.iter().map(|s| tip_error(off_tips, s)).collect();
-    let joints = (0..6)
-        .filter_map(|j| {
-            let e: Vec<f64> = axis
-                .iter()
-                .zip(&je)
-                .filter(|((_, jj, _), _)| *jj == j)
-                .map(|(_, e)| *e)
-                .collect();
-            (!e.is_empty()).then(|| {
-                let (rms, max) = rms_max(&e);
-                Tracking {
-                    index: j,
-                    samples: e.len(),
-                    rms,
-                    max,
-                }
-            })
-        })
-        .collect();
-    let fingertips = (0..3)
-        .filter_map(|f| {
-            let e: Vec<f64> = tips
-                .iter()
-                .zip(&te)
-                .filter(|((_, ff, _), _)| *ff == f)
-                .map(|(_, e)| *e)
-                .collect();
-            (!e.is_empty()).then(|| {
-                let (rms, max) = rms_max(&e);
-                Tracking {
-                    index: f,
-                    samples: e.len(),
-                    rms,
-                    max,
-                }
-            })
-        })
-        .collect();
+    let joints = tracking(6, axis.iter().map(|s| s.1).zip(je));
+    let fingertips = tracking(3, tips.iter().map(|s| s.1).zip(te));
     // Paths on a 10 ms grid: the latest sample of each joint / tip up to that time.
     let mut joint_path = Vec::new();
     let mut fingertip_path = Vec::new();
