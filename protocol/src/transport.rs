@@ -21,9 +21,14 @@
 //! the FF, waits for an FC "continue" with a window of `w` frames, sends `w` CFs, waits
 //! again. `fc` = 0 is a stream (telemetry-like messages): all frames back to back.
 //! FC status `st`: 0 continue, 1 wait, 2 overflow (message too large), 3 abort.
-//! A single frame relies on its CRC-8 (every single-bit error is detected), a
-//! multi-frame transfer on the CRC-32; the receiver never delivers a message whose
-//! check fails.
+//! A single frame relies on its CRC-8 (every single-bit error of a single frame is
+//! detected), a multi-frame transfer on the CRC-32; the receiver never delivers a
+//! message whose check fails. The CRC-8 is the weak point: a corrupted frame of
+//! another kind that reads as a single frame (a consecutive frame whose sequence bit 7
+//! flipped) passes it with probability 1/256, so corruption that CAN's own CRC-15
+//! missed can, that rarely, deliver a wrong single-frame message (measured in
+//! `tests/properties.rs`). Bulk content is covered by the CRC-32 of its transfer and
+//! the upload's CRC-32 and signature.
 
 use crate::crc::{crc8, crc32};
 

@@ -255,13 +255,67 @@ fn transfer_over(bus: &VirtualBus, messages: &[Vec<u8>], mode: Mode) -> Vec<Vec<
     delivered
 }
 
+/// Corrupted frames (a bit flip the CAN controller's own CRC missed, plus drops,
+/// duplicates and reordering): a multi-frame message (CRC-32) is never delivered
+/// wrong, in thousands of corrupted frames; a single frame is protected by its
+/// CRC-8 only, so a corrupted frame that still reads as a single frame (a consecutive
+/// frame whose sequence bit 7 flipped, say) passes with probability 1/256: the
+/// measured rate of wrong single-frame payloads per corrupted frame stays below that
+/// bound. Fixed seeds: the figures are reproducible.
+#[test]
+fn corruption_is_caught_by_the_crcs() {
+    let mut corrupted = 0u64;
+    let mut wrong_single = 0u64;
+    let mut delivered_multi = 0u64;
+    for seed in 0..3000u64 {
+        // Messages of every size class, some multi-frame.
+        let messages: Vec<Vec<u8>> = (0..6)
+            .map(|k| {
+                let len = [3usize, 6, 20, 90, 250, 700][k];
+                (0..len)
+                    .map(|i| (i as u64 * 31 + seed * 7 + k as u64) as u8)
+                    .collect()
+            })
+            .collect();
+        let bus = VirtualBus::new(FaultConfig::uniform(seed, 0.03));
+        let mode = if seed % 2 == 0 {
+            Mode::Stream
+        } else {
+            Mode::FlowControlled
+        };
+        let delivered = transfer_over(&bus, &messages, mode);
+        corrupted += bus.stats().bit_flips;
+        for d in &delivered {
+            if messages.contains(d) {
+                delivered_multi += u64::from(d.len() > protocol::transport::SF_MAX);
+                continue;
+            }
+            assert!(
+                d.len() <= protocol::transport::SF_MAX,
+                "seed {seed}: a wrong multi-frame payload was delivered: {d:?}"
+            );
+            wrong_single += 1;
+        }
+    }
+    println!(
+        "{corrupted} corrupted frames, {wrong_single} wrong single-frame payloads, {delivered_multi} multi-frame messages delivered"
+    );
+    assert!(corrupted > 8_000, "{corrupted}");
+    assert!(delivered_multi > 3_000, "{delivered_multi}");
+    assert!(
+        (wrong_single as f64) < corrupted as f64 / 256.0,
+        "{wrong_single} of {corrupted}"
+    );
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 192, ..ProptestConfig::default() })]
 
-    /// Never a wrong payload: every delivered message is one of those sent, in order.
-    /// A duplicated single frame is delivered twice (it carries no sequence number; the
-    /// messages that travel in single frames are idempotent), a multi-frame message at
-    /// most once.
+    /// Lost, duplicated and reordered frames never make a wrong payload: every
+    /// delivered message is one of those sent, in order. A duplicated single frame is
+    /// delivered twice (it carries no sequence number; the messages that travel in
+    /// single frames are idempotent), a multi-frame message at most once. (Corrupted
+    /// frames: see `corruption_is_caught_by_the_crcs` below.)
     #[test]
     fn faulty_bus_delivers_exact_payloads_or_nothing(
         seed in any::<u64>(),
@@ -269,7 +323,10 @@ proptest! {
         flow in any::<bool>(),
         messages in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 1..300), 1..8),
     ) {
-        let bus = VirtualBus::new(FaultConfig::uniform(seed, p));
+        let bus = VirtualBus::new(FaultConfig {
+            bit_flip: 0.0,
+            ..FaultConfig::uniform(seed, p)
+        });
         let mode = if flow { Mode::FlowControlled } else { Mode::Stream };
         let delivered = transfer_over(&bus, &messages, mode);
         let mut i = 0;
