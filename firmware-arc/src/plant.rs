@@ -263,6 +263,12 @@ pub struct PumaPlant {
     steps: u64,
     q_power_on_rad: [f64; 6],
     latched: [i32; 6],
+    /// Index seen at an integration step since the last latch, and what the last latch
+    /// captured: like an encoder interface's index capture, so a loop that samples
+    /// late (a stalled emulator) still sees an index the joint passed in between.
+    index_seen: [bool; 6],
+    index_captured: [bool; 6],
+    steps_at_latch: u64,
 }
 
 impl PumaPlant {
@@ -288,12 +294,22 @@ impl PumaPlant {
             steps: 0,
             q_power_on_rad: q_rad,
             latched: [0; 6],
+            index_seen: [false; 6],
+            index_captured: [false; 6],
+            steps_at_latch: 0,
         };
         p.latch_all();
         p
     }
 
     fn latch_all(&mut self) {
+        // A second latch at the same instant (the other board on a shared arm) keeps
+        // the capture.
+        if self.steps != self.steps_at_latch {
+            self.index_captured = self.index_seen;
+            self.index_seen = [false; 6];
+            self.steps_at_latch = self.steps;
+        }
         self.latched = core::array::from_fn(|i| {
             encoder_counts(&self.drives[i], self.q_rad[i], self.q_power_on_rad[i])
                 .wrapping_add(self.encoder_glitch_counts[i])
@@ -388,6 +404,7 @@ impl PumaPlant {
             return;
         };
         let qdd = chol.solve(&rhs);
+        let q_before = self.q_rad;
         for i in 0..6 {
             if self.brake[i] {
                 // Locked joint (the reaction on the other joints is neglected).
@@ -396,6 +413,13 @@ impl PumaPlant {
             }
             self.qd_rad_s[i] += qdd[i] * dt_s;
             self.q_rad[i] += self.qd_rad_s[i] * dt_s;
+        }
+        for i in 0..6 {
+            // The index sits at whole motor revolutions: seen when on it or crossed.
+            let rev =
+                |q: f64| libm::floor(self.drives[i].gear_ratio * q / (2.0 * core::f64::consts::PI));
+            self.index_seen[i] |= index_level(&self.drives[i], self.q_rad[i])
+                || rev(q_before[i]) != rev(self.q_rad[i]);
         }
     }
 
@@ -418,9 +442,11 @@ impl PumaPlant {
         self.latched.get(joint).copied().unwrap_or(0)
     }
 
-    /// Index channel level of joint `joint`.
+    /// Index channel of joint `joint`: its level now, or an index passed since the
+    /// previous latch (captured).
     pub fn index_pulse(&self, joint: usize) -> bool {
-        joint < 6 && index_level(&self.drives[joint], self.q_rad[joint])
+        joint < 6
+            && (self.index_captured[joint] || index_level(&self.drives[joint], self.q_rad[joint]))
     }
 
     /// Potentiometer reading of joint `joint`, rad.

@@ -153,3 +153,35 @@ fn encoder_jump_monitor_allows_for_skipped_samples() {
         }
     }
 }
+
+/// The simulated arm captures an index the joint passed between two latches (an
+/// encoder interface's index capture): a loop that samples late still finds it; a
+/// second latch at the same instant keeps the capture, the next one after motion
+/// clears it.
+#[test]
+fn an_index_passed_between_two_latches_is_captured() {
+    use firmware_arc::drive::{PUMA_NOMINAL_Q_RAD, puma560_drives};
+    use firmware_arc::plant::PumaPlant;
+    let g = puma560_drives(&robot_model::Puma560::standard())[0].gear_ratio;
+    let rev = 2.0 * std::f64::consts::PI / g.abs();
+    // Joint 1 a quarter motor revolution before an index, moving through it.
+    let q_index = (PUMA_NOMINAL_Q_RAD[0] / rev).round() * rev;
+    let mut q0 = PUMA_NOMINAL_Q_RAD;
+    q0[0] = q_index - 0.25 * rev;
+    let mut p = PumaPlant::new(q0);
+    assert!(!p.index_pulse(0));
+    p.qd_rad_s[0] = 0.5 * rev / 2e-3;
+    // One late sample 2 ms on: the joint passed the index and is half a revolution on.
+    p.latch(2_000);
+    let past = p.q_rad[0] - q_index;
+    assert!(past > 0.1 * rev && past < 0.9 * rev, "{}", past / rev);
+    assert!(p.index_pulse(0), "index passed between the latches");
+    p.latch(2_000);
+    assert!(p.index_pulse(0), "kept by a second latch at the same time");
+    p.qd_rad_s[0] = 0.0;
+    p.latch(2_200);
+    assert!(
+        !p.index_pulse(0),
+        "cleared once the arm moved on without an index"
+    );
+}
