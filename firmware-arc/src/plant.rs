@@ -414,12 +414,12 @@ impl PumaPlant {
             self.qd_rad_s[i] += qdd[i] * dt_s;
             self.q_rad[i] += self.qd_rad_s[i] * dt_s;
         }
-        for i in 0..6 {
+        for (i, q_old) in q_before.iter().enumerate() {
             // The index sits at whole motor revolutions: seen when on it or crossed.
-            let rev =
-                |q: f64| libm::floor(self.drives[i].gear_ratio * q / (2.0 * core::f64::consts::PI));
-            self.index_seen[i] |= index_level(&self.drives[i], self.q_rad[i])
-                || rev(q_before[i]) != rev(self.q_rad[i]);
+            let d = &self.drives[i];
+            let rev = |q: f64| libm::floor(d.gear_ratio * q / (2.0 * core::f64::consts::PI));
+            self.index_seen[i] |=
+                index_level(d, self.q_rad[i]) || rev(*q_old) != rev(self.q_rad[i]);
         }
     }
 
