@@ -25,7 +25,7 @@ const TIME_SCALE: u64 = 60;
 /// emulator's host deschedules a board for milliseconds now and then (samples late,
 /// frames missed). The wrist joint 6 is looser: in the measured runs it alone tracked
 /// worse than in process (RMS 3.2e-4 to 9.9e-4 rad, max 1.6e-3 to 4.7e-3 with 700 to
-/// 2,600 of the ARC boards' 10 kHz samples skipped by stalled emulators; RMS 5.5e-3,
+/// 3,700 of the ARC boards' 10 kHz samples skipped by stalled emulators; RMS 5.5e-3,
 /// max 1.4e-2 with 13,000 skipped while other builds loaded the machine), and each
 /// ARC image simulates its own arm (board 2's plant holds joints 1-4 at the start
 /// pose, while the real arm moves them).
