@@ -409,16 +409,13 @@ pub fn flash_socketcan(
     job: FlashJob<'_>,
     progress: impl FnMut(usize, usize),
 ) -> Result<FlashReport, FlashError> {
-    use socketcan::{CanSocket, Socket};
-    let open = |source| FlashError::Open {
+    let sock = crate::upload::open_socket(iface).map_err(|source| FlashError::Open {
         iface: iface.to_string(),
         source,
-    };
-    let sock = CanSocket::open(iface).map_err(open)?;
-    sock.set_nonblocking(true).map_err(open)?;
+    })?;
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
-    let mut idle = |_| std::thread::sleep(std::time::Duration::from_micros(100));
+    let mut idle = crate::upload::nap;
     flash_to(&mut host, job, &mut clock, &mut idle, progress)
 }
 

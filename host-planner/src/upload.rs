@@ -339,6 +339,19 @@ pub fn system_nodes() -> Vec<NodeId> {
         .collect()
 }
 
+/// A non-blocking SocketCAN socket on `iface` (for [`HostLink`]).
+pub(crate) fn open_socket(iface: &str) -> std::io::Result<socketcan::CanSocket> {
+    use socketcan::{CanSocket, Socket};
+    let sock = CanSocket::open(iface)?;
+    sock.set_nonblocking(true)?;
+    Ok(sock)
+}
+
+/// The host's idle step on a real bus: a 100 us sleep.
+pub(crate) fn nap(_now_us: u64) {
+    std::thread::sleep(std::time::Duration::from_micros(100));
+}
+
 /// Upload over a SocketCAN interface, sealed with `key`.
 pub fn upload_socketcan(
     iface: &str,
@@ -347,16 +360,13 @@ pub fn upload_socketcan(
     key: &SigningKey,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
-    use socketcan::{CanSocket, Socket};
-    let open = |source| UploadError::Open {
+    let sock = open_socket(iface).map_err(|source| UploadError::Open {
         iface: iface.to_string(),
         source,
-    };
-    let sock = CanSocket::open(iface).map_err(open)?;
-    sock.set_nonblocking(true).map_err(open)?;
+    })?;
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
-    let mut idle = |_| std::thread::sleep(std::time::Duration::from_micros(100));
+    let mut idle = nap;
     upload_to_with_key(
         &mut host, nodes, bytes, key, &mut clock, &mut idle, progress,
     )

@@ -61,24 +61,6 @@ pub fn finger_plan(dur_s: f64, dt_s: f64, q_of_t: impl Fn(f64) -> [[f64; 3]; 3])
     )
 }
 
-/// Fingertip of finger `f` at plan time `t_s`, linearly interpolated (palm frame, m).
-pub fn plan_tip_at(plan: &Plan, f: usize, t_s: f64) -> [f64; 3] {
-    let s = &plan.steps;
-    let at = |k: usize| s[k].fingertip_palm_m[f].map(f64::from);
-    if t_s <= f64::from(s[0].t_s) {
-        return at(0);
-    }
-    for k in 1..s.len() {
-        let (t0, t1) = (f64::from(s[k - 1].t_s), f64::from(s[k].t_s));
-        if t_s <= t1 {
-            let u = (t_s - t0) / (t1 - t0);
-            let (a, b) = (at(k - 1), at(k));
-            return core::array::from_fn(|i| a[i] + u * (b[i] - a[i]));
-        }
-    }
-    at(s.len() - 1)
-}
-
 /// A plan that moves PUMA joints 1-4 from `q0_rad` by `amp_rad` along a cosine
 /// profile in `t_move_s`, then holds until `t_total_s` (steps 10 ms apart); joints 5-6
 /// stay at `q0_rad`.

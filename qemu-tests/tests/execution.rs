@@ -8,12 +8,13 @@
 use std::time::Duration;
 
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
+use host_planner::run::planned_tip_m;
 use protocol::messages::{
     BulkTarget, DriveState, ExecCommand, ExecState, NmtCommand, NodeState, Telemetry,
 };
 use protocol::{Message, MessageClass, NodeId, Sync};
 use qemu_tests::node::{Cluster, NodeSpec};
-use qemu_tests::plans::{finger_plan, plan_tip_at};
+use qemu_tests::plans::finger_plan;
 use qemu_tests::suite::{self, VCAN};
 use socketcan::{CanSocket, Socket};
 
@@ -230,7 +231,7 @@ fn tendon_board_executes_an_uploaded_plan() {
             .map(|k| {
                 dist(
                     tip,
-                    plan_tip_at(&plan, usize::from(finger), t - f64::from(k) * 1e-3),
+                    planned_tip_m(&plan, usize::from(finger), t - f64::from(k) * 1e-3),
                 )
             })
             .fold(f64::INFINITY, f64::min);

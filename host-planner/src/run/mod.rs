@@ -33,8 +33,8 @@ use std::collections::BTreeMap;
 use host_link::{Clock, HostLink, Received, SystemClock};
 use protocol::auth::SigningKey;
 use protocol::messages::{
-    DriveState, EmergencyStop, ExecCommand, ExecState, Faults, NmtCommand, NodeState, ParamId,
-    ParamRequest, ParamValue, StopReason,
+    DriveState, EmergencyStop, ExecCommand, ExecState, Faults, Heartbeat, NmtCommand, NodeState,
+    ParamId, ParamRequest, ParamValue, StopReason,
 };
 use protocol::plan::Plan;
 use protocol::{Message, MessageClass, NodeId, Sync};
@@ -339,39 +339,43 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
 
     /// Operational with drives enabled, seen in a heartbeat (commands resent when lost).
     fn bring_up(&mut self, node: NodeId) -> Result<bool, RunError> {
-        for _ in 0..5 {
-            let from = self.log.len();
-            self.send(node, &Message::Nmt(NmtCommand::EnterOperational))?;
-            self.send(node, &Message::Nmt(NmtCommand::EnableDrives))?;
-            let up = self.run_until(300_000, from, |log| {
-                log.iter().any(|r| {
-                    r.node == node
-                        && matches!(r.message(), Ok(Message::Heartbeat(h))
-                            if h.state == NodeState::Operational && h.drive == DriveState::Enabled)
-                })
-            })?;
-            if up {
-                return Ok(true);
-            }
-        }
-        Ok(false)
+        self.nmt_until(
+            node,
+            [NmtCommand::EnterOperational, NmtCommand::EnableDrives],
+            |h| h.state == NodeState::Operational && h.drive == DriveState::Enabled,
+        )
     }
 
     /// Drives disabled and pre-operational, seen in a heartbeat (commands resent when
-    /// lost, up to 5 times); false if the board never showed it.
+    /// lost); false if the board never showed it.
     fn rest(&mut self, node: NodeId) -> Result<bool, RunError> {
+        self.nmt_until(
+            node,
+            [NmtCommand::DisableDrives, NmtCommand::EnterPreOperational],
+            |h| h.state == NodeState::PreOperational && h.drive != DriveState::Enabled,
+        )
+    }
+
+    /// Send `commands` to `node` until one of its heartbeats satisfies `reached` (NMT
+    /// commands are idempotent; up to 5 tries, 300 ms of board time each).
+    fn nmt_until(
+        &mut self,
+        node: NodeId,
+        commands: [NmtCommand; 2],
+        reached: impl Fn(&Heartbeat) -> bool,
+    ) -> Result<bool, RunError> {
         for _ in 0..5 {
             let from = self.log.len();
-            self.send(node, &Message::Nmt(NmtCommand::DisableDrives))?;
-            self.send(node, &Message::Nmt(NmtCommand::EnterPreOperational))?;
-            let at_rest = self.run_until(300_000, from, |log| {
+            for c in commands {
+                self.send(node, &Message::Nmt(c))?;
+            }
+            let seen = self.run_until(300_000, from, |log| {
                 log.iter().any(|r| {
                     r.node == node
-                        && matches!(r.message(), Ok(Message::Heartbeat(h))
-                            if h.state == NodeState::PreOperational && h.drive != DriveState::Enabled)
+                        && matches!(r.message(), Ok(Message::Heartbeat(h)) if reached(&h))
                 })
             })?;
-            if at_rest {
+            if seen {
                 return Ok(true);
             }
         }
@@ -464,7 +468,7 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
             _ => StopReason::HostFault,
         };
         let stop = Message::EmergencyStop(EmergencyStop { reason });
-        let from = self.log.len();
+        let mut scanned = self.log.len();
         let t0 = self.clock.now_us();
         let lost: Vec<u8> = match fault {
             RunFault::NodeSilent { node, .. } => vec![*node],
@@ -492,7 +496,7 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
                 next_send += resend;
             }
             self.step()?;
-            for r in &self.log[from..] {
+            for r in &self.log[scanned..] {
                 if let Ok(Message::Heartbeat(h)) = r.message()
                     && h.drive != DriveState::Enabled
                 {
@@ -500,6 +504,7 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
                         .or_insert(r.at_us.saturating_sub(t0));
                 }
             }
+            scanned = self.log.len();
             let all = self
                 .nodes
                 .iter()
@@ -742,6 +747,7 @@ pub fn execute<C: embedded_can::nb::Can>(
         (stats.rx_frames + stats.tx_frames) - (stats_before.rx_frames + stats_before.tx_frames);
     let mut report = report::analyse(
         plan,
+        bytes,
         &s.log,
         &s.gaps,
         completed_at_us,
@@ -884,21 +890,18 @@ pub fn run_socketcan(
     host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
-    use socketcan::{CanSocket, Socket};
     let bytes = plan
         .encode()
         .map_err(|e| RunError::Option(format!("plan does not encode: {e}")))?;
-    let open = |source| {
+    let sock = crate::upload::open_socket(iface).map_err(|source| {
         RunError::Upload(UploadError::Open {
             iface: iface.to_string(),
             source,
         })
-    };
-    let sock = CanSocket::open(iface).map_err(open)?;
-    sock.set_nonblocking(true).map_err(open)?;
+    })?;
     let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
     let mut clock = SystemClock::default();
-    let mut idle = |_| std::thread::sleep(std::time::Duration::from_micros(100));
+    let mut idle = crate::upload::nap;
     execute(
         &mut host, &mut clock, &mut idle, plan, &bytes, key, opts, on_event,
     )

@@ -291,6 +291,7 @@ fn rms_max(e: &[f64]) -> (f64, f64) {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn analyse(
     plan: &Plan,
+    plan_bytes: &[u8],
     log: &[Received],
     gaps: &[u64],
     concluded_us: Option<u64>,
@@ -354,8 +355,7 @@ pub(super) fn analyse(
             _ => {}
         }
     }
-    let bytes = plan.encode().unwrap_or_default();
-    let reference = arm_reference(plan, &bytes);
+    let reference = arm_reference(plan, plan_bytes);
     let ref_at = |t: f64, j: usize| -> f64 {
         if reference.is_empty() {
             return 0.0;
@@ -595,6 +595,7 @@ mod tests {
             };
             analyse(
                 &plan,
+                &bytes,
                 &log,
                 &[],
                 None,
