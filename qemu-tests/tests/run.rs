@@ -17,8 +17,10 @@ use qemu_tests::suite::{self, VCAN};
 use virtual_can::FaultConfig;
 
 /// Board clocks run this many times slower than real time: three images with their
-/// control loops share the test VM's two emulated CPUs, two levels of TCG deep.
-const TIME_SCALE: u64 = 60;
+/// control loops share the test VM's two emulated CPUs, two levels of TCG deep. At 60x
+/// one clean-clone run in five saw a following-error fault on ARC board 2 (its wrist)
+/// while its loops were skipping samples; 90x shortens each emulator stall in board time.
+const TIME_SCALE: u64 = 90;
 
 /// Documented bounds of a run on the emulated boards: twice the in-process bounds
 /// (host-planner/tests/run.rs) for PUMA joints 1-5 and the fingertips, since the
