@@ -107,6 +107,14 @@ enum Command {
         /// Operator emergency stop at this plan time, s.
         #[arg(long)]
         stop_at: Option<f64>,
+        /// Resume a stopped plan: run it from the last step at or before this plan
+        /// time, s (the `at_plan_s` of the stopped run's report).
+        #[arg(long)]
+        from: Option<f64>,
+        /// Clear the boards' latched faults (e.g. the previous run's emergency stop)
+        /// before bring-up; without it such boards refuse the run.
+        #[arg(long)]
+        clear_faults: bool,
         /// In-process only: cut a board's power, NODE@SECONDS of plan time (e.g. 0x12@1.0).
         #[arg(long)]
         kill: Option<String>,
@@ -432,6 +440,8 @@ fn main() -> ExitCode {
             key,
             time_scale,
             stop_at,
+            from,
+            clear_faults,
             kill,
             host_stall,
             fault_rate,
@@ -441,7 +451,11 @@ fn main() -> ExitCode {
             out,
             key,
             time_scale,
-            stop_at,
+            Control {
+                stop_at,
+                from,
+                clear_faults,
+            },
             Faults {
                 kill,
                 host_stall,
@@ -628,6 +642,13 @@ fn parse_stall(text: &str) -> Result<(f64, f64), String> {
     Ok((at, d))
 }
 
+/// The operator's flags of `run`.
+struct Control {
+    stop_at: Option<f64>,
+    from: Option<f64>,
+    clear_faults: bool,
+}
+
 /// The fault-injection flags of `run`.
 struct Faults {
     kill: Option<String>,
@@ -641,9 +662,14 @@ fn run_command(
     out: Option<std::path::PathBuf>,
     key: Option<std::path::PathBuf>,
     time_scale: u64,
-    stop_at: Option<f64>,
+    control: Control,
     faults: Faults,
 ) -> ExitCode {
+    let Control {
+        stop_at,
+        from,
+        clear_faults,
+    } = control;
     let Faults {
         kill,
         host_stall,
@@ -657,6 +683,13 @@ fn run_command(
     let (plan, _) = match upload::read_plan(plan_path) {
         Ok(p) => p,
         Err(e) => return fail(e.to_string()),
+    };
+    let plan = match from {
+        None => plan,
+        Some(t_s) => match run::resume_plan(&plan, t_s) {
+            Ok(p) => p,
+            Err(e) => return fail(format!("--from {t_s}: {e}")),
+        },
     };
     let key = match &key {
         Some(path) => match upload::load_signing_key(path) {
@@ -692,6 +725,7 @@ fn run_command(
     let opts = run::RunOptions {
         time_scale,
         operator_stop_at_s: stop_at,
+        clear_faults,
         ..run::RunOptions::default()
     };
     let bar = progress_bar();

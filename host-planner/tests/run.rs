@@ -20,6 +20,9 @@ use virtual_can::FaultConfig;
 /// reference, fingertips against the plan's linearly interpolated tips.
 const JOINT_BOUND_RAD: f64 = 5e-4;
 const TIP_BOUND_M: f64 = 0.5e-3;
+/// Joint bound of a resumed plan's first interval: it starts from rest with the
+/// motion's velocity (see `run::resume_plan`).
+const RESUME_JOINT_BOUND_RAD: f64 = 5e-3;
 
 fn demo_plan() -> &'static Plan {
     static PLAN: OnceLock<Plan> = OnceLock::new();
@@ -166,6 +169,119 @@ fn an_operator_stop_puts_every_board_in_its_safe_state_at_once() {
     }
     // The tracking analysis stops at the stop.
     assert!(r.joint_path.last().is_some_and(|p| p.t_s <= 0.5 + 1e-9));
+}
+
+#[test]
+fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_the_end() {
+    let plan = demo_plan();
+    let key = host_planner::upload::dev_signing_key();
+    let mut system = run::InProcessSystem::new(plan).expect("system");
+    let stop = RunOptions {
+        operator_stop_at_s: Some(0.7),
+        ..RunOptions::default()
+    };
+    let r = system
+        .run(plan, &key, &stop, &Injection::default(), &mut |_| {})
+        .expect("first run");
+    let (fault, at_s, all_safe) = stopped(&r);
+    assert_eq!(fault, &RunFault::OperatorStop);
+    assert!(all_safe);
+    let rest = run::resume_plan(plan, at_s).expect("resume");
+
+    // The boards still hold the stop: refused, naming every board and its fault.
+    let err = system
+        .run(
+            &rest,
+            &key,
+            &RunOptions::default(),
+            &Injection::default(),
+            &mut |_| {},
+        )
+        .expect_err("latched faults refuse the run");
+    let run::RunError::LatchedFaults(latched) = &err else {
+        panic!("{err}");
+    };
+    let nodes: Vec<u8> = latched.iter().map(|(n, _)| *n).collect();
+    assert_eq!(nodes, [0x11, 0x12, 0x20], "{err}");
+    for (_, faults) in latched {
+        assert!(faults.iter().any(|f| f == "emergency-stop"), "{err}");
+    }
+    assert!(err.to_string().contains("--clear-faults"), "{err}");
+
+    // Cleared by the operator: the rest of the plan runs from where the arm stopped.
+    let resume = RunOptions {
+        clear_faults: true,
+        ..RunOptions::default()
+    };
+    let mut events = Vec::new();
+    let r = system
+        .run(&rest, &key, &resume, &Injection::default(), &mut |e| {
+            events.push(e.clone())
+        })
+        .expect("resumed run");
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    assert!(events.contains(&RunEvent::Phase("clearing faults")));
+    // The boards stopped at rest while the plan was moving: the resumed plan asks for
+    // that motion's velocity at once, so it starts with a velocity step (the wrist, the
+    // fastest joint there, lags 2 mrad at first); on the whole it tracks as usual.
+    assert!(
+        r.max_joint_error_rad() < RESUME_JOINT_BOUND_RAD,
+        "{}",
+        r.max_joint_error_rad()
+    );
+    assert!(
+        r.joints.iter().all(|j| j.rms < JOINT_BOUND_RAD),
+        "{:?}",
+        r.joints
+    );
+    assert!(
+        r.max_fingertip_error_m() < TIP_BOUND_M,
+        "{}",
+        r.max_fingertip_error_m()
+    );
+    for b in &r.boards {
+        // Before arming the players still report the stopped run's abort.
+        let n = b.exec_states.len();
+        assert_eq!(&b.exec_states[n - 3..], ["Armed", "Running", "Done"], "{b:?}");
+        assert!(b.faults_seen.is_empty(), "{b:?}");
+    }
+}
+
+#[test]
+fn a_resumed_plan_starts_at_the_planned_state_of_the_stop_time() {
+    let plan = demo_plan();
+    // Between two steps: 30 % of the way from step 4 to step 5.
+    let (a, b) = (&plan.steps[4], &plan.steps[5]);
+    let at_s = f64::from(a.t_s) + 0.3 * f64::from(b.t_s - a.t_s);
+    let rest = run::resume_plan(plan, at_s).expect("resume");
+    assert_eq!(rest.steps.len(), plan.steps.len() - 4);
+    let first = &rest.steps[0];
+    assert_eq!(first.t_s, 0.0);
+    for j in 0..6 {
+        let want = a.arm_joints_rad[j] + 0.3 * (b.arm_joints_rad[j] - a.arm_joints_rad[j]);
+        assert!((first.arm_joints_rad[j] - want).abs() < 1e-6, "joint {j}");
+    }
+    for f in 0..3 {
+        for c in 0..3 {
+            let want = a.fingertip_palm_m[f][c]
+                + 0.3 * (b.fingertip_palm_m[f][c] - a.fingertip_palm_m[f][c]);
+            assert!((first.fingertip_palm_m[f][c] - want).abs() < 1e-7);
+        }
+    }
+    let q = first.object_pose_world.quat_wxyz;
+    assert!((q.iter().map(|x| x * x).sum::<f32>() - 1.0).abs() < 1e-6);
+    // Then the later steps, retimed.
+    for (r, p) in rest.steps[1..].iter().zip(&plan.steps[5..]) {
+        assert!((f64::from(r.t_s) - (f64::from(p.t_s) - at_s)).abs() < 1e-5);
+        assert_eq!(r.arm_joints_rad, p.arm_joints_rad);
+    }
+    // At a step's own time the resumed plan starts with that step's state.
+    let at_step = run::resume_plan(plan, f64::from(a.t_s)).expect("resume");
+    assert_eq!(at_step.steps[0].arm_joints_rad, a.arm_joints_rad);
+    assert_eq!(at_step.steps.len(), plan.steps.len() - 4);
+    for bad in [-0.1, f64::from(plan.header.duration_s), f64::NAN] {
+        assert!(run::resume_plan(plan, bad).is_err(), "{bad}");
+    }
 }
 
 #[test]

@@ -77,6 +77,11 @@ pub struct RunOptions {
     /// offset within +-this that fits the plan best is taken out before comparing, us
     /// (0: none; in process the arrival time is the sample time).
     pub max_clock_offset_us: u64,
+    /// Clear the boards' latched faults (e.g. the emergency stop of a previous run)
+    /// before bring-up. Without it a board that reports latched faults refuses the run
+    /// before anything is uploaded ([`RunError::LatchedFaults`]): clearing them is the
+    /// operator's decision.
+    pub clear_faults: bool,
 }
 
 impl Default for RunOptions {
@@ -92,6 +97,7 @@ impl Default for RunOptions {
             finish_margin_us: 1_000_000,
             discovery_timeout_us: 1_000_000,
             max_clock_offset_us: 20_000,
+            clear_faults: false,
         }
     }
 }
@@ -237,8 +243,12 @@ pub enum RunError {
     #[error("sending on the bus failed: {0}")]
     Link(#[from] host_link::LinkError),
     /// Boards that were not heard on the bus; nothing was sent to any board.
-    #[error("boards not on the bus (no boot message or heartbeat): {}", .0.iter().map(|n| format!("{n:#04x}")).collect::<Vec<_>>().join(", "))]
+    #[error("boards not on the bus (no heartbeat): {}", .0.iter().map(|n| format!("{n:#04x}")).collect::<Vec<_>>().join(", "))]
     Missing(Vec<u8>),
+    /// Boards reporting latched faults (node, fault names) while the run was not told
+    /// to clear them; nothing was sent to any board.
+    #[error("boards with latched faults (clear them with --clear-faults once their cause is gone): {}", .0.iter().map(|(n, f)| format!("{n:#04x} [{}]", f.join(", "))).collect::<Vec<_>>().join(", "))]
+    LatchedFaults(Vec<(u8, Vec<String>)>),
     /// Bad option.
     #[error("invalid run option: {0}")]
     Option(String),
@@ -341,7 +351,7 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
     fn bring_up(&mut self, node: NodeId) -> Result<bool, RunError> {
         self.nmt_until(
             node,
-            [NmtCommand::EnterOperational, NmtCommand::EnableDrives],
+            &[NmtCommand::EnterOperational, NmtCommand::EnableDrives],
             |h| h.state == NodeState::Operational && h.drive == DriveState::Enabled,
         )
     }
@@ -351,9 +361,16 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
     fn rest(&mut self, node: NodeId) -> Result<bool, RunError> {
         self.nmt_until(
             node,
-            [NmtCommand::DisableDrives, NmtCommand::EnterPreOperational],
+            &[NmtCommand::DisableDrives, NmtCommand::EnterPreOperational],
             |h| h.state == NodeState::PreOperational && h.drive != DriveState::Enabled,
         )
+    }
+
+    /// Latched faults cleared, seen in a heartbeat (resent when lost).
+    fn clear_faults(&mut self, node: NodeId) -> Result<bool, RunError> {
+        self.nmt_until(node, &[NmtCommand::ClearFaults], |h| {
+            h.faults.is_empty() && h.drive != DriveState::Fault
+        })
     }
 
     /// Send `commands` to `node` until one of its heartbeats satisfies `reached` (NMT
@@ -361,12 +378,12 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
     fn nmt_until(
         &mut self,
         node: NodeId,
-        commands: [NmtCommand; 2],
+        commands: &[NmtCommand],
         reached: impl Fn(&Heartbeat) -> bool,
     ) -> Result<bool, RunError> {
         for _ in 0..5 {
             let from = self.log.len();
-            for c in commands {
+            for &c in commands {
                 self.send(node, &Message::Nmt(c))?;
             }
             let seen = self.run_until(300_000, from, |log| {
@@ -539,20 +556,33 @@ pub fn execute<C: embedded_can::nb::Can>(
         ));
     }
     let nodes = crate::upload::system_nodes();
-    // Every board must be on the bus (a boot message or a heartbeat) before anything
+    // Every board must be on the bus (a heartbeat, which shows its latched faults) before anything
     // is sent to any of them.
     on_event(&RunEvent::Phase("discovery"));
     let mut missing = Vec::new();
+    let mut latched = Vec::new();
     let start = clock.now_us();
     let limit = opts.discovery_timeout_us * opts.time_scale;
     for &n in &nodes {
         let left = limit.saturating_sub(clock.now_us() - start);
-        if host.wait_for(clock, left, idle, |m| m.node == n).is_none() {
-            missing.push(n.raw());
+        let heartbeat = host.wait_for(clock, left, idle, |m| {
+            m.node == n && m.class == MessageClass::Heartbeat
+        });
+        match heartbeat.as_ref().map(Received::message) {
+            None => missing.push(n.raw()),
+            Some(Ok(Message::Heartbeat(h)))
+                if !opts.clear_faults && (!h.faults.is_empty() || h.drive == DriveState::Fault) =>
+            {
+                latched.push((n.raw(), fault_names(h.faults)));
+            }
+            Some(_) => {}
         }
     }
     if !missing.is_empty() {
         return Err(RunError::Missing(missing));
+    }
+    if !latched.is_empty() {
+        return Err(RunError::LatchedFaults(latched));
     }
     on_event(&RunEvent::Phase("upload"));
     let uploads = upload_to_with_key(host, &nodes, bytes, key, clock, idle, |n, done, total| {
@@ -591,6 +621,16 @@ pub fn execute<C: embedded_can::nb::Can>(
     let mut start_tick = 0;
     let mut start_us = None;
     let fault = 'run: {
+        if opts.clear_faults {
+            on_event(&RunEvent::Phase("clearing faults"));
+            for &n in &nodes {
+                if !s.clear_faults(n)? {
+                    break 'run Some(RunFault::NoBringUp { node: n.raw() });
+                }
+            }
+        }
+        // Faults reported from here on stop the run (the ones just cleared do not).
+        let fresh = s.log.len();
         on_event(&RunEvent::Phase("bring-up"));
         for &n in &nodes {
             if !s.bring_up(n)? {
@@ -604,7 +644,7 @@ pub fn execute<C: embedded_can::nb::Can>(
                 if s.read_u32(n, ParamId::ReadyForMotion)? == Some(1) {
                     break;
                 }
-                if let Some(f) = s.check(0, None) {
+                if let Some(f) = s.check(fresh, None) {
                     break 'run Some(f);
                 }
                 if s.now_us >= end {
@@ -769,6 +809,79 @@ pub fn execute<C: embedded_can::nb::Can>(
     Ok(report)
 }
 
+/// The rest of `plan` after a stop at plan time `at_s`, retimed to start at 0: first
+/// the planned state at `at_s` (joints, fingertips and object position interpolated
+/// linearly between the neighbouring steps, as the boards interpolate their references;
+/// the orientation normalised-linearly), then the later steps. The boards stopped with
+/// a short ramp from that state, so the resumed plan starts where they are.
+pub fn resume_plan(plan: &Plan, at_s: f64) -> Result<Plan, RunError> {
+    let duration_s = f64::from(plan.header.duration_s);
+    if !(0.0..duration_s).contains(&at_s) {
+        return Err(RunError::Option(format!(
+            "resume time {at_s} s is outside the plan (0 to {duration_s} s, end excluded)"
+        )));
+    }
+    let next = plan
+        .steps
+        .iter()
+        .position(|s| f64::from(s.t_s) > at_s)
+        .unwrap_or(plan.steps.len() - 1)
+        .max(1);
+    let (a, b) = (&plan.steps[next - 1], &plan.steps[next]);
+    let span_s = f64::from(b.t_s - a.t_s);
+    let w = if span_s > 0.0 {
+        ((at_s - f64::from(a.t_s)) / span_s).clamp(0.0, 1.0) as f32
+    } else {
+        0.0
+    };
+    let lerp = |x: f32, y: f32| x + (y - x) * w;
+    let lerp3 = |x: [f32; 3], y: [f32; 3]| [0, 1, 2].map(|i| lerp(x[i], y[i]));
+    let mut quat = [0, 1, 2, 3].map(|i| {
+        // Same hemisphere, so the blend takes the short way.
+        let sign = if a
+            .object_pose_world
+            .quat_wxyz
+            .iter()
+            .zip(&b.object_pose_world.quat_wxyz)
+            .map(|(p, q)| p * q)
+            .sum::<f32>()
+            < 0.0
+        {
+            -1.0
+        } else {
+            1.0
+        };
+        lerp(
+            a.object_pose_world.quat_wxyz[i],
+            sign * b.object_pose_world.quat_wxyz[i],
+        )
+    });
+    let norm = quat.iter().map(|q| q * q).sum::<f32>().sqrt();
+    if norm > 0.0 {
+        quat = quat.map(|q| q / norm);
+    }
+    let now = protocol::plan::PlanStep {
+        t_s: 0.0,
+        object_pose_world: protocol::plan::Pose {
+            pos_m: lerp3(a.object_pose_world.pos_m, b.object_pose_world.pos_m),
+            quat_wxyz: quat,
+        },
+        sliding_finger: a.sliding_finger,
+        fingertip_palm_m: [0, 1, 2].map(|f| lerp3(a.fingertip_palm_m[f], b.fingertip_palm_m[f])),
+        finger_joints_rad: [0, 1, 2].map(|f| lerp3(a.finger_joints_rad[f], b.finger_joints_rad[f])),
+        arm_joints_rad: [0, 1, 2, 3, 4, 5].map(|j| lerp(a.arm_joints_rad[j], b.arm_joints_rad[j])),
+    };
+    let at = at_s as f32;
+    let later = plan.steps[next..]
+        .iter()
+        .filter(|s| s.t_s - at > 1e-6)
+        .map(|s| protocol::plan::PlanStep {
+            t_s: s.t_s - at,
+            ..*s
+        });
+    Ok(Plan::new(std::iter::once(now).chain(later).collect()))
+}
+
 /// Faults injected into an in-process run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Injection {
@@ -801,66 +914,107 @@ pub fn run_in_process(
     inject: &Injection,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
-    let bytes = plan
-        .encode()
-        .map_err(|e| RunError::Option(format!("plan does not encode: {e}")))?;
-    let bus = VirtualBus::default();
-    let mut host = HostLink::new(bus.attach());
-    // Room for the plan and its signature trailer.
-    let capacity = (bytes.len() + protocol::auth::TRAILER_LEN).max(1024);
-    let mut sim = crate::sim::SystemSim::new(&bus, plan, capacity)?;
-    bus.set_faults(inject.bus);
-    let time_us = Cell::new(0u64);
-    let mut clock = SharedClock {
-        now_us: &time_us,
-        step_us: SIM_STEP_US,
-    };
-    let started = Cell::new(None::<u64>);
-    let mut stall = inject.host_stall;
-    let kill = inject.kill;
-    let mut idle = |now: u64| {
-        let plan_us = |t_s: f64| started.get().map(|t0| t0 + (t_s * 1e6) as u64);
-        if let Some((node, t_s)) = kill
-            && plan_us(t_s).is_some_and(|t| now >= t)
-        {
-            sim.kill(node);
-        }
-        sim.poll(now);
-        if let Some((at_s, for_s)) = stall
-            && plan_us(at_s).is_some_and(|t| now >= t)
-        {
-            // The boards run on while the host is away; its clock jumps.
-            stall = None;
-            let end = now + (for_s * 1e6) as u64;
-            let mut t = now;
-            while t < end {
-                t += SIM_STEP_US;
-                sim.poll(t);
+    InProcessSystem::new(plan)?.run(plan, key, opts, inject, on_event)
+}
+
+/// The in-process system of [`run_in_process`], kept between runs: a stopped run can be
+/// followed by another from where the boards stopped (their faults still latched).
+pub struct InProcessSystem {
+    bus: VirtualBus,
+    host: HostLink<virtual_can::VirtualCan>,
+    sim: crate::sim::SystemSim,
+    /// Simulated time, us, shared by host and boards.
+    time_us: Cell<u64>,
+}
+
+impl InProcessSystem {
+    /// The boards at rest at `plan`'s first step, with plan slots large enough for it.
+    pub fn new(plan: &Plan) -> Result<Self, RunError> {
+        let bytes = encode(plan)?;
+        let bus = VirtualBus::default();
+        let host = HostLink::new(bus.attach());
+        // Room for the plan and its signature trailer.
+        let capacity = (bytes.len() + protocol::auth::TRAILER_LEN).max(1024);
+        let sim = crate::sim::SystemSim::new(&bus, plan, capacity)?;
+        Ok(InProcessSystem {
+            bus,
+            host,
+            sim,
+            time_us: Cell::new(0),
+        })
+    }
+
+    /// Run `plan` with `inject`ed faults (the bus faults for this run only).
+    pub fn run(
+        &mut self,
+        plan: &Plan,
+        key: &SigningKey,
+        opts: &RunOptions,
+        inject: &Injection,
+        on_event: &mut dyn FnMut(&RunEvent),
+    ) -> Result<RunReport, RunError> {
+        let bytes = encode(plan)?;
+        self.bus.set_faults(inject.bus);
+        let time_us = &self.time_us;
+        let sim = &mut self.sim;
+        let mut clock = SharedClock {
+            now_us: time_us,
+            step_us: SIM_STEP_US,
+        };
+        let started = Cell::new(None::<u64>);
+        let mut stall = inject.host_stall;
+        let kill = inject.kill;
+        let mut idle = |now: u64| {
+            let plan_us = |t_s: f64| started.get().map(|t0| t0 + (t_s * 1e6) as u64);
+            if let Some((node, t_s)) = kill
+                && plan_us(t_s).is_some_and(|t| now >= t)
+            {
+                sim.kill(node);
             }
-            time_us.set(end);
-        }
-    };
-    let mut events = |e: &RunEvent| {
-        if let RunEvent::Started { at_us } = e {
-            started.set(Some(*at_us));
-        }
-        on_event(e);
-    };
-    // One simulated clock for host and boards: telemetry arrives when it was taken.
-    let opts = RunOptions {
-        max_clock_offset_us: 0,
-        ..*opts
-    };
-    execute(
-        &mut host,
-        &mut clock,
-        &mut idle,
-        plan,
-        &bytes,
-        key,
-        &opts,
-        &mut events,
-    )
+            sim.poll(now);
+            if let Some((at_s, for_s)) = stall
+                && plan_us(at_s).is_some_and(|t| now >= t)
+            {
+                // The boards run on while the host is away; its clock jumps.
+                stall = None;
+                let end = now + (for_s * 1e6) as u64;
+                let mut t = now;
+                while t < end {
+                    t += SIM_STEP_US;
+                    sim.poll(t);
+                }
+                time_us.set(end);
+            }
+        };
+        let mut events = |e: &RunEvent| {
+            if let RunEvent::Started { at_us } = e {
+                started.set(Some(*at_us));
+            }
+            on_event(e);
+        };
+        // One simulated clock for host and boards: telemetry arrives when it was taken.
+        let opts = RunOptions {
+            max_clock_offset_us: 0,
+            ..*opts
+        };
+        let report = execute(
+            &mut self.host,
+            &mut clock,
+            &mut idle,
+            plan,
+            &bytes,
+            key,
+            &opts,
+            &mut events,
+        );
+        self.bus.set_faults(FaultConfig::NONE);
+        report
+    }
+}
+
+fn encode(plan: &Plan) -> Result<Vec<u8>, RunError> {
+    plan.encode()
+        .map_err(|e| RunError::Option(format!("plan does not encode: {e}")))
 }
 
 /// Simulated time per host step of an in-process run, us.
@@ -890,9 +1044,7 @@ pub fn run_socketcan(
     host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
-    let bytes = plan
-        .encode()
-        .map_err(|e| RunError::Option(format!("plan does not encode: {e}")))?;
+    let bytes = encode(plan)?;
     let sock = crate::upload::open_socket(iface).map_err(|source| {
         RunError::Upload(UploadError::Open {
             iface: iface.to_string(),
