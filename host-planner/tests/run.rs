@@ -242,7 +242,11 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
     for b in &r.boards {
         // Before arming the players still report the stopped run's abort.
         let n = b.exec_states.len();
-        assert_eq!(&b.exec_states[n - 3..], ["Armed", "Running", "Done"], "{b:?}");
+        assert_eq!(
+            &b.exec_states[n - 3..],
+            ["Armed", "Running", "Done"],
+            "{b:?}"
+        );
         assert!(b.faults_seen.is_empty(), "{b:?}");
     }
 }

@@ -1,7 +1,9 @@
 //! `host-planner run` against the firmware images: the planned demo scene executed by
 //! two ARC images and one tendon image on one SocketCAN bus, started on one sync tick;
-//! then the way back, with frames dropped and duplicated at the host side and a board
-//! killed mid-run.
+//! then the way back in three parts: stopped by the operator (e-stop), refused while
+//! the boards hold the stop, resumed with the faults cleared and stopped by the boards'
+//! watchdogs when the host stalls (heartbeat loss), resumed again with frames dropped
+//! and duplicated at the host side and a board killed mid-run.
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
@@ -34,6 +36,9 @@ const TIME_SCALE: u64 = 90;
 const QEMU_JOINT_BOUND_RAD: f64 = 1e-3;
 const QEMU_WRIST_BOUND_RAD: f64 = 3e-2;
 const QEMU_TIP_BOUND_M: f64 = 1e-3;
+
+/// The boards' host timeout, s (node-shell's default `host_timeout_ms`).
+const BOARD_HOST_TIMEOUT_S: f64 = 0.5;
 
 #[test]
 fn vm_suite() {
@@ -99,6 +104,50 @@ fn opts() -> RunOptions {
     }
 }
 
+/// [`opts`], clearing the faults latched by the previous run's stop.
+fn cleared() -> RunOptions {
+    RunOptions {
+        clear_faults: true,
+        ..opts()
+    }
+}
+
+/// A run on the QEMU boards; the boards' logs are printed when it cannot start.
+fn run_or_dump(
+    cluster: &Cluster,
+    plan: &Plan,
+    opts: &RunOptions,
+    host_faults: FaultConfig,
+    on_event: &mut dyn FnMut(&RunEvent),
+) -> RunReport {
+    let key = host_planner::upload::dev_signing_key();
+    match run::run_socketcan(VCAN, plan, &key, opts, host_faults, on_event) {
+        Ok(r) => {
+            println!("{}", r.to_markdown());
+            r
+        }
+        Err(e) => {
+            cluster.dump_logs();
+            panic!("run failed: {e}");
+        }
+    }
+}
+
+/// The fault and plan time of a stopped run whose boards all reported safe in time.
+fn stopped_safe<'a>(r: &'a RunReport, cluster: &Cluster) -> (&'a RunFault, f64) {
+    match &r.outcome {
+        Outcome::Stopped {
+            fault,
+            at_plan_s,
+            all_safe_in_time: true,
+        } => (fault, *at_plan_s),
+        other => {
+            cluster.dump_logs();
+            panic!("expected a stop with every board safe in time: {other:?} {r:?}");
+        }
+    }
+}
+
 /// Print the run's phases (the scenario takes minutes; this shows where it is).
 fn show(e: &RunEvent) {
     match e {
@@ -154,21 +203,14 @@ fn check_tracking(r: &RunReport, cluster: &Cluster) {
 
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
-fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_back() {
+fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host_stall_and_a_killed_board()
+ {
     let plan = demo_plan();
     let mut cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-demo")
         .expect("start the boards");
     let t = std::time::Instant::now();
     let key = host_planner::upload::dev_signing_key();
-    let report = match run::run_socketcan(VCAN, &plan, &key, &opts(), FaultConfig::NONE, &mut show)
-    {
-        Ok(r) => r,
-        Err(e) => {
-            cluster.dump_logs();
-            panic!("run failed: {e}");
-        }
-    };
-    println!("{}", report.to_markdown());
+    let report = run_or_dump(&cluster, &plan, &opts(), FaultConfig::NONE, &mut show);
     println!("run took {:.1} s", t.elapsed().as_secs_f64());
     if report.outcome != Outcome::Completed {
         cluster.dump_logs();
@@ -180,11 +222,70 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
     assert!(report.not_at_rest.is_empty(), "{:?}", report.not_at_rest);
     check_tracking(&report, &cluster);
 
-    // The way back, on a lossy link, with ARC board 2 losing power a third of the way:
-    // the host sees it fall silent, stops the others, and they report safe within the
-    // deadline.
+    // The way back, stopped by the operator early on: every board safe at once.
     let back = reversed(&plan);
-    let kill_at_s = back.header.duration_s as f64 / 3.0;
+    let stop = RunOptions {
+        operator_stop_at_s: Some(0.3),
+        ..opts()
+    };
+    let report = run_or_dump(&cluster, &back, &stop, FaultConfig::NONE, &mut show);
+    let (fault, stopped_at_s) = stopped_safe(&report, &cluster);
+    assert_eq!(fault, &RunFault::OperatorStop);
+    for b in &report.boards {
+        assert!(b.faults_seen.iter().any(|f| f == "emergency-stop"), "{b:?}");
+        println!(
+            "FIGURE|QEMU board {:#04x} safe after an operator stop|{:.1}|ms",
+            b.node,
+            b.safe_after_ms.unwrap_or(f64::NAN)
+        );
+    }
+
+    // The boards hold the stop: a new run is refused before anything is sent.
+    let rest = run::resume_plan(&back, stopped_at_s).expect("resume the way back");
+    match run::run_socketcan(VCAN, &rest, &key, &opts(), FaultConfig::NONE, &mut show) {
+        Err(run::RunError::LatchedFaults(latched)) => {
+            let nodes: Vec<u8> = latched.iter().map(|(n, _)| *n).collect();
+            assert_eq!(nodes, [0x11, 0x12, 0x20], "{latched:?}");
+        }
+        other => {
+            cluster.dump_logs();
+            panic!("a run with latched faults was not refused: {other:?}");
+        }
+    }
+
+    // Cleared by the operator, the way back resumes; then the host stalls for longer
+    // than the boards' host timeout (500 ms of board time): every board's watchdog
+    // puts it in its safe state, and the host reports it when it is back.
+    let stall = Duration::from_secs_f64(0.65 * TIME_SCALE as f64);
+    let mut stalled_at_s = None;
+    let report = run_or_dump(&cluster, &rest, &cleared(), FaultConfig::NONE, &mut |e| {
+        show(e);
+        if let RunEvent::Progress { t_s, .. } = e
+            && *t_s >= 0.2
+            && stalled_at_s.is_none()
+        {
+            stalled_at_s = Some(*t_s);
+            println!("run: host stalls for {:.0} s", stall.as_secs_f64());
+            std::thread::sleep(stall);
+        }
+    });
+    let (fault, _) = stopped_safe(&report, &cluster);
+    assert!(
+        matches!(fault, RunFault::NodeFault { faults, .. } if faults.iter().any(|f| f == "heartbeat-loss")),
+        "{fault:?}"
+    );
+    for b in &report.boards {
+        assert!(b.faults_seen.iter().any(|f| f == "heartbeat-loss"), "{b:?}");
+    }
+    // The boards stopped when their watchdogs fired, a host timeout after the stall
+    // began (the host notices only when it is back).
+    let boards_stopped_at_s = stalled_at_s.expect("the host stalled") + BOARD_HOST_TIMEOUT_S;
+    let rest = run::resume_plan(&rest, boards_stopped_at_s).expect("resume the way back");
+
+    // The rest of the way back, on a lossy link, with ARC board 2 losing power a third
+    // of the way: the host sees it fall silent, stops the others, and they report safe
+    // within the deadline.
+    let kill_at_s = rest.header.duration_s as f64 / 3.0;
     let victim = cluster
         .nodes
         .iter()
@@ -198,7 +299,7 @@ fn demo_plan_runs_on_three_boards_in_lockstep_then_a_killed_board_stops_the_way_
         duplicate: 0.002,
         ..FaultConfig::uniform(11, 0.0)
     };
-    let report = run::run_socketcan(VCAN, &back, &key, &opts(), host_faults, &mut |e| {
+    let report = run::run_socketcan(VCAN, &rest, &key, &cleared(), host_faults, &mut |e| {
         show(e);
         if let RunEvent::Progress { t_s, .. } = e
             && *t_s >= kill_at_s
