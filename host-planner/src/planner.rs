@@ -180,6 +180,10 @@ pub struct Diagnostics {
     pub object_radius_m: f64,
     /// Fingertip radius, m.
     pub tip_radius_m: f64,
+    /// Object surface samples, object frame, m ([`crate::report::outline_samples`]; the
+    /// report draws the hull of their projection).
+    #[serde(default)]
+    pub object_outline_obj_m: Vec<[f64; 3]>,
     /// Global planner figures.
     pub global: GlobalStats,
     /// Subgoal poses (goal included).
@@ -488,6 +492,7 @@ pub fn plan_scene(
         intervals_per_segment: n,
         object_radius_m: collision::parry_shape(&scene.object.shape).1,
         tip_radius_m: scene.tip_radius_m(),
+        object_outline_obj_m: crate::report::outline_samples(&scene.object.shape),
         global: global_stats,
         subgoals: gplan
             .subgoals

@@ -6,8 +6,9 @@
 //! * `forces.svg`: contact force magnitude per contact and the LP objective per interval;
 //! * `trajectories.svg`: object centre and fingertip centres over time (world x, y, z);
 //! * `motion.svg`: a figure like the paper's Fig. 3: the motion sequence, one panel per
-//!   interval end, projected on the world x-y plane: object outline (bounding circle) with
-//!   its x axis as a radial line, fingertips as circles, contact force arrows;
+//!   interval end, projected on the world x-y plane: object outline (convex hull of the
+//!   projected [`outline_samples`], see [`projected_outline`]) with its x axis as a
+//!   radial line, fingertips as circles, contact force arrows;
 //! * `summary.md`: the figures as tables.
 
 use std::fmt::Write as _;
@@ -16,6 +17,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use protocol::plan::Plan;
 
+use crate::contact::Shape;
 use crate::planner::Diagnostics;
 
 /// Report failures.
@@ -74,8 +76,14 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(80, 80, 80),
 ];
 
-/// Fraction of the data range added above the curves, where the legend goes.
-const LEGEND_HEADROOM: f64 = 0.45;
+/// Fraction of the data range to add above the curves so that a legend of `entries` lines
+/// (about 14 px each, plus its frame and offset) fits above them in a plot of
+/// `area_px` height (`used_px` of it taken by caption, x labels and margins).
+fn legend_headroom(area_px: u32, used_px: u32, entries: usize) -> f64 {
+    let plot = area_px.saturating_sub(used_px) as f64;
+    let legend = 14.0 * entries as f64 + 18.0;
+    legend / (plot - legend).max(0.25 * plot).max(1.0)
+}
 
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -125,6 +133,10 @@ fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         ylo.max(1e-3)
     };
     let yhi = (2.0 * yhi).max(ylo * 10.0);
+    // Legend above the curves: extra decades on the log axis (current energies are
+    // clipped at `yhi`, below the legend).
+    let h = legend_headroom(root.dim_in_pixel().1, 36 + 24 + 24, d.segments.len());
+    let ytop = yhi * (yhi / ylo).powf(h);
     let mut chart = ChartBuilder::on(&root)
         .caption(
             "Energy per evaluation (best run of each segment)",
@@ -133,7 +145,7 @@ fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..xmax, (ylo..yhi).log_scale())
+        .build_cartesian_2d(0.0..xmax, (ylo..ytop).log_scale())
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
@@ -182,6 +194,12 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
             .iter()
             .flat_map(|i| i.forces_obj_n.iter().map(norm).chain([i.sum_fn_n])),
     );
+    let k = d
+        .intervals
+        .iter()
+        .map(|i| i.forces_obj_n.len())
+        .max()
+        .unwrap_or(0);
     let mut chart = ChartBuilder::on(&root)
         .caption(
             "Contact forces per interval (LP, eq. 1)",
@@ -190,7 +208,10 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..xmax, 0.0..yhi * (1.0 + LEGEND_HEADROOM))
+        .build_cartesian_2d(
+            0.0..xmax,
+            0.0..yhi * (1.0 + legend_headroom(root.dim_in_pixel().1, 36 + 24 + 24, k + 1)),
+        )
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
@@ -198,12 +219,6 @@ fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .y_desc("force, N")
         .draw()
         .map_err(|e| e.to_string())?;
-    let k = d
-        .intervals
-        .iter()
-        .map(|i| i.forces_obj_n.len())
-        .max()
-        .unwrap_or(0);
     for c in 0..k {
         let col = COLOURS[c % COLOURS.len()];
         let finger = d
@@ -306,7 +321,10 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
             .x_label_area_size(28)
             .y_label_area_size(60)
             // Headroom above the curves for the legend.
-            .build_cartesian_2d(0.0..tmax, lo..hi + LEGEND_HEADROOM * (hi - lo))
+            .build_cartesian_2d(
+                0.0..tmax,
+                lo..hi + legend_headroom(area.dim_in_pixel().1, 28 + 16 + 18, k + 1) * (hi - lo),
+            )
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
@@ -339,6 +357,115 @@ fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), Str
             .map_err(|e| e.to_string())?;
     }
     root.present().map_err(|e| e.to_string())
+}
+
+/// Unit directions every 15 degrees of latitude and longitude (poles once).
+fn sphere_directions() -> Vec<[f64; 3]> {
+    let mut d = vec![[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]];
+    for lat in -5..=5 {
+        let b = (lat as f64 * 15.0).to_radians();
+        for lon in 0..24 {
+            let a = (lon as f64 * 15.0).to_radians();
+            d.push([b.cos() * a.cos(), b.cos() * a.sin(), b.sin()]);
+        }
+    }
+    d
+}
+
+/// Surface points of `shape` (its frame, m) whose convex hull is the shape (exactly for
+/// polyhedra and up to the 15 degree sampling of curved parts otherwise), so that the hull
+/// of their projection is the projected outline. Empty for the plane.
+pub fn outline_samples(shape: &Shape) -> Vec<[f64; 3]> {
+    match shape {
+        Shape::Sphere { radius_m } => sphere_directions()
+            .into_iter()
+            .map(|d| d.map(|x| x * radius_m))
+            .collect(),
+        Shape::Ellipsoid { semi_axes_m: a } => sphere_directions()
+            .into_iter()
+            .map(|d| [d[0] * a[0], d[1] * a[1], d[2] * a[2]])
+            .collect(),
+        Shape::Cylinder {
+            radius_m,
+            half_height_m,
+        } => (0..48)
+            .flat_map(|j| {
+                let a = std::f64::consts::TAU * j as f64 / 48.0;
+                let (x, y) = (radius_m * a.cos(), radius_m * a.sin());
+                [[x, y, *half_height_m], [x, y, -half_height_m]]
+            })
+            .collect(),
+        Shape::RoundedBox {
+            half_extents_m: h,
+            edge_radius_m: r,
+        } => {
+            // Every inner corner swept by the ball; only the directions of its octant can
+            // lie on the hull.
+            let dirs = sphere_directions();
+            let mut pts = Vec::new();
+            for corner in 0..8 {
+                let s = [0, 1, 2].map(|k| if corner >> k & 1 == 1 { 1.0 } else { -1.0 });
+                for d in &dirs {
+                    if (0..3).all(|k| d[k] * s[k] >= -1e-12) {
+                        pts.push([0, 1, 2].map(|k| s[k] * (h[k] - r) + r * d[k]));
+                    }
+                }
+            }
+            pts
+        }
+        Shape::Polyhedron(p) => p.vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        Shape::Plane => Vec::new(),
+    }
+}
+
+/// The outline of the object at pose (`pos_m`, `quat_wxyz`) projected on the world x-y
+/// plane: the convex hull of the projected `samples` (object frame), counter-clockwise,
+/// closed (first point repeated). Empty for no samples.
+pub fn projected_outline(
+    samples: &[[f64; 3]],
+    pos_m: [f64; 3],
+    quat_wxyz: [f64; 4],
+) -> Vec<(f64, f64)> {
+    let q = quat_wxyz;
+    let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[0], q[1], q[2], q[3],
+    ));
+    let mut pts: Vec<(f64, f64)> = samples
+        .iter()
+        .map(|s| {
+            let w = rot * nalgebra::Vector3::new(s[0], s[1], s[2]);
+            (pos_m[0] + w.x, pos_m[1] + w.y)
+        })
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    // Andrew's monotone chain.
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let it: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for &p in it {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull.push(hull[0]);
+    hull
 }
 
 fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
@@ -385,36 +512,47 @@ fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
             .margin(6)
             .build_cartesian_2d(c[0] - half..c[0] + half, c[1] - half..c[1] + half)
             .map_err(|e| e.to_string())?;
-        // Object outline and its x axis (rotation about world z shows as a radial line).
-        let ring: Vec<(f64, f64)> = (0..=48)
-            .map(|j| {
-                let a = std::f64::consts::TAU * j as f64 / 48.0;
-                (
-                    c[0] + d.object_radius_m * a.cos(),
-                    c[1] + d.object_radius_m * a.sin(),
-                )
-            })
-            .collect();
+        // Object outline (the bounding circle if the diagnostics have no samples) and
+        // its x axis (rotation about world z shows as a radial line).
+        let mut outline = projected_outline(
+            &d.object_outline_obj_m,
+            iv.object_world.pos_m,
+            iv.object_world.quat_wxyz,
+        );
+        if outline.len() < 3 {
+            outline = (0..=48)
+                .map(|j| {
+                    let a = std::f64::consts::TAU * j as f64 / 48.0;
+                    (
+                        c[0] + d.object_radius_m * a.cos(),
+                        c[1] + d.object_radius_m * a.sin(),
+                    )
+                })
+                .collect();
+        }
         chart
-            .draw_series(std::iter::once(PathElement::new(ring, BLACK)))
+            .draw_series(std::iter::once(PathElement::new(outline.clone(), BLACK)))
             .map_err(|e| e.to_string())?;
         let q = iv.object_world.quat_wxyz;
         let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
             q[0], q[1], q[2], q[3],
         ));
+        // The x axis drawn from the centre to the outline (its support along the axis).
         let xa = rot * nalgebra::Vector3::x();
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![
-                    (c[0], c[1]),
-                    (
-                        c[0] + d.object_radius_m * xa.x,
-                        c[1] + d.object_radius_m * xa.y,
-                    ),
-                ],
-                BLACK,
-            )))
-            .map_err(|e| e.to_string())?;
+        let l = xa.x.hypot(xa.y);
+        if l > 1e-9 {
+            let u = (xa.x / l, xa.y / l);
+            let reach = outline
+                .iter()
+                .map(|p| (p.0 - c[0]) * u.0 + (p.1 - c[1]) * u.1)
+                .fold(0.0, f64::max);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(c[0], c[1]), (c[0] + reach * u.0, c[1] + reach * u.1)],
+                    BLACK,
+                )))
+                .map_err(|e| e.to_string())?;
+        }
         for (k, tip) in iv.tips_world_m.iter().enumerate() {
             let col = COLOURS[iv.fingers.get(k).copied().unwrap_or(k) % COLOURS.len()];
             let tip_ring: Vec<(f64, f64)> = (0..=24)

@@ -199,3 +199,75 @@ fn frictionless_grasp_that_cannot_hold_is_an_infeasible_task() {
     let err = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).unwrap_err();
     assert!(matches!(err, PlanError::InfeasibleTask(_)), "{err}");
 }
+
+/// x-y extent `(min x, max x, min y, max y)` of a polygon.
+fn extent(poly: &[(f64, f64)]) -> [f64; 4] {
+    poly.iter().fold(
+        [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |e, p| [e[0].min(p.0), e[1].max(p.0), e[2].min(p.1), e[3].max(p.1)],
+    )
+}
+
+#[test]
+fn motion_figure_outline_is_the_projected_shape() {
+    use host_planner::contact::Shape;
+    let close = |a: [f64; 4], b: [f64; 4]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9);
+    // Rounded box 60 x 40 x 20 mm, edge radius 5 mm, turned 30 degrees about z, centre
+    // (0.1, 0.2, 0.3). Half width along world x: (hx - r) cos 30 + (hy - r) sin 30 + r.
+    let boxed = Shape::RoundedBox {
+        half_extents_m: [0.03, 0.02, 0.01],
+        edge_radius_m: 0.005,
+    };
+    let a = 30f64.to_radians();
+    let q = [(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()];
+    let poly = report::projected_outline(&report::outline_samples(&boxed), [0.1, 0.2, 0.3], q);
+    let wx = 0.025 * a.cos() + 0.015 * a.sin() + 0.005;
+    let wy = 0.025 * a.sin() + 0.015 * a.cos() + 0.005;
+    assert!(close(
+        extent(&poly),
+        [0.1 - wx, 0.1 + wx, 0.2 - wy, 0.2 + wy]
+    ));
+    assert_eq!(poly.first(), poly.last(), "closed");
+    // Counter-clockwise (positive shoelace area), and smaller than the bounding box of
+    // the extent (the corners are cut: a rotated rectangle, not its axis-aligned box).
+    let area: f64 = poly
+        .windows(2)
+        .map(|w| w[0].0 * w[1].1 - w[1].0 * w[0].1)
+        .sum::<f64>()
+        / 2.0;
+    let rect = 4.0 * (0.025 * 0.015) + 2.0 * 0.005 * 2.0 * (0.025 + 0.015);
+    let rounded = rect + std::f64::consts::PI * 0.005 * 0.005;
+    assert!(
+        area > 0.0 && (area - rounded).abs() < 0.01 * rounded,
+        "area {area}"
+    );
+    // A cylinder (r 25 mm, half height 30 mm) lying on its side (90 degrees about x): a
+    // 50 x 60 mm rectangle.
+    let cyl = Shape::Cylinder {
+        radius_m: 0.025,
+        half_height_m: 0.03,
+    };
+    let b = 90f64.to_radians();
+    let q = [(b / 2.0).cos(), (b / 2.0).sin(), 0.0, 0.0];
+    let poly = report::projected_outline(&report::outline_samples(&cyl), [0.0; 3], q);
+    assert!(close(extent(&poly), [-0.025, 0.025, -0.03, 0.03]));
+    // A tetrahedron's outline from above is the triangle of its base.
+    let tet = host_planner::contact::Polyhedron::from_vertices(vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.04, 0.0, 0.0),
+        Vec3::new(0.0, 0.03, 0.0),
+        Vec3::new(0.01, 0.01, 0.02),
+    ])
+    .unwrap();
+    let poly = report::projected_outline(
+        &report::outline_samples(&Shape::Polyhedron(tet)),
+        [0.0; 3],
+        [1.0, 0.0, 0.0, 0.0],
+    );
+    assert_eq!(poly, vec![(0.0, 0.0), (0.04, 0.0), (0.0, 0.03), (0.0, 0.0)]);
+}
