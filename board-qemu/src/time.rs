@@ -50,32 +50,48 @@ fn calibrate_pm() -> Option<u64> {
     if !changed || inl(PM_TIMER_PORT) == 0xFFFF_FFFF {
         return None;
     }
-    // Several 10 ms windows; each edge of a window is bracketed by two TSC reads, and a
-    // window whose bracket is wide (the emulator was descheduled while reading the
-    // timer) is measured again. The median of the good windows is the result.
-    const WINDOWS: usize = 5;
-    let mut good = [0u64; WINDOWS];
+    // Several 10 ms windows; each edge of a window is bracketed by two TSC reads. A wide
+    // bracket means the emulator was descheduled while reading the timer (a stall in
+    // the middle of a window does not matter: both clocks run on). The result is the
+    // median of the windows with the narrowest brackets; under heavy load every bracket
+    // may be wide, and the least disturbed windows are still far better than the
+    // PIT's single unbracketed one.
+    const ATTEMPTS: usize = 20;
+    const KEPT: usize = 5;
+    let mut windows = [(u64::MAX, 0u64); ATTEMPTS];
     let mut n = 0;
-    for _ in 0..4 * WINDOWS {
-        if n == WINDOWS {
-            break;
-        }
-        if let Some(hz) = pm_window() {
-            good[n] = hz;
+    for _ in 0..ATTEMPTS {
+        if let Some(w) = pm_window() {
+            windows[n] = w;
             n += 1;
+            // Enough undisturbed windows: done early.
+            if windows[..n]
+                .iter()
+                .filter(|w| w.0 <= UNDISTURBED_PPM)
+                .count()
+                == KEPT
+            {
+                break;
+            }
         }
     }
     if n == 0 {
         return None;
     }
-    let good = &mut good[..n];
-    good.sort_unstable();
-    Some(good[n / 2])
+    let windows = &mut windows[..n];
+    windows.sort_unstable_by_key(|w| w.0);
+    let best = &mut windows[..n.min(KEPT)];
+    best.sort_unstable_by_key(|w| w.1);
+    Some(best[best.len() / 2].1)
 }
 
-/// One bracketed 10 ms measurement of the TSC rate against the PM timer; `None` when a
-/// bracket is wider than 1/2000 of the window (a stall) or the timer never advances.
-fn pm_window() -> Option<u64> {
+/// A window whose wider edge bracket is at most this many millionths of its span
+/// counts as undisturbed.
+const UNDISTURBED_PPM: u64 = 500;
+
+/// One bracketed 10 ms measurement of the TSC rate against the PM timer: (wider edge
+/// bracket in millionths of the span, TSC Hz); `None` when the timer never advances.
+fn pm_window() -> Option<(u64, u64)> {
     let ticks_window: u32 = (PM_TIMER_HZ / 100) as u32;
     let a0 = rdtsc();
     let start = pm_timer();
@@ -95,11 +111,10 @@ fn pm_window() -> Option<u64> {
     };
     let t0 = a0 / 2 + a1 / 2;
     let t1 = b0 / 2 + b1 / 2;
-    let span = t1.checked_sub(t0)?;
-    if (a1 - a0).max(b1 - b0) > span / 2000 {
-        return None;
-    }
-    Some((span as u128 * PM_TIMER_HZ as u128 / elapsed as u128) as u64)
+    let span = t1.checked_sub(t0).filter(|&s| s > 0)?;
+    let bracket_ppm = ((a1 - a0).max(b1 - b0) as u128 * 1_000_000 / span as u128) as u64;
+    let hz = (span as u128 * PM_TIMER_HZ as u128 / elapsed as u128) as u64;
+    Some((bracket_ppm, hz))
 }
 
 fn calibrate_pit() -> Option<u64> {
