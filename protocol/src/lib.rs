@@ -12,7 +12,9 @@
 //!    single-frame fast path with CRC-8, multi-frame with 7-bit sequence numbers,
 //!    flow control windows for bulk data, end-to-end CRC-32, timeouts.
 //! 4. [`bulk`]: plan and firmware upload sessions (begin, chunks, commit, ack/nack).
-//! 5. [`plan`]: the versioned plan format.
+//! 5. [`plan`]: the versioned plan format; [`trajectory`]: the per-board parts split
+//!    from it (arm joint trajectories for the ARC boards, the hand trajectory for the
+//!    tendon controller), which is what the boards are uploaded.
 //! 6. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
 //!    counter and payload); boards accept only content sealed with their key.
 //!
@@ -79,6 +81,7 @@ pub mod crc;
 pub mod id;
 pub mod messages;
 pub mod plan;
+pub mod trajectory;
 pub mod transport;
 
 pub use id::{FrameId, MessageClass, NodeId};

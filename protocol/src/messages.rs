@@ -480,6 +480,9 @@ pub enum NackReason {
     /// Correctly signed, but not for this node, target or time: the counter is not
     /// above the last accepted one, or it was sealed for another node or target.
     Replayed,
+    /// Valid content of a kind this node does not execute (a whole plan or another
+    /// board's trajectory, see [`crate::trajectory`]).
+    WrongContent,
 }
 
 /// Bulk response (class `BulkFromNode`).

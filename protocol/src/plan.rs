@@ -127,6 +127,8 @@ pub enum PlanError {
     SchemaMismatch {
         /// Hash found in the header.
         found: u32,
+        /// Hash of the schema the reader knows.
+        expected: u32,
     },
     /// Bytes left after the last step.
     TrailingBytes,
@@ -151,6 +153,16 @@ pub enum PlanError {
     BufferTooSmall,
     /// No steps.
     Empty,
+    /// Valid magic of another content kind (e.g. a whole plan where a board's
+    /// trajectory was expected).
+    WrongKind {
+        /// The kind found.
+        found: crate::trajectory::ContentKind,
+    },
+    /// An arm trajectory's joint range is empty, too long or beyond the arm.
+    BadJoints,
+    /// An arm trajectory of joints other than the board drives.
+    WrongJoints,
 }
 
 impl core::fmt::Display for PlanError {
@@ -160,10 +172,9 @@ impl core::fmt::Display for PlanError {
             PlanError::Malformed { step: Some(i) } => write!(f, "malformed plan step {i}"),
             PlanError::NotAPlan => f.write_str("not a plan (bad magic)"),
             PlanError::UnsupportedVersion(v) => write!(f, "unsupported plan format version {v}"),
-            PlanError::SchemaMismatch { found } => write!(
-                f,
-                "plan schema hash {found:#010x} differs from {PLAN_SCHEMA_HASH:#010x}"
-            ),
+            PlanError::SchemaMismatch { found, expected } => {
+                write!(f, "schema hash {found:#010x} differs from {expected:#010x}")
+            }
             PlanError::TrailingBytes => f.write_str("bytes after the last plan step"),
             PlanError::NotFinite { step } => write!(f, "non-finite value in step {step}"),
             PlanError::TimeNotIncreasing { step } => {
@@ -177,6 +188,11 @@ impl core::fmt::Display for PlanError {
             }
             PlanError::BufferTooSmall => f.write_str("buffer too small for the plan"),
             PlanError::Empty => f.write_str("plan has no steps"),
+            PlanError::WrongKind { found } => write!(f, "wrong kind of content ({found:?})"),
+            PlanError::BadJoints => f.write_str("arm trajectory joint range invalid"),
+            PlanError::WrongJoints => {
+                f.write_str("arm trajectory for other joints than this board drives")
+            }
         }
     }
 }
@@ -219,8 +235,10 @@ impl<'a> PlanReader<'a> {
     /// Parse and check the header; steps are checked by [`PlanReader::validate`] and
     /// while iterating.
     pub fn new(bytes: &'a [u8]) -> Result<Self, PlanError> {
-        if bytes.len() < 4 || bytes[..4] != PLAN_MAGIC {
-            return Err(PlanError::NotAPlan);
+        match crate::trajectory::ContentKind::of(bytes) {
+            Some(crate::trajectory::ContentKind::Plan) => {}
+            Some(found) => return Err(PlanError::WrongKind { found }),
+            None => return Err(PlanError::NotAPlan),
         }
         let (header, steps): (PlanHeader, _) =
             postcard::take_from_bytes(bytes).map_err(|_| PlanError::Malformed { step: None })?;
@@ -230,6 +248,7 @@ impl<'a> PlanReader<'a> {
         if header.schema_hash != PLAN_SCHEMA_HASH {
             return Err(PlanError::SchemaMismatch {
                 found: header.schema_hash,
+                expected: PLAN_SCHEMA_HASH,
             });
         }
         if header.step_count == 0 {
@@ -360,5 +379,67 @@ impl Plan {
             header: *reader.header(),
             steps,
         })
+    }
+}
+
+#[cfg(feature = "std")]
+impl Plan {
+    /// The arm trajectory of joints `first_joint ..` (`joint_count` of them): what an
+    /// ARC board executes.
+    pub fn arm_trajectory(
+        &self,
+        first_joint: u8,
+        joint_count: u8,
+    ) -> Result<crate::trajectory::ArmTrajectory, PlanError> {
+        use crate::trajectory::{ArmHeader, ArmStep, ArmTrajectory};
+        let header = ArmHeader::new(
+            first_joint,
+            joint_count,
+            self.steps.len() as u32,
+            self.header.duration_s,
+        );
+        <crate::trajectory::Arm as crate::trajectory::Format>::check_header(&header)?;
+        let joints = first_joint as usize..first_joint as usize + joint_count as usize;
+        let steps = self
+            .steps
+            .iter()
+            .map(|s| ArmStep {
+                t_s: s.t_s,
+                joints_rad: s.arm_joints_rad[joints.clone()].iter().copied().collect(),
+            })
+            .collect();
+        Ok(ArmTrajectory { header, steps })
+    }
+
+    /// The hand trajectory: what the tendon controller executes.
+    pub fn hand_trajectory(&self) -> crate::trajectory::HandTrajectory {
+        use crate::trajectory::{HandHeader, HandStep, HandTrajectory};
+        HandTrajectory {
+            header: HandHeader::new(self.steps.len() as u32, self.header.duration_s),
+            steps: self
+                .steps
+                .iter()
+                .map(|s| HandStep {
+                    t_s: s.t_s,
+                    sliding_finger: s.sliding_finger,
+                    fingertip_palm_m: s.fingertip_palm_m,
+                    finger_joints_rad: s.finger_joints_rad,
+                })
+                .collect(),
+        }
+    }
+
+    /// The encoded content for a board executing `part` of this plan.
+    pub fn split(
+        &self,
+        part: crate::trajectory::BoardPart,
+    ) -> Result<std::vec::Vec<u8>, PlanError> {
+        match part {
+            crate::trajectory::BoardPart::Arm {
+                first_joint,
+                joint_count,
+            } => self.arm_trajectory(first_joint, joint_count)?.encode(),
+            crate::trajectory::BoardPart::Hand => self.hand_trajectory().encode(),
+        }
     }
 }

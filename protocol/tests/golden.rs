@@ -232,12 +232,14 @@ fn bulk() {
         }),
         &[1, 7, 0],
     );
-    // The reasons of signed uploads were appended: BadSignature keeps 9.
+    // The reasons of signed uploads and WrongContent (per-board trajectories) were
+    // appended: BadSignature keeps 9.
     for (reason, code) in [
         (NackReason::Invalid, 8),
         (NackReason::BadSignature, 9),
         (NackReason::Unsigned, 10),
         (NackReason::Replayed, 11),
+        (NackReason::WrongContent, 12),
     ] {
         check(
             Message::BulkResponse(BulkResponse::Nack {
