@@ -125,6 +125,17 @@ pub trait Application {
     fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus;
     /// A plan upload was committed.
     fn on_plan_committed(&mut self, plan: &[u8]);
+    /// The content check of a plan upload at commit (after the signature): whether
+    /// `payload` is what this application executes. Refuse valid content of another
+    /// kind (a whole plan, another board's trajectory) with
+    /// [`NackReason::WrongContent`], broken content with [`NackReason::Invalid`]. The
+    /// default, for nodes without a control application, accepts any valid content of
+    /// a known kind ([`protocol::trajectory::validate_any`]).
+    fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
+        protocol::trajectory::validate_any(payload)
+            .map(|_| ())
+            .map_err(protocol::trajectory::nack_reason)
+    }
     /// Faults the application detects on its own (latched by the shell).
     fn faults(&self) -> Faults;
     /// A firmware upload request: `Begin` with target `Firmware`, `Activate`, and
@@ -256,16 +267,20 @@ pub struct Node<'s, A: Application, F: Frame> {
 }
 
 fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
-    protocol::plan::validate(bytes).map_err(|_| NackReason::Invalid)
+    protocol::trajectory::validate_any(bytes)
+        .map(|_| ())
+        .map_err(protocol::trajectory::nack_reason)
 }
 
 /// The commit check of plan uploads: the signature (when a key is configured), then
-/// the plan inside. Returns the payload length and the counter to record.
+/// the content inside (`check`, the application's). Returns the payload length and
+/// the counter to record.
 fn check_plan_upload(
     key: Option<&PublicKey>,
     node: NodeId,
     last_counter: u32,
     content: &[u8],
+    check: impl FnOnce(&[u8]) -> Result<(), NackReason>,
 ) -> Result<(usize, Option<u32>), NackReason> {
     let (payload, counter) = match key {
         Some(key) => {
@@ -278,7 +293,7 @@ fn check_plan_upload(
             None => (content, None),
         },
     };
-    plan_validator(payload)?;
+    check(payload)?;
     Ok((payload.len(), counter))
 }
 
@@ -752,8 +767,10 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         let node = self.config.node_id;
         let last = self.plan_upload_counter;
         let mut accepted_counter = None;
+        let app = &self.app;
         let response = self.plan.handle_with(req, |content| {
-            let (payload_len, counter) = check_plan_upload(key.as_ref(), node, last, content)?;
+            let (payload_len, counter) =
+                check_plan_upload(key.as_ref(), node, last, content, |p| app.check_plan(p))?;
             accepted_counter = counter;
             Ok(payload_len)
         });

@@ -322,3 +322,87 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
     assert_eq!(n.plan(), Some(&plan[..]));
     assert_eq!(n.app().seen.len(), 4);
 }
+
+/// A node application that executes hand trajectories only.
+#[derive(Default)]
+struct HandOnly(ShellOnly);
+
+impl Application for HandOnly {
+    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
+        self.0.read_param(id)
+    }
+    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
+        self.0.write_param(id, v, s)
+    }
+    fn enter_safe_state(&mut self, f: Faults) {
+        self.0.enter_safe_state(f)
+    }
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        self.0.enable_drives()
+    }
+    fn on_setpoint(&mut self, s: &Setpoint) {
+        self.0.on_setpoint(s)
+    }
+    fn on_exec(&mut self, c: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+        self.0.on_exec(c, plan)
+    }
+    fn on_plan_committed(&mut self, plan: &[u8]) {
+        self.0.on_plan_committed(plan)
+    }
+    fn faults(&self) -> Faults {
+        Faults::NONE
+    }
+    fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
+        protocol::trajectory::check_hand(payload).map_err(protocol::trajectory::nack_reason)
+    }
+}
+
+#[test]
+fn the_application_refuses_content_of_another_kind_at_commit() {
+    use protocol::trajectory::BoardPart;
+    let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let b: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let config = NodeConfig::new(N, NodeKind::TendonHand).with_upload_key(DEV_PUBLIC_KEY);
+    let mut node: Node<'static, HandOnly, VirtualFrame> =
+        Node::new(config, HandOnly::default(), a, b);
+    let plan = Plan::decode(&plan_bytes(4, 1.0)).unwrap();
+    let hand = plan.split(BoardPart::Hand).unwrap();
+    let arm = plan
+        .split(BoardPart::Arm {
+            first_joint: 0,
+            joint_count: 4,
+        })
+        .unwrap();
+    let dev = SigningKey::dev();
+    let commit = |node: &mut Node<'static, HandOnly, VirtualFrame>, content: &[u8]| {
+        let begin = BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: content.len() as u32,
+            crc32: protocol::crc::crc32(content),
+        };
+        assert!(matches!(node.on_bulk(&begin), BulkResponse::Ack { .. }));
+        let chunk = BulkRequest::Chunk {
+            offset: 0,
+            data: content,
+        };
+        assert!(matches!(node.on_bulk(&chunk), BulkResponse::Ack { .. }));
+        nack_reason(node.on_bulk(&BulkRequest::Commit))
+    };
+    let first = seal(&dev, BulkTarget::Plan, N, 1, &hand).unwrap();
+    assert_eq!(commit(&mut node, &first), None);
+    // Authentic, valid, but not the hand's part: refused, nothing changes, the counter
+    // is not consumed.
+    for (what, content) in [("whole plan", plan.encode().unwrap()), ("arm part", arm)] {
+        let sealed = seal(&dev, BulkTarget::Plan, N, 2, &content).unwrap();
+        assert_eq!(
+            commit(&mut node, &sealed),
+            Some(NackReason::WrongContent),
+            "{what}"
+        );
+        assert_eq!(node.plan(), Some(&hand[..]), "{what}");
+        assert_eq!(node.upload_counter(), 1, "{what}");
+    }
+    let broken = seal(&dev, BulkTarget::Plan, N, 2, &hand[..hand.len() - 3]).unwrap();
+    assert_eq!(commit(&mut node, &broken), Some(NackReason::Invalid));
+    assert_eq!(node.app().0.committed_len, Some(hand.len()));
+}
