@@ -31,9 +31,10 @@ use crate::player::{PlanPlayer, PlayerError};
 use node_shell::{AppContext, Application};
 use protocol::Message;
 use protocol::messages::{
-    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NodeState, ParamError, ParamId,
-    ParamValue, Setpoint, Telemetry,
+    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NackReason, NodeState, ParamError,
+    ParamId, ParamValue, Setpoint, Telemetry,
 };
+use protocol::trajectory::BoardPart;
 use robot_model::{DriveTerms, Puma560};
 
 /// How the board computes its axis torques.
@@ -45,8 +46,8 @@ pub enum ControlMode {
     /// evaluated on the plan-desired state of the whole arm (default).
     CascadeModelFeedforward,
     /// Computed torque at the trajectory rate while a plan plays (own joints measured,
-    /// the other board's from the plan, see [`crate::ctc`]); holding, homing and
-    /// setpoints use the cascade with model feed-forward.
+    /// the other board's at [`ArcConfig::foreign_q_rad`], see [`crate::ctc`]);
+    /// holding, homing and setpoints use the cascade with model feed-forward.
     ComputedTorque,
 }
 
@@ -67,7 +68,8 @@ pub struct ArcConfig {
     pub limits: AxisLimits,
     /// Computed-torque bandwidth, rad/s (mode `ComputedTorque`).
     pub ctc_omega_rad_s: f64,
-    /// Joint angles assumed for the other board's joints while no plan runs, rad.
+    /// Joint angles the model assumes for the other board's joints (its trajectory
+    /// carries this board's joints only), rad.
     pub foreign_q_rad: [f64; 6],
     /// Largest distance between the axes and the plan's first step at start, rad.
     pub start_tolerance_rad: f64,
@@ -633,10 +635,8 @@ impl<H: BoardIo> Application for ArcApp<H> {
                     }
                     Err(_) => return self.status(),
                 };
-                let first = self.config.board.first_joint();
                 let far = (0..self.n()).any(|c| {
-                    libm::fabs(start[first + c] - self.axes[c].q_rad())
-                        > self.config.start_tolerance_rad
+                    libm::fabs(start[c] - self.axes[c].q_rad()) > self.config.start_tolerance_rad
                 });
                 if far {
                     return ExecStatus {
@@ -669,6 +669,19 @@ impl<H: BoardIo> Application for ArcApp<H> {
         if self.player.load(plan).is_err() {
             self.pending.insert(Faults::PLAN_INVALID);
         }
+    }
+
+    /// Only the arm trajectory of this board's joints ([`BoardId::part`]).
+    fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
+        let BoardPart::Arm {
+            first_joint,
+            joint_count,
+        } = self.config.board.part()
+        else {
+            return Err(NackReason::WrongContent);
+        };
+        protocol::trajectory::check_arm(payload, first_joint, joint_count)
+            .map_err(protocol::trajectory::nack_reason)
     }
 
     fn faults(&self) -> Faults {

@@ -17,15 +17,15 @@
 //!
 //! ## Two boards
 //! Board 1 owns joints 0..4, board 2 joints 4..6, but the model needs all six. Each
-//! board evaluates the full model with its **own measured** `q, qd` and the
-//! **plan-desired** `q_d, qd_d` of the other board's joints ([`mix_state`]). Both
-//! boards run the same uploaded plan and the same interpolation, so the desired values
-//! are bit-identical on both and need no bus traffic or latency compensation. The
-//! error this makes is the coupling torque of the foreign joints' tracking error,
-//! `dtau ~ dM/dq e_f a + dC e_f + dg/dq e_f + M_of e_f''`; with the foreign joints
-//! tracking to about 1e-3 rad this is a few 0.1 N m against tens of N m of model
-//! torque (measured in `tests/computed_torque.rs`: the split controller's RMS error
-//! stays within 1.5x of the full-state one).
+//! board is uploaded only its own joints' trajectory ([`protocol::trajectory`]), so it
+//! evaluates the full model with its **own measured** `q, qd` and, for the other
+//! board's joints, the application's `ArcConfig::foreign_q_rad` at rest (zero rate
+//! and acceleration; [`mix_state`]). The error this makes is the coupling torque of
+//! the foreign joints' motion, `dtau ~ dg/dq dq_f + M_of qdd_f + C(q, qd_f)`, which the
+//! feedback absorbs: in `tests/two_boards.rs` (all six joints moving 0.15 to 0.4 rad
+//! in 0.6 s) the worst joint's largest error is 1.0e-4 rad, against 1.3e-4 rad when
+//! both boards read the other board's desired joints from a shared whole plan
+//! (joints 4-6 grew from 2-3e-5 to 5-9e-5 rad).
 
 use crate::plant::BoardId;
 use robot_model::{DriveTerms, Puma560};

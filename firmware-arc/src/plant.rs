@@ -483,6 +483,13 @@ impl BoardId {
             BoardId::Arm4to5 => 2,
         }
     }
+    /// The part of a plan this board executes: the arm trajectory of its joints.
+    pub const fn part(self) -> protocol::trajectory::BoardPart {
+        protocol::trajectory::BoardPart::Arm {
+            first_joint: self.first_joint() as u8,
+            joint_count: self.axes() as u8,
+        }
+    }
     /// Whether this board drives arm joint `joint`.
     pub const fn owns(self, joint: usize) -> bool {
         joint >= self.first_joint() && joint < self.first_joint() + self.axes()

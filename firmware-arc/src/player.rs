@@ -1,9 +1,10 @@
-//! Plan player: reads the committed plan in place and interpolates this arm's joint
-//! angles at the trajectory rate (1 kHz).
+//! Plan player: reads the committed arm trajectory ([`protocol::trajectory`], this
+//! board's joints only) in place and interpolates its joint angles at the trajectory
+//! rate (1 kHz).
 //!
-//! Interpolation is a cubic Hermite spline through the plan steps (Catmull-Rom knot
-//! rates `(q_{i+1} - q_{i-1}) / (t_{i+1} - t_{i-1})`, zero at the first and last step:
-//! a plan starts and ends at rest), so angle and rate are continuous and the
+//! Interpolation is a cubic Hermite spline through the trajectory steps (Catmull-Rom
+//! knot rates `(q_{i+1} - q_{i-1}) / (t_{i+1} - t_{i-1})`, zero at the first and last
+//! step: a plan starts and ends at rest), so angle and rate are continuous and the
 //! acceleration feed-forward is piecewise linear. Before the first step it holds the
 //! first step, after the last it holds the last. Plan time starts at the sync tick of
 //! `StartAtTick`, extrapolated with the local clock from the latest sync
@@ -12,17 +13,21 @@
 //! [`TIME_SCALE_RAMP_S`] (the arm decelerates along the path instead of stopping
 //! dead), Resume ramps it back; the rate and its change scale the rate and
 //! acceleration feed-forward (`qd = r q'`, `qdd = r^2 q'' + r' q'`).
+//!
+//! The player writes the joints the trajectory carries (`first_joint ..`) into the
+//! whole-arm [`JointReference`] and leaves the others as the application set them.
 
 use crate::ctc::JointReference;
 use protocol::messages::ExecState;
-use protocol::plan::{PlanHeader, PlanStep};
+use protocol::trajectory::{ARM_AXES_MAX, Arm, ArmReader, ArmStep, step_at};
 
 /// Why a plan cannot be played.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlayerError {
     /// No plan committed.
     NoPlan,
-    /// The plan bytes do not decode (header or a step).
+    /// The trajectory bytes do not decode (header or a step), or are not an arm
+    /// trajectory.
     Malformed,
     /// The plan's first step is too far from where the axes are.
     StartTooFar,
@@ -44,7 +49,8 @@ impl std::error::Error for PlayerError {}
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Knot {
     t_s: f64,
-    q_rad: [f64; 6],
+    /// Angles of the trajectory's joints, by position in the step.
+    q_rad: [f64; ARM_AXES_MAX],
 }
 
 /// Cubic Hermite segment of length `h` (s) at `s` in [0, 1]: angle, rate, acceleration.
@@ -67,11 +73,11 @@ fn hermite(qa: f64, va: f64, qb: f64, vb: f64, h: f64, s: f64) -> (f64, f64, f64
     (q, qd, qdd)
 }
 
-impl From<&PlanStep> for Knot {
-    fn from(s: &PlanStep) -> Self {
+impl From<&ArmStep> for Knot {
+    fn from(s: &ArmStep) -> Self {
         Knot {
             t_s: s.t_s as f64,
-            q_rad: core::array::from_fn(|i| s.arm_joints_rad[i] as f64),
+            q_rad: core::array::from_fn(|i| s.joints_rad.get(i).map_or(0.0, |&q| q as f64)),
         }
     }
 }
@@ -80,36 +86,38 @@ impl From<&PlanStep> for Knot {
 /// back), s.
 pub const TIME_SCALE_RAMP_S: f64 = 0.1;
 
-/// Location of the steps in a committed plan.
+/// Location of the steps in a committed arm trajectory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PlanInfo {
     /// Number of steps.
     pub step_count: u32,
     /// Byte offset of the first step.
     pub steps_offset: usize,
-    /// Total length of the plan, bytes.
+    /// Total length of the trajectory, bytes.
     pub len: usize,
+    /// Arm joint index of the trajectory's first joint.
+    pub first_joint: usize,
+    /// Joints per step.
+    pub joint_count: usize,
 }
 
 impl PlanInfo {
-    /// Parse the header of an encoded plan.
+    /// Parse the header of an encoded arm trajectory.
     pub fn parse(plan: &[u8]) -> Result<Self, PlayerError> {
-        let reader = protocol::plan::PlanReader::new(plan).map_err(|_| PlayerError::Malformed)?;
-        let (_, rest): (PlanHeader, _) =
-            postcard::take_from_bytes(plan).map_err(|_| PlayerError::Malformed)?;
+        let reader = ArmReader::new(plan).map_err(|_| PlayerError::Malformed)?;
+        let h = reader.header();
         Ok(PlanInfo {
-            step_count: reader.header().step_count,
-            steps_offset: plan.len() - rest.len(),
+            step_count: h.step_count,
+            steps_offset: reader.steps_offset(),
             len: plan.len(),
+            first_joint: h.first_joint as usize,
+            joint_count: h.joint_count as usize,
         })
     }
 }
 
-fn decode_step(plan: &[u8], offset: usize) -> Result<(PlanStep, usize), PlayerError> {
-    let bytes = plan.get(offset..).ok_or(PlayerError::Malformed)?;
-    let (step, rest): (PlanStep, _) =
-        postcard::take_from_bytes(bytes).map_err(|_| PlayerError::Malformed)?;
-    Ok((step, plan.len() - rest.len()))
+fn decode_step(plan: &[u8], offset: usize) -> Result<(ArmStep, usize), PlayerError> {
+    step_at::<Arm>(plan, offset).map_err(|_| PlayerError::Malformed)
 }
 
 /// Interpolating reader of the committed plan.
@@ -142,7 +150,7 @@ impl PlanPlayer {
     pub const fn new() -> Self {
         let k = Knot {
             t_s: 0.0,
-            q_rad: [0.0; 6],
+            q_rad: [0.0; ARM_AXES_MAX],
         };
         PlanPlayer {
             state: ExecState::Idle,
@@ -182,7 +190,7 @@ impl PlanPlayer {
         )
     }
 
-    /// A plan was committed: remember where its steps are; any execution stops.
+    /// A trajectory was committed: remember where its steps are; any execution stops.
     pub fn load(&mut self, plan: &[u8]) -> Result<(), PlayerError> {
         self.state = ExecState::Idle;
         self.info = None;
@@ -190,8 +198,14 @@ impl PlanPlayer {
         Ok(())
     }
 
-    /// First step's arm joint angles, rad.
-    pub fn first_q_rad(&self, plan: &[u8]) -> Result<[f64; 6], PlayerError> {
+    /// The loaded trajectory's layout.
+    pub fn info(&self) -> Option<PlanInfo> {
+        self.info
+    }
+
+    /// First step's joint angles, rad, by position in the step (joint `first_joint +
+    /// i` at `i`).
+    pub fn first_q_rad(&self, plan: &[u8]) -> Result<[f64; ARM_AXES_MAX], PlayerError> {
         let info = self.checked_info(plan)?;
         let (s, _) = decode_step(plan, info.steps_offset)?;
         Ok(Knot::from(&s).q_rad)
@@ -260,8 +274,9 @@ impl PlanPlayer {
     }
 
     /// Advance to local time `now_us` with the latest sync point and sample the
-    /// reference into `out` (joints of the whole arm). Returns false while there is
-    /// nothing to play (idle, armed before the start, aborted).
+    /// reference of the trajectory's joints into `out` (indexed by arm joint; the
+    /// other joints are left as they are). Returns false while there is nothing to
+    /// play (idle, armed before the start, aborted).
     pub fn sample(
         &mut self,
         plan: Option<&[u8]>,
@@ -342,7 +357,12 @@ impl PlanPlayer {
         let moving = matches!(self.state, ExecState::Running | ExecState::Paused);
         let first = self.index == 0;
         let last = self.index + 2 >= info.step_count;
-        for i in 0..6 {
+        let joints = info.joint_count.min(ARM_AXES_MAX);
+        for i in 0..joints {
+            let j = info.first_joint + i;
+            if j >= out.q_rad.len() {
+                break;
+            }
             let (q, qd, qdd) = if t >= self.b.t_s || h <= 0.0 {
                 (self.b.q_rad[i], 0.0, 0.0)
             } else if t <= self.a.t_s {
@@ -368,9 +388,9 @@ impl PlanPlayer {
                 )
             };
             // d/dt of q(tau(t)) with d tau/dt = rate.
-            out.q_rad[i] = q;
-            out.qd_rad_s[i] = if moving { self.rate * qd } else { 0.0 };
-            out.qdd_rad_s2[i] = if moving {
+            out.q_rad[j] = q;
+            out.qd_rad_s[j] = if moving { self.rate * qd } else { 0.0 };
+            out.qdd_rad_s2[j] = if moving {
                 self.rate * self.rate * qdd + self.rate_change_1_s2 * qd
             } else {
                 0.0

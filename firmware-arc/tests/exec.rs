@@ -18,7 +18,7 @@ fn started<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> (ArcNode<
     let mut node = arc_node_with(q0, config, a, b);
     rig.run(&mut node, 10_000);
     let amp = [0.3, -0.2, 0.25, 0.4];
-    rig.upload(&mut node, &smooth_plan(q0, amp, 0.8, 1.0).encode().unwrap());
+    rig.upload(&mut node, &board1_part(&smooth_plan(q0, amp, 0.8, 1.0)));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));
     rig.run(&mut node, 50_000);

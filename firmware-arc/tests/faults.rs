@@ -156,7 +156,7 @@ fn motion_before_homing_latches_not_homed() {
     let mut node = arc_node(PUMA_NOMINAL_Q_RAD, &mut a, &mut b);
     rig.run(&mut node, 10_000);
     let plan = smooth_plan(PUMA_NOMINAL_Q_RAD, [0.1; 4], 0.2, 0.3);
-    rig.upload(&mut node, &plan.encode().unwrap());
+    rig.upload(&mut node, &board1_part(&plan));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));
     rig.run(&mut node, 20_000);

@@ -19,7 +19,7 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
     let amp = [0.3, -0.2, 0.25, 0.4];
     let (t_move, t_total) = (0.8, 1.0);
     let plan = smooth_plan(q0, amp, t_move, t_total);
-    let bytes = plan.encode().unwrap();
+    let bytes = board1_part(&plan);
     rig.upload(&mut node, &bytes);
     assert_eq!(node.plan(), Some(&bytes[..]));
     // Operational, drives on: the axes home (index search and return).
@@ -114,7 +114,7 @@ fn payload_run(adaptive: bool) -> (f64, f64, f64) {
     rig.run(&mut node, 20_000);
     let amp = [0.3, -0.2, 0.25, 0.4];
     let plan = smooth_plan(q0, amp, 0.8, 1.0);
-    rig.upload(&mut node, &plan.encode().unwrap());
+    rig.upload(&mut node, &board1_part(&plan));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));
     rig.run(&mut node, 100_000);
@@ -168,4 +168,50 @@ fn adaptive_board_with_an_unknown_payload() {
     );
     assert!(rms_fixed < 3e-4 && rms_ad < 3e-4);
     assert!(j_hat - j_nominal > 0.5 * (j_true - j_nominal), "{j_hat}");
+}
+
+/// Board 1 refuses, at commit, a whole plan and board 2's trajectory (valid content
+/// of the wrong kind) and keeps its own committed trajectory.
+#[test]
+fn a_board_refuses_content_that_is_not_its_trajectory() {
+    use protocol::bulk::BulkError;
+    use protocol::messages::NackReason;
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let mut node = arc_node(q0, &mut a, &mut b);
+    let mut rig = NodeRig::new();
+    rig.run(&mut node, 20_000);
+    let plan = smooth_plan(q0, [0.1; 4], 0.2, 0.3);
+    let own = board1_part(&plan);
+    rig.upload(&mut node, &own);
+    let other = plan
+        .split(firmware_arc::plant::BoardId::Arm4to5.part())
+        .unwrap();
+    for (what, content) in [("whole plan", plan.encode().unwrap()), ("board 2", other)] {
+        let port = &mut rig.port;
+        let mut idle = |now| node.poll(port, now);
+        let r = rig.host.upload(
+            host_link::Upload {
+                node: NODE,
+                target: protocol::messages::BulkTarget::Plan,
+                content: &content,
+                chunk_len: 1024,
+            },
+            &mut rig.clock,
+            &mut idle,
+            |_| {},
+        );
+        assert!(
+            matches!(
+                r,
+                Err(host_link::LinkError::Upload {
+                    error: BulkError::Rejected(NackReason::WrongContent),
+                    ..
+                })
+            ),
+            "{what}: {r:?}"
+        );
+        assert_eq!(node.plan(), Some(&own[..]), "{what}");
+    }
+    assert!(node.faults().is_empty(), "{:?}", node.faults());
 }

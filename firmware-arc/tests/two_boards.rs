@@ -1,7 +1,7 @@
 //! Both ARC boards on one virtual CAN bus driving one simulated PUMA 560 (board 1:
 //! joints 1-4, board 2: joints 5-6), in computed-torque mode with the two-board state
-//! mixing; the host uploads one plan to both, starts both at the same sync tick and
-//! checks all six joints from the telemetry.
+//! mixing; the host uploads each board its part of one plan (its joints' trajectory),
+//! starts both at the same sync tick and checks all six joints from the telemetry.
 #![allow(clippy::needless_range_loop)]
 
 mod common;
@@ -90,7 +90,11 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
             })
             .collect(),
     );
-    let bytes = plan.encode().unwrap();
+    // Each board is uploaded its own joints' trajectory.
+    let parts = [
+        (N1, plan.split(BoardId::Arm0to3.part()).unwrap()),
+        (N2, plan.split(BoardId::Arm4to5.part()).unwrap()),
+    ];
     // Both nodes polled in one loop; the host's own loop below.
     let step = |rig: &mut NodeRig,
                 n1: &mut Node<'_, ArcApp<SharedArmPort<'_>>, VirtualFrame>,
@@ -120,7 +124,7 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
     step(&mut rig, &mut n1, &mut n2, &mut port2, 10_000);
     // Upload to each node while polling both (a node not polled would overrun its
     // receive queue with the other's upload traffic).
-    for id in [N1, N2] {
+    for (id, bytes) in &parts {
         let (p1, p2) = (&mut rig.port, &mut port2);
         let (m1, m2) = (&mut n1, &mut n2);
         let mut idle = |now| {
@@ -130,9 +134,9 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
         rig.host
             .upload(
                 host_link::Upload {
-                    node: id,
+                    node: *id,
                     target: protocol::messages::BulkTarget::Plan,
-                    content: &bytes,
+                    content: bytes,
                     chunk_len: 1024,
                 },
                 &mut rig.clock,

@@ -523,6 +523,11 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
         }
     }
 
+    /// Only hand trajectories ([`protocol::trajectory`]).
+    fn check_plan(&self, payload: &[u8]) -> Result<(), protocol::messages::NackReason> {
+        protocol::trajectory::check_hand(payload).map_err(protocol::trajectory::nack_reason)
+    }
+
     fn faults(&self) -> Faults {
         self.pending_faults
     }

@@ -1,5 +1,5 @@
-//! Plan player: reads the committed plan in place (one step at a time, no
-//! allocation), interpolates the fingertip targets at the control rate, starts on a
+//! Plan player: reads the committed hand trajectory ([`protocol::trajectory`]) in
+//! place (one step at a time, no allocation), interpolates the fingertip targets at the control rate, starts on a
 //! sync tick shared with the ARC boards, and pauses/aborts by ramping the plan time
 //! scale down to zero (the hand decelerates along the path instead of stopping dead).
 //!
@@ -10,7 +10,8 @@
 
 use node_shell::SyncPoint;
 use protocol::messages::{ExecState, ExecStatus};
-use protocol::plan::{PlanError, PlanHeader, PlanReader, PlanStep};
+use protocol::plan::PlanError;
+use protocol::trajectory::{Hand, HandHeader, HandReader, HandStep, step_at};
 
 use crate::FINGERS;
 
@@ -37,8 +38,8 @@ pub enum ExecError {
 struct Cursor {
     /// Index of step `a`.
     k: u32,
-    a: PlanStep,
-    b: PlanStep,
+    a: HandStep,
+    b: HandStep,
     /// Byte offset (in the plan) of the step after `b`.
     next_offset: usize,
 }
@@ -47,7 +48,7 @@ struct Cursor {
 #[derive(Clone, Debug)]
 pub struct PlanPlayer {
     state: ExecState,
-    header: Option<PlanHeader>,
+    header: Option<HandHeader>,
     plan_len: usize,
     steps_offset: usize,
     cursor: Option<Cursor>,
@@ -63,13 +64,8 @@ pub struct PlanPlayer {
     aborted_event: bool,
 }
 
-fn decode_step(plan: &[u8], offset: usize) -> Result<(PlanStep, usize), PlanError> {
-    let bytes = plan
-        .get(offset..)
-        .ok_or(PlanError::Malformed { step: None })?;
-    let (step, rest): (PlanStep, _) =
-        postcard::take_from_bytes(bytes).map_err(|_| PlanError::Malformed { step: None })?;
-    Ok((step, plan.len() - rest.len()))
+fn decode_step(plan: &[u8], offset: usize) -> Result<(HandStep, usize), PlanError> {
+    step_at::<Hand>(plan, offset)
 }
 
 /// Interpolated plan point.
@@ -90,7 +86,7 @@ fn lerp3(a: &[[f32; 3]; FINGERS], b: &[[f32; 3]; FINGERS], u: f64) -> [[f64; 3];
     })
 }
 
-fn lerp_tips(a: &PlanStep, b: &PlanStep, t_s: f64) -> PlanTargets {
+fn lerp_tips(a: &HandStep, b: &HandStep, t_s: f64) -> PlanTargets {
     let (ta, tb) = (a.t_s as f64, b.t_s as f64);
     let u = if tb > ta {
         ((t_s - ta) / (tb - ta)).clamp(0.0, 1.0)
@@ -172,18 +168,16 @@ impl PlanPlayer {
         }
     }
 
-    /// A plan was committed: check it and go idle.
+    /// A hand trajectory was committed: check it and go idle.
     pub fn load(&mut self, plan: &[u8]) -> Result<(), PlanError> {
         self.state = ExecState::Idle;
         self.cursor = None;
         self.header = None;
-        let reader = PlanReader::new(plan)?;
+        let reader = HandReader::new(plan)?;
         reader.validate()?;
-        let (_, rest): (PlanHeader, _) =
-            postcard::take_from_bytes(plan).map_err(|_| PlanError::Malformed { step: None })?;
         self.header = Some(*reader.header());
         self.plan_len = plan.len();
-        self.steps_offset = plan.len() - rest.len();
+        self.steps_offset = reader.steps_offset();
         Ok(())
     }
 

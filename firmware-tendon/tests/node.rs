@@ -26,9 +26,32 @@ fn uploaded_plan_runs_from_the_start_tick_and_is_reported() {
         })
     };
     let plan = plan_from_joint_path(1.0, 0.01, q);
-    let bytes = plan.encode().unwrap();
+    let bytes = plan.hand_trajectory().encode().unwrap();
     let mut rig = NodeRig::new(q(0.0), 0);
     rig.run_us(50_000);
+    // A whole plan or an arm trajectory is refused at commit: not the hand's part.
+    let arm = plan
+        .split(protocol::trajectory::BoardPart::Arm {
+            first_joint: 0,
+            joint_count: 4,
+        })
+        .unwrap();
+    for wrong in [plan.encode().unwrap(), arm] {
+        let r = rig.try_upload(&wrong);
+        assert!(
+            matches!(
+                r,
+                Err(host_link::LinkError::Upload {
+                    error: protocol::bulk::BulkError::Rejected(
+                        protocol::messages::NackReason::WrongContent
+                    ),
+                    ..
+                })
+            ),
+            "{r:?}"
+        );
+        assert_eq!(rig.node.plan(), None);
+    }
     rig.upload(&bytes);
     assert_eq!(rig.node.plan(), Some(&bytes[..]));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));

@@ -15,7 +15,7 @@ fn demo_plan() -> protocol::plan::Plan {
 #[test]
 fn start_time_follows_the_sync_points() {
     let plan = demo_plan();
-    let bytes = plan.encode().unwrap();
+    let bytes = plan.hand_trajectory().encode().unwrap();
     let mut p = PlanPlayer::new(10_000);
     assert_eq!(p.start_at_tick(5, None), Err(ExecError::NoPlan));
     p.load(&bytes).unwrap();
@@ -57,7 +57,7 @@ fn start_time_follows_the_sync_points() {
 fn pause_ramps_down_holds_on_the_path_and_resume_continues() {
     let plan = demo_plan();
     let mut h = Harness::new([[0.0, 0.5, 0.6]; 3]);
-    h.plan = Some(plan.encode().unwrap());
+    h.plan = Some(plan.hand_trajectory().encode().unwrap());
     h.app.on_plan_committed(h.plan.as_deref().unwrap());
     h.enable();
     h.app

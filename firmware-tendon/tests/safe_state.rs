@@ -141,7 +141,7 @@ fn abort_ramps_down_then_holds_at_minimum_pretension() {
     };
     let plan = plan_from_joint_path(1.0, 0.01, q);
     let mut hn = Harness::new(q(0.0));
-    hn.plan = Some(plan.encode().unwrap());
+    hn.plan = Some(plan.hand_trajectory().encode().unwrap());
     hn.app.on_plan_committed(hn.plan.as_deref().unwrap());
     hn.enable();
     hn.app

@@ -2,11 +2,12 @@
 //!
 //! 1. Plan the built-in demo scene ([`crate::scene::Scene::demo`]) with the global and
 //!    local planners ([`crate::planner::plan_scene`]).
-//! 2. Encode the plan (postcard) and upload it to the three simulated boards (two ARC
-//!    axis boards and the tendon hand controller) over the in-memory CAN bus with fault
-//!    injection on, sealed per board with the development key (the host reads each
-//!    board's upload counter and signs plan, board and counter + 1); each board
-//!    reassembles, CRC-checks, verifies the signature and validates the plan, and the
+//! 2. Split the plan into the boards' parts ([`BOARDS`], [`Plan::split`]: the ARC
+//!    boards' arm joint trajectories, the hand trajectory) and upload each to its
+//!    simulated board over the in-memory CAN bus with fault injection on, sealed per
+//!    board with the development key (the host reads each board's upload counter and
+//!    signs part, board and counter + 1); each board reassembles, CRC-checks, verifies
+//!    the signature, checks that the content is its part and validates it, and the
 //!    host verifies the stored bytes.
 //! 3. Report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
 //!    really crossed the bus.
@@ -15,15 +16,18 @@
 //!    the run report: tracking errors, tensions, bus load.
 //!
 //! With `--synthetic STEPS` a smooth synthetic plan of that many steps is uploaded
-//! instead of the planned one (500 steps make 64 KiB, the transport's design case).
+//! instead of the planned one (500 steps make a 64 KiB plan, split into parts of
+//! 10, 6.5 and 38 KiB).
 
 use std::fmt;
 
 use embedded_can::Frame;
+use firmware_arc::plant::BoardId;
 use host_link::{HostLink, LinkError, SimClock, Upload, UploadReport};
 use protocol::bittiming::{bus_time_s, frame_bits_exact, frame_bits_worst_case};
 use protocol::messages::{BulkTarget, NodeKind};
 use protocol::plan::{Plan, PlanError, PlanStep, Pose};
+use protocol::trajectory::BoardPart;
 use protocol::{FrameId, MessageClass, NodeId};
 use virtual_can::{BusStats, FaultConfig, VirtualBus};
 
@@ -88,12 +92,58 @@ pub enum DemoError {
     Option(String),
 }
 
-/// The boards of the system and their node ids.
-pub const BOARDS: [(u8, NodeKind, &str); 3] = [
-    (0x11, NodeKind::ArcAxes, "ARC board 1 (PUMA axes 1-4)"),
-    (0x12, NodeKind::ArcAxes, "ARC board 2 (PUMA axes 5-6)"),
-    (0x20, NodeKind::TendonHand, "tendon hand controller"),
+/// One board of the system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Board {
+    /// Node id.
+    pub node: u8,
+    /// Firmware kind.
+    pub kind: NodeKind,
+    /// The part of a plan it is uploaded and executes ([`Plan::split`]).
+    pub part: BoardPart,
+    /// What it is.
+    pub name: &'static str,
+}
+
+/// The boards of the system: node ids, kinds, which part of a plan each executes. The
+/// one roster that upload, run (discovery, report) and the simulations use.
+pub const BOARDS: [Board; 3] = [
+    Board {
+        node: 0x11,
+        kind: NodeKind::ArcAxes,
+        part: BoardId::Arm0to3.part(),
+        name: "ARC board 1 (PUMA axes 1-4)",
+    },
+    Board {
+        node: 0x12,
+        kind: NodeKind::ArcAxes,
+        part: BoardId::Arm4to5.part(),
+        name: "ARC board 2 (PUMA axes 5-6)",
+    },
+    Board {
+        node: 0x20,
+        kind: NodeKind::TendonHand,
+        part: BoardPart::Hand,
+        name: "tendon hand controller",
+    },
 ];
+
+/// The roster entry of node `node`.
+pub fn board(node: u8) -> Option<&'static Board> {
+    BOARDS.iter().find(|b| b.node == node)
+}
+
+/// The arm joint (0-based) that axis channel `axis` of node `node` drives, from the
+/// roster.
+pub fn joint_of(node: u8, axis: u8) -> Option<usize> {
+    match board(node)?.part {
+        BoardPart::Arm {
+            first_joint,
+            joint_count,
+        } if axis < joint_count => Some(usize::from(first_joint) + usize::from(axis)),
+        _ => None,
+    }
+}
 
 /// Per-board result.
 #[derive(Clone, Debug)]
@@ -102,6 +152,8 @@ pub struct BoardUpload {
     pub name: &'static str,
     /// Node id.
     pub node: u8,
+    /// Bytes of its part of the plan (without the signature trailer).
+    pub bytes: usize,
     /// Upload counters.
     pub report: UploadReport,
 }
@@ -153,10 +205,12 @@ pub struct DemoReport {
     pub planning: Option<PlanningSummary>,
     /// Plan steps.
     pub steps: usize,
-    /// Encoded plan bytes.
+    /// Encoded whole-plan bytes (the file; not uploaded as such).
     pub plan_bytes: usize,
-    /// CRC-32 of the plan.
+    /// CRC-32 of the whole plan.
     pub crc32: u32,
+    /// Bytes of all boards' parts together (what the uploads deliver).
+    pub part_bytes: usize,
     /// Per-board results.
     pub boards: Vec<BoardUpload>,
     /// Host-to-node bulk frames (the plan chunks).
@@ -167,26 +221,26 @@ pub struct DemoReport {
     pub other: Traffic,
     /// Fault injection counters.
     pub faults: BusStats,
-    /// Data bytes the plan chunks of one upload take without any fault.
+    /// Data bytes the chunks of all boards' uploads take without any fault.
     pub fault_free_data_bytes: u64,
     /// The planned plan executed on the simulated system (not for synthetic plans).
     pub execution: Option<crate::run::RunReport>,
 }
 
 impl DemoReport {
-    /// Plan bytes delivered / data bytes of the plan-carrying frames.
+    /// Part bytes delivered / data bytes of the plan-carrying frames.
     pub fn efficiency(&self) -> f64 {
-        (self.plan_bytes * self.boards.len()) as f64 / self.bulk_to_nodes.data_bytes as f64
+        self.part_bytes as f64 / self.bulk_to_nodes.data_bytes as f64
     }
 
-    /// Plan bytes / chunk frame data bytes of one upload without faults.
+    /// Part bytes / chunk frame data bytes of the uploads without faults.
     pub fn fault_free_efficiency(&self) -> f64 {
-        self.plan_bytes as f64 / self.fault_free_data_bytes as f64
+        self.part_bytes as f64 / self.fault_free_data_bytes as f64
     }
 
-    /// Plan bytes delivered / data bytes of every upload frame, both directions.
+    /// Part bytes delivered / data bytes of every upload frame, both directions.
     pub fn efficiency_with_reverse(&self) -> f64 {
-        (self.plan_bytes * self.boards.len()) as f64
+        self.part_bytes as f64
             / (self.bulk_to_nodes.data_bytes + self.bulk_from_nodes.data_bytes) as f64
     }
 }
@@ -319,7 +373,8 @@ pub fn run(
     Ok(report)
 }
 
-/// Upload `plan` to the three simulated boards over the faulty bus and verify it.
+/// Split `plan` into the boards' parts, upload each to its simulated board over the
+/// faulty bus and verify it.
 pub fn upload_plan(
     options: DemoOptions,
     plan: &Plan,
@@ -327,23 +382,23 @@ pub fn upload_plan(
     progress: &mut dyn FnMut(&'static str, usize, usize),
 ) -> Result<DemoReport, DemoError> {
     let bytes = plan.encode()?;
+    let parts = BOARDS
+        .iter()
+        .map(|b| plan.split(b.part))
+        .collect::<Result<Vec<_>, _>>()?;
     let key = crate::upload::dev_signing_key();
     let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
     bus.record();
     let mut host = HostLink::new(bus.attach());
-    let mut boards: Vec<(SimBoard, &'static str)> = BOARDS
+    let capacity = parts.iter().map(Vec::len).max().unwrap_or(0).max(1024);
+    let mut boards: Vec<SimBoard> = BOARDS
         .iter()
-        .map(|&(id, kind, name)| {
-            let node = NodeId::new(id).expect("board ids are 7-bit");
-            (
-                SimBoard::new(
-                    node,
-                    kind,
-                    bytes.len().max(1024) + protocol::auth::TRAILER_LEN,
-                    options.window,
-                    bus.attach(),
-                ),
-                name,
+        .map(|b| {
+            SimBoard::for_board(
+                b,
+                capacity + protocol::auth::TRAILER_LEN,
+                options.window,
+                bus.attach(),
             )
         })
         .collect();
@@ -353,17 +408,17 @@ pub fn upload_plan(
         step_us: 20,
     };
     let mut uploads = Vec::new();
-    let mut last_sealed = Vec::new();
-    for i in 0..boards.len() {
-        let node = NodeId::new(BOARDS[i].0).expect("7-bit");
-        let name = boards[i].1;
+    let mut fault_free = 0;
+    for (i, part) in parts.iter().enumerate() {
+        let board = &BOARDS[i];
+        let node = NodeId::new(board.node).expect("7-bit");
         let mut idle = |now: u64| {
-            for (b, _) in boards.iter_mut() {
+            for b in boards.iter_mut() {
                 b.poll(now);
             }
         };
         let counter = crate::upload::next_counter(&mut host, node, &mut clock, &mut idle)?;
-        let sealed = crate::upload::seal_for(&key, node, counter, &bytes)?;
+        let sealed = crate::upload::seal_for(&key, node, counter, part)?;
         let upload = Upload {
             node,
             target: BulkTarget::Plan,
@@ -371,21 +426,20 @@ pub fn upload_plan(
             chunk_len: options.chunk_len,
         };
         let report = host.upload(upload, &mut clock, &mut idle, |done| {
-            progress(name, done, sealed.len())
+            progress(board.name, done, sealed.len())
         })?;
-        if boards[i].0.node.plan_content() != Some(&sealed[..]) {
+        if boards[i].node.plan_content() != Some(&sealed[..]) {
             return Err(DemoError::Mismatch {
                 node: node.raw(),
                 detail: "stored content differs from the sealed upload".into(),
             });
         }
-        let stored = boards[i].0.node.plan().map(<[u8]>::to_vec);
-        match stored {
-            Some(ref s) if *s == bytes => {}
-            Some(ref s) => {
+        match boards[i].node.plan() {
+            Some(s) if s == &part[..] => {}
+            Some(s) => {
                 return Err(DemoError::Mismatch {
                     node: node.raw(),
-                    detail: format!("{} bytes stored, {} sent", s.len(), bytes.len()),
+                    detail: format!("{} bytes stored, {} sent", s.len(), part.len()),
                 });
             }
             None => {
@@ -395,17 +449,11 @@ pub fn upload_plan(
                 });
             }
         }
-        let decoded = Plan::decode(&stored.unwrap_or_default())?;
-        if decoded != *plan {
-            return Err(DemoError::Mismatch {
-                node: node.raw(),
-                detail: "decoded plan differs".into(),
-            });
-        }
-        last_sealed = sealed;
+        fault_free += fault_free_data_bytes(&sealed, options.chunk_len);
         uploads.push(BoardUpload {
-            name,
+            name: board.name,
             node: node.raw(),
+            bytes: part.len(),
             report,
         });
     }
@@ -426,12 +474,13 @@ pub fn upload_plan(
         steps: plan.steps.len(),
         plan_bytes: bytes.len(),
         crc32: protocol::crc::crc32(&bytes),
+        part_bytes: parts.iter().map(Vec::len).sum(),
         boards: uploads,
         bulk_to_nodes,
         bulk_from_nodes,
         other,
         faults: bus.stats(),
-        fault_free_data_bytes: fault_free_data_bytes(&last_sealed, options.chunk_len),
+        fault_free_data_bytes: fault_free,
         execution: None,
     })
 }
@@ -449,8 +498,8 @@ impl fmt::Display for DemoReport {
         }
         writeln!(
             f,
-            "plan: {} steps, {} bytes encoded, CRC-32 {:#010x}",
-            self.steps, self.plan_bytes, self.crc32
+            "plan: {} steps, {} bytes encoded, CRC-32 {:#010x}; split into the boards' parts, {} bytes together",
+            self.steps, self.plan_bytes, self.crc32, self.part_bytes
         )?;
         writeln!(
             f,
@@ -468,15 +517,16 @@ impl fmt::Display for DemoReport {
         writeln!(f)?;
         writeln!(
             f,
-            "{:<32} {:>5} {:>9} {:>8} {:>9} {:>9}",
-            "board", "node", "requests", "retries", "restarts", "transfer"
+            "{:<32} {:>5} {:>7} {:>9} {:>8} {:>9} {:>9}",
+            "board", "node", "part B", "requests", "retries", "restarts", "transfer"
         )?;
         for b in &self.boards {
             writeln!(
                 f,
-                "{:<32} {:>#5x} {:>9} {:>8} {:>9} {:>9}",
+                "{:<32} {:>#5x} {:>7} {:>9} {:>8} {:>9} {:>9}",
                 b.name,
                 b.node,
+                b.bytes,
                 b.report.bulk.requests,
                 b.report.bulk.retries,
                 b.report.bulk.restarts,
@@ -485,7 +535,7 @@ impl fmt::Display for DemoReport {
         }
         writeln!(
             f,
-            "every board verified: sealed per board ({} B Ed25519 trailer, development key), signature, CRC and plan schema checked on the board, stored bytes identical",
+            "every board verified: its own part (arm joint or hand trajectory), sealed per board ({} B Ed25519 trailer, development key), signature, CRC, kind and schema checked on the board, stored bytes identical",
             protocol::auth::TRAILER_LEN
         )?;
         writeln!(f)?;
@@ -512,13 +562,13 @@ impl fmt::Display for DemoReport {
         writeln!(f)?;
         writeln!(
             f,
-            "efficiency (plan bytes / CAN data bytes): {:.3} of the chunk frames, {:.3} counting flow control and acks",
+            "efficiency (part bytes / CAN data bytes): {:.3} of the chunk frames, {:.3} counting flow control and acks",
             self.efficiency(),
             self.efficiency_with_reverse()
         )?;
         write!(
             f,
-            "without faults one upload takes {} data bytes in chunk frames: efficiency {:.3}",
+            "without faults the three uploads take {} data bytes in chunk frames: efficiency {:.3}",
             self.fault_free_data_bytes,
             self.fault_free_efficiency()
         )?;
@@ -550,9 +600,13 @@ mod tests {
         .unwrap();
         assert_eq!(report.boards.len(), 3);
         // Transport efficiency: payload / data bytes is bounded by 7/8 for consecutive
-        // frames; chunking and CRC cost a little; retransmissions cost more.
+        // frames; chunking, CRC and the 78-byte signature trailer (which weighs more
+        // on the small parts: 2.6, 1.6 and 9.3 kB) cost a little; retransmissions cost
+        // more.
         let e = report.efficiency();
-        assert!(e > 0.80 && e < 0.875, "{e}");
+        let clean = report.fault_free_efficiency();
+        println!("efficiency {e:.3}, without faults {clean:.3}");
+        assert!(e > 0.75 && e < clean && clean < 0.875, "{e} {clean}");
         assert!(report.faults.dropped + report.faults.bit_flips > 0);
     }
 

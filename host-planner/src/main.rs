@@ -74,7 +74,8 @@ enum Command {
         #[arg(long)]
         json: Option<std::path::PathBuf>,
     },
-    /// Upload a plan file to the boards and verify what each board stored.
+    /// Split a plan file into the boards' parts (arm joint trajectories, hand
+    /// trajectory), upload each board its part and verify what each board stored.
     Upload {
         /// SocketCAN interface; without it, simulated boards on the in-process bus.
         #[arg(long)]
@@ -449,7 +450,7 @@ fn main() -> ExitCode {
             },
         ),
         Command::Upload { iface, key, plan } => {
-            let (_, bytes) = match upload::read_plan(&plan) {
+            let parts = match upload::read_plan(&plan).and_then(|(p, _)| upload::split_plan(&p)) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("host-planner upload: {e}");
@@ -471,28 +472,45 @@ fn main() -> ExitCode {
                     upload::dev_signing_key()
                 }
             };
-            let bar = progress_bar();
+            // One progress bar per board (its part, sealed).
+            let bars = progress_bar().map(|_| {
+                let multi = indicatif::MultiProgress::new();
+                let bars: Vec<(protocol::NodeId, ProgressBar)> = parts
+                    .iter()
+                    .map(|(node, bytes)| {
+                        let bar = multi.add(progress_bar().unwrap_or_else(ProgressBar::hidden));
+                        bar.set_length((bytes.len() + protocol::auth::TRAILER_LEN) as u64);
+                        let name = demo::board(node.raw()).map_or("board", |b| b.name);
+                        bar.set_message(format!("{name} ({:#04x})", node.raw()));
+                        (*node, bar)
+                    })
+                    .collect();
+                (multi, bars)
+            });
             let progress = |node: protocol::NodeId, done: usize, total: usize| {
-                if let Some(bar) = &bar {
+                if let Some((_, bars)) = &bars
+                    && let Some((_, bar)) = bars.iter().find(|(n, _)| *n == node)
+                {
                     bar.set_length(total as u64);
                     bar.set_position(done as u64);
-                    bar.set_message(format!("board {:#04x}", node.raw()));
                 }
             };
             let result = match &iface {
-                Some(iface) => {
-                    upload::upload_socketcan(iface, &upload::system_nodes(), &bytes, &key, progress)
-                }
-                None => upload::upload_in_process(&bytes, &key, progress),
+                Some(iface) => upload::upload_socketcan(iface, &parts, &key, progress),
+                None => upload::upload_in_process(&parts, &key, progress),
             };
-            if let Some(bar) = &bar {
-                bar.finish_and_clear();
+            if let Some((multi, bars)) = &bars {
+                for (_, bar) in bars {
+                    bar.finish();
+                }
+                let _ = multi.clear();
             }
             match result {
                 Ok(results) => {
                     for r in results {
+                        let name = demo::board(r.node).map_or("board", |b| b.name);
                         println!(
-                            "board {:#04x}: {} bytes sealed with counter {} and verified (CRC and length read back), {} retries, {:.2} s",
+                            "{name} ({:#04x}): its part, {} bytes sealed with counter {}, verified (CRC and length read back), {} retries, {:.2} s",
                             r.node, r.bytes, r.counter, r.retries, r.seconds
                         );
                     }

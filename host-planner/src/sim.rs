@@ -1,8 +1,8 @@
 //! Simulated boards for the in-process bus: [`SimBoard`], a `node-shell` node running
-//! the shell alone ([`node_shell::ShellOnly`]: boot, heartbeat, NMT, parameters, plan
-//! upload and verification, no control loops), and [`SystemSim`], the whole system with
-//! the firmware applications on simulated plants (what `host-planner run` drives
-//! without `--iface`). Both require uploads signed with the development key
+//! the shell alone ([`SimShell`]: boot, heartbeat, NMT, parameters, plan upload and
+//! verification, with the content check of the board's part of a plan, no control
+//! loops), and [`SystemSim`], the whole system with the firmware applications on
+//! simulated plants (what `host-planner run` drives without `--iface`). Both require uploads signed with the development key
 //! ([`protocol::auth::DEV_PUBLIC_KEY`]), as the QEMU images do by default.
 
 use std::cell::{Cell, RefCell};
@@ -11,16 +11,69 @@ use std::rc::Rc;
 use firmware_arc::plant::{BoardId, PumaPlant, SharedArmPort};
 use firmware_arc::{ArcApp, ArcConfig};
 use firmware_tendon::{HandPlant, TendonApp};
-use node_shell::{Node, NodeConfig, ShellOnly};
-use protocol::NodeId;
-use protocol::messages::NodeKind;
+use node_shell::{Application, Node, NodeConfig, ShellOnly};
+use protocol::messages::{
+    ExecCommand, ExecStatus, Faults, NackReason, NodeKind, NodeState, ParamError, ParamId,
+    ParamValue, Setpoint,
+};
 use protocol::plan::Plan;
+use protocol::trajectory::BoardPart;
+use protocol::{BulkRequest, NodeId};
+
+use crate::demo::{BOARDS, Board};
+
+/// The node shell alone ([`ShellOnly`]); with `part` set it accepts at commit only
+/// that part of a plan, as the board's firmware does, else any valid content.
+#[derive(Debug, Default)]
+pub struct SimShell {
+    /// The shell-only application.
+    pub shell: ShellOnly,
+    /// The part of a plan the board executes.
+    pub part: Option<BoardPart>,
+}
+
+impl Application for SimShell {
+    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
+        self.shell.read_param(id)
+    }
+    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
+        self.shell.write_param(id, v, s)
+    }
+    fn enter_safe_state(&mut self, faults: Faults) {
+        self.shell.enter_safe_state(faults)
+    }
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        self.shell.enable_drives()
+    }
+    fn on_setpoint(&mut self, setpoint: &Setpoint) {
+        self.shell.on_setpoint(setpoint)
+    }
+    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+        self.shell.on_exec(command, plan)
+    }
+    fn on_plan_committed(&mut self, plan: &[u8]) {
+        self.shell.on_plan_committed(plan)
+    }
+    fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
+        match self.part {
+            Some(part) => protocol::trajectory::check_part(payload, part),
+            None => protocol::trajectory::validate_any(payload).map(|_| ()),
+        }
+        .map_err(protocol::trajectory::nack_reason)
+    }
+    fn faults(&self) -> Faults {
+        self.shell.faults()
+    }
+    fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<protocol::BulkResponse> {
+        self.shell.on_firmware_request(request)
+    }
+}
 use virtual_can::{VirtualBus, VirtualCan, VirtualFrame};
 
 /// A simulated board: its node, its bus port and its plan storage.
 pub struct SimBoard {
     /// The node (its plan slots are leaked boxes: boards live for the whole run).
-    pub node: Node<'static, ShellOnly, VirtualFrame>,
+    pub node: Node<'static, SimShell, VirtualFrame>,
     /// Its port on the bus.
     pub port: VirtualCan,
 }
@@ -41,11 +94,25 @@ impl SimBoard {
         Self::with_config(config, plan_capacity, port)
     }
 
+    /// Roster board `board`: like [`SimBoard::new`], and it accepts only its part of
+    /// a plan.
+    pub fn for_board(
+        board: &Board,
+        plan_capacity: usize,
+        upload_window: u8,
+        port: VirtualCan,
+    ) -> Self {
+        let node = NodeId::new(board.node).unwrap_or(NodeId::BROADCAST);
+        let mut b = Self::new(node, board.kind, plan_capacity, upload_window, port);
+        b.node.app_mut().part = Some(board.part);
+        b
+    }
+
     /// A board of any configuration (another upload key, or none: development mode).
     pub fn with_config(config: NodeConfig, plan_capacity: usize, port: VirtualCan) -> Self {
         let (slot_a, slot_b) = leaked_slots(plan_capacity);
         SimBoard {
-            node: Node::new(config, ShellOnly::default(), slot_a, slot_b),
+            node: Node::new(config, SimShell::default(), slot_a, slot_b),
             port,
         }
     }
@@ -83,6 +150,12 @@ pub enum SimError {
     /// The tendon controller rejected its configuration.
     #[error("tendon controller configuration rejected: {0}")]
     Tendon(firmware_tendon::FirmwareError),
+    /// A roster board's arm part is not one an ARC board drives.
+    #[error("board {node:#04x}: no ARC board drives its joints")]
+    NoArcBoard {
+        /// Board node id.
+        node: u8,
+    },
 }
 
 /// The whole system in one process, as the firmware images run it: the two ARC axis
@@ -96,8 +169,9 @@ pub struct SystemSim {
 }
 
 impl SystemSim {
-    /// The system of [`crate::demo::BOARDS`] on `bus`, plan slots of `plan_capacity`
-    /// bytes, at rest at `plan`'s first step.
+    /// The system of [`BOARDS`] on `bus`, plan slots of `plan_capacity` bytes, at rest
+    /// at `plan`'s first step; each ARC application drives the joints of its roster
+    /// part.
     pub fn new(bus: &VirtualBus, plan: &Plan, plan_capacity: usize) -> Result<Self, SimError> {
         let first = plan.steps.first().ok_or(SimError::EmptyPlan)?;
         let arm_q0_rad = first.arm_joints_rad.map(f64::from);
@@ -106,25 +180,24 @@ impl SystemSim {
             Box::leak(Box::new(RefCell::new(PumaPlant::new(arm_q0_rad))));
         let time = SimNanos::default();
         let mut boards = Vec::new();
-        for &(id, kind, _) in &crate::demo::BOARDS {
-            let Some(node_id) = NodeId::new(id) else {
+        for b in &BOARDS {
+            let Some(node_id) = NodeId::new(b.node) else {
                 continue;
             };
-            let mut config = NodeConfig::new(node_id, kind);
+            let mut config = NodeConfig::new(node_id, b.kind);
             config.upload_key = Some(protocol::auth::DEV_PUBLIC_KEY);
             let (slot_a, slot_b) = leaked_slots(plan_capacity);
-            let board = match kind {
-                NodeKind::TendonHand => {
+            let board = match b.part {
+                BoardPart::Hand => {
                     let app = TendonApp::simulated(time.clone(), finger_q0_rad, 0)
                         .map_err(SimError::Tendon)?;
                     AppBoard::Hand(Box::new(Node::new(config, app, slot_a, slot_b)))
                 }
-                _ => {
-                    let board = if id == 0x12 {
-                        BoardId::Arm4to5
-                    } else {
-                        BoardId::Arm0to3
-                    };
+                part @ BoardPart::Arm { .. } => {
+                    let board = [BoardId::Arm0to3, BoardId::Arm4to5]
+                        .into_iter()
+                        .find(|id| id.part() == part)
+                        .ok_or(SimError::NoArcBoard { node: b.node })?;
                     let port = SharedArmPort { plant: arm, board };
                     let mut arc = ArcConfig::new(board);
                     arc.foreign_q_rad = arm_q0_rad;

@@ -1,14 +1,18 @@
 //! `host-planner upload [--iface IFACE] [--key FILE] PLAN`: upload a plan file to the
 //! boards.
 //!
-//! Every board gets the whole plan (each firmware reads the fields it needs: the ARC
-//! boards the arm joints of their axes, the hand controller the fingertip targets),
-//! sealed for that board ([`protocol::auth`]): the host reads the board's last
-//! accepted upload counter (`ParamId::UploadCounter`), signs plan, board id and
-//! counter + 1, and uploads `plan || trailer`. After each upload the host reads the
-//! board's `PlanCrc32` and `PlanLength` parameters back and compares them with the
-//! sealed content, so a board that acknowledged but stored something else is caught.
-//! Without `--iface` the boards are simulated on the in-process bus.
+//! The plan is split into the boards' parts ([`split_plan`]; which board gets which
+//! part comes from the roster [`crate::demo::BOARDS`]): each ARC board gets the arm
+//! joint trajectory of its axes, the hand controller the hand trajectory
+//! ([`protocol::trajectory`]). Each part is sealed for its board
+//! ([`protocol::auth`]): the host reads the board's last accepted upload counter
+//! (`ParamId::UploadCounter`), signs part, board id and counter + 1, and uploads
+//! `part || trailer`. After each upload the host reads the board's `PlanCrc32` and
+//! `PlanLength` parameters back and compares them with the sealed content, so a board
+//! that acknowledged but stored something else is caught. A board refuses a part that
+//! is not its own at commit (`NackReason::WrongContent`); refusals are final, lost
+//! frames are retried. Without `--iface` the boards are simulated on the in-process
+//! bus, each checking its part.
 //!
 //! The signing key is a file holding the 32-byte Ed25519 seed as 64 hex digits
 //! ([`load_signing_key`]); without `--key` the development key
@@ -26,6 +30,9 @@ use protocol::{Message, MessageClass, NodeId};
 
 use crate::demo::BOARDS;
 use crate::sim::SimBoard;
+
+/// One board's upload: its node id and its part of the plan, encoded.
+pub type Part = (NodeId, Vec<u8>);
 
 /// Chunk size of plan uploads, bytes.
 pub const CHUNK_LEN: usize = 1024;
@@ -54,6 +61,14 @@ pub enum UploadError {
     Plan {
         /// The file.
         path: String,
+        /// Why.
+        source: PlanError,
+    },
+    /// The plan could not be split into a board's part.
+    #[error("board {node:#04x}: cannot split its part out of the plan: {source}")]
+    Split {
+        /// Board node id.
+        node: u8,
         /// Why.
         source: PlanError,
     },
@@ -129,7 +144,7 @@ pub enum UploadError {
 pub struct BoardResult {
     /// Board node id.
     pub node: u8,
-    /// Bytes uploaded (the sealed content: plan and signature trailer).
+    /// Bytes uploaded (the sealed content: the board's part and signature trailer).
     pub bytes: usize,
     /// Upload counter the plan was sealed with.
     pub counter: u32,
@@ -237,43 +252,52 @@ pub fn next_counter<C: embedded_can::nb::Can>(
         .ok_or(UploadError::CounterExhausted { node: node.raw() })
 }
 
-/// Upload `bytes` (an encoded plan) to every node of `nodes` over `host`, sealed with
-/// the development key ([`DEV_SIGNING_KEY`]), verifying each board. Boards
-/// configured with another key refuse it ([`NackReason::BadSignature`]); use
-/// [`upload_to_with_key`] to sign with a configured key.
+/// Each roster board ([`BOARDS`]) with its part of `plan`, encoded: what it is
+/// uploaded.
+pub fn split_plan(plan: &Plan) -> Result<Vec<Part>, UploadError> {
+    BOARDS
+        .iter()
+        .filter_map(|b| Some((NodeId::new(b.node)?, b.part)))
+        .map(|(node, part)| {
+            plan.split(part)
+                .map(|bytes| (node, bytes))
+                .map_err(|source| UploadError::Split {
+                    node: node.raw(),
+                    source,
+                })
+        })
+        .collect()
+}
+
+/// Upload each of `parts` (node, encoded content) over `host`, sealed with the
+/// development key ([`DEV_SIGNING_KEY`]), verifying each board. Boards configured with
+/// another key refuse it ([`NackReason::BadSignature`]); use [`upload_to_with_key`]
+/// to sign with a configured key.
 pub fn upload_to<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
-    nodes: &[NodeId],
-    bytes: &[u8],
+    parts: &[Part],
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
-    upload_to_with_key(
-        host,
-        nodes,
-        bytes,
-        &dev_signing_key(),
-        clock,
-        idle,
-        progress,
-    )
+    upload_to_with_key(host, parts, &dev_signing_key(), clock, idle, progress)
 }
 
-/// Upload `bytes` (an encoded plan) to every node of `nodes` over `host`: per board,
-/// read its upload counter, seal with `key` for that board and counter + 1, upload,
-/// and read CRC and length back.
+/// Upload each of `parts` (node, encoded content) over `host`: per board, read its
+/// upload counter, seal with `key` for that board and counter + 1, upload (lost
+/// frames retried, a refusal aborts cleanly: the board keeps what it had), and read
+/// CRC and length back.
 pub fn upload_to_with_key<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
-    nodes: &[NodeId],
-    bytes: &[u8],
+    parts: &[Part],
     key: &SigningKey,
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     mut progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     let mut results = Vec::new();
-    for &node in nodes {
+    for (node, bytes) in parts {
+        let node = *node;
         let link = |source| UploadError::Link {
             node: node.raw(),
             source,
@@ -333,10 +357,7 @@ pub fn upload_to_with_key<C: embedded_can::nb::Can>(
 
 /// The boards of the system (`demo::BOARDS`).
 pub fn system_nodes() -> Vec<NodeId> {
-    BOARDS
-        .iter()
-        .filter_map(|&(id, _, _)| NodeId::new(id))
-        .collect()
+    BOARDS.iter().filter_map(|b| NodeId::new(b.node)).collect()
 }
 
 /// A non-blocking SocketCAN socket on `iface` (for [`HostLink`]).
@@ -352,11 +373,10 @@ pub(crate) fn nap(_now_us: u64) {
     std::thread::sleep(std::time::Duration::from_micros(100));
 }
 
-/// Upload over a SocketCAN interface, sealed with `key`.
+/// Upload `parts` over a SocketCAN interface, sealed with `key`.
 pub fn upload_socketcan(
     iface: &str,
-    nodes: &[NodeId],
-    bytes: &[u8],
+    parts: &[Part],
     key: &SigningKey,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
@@ -367,31 +387,28 @@ pub fn upload_socketcan(
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
     let mut idle = nap;
-    upload_to_with_key(
-        &mut host, nodes, bytes, key, &mut clock, &mut idle, progress,
-    )
+    upload_to_with_key(&mut host, parts, key, &mut clock, &mut idle, progress)
 }
 
-/// Upload to simulated boards on the in-process bus (no faults), sealed with `key`;
-/// the boards accept the development key ([`crate::sim::SimBoard::new`]).
+/// Upload `parts` to the roster's simulated boards on the in-process bus (no faults),
+/// sealed with `key`; the boards accept the development key and only their own part
+/// ([`crate::sim::SimBoard::for_board`]).
 pub fn upload_in_process(
-    bytes: &[u8],
+    parts: &[Part],
     key: &SigningKey,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     let bus = virtual_can::VirtualBus::default();
     let mut host = HostLink::new(bus.attach());
+    let capacity = parts
+        .iter()
+        .map(|(_, b)| b.len())
+        .max()
+        .unwrap_or(0)
+        .max(1024);
     let mut boards: Vec<SimBoard> = BOARDS
         .iter()
-        .filter_map(|&(id, kind, _)| {
-            Some(SimBoard::new(
-                NodeId::new(id)?,
-                kind,
-                bytes.len().max(1024) + protocol::auth::TRAILER_LEN,
-                32,
-                bus.attach(),
-            ))
-        })
+        .map(|b| SimBoard::for_board(b, capacity + protocol::auth::TRAILER_LEN, 32, bus.attach()))
         .collect();
     let mut clock = SimClock {
         now_us: 0,
@@ -402,15 +419,7 @@ pub fn upload_in_process(
             b.poll(now);
         }
     };
-    upload_to_with_key(
-        &mut host,
-        &system_nodes(),
-        bytes,
-        key,
-        &mut clock,
-        &mut idle,
-        progress,
-    )
+    upload_to_with_key(&mut host, parts, key, &mut clock, &mut idle, progress)
 }
 
 #[cfg(test)]
@@ -418,21 +427,54 @@ mod tests {
     use super::*;
 
     #[test]
-    fn in_process_upload_verifies_every_board() {
-        let bytes = crate::demo::demo_plan(100).encode().unwrap();
-        let mut seen = std::collections::BTreeSet::new();
-        let results = upload_in_process(&bytes, &dev_signing_key(), |n, _, _| {
-            seen.insert(n.raw());
+    fn in_process_upload_gives_each_board_its_part_and_verifies_it() {
+        let plan = crate::demo::demo_plan(100);
+        let parts = split_plan(&plan).unwrap();
+        // From the roster: joints 1-4, joints 5-6, the hand (100 steps of 21, 13 and
+        // 77 bytes after 17, 17 and 15 header bytes).
+        let lens: Vec<(u8, usize)> = parts.iter().map(|(n, b)| (n.raw(), b.len())).collect();
+        assert_eq!(lens, [(0x11, 2117), (0x12, 1317), (0x20, 7715)]);
+        let mut seen = std::collections::BTreeMap::new();
+        let results = upload_in_process(&parts, &dev_signing_key(), |n, done, total| {
+            seen.insert(n.raw(), (done, total));
         })
         .unwrap();
         assert_eq!(results.len(), 3);
-        let sealed_len = bytes.len() + protocol::auth::TRAILER_LEN;
+        for ((node, bytes), r) in parts.iter().zip(&results) {
+            let sealed_len = bytes.len() + protocol::auth::TRAILER_LEN;
+            assert_eq!((r.node, r.bytes, r.counter), (node.raw(), sealed_len, 1));
+            // The last progress report of each board is its complete upload.
+            assert_eq!(seen[&node.raw()], (sealed_len, sealed_len));
+        }
+    }
+
+    #[test]
+    fn a_board_given_another_boards_part_refuses_it_and_the_upload_aborts() {
+        let plan = crate::demo::demo_plan(20);
+        let mut parts = split_plan(&plan).unwrap();
+        // Board 2's part to board 1, whole plan to the hand.
+        parts[0].1 = parts[1].1.clone();
+        let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
         assert!(
-            results
-                .iter()
-                .all(|r| r.bytes == sealed_len && r.counter == 1)
+            matches!(
+                e,
+                UploadError::Link {
+                    node: 0x11,
+                    source: LinkError::Upload {
+                        error: BulkError::Rejected(NackReason::WrongContent),
+                        ..
+                    }
+                }
+            ),
+            "{e}"
         );
-        assert_eq!(seen.len(), 3);
+        let mut parts = split_plan(&plan).unwrap();
+        parts[2].1 = plan.encode().unwrap();
+        let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
+        assert!(
+            e.to_string().contains("0x20") && e.to_string().contains("WrongContent"),
+            "{e}"
+        );
     }
 
     /// Two simulated boards on one bus: node 0x11 requires `key`, node 0x12 requires
@@ -457,7 +499,7 @@ mod tests {
     fn counters_advance_and_only_the_configured_key_is_accepted() {
         let mine = SigningKey::from_seed([0x5a; 32]).unwrap();
         let (mut host, mut boards) = two_boards(mine.public_key());
-        let nodes = [NodeId::new(0x11).unwrap()];
+        let n1 = NodeId::new(0x11).unwrap();
         let first = crate::demo::demo_plan(20).encode().unwrap();
         let second = crate::demo::demo_plan(30).encode().unwrap();
         let mut clock = SimClock {
@@ -468,8 +510,7 @@ mod tests {
         for (round, plan) in [&first, &second, &first].into_iter().enumerate() {
             let r = upload_to_with_key(
                 &mut host,
-                &nodes,
-                plan,
+                &[(n1, plan.clone())],
                 &mine,
                 &mut clock,
                 &mut idle,
@@ -481,8 +522,7 @@ mod tests {
         // The development key (upload_to) is refused by this board: nothing changes.
         let e = upload_to(
             &mut host,
-            &nodes,
-            &second,
+            &[(n1, second.clone())],
             &mut clock,
             &mut idle,
             |_, _, _| {},
@@ -539,8 +579,7 @@ mod tests {
         // A fresh upload_to reads the counter and seals with 2.
         let r = upload_to(
             &mut host,
-            &[node],
-            &plan,
+            &[(node, plan.clone())],
             &mut clock,
             &mut idle,
             |_, _, _| {},

@@ -244,13 +244,11 @@ fn a_missing_board_is_named_before_anything_is_sent() {
         bus.attach(),
     );
     hand.poll(0);
-    let bytes = plan.encode().unwrap();
     let err = run::execute(
         &mut host,
         &mut clock,
         &mut |_| {},
         &plan,
-        &bytes,
         &host_planner::upload::dev_signing_key(),
         &RunOptions::default(),
         &mut |_| {},

@@ -468,6 +468,17 @@ pub fn check_hand(bytes: &[u8]) -> Result<(), PlanError> {
     HandReader::new(bytes)?.validate()
 }
 
+/// Check that `bytes` is exactly the content a board executing `part` accepts.
+pub fn check_part(bytes: &[u8], part: BoardPart) -> Result<(), PlanError> {
+    match part {
+        BoardPart::Arm {
+            first_joint,
+            joint_count,
+        } => check_arm(bytes, first_joint, joint_count),
+        BoardPart::Hand => check_hand(bytes),
+    }
+}
+
 /// An arm trajectory in memory (host side; the JSON mirror).
 #[cfg(feature = "std")]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

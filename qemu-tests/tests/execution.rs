@@ -1,6 +1,7 @@
-//! Plan execution on the firmware images: a plan uploaded over CAN, started on a sync
-//! tick, executed on the board's simulated plant, and the achieved path checked from
-//! the telemetry the board streams.
+//! Plan execution on the firmware images: the board's part of a plan uploaded over CAN
+//! (after the board refused the whole plan), started on a sync tick, executed on the
+//! board's simulated plant, and the achieved path checked from the telemetry the
+//! board streams.
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
@@ -10,8 +11,9 @@ use std::time::Duration;
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
 use host_planner::run::planned_tip_m;
 use protocol::messages::{
-    BulkTarget, DriveState, ExecCommand, ExecState, NmtCommand, NodeState, Telemetry,
+    BulkTarget, DriveState, ExecCommand, ExecState, NackReason, NmtCommand, NodeState, Telemetry,
 };
+use protocol::plan::Plan;
 use protocol::{Message, MessageClass, NodeId, Sync};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::plans::finger_plan;
@@ -110,13 +112,13 @@ impl SyncedHost {
         );
     }
 
-    /// Upload `plan` (encoded) to `node` as a plan, sealed with the development key
+    /// Upload `content` (encoded) to `node` as a plan, sealed with the development key
     /// and the board's next upload counter.
-    fn upload(&mut self, node: NodeId, plan: &[u8]) {
+    fn try_upload(&mut self, node: NodeId, content: &[u8]) -> Result<(), host_link::LinkError> {
         let counter =
             host_planner::upload::next_counter(&mut self.host, node, &mut self.clock, &mut nap)
                 .expect("upload counter");
-        let content = qemu_tests::plans::sealed(node, counter, plan);
+        let content = qemu_tests::plans::sealed(node, counter, content);
         let upload = Upload {
             node,
             target: BulkTarget::Plan,
@@ -125,7 +127,27 @@ impl SyncedHost {
         };
         self.host
             .upload(upload, &mut self.clock, &mut nap, |_| {})
-            .expect("upload");
+            .map(|_| ())
+    }
+
+    /// Upload `node` its part of `plan` (from the roster, [`host_planner::demo::BOARDS`]),
+    /// after checking that the board refuses the whole plan at commit.
+    fn upload_part(&mut self, node: NodeId, plan: &Plan) {
+        let whole = plan.encode().expect("encode");
+        let refused = self.try_upload(node, &whole);
+        assert!(
+            matches!(
+                refused,
+                Err(host_link::LinkError::Upload {
+                    error: protocol::bulk::BulkError::Rejected(NackReason::WrongContent),
+                    ..
+                })
+            ),
+            "a whole plan: {refused:?}"
+        );
+        let board = host_planner::demo::board(node.raw()).expect("a roster board");
+        let part = plan.split(board.part).expect("split");
+        self.try_upload(node, &part).expect("upload");
     }
 
     /// Execution states `node` reported so far, in order.
@@ -187,8 +209,7 @@ fn tendon_board_executes_an_uploaded_plan() {
         })
     };
     let plan = finger_plan(1.0, 0.01, q);
-    let bytes = plan.encode().expect("encode");
-    sh.upload(n, &bytes);
+    sh.upload_part(n, &plan);
     sh.operational_with_drives(n);
     sh.run_us(300_000);
     let start_tick = sh.tick + 20;
@@ -287,8 +308,7 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     let amp = [0.3, -0.2, 0.25, 0.4];
     let (t_move, t_total) = (0.8, 1.0);
     let plan = arm_plan(q0, amp, t_move, t_total);
-    let bytes = plan.encode().expect("encode");
-    sh.upload(n, &bytes);
+    sh.upload_part(n, &plan);
     sh.operational_with_drives(n);
     // Index homing (search and return) takes about 1.2 s of board time.
     sh.run_us(1_400_000);

@@ -333,14 +333,16 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         m.node == arc && m.class == MessageClass::Boot
     });
 
-    // A 20 KiB plan, sealed for the board with the next counter, CRC and signature
-    // verified on the node.
+    // A 20 KiB upload (board 1's part of a 10 s plan: its arm joint trajectory),
+    // sealed for the board with the next counter, CRC and signature verified on the
+    // node.
+    let part = host_planner::demo::board(0x11).expect("roster").part;
     let counter_id = ParamId::UploadCounter(BulkTarget::Plan);
     assert_eq!(
         r.param(arc, ParamRequest::Read(counter_id)),
         Ok(ParamValue::U32(0))
     );
-    let good_plan = test_plan(160, 0.25).encode().expect("encode plan");
+    let good_plan = test_plan(1000, 0.25).split(part).expect("split plan");
     assert!(good_plan.len() >= 16 * 1024, "{}", good_plan.len());
     let good = sealed(arc, 1, &good_plan);
     let crc = protocol::crc::crc32(&good);
@@ -397,7 +399,7 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
         Ok(ParamValue::U32(1))
     );
 
-    let other = test_plan(140, -0.5).encode().expect("encode plan");
+    let other = test_plan(140, -0.5).split(part).expect("split plan");
     let keep = |r: &mut Rig, what: &str| {
         assert_eq!(
             r.param(arc, ParamRequest::Read(ParamId::PlanCrc32)),
@@ -587,17 +589,20 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     let text = String::from_utf8(out).expect("utf-8");
     println!("{text}");
     assert!(text.contains("Heartbeat: PreOperational"), "{text}");
-    // The `upload` command's engine: every board gets the plan sealed for it, stores
-    // it and reports the sealed content's CRC.
-    let bytes = test_plan(120, 0.75).encode().expect("plan");
+    // The `upload` command's engine: every board gets its part of the plan (from the
+    // roster) sealed for it, stores it and reports the sealed content's CRC.
+    let parts = upload::split_plan(&test_plan(120, 0.75)).expect("split");
     let key = upload::dev_signing_key();
-    let results =
-        upload::upload_socketcan(VCAN, &upload::system_nodes(), &bytes, &key, |_, _, _| {})
-            .expect("upload");
+    let mut progress = std::collections::BTreeMap::new();
+    let results = upload::upload_socketcan(VCAN, &parts, &key, |n, done, total| {
+        progress.insert(n.raw(), (done, total));
+    })
+    .expect("upload");
     assert_eq!(results.len(), 3);
-    for (n, result) in r.cluster.nodes.iter_mut().zip(&results) {
-        assert_eq!(result.counter, 1);
-        let content = sealed(node(result.node), result.counter, &bytes);
+    for ((n, result), (part_node, part)) in r.cluster.nodes.iter_mut().zip(&results).zip(&parts) {
+        assert_eq!((result.node, result.counter), (part_node.raw(), 1));
+        assert_eq!(progress[&result.node], (result.bytes, result.bytes));
+        let content = sealed(node(result.node), result.counter, part);
         let crc = protocol::crc::crc32(&content);
         n.wait_serial(
             &format!("plan committed: {} bytes, crc32 0x{crc:08x}", content.len()),

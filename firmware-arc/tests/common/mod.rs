@@ -254,3 +254,8 @@ pub fn plan_interp(plan: &Plan, j: usize, t: f64) -> f64 {
     }
     s[s.len() - 1].arm_joints_rad[j] as f64
 }
+
+/// What board 1 (joints 1-4) is uploaded of `plan`: its arm trajectory.
+pub fn board1_part(plan: &Plan) -> Vec<u8> {
+    plan.split(BoardId::Arm0to3.part()).unwrap()
+}

@@ -169,7 +169,7 @@ pub const START_TRANSIENT_US: u64 = 100_000;
 
 pub fn run_plan(q_start: [[f64; 3]; 3], plan: &protocol::plan::Plan, start_tick: u32) -> Outcome {
     let mut h = Harness::new(q_start);
-    h.plan = Some(plan.encode().unwrap());
+    h.plan = Some(plan.hand_trajectory().encode().unwrap());
     h.app.on_plan_committed(h.plan.as_deref().unwrap());
     h.enable();
     let status = h.app.on_exec(
@@ -338,9 +338,15 @@ impl NodeRig {
 
     /// Upload `bytes` as the plan.
     pub fn upload(&mut self, bytes: &[u8]) {
+        self.try_upload(bytes).unwrap();
+    }
+
+    /// Upload `bytes` as the plan; the node's refusal as the error.
+    pub fn try_upload(&mut self, bytes: &[u8]) -> Result<(), host_link::LinkError> {
         let (node, port) = (&mut self.node, &mut self.port);
         let mut idle = |now| Self::idle(node, port, now);
-        self.host
+        let r = self
+            .host
             .upload(
                 host_link::Upload {
                     node: HAND_NODE,
@@ -352,10 +358,11 @@ impl NodeRig {
                 &mut idle,
                 |_| {},
             )
-            .unwrap();
+            .map(|_| ());
         while let Some(r) = self.host.recv() {
             self.received.push(r);
         }
+        r
     }
 
     pub fn telemetry(&self) -> Vec<(u64, Telemetry)> {

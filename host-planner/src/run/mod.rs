@@ -1,8 +1,9 @@
 //! `host-planner run [--iface IFACE] PLAN`: execute a plan on the boards.
 //!
-//! 1. Wait until every board is heard on the bus, then upload the plan to every board
-//!    signed for that board, and verify each board's CRC and length
-//!    ([`crate::upload::upload_to_with_key`]).
+//! 1. Wait until every board is heard on the bus, then split the plan into the
+//!    boards' parts ([`crate::upload::split_plan`], from the roster
+//!    [`crate::demo::BOARDS`]), upload each board its part signed for that board, and
+//!    verify each board's CRC and length ([`crate::upload::upload_to_with_key`]).
 //! 2. Start the sync schedule (a broadcast `Sync` every `sync_period_us`), bring every
 //!    board to operational with drives enabled, and wait until each reports
 //!    `ReadyForMotion` (the ARC boards home their axes first).
@@ -520,15 +521,13 @@ fn fault_names(f: Faults) -> Vec<String> {
     f.names().map(str::to_string).collect()
 }
 
-/// Run `plan` (encoded as `bytes`) on the boards of [`BOARDS`] over `host`, the
-/// uploads signed with `key`.
-#[allow(clippy::too_many_arguments)]
+/// Run `plan` on the boards of [`crate::demo::BOARDS`] over `host`: each board is
+/// uploaded its part, signed with `key`.
 pub fn execute<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     plan: &Plan,
-    bytes: &[u8],
     key: &SigningKey,
     opts: &RunOptions,
     on_event: &mut dyn FnMut(&RunEvent),
@@ -538,6 +537,7 @@ pub fn execute<C: embedded_can::nb::Can>(
             "time scale and sync period must be positive".into(),
         ));
     }
+    let parts = crate::upload::split_plan(plan)?;
     let nodes = crate::upload::system_nodes();
     // Every board must be on the bus (a boot message or a heartbeat) before anything
     // is sent to any of them.
@@ -555,7 +555,7 @@ pub fn execute<C: embedded_can::nb::Can>(
         return Err(RunError::Missing(missing));
     }
     on_event(&RunEvent::Phase("upload"));
-    let uploads = upload_to_with_key(host, &nodes, bytes, key, clock, idle, |n, done, total| {
+    let uploads = upload_to_with_key(host, &parts, key, clock, idle, |n, done, total| {
         on_event(&RunEvent::UploadProgress {
             node: n.raw(),
             done,
@@ -747,7 +747,6 @@ pub fn execute<C: embedded_can::nb::Can>(
         (stats.rx_frames + stats.tx_frames) - (stats_before.rx_frames + stats_before.tx_frames);
     let mut report = report::analyse(
         plan,
-        bytes,
         &s.log,
         &s.gaps,
         completed_at_us,
@@ -801,13 +800,15 @@ pub fn run_in_process(
     inject: &Injection,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
-    let bytes = plan
-        .encode()
-        .map_err(|e| RunError::Option(format!("plan does not encode: {e}")))?;
+    let largest = crate::upload::split_plan(plan)?
+        .iter()
+        .map(|(_, b)| b.len())
+        .max()
+        .unwrap_or(0);
     let bus = VirtualBus::default();
     let mut host = HostLink::new(bus.attach());
-    // Room for the plan and its signature trailer.
-    let capacity = (bytes.len() + protocol::auth::TRAILER_LEN).max(1024);
+    // Room for the largest part and its signature trailer.
+    let capacity = (largest + protocol::auth::TRAILER_LEN).max(1024);
     let mut sim = crate::sim::SystemSim::new(&bus, plan, capacity)?;
     bus.set_faults(inject.bus);
     let time_us = Cell::new(0u64);
@@ -856,7 +857,6 @@ pub fn run_in_process(
         &mut clock,
         &mut idle,
         plan,
-        &bytes,
         key,
         &opts,
         &mut events,
@@ -890,9 +890,6 @@ pub fn run_socketcan(
     host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
-    let bytes = plan
-        .encode()
-        .map_err(|e| RunError::Option(format!("plan does not encode: {e}")))?;
     let sock = crate::upload::open_socket(iface).map_err(|source| {
         RunError::Upload(UploadError::Open {
             iface: iface.to_string(),
@@ -902,7 +899,5 @@ pub fn run_socketcan(
     let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
     let mut clock = SystemClock::default();
     let mut idle = crate::upload::nap;
-    execute(
-        &mut host, &mut clock, &mut idle, plan, &bytes, key, opts, on_event,
-    )
+    execute(&mut host, &mut clock, &mut idle, plan, key, opts, on_event)
 }

@@ -14,7 +14,8 @@ use protocol::plan::Plan;
 use serde::Serialize;
 
 use super::{Outcome, RunFault, RunOptions, SAFE_DEADLINE_US, fault_names};
-use crate::demo::BOARDS;
+use crate::demo::{BOARDS, joint_of};
+use protocol::trajectory::BoardPart;
 
 /// Per-board result of a run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -213,19 +214,36 @@ impl RunReport {
     }
 }
 
-/// The planned arm reference the ARC boards interpolate, sampled every millisecond.
-fn arm_reference(plan: &Plan, bytes: &[u8]) -> Vec<[f64; 6]> {
-    let mut player = PlanPlayer::default();
-    if player.load(bytes).is_err() || player.arm(bytes, 0).is_err() {
-        return Vec::new();
-    }
+/// The planned arm reference the ARC boards interpolate, sampled every millisecond:
+/// each roster ARC board's part of `plan` played by the boards' own player, the joints
+/// of all parts together (joints no board carries stay 0).
+fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
     let n = (f64::from(plan.header.duration_s) * 1000.0).ceil() as usize + 1;
-    let mut out = Vec::with_capacity(n);
-    let mut r = JointReference::default();
-    for k in 0..n {
-        let now_us = k as u64 * 1000;
-        player.sample(Some(bytes), now_us, Some((0, 0)), 10_000, &mut r);
-        out.push(r.q_rad);
+    let mut out = vec![[0.0; 6]; n];
+    let arm_parts = BOARDS
+        .iter()
+        .filter(|b| matches!(b.part, BoardPart::Arm { .. }));
+    for board in arm_parts {
+        let Ok(bytes) = plan.split(board.part) else {
+            return Vec::new();
+        };
+        let mut player = PlanPlayer::default();
+        if player.load(&bytes).is_err() || player.arm(&bytes, 0).is_err() {
+            return Vec::new();
+        }
+        let mut r = JointReference::default();
+        for (k, q) in out.iter_mut().enumerate() {
+            let now_us = k as u64 * 1000;
+            player.sample(Some(&bytes), now_us, Some((0, 0)), 10_000, &mut r);
+            if let BoardPart::Arm {
+                first_joint,
+                joint_count,
+            } = board.part
+            {
+                let joints = usize::from(first_joint)..usize::from(first_joint + joint_count);
+                q[joints.clone()].copy_from_slice(&r.q_rad[joints]);
+            }
+        }
     }
     out
 }
@@ -250,14 +268,6 @@ pub fn planned_tip_m(plan: &Plan, finger: usize, t_s: f64) -> [f64; 3] {
         }
     }
     at(s.len() - 1)
-}
-
-fn joint_of(node: u8, axis: u8) -> Option<usize> {
-    match node {
-        0x11 if axis < 4 => Some(usize::from(axis)),
-        0x12 if axis < 2 => Some(4 + usize::from(axis)),
-        _ => None,
-    }
 }
 
 /// RMS and largest error per index `0..n` of `(index, error)` samples (indices
@@ -291,7 +301,6 @@ fn rms_max(e: &[f64]) -> (f64, f64) {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn analyse(
     plan: &Plan,
-    plan_bytes: &[u8],
     log: &[Received],
     gaps: &[u64],
     concluded_us: Option<u64>,
@@ -355,7 +364,7 @@ pub(super) fn analyse(
             _ => {}
         }
     }
-    let reference = arm_reference(plan, plan_bytes);
+    let reference = arm_reference(plan);
     let ref_at = |t: f64, j: usize| -> f64 {
         if reference.is_empty() {
             return 0.0;
@@ -436,7 +445,7 @@ pub(super) fn analyse(
     }
     let boards = BOARDS
         .iter()
-        .map(|&(id, _, name)| {
+        .map(|&crate::demo::Board { node: id, name, .. }| {
             let mine = || log.iter().filter(move |r| r.node.raw() == id);
             let mut exec_states: Vec<String> = Vec::new();
             let mut faults = Faults::NONE;
@@ -580,8 +589,7 @@ mod tests {
     #[test]
     fn the_clock_offset_fit_recovers_a_constant_telemetry_delay() {
         let plan = sweep_plan();
-        let bytes = plan.encode().unwrap();
-        let reference = arm_reference(&plan, &bytes);
+        let reference = arm_reference(&plan);
         let t0_us = 1_000_000;
         let delay_us = 6_000;
         let log: Vec<Received> = (0..1000)
@@ -595,7 +603,6 @@ mod tests {
             };
             analyse(
                 &plan,
-                &bytes,
                 &log,
                 &[],
                 None,
