@@ -1,14 +1,16 @@
-//! Plans for upload tests: smooth, valid, and distinct per `seed`.
+//! Plans for upload tests: smooth, valid, and distinct per `seed`. The tests upload
+//! each board its part (`Plan::split` with the board's part from host-planner's
+//! roster), never the whole plan to a board with a control application.
 
 use protocol::NodeId;
 use protocol::auth::{SigningKey, seal};
 use protocol::messages::BulkTarget;
 use protocol::plan::{Plan, PlanStep, Pose};
 
-/// `plan` (encoded) sealed for `node` with upload `counter` and the development key,
-/// which the images accept by default.
-pub fn sealed(node: NodeId, counter: u32, plan: &[u8]) -> Vec<u8> {
-    seal(&SigningKey::dev(), BulkTarget::Plan, node, counter, plan).expect("counter and node")
+/// `content` (an encoded plan or a board's part) sealed for `node` with upload
+/// `counter` and the development key, which the images accept by default.
+pub fn sealed(node: NodeId, counter: u32, content: &[u8]) -> Vec<u8> {
+    seal(&SigningKey::dev(), BulkTarget::Plan, node, counter, content).expect("counter and node")
 }
 
 /// A valid plan of `steps` steps 10 ms apart; `seed` changes the content.

@@ -240,7 +240,8 @@ fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
                 joint_count,
             } = board.part
             {
-                let joints = usize::from(first_joint)..usize::from(first_joint + joint_count);
+                let first = usize::from(first_joint);
+                let joints = first..first + usize::from(joint_count);
                 q[joints.clone()].copy_from_slice(&r.q_rad[joints]);
             }
         }
