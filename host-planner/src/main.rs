@@ -254,14 +254,16 @@ fn plan_command(
 }
 
 /// A byte progress bar on a terminal, nothing otherwise.
+fn bar_style() -> ProgressStyle {
+    ProgressStyle::with_template("{msg:32} [{bar:40}] {bytes}/{total_bytes}")
+        .expect("static template")
+        .progress_chars("=> ")
+}
+
 fn progress_bar() -> Option<ProgressBar> {
     io::stderr().is_terminal().then(|| {
         let bar = ProgressBar::new(0);
-        bar.set_style(
-            ProgressStyle::with_template("{msg:32} [{bar:40}] {bytes}/{total_bytes}")
-                .expect("static template")
-                .progress_chars("=> "),
-        );
+        bar.set_style(bar_style());
         bar
     })
 }
@@ -478,11 +480,13 @@ fn main() -> ExitCode {
                 let bars: Vec<(protocol::NodeId, ProgressBar)> = parts
                     .iter()
                     .map(|(node, bytes)| {
-                        let bar = multi.add(progress_bar().unwrap_or_else(ProgressBar::hidden));
-                        bar.set_length((bytes.len() + protocol::auth::TRAILER_LEN) as u64);
                         let name = demo::board(node.raw()).map_or("board", |b| b.name);
-                        bar.set_message(format!("{name} ({:#04x})", node.raw()));
-                        (*node, bar)
+                        // Drawn only once it is in `multi`, with its name and length.
+                        let bar = ProgressBar::hidden()
+                            .with_style(bar_style())
+                            .with_message(format!("{name} ({:#04x})", node.raw()));
+                        bar.set_length((bytes.len() + protocol::auth::TRAILER_LEN) as u64);
+                        (*node, multi.add(bar))
                     })
                     .collect();
                 (multi, bars)
