@@ -41,6 +41,9 @@ pub enum Error<E> {
     Refused(NackReason),
     /// `confirm_healthy` while not running a trial (nothing to confirm).
     NotInTrial,
+    /// `resume` of a slot the boot state names neither confirmed nor pending, or
+    /// without a header.
+    NotBooted,
 }
 
 impl<E> From<NackReason> for Error<E> {
@@ -56,6 +59,7 @@ impl<E: core::fmt::Debug> core::fmt::Display for Error<E> {
             Error::Geometry => f.write_str("unsupported flash geometry"),
             Error::Refused(r) => write!(f, "image refused: {r:?}"),
             Error::NotInTrial => f.write_str("not running a trial image"),
+            Error::NotBooted => f.write_str("the slot is not a booted image"),
         }
     }
 }
@@ -415,6 +419,21 @@ impl<F: NorFlash> SlotManager<F> {
             });
         }
         Ok(BootDecision::NoImage)
+    }
+
+    /// The image in `slot` runs: a boot stage took [`boot_decision`](Self::boot_decision)
+    /// (which recorded the trial boot) and started it, and the image reopened the
+    /// flash. Marks it running without counting another trial boot and returns its
+    /// header (not verified again: the decision did that). [`Error::NotBooted`]
+    /// unless the boot state names `slot` confirmed or pending.
+    pub fn resume(&mut self, slot: Slot) -> Result<SlotHeader, Error<F::Error>> {
+        self.staging = None;
+        if self.state.confirmed != Some(slot) && self.state.pending != Some(slot) {
+            return Err(Error::NotBooted);
+        }
+        let header = self.header(slot)?.ok_or(Error::NotBooted)?;
+        self.running = Some(slot);
+        Ok(header)
     }
 
     /// The running trial image is healthy: make it the confirmed slot. A no-op

@@ -90,7 +90,7 @@ impl<F: NorFlash> FirmwareReceiver<F> {
                 self.flash_errors += 1;
                 NackReason::Invalid
             }
-            Error::NotInTrial => NackReason::WrongState,
+            Error::NotInTrial | Error::NotBooted => NackReason::WrongState,
         };
         if self.manager.received().is_none() {
             self.session = None;

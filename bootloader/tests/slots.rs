@@ -267,6 +267,35 @@ fn an_image_that_never_confirms_is_rolled_back_after_its_trial_boots() {
     }
 }
 
+#[test]
+fn an_image_started_by_a_boot_stage_resumes_without_another_trial_boot() {
+    let mut m = SlotManager::open(provisioned(), config(1)).unwrap();
+    flash(&mut m, &sealed(V2, 2), 1000).unwrap();
+    // The boot stage decides (trial 1 of 1 recorded) and starts slot B.
+    m = SlotManager::open(m.release(), config(1)).unwrap();
+    assert_eq!(
+        booted(&mut m),
+        (Slot::B, V2, BootMode::Trial { attempt: 1 })
+    );
+    let after_decision = m.state();
+    // The image reopens the flash: nothing runs until it resumes its slot.
+    m = SlotManager::open(m.release(), config(1)).unwrap();
+    assert!(!m.in_trial());
+    assert_eq!(m.confirm_healthy(), Err(Error::NotInTrial));
+    assert_eq!(m.resume(Slot::B).unwrap().version, V2);
+    assert_eq!(m.state(), after_decision, "resume writes nothing");
+    assert!(m.in_trial());
+    m.confirm_healthy().unwrap();
+    assert_eq!(m.state().confirmed, Some(Slot::B));
+    assert_eq!(m.state().pending, None);
+    // A slot the boot state does not name cannot be resumed.
+    let mut blank = SlotManager::open(RamFlash::new(SECTORS), config(1)).unwrap();
+    assert_eq!(blank.resume(Slot::A), Err(Error::NotBooted));
+    m = SlotManager::open(m.release(), config(1)).unwrap();
+    assert_eq!(m.resume(Slot::A), Err(Error::NotBooted));
+    assert_eq!(booted(&mut m), (Slot::B, V2, BootMode::Confirmed));
+}
+
 /// One full update under a power cut at operation `cut`: stream, commit, trial
 /// boot, then (if `confirm`) confirm, else a reset without confirmation.
 fn update_with_cut(base: &RamFlash, cut: Option<usize>, confirm: bool) -> (RamFlash, bool) {
