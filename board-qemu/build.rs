@@ -24,4 +24,6 @@ fn main() {
         println!("cargo:rustc-link-arg-bins={arg}");
     }
     println!("cargo:rustc-link-arg-bins=-Wl,-T,{}", script.display());
+    // The boot stage runs at 1 MiB and loads applications (linked at 4 MiB) above it.
+    println!("cargo:rustc-link-arg-bin=boot-stage=-Wl,--defsym=IMAGE_BASE=0x100000");
 }

@@ -1,5 +1,8 @@
-/* Bare-metal x86_64 image for QEMU, entered through the PVH ELF note (32-bit entry). */
-ENTRY(pvh_start)
+/* Bare-metal x86_64 image for QEMU. QEMU (-kernel) enters it through the PVH ELF
+ * note (32-bit `pvh_start`); the boot stage loads it from a flash slot and jumps to
+ * the ELF entry (64-bit `slot_start`). Applications link at 4 MiB, above the boot
+ * stage, which build.rs links at 1 MiB (--defsym IMAGE_BASE). */
+ENTRY(slot_start)
 
 PHDRS
 {
@@ -9,7 +12,7 @@ PHDRS
 
 SECTIONS
 {
-    . = 0x100000;
+    . = DEFINED(IMAGE_BASE) ? IMAGE_BASE : 0x400000;
     __image_start = .;
 
     .text : {

@@ -54,6 +54,13 @@ pub fn init_basic() -> (Serial, time::TimeSource) {
     (serial, source)
 }
 
+/// The node id: fw_cfg `opt/node_id` if given, else `default`.
+pub fn node_id_or(default: u8) -> u8 {
+    fw_cfg::read_u32("opt/node_id")
+        .and_then(|v| u8::try_from(v).ok())
+        .unwrap_or(default)
+}
+
 /// Finds the first kvaser_pci and returns the I/O base of its SJA1000 (BAR1).
 pub fn find_kvaser(index: usize) -> Result<u16, BoardError> {
     let dev = pci::find(
@@ -74,9 +81,7 @@ impl Board {
     /// operating mode accepting all frames, node id from fw_cfg.
     pub fn init(info: ImageInfo) -> Result<Board, BoardError> {
         let (serial, source) = init_basic();
-        let node_id = fw_cfg::read_u32("opt/node_id")
-            .and_then(|v| u8::try_from(v).ok())
-            .unwrap_or(info.default_node_id);
+        let node_id = node_id_or(info.default_node_id);
         if let Some(scale) = fw_cfg::read_u32("opt/time_scale") {
             time::set_time_scale(u64::from(scale));
         }

@@ -2,10 +2,17 @@
 //!
 //! QEMU (`-kernel image.elf`) finds the `XEN_ELFNOTE_PHYS32_ENTRY` note and enters
 //! `pvh_start` in 32-bit protected mode with paging off and interrupts disabled. The stub
-//! zeroes `.bss`, identity-maps the first 1 GiB with 2 MiB pages, enables PAE, SSE
+//! zeroes `.bss`, identity-maps the first 4 GiB with 2 MiB pages (RAM and the PCI
+//! hole, where the flash BAR lives; TCG ignores memory types), enables PAE, SSE
 //! (`CR4.OSFXSR | CR4.OSXMMEXCPT`, `CR0.EM/TS` clear, `CR0.MP` set) and long mode, loads a
 //! flat GDT and far-jumps to 64-bit code, which sets a 16-byte aligned stack and calls the
 //! Rust entry defined by [`crate::entry!`].
+//!
+//! `slot_start` (the ELF entry point) is the 64-bit entry used when the boot stage
+//! loaded the image from a flash slot and jumps to it in long mode with its own
+//! paging, GDT and SSE state, `rdi` = [`crate::handoff::HANDOFF_MAGIC`] and `rsi` =
+//! the handoff word: it keeps both in `board_qemu_handoff` (after zeroing `.bss`),
+//! builds this image's own page tables and GDT and continues like the PVH path.
 //!
 //! Interrupts stay disabled for the whole life of the image (see the crate docs,
 //! "Interrupt policy"): no IDT is installed, so any CPU exception triple-faults and QEMU
@@ -30,7 +37,12 @@ boot_pml4:
 boot_pdpt:
     .skip 4096
 boot_pd:
-    .skip 4096
+    .skip 16384
+    .balign 8
+    .global board_qemu_handoff
+board_qemu_handoff:
+    .skip 16
+    .balign 16
 boot_stack_bottom:
     .skip 65536
 boot_stack_top:
@@ -63,10 +75,10 @@ pvh_start:
     xor %eax, %eax
     rep stosb
 
-    /* PD: 512 x 2 MiB identity pages (present | write | page size) */
+    /* 4 PDs: 2048 x 2 MiB identity pages (present | write | page size) */
     mov $boot_pd, %edi
     mov $0x83, %eax
-    mov $512, %ecx
+    mov $2048, %ecx
 1:
     mov %eax, (%edi)
     movl $0, 4(%edi)
@@ -74,12 +86,21 @@ pvh_start:
     add $8, %edi
     loop 1b
 
+    /* PDPT entries 0..3 -> the four PDs */
+    mov $boot_pdpt, %edi
+    mov $boot_pd, %eax
+    or $3, %eax
+    mov $4, %ecx
+3:
+    mov %eax, (%edi)
+    movl $0, 4(%edi)
+    add $4096, %eax
+    add $8, %edi
+    loop 3b
+
     mov $boot_pdpt, %eax
     or $3, %eax
     mov %eax, boot_pml4
-    mov $boot_pd, %eax
-    or $3, %eax
-    mov %eax, boot_pdpt
 
     mov $boot_pml4, %eax
     mov %eax, %cr3
@@ -105,6 +126,59 @@ pvh_start:
     ljmp $0x08, $boot_long_mode
 
     .code64
+    .global slot_start
+slot_start:
+    cli
+    cld
+    mov %rdi, %r12
+    mov %rsi, %r13
+    /* zero .bss (the boot stage's stack and tables are outside this image) */
+    mov $__bss_start, %rdi
+    mov $__bss_end, %rcx
+    sub %rdi, %rcx
+    xor %eax, %eax
+    rep stosb
+    mov %r12, board_qemu_handoff(%rip)
+    mov %r13, board_qemu_handoff+8(%rip)
+
+    mov $boot_pd, %rdi
+    mov $0x83, %eax
+    mov $2048, %ecx
+4:
+    mov %rax, (%rdi)
+    add $0x200000, %rax
+    add $8, %rdi
+    loop 4b
+    mov $boot_pdpt, %rdi
+    mov $boot_pd, %eax
+    or $3, %eax
+    mov $4, %ecx
+5:
+    mov %rax, (%rdi)
+    add $4096, %rax
+    add $8, %rdi
+    loop 5b
+    mov $boot_pdpt, %eax
+    or $3, %eax
+    mov %rax, boot_pml4(%rip)
+    mov $boot_pml4, %eax
+    mov %rax, %cr3
+
+    /* SSE on (the boot stage set it too; this image does not rely on that) */
+    mov %cr4, %rax
+    or $0x620, %rax
+    mov %rax, %cr4
+    mov %cr0, %rax
+    and $-13, %rax
+    or $0x2, %rax
+    mov %rax, %cr0
+
+    lgdt boot_gdt_ptr(%rip)
+    pushq $0x08
+    lea boot_long_mode(%rip), %rax
+    push %rax
+    lretq
+
 boot_long_mode:
     mov $0x10, %ax
     mov %ax, %ds

@@ -22,8 +22,11 @@
 mod boot;
 
 pub mod board;
+pub mod flash;
 pub mod frame;
 pub mod fw_cfg;
+pub mod handoff;
+pub mod loader;
 pub mod node_runtime;
 pub mod pci;
 pub mod port;
@@ -34,7 +37,7 @@ pub mod time;
 
 pub use board::{Board, BoardCan, BoardError, ImageInfo};
 pub use frame::CanFrame;
-pub use rt::exit;
+pub use rt::{exit, reset};
 pub use serial::Serial;
 pub use time::{Clock, now_us};
 

@@ -7,15 +7,20 @@
 //! without knowing the protocol; everything else goes to the node shell.
 
 use crate::board::{Board, BoardCan};
+use crate::flash::MemFlash;
 use crate::frame::CanFrame;
 use crate::println;
+use bootloader::{Config, FirmwareReceiver, SlotManager, TrialDeadline};
 use embedded_can::nb::Can;
 use embedded_can::{Frame, Id, StandardId};
 use heapless::Deque;
-use node_shell::{Application, Node, NodeConfig};
-use protocol::NodeId;
+use node_shell::{AppContext, Application, Node, NodeConfig};
 use protocol::auth::PublicKey;
-use protocol::messages::NodeKind;
+use protocol::messages::{
+    BulkResponse, BulkTarget, ExecCommand, ExecStatus, Faults, NodeKind, NodeState, ParamError,
+    ParamId, ParamValue, Setpoint,
+};
+use protocol::{BulkRequest, NodeId};
 
 /// Plan storage per slot (two slots: current and staging).
 pub const PLAN_CAPACITY: usize = 64 * 1024;
@@ -29,6 +34,17 @@ pub const ECHO_REPLY_BASE: u16 = 0x680;
 pub const UPLOAD_WINDOW: u8 = 4;
 /// Stats line period on serial.
 pub const STATS_PERIOD_US: u64 = 1_000_000;
+/// A trial image that has not confirmed itself this long after its start resets the
+/// board, and the boot stage rolls back (board time, us).
+pub const TRIAL_DEADLINE_US: u64 = 3_000_000;
+/// A healthy trial image confirms itself once its node has run this long (boot
+/// message sent, bus serviced, no fault), us.
+pub const CONFIRM_AFTER_US: u64 = 500_000;
+/// After an acknowledged `Activate` the board resets this much later, so the ack
+/// leaves the controller first, us.
+pub const ACTIVATE_RESET_DELAY_US: u64 = 250_000;
+/// Trial boots a pending image gets (`bootloader::Config::max_trial_boots`).
+pub const MAX_TRIAL_BOOTS: u8 = 1;
 
 static mut PLAN_SLOTS: [[u8; PLAN_CAPACITY]; 2] = [[0; PLAN_CAPACITY]; 2];
 
@@ -101,6 +117,19 @@ impl Can for EchoDiag<'_> {
     }
 }
 
+/// fw_cfg `opt/upload_key` is present but not a valid Ed25519 public key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BadUploadKey;
+
+/// Why the board's flash could not be opened as slots.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SlotsError {
+    /// No usable flash device.
+    Device(crate::flash::OpenError),
+    /// The slot manager refused the flash.
+    Slots(bootloader::Error<crate::flash::FlashError>),
+}
+
 /// Whether the image should run its control application (fw_cfg `opt/application`,
 /// default 1). With 0 the node runs the node shell alone ([`node_shell::ShellOnly`]):
 /// the bus behaviour without control loops, for protocol tests on emulators too slow
@@ -113,7 +142,7 @@ pub fn application_enabled() -> bool {
 /// public key as 64 hex digits) if given, else the development key compiled in
 /// ([`protocol::auth::DEV_PUBLIC_KEY`]). `Err` when the option is present but not a
 /// valid key: the image then refuses to run rather than fall back to another key.
-pub fn upload_key() -> Result<PublicKey, ()> {
+pub fn upload_key() -> Result<PublicKey, BadUploadKey> {
     let mut buf = [0u8; 80];
     match crate::fw_cfg::read_file("opt/upload_key", &mut buf) {
         Ok(n) if n <= buf.len() => {
@@ -122,11 +151,172 @@ pub fn upload_key() -> Result<PublicKey, ()> {
             let text = text.strip_suffix(&[0]).unwrap_or(text);
             PublicKey::from_hex(text)
                 .filter(PublicKey::is_valid)
-                .ok_or(())
+                .ok_or(BadUploadKey)
         }
-        Ok(_) => Err(()),
+        Ok(_) => Err(BadUploadKey),
         Err(_) => Ok(protocol::auth::DEV_PUBLIC_KEY),
     }
+}
+
+/// The flash side of a node started from a flash slot (or of the boot stage waiting
+/// for an image): firmware uploads into the other slot, `Activate` resets into the
+/// boot stage, and a trial image confirms itself or resets at its deadline.
+pub struct Updater {
+    rx: FirmwareReceiver<MemFlash>,
+    trial: Option<TrialDeadline>,
+    confirm_at_us: Option<u64>,
+    reset_at_us: Option<u64>,
+}
+
+/// What [`Updater::tick`] asks of the runtime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UpdaterAction {
+    /// Keep running.
+    Run,
+    /// Reset the board now.
+    Reset,
+}
+
+impl Updater {
+    /// Receives into `slots`; `trial` from the boot handoff; `confirm`: whether this
+    /// image confirms itself when healthy (an image that never does is the test of
+    /// the rollback).
+    pub fn new(slots: SlotManager<MemFlash>, boot_us: u64, trial: bool, confirm: bool) -> Self {
+        Updater {
+            rx: FirmwareReceiver::new(slots),
+            trial: trial.then(|| TrialDeadline::new(boot_us, TRIAL_DEADLINE_US)),
+            confirm_at_us: confirm.then_some(boot_us + CONFIRM_AFTER_US),
+            reset_at_us: None,
+        }
+    }
+
+    /// Run what is due after a node poll at `now_us` (`faults`: the node's latched
+    /// faults; a faulted trial image does not confirm).
+    pub fn tick(&mut self, now_us: u64, faults: Faults) -> UpdaterAction {
+        if self.rx.take_activation() {
+            println!("activate: reset into the boot stage");
+            self.reset_at_us = Some(now_us + ACTIVATE_RESET_DELAY_US);
+        }
+        if let Some(deadline) = self.trial {
+            let healthy = faults.0 == 0 && self.confirm_at_us.is_some_and(|t| now_us >= t);
+            if healthy {
+                match self.rx.manager_mut().confirm_healthy() {
+                    Ok(()) => println!("trial image confirmed healthy"),
+                    Err(e) => println!("confirm_healthy failed: {}", e),
+                }
+                self.trial = None;
+            } else if deadline.expired(now_us) {
+                println!("trial deadline passed without confirmation: reset");
+                return UpdaterAction::Reset;
+            }
+        }
+        match self.reset_at_us {
+            Some(t) if now_us >= t => UpdaterAction::Reset,
+            _ => UpdaterAction::Run,
+        }
+    }
+}
+
+/// An application with the board's firmware updates added: every call goes to
+/// `app`, except firmware requests and `UploadCounter(Firmware)`, which the
+/// [`Updater`] answers when there is one (else they behave as before: `BadTarget`).
+pub struct WithFirmware<A> {
+    /// The firmware's application.
+    pub app: A,
+    /// Flash and update state; `None` for an image booted directly by QEMU.
+    pub updater: Option<Updater>,
+}
+
+impl<A: Application> Application for WithFirmware<A> {
+    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
+        match (id, &self.updater) {
+            (ParamId::UploadCounter(BulkTarget::Firmware), Some(u)) => {
+                Ok(ParamValue::U32(u.rx.manager().firmware_counter()))
+            }
+            _ => self.app.read_param(id),
+        }
+    }
+    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
+        self.app.write_param(id, v, s)
+    }
+    fn enter_safe_state(&mut self, faults: Faults) {
+        self.app.enter_safe_state(faults)
+    }
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        self.app.enable_drives()
+    }
+    fn on_setpoint(&mut self, setpoint: &Setpoint) {
+        self.app.on_setpoint(setpoint)
+    }
+    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+        self.app.on_exec(command, plan)
+    }
+    fn on_plan_committed(&mut self, plan: &[u8]) {
+        self.app.on_plan_committed(plan)
+    }
+    fn faults(&self) -> Faults {
+        self.app.faults()
+    }
+    fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
+        match &mut self.updater {
+            Some(u) => Some(u.rx.handle(request)),
+            None => self.app.on_firmware_request(request),
+        }
+    }
+    fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
+        self.app.poll(now_us, ctx)
+    }
+}
+
+/// Opens the board's flash as A/B slots for `node`, trusting `key` (errors are
+/// printed too).
+pub fn open_slots(node: NodeId, key: PublicKey) -> Result<SlotManager<MemFlash>, SlotsError> {
+    let flash = crate::flash::open().map_err(|e| {
+        println!("flash: {:?}", e);
+        SlotsError::Device(e)
+    })?;
+    println!("flash: ivshmem, {} KiB", flash.len() / 1024);
+    let config = Config {
+        key,
+        node,
+        max_trial_boots: MAX_TRIAL_BOOTS,
+    };
+    SlotManager::open(flash, config).map_err(|e| {
+        println!("flash: {}", e);
+        SlotsError::Slots(e)
+    })
+}
+
+/// How an image runs its node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// Confirm a trial boot once healthy (default); `false` makes an image that
+    /// never confirms (the rollback test's unhealthy image).
+    pub confirm_trial: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            confirm_trial: true,
+        }
+    }
+}
+
+/// The boot stage without a bootable image: a node of kind `Bootloader`, version
+/// 0.0.0, the shell alone, receiving an image into `slots`; `Activate` resets.
+pub fn run_bootloader(board: Board, slots: SlotManager<MemFlash>) -> ! {
+    let updater = Updater::new(slots, board.clock.now_us(), false, false);
+    run_node(
+        board,
+        NodeKind::Bootloader,
+        [0, 0, 0],
+        WithFirmware {
+            app: node_shell::ShellOnly::default(),
+            updater: Some(updater),
+        },
+        |_, _| {},
+    )
 }
 
 /// Run the node forever: `app` is the firmware's application.
@@ -137,25 +327,106 @@ pub fn run<A: Application>(board: Board, kind: NodeKind, app: A) -> ! {
 /// Like [`run`], with `after_poll(app, now_us)` called after every node poll (a
 /// simulated plant follows the real time there).
 pub fn run_with<A: Application>(
-    mut board: Board,
+    board: Board,
     kind: NodeKind,
     app: A,
+    after_poll: impl FnMut(&mut A, u64),
+) -> ! {
+    run_with_options(board, kind, app, Options::default(), after_poll)
+}
+
+/// The node id of this board, or exit(3).
+pub fn node_id_or_exit(board: &Board) -> NodeId {
+    checked_node_id(board.node_id)
+}
+
+/// `raw` as a node id (1..=127), or exit(3).
+pub fn checked_node_id(raw: u8) -> NodeId {
+    match NodeId::new(raw).filter(|n| !n.is_broadcast()) {
+        Some(n) => n,
+        None => {
+            println!("invalid node id 0x{:02x} (1..=127)", raw);
+            crate::exit(3)
+        }
+    }
+}
+
+/// The upload key of this board ([`upload_key`]), or exit(3).
+pub fn upload_key_or_exit() -> PublicKey {
+    match upload_key() {
+        Ok(k) => k,
+        Err(BadUploadKey) => {
+            println!("invalid fw_cfg opt/upload_key (64 hex digits of an Ed25519 public key)");
+            crate::exit(3)
+        }
+    }
+}
+
+/// Like [`run_with`], with [`Options`]. Started by the boot stage (a
+/// [`handoff`](crate::handoff::handoff)), the image reopens the flash, resumes its
+/// slot (announcing the slot's version), takes firmware uploads and confirms a
+/// trial boot once healthy (see [`Updater`]); booted directly by QEMU it runs
+/// without flash, version 0.1.0, as before.
+pub fn run_with_options<A: Application>(
+    board: Board,
+    kind: NodeKind,
+    app: A,
+    options: Options,
     mut after_poll: impl FnMut(&mut A, u64),
 ) -> ! {
-    let Some(node_id) = NodeId::new(board.node_id).filter(|n| !n.is_broadcast()) else {
-        println!("invalid node id 0x{:02x} (1..=127)", board.node_id);
-        crate::exit(3)
-    };
-    // SAFETY: `run` never returns and is called once per image, so these are the only
-    // references to the plan slots for the rest of the program.
+    let mut version = [0, 1, 0];
+    let mut updater = None;
+    if let Some(h) = crate::handoff::handoff() {
+        println!(
+            "started by the boot stage from slot {:?}, trial {}",
+            h.slot, h.trial
+        );
+        let node = node_id_or_exit(&board);
+        let opened = open_slots(node, upload_key_or_exit()).and_then(|mut slots| {
+            let header = slots.resume(h.slot).map_err(|e| {
+                println!("flash: resume: {}", e);
+                SlotsError::Slots(e)
+            })?;
+            Ok((slots, header))
+        });
+        match opened {
+            Ok((slots, header)) => {
+                version = header.version;
+                updater = Some(Updater::new(
+                    slots,
+                    board.clock.now_us(),
+                    h.trial,
+                    options.confirm_trial,
+                ));
+            }
+            Err(_) => println!("running without flash: no updates, no confirmation"),
+        }
+    }
+    run_node(
+        board,
+        kind,
+        version,
+        WithFirmware { app, updater },
+        move |w, now| after_poll(&mut w.app, now),
+    )
+}
+
+fn run_node<A: Application>(
+    mut board: Board,
+    kind: NodeKind,
+    version: [u8; 3],
+    app: WithFirmware<A>,
+    mut after_poll: impl FnMut(&mut WithFirmware<A>, u64),
+) -> ! {
+    let node_id = node_id_or_exit(&board);
+    // SAFETY: `run_node` never returns and is called once per image, so these are
+    // the only references to the plan slots for the rest of the program.
     let [slot_a, slot_b] = unsafe { &mut *core::ptr::addr_of_mut!(PLAN_SLOTS) };
-    let Ok(key) = upload_key() else {
-        println!("invalid fw_cfg opt/upload_key (64 hex digits of an Ed25519 public key)");
-        crate::exit(3)
-    };
+    let key = upload_key_or_exit();
     let mut config = NodeConfig::new(node_id, kind).with_upload_key(key);
     config.upload_window = UPLOAD_WINDOW;
-    let mut node: Node<'_, A, CanFrame> = Node::new(config, app, slot_a, slot_b);
+    config.version = version;
+    let mut node: Node<'_, WithFirmware<A>, CanFrame> = Node::new(config, app, slot_a, slot_b);
     let id = key.key_id();
     println!(
         "upload key id {:02x}{:02x}{:02x}{:02x}{}",
@@ -170,9 +441,12 @@ pub fn run_with<A: Application>(
         }
     );
     println!(
-        "{} node 0x{:02x} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}",
+        "{} node 0x{:02x} v{}.{}.{} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}",
         board.info.name,
         node_id.raw(),
+        version[0],
+        version[1],
+        version[2],
         protocol::MessageClass::Boot.id(node_id).as_raw(),
         protocol::MessageClass::Heartbeat.id(node_id).as_raw(),
         ECHO_REQUEST_BASE + u16::from(node_id.raw()),
@@ -189,6 +463,12 @@ pub fn run_with<A: Application>(
         let now = clock.now_us();
         node.poll(&mut can, now);
         after_poll(node.app_mut(), now);
+        let faults = node.faults();
+        if let Some(u) = node.app_mut().updater.as_mut()
+            && u.tick(now, faults) == UpdaterAction::Reset
+        {
+            crate::reset()
+        }
         let stats = node.stats();
         if stats.plans_committed != plans_seen {
             plans_seen = stats.plans_committed;

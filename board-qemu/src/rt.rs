@@ -23,6 +23,20 @@ pub fn exit(code: u32) -> ! {
     }
 }
 
+/// Resets the board: a hard reset through the PIIX reset control register (port
+/// 0xCF9), the keyboard controller's reset line as fallback. QEMU without
+/// `-no-reboot` restarts the machine from its firmware (RAM images reload, the flash
+/// file keeps its contents); with `-no-reboot` QEMU exits with status 0.
+pub fn reset() -> ! {
+    crate::port::outb(0xCF9, 0x02);
+    crate::port::outb(0xCF9, 0x06);
+    crate::port::outb(0x64, 0xFE);
+    loop {
+        // SAFETY: interrupts are off; `hlt` only stops the CPU.
+        unsafe { core::arch::asm!("cli", "hlt", options(nomem, nostack)) };
+    }
+}
+
 #[cfg(not(test))]
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
