@@ -8,7 +8,8 @@
 //! with counter + 1 ([`protocol::auth`], target `Firmware`), uploads it (the board
 //! streams it into its inactive slot and verifies length, CRC-32 and signature at
 //! commit), sends `Activate`, and waits for the board's `Boot` message with the new
-//! version. It then watches the bus for the health window: a board whose new image
+//! version (an `Activate` whose ack never came still counts when that `Boot` comes:
+//! the ack was lost or late and the board reset). It then watches the bus for the health window: a board whose new image
 //! does not confirm itself in time resets into the previous one, and the second
 //! `Boot` (old version) is reported as [`FlashError::RolledBack`].
 //!
@@ -40,7 +41,8 @@ use crate::upload::read_u32_param;
 
 /// Chunk size of firmware uploads, bytes.
 pub const CHUNK_LEN: usize = 1024;
-/// How long the host waits for the `Boot` message after `Activate`, microseconds.
+/// Default wait for the `Boot` message after `Activate`, microseconds (a board on an
+/// emulator nested in a VM needs longer: [`FlashJob::boot_timeout_us`]).
 pub const BOOT_TIMEOUT_US: u64 = 5_000_000;
 /// Default health window after the new image booted, microseconds: longer than the
 /// boards' trial deadline ([`SIM_TRIAL_DEADLINE_US`] for the simulated one).
@@ -229,6 +231,8 @@ pub struct FlashJob<'a> {
     pub key: &'a SigningKey,
     /// How long to watch for a rollback after the new image booted, microseconds.
     pub health_window_us: u64,
+    /// How long to wait for the `Boot` message after `Activate`, microseconds.
+    pub boot_timeout_us: u64,
 }
 
 /// An image sealed for one board, ready to upload.
@@ -244,6 +248,8 @@ pub struct SealedImage<'a> {
     pub counter: u32,
     /// Health window, microseconds.
     pub health_window_us: u64,
+    /// Wait for the `Boot` message after `Activate`, microseconds.
+    pub boot_timeout_us: u64,
 }
 
 /// Update a board over `host` (see the module docs): read its counter, seal, then
@@ -260,6 +266,7 @@ pub fn flash_to<C: embedded_can::nb::Can>(
         image,
         key,
         health_window_us,
+        boot_timeout_us,
     } = job;
     let raw = node.raw();
     let version = image_version(image).map_err(|reason| FlashError::Image {
@@ -286,6 +293,7 @@ pub fn flash_to<C: embedded_can::nb::Can>(
         version,
         counter,
         health_window_us,
+        boot_timeout_us,
     };
     let mut report = flash_sealed_to(host, sealed, clock, idle, progress)?;
     report.seconds = (clock.now_us() - t0) as f64 * 1e-6;
@@ -307,6 +315,7 @@ pub fn flash_sealed_to<C: embedded_can::nb::Can>(
         version,
         counter,
         health_window_us,
+        boot_timeout_us,
     } = sealed;
     let raw = node.raw();
     let link = |source| FlashError::Link { node: raw, source };
@@ -357,28 +366,30 @@ pub fn flash_sealed_to<C: embedded_can::nb::Can>(
             _ => {}
         }
     }
-    match activated {
-        Some(Ok(())) => {}
-        Some(Err(reason)) => {
-            return Err(FlashError::Activate {
-                node: raw,
-                reason: Some(reason),
-            });
-        }
-        None => {
-            return Err(FlashError::Activate {
-                node: raw,
-                reason: None,
-            });
-        }
+    if let Some(Err(reason)) = activated {
+        return Err(FlashError::Activate {
+            node: raw,
+            reason: Some(reason),
+        });
     }
     let is_boot = |m: &host_link::Received| m.node == node && m.class == MessageClass::Boot;
     let boot_version = |m: Option<host_link::Received>| match m.as_ref().map(|r| r.message()) {
         Some(Ok(Message::Boot(b))) => Some(b.version),
         _ => None,
     };
-    let booted = boot_version(host.wait_for(clock, BOOT_TIMEOUT_US, idle, is_boot))
-        .ok_or(FlashError::NoBoot { node: raw })?;
+    // Without an ack the board may still have activated (the ack lost, or late from
+    // a stalled emulator, and the board reset): its `Boot` decides.
+    let booted = boot_version(host.wait_for(clock, boot_timeout_us, idle, is_boot));
+    let booted = match (booted, activated) {
+        (Some(v), _) => v,
+        (None, Some(_)) => return Err(FlashError::NoBoot { node: raw }),
+        (None, None) => {
+            return Err(FlashError::Activate {
+                node: raw,
+                reason: None,
+            });
+        }
+    };
     if booted != version {
         return Err(FlashError::WrongVersion {
             node: raw,
@@ -703,6 +714,7 @@ impl SimBench {
             image,
             key,
             health_window_us: *health_window_us,
+            boot_timeout_us: BOOT_TIMEOUT_US,
         };
         let mut idle = |now: u64| board.poll(now);
         let result = flash_to(host, job, clock, &mut idle, progress);
@@ -897,6 +909,7 @@ mod tests {
             version: v,
             counter: 2,
             health_window_us: HEALTH_WINDOW_US,
+            boot_timeout_us: BOOT_TIMEOUT_US,
         };
         let r = b.flash_sealed(job(&sealed));
         assert_refused(&mut b, r, NackReason::BadSignature);

@@ -140,6 +140,9 @@ enum Command {
         /// How long to watch for a rollback after the new image booted, ms.
         #[arg(long, default_value_t = 3000)]
         health_window_ms: u64,
+        /// How long to wait for the board's `Boot` message after `Activate`, ms.
+        #[arg(long, default_value_t = 5000)]
+        boot_timeout_ms: u64,
         /// The firmware image (starting with its VFW1 image info, unless --wrap).
         image: std::path::PathBuf,
     },
@@ -282,6 +285,7 @@ fn run_flash(
     key: Option<std::path::PathBuf>,
     wrap: Option<String>,
     health_window_ms: u64,
+    boot_timeout_ms: u64,
     image: std::path::PathBuf,
 ) -> Result<flash::FlashReport, String> {
     let wrap = match &wrap {
@@ -313,6 +317,7 @@ fn run_flash(
         image: &image,
         key: &key,
         health_window_us: health_window_ms * 1000,
+        boot_timeout_us: boot_timeout_ms * 1000,
     };
     let result = match &iface {
         Some(iface) => flash::flash_socketcan(iface, job, progress),
@@ -510,8 +515,17 @@ fn main() -> ExitCode {
             key,
             wrap,
             health_window_ms,
+            boot_timeout_ms,
             image,
-        } => match run_flash(iface, node, key, wrap, health_window_ms, image) {
+        } => match run_flash(
+            iface,
+            node,
+            key,
+            wrap,
+            health_window_ms,
+            boot_timeout_ms,
+            image,
+        ) {
             Ok(r) => {
                 println!(
                     "board {:#04x}: {} bytes sealed with counter {}, booted version {}.{}.{} and stayed up through the health window, {} retries, {:.2} s",
