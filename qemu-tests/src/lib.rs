@@ -12,6 +12,7 @@
 pub mod assets;
 pub mod bus;
 pub mod cpio;
+pub mod firmware;
 pub mod node;
 pub mod paths;
 pub mod plans;

@@ -22,6 +22,10 @@ pub struct NodeSpec {
     /// Where the simulated robot rests at boot (fw_cfg `opt/start_pose`): the six PUMA
     /// joints, then the fingers' joints, rad; `None`: the image's built-in rest pose.
     pub start_pose_rad: Option<[f64; 15]>,
+    /// The board's flash file (ivshmem over a `memory-backend-file`, see
+    /// [`crate::firmware`]). Such a board is restarted when it resets (QEMU exits
+    /// with status 0 under `-no-reboot`): a power-on reset on the same flash file.
+    pub flash: Option<PathBuf>,
 }
 
 impl NodeSpec {
@@ -33,7 +37,15 @@ impl NodeSpec {
             time_scale: 1,
             application: false,
             start_pose_rad: None,
+            flash: None,
         }
+    }
+
+    /// A board with the flash file `path` (a power-of-two size, usually
+    /// [`crate::firmware::FLASH_SIZE`]), restarted by the harness when it resets.
+    pub fn with_flash(mut self, path: &Path) -> Self {
+        self.flash = Some(path.to_path_buf());
+        self
     }
 
     /// The simulated arm and hand start at rest at `pose_rad` (PUMA joints 1-6, then
@@ -98,42 +110,78 @@ impl Node {
             "-monitor",
             "none",
         ])
-        .arg("-serial")
-        .arg(format!("file:{}", log.display()))
         .args([
             "-no-reboot",
             "-device",
             "isa-debug-exit,iobase=0xf4,iosize=0x04",
-        ])
-        .args(["-object", "can-bus,id=cbus"])
-        .arg("-object")
-        .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
-        .args(["-device", "kvaser_pci,canbus=cbus"])
-        .arg("-fw_cfg")
-        .arg(format!("name=opt/node_id,string={}", spec.node_id))
-        .arg("-fw_cfg")
-        .arg(format!("name=opt/time_scale,string={}", spec.time_scale))
-        .arg("-fw_cfg")
-        .arg(format!(
-            "name=opt/application,string={}",
-            u8::from(spec.application)
-        ))
-        .args(spec.start_pose_rad.iter().flat_map(|pose| {
-            // Micro-radians; QEMU's option syntax escapes a comma as two.
-            let urad: Vec<String> = pose
-                .iter()
-                .map(|q| ((q * 1e6).round() as i32).to_string())
-                .collect();
-            [
-                "-fw_cfg".to_string(),
-                format!("name=opt/start_pose,string={}", urad.join(",,")),
-            ]
-        }))
-        .arg("-kernel")
-        .arg(&image)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit());
+        ]);
+        match &spec.flash {
+            // The serial log survives the restarts (append).
+            Some(_) => cmd
+                .arg("-chardev")
+                .arg(format!("file,id=serial0,path={},append=on", log.display()))
+                .args(["-serial", "chardev:serial0"]),
+            None => cmd.arg("-serial").arg(format!("file:{}", log.display())),
+        };
+        if let Some(path) = &spec.flash {
+            {
+                let size = std::fs::metadata(path)
+                    .map_err(Error::io(format!("flash file {}", path.display())))?
+                    .len();
+                cmd.arg("-object")
+                    .arg(format!(
+                        "memory-backend-file,id=flash,share=on,mem-path={},size={size}",
+                        path.display()
+                    ))
+                    .args(["-device", "ivshmem-plain,memdev=flash"]);
+            }
+        }
+        cmd.args(["-object", "can-bus,id=cbus"])
+            .arg("-object")
+            .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
+            .args(["-device", "kvaser_pci,canbus=cbus"])
+            .arg("-fw_cfg")
+            .arg(format!("name=opt/node_id,string={}", spec.node_id))
+            .arg("-fw_cfg")
+            .arg(format!("name=opt/time_scale,string={}", spec.time_scale))
+            .arg("-fw_cfg")
+            .arg(format!(
+                "name=opt/application,string={}",
+                u8::from(spec.application)
+            ))
+            .args(spec.start_pose_rad.iter().flat_map(|pose| {
+                // Micro-radians; QEMU's option syntax escapes a comma as two.
+                let urad: Vec<String> = pose
+                    .iter()
+                    .map(|q| ((q * 1e6).round() as i32).to_string())
+                    .collect();
+                [
+                    "-fw_cfg".to_string(),
+                    format!("name=opt/start_pose,string={}", urad.join(",,")),
+                ]
+            }))
+            .arg("-kernel")
+            .arg(&image)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit());
+        if spec.flash.is_some() {
+            // A board reset (-no-reboot: QEMU exits with status 0) is a power-on
+            // reset: QEMU starts again on the same flash file. QEMU 7.2's own warm
+            // reset is not used: after it the SJA1000 model handed the firmware
+            // garbled frames (seen as wrong ids and lengths).
+            let qemu_args: Vec<std::ffi::OsString> =
+                cmd.get_args().map(|a| a.to_os_string()).collect();
+            cmd = Command::new("sh");
+            cmd.arg("-c")
+                .arg(r#"while :; do "$@"; st=$?; [ "$st" -eq 0 ] || exit "$st"; done"#)
+                .arg("sh")
+                .arg("qemu-system-x86_64")
+                .args(qemu_args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::inherit());
+        }
         let child = GroupChild::spawn(&format!("{}-{:02x}", spec.image, spec.node_id), &mut cmd)?;
         Ok(Node {
             spec: spec.clone(),

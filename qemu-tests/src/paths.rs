@@ -3,7 +3,14 @@
 use std::path::{Path, PathBuf};
 
 /// Image names built by `cargo xtask image all`.
-pub const IMAGES: [&str; 3] = ["arc-node", "tendon-node", "selftest"];
+pub const IMAGES: [&str; 6] = [
+    "arc-node",
+    "tendon-node",
+    "selftest",
+    "boot-stage",
+    "flash-node",
+    "flash-node-unhealthy",
+];
 
 /// The workspace root (parent of this crate).
 pub fn workspace_root() -> PathBuf {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 /// Image binaries of board-qemu.
-pub const IMAGES: [&str; 3] = qemu_tests::paths::IMAGES;
+pub const IMAGES: [&str; 6] = qemu_tests::paths::IMAGES;
 
 /// `cargo` from the environment (as cargo sets it for xtask), else `cargo`.
 pub fn cargo() -> Command {

@@ -1,6 +1,6 @@
 //! `cargo xtask`: build automation for the images, the Linux test VM and the test suite.
 //!
-//! Commands: `image`, `vm-assets`, `vm-run`, `test`, `figures`. Respects
+//! Commands: `image`, `vm-assets`, `vm-run`, `test`, `figures`, `slot-image`. Respects
 //! `CARGO_TARGET_DIR` (else the workspace `target/`).
 
 mod elf;
@@ -47,6 +47,25 @@ enum Cmd {
     },
     /// Measure image sizes, boot-to-heartbeat time and vcan/echo throughput.
     Figures,
+    /// Write a slot image (image info + stripped ELF) of a built image, unsigned
+    /// (`host-planner flash` seals it), and optionally a board flash file holding it
+    /// as the confirmed factory image (sealed with the development key, counter 1).
+    SlotImage {
+        /// Built image name (e.g. flash-node, arc-node).
+        image: String,
+        /// Version X.Y.Z announced by the image.
+        #[arg(long, default_value = "0.1.0")]
+        version: String,
+        /// Output file of the slot image.
+        #[arg(short, long)]
+        output: std::path::PathBuf,
+        /// Also write this flash file (1 MiB, for `boot-stage` with ivshmem).
+        #[arg(long)]
+        flash: Option<std::path::PathBuf>,
+        /// Board node id of the flash file.
+        #[arg(long, default_value_t = 0x11)]
+        node: u8,
+    },
 }
 
 fn main() -> Result<()> {
@@ -88,6 +107,39 @@ fn main() -> Result<()> {
         }
         Cmd::Test { bless, qemu_only } => test::run(bless, qemu_only)?,
         Cmd::Figures => test::figures()?,
+        Cmd::SlotImage {
+            image,
+            version,
+            output,
+            flash,
+            node,
+        } => {
+            let mut v = [0u8; 3];
+            let parts: Vec<&str> = version.split('.').collect();
+            if parts.len() != 3 {
+                bail!("version {version:?}: expected X.Y.Z");
+            }
+            for (d, p) in v.iter_mut().zip(parts) {
+                *d = p.parse().with_context(|| format!("version {version:?}"))?;
+            }
+            let img = qemu_tests::firmware::slot_image(&image, v)?;
+            std::fs::write(&output, &img).with_context(|| format!("write {}", output.display()))?;
+            println!(
+                "{}: {} bytes ({image} v{version})",
+                output.display(),
+                img.len()
+            );
+            if let Some(path) = flash {
+                let node = protocol::NodeId::new(node).context("node id 1..=127")?;
+                let key = protocol::auth::SigningKey::dev();
+                qemu_tests::firmware::provision(&path, node, &img, &key)?;
+                println!(
+                    "{}: factory image for node 0x{:02x}",
+                    path.display(),
+                    node.raw()
+                );
+            }
+        }
     }
     Ok(())
 }
