@@ -25,11 +25,9 @@ const INFO: ImageInfo = ImageInfo {
 };
 
 fn main() -> ! {
-    // Serial and timers only: the CAN controller stays in reset (as the hardware
-    // reset left it) unless this stage runs the bootloader node. Seen under QEMU 7.2:
-    // brought up here and not serviced while verifying, the controller collected
-    // frames (the host's repeated `Activate`) that the application, after
-    // configuring the controller again, read garbled (misaligned RX FIFO).
+    // Serial and timers only: the CAN controller stays in reset (as the power-on
+    // reset left it) unless this stage runs the bootloader node, so it collects no
+    // frames while the slot is verified; the application configures it.
     let (_serial, _) = board_qemu::board::init_basic();
     let clock = board_qemu::Clock;
     let node = node_runtime::checked_node_id(board_qemu::board::node_id_or(INFO.default_node_id));
