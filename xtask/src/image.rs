@@ -43,7 +43,7 @@ pub fn build(which: &str) -> Result<Vec<PathBuf>> {
 pub fn print_sizes(images: &[PathBuf]) -> Result<Vec<(String, u64, elf::Sizes)>> {
     let mut out = Vec::new();
     println!(
-        "{:<14} {:>9} {:>9} {:>9} {:>10}  path",
+        "{:<20} {:>9} {:>9} {:>9} {:>10}  path",
         "image", "text", "data", "bss", "file"
     );
     for p in images {
@@ -54,7 +54,7 @@ pub fn print_sizes(images: &[PathBuf]) -> Result<Vec<(String, u64, elf::Sizes)>>
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         println!(
-            "{:<14} {:>9} {:>9} {:>9} {:>10}  {}",
+            "{:<20} {:>9} {:>9} {:>9} {:>10}  {}",
             name,
             s.text,
             s.data,
