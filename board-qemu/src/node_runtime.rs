@@ -441,16 +441,16 @@ fn run_node<A: Application>(
         }
     );
     println!(
-        "{} node 0x{:02x} v{}.{}.{} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}",
+        "{} node 0x{:02x} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}, version {}.{}.{}",
         board.info.name,
         node_id.raw(),
-        version[0],
-        version[1],
-        version[2],
         protocol::MessageClass::Boot.id(node_id).as_raw(),
         protocol::MessageClass::Heartbeat.id(node_id).as_raw(),
         ECHO_REQUEST_BASE + u16::from(node_id.raw()),
         ECHO_REPLY_BASE + u16::from(node_id.raw()),
+        version[0],
+        version[1],
+        version[2],
     );
     let clock = board.clock;
     let mut next_stats = clock.now_us() + STATS_PERIOD_US;
