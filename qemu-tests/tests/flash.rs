@@ -3,7 +3,8 @@
 //! factory image `flash-node` 0.1.0 in slot A, updated over SocketCAN by
 //! `host_planner::flash` (the same code as `host-planner flash --iface`): a new image
 //! flashed and booted, corrupted and wrongly signed images refused with the flash
-//! unchanged, an image that never confirms rolled back after its trial deadline.
+//! unchanged, an image that never confirms rolled back after its trial deadline, and
+//! a blank board whose boot stage takes its first image over CAN.
 //! The board's flash file is read back after each step as the independent truth.
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
@@ -46,7 +47,7 @@ const SECTOR: usize = 4096;
 fn vm_suite() {
     suite::outer_test(
         &["boot-stage", "flash-node", "flash-node-unhealthy"],
-        Duration::from_secs(400),
+        Duration::from_secs(500),
     );
 }
 
@@ -74,11 +75,22 @@ fn slot_range(slot: Slot) -> std::ops::Range<usize> {
 
 /// A board provisioned with the factory image, booted, its factory `Boot` seen.
 fn bench(name: &str) -> Bench {
+    bench_with(name, Some(FACTORY))
+}
+
+/// A board whose flash holds `factory` (`None`: erased), booted, its `Boot` seen
+/// (0.0.0 from the boot stage itself on an erased flash).
+fn bench_with(name: &str, factory: Option<[u8; 3]>) -> Bench {
     let dir = std::env::temp_dir().join(format!("qemu-tests-flash-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("flash dir");
     let flash = dir.join(format!("node-{NODE:02x}.flash"));
-    let factory = firmware::slot_image("flash-node", FACTORY).expect("factory image");
-    firmware::provision(&flash, node(), &factory, &SigningKey::dev()).expect("provision");
+    match factory {
+        Some(version) => {
+            let image = firmware::slot_image("flash-node", version).expect("factory image");
+            firmware::provision(&flash, node(), &image, &SigningKey::dev()).expect("provision");
+        }
+        None => std::fs::write(&flash, vec![0xFF; FLASH_SIZE]).expect("erased flash"),
+    }
     let sock = CanSocket::open(VCAN).expect("open vcan0");
     sock.set_nonblocking(true).expect("non-blocking socket");
     let spec = NodeSpec::new("boot-stage", NODE).with_flash(&flash);
@@ -91,9 +103,9 @@ fn bench(name: &str) -> Bench {
     };
     let t0 = Instant::now();
     let v = b.boot_version(BOOT_TIMEOUT_US);
-    assert_eq!(v, Some(FACTORY), "factory boot");
+    assert_eq!(v, Some(factory.unwrap_or([0, 0, 0])), "first boot");
     println!(
-        "FIGURE|boot stage launch to factory image Boot message|{:.2}|s",
+        "FIGURE|boot stage launch to the first Boot message|{:.2}|s",
         t0.elapsed().as_secs_f64()
     );
     b
@@ -319,4 +331,29 @@ fn an_image_that_never_confirms_is_rolled_back_after_its_deadline() {
         serial.contains("RolledBack { from: B }"),
         "boot stage rolled back: {serial}"
     );
+}
+
+#[test]
+#[ignore = "run inside the VM by vm_suite"]
+fn a_blank_board_takes_its_first_image_in_the_boot_stage() {
+    let mut b = bench_with("blank", None);
+    // The boot stage itself answers: a Bootloader node, version 0.0.0, counter 0.
+    assert_eq!(b.firmware_version(), [0, 0, 0]);
+    let image = firmware::slot_image("flash-node", [0, 1, 0]).expect("image");
+    let report = b.flash(&image, HEALTH_WINDOW_US).unwrap_or_else(|e| {
+        b.cluster.dump_logs();
+        panic!("flash failed: {e}")
+    });
+    assert_eq!((report.version, report.counter), ([0, 1, 0], 1));
+    let (state, _) = b.state();
+    assert_eq!(state.confirmed, Some(Slot::A), "{state:?}");
+    assert_eq!(state.pending, None);
+    assert_eq!(state.firmware_counter, 1);
+    let serial = b.serial();
+    assert!(serial.contains("boot-stage: no bootable image"), "{serial}");
+    assert!(
+        serial.contains("boot-stage: slot A v0.1.0 Trial"),
+        "{serial}"
+    );
+    assert!(serial.contains("trial image confirmed healthy"), "{serial}");
 }
