@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 /// Image binaries of board-qemu.
-pub const IMAGES: [&str; 3] = qemu_tests::paths::IMAGES;
+pub const IMAGES: [&str; 6] = qemu_tests::paths::IMAGES;
 
 /// `cargo` from the environment (as cargo sets it for xtask), else `cargo`.
 pub fn cargo() -> Command {
@@ -43,7 +43,7 @@ pub fn build(which: &str) -> Result<Vec<PathBuf>> {
 pub fn print_sizes(images: &[PathBuf]) -> Result<Vec<(String, u64, elf::Sizes)>> {
     let mut out = Vec::new();
     println!(
-        "{:<14} {:>9} {:>9} {:>9} {:>10}  path",
+        "{:<20} {:>9} {:>9} {:>9} {:>10}  path",
         "image", "text", "data", "bss", "file"
     );
     for p in images {
@@ -54,7 +54,7 @@ pub fn print_sizes(images: &[PathBuf]) -> Result<Vec<(String, u64, elf::Sizes)>>
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         println!(
-            "{:<14} {:>9} {:>9} {:>9} {:>10}  {}",
+            "{:<20} {:>9} {:>9} {:>9} {:>10}  {}",
             name,
             s.text,
             s.data,
