@@ -17,8 +17,8 @@ use heapless::Deque;
 use node_shell::{AppContext, Application, Node, NodeConfig};
 use protocol::auth::PublicKey;
 use protocol::messages::{
-    BulkResponse, BulkTarget, ExecCommand, ExecStatus, Faults, NodeKind, NodeState, ParamError,
-    ParamId, ParamValue, Setpoint,
+    BulkResponse, BulkTarget, ExecCommand, ExecStatus, Faults, NackReason, NodeKind, NodeState,
+    ParamError, ParamId, ParamValue, Setpoint,
 };
 use protocol::{BulkRequest, NodeId};
 
@@ -34,6 +34,14 @@ pub const ECHO_REPLY_BASE: u16 = 0x680;
 pub const UPLOAD_WINDOW: u8 = 4;
 /// Stats line period on serial.
 pub const STATS_PERIOD_US: u64 = 1_000_000;
+
+/// No frame received for this long (board time): the CAN controller is reset once the
+/// transmitter is idle. QEMU 7.2's SJA1000 model can wedge its receiver for good after
+/// heavy overrun traffic (board-qemu/README.md, "QEMU 7.2 model quirks"); the wedged
+/// state reads like an idle bus, so silence is the only sign, and a reset recovers it.
+/// On a live bus (the host's sync every 10 ms) it never fires; on a silent one it costs
+/// a re-initialisation per second.
+pub const RX_SILENCE_RESET_US: u64 = 1_000_000;
 /// A trial image that has not confirmed itself this long after its start resets the
 /// board, and the boot stage rolls back (board time, us).
 pub const TRIAL_DEADLINE_US: u64 = 3_000_000;
@@ -254,6 +262,9 @@ impl<A: Application> Application for WithFirmware<A> {
     fn on_plan_committed(&mut self, plan: &[u8]) {
         self.app.on_plan_committed(plan)
     }
+    fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
+        self.app.check_plan(payload)
+    }
     fn faults(&self) -> Faults {
         self.app.faults()
     }
@@ -458,10 +469,25 @@ fn run_node<A: Application>(
     let mut overruns_seen = 0;
     let mut can = EchoDiag::new(&mut board.can, node_id);
     let mut loops: u32 = 0;
+    // (frames received, when that count last changed, resets in this silence)
+    let mut rx_seen = (0u32, clock.now_us(), 0u32);
     loop {
         loops = loops.wrapping_add(1);
         let now = clock.now_us();
         node.poll(&mut can, now);
+        let rx = can.can.counters().rx_frames;
+        if rx != rx_seen.0 {
+            rx_seen = (rx, now, 0);
+        } else if now.saturating_sub(rx_seen.1) >= RX_SILENCE_RESET_US && can.can.tx_idle() {
+            rx_seen.1 = now;
+            if can.can.reset().is_ok() {
+                rx_seen.2 = rx_seen.2.wrapping_add(1);
+                // Once per silence: the first reset is the one that matters.
+                if rx_seen.2 == 1 {
+                    println!("rx silent for 1 s after {rx} frames: controller reset");
+                }
+            }
+        }
         after_poll(node.app_mut(), now);
         let faults = node.faults();
         if let Some(u) = node.app_mut().updater.as_mut()
@@ -506,5 +532,72 @@ fn run_node<A: Application>(
             );
             loops = 0;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The node shell alone, refusing every plan content with `reason`.
+    struct Refusing(NackReason, node_shell::ShellOnly);
+
+    impl Application for Refusing {
+        fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
+            self.1.read_param(id)
+        }
+        fn write_param(
+            &mut self,
+            id: ParamId,
+            v: ParamValue,
+            s: NodeState,
+        ) -> Result<(), ParamError> {
+            self.1.write_param(id, v, s)
+        }
+        fn enter_safe_state(&mut self, faults: Faults) {
+            self.1.enter_safe_state(faults)
+        }
+        fn enable_drives(&mut self) -> Result<(), Faults> {
+            self.1.enable_drives()
+        }
+        fn on_setpoint(&mut self, setpoint: &Setpoint) {
+            self.1.on_setpoint(setpoint)
+        }
+        fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
+            self.1.on_exec(command, plan)
+        }
+        fn on_plan_committed(&mut self, plan: &[u8]) {
+            self.1.on_plan_committed(plan)
+        }
+        fn check_plan(&self, _: &[u8]) -> Result<(), NackReason> {
+            Err(self.0)
+        }
+        fn faults(&self) -> Faults {
+            self.1.faults()
+        }
+    }
+
+    #[test]
+    fn the_firmware_wrapper_keeps_the_applications_plan_check() {
+        // A whole plan is valid content of a known kind: the default check accepts it,
+        // the wrapped application's refusal must win.
+        let step = protocol::plan::PlanStep {
+            t_s: 0.0,
+            object_pose_world: protocol::plan::Pose::IDENTITY,
+            sliding_finger: protocol::plan::NO_SLIDING_FINGER,
+            fingertip_palm_m: [[0.0; 3]; 3],
+            finger_joints_rad: [[0.0; 3]; 3],
+            arm_joints_rad: [0.0; 6],
+        };
+        let mut buf = [0u8; 256];
+        let len = protocol::plan::encode_into([&step], &mut buf).expect("encode");
+        let plan = &buf[..len];
+        let shell = node_shell::ShellOnly::default();
+        assert_eq!(shell.check_plan(plan), Ok(()));
+        let wrapped = WithFirmware {
+            app: Refusing(NackReason::WrongContent, shell),
+            updater: None,
+        };
+        assert_eq!(wrapped.check_plan(plan), Err(NackReason::WrongContent));
     }
 }

@@ -59,6 +59,7 @@ const CMR_CDO: u8 = 0x08;
 const SR_RBS: u8 = 0x01;
 const SR_DOS: u8 = 0x02;
 const SR_TBS: u8 = 0x04;
+const SR_TCS: u8 = 0x08;
 const SR_ES: u8 = 0x40;
 const SR_BS: u8 = 0x80;
 const CDR_PELICAN: u8 = 0x80;
@@ -242,6 +243,12 @@ impl<R: Registers> Sja1000<R> {
     /// Counters without touching the hardware.
     pub fn counters(&self) -> Status {
         self.status
+    }
+
+    /// Whether no transmission is pending (the last one completed): a reset now loses
+    /// no outgoing frame.
+    pub fn tx_idle(&mut self) -> bool {
+        self.regs.read(reg::SR) & SR_TCS != 0
     }
 
     /// Gives the register access back.

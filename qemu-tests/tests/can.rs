@@ -245,7 +245,11 @@ fn cangen_flood_never_crashes_a_node() {
         bus.wait_heartbeat(0x11, Duration::from_secs(2))
             .expect("heartbeat after flood");
     }
-    bus.echo(0x11, &[1, 2, 3], STEP).expect("echo after flood");
+    // Echo works again. Heavy overruns can wedge QEMU's SJA1000 receiver for good; the
+    // node resets its controller after 1 s without a frame
+    // (board-qemu `RX_SILENCE_RESET_US`), so a request lost to the wedge is retried.
+    let echoed = (0..3).find_map(|_| bus.echo(0x11, &[1, 2, 3], Duration::from_secs(2)).ok());
+    assert!(echoed.is_some(), "no echo after the flood");
     std::thread::sleep(Duration::from_millis(1100)); // one stats period
     assert!(c.nodes[0].is_running(), "node exited");
     let serial = c.nodes[0].serial();
