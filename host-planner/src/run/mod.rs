@@ -273,6 +273,10 @@ struct Session<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> {
     /// Host times of the first step after the host did not read for longer than
     /// [`HOST_GAP_US`]: messages stamped then have no reliable arrival time.
     gaps: Vec<u64>,
+    /// Boards whose execution began in this run (an `Armed` or `Running` status seen in
+    /// `log[..statuses_scanned]`).
+    begun: Vec<NodeId>,
+    statuses_scanned: usize,
 }
 
 /// A pause of the host loop longer than this (board time) makes the arrival times of
@@ -425,7 +429,7 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
 
     /// The first fault reported in the log from `from` on, else an aborted execution,
     /// a silent node or the operator's stop.
-    fn check(&self, from: usize, start_us: Option<u64>) -> Option<RunFault> {
+    fn check(&mut self, from: usize, start_us: Option<u64>) -> Option<RunFault> {
         for r in &self.log[from..] {
             match r.message() {
                 Ok(Message::Heartbeat(h))
@@ -451,11 +455,26 @@ impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {
             }
         }
         // An abort is the consequence of a fault a board reports in the same batch
-        // (its status comes before its heartbeat): the faults are looked at first.
-        if let Some(r) = self.log[from..].iter().find(
-            |r| matches!(r.message(), Ok(Message::ExecStatus(s)) if s.state == ExecState::Aborted),
-        ) {
-            return Some(RunFault::Aborted { node: r.node.raw() });
+        // (its status comes before its heartbeat): the faults are looked at first. A
+        // board repeats its last status, so until this run arms it, it may still report
+        // the previous run's end (enabling the drives aborts a finished player): only
+        // an abort after the board's `Armed` or `Running` counts.
+        let mut aborted = None;
+        for (i, r) in self.log.iter().enumerate().skip(self.statuses_scanned) {
+            if let Ok(Message::ExecStatus(st)) = r.message() {
+                let begun = self.begun.contains(&r.node);
+                match st.state {
+                    ExecState::Armed | ExecState::Running if !begun => self.begun.push(r.node),
+                    ExecState::Aborted if begun && i >= from && aborted.is_none() => {
+                        aborted = Some(r.node.raw());
+                    }
+                    _ => {}
+                }
+            }
+        }
+        self.statuses_scanned = self.log.len();
+        if let Some(node) = aborted {
+            return Some(RunFault::Aborted { node });
         }
         let timeout = self.host_us(self.opts.heartbeat_timeout_us);
         for n in &self.nodes {
@@ -613,6 +632,8 @@ pub fn execute<C: embedded_can::nb::Can>(
         last_heard_us: BTreeMap::new(),
         now_us: t_begin,
         gaps: Vec::new(),
+        begun: Vec::new(),
+        statuses_scanned: 0,
     };
     for n in &nodes {
         s.last_heard_us.insert(n.raw(), t_begin);
@@ -1050,4 +1071,59 @@ pub fn run_socketcan(
     let mut clock = SystemClock::default();
     let mut idle = crate::upload::nap;
     execute(&mut host, &mut clock, &mut idle, plan, key, opts, on_event)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::messages::ExecStatus;
+
+    fn status(node: u8, state: ExecState) -> Received {
+        let m = Message::ExecStatus(ExecStatus {
+            state,
+            step: 0,
+            tick: 0,
+        });
+        let mut buf = [0u8; 16];
+        let bytes = m.encode(&mut buf).expect("encode").to_vec();
+        Received {
+            node: NodeId::new(node).expect("node id"),
+            class: m.class(),
+            bytes,
+            at_us: 0,
+        }
+    }
+
+    #[test]
+    fn only_an_abort_after_this_runs_arming_stops_the_run() {
+        let bus = VirtualBus::default();
+        let mut host = HostLink::new(bus.attach());
+        let mut clock = SystemClock::default();
+        let mut idle = |_: u64| {};
+        let mut s = Session {
+            host: &mut host,
+            clock: &mut clock,
+            idle: &mut idle,
+            opts: RunOptions::default(),
+            nodes: Vec::new(),
+            tick: 0,
+            next_sync_us: 0,
+            tick_sent_us: Vec::new(),
+            log: Vec::new(),
+            last_heard_us: BTreeMap::new(),
+            now_us: 0,
+            gaps: Vec::new(),
+            begun: Vec::new(),
+            statuses_scanned: 0,
+        };
+        // The previous run's end, repeated by the board before this run arms it.
+        s.log.push(status(0x12, ExecState::Aborted));
+        assert_eq!(s.check(0, None), None);
+        s.log.push(status(0x12, ExecState::Armed));
+        s.log.push(status(0x11, ExecState::Aborted));
+        assert_eq!(s.check(0, None), None, "0x11 was not armed yet");
+        s.log.push(status(0x12, ExecState::Running));
+        s.log.push(status(0x12, ExecState::Aborted));
+        assert_eq!(s.check(2, None), Some(RunFault::Aborted { node: 0x12 }));
+    }
 }
