@@ -270,8 +270,12 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
         }
     });
     let (fault, _) = stopped_safe(&report, &cluster);
+    // The host's socket buffer overflows during the stall: whether a board's fault
+    // heartbeat or its aborted status (the watchdog's consequence) is read first when
+    // the host is back varies; every board must have reported the heartbeat loss.
     assert!(
-        matches!(fault, RunFault::NodeFault { faults, .. } if faults.iter().any(|f| f == "heartbeat-loss")),
+        matches!(fault, RunFault::NodeFault { faults, .. } if faults.iter().any(|f| f == "heartbeat-loss"))
+            || matches!(fault, RunFault::Aborted { .. }),
         "{fault:?}"
     );
     for b in &report.boards {
