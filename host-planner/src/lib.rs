@@ -6,6 +6,7 @@
 //! end-to-end demo ([`demo`]) with simulated boards ([`sim`]), and the JSON-lines
 //! interfaces ([`kin`], [`mechanics_cli`]). See ARCHITECTURE.md.
 
+pub mod block_space;
 pub mod collision;
 pub mod contact;
 pub mod demo;

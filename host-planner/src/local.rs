@@ -33,6 +33,7 @@ use rand_chacha::ChaCha8Rng;
 use robot_model::Pose;
 use serde::{Deserialize, Serialize};
 
+use crate::block_space;
 use crate::contact::{RelativeMotion, Vec3};
 use crate::forces::{self, ForceOutcome, Friction, Solver};
 
@@ -120,6 +121,10 @@ pub struct AsaParams {
     /// until an accepted change within `r` intervals of its interval; the phase ends at a
     /// local minimum when every move is marked (instead of after `patience` rejections).
     pub dont_look: Option<usize>,
+    /// Coarse phase before the first freeze phase of a run from the neutral matrix:
+    /// a descent over block matrices ([`crate::block_space::coarse_descent`]; needs the
+    /// one-sliding rule and `k >= 2`, otherwise skipped).
+    pub coarse: bool,
 }
 
 impl Default for AsaParams {
@@ -133,6 +138,7 @@ impl Default for AsaParams {
             sweep: false,
             follow: true,
             dont_look: Some(0),
+            coarse: true,
         }
     }
 }
@@ -587,6 +593,26 @@ impl<'a> SegmentProblem<'a> {
         self.sliding_value[x as usize]
     }
 
+    /// The values of the set that slide, ascending.
+    pub fn sliding_values(&self) -> Vec<u8> {
+        (0..self.motions.len() as u8)
+            .filter(|&x| self.is_sliding_value(x))
+            .collect()
+    }
+
+    /// The values of the set that do not slide (rest and rolling), ascending.
+    pub fn non_sliding_values(&self) -> Vec<u8> {
+        (0..self.motions.len() as u8)
+            .filter(|&x| !self.is_sliding_value(x))
+            .collect()
+    }
+
+    /// The value of a resting finger: no motion if the set has it, else the first
+    /// non-sliding value.
+    pub fn rest_value(&self) -> u8 {
+        self.rest_value
+    }
+
     /// The sliding contact of interval `j` (the first, if several).
     pub fn sliding_contact(&self, v: &[u8], j: usize) -> Option<usize> {
         (0..self.k).find(|&i| self.is_sliding_value(v[j * self.k + i]))
@@ -831,18 +857,40 @@ pub fn run(
 ) -> RunResult {
     let e0 = p.evaluations;
     let s0 = p.simulated;
-    let v0 = init.unwrap_or_else(|| p.initial());
-    let mut cur = p.evaluate_from(&v0, None, 0);
-    let mut best = cur.clone();
-    let mut trace = vec![(1, cur.energy, best.energy)];
+    let budget = budget.max(1);
     let mut asa_params = p.options().asa;
+    let mut trace = Vec::new();
+    let coarse = init.is_none()
+        && algorithm == Algorithm::Accelerated
+        && asa_params.coarse
+        && p.options().one_sliding
+        && p.k() >= 2;
+    let mut cur = if coarse {
+        // Every evaluation of the phase reports once, so the trace numbers them.
+        let mut record = |current: f64, best: f64| trace.push((trace.len() + 1, current, best));
+        block_space::coarse_descent(
+            p,
+            rng,
+            block_space::CoarseLimits {
+                evaluations: budget,
+                target,
+                on_evaluation: &mut record,
+            },
+        )
+        .best
+    } else {
+        let v0 = init.unwrap_or_else(|| p.initial());
+        let e = p.evaluate_from(&v0, None, 0);
+        trace.push((1, e.energy, e.energy));
+        e
+    };
+    let mut best = cur.clone();
     if asa_params.patience == 0 {
         asa_params.patience = p.neighbourhood();
     }
     let mut asa = AsaController::new(asa_params);
     let sa = p.options().sa;
     let stall_limit = p.options().stall;
-    let budget = budget.max(1);
     let mut since_best = 0usize;
     // Greedy: systematic first-improvement scan from a random offset.
     let nb = p.neighbourhood();
