@@ -18,8 +18,9 @@
 //!   within [`LocalOptions::tau_max_nm`].
 //! * Energy (see [`Weights`]): `Kc sum c_j + Ke sum e_j + Kw sum w_j + Kf sum |f_ij| +
 //!   Kv (velocity changes) + Kg sum_i |p_i(end) - p_i(ref)|`.
-//! * Optimisers: [`Algorithm::Accelerated`] (stochastic descent at T = 0 mixed with SA
-//!   heating cycles and a memory of local minima with the 90%-equal test),
+//! * Optimisers: [`Algorithm::Accelerated`] (a coarse phase over block matrices,
+//!   [`crate::block_space`], then stochastic descent at T = 0 mixed with SA heating
+//!   cycles and a memory of local minima with the 90%-equal test),
 //!   [`Algorithm::Plain`] (Metropolis with geometric cooling) and [`Algorithm::Greedy`]
 //!   (first-improvement descent), all over the same energy and move set, reproducible
 //!   from a seed (ChaCha8), restarts in parallel on `threads` cores.
