@@ -14,11 +14,10 @@ use bootloader::{Config, FirmwareReceiver, SlotManager, TrialDeadline};
 use embedded_can::nb::Can;
 use embedded_can::{Frame, Id, StandardId};
 use heapless::Deque;
-use node_shell::{AppContext, Application, Node, NodeConfig};
+use node_shell::{Application, Layer, Node, NodeConfig};
 use protocol::auth::PublicKey;
 use protocol::messages::{
-    BulkResponse, BulkTarget, ExecCommand, ExecStatus, Faults, NackReason, NodeKind, NodeState,
-    ParamError, ParamId, ParamValue, Setpoint,
+    BulkResponse, BulkTarget, Faults, NodeKind, ParamError, ParamId, ParamValue,
 };
 use protocol::{BulkRequest, NodeId};
 
@@ -235,7 +234,14 @@ pub struct WithFirmware<A> {
     pub updater: Option<Updater>,
 }
 
-impl<A: Application> Application for WithFirmware<A> {
+impl<A: Application> Layer for WithFirmware<A> {
+    type Inner = A;
+    fn inner(&self) -> &A {
+        &self.app
+    }
+    fn inner_mut(&mut self) -> &mut A {
+        &mut self.app
+    }
     fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
         match (id, &self.updater) {
             (ParamId::UploadCounter(BulkTarget::Firmware), Some(u)) => {
@@ -244,38 +250,11 @@ impl<A: Application> Application for WithFirmware<A> {
             _ => self.app.read_param(id),
         }
     }
-    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
-        self.app.write_param(id, v, s)
-    }
-    fn enter_safe_state(&mut self, faults: Faults) {
-        self.app.enter_safe_state(faults)
-    }
-    fn enable_drives(&mut self) -> Result<(), Faults> {
-        self.app.enable_drives()
-    }
-    fn on_setpoint(&mut self, setpoint: &Setpoint) {
-        self.app.on_setpoint(setpoint)
-    }
-    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
-        self.app.on_exec(command, plan)
-    }
-    fn on_plan_committed(&mut self, plan: &[u8]) {
-        self.app.on_plan_committed(plan)
-    }
-    fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
-        self.app.check_plan(payload)
-    }
-    fn faults(&self) -> Faults {
-        self.app.faults()
-    }
     fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
         match &mut self.updater {
             Some(u) => Some(u.rx.handle(request)),
             None => self.app.on_firmware_request(request),
         }
-    }
-    fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
-        self.app.poll(now_us, ctx)
     }
 }
 
@@ -538,42 +517,21 @@ fn run_node<A: Application>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::messages::NackReason;
 
     /// The node shell alone, refusing every plan content with `reason`.
     struct Refusing(NackReason, node_shell::ShellOnly);
 
-    impl Application for Refusing {
-        fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
-            self.1.read_param(id)
+    impl Layer for Refusing {
+        type Inner = node_shell::ShellOnly;
+        fn inner(&self) -> &node_shell::ShellOnly {
+            &self.1
         }
-        fn write_param(
-            &mut self,
-            id: ParamId,
-            v: ParamValue,
-            s: NodeState,
-        ) -> Result<(), ParamError> {
-            self.1.write_param(id, v, s)
-        }
-        fn enter_safe_state(&mut self, faults: Faults) {
-            self.1.enter_safe_state(faults)
-        }
-        fn enable_drives(&mut self) -> Result<(), Faults> {
-            self.1.enable_drives()
-        }
-        fn on_setpoint(&mut self, setpoint: &Setpoint) {
-            self.1.on_setpoint(setpoint)
-        }
-        fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
-            self.1.on_exec(command, plan)
-        }
-        fn on_plan_committed(&mut self, plan: &[u8]) {
-            self.1.on_plan_committed(plan)
+        fn inner_mut(&mut self) -> &mut node_shell::ShellOnly {
+            &mut self.1
         }
         fn check_plan(&self, _: &[u8]) -> Result<(), NackReason> {
             Err(self.0)
-        }
-        fn faults(&self) -> Faults {
-            self.1.faults()
         }
     }
 
@@ -598,6 +556,9 @@ mod tests {
             app: Refusing(NackReason::WrongContent, shell),
             updater: None,
         };
-        assert_eq!(wrapped.check_plan(plan), Err(NackReason::WrongContent));
+        assert_eq!(
+            Application::check_plan(&wrapped, plan),
+            Err(NackReason::WrongContent)
+        );
     }
 }

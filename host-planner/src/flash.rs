@@ -27,12 +27,12 @@ use bootloader::{
 };
 use embedded_storage::nor_flash::ReadNorFlash;
 use host_link::{Clock, HostLink, LinkError, SimClock, SystemClock, Upload};
-use node_shell::{Application, Node, NodeConfig, ShellOnly};
+use node_shell::{Application, Layer, Node, NodeConfig, ShellOnly};
 use protocol::auth::{PublicKey, SealError, SigningKey};
 use protocol::bulk::BulkError;
 use protocol::messages::{
-    BulkResponse, BulkStage, BulkTarget, ExecCommand, ExecStatus, Faults, NackReason, NodeKind,
-    NodeState, ParamError, ParamId, ParamValue, Setpoint,
+    BulkResponse, BulkStage, BulkTarget, NackReason, NodeKind, NodeState, ParamError, ParamId,
+    ParamValue,
 };
 use protocol::{BulkRequest, Message, MessageClass, NodeId};
 use virtual_can::{VirtualCan, VirtualFrame};
@@ -437,7 +437,14 @@ struct BootApp {
     rx: FirmwareReceiver<FileFlash>,
 }
 
-impl Application for BootApp {
+impl Layer for BootApp {
+    type Inner = ShellOnly;
+    fn inner(&self) -> &ShellOnly {
+        &self.shell
+    }
+    fn inner_mut(&mut self) -> &mut ShellOnly {
+        &mut self.shell
+    }
     fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
         match id {
             ParamId::UploadCounter(BulkTarget::Firmware) => {
@@ -445,27 +452,6 @@ impl Application for BootApp {
             }
             _ => self.shell.read_param(id),
         }
-    }
-    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
-        self.shell.write_param(id, v, s)
-    }
-    fn enter_safe_state(&mut self, faults: Faults) {
-        self.shell.enter_safe_state(faults)
-    }
-    fn enable_drives(&mut self) -> Result<(), Faults> {
-        self.shell.enable_drives()
-    }
-    fn on_setpoint(&mut self, setpoint: &Setpoint) {
-        self.shell.on_setpoint(setpoint)
-    }
-    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
-        self.shell.on_exec(command, plan)
-    }
-    fn on_plan_committed(&mut self, plan: &[u8]) {
-        self.shell.on_plan_committed(plan)
-    }
-    fn faults(&self) -> Faults {
-        Faults::NONE
     }
     fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
         Some(self.rx.handle(request))

@@ -11,14 +11,11 @@ use std::rc::Rc;
 use firmware_arc::plant::{BoardId, PumaPlant, SharedArmPort};
 use firmware_arc::{ArcApp, ArcConfig};
 use firmware_tendon::{HandPlant, TendonApp};
-use node_shell::{Application, Node, NodeConfig, ShellOnly};
-use protocol::messages::{
-    ExecCommand, ExecStatus, Faults, NackReason, NodeKind, NodeState, ParamError, ParamId,
-    ParamValue, Setpoint,
-};
+use node_shell::{Layer, Node, NodeConfig, ShellOnly};
+use protocol::NodeId;
+use protocol::messages::{NackReason, NodeKind};
 use protocol::plan::Plan;
 use protocol::trajectory::BoardPart;
-use protocol::{BulkRequest, NodeId};
 
 use crate::demo::{BOARDS, Board};
 
@@ -32,27 +29,13 @@ pub struct SimShell {
     pub part: Option<BoardPart>,
 }
 
-impl Application for SimShell {
-    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
-        self.shell.read_param(id)
+impl Layer for SimShell {
+    type Inner = ShellOnly;
+    fn inner(&self) -> &ShellOnly {
+        &self.shell
     }
-    fn write_param(&mut self, id: ParamId, v: ParamValue, s: NodeState) -> Result<(), ParamError> {
-        self.shell.write_param(id, v, s)
-    }
-    fn enter_safe_state(&mut self, faults: Faults) {
-        self.shell.enter_safe_state(faults)
-    }
-    fn enable_drives(&mut self) -> Result<(), Faults> {
-        self.shell.enable_drives()
-    }
-    fn on_setpoint(&mut self, setpoint: &Setpoint) {
-        self.shell.on_setpoint(setpoint)
-    }
-    fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
-        self.shell.on_exec(command, plan)
-    }
-    fn on_plan_committed(&mut self, plan: &[u8]) {
-        self.shell.on_plan_committed(plan)
+    fn inner_mut(&mut self) -> &mut ShellOnly {
+        &mut self.shell
     }
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         match self.part {
@@ -60,12 +43,6 @@ impl Application for SimShell {
             None => protocol::trajectory::validate_any(payload).map(|_| ()),
         }
         .map_err(protocol::trajectory::nack_reason)
-    }
-    fn faults(&self) -> Faults {
-        self.shell.faults()
-    }
-    fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<protocol::BulkResponse> {
-        self.shell.on_firmware_request(request)
     }
 }
 use virtual_can::{VirtualBus, VirtualCan, VirtualFrame};

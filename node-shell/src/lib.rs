@@ -54,6 +54,9 @@ use protocol::messages::{
 use protocol::transport::{Mode, Reassembler, RxError, Segmenter};
 use protocol::{BulkRequest, FrameId, Message, MessageClass, NodeId};
 
+mod layer;
+pub use layer::Layer;
+
 /// Receive buffer for bulk requests: a chunk of [`CHUNK_MAX`] bytes plus overhead.
 pub const BULK_RX_BUF: usize = CHUNK_MAX + protocol::messages::CHUNK_OVERHEAD + 4;
 /// Largest upload chunk a node accepts.

@@ -406,3 +406,124 @@ fn the_application_refuses_content_of_another_kind_at_commit() {
     assert_eq!(commit(&mut node, &broken), Some(NackReason::Invalid));
     assert_eq!(node.app().0.committed_len, Some(hand.len()));
 }
+
+/// An application that records which of its methods were called (bit `i` for the
+/// `i`-th method of [`Application`], in declaration order).
+#[derive(Default)]
+struct Recorder {
+    calls: u16,
+}
+
+impl Application for Recorder {
+    fn read_param(&self, _: ParamId) -> Result<ParamValue, ParamError> {
+        Ok(ParamValue::U32(7))
+    }
+    fn write_param(&mut self, _: ParamId, _: ParamValue, _: NodeState) -> Result<(), ParamError> {
+        self.calls |= 1 << 1;
+        Ok(())
+    }
+    fn enter_safe_state(&mut self, _: Faults) {
+        self.calls |= 1 << 2;
+    }
+    fn enable_drives(&mut self) -> Result<(), Faults> {
+        self.calls |= 1 << 3;
+        Err(Faults::NOT_HOMED)
+    }
+    fn on_setpoint(&mut self, _: &Setpoint) {
+        self.calls |= 1 << 4;
+    }
+    fn on_exec(&mut self, _: &ExecCommand, _: Option<&[u8]>) -> ExecStatus {
+        self.calls |= 1 << 5;
+        ExecStatus {
+            state: protocol::messages::ExecState::Running,
+            step: 3,
+            tick: 9,
+        }
+    }
+    fn on_plan_committed(&mut self, _: &[u8]) {
+        self.calls |= 1 << 6;
+    }
+    fn check_plan(&self, _: &[u8]) -> Result<(), NackReason> {
+        Err(NackReason::WrongContent)
+    }
+    fn faults(&self) -> Faults {
+        Faults::FOLLOWING_ERROR
+    }
+    fn on_firmware_request(&mut self, _: &BulkRequest<'_>) -> Option<BulkResponse> {
+        self.calls |= 1 << 9;
+        None
+    }
+    fn poll(&mut self, _: u64, _: &mut AppContext<'_>) {
+        self.calls |= 1 << 10;
+    }
+}
+
+/// A layer over [`Recorder`] that changes only the faults.
+struct AddsFaults(Recorder);
+
+impl Layer for AddsFaults {
+    type Inner = Recorder;
+    fn inner(&self) -> &Recorder {
+        &self.0
+    }
+    fn inner_mut(&mut self) -> &mut Recorder {
+        &mut self.0
+    }
+    fn faults(&self) -> Faults {
+        self.0.faults().union(Faults::HEARTBEAT_LOSS)
+    }
+}
+
+/// Calls every [`Application`] method once and returns what the `&self` ones answered.
+fn call_everything(
+    app: &mut impl Application,
+) -> (
+    Result<ParamValue, ParamError>,
+    Result<(), NackReason>,
+    Faults,
+    ExecStatus,
+) {
+    let read = app.read_param(ParamId::PlanLength);
+    app.write_param(
+        ParamId::PlanLength,
+        ParamValue::U32(1),
+        NodeState::PreOperational,
+    )
+    .unwrap();
+    app.enter_safe_state(Faults::NONE);
+    assert_eq!(app.enable_drives(), Err(Faults::NOT_HOMED));
+    app.on_setpoint(&Setpoint::Axis {
+        axis: 0,
+        position_urad: 1,
+        velocity_urad_s: 2,
+    });
+    let exec = app.on_exec(&ExecCommand::Pause, None);
+    app.on_plan_committed(&[1, 2, 3]);
+    let check = app.check_plan(&[1, 2, 3]);
+    let faults = app.faults();
+    assert_eq!(app.on_firmware_request(&BulkRequest::Commit), None);
+    let mut outbox = Outbox::default();
+    let mut ctx = AppContext {
+        plan: None,
+        sync: None,
+        state: NodeState::Operational,
+        drive: DriveState::Enabled,
+        outbox: &mut outbox,
+    };
+    app.poll(5, &mut ctx);
+    (read, check, faults, exec)
+}
+
+#[test]
+fn a_layer_forwards_every_call_it_does_not_change() {
+    let mut direct = Recorder::default();
+    let want = call_everything(&mut direct);
+    let mut layered = AddsFaults(Recorder::default());
+    let got = call_everything(&mut layered);
+    // Every `&mut self` method reached the inner application.
+    assert_eq!(layered.0.calls, direct.calls);
+    assert_eq!(direct.calls, 0b110_0111_1110);
+    // The `&self` answers are the inner ones, except the changed faults.
+    assert_eq!((got.0, got.1, got.3), (want.0, want.1, want.3));
+    assert_eq!(got.2, Faults::FOLLOWING_ERROR.union(Faults::HEARTBEAT_LOSS));
+}
