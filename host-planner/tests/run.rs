@@ -252,6 +252,52 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
 }
 
 #[test]
+fn a_completed_run_is_followed_by_the_way_back_on_the_same_boards() {
+    let plan = demo_plan();
+    let key = host_planner::upload::dev_signing_key();
+    let mut system = run::InProcessSystem::new(plan).expect("system");
+    let opts = RunOptions::default();
+    let r = system
+        .run(plan, &key, &opts, &Injection::default(), &mut |_| {})
+        .expect("first run");
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    // The boards rest at the plan's end pose: the reversed plan starts there.
+    let back = run::reversed_plan(plan);
+    assert_eq!(
+        back.steps[0].arm_joints_rad,
+        plan.steps.last().unwrap().arm_joints_rad
+    );
+    assert_eq!(
+        back.steps.last().unwrap().t_s,
+        plan.steps.last().unwrap().t_s
+    );
+    let r = system
+        .run(&back, &key, &opts, &Injection::default(), &mut |_| {})
+        .expect("the way back starts");
+    println!("{}", r.to_markdown());
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    for b in &r.boards {
+        let n = b.exec_states.len();
+        assert_eq!(
+            &b.exec_states[n - 3..],
+            ["Armed", "Running", "Done"],
+            "{b:?}"
+        );
+        assert!(b.faults_seen.is_empty(), "{b:?}");
+    }
+    assert!(
+        r.max_joint_error_rad() < JOINT_BOUND_RAD,
+        "{}",
+        r.max_joint_error_rad()
+    );
+    assert!(
+        r.max_fingertip_error_m() < TIP_BOUND_M,
+        "{}",
+        r.max_fingertip_error_m()
+    );
+}
+
+#[test]
 fn a_resumed_plan_starts_at_the_planned_state_of_the_stop_time() {
     let plan = demo_plan();
     // Between two steps: 30 % of the way from step 4 to step 5.

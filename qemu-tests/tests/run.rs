@@ -51,21 +51,6 @@ fn demo_plan() -> Plan {
         .plan
 }
 
-/// The plan backwards: from its last step to its first, same timing.
-fn reversed(plan: &Plan) -> Plan {
-    let end = plan.steps.last().map_or(0.0, |s| s.t_s);
-    Plan::new(
-        plan.steps
-            .iter()
-            .rev()
-            .map(|s| PlanStep {
-                t_s: end - s.t_s,
-                ..*s
-            })
-            .collect(),
-    )
-}
-
 /// PUMA joints then finger joints of a step, rad.
 fn pose_of(step: &PlanStep) -> [f64; 15] {
     let mut pose = [0.0; 15];
@@ -226,7 +211,7 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     // right after a completed one once saw board 0x12 latch a following error while
     // arming; not yet understood, so these scenarios do not depend on it), stopped by
     // the operator early on: every board safe at once.
-    let back = reversed(&plan);
+    let back = run::reversed_plan(&plan);
     drop(cluster);
     let mut cluster = Cluster::start(&boards(pose_of(&back.steps[0])), VCAN, "run-back")
         .expect("start the boards for the way back");

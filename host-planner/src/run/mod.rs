@@ -37,7 +37,7 @@ use protocol::messages::{
     DriveState, EmergencyStop, ExecCommand, ExecState, Faults, Heartbeat, NmtCommand, NodeState,
     ParamId, ParamRequest, ParamValue, StopReason,
 };
-use protocol::plan::Plan;
+use protocol::plan::{Plan, PlanStep};
 use protocol::{Message, MessageClass, NodeId, Sync};
 use serde::Serialize;
 use virtual_can::{FaultConfig, FaultyCan, VirtualBus};
@@ -827,6 +827,22 @@ pub fn execute<C: embedded_can::nb::Can>(
         0.0
     };
     Ok(report)
+}
+
+/// `plan` backwards, from its last step to its first with the same timing: the motion
+/// that takes the system from the plan's end back to its start.
+pub fn reversed_plan(plan: &Plan) -> Plan {
+    let end_s = plan.steps.last().map_or(0.0, |s| s.t_s);
+    Plan::new(
+        plan.steps
+            .iter()
+            .rev()
+            .map(|s| PlanStep {
+                t_s: end_s - s.t_s,
+                ..*s
+            })
+            .collect(),
+    )
 }
 
 /// The rest of `plan` after a stop at plan time `at_s`, retimed to start at 0: first
