@@ -44,6 +44,28 @@ fn run_with(opts: &RunOptions, inject: &Injection) -> (RunReport, Vec<RunEvent>)
     (report, events)
 }
 
+/// Every arm joint and fingertip within its documented bound.
+fn assert_tracks_within_bounds(r: &RunReport) {
+    let (joint, tip) = (r.max_joint_error_rad(), r.max_fingertip_error_m());
+    assert!(joint < JOINT_BOUND_RAD, "worst joint error {joint} rad");
+    assert!(tip < TIP_BOUND_M, "worst fingertip error {tip} m");
+}
+
+/// Every board's last three execution states are a whole run, and it saw no fault (the
+/// states before may be an earlier run's).
+fn assert_every_board_ends_done_without_faults(r: &RunReport) {
+    for b in &r.boards {
+        let n = b.exec_states.len();
+        assert!(n >= 3, "{b:?}");
+        assert_eq!(
+            &b.exec_states[n - 3..],
+            ["Armed", "Running", "Done"],
+            "{b:?}"
+        );
+        assert!(b.faults_seen.is_empty(), "{b:?}");
+    }
+}
+
 fn board(r: &RunReport, node: u8) -> &run::BoardRun {
     r.boards.iter().find(|b| b.node == node).expect("board")
 }
@@ -74,16 +96,7 @@ fn the_demo_plan_runs_to_the_end_in_lockstep_within_the_tracking_bounds() {
     assert_eq!(r.fingertips.len(), 3);
     let plan_s = r.plan_duration_s;
     assert!(r.joints.iter().all(|j| j.samples as f64 >= 80.0 * plan_s));
-    assert!(
-        r.max_joint_error_rad() < JOINT_BOUND_RAD,
-        "{}",
-        r.max_joint_error_rad()
-    );
-    assert!(
-        r.max_fingertip_error_m() < TIP_BOUND_M,
-        "{}",
-        r.max_fingertip_error_m()
-    );
+    assert_tracks_within_bounds(&r);
     // Host and boards share one simulated clock: compared without any offset.
     assert_eq!(r.clock_offsets_ms, [0.0; 3]);
     // Lockstep: every board started on the common start tick.
@@ -239,16 +252,8 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
         "{}",
         r.max_fingertip_error_m()
     );
-    for b in &r.boards {
-        // Before arming the players still report the stopped run's abort.
-        let n = b.exec_states.len();
-        assert_eq!(
-            &b.exec_states[n - 3..],
-            ["Armed", "Running", "Done"],
-            "{b:?}"
-        );
-        assert!(b.faults_seen.is_empty(), "{b:?}");
-    }
+    // Before arming the players still report the stopped run's abort.
+    assert_every_board_ends_done_without_faults(&r);
 }
 
 #[test]
@@ -276,25 +281,8 @@ fn a_completed_run_is_followed_by_the_way_back_on_the_same_boards() {
         .expect("the way back starts");
     println!("{}", r.to_markdown());
     assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
-    for b in &r.boards {
-        let n = b.exec_states.len();
-        assert_eq!(
-            &b.exec_states[n - 3..],
-            ["Armed", "Running", "Done"],
-            "{b:?}"
-        );
-        assert!(b.faults_seen.is_empty(), "{b:?}");
-    }
-    assert!(
-        r.max_joint_error_rad() < JOINT_BOUND_RAD,
-        "{}",
-        r.max_joint_error_rad()
-    );
-    assert!(
-        r.max_fingertip_error_m() < TIP_BOUND_M,
-        "{}",
-        r.max_fingertip_error_m()
-    );
+    assert_every_board_ends_done_without_faults(&r);
+    assert_tracks_within_bounds(&r);
 }
 
 #[test]
