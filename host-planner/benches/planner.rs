@@ -7,20 +7,14 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use host_planner::local::{self, LocalOptions};
-use host_planner::planner::{self, PlanOptions, SceneSpace, plan_scene};
+use host_planner::planner::{self, PlanOptions, plan_scene};
 use host_planner::scene::Scene;
 use host_planner::scene::interval::Mechanics;
 
 fn segment(c: &mut Criterion) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = host_planner::global::plan(
-        &planner::object_pose(&scene.object.pose_world),
-        &planner::object_pose(&scene.object.goal_world),
-        &SceneSpace::new(&scene),
-        &planner::global_options(&scene),
-    )
-    .expect("demo scene has a global path");
+    let g = planner::global_plan(&scene, None).expect("demo scene has a global path");
     let goal = planner::model_pose(&g.subgoals[0]);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let start = mech.initial_state();

@@ -294,6 +294,20 @@ impl FreeSpace for SceneSpace<'_> {
     }
 }
 
+/// The scene's global plan: A* from the object's start to its goal pose in the scene's
+/// free space ([`SceneSpace`]), with `options` or else [`global_options`].
+pub fn global_plan(
+    scene: &Scene,
+    options: Option<GlobalOptions>,
+) -> Result<global::GlobalPlan, GlobalError> {
+    global::plan(
+        &object_pose(&scene.object.pose_world),
+        &object_pose(&scene.object.goal_world),
+        &SceneSpace::new(scene),
+        &options.unwrap_or_else(|| global_options(scene)),
+    )
+}
+
 /// Default global options for a scene: bounds 0.15 m around start and goal.
 pub fn global_options(scene: &Scene) -> GlobalOptions {
     let a = scene.object.pose_world.pos_m;
@@ -349,11 +363,7 @@ pub fn plan_scene(
     }
     // Global plan.
     let tg = Instant::now();
-    let space = SceneSpace::new(scene);
-    let gopts = options.global.unwrap_or_else(|| global_options(scene));
-    let start = object_pose(&scene.object.pose_world);
-    let goal = object_pose(&scene.object.goal_world);
-    let gplan = global::plan(&start, &goal, &space, &gopts).map_err(|e| match e {
+    let gplan = global_plan(scene, options.global).map_err(|e| match e {
         GlobalError::StartInCollision => {
             PlanError::InfeasibleTask("the start pose collides or is out of the arm's reach".into())
         }

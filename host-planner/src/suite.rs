@@ -8,9 +8,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::global::{self};
 use crate::local::{self, Algorithm, SegmentProblem};
-use crate::planner::{self, PlanOptions, SceneSpace, plan_scene};
+use crate::planner::{self, PlanOptions, plan_scene};
 use crate::scene::Scene;
 use crate::scene::interval::Mechanics;
 
@@ -159,17 +158,7 @@ pub fn compare_first_segment(
 ) -> Option<Comparison> {
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
-    let space = SceneSpace::new(scene);
-    let g = global::plan(
-        &planner::object_pose(&scene.object.pose_world),
-        &planner::object_pose(&scene.object.goal_world),
-        &space,
-        &options
-            .plan
-            .global
-            .unwrap_or_else(|| planner::global_options(scene)),
-    )
-    .ok()?;
+    let g = planner::global_plan(scene, options.plan.global).ok()?;
     let goal = planner::model_pose(g.subgoals.first()?);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let mut opts = options.plan.local.clone();

@@ -2,7 +2,7 @@
 
 use host_planner::block_space::{BlockPattern, CoarseLimits, coarse_descent};
 use host_planner::local::{self, Algorithm, LocalOptions, SegmentProblem, velocity_changes};
-use host_planner::planner::{self, SceneSpace};
+use host_planner::planner;
 use host_planner::scene::Scene;
 use host_planner::scene::interval::Mechanics;
 
@@ -83,13 +83,7 @@ fn neighbours_are_the_distinct_one_parameter_changes() {
 fn demo_problem(n: usize, f: impl FnOnce(&mut SegmentProblem)) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = host_planner::global::plan(
-        &planner::object_pose(&scene.object.pose_world),
-        &planner::object_pose(&scene.object.goal_world),
-        &SceneSpace::new(&scene),
-        &planner::global_options(&scene),
-    )
-    .unwrap();
+    let g = planner::global_plan(&scene, None).unwrap();
     let goal = planner::model_pose(&g.subgoals[0]);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let opts = LocalOptions {

@@ -4,20 +4,14 @@ use host_planner::local::{
     self, Algorithm, AsaController, AsaParams, DontLook, IntervalCost, LocalOptions, MinimaMemory,
     Reheat, SegmentProblem, Weights, energy_from_parts, velocity_changes,
 };
-use host_planner::planner::{self, SceneSpace};
+use host_planner::planner;
 use host_planner::scene::Scene;
 use host_planner::scene::interval::Mechanics;
 use proptest::prelude::*;
 use robot_model::Pose;
 
 fn first_subgoal(scene: &Scene) -> Pose {
-    let g = host_planner::global::plan(
-        &planner::object_pose(&scene.object.pose_world),
-        &planner::object_pose(&scene.object.goal_world),
-        &SceneSpace::new(scene),
-        &planner::global_options(scene),
-    )
-    .unwrap();
+    let g = planner::global_plan(scene, None).unwrap();
     planner::model_pose(&g.subgoals[0])
 }
 
