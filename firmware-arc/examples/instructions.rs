@@ -42,12 +42,15 @@ fn main() {
         "board" => {
             // The board application on the simulated arm (board 1), drives enabled,
             // holding; polled every 50 us for n ms of simulated time.
-            use firmware_arc::{ArcApp, ArcConfig, BoardId, SimBoard, axis::HomingMethod};
+            use firmware_arc::{ArcApp, ArcConfig, SimBoard, axis::HomingMethod};
             use node_shell::{AppContext, Application, Outbox};
             use protocol::messages::{DriveState, NodeState};
-            let mut config = ArcConfig::new(BoardId::Arm0to3);
+            let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
             config.homing = HomingMethod::Potentiometer;
-            let hw = SimBoard::new(BoardId::Arm0to3, firmware_arc::drive::PUMA_NOMINAL_Q_RAD);
+            let hw = SimBoard::new(
+                topology::ARC_1_JOINTS,
+                firmware_arc::drive::PUMA_NOMINAL_Q_RAD,
+            );
             let mut app = ArcApp::new(hw, config);
             let _ = app.enable_drives();
             let mut outbox = Outbox::default();

@@ -26,7 +26,6 @@ use crate::axis::{
 use crate::ctc::{ComputedTorque, CtcGains, JointReference, mix_state};
 use crate::drive::{AxisDrive, PUMA_NOMINAL_Q_RAD, puma560_drives};
 use crate::hw::{BoardIo, CHANNELS};
-use crate::plant::BoardId;
 use crate::player::{PlanPlayer, PlayerError};
 use node_shell::{AppContext, Application};
 use protocol::Message;
@@ -36,6 +35,7 @@ use protocol::messages::{
 };
 use protocol::trajectory::BoardPart;
 use robot_model::{DriveTerms, Puma560};
+use topology::ArmJoints;
 
 /// How the board computes its axis torques.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,7 +55,7 @@ pub enum ControlMode {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArcConfig {
     /// Which joints this board drives.
-    pub board: BoardId,
+    pub joints: ArmJoints,
     /// Control structure.
     pub mode: ControlMode,
     /// Homing method of every axis.
@@ -82,11 +82,11 @@ pub struct ArcConfig {
 }
 
 impl ArcConfig {
-    /// Defaults for `board`: 10 kHz loops, 1 kHz trajectory, model feed-forward,
+    /// Defaults for a board driving `joints`: 10 kHz loops, 1 kHz trajectory, model feed-forward,
     /// index homing at 0.2 rad/s.
-    pub fn new(board: BoardId) -> Self {
+    pub fn new(joints: ArmJoints) -> Self {
         ArcConfig {
-            board,
+            joints,
             mode: ControlMode::CascadeModelFeedforward,
             homing: HomingMethod::PotentiometerAndIndex { speed_rad_s: 0.2 },
             loop_period_us: 100,
@@ -144,7 +144,7 @@ impl<H: BoardIo> ArcApp<H> {
         let drives = puma560_drives(&arm);
         let dt = config.loop_period_us as f64 * 1e-6;
         let axes = core::array::from_fn(|c| {
-            let j = (config.board.first_joint() + c).min(5);
+            let j = (config.joints.first_joint() + c).min(5);
             let d: AxisDrive = drives[j];
             Axis::new(d, CascadeGains::default_for(&d), config.limits, dt)
         });
@@ -156,7 +156,7 @@ impl<H: BoardIo> ArcApp<H> {
             )
         });
         let max_current_a = core::array::from_fn(|c| {
-            drives[(config.board.first_joint() + c).min(5)].current_limit_a
+            drives[(config.joints.first_joint() + c).min(5)].current_limit_a
         });
         let reference = JointReference {
             q_rad: config.foreign_q_rad,
@@ -244,7 +244,7 @@ impl<H: BoardIo> ArcApp<H> {
     }
 
     fn n(&self) -> usize {
-        self.config.board.axes()
+        self.config.joints.axes()
     }
 
     fn channel(&self, id_axis: u8) -> Result<usize, ParamError> {
@@ -320,7 +320,7 @@ impl<H: BoardIo> ArcApp<H> {
     /// Trajectory-rate work: plan sample, model feed-forward or computed torque.
     fn trajectory(&mut self, t_us: u64, plan: Option<&[u8]>) {
         let n = self.n();
-        let first = self.config.board.first_joint();
+        let first = self.config.joints.first_joint();
         let playing = self.player.sample(
             plan,
             t_us,
@@ -341,7 +341,7 @@ impl<H: BoardIo> ArcApp<H> {
             ControlMode::ComputedTorque if playing => {
                 let q: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].q_rad());
                 let qd: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].qd_rad_s());
-                let (qm, qdm) = mix_state(self.config.board, &q[..n], &qd[..n], &self.reference);
+                let (qm, qdm) = mix_state(self.config.joints, &q[..n], &qd[..n], &self.reference);
                 let tau = self.ctc.torque_nm(&qm, &qdm, &self.reference);
                 for c in 0..n {
                     let j = first + c;
@@ -644,7 +644,7 @@ impl<H: BoardIo> Application for ArcApp<H> {
                         ..self.status()
                     };
                 }
-                for a in &mut self.axes[..self.config.board.axes()] {
+                for a in &mut self.axes[..self.config.joints.axes()] {
                     if a.state() == AxisState::QuickStop {
                         let _ = a.enable();
                     }
@@ -671,12 +671,12 @@ impl<H: BoardIo> Application for ArcApp<H> {
         }
     }
 
-    /// Only the arm trajectory of this board's joints ([`BoardId::part`]).
+    /// Only the arm trajectory of this board's joints ([`ArmJoints::part`]).
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         let BoardPart::Arm {
             first_joint,
             joint_count,
-        } = self.config.board.part()
+        } = self.config.joints.part()
         else {
             return Err(NackReason::WrongContent);
         };

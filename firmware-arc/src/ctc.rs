@@ -27,8 +27,8 @@
 //! both boards read the other board's desired joints from a shared whole plan
 //! (joints 4-6 grew from 2-3e-5 to 5-9e-5 rad).
 
-use crate::plant::BoardId;
 use robot_model::{DriveTerms, Puma560};
+use topology::ArmJoints;
 
 /// Computed-torque gains per joint.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,15 +117,15 @@ impl ComputedTorque {
 /// Full-arm state for a board: its own joints measured, the others from the plan.
 /// `own_q_rad`/`own_qd_rad_s` are indexed by board channel.
 pub fn mix_state(
-    board: BoardId,
+    joints: ArmJoints,
     own_q_rad: &[f64],
     own_qd_rad_s: &[f64],
     reference: &JointReference,
 ) -> ([f64; 6], [f64; 6]) {
     let mut q = reference.q_rad;
     let mut qd = reference.qd_rad_s;
-    for c in 0..board.axes().min(own_q_rad.len()).min(own_qd_rad_s.len()) {
-        let j = board.first_joint() + c;
+    for c in 0..joints.axes().min(own_q_rad.len()).min(own_qd_rad_s.len()) {
+        let j = joints.first_joint() + c;
         q[j] = own_q_rad[c];
         qd[j] = own_qd_rad_s[c];
     }

@@ -19,4 +19,4 @@ pub use axis::{
 };
 pub use drive::AxisDrive;
 pub use hw::{BoardIo, CurrentOutput, EncoderInput, ForceSensor, IndexSensor};
-pub use plant::{BoardId, PumaPlant, SimBoard};
+pub use plant::{PumaPlant, SimBoard};

@@ -15,6 +15,7 @@ use crate::drive::AxisDrive;
 use crate::hw::{CHANNELS, CurrentOutput, EncoderInput, ForceSensor, IndexSensor};
 use nalgebra::{SVector, Vector3};
 use robot_model::{DriveTerms, Puma560};
+use topology::ArmJoints;
 
 /// Default plant integration step, s (10 kHz, the axis loop rate).
 pub const PLANT_DT_S: f64 = 1.0e-4;
@@ -459,43 +460,6 @@ impl PumaPlant {
     }
 }
 
-/// Which axes of the arm one board drives.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BoardId {
-    /// Board 1: joints 1-4 (indices 0..4).
-    Arm0to3,
-    /// Board 2: joints 5-6 (indices 4..6) on channels 0 and 1.
-    Arm4to5,
-}
-
-impl BoardId {
-    /// First arm joint index of channel 0.
-    pub const fn first_joint(self) -> usize {
-        match self {
-            BoardId::Arm0to3 => 0,
-            BoardId::Arm4to5 => 4,
-        }
-    }
-    /// Number of channels in use.
-    pub const fn axes(self) -> usize {
-        match self {
-            BoardId::Arm0to3 => 4,
-            BoardId::Arm4to5 => 2,
-        }
-    }
-    /// The part of a plan this board executes: the arm trajectory of its joints.
-    pub const fn part(self) -> protocol::trajectory::BoardPart {
-        protocol::trajectory::BoardPart::Arm {
-            first_joint: self.first_joint() as u8,
-            joint_count: self.axes() as u8,
-        }
-    }
-    /// Whether this board drives arm joint `joint`.
-    pub const fn owns(self, joint: usize) -> bool {
-        joint >= self.first_joint() && joint < self.first_joint() + self.axes()
-    }
-}
-
 /// One board's view of a simulated PUMA: its channels map to its joints; the other
 /// board's joints are held by a built-in ideal controller (model compensation plus a
 /// stiff PD to their initial angles), standing in for the other board. This is the
@@ -505,17 +469,17 @@ pub struct SimBoard {
     /// The simulated arm.
     pub plant: PumaPlant,
     /// Which joints the board drives.
-    pub board: BoardId,
+    pub joints: ArmJoints,
     /// Hold targets of the foreign joints, rad.
     pub foreign_hold_rad: [f64; 6],
 }
 
 impl SimBoard {
-    /// Board `board` on a PUMA at rest at `q_rad`.
-    pub fn new(board: BoardId, q_rad: [f64; 6]) -> Self {
+    /// A board driving `joints` of a PUMA at rest at `q_rad`.
+    pub fn new(joints: ArmJoints, q_rad: [f64; 6]) -> Self {
         SimBoard {
             plant: PumaPlant::new(q_rad),
-            board,
+            joints,
             foreign_hold_rad: q_rad,
         }
     }
@@ -528,7 +492,7 @@ impl SimBoard {
         let fr = p.friction_nm();
         let m = p.arm.motor_inertia_link_side();
         for j in 0..6 {
-            if !self.board.owns(j) {
+            if !self.joints.owns(j) {
                 let w = 60.0;
                 let kp = m[j] * w * w;
                 let kd = 2.0 * m[j] * w;
@@ -550,7 +514,7 @@ impl SimBoard {
     }
 
     fn joint(&self, axis: usize) -> Option<usize> {
-        (axis < self.board.axes()).then(|| self.board.first_joint() + axis)
+        (axis < self.joints.axes()).then(|| self.joints.first_joint() + axis)
     }
 
     /// Simulated time, microseconds.
@@ -612,12 +576,12 @@ pub struct SharedArmPort<'a> {
     /// The shared arm.
     pub plant: &'a core::cell::RefCell<PumaPlant>,
     /// Which joints this port's channels map to.
-    pub board: BoardId,
+    pub joints: ArmJoints,
 }
 
 impl SharedArmPort<'_> {
     fn joint(&self, axis: usize) -> Option<usize> {
-        (axis < self.board.axes()).then(|| self.board.first_joint() + axis)
+        (axis < self.joints.axes()).then(|| self.joints.first_joint() + axis)
     }
 }
 

@@ -6,7 +6,7 @@ mod common;
 use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains};
 use firmware_arc::ctc::{ComputedTorque, CtcGains, DecentralizedPd, JointReference, mix_state};
 use firmware_arc::drive::puma560_drives;
-use firmware_arc::plant::{BoardId, PumaPlant};
+use firmware_arc::plant::PumaPlant;
 use robot_model::Puma560;
 use std::f64::consts::PI;
 
@@ -93,7 +93,7 @@ fn run(law: Law, t_end: f64) -> (f64, f64) {
                 Law::Pd => pd.torque_nm(&q, &qd, &r),
                 Law::SplitCtc => {
                     let mut tau = [0.0; 6];
-                    for board in [BoardId::Arm0to3, BoardId::Arm4to5] {
+                    for board in [topology::ARC_1_JOINTS, topology::ARC_2_JOINTS] {
                         let f = board.first_joint();
                         let n = board.axes();
                         let (qm, qdm) = mix_state(board, &q[f..f + n], &qd[f..f + n], &r);

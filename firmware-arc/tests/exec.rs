@@ -7,12 +7,11 @@ use common::*;
 use firmware_arc::app::ArcConfig;
 use firmware_arc::axis::HomingMethod;
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
-use firmware_arc::plant::BoardId;
 use protocol::Message;
 use protocol::messages::{ExecCommand, ExecState, NmtCommand, Telemetry};
 
 fn started<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> (ArcNode<'s>, [f64; 4]) {
-    let mut config = ArcConfig::new(BoardId::Arm0to3);
+    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
     config.homing = HomingMethod::Potentiometer;
     let q0 = PUMA_NOMINAL_Q_RAD;
     let mut node = arc_node_with(q0, config, a, b);
@@ -133,9 +132,12 @@ fn late_poll_counts_overruns_and_latches_loop_overrun() {
     use node_shell::{AppContext, Application, Outbox};
     use protocol::messages::{DriveState, Faults, NodeState};
     for (threshold, fault) in [(10, true), (0, false)] {
-        let mut config = ArcConfig::new(BoardId::Arm0to3);
+        let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
         config.overrun_fault_samples = threshold;
-        let mut app = ArcApp::new(SimBoard::new(BoardId::Arm0to3, PUMA_NOMINAL_Q_RAD), config);
+        let mut app = ArcApp::new(
+            SimBoard::new(topology::ARC_1_JOINTS, PUMA_NOMINAL_Q_RAD),
+            config,
+        );
         let mut outbox = Outbox::default();
         for now_us in [100, 200, 10_200] {
             let mut ctx = AppContext {

@@ -14,7 +14,6 @@ use common::*;
 use firmware_arc::app::ArcConfig;
 use firmware_arc::axis::HomingMethod;
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
-use firmware_arc::plant::BoardId;
 use protocol::Message;
 use protocol::messages::{DriveState, ExecCommand, Faults, NmtCommand, Setpoint};
 
@@ -25,7 +24,7 @@ fn braked_and_still(node: &ArcNode<'_>) -> bool {
 
 /// A node homed by potentiometer (fast), operational with drives enabled.
 fn enabled_node<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> ArcNode<'s> {
-    let mut config = ArcConfig::new(BoardId::Arm0to3);
+    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
     config.homing = HomingMethod::Potentiometer;
     let mut node = arc_node_with(PUMA_NOMINAL_Q_RAD, config, a, b);
     rig.run(&mut node, 10_000);

@@ -103,7 +103,7 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
 /// board with a 5 kg payload its model does not know.
 fn payload_run(adaptive: bool) -> (f64, f64, f64) {
     let q0 = PUMA_NOMINAL_Q_RAD;
-    let mut config = firmware_arc::app::ArcConfig::new(firmware_arc::plant::BoardId::Arm0to3);
+    let mut config = firmware_arc::app::ArcConfig::new(topology::ARC_1_JOINTS);
     config.adaptive = adaptive;
     config.homing = firmware_arc::axis::HomingMethod::Potentiometer;
     let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
@@ -184,9 +184,7 @@ fn a_board_refuses_content_that_is_not_its_trajectory() {
     let plan = smooth_plan(q0, [0.1; 4], 0.2, 0.3);
     let own = board1_part(&plan);
     rig.upload(&mut node, &own);
-    let other = plan
-        .split(firmware_arc::plant::BoardId::Arm4to5.part())
-        .unwrap();
+    let other = plan.split(topology::ARC_2_JOINTS.part()).unwrap();
     for (what, content) in [("whole plan", plan.encode().unwrap()), ("board 2", other)] {
         let port = &mut rig.port;
         let mut idle = |now| node.poll(port, now);

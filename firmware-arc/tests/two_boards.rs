@@ -9,7 +9,7 @@ use common::*;
 use core::cell::RefCell;
 use firmware_arc::app::{ArcApp, ArcConfig, ControlMode};
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
-use firmware_arc::plant::{BoardId, PumaPlant, SharedArmPort};
+use firmware_arc::plant::{PumaPlant, SharedArmPort};
 use node_shell::{Node, NodeConfig};
 use protocol::messages::{ExecCommand, NmtCommand, NodeKind, Sync, Telemetry};
 use protocol::plan::{Plan, PlanStep, Pose};
@@ -44,16 +44,16 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
     let app1 = ArcApp::new(
         SharedArmPort {
             plant: &arm,
-            board: BoardId::Arm0to3,
+            joints: topology::ARC_1_JOINTS,
         },
-        config(BoardId::Arm0to3),
+        config(topology::ARC_1_JOINTS),
     );
     let app2 = ArcApp::new(
         SharedArmPort {
             plant: &arm,
-            board: BoardId::Arm4to5,
+            joints: topology::ARC_2_JOINTS,
         },
-        config(BoardId::Arm4to5),
+        config(topology::ARC_2_JOINTS),
     );
     let (mut a1, mut b1, mut a2, mut b2) = (
         vec![0u8; 16384],
@@ -92,8 +92,8 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
     );
     // Each board is uploaded its own joints' trajectory.
     let parts = [
-        (N1, plan.split(BoardId::Arm0to3.part()).unwrap()),
-        (N2, plan.split(BoardId::Arm4to5.part()).unwrap()),
+        (N1, plan.split(topology::ARC_1_JOINTS.part()).unwrap()),
+        (N2, plan.split(topology::ARC_2_JOINTS.part()).unwrap()),
     ];
     // Both nodes polled in one loop; the host's own loop below.
     let step = |rig: &mut NodeRig,

@@ -2,7 +2,7 @@
 //!
 //! 1. Plan the built-in demo scene ([`crate::scene::Scene::demo`]) with the global and
 //!    local planners ([`crate::planner::plan_scene`]).
-//! 2. Split the plan into the boards' parts ([`BOARDS`], [`Plan::split`]: the ARC
+//! 2. Split the plan into the boards' parts ([`topology::BOARDS`], [`Plan::split`]: the ARC
 //!    boards' arm joint trajectories, the hand trajectory) and upload each to its
 //!    simulated board over the in-memory CAN bus with fault injection on, sealed per
 //!    board with the development key (the host reads each board's upload counter and
@@ -22,13 +22,11 @@
 use std::fmt;
 
 use embedded_can::Frame;
-use firmware_arc::plant::BoardId;
 use host_link::{HostLink, LinkError, SimClock, Upload, UploadReport};
 use protocol::bittiming::{bus_time_s, frame_bits_exact, frame_bits_worst_case};
-use protocol::messages::{BulkTarget, NodeKind};
+use protocol::messages::BulkTarget;
 use protocol::plan::{Plan, PlanError, PlanStep, Pose};
-use protocol::trajectory::BoardPart;
-use protocol::{FrameId, MessageClass, NodeId};
+use protocol::{FrameId, MessageClass};
 use virtual_can::{BusStats, FaultConfig, VirtualBus};
 
 use crate::sim::SimBoard;
@@ -90,59 +88,6 @@ pub enum DemoError {
     /// Bad option.
     #[error("invalid option: {0}")]
     Option(String),
-}
-
-/// One board of the system.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Board {
-    /// Node id.
-    pub node: u8,
-    /// Firmware kind.
-    pub kind: NodeKind,
-    /// The part of a plan it is uploaded and executes ([`Plan::split`]).
-    pub part: BoardPart,
-    /// What it is.
-    pub name: &'static str,
-}
-
-/// The boards of the system: node ids, kinds, which part of a plan each executes. The
-/// one roster that upload, run (discovery, report) and the simulations use.
-pub const BOARDS: [Board; 3] = [
-    Board {
-        node: 0x11,
-        kind: NodeKind::ArcAxes,
-        part: BoardId::Arm0to3.part(),
-        name: "ARC board 1 (PUMA axes 1-4)",
-    },
-    Board {
-        node: 0x12,
-        kind: NodeKind::ArcAxes,
-        part: BoardId::Arm4to5.part(),
-        name: "ARC board 2 (PUMA axes 5-6)",
-    },
-    Board {
-        node: 0x20,
-        kind: NodeKind::TendonHand,
-        part: BoardPart::Hand,
-        name: "tendon hand controller",
-    },
-];
-
-/// The roster entry of node `node`.
-pub fn board(node: u8) -> Option<&'static Board> {
-    BOARDS.iter().find(|b| b.node == node)
-}
-
-/// The arm joint (0-based) that axis channel `axis` of node `node` drives, from the
-/// roster.
-pub fn joint_of(node: u8, axis: u8) -> Option<usize> {
-    match board(node)?.part {
-        BoardPart::Arm {
-            first_joint,
-            joint_count,
-        } if axis < joint_count => Some(usize::from(first_joint) + usize::from(axis)),
-        _ => None,
-    }
 }
 
 /// Per-board result.
@@ -382,16 +327,16 @@ pub fn upload_plan(
     progress: &mut dyn FnMut(&'static str, usize, usize),
 ) -> Result<DemoReport, DemoError> {
     let bytes = plan.encode()?;
-    let parts = BOARDS
+    let parts = topology::BOARDS
         .iter()
-        .map(|b| plan.split(b.part))
+        .map(|b| plan.split(b.part()))
         .collect::<Result<Vec<_>, _>>()?;
     let key = crate::upload::dev_signing_key();
     let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
     bus.record();
     let mut host = HostLink::new(bus.attach());
     let capacity = parts.iter().map(Vec::len).max().unwrap_or(0).max(1024);
-    let mut boards: Vec<SimBoard> = BOARDS
+    let mut boards: Vec<SimBoard> = topology::BOARDS
         .iter()
         .map(|b| {
             SimBoard::for_board(
@@ -410,8 +355,8 @@ pub fn upload_plan(
     let mut uploads = Vec::new();
     let mut fault_free = 0;
     for (i, part) in parts.iter().enumerate() {
-        let board = &BOARDS[i];
-        let node = NodeId::new(board.node).expect("7-bit");
+        let board = &topology::BOARDS[i];
+        let node = board.node;
         let mut idle = |now: u64| {
             for b in boards.iter_mut() {
                 b.poll(now);

@@ -499,7 +499,7 @@ fn main() -> ExitCode {
                 let bars: Vec<(protocol::NodeId, ProgressBar)> = parts
                     .iter()
                     .map(|(node, bytes)| {
-                        let name = demo::board(node.raw()).map_or("board", |b| b.name);
+                        let name = topology::board(*node).map_or("board", |b| b.name);
                         // Drawn only once it is in `multi`, with its name and length.
                         let bar = ProgressBar::hidden()
                             .with_style(bar_style())
@@ -531,7 +531,7 @@ fn main() -> ExitCode {
             match result {
                 Ok(results) => {
                     for r in results {
-                        let name = demo::board(r.node).map_or("board", |b| b.name);
+                        let name = topology::board_raw(r.node).map_or("board", |b| b.name);
                         println!(
                             "{name} ({:#04x}): its part, {} bytes sealed with counter {}, verified (CRC and length read back), {} retries, {:.2} s",
                             r.node, r.bytes, r.counter, r.retries, r.seconds

@@ -8,16 +8,16 @@
 use std::cell::{Cell, RefCell};
 use std::rc::Rc;
 
-use firmware_arc::plant::{BoardId, PumaPlant, SharedArmPort};
+use firmware_arc::plant::{PumaPlant, SharedArmPort};
 use firmware_arc::{ArcApp, ArcConfig};
 use firmware_tendon::{HandPlant, TendonApp};
 use node_shell::{Layer, Node, NodeConfig, ShellOnly};
 use protocol::NodeId;
 use protocol::messages::{NackReason, NodeKind};
 use protocol::plan::Plan;
-use protocol::trajectory::BoardPart;
 
-use crate::demo::{BOARDS, Board};
+use protocol::trajectory::BoardPart;
+use topology::{BOARDS, Board, Role};
 
 /// The node shell alone ([`ShellOnly`]); with `part` set it accepts at commit only
 /// that part of a plan, as the board's firmware does, else any valid content.
@@ -79,9 +79,8 @@ impl SimBoard {
         upload_window: u8,
         port: VirtualCan,
     ) -> Self {
-        let node = NodeId::new(board.node).unwrap_or(NodeId::BROADCAST);
-        let mut b = Self::new(node, board.kind, plan_capacity, upload_window, port);
-        b.node.app_mut().part = Some(board.part);
+        let mut b = Self::new(board.node, board.kind(), plan_capacity, upload_window, port);
+        b.node.app_mut().part = Some(board.part());
         b
     }
 
@@ -127,12 +126,6 @@ pub enum SimError {
     /// The tendon controller rejected its configuration.
     #[error("tendon controller configuration rejected: {0}")]
     Tendon(firmware_tendon::FirmwareError),
-    /// A roster board's arm part is not one an ARC board drives.
-    #[error("board {node:#04x}: no ARC board drives its joints")]
-    NoArcBoard {
-        /// Board node id.
-        node: u8,
-    },
 }
 
 /// The whole system in one process, as the firmware images run it: the two ARC axis
@@ -158,25 +151,19 @@ impl SystemSim {
         let time = SimNanos::default();
         let mut boards = Vec::new();
         for b in &BOARDS {
-            let Some(node_id) = NodeId::new(b.node) else {
-                continue;
-            };
-            let mut config = NodeConfig::new(node_id, b.kind);
+            let node_id = b.node;
+            let mut config = NodeConfig::new(node_id, b.kind());
             config.upload_key = Some(protocol::auth::DEV_PUBLIC_KEY);
             let (slot_a, slot_b) = leaked_slots(plan_capacity);
-            let board = match b.part {
-                BoardPart::Hand => {
+            let board = match b.role {
+                Role::Hand => {
                     let app = TendonApp::simulated(time.clone(), finger_q0_rad, 0)
                         .map_err(SimError::Tendon)?;
                     AppBoard::Hand(Box::new(Node::new(config, app, slot_a, slot_b)))
                 }
-                part @ BoardPart::Arm { .. } => {
-                    let board = [BoardId::Arm0to3, BoardId::Arm4to5]
-                        .into_iter()
-                        .find(|id| id.part() == part)
-                        .ok_or(SimError::NoArcBoard { node: b.node })?;
-                    let port = SharedArmPort { plant: arm, board };
-                    let mut arc = ArcConfig::new(board);
+                Role::Arm(joints) => {
+                    let port = SharedArmPort { plant: arm, joints };
+                    let mut arc = ArcConfig::new(joints);
                     arc.foreign_q_rad = arm_q0_rad;
                     AppBoard::Arc(Box::new(Node::new(
                         config,

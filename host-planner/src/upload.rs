@@ -2,7 +2,7 @@
 //! boards.
 //!
 //! The plan is split into the boards' parts ([`split_plan`]; which board gets which
-//! part comes from the roster [`crate::demo::BOARDS`]): each ARC board gets the arm
+//! part comes from the roster [`topology::BOARDS`]): each ARC board gets the arm
 //! joint trajectory of its axes, the hand controller the hand trajectory
 //! ([`protocol::trajectory`]). Each part is sealed for its board
 //! ([`protocol::auth`]): the host reads the board's last accepted upload counter
@@ -28,8 +28,8 @@ use protocol::messages::{BulkTarget, NackReason, ParamId, ParamRequest, ParamVal
 use protocol::plan::{Plan, PlanError};
 use protocol::{Message, MessageClass, NodeId};
 
-use crate::demo::BOARDS;
 use crate::sim::SimBoard;
+use topology::BOARDS;
 
 /// One board's upload: its node id and its part of the plan, encoded.
 pub type Part = (NodeId, Vec<u8>);
@@ -257,7 +257,7 @@ pub fn next_counter<C: embedded_can::nb::Can>(
 pub fn split_plan(plan: &Plan) -> Result<Vec<Part>, UploadError> {
     BOARDS
         .iter()
-        .filter_map(|b| Some((NodeId::new(b.node)?, b.part)))
+        .map(|b| (b.node, b.part()))
         .map(|(node, part)| {
             plan.split(part)
                 .map(|bytes| (node, bytes))
@@ -353,11 +353,6 @@ pub fn upload_to_with_key<C: embedded_can::nb::Can>(
         });
     }
     Ok(results)
-}
-
-/// The boards of the system (`demo::BOARDS`).
-pub fn system_nodes() -> Vec<NodeId> {
-    BOARDS.iter().filter_map(|b| NodeId::new(b.node)).collect()
 }
 
 /// A non-blocking SocketCAN socket on `iface` (for [`HostLink`]).

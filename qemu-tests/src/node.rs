@@ -41,6 +41,20 @@ impl NodeSpec {
         }
     }
 
+    /// The image that runs roster board `board`'s firmware, with its node id.
+    pub fn for_board(board: &topology::Board) -> Self {
+        let image = match board.role {
+            topology::Role::Arm(_) => "arc-node",
+            topology::Role::Hand => "tendon-node",
+        };
+        Self::new(image, board.node.raw())
+    }
+
+    /// Every board of the system roster ([`topology::BOARDS`]), in roster order.
+    pub fn system() -> Vec<Self> {
+        topology::BOARDS.iter().map(Self::for_board).collect()
+    }
+
     /// A board with the flash file `path` (a power-of-two size, usually
     /// [`crate::firmware::FLASH_SIZE`]), restarted by the harness when it resets.
     pub fn with_flash(mut self, path: &Path) -> Self {

@@ -113,14 +113,10 @@ fn echo_round_trip() {
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn three_nodes_and_host_share_the_bus() {
-    let specs = [
-        NodeSpec::new("arc-node", 0x11),
-        NodeSpec::new("arc-node", 0x12),
-        NodeSpec::new("tendon-node", 0x20),
-    ];
+    let specs = NodeSpec::system();
+    let ids: Vec<u8> = specs.iter().map(|s| s.node_id).collect();
     let (c, bus) = cluster(&specs, "three");
-    bus.wait_boots(&[0x11, 0x12, 0x20], BOOT_TIMEOUT)
-        .expect("boot frames");
+    bus.wait_boots(&ids, BOOT_TIMEOUT).expect("boot frames");
     // Interleaved echoes: each node answers only its own request id.
     for round in 0..20u8 {
         for s in &specs {

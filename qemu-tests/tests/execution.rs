@@ -130,7 +130,7 @@ impl SyncedHost {
             .map(|_| ())
     }
 
-    /// Upload `node` its part of `plan` (from the roster, [`host_planner::demo::BOARDS`]),
+    /// Upload `node` its part of `plan` (from the roster, [`topology::BOARDS`]),
     /// after checking that the board refuses the whole plan at commit.
     fn upload_part(&mut self, node: NodeId, plan: &Plan) {
         let whole = plan.encode().expect("encode");
@@ -145,8 +145,8 @@ impl SyncedHost {
             ),
             "a whole plan: {refused:?}"
         );
-        let board = host_planner::demo::board(node.raw()).expect("a roster board");
-        let part = plan.split(board.part).expect("split");
+        let board = topology::board(node).expect("a roster board");
+        let part = plan.split(board.part()).expect("split");
         self.try_upload(node, &part).expect("upload");
     }
 

@@ -336,7 +336,7 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
     // A 20 KiB upload (board 1's part of a 10 s plan: its arm joint trajectory),
     // sealed for the board with the next counter, CRC and signature verified on the
     // node.
-    let part = host_planner::demo::board(0x11).expect("roster").part;
+    let part = topology::ARC_1.part();
     let counter_id = ParamId::UploadCounter(BulkTarget::Plan);
     assert_eq!(
         r.param(arc, ParamRequest::Read(counter_id)),
@@ -571,15 +571,10 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn host_planner_upload_and_monitor_on_three_boards() {
     use host_planner::upload;
-    let specs = [
-        NodeSpec::new("arc-node", 0x11),
-        NodeSpec::new("arc-node", 0x12),
-        NodeSpec::new("tendon-node", 0x20),
-    ];
-    let mut r = rig(&specs, "node-cli");
-    for n in [0x11, 0x12, 0x20] {
+    let mut r = rig(&NodeSpec::system(), "node-cli");
+    for n in topology::nodes() {
         r.wait("boot message", BOOT_TIMEOUT_US, |m| {
-            m.node == node(n) && m.class == MessageClass::Boot
+            m.node == n && m.class == MessageClass::Boot
         });
     }
     // The `monitor` command's engine decodes live traffic: heartbeats of all three.

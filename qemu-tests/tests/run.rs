@@ -66,18 +66,13 @@ fn pose_of(step: &PlanStep) -> [f64; 15] {
 }
 
 fn boards(pose: [f64; 15]) -> Vec<NodeSpec> {
-    [
-        ("arc-node", 0x11),
-        ("arc-node", 0x12),
-        ("tendon-node", 0x20),
-    ]
-    .iter()
-    .map(|&(image, id)| {
-        NodeSpec::new(image, id)
-            .with_application(TIME_SCALE as u32)
-            .with_start_pose(pose)
-    })
-    .collect()
+    NodeSpec::system()
+        .into_iter()
+        .map(|spec| {
+            spec.with_application(TIME_SCALE as u32)
+                .with_start_pose(pose)
+        })
+        .collect()
 }
 
 fn opts() -> RunOptions {

@@ -19,9 +19,10 @@ pub const PACKAGES: [&str; 6] = [
 ];
 
 /// Crates whose `--no-default-features` build proves they are no_std.
-pub const NO_STD_CRATES: [&str; 6] = [
+pub const NO_STD_CRATES: [&str; 7] = [
     "protocol",
     "robot-model",
+    "topology",
     "node-shell",
     "bootloader",
     "firmware-arc",

@@ -3,8 +3,9 @@
 //! potentiometers, brakes and the current-loop references, and follows the board's
 //! time; the joints of the other ARC board are held by the plant's stand-in).
 //!
-//! Node id 0x12 is the second board (PUMA joints 5-6); any other id is the first
-//! (joints 1-4). Under single-level QEMU TCG the board keeps its 10 kHz axis rate;
+//! The board drives the arm joints the system roster gives its node id
+//! ([`topology::board`]); a node id that is not an ARC board of the roster (the image's
+//! default, the protocol tests' ids) drives those of ARC board 1. Under single-level QEMU TCG the board keeps its 10 kHz axis rate;
 //! nested in the test VM it runs with a slowed board clock (fw_cfg `opt/time_scale`).
 #![no_std]
 #![no_main]
@@ -12,13 +13,11 @@
 use board_qemu::{Board, ImageInfo, node_runtime};
 use firmware_arc::app::{ArcApp, ArcConfig};
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
-use firmware_arc::plant::{BoardId, SimBoard};
+use firmware_arc::plant::SimBoard;
 use protocol::messages::NodeKind;
 
 board_qemu::entry!(main);
 
-/// Node id of the second ARC board.
-const SECOND_BOARD_NODE_ID: u8 = 0x12;
 /// Most plant time simulated per main-loop iteration, us: the simulated arm pauses
 /// while the emulator is descheduled instead of spending ever longer catching up.
 const MAX_CATCH_UP_US: u64 = 2_000;
@@ -34,16 +33,14 @@ fn main() -> ! {
     if !node_runtime::application_enabled() {
         node_runtime::run(board, NodeKind::ArcAxes, node_shell::ShellOnly::default())
     }
-    let id = if board.node_id == SECOND_BOARD_NODE_ID {
-        BoardId::Arm4to5
-    } else {
-        BoardId::Arm0to3
-    };
+    let joints = topology::board_raw(board.node_id)
+        .and_then(|b| b.arm_joints())
+        .unwrap_or(topology::ARC_1_JOINTS);
     // The simulated arm rests where the test puts it (fw_cfg `opt/start_pose`).
     let q0_rad = board_qemu::fw_cfg::read_start_pose().map_or(PUMA_NOMINAL_Q_RAD, |(arm, _)| arm);
-    let mut hw = SimBoard::new(id, q0_rad);
+    let mut hw = SimBoard::new(joints, q0_rad);
     hw.set_time_us(board.clock.now_us());
-    let mut config = ArcConfig::new(id);
+    let mut config = ArcConfig::new(joints);
     config.foreign_q_rad = q0_rad;
     config.overrun_fault_samples = EMULATION_OVERRUN_FAULT_SAMPLES;
     let app = ArcApp::new(hw, config);

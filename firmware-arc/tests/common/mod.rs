@@ -89,7 +89,7 @@ pub fn rms(v: &[f64]) -> f64 {
 // Node-level rig: the ARC application in a node-shell Node on the virtual bus.
 
 use firmware_arc::app::{ArcApp, ArcConfig};
-use firmware_arc::plant::{BoardId, SimBoard};
+use firmware_arc::plant::SimBoard;
 use host_link::{HostLink, Received, SimClock};
 use node_shell::{Node, NodeConfig};
 use protocol::messages::{NodeKind, Sync};
@@ -120,7 +120,7 @@ pub struct NodeRig {
 pub type ArcNode<'s> = Node<'s, ArcApp<SimBoard>, VirtualFrame>;
 
 pub fn arc_node<'s>(q0: [f64; 6], slot_a: &'s mut [u8], slot_b: &'s mut [u8]) -> ArcNode<'s> {
-    arc_node_with(q0, ArcConfig::new(BoardId::Arm0to3), slot_a, slot_b)
+    arc_node_with(q0, ArcConfig::new(topology::ARC_1_JOINTS), slot_a, slot_b)
 }
 
 pub fn arc_node_with<'s>(
@@ -129,7 +129,7 @@ pub fn arc_node_with<'s>(
     slot_a: &'s mut [u8],
     slot_b: &'s mut [u8],
 ) -> ArcNode<'s> {
-    let hw = SimBoard::new(BoardId::Arm0to3, q0);
+    let hw = SimBoard::new(topology::ARC_1_JOINTS, q0);
     let app = ArcApp::new(hw, config);
     Node::new(
         NodeConfig::new(NODE, NodeKind::ArcAxes),
@@ -257,5 +257,5 @@ pub fn plan_interp(plan: &Plan, j: usize, t: f64) -> f64 {
 
 /// What board 1 (joints 1-4) is uploaded of `plan`: its arm trajectory.
 pub fn board1_part(plan: &Plan) -> Vec<u8> {
-    plan.split(BoardId::Arm0to3.part()).unwrap()
+    plan.split(topology::ARC_1_JOINTS.part()).unwrap()
 }

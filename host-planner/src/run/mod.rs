@@ -2,7 +2,7 @@
 //!
 //! 1. Wait until every board is heard on the bus, then split the plan into the
 //!    boards' parts ([`crate::upload::split_plan`], from the roster
-//!    [`crate::demo::BOARDS`]), upload each board its part signed for that board, and
+//!    [`topology::BOARDS`]), upload each board its part signed for that board, and
 //!    verify each board's CRC and length ([`crate::upload::upload_to_with_key`]).
 //! 2. Start the sync schedule (a broadcast `Sync` every `sync_period_us`), bring every
 //!    board to operational with drives enabled, and wait until each reports
@@ -557,7 +557,7 @@ fn fault_names(f: Faults) -> Vec<String> {
     f.names().map(str::to_string).collect()
 }
 
-/// Run `plan` on the boards of [`crate::demo::BOARDS`] over `host`: each board is
+/// Run `plan` on the boards of [`topology::BOARDS`] over `host`: each board is
 /// uploaded its part, signed with `key`.
 pub fn execute<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
@@ -574,7 +574,7 @@ pub fn execute<C: embedded_can::nb::Can>(
         ));
     }
     let parts = crate::upload::split_plan(plan)?;
-    let nodes = crate::upload::system_nodes();
+    let nodes = topology::nodes().collect::<Vec<_>>();
     // Every board must be on the bus (a heartbeat, which shows its latched faults) before anything
     // is sent to any of them.
     on_event(&RunEvent::Phase("discovery"));

@@ -14,8 +14,8 @@ use protocol::plan::Plan;
 use serde::Serialize;
 
 use super::{Outcome, RunFault, RunOptions, SAFE_DEADLINE_US, fault_names};
-use crate::demo::{BOARDS, joint_of};
 use protocol::trajectory::BoardPart;
+use topology::BOARDS;
 
 /// Per-board result of a run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -220,11 +220,8 @@ impl RunReport {
 fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
     let n = (f64::from(plan.header.duration_s) * 1000.0).ceil() as usize + 1;
     let mut out = vec![[0.0; 6]; n];
-    let arm_parts = BOARDS
-        .iter()
-        .filter(|b| matches!(b.part, BoardPart::Arm { .. }));
-    for board in arm_parts {
-        let Ok(bytes) = plan.split(board.part) else {
+    for (board, _) in topology::arm_boards() {
+        let Ok(bytes) = plan.split(board.part()) else {
             return Vec::new();
         };
         let mut player = PlanPlayer::default();
@@ -238,7 +235,7 @@ fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
             if let BoardPart::Arm {
                 first_joint,
                 joint_count,
-            } = board.part
+            } = board.part()
             {
                 let first = usize::from(first_joint);
                 let joints = first..first + usize::from(joint_count);
@@ -348,7 +345,9 @@ pub(super) fn analyse(
                 position_urad,
                 ..
             } => {
-                if let Some(j) = joint_of(r.node.raw(), a) {
+                if let Some(j) =
+                    topology::board(r.node).and_then(|b| b.joint_of_axis(usize::from(a)))
+                {
                     axis.push((ts, j, f64::from(position_urad) * 1e-6));
                 }
             }
@@ -446,8 +445,9 @@ pub(super) fn analyse(
     }
     let boards = BOARDS
         .iter()
-        .map(|&crate::demo::Board { node: id, name, .. }| {
-            let mine = || log.iter().filter(move |r| r.node.raw() == id);
+        .map(|&topology::Board { node, name, .. }| {
+            let id = node.raw();
+            let mine = || log.iter().filter(move |r| r.node == node);
             let mut exec_states: Vec<String> = Vec::new();
             let mut faults = Faults::NONE;
             let mut heartbeats = 0;
