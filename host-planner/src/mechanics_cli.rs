@@ -18,13 +18,13 @@
 //! Output per problem: `{"status":"optimal","f":[[fx,fy,fz],..],"sum_fn":..}` or
 //! `{"status":"infeasible"}`; a bad line gives `{"error":"line N: ..."}` and the stream
 //! goes on. `pyramid4` and `inscribed<m>` are solved by the simplex of
-//! [`crate::forces`], `cone` by clarabel (SOCP).
+//! [`planner::forces`], `cone` by clarabel (SOCP).
 
 use std::io::{BufRead, Write};
 
 use serde::Deserialize;
 
-use crate::forces::{self, ForceContact, ForceOutcome, Friction, Solver, Vec3};
+use planner::forces::{self, ForceContact, ForceOutcome, Friction, Solver, Vec3};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]

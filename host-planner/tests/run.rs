@@ -6,11 +6,11 @@
 
 use std::sync::OnceLock;
 
-use host_planner::planner::{PlanOptions, plan_scene};
 use host_planner::run::{
     self, Injection, Outcome, RunEvent, RunFault, RunOptions, RunReport, SAFE_DEADLINE_US,
 };
-use host_planner::scene::Scene;
+use planner::pipeline::{PlanOptions, plan_scene};
+use planner::scene::Scene;
 use protocol::NodeId;
 use protocol::plan::Plan;
 use virtual_can::FaultConfig;

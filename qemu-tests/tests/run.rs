@@ -10,9 +10,7 @@
 
 use std::time::Duration;
 
-use host_planner::planner::{PlanOptions, plan_scene};
 use host_planner::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
-use host_planner::scene::Scene;
 use protocol::plan::{Plan, PlanStep};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::suite::{self, VCAN};
@@ -45,10 +43,10 @@ fn vm_suite() {
     suite::outer_test(&["arc-node", "tendon-node"], Duration::from_secs(1500));
 }
 
+/// The demo scene's plan as the planner makes it (planner/tests/golden_plan.rs holds
+/// the recorded file to what planning the scene gives).
 fn demo_plan() -> Plan {
-    plan_scene(&Scene::demo(), &PlanOptions::default(), &mut |_| {})
-        .expect("the demo scene plans")
-        .plan
+    Plan::decode(include_bytes!("../../examples/plans/sphere-rotate.plan")).expect("a plan")
 }
 
 /// PUMA joints then finger joints of a step, rad.

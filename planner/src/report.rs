@@ -18,7 +18,7 @@ use plotters::prelude::*;
 use protocol::plan::Plan;
 
 use crate::contact::Shape;
-use crate::planner::Diagnostics;
+use crate::pipeline::Diagnostics;
 
 /// Report failures.
 #[derive(Debug, thiserror::Error)]
@@ -695,7 +695,7 @@ pub fn write_report(
 /// `PLAN.diag.json` next to the plan).
 pub fn write_diagnostics(diagnostics: &Diagnostics, path: &Path) -> std::io::Result<()> {
     let json = serde_json::to_vec_pretty(diagnostics).map_err(std::io::Error::other)?;
-    crate::planner::write_atomic(path, &json)
+    crate::pipeline::write_atomic(path, &json)
 }
 
 /// Reads diagnostics JSON.
@@ -716,11 +716,11 @@ pub fn report_plan_file(
     let plan = Plan::decode(&bytes).map_err(|e| {
         ReportError::Input(format!("{}: not a valid plan: {e:?}", plan_path.display()))
     })?;
-    let diag_path = crate::planner::diagnostics_path(plan_path);
+    let diag_path = crate::pipeline::diagnostics_path(plan_path);
     let diagnostics = read_diagnostics(&diag_path)
         .map_err(|e| ReportError::Input(format!("{}: {e}", diag_path.display())))?;
     let dir = out_dir
         .map(Path::to_path_buf)
-        .unwrap_or_else(|| crate::planner::with_suffix(plan_path, ".report"));
+        .unwrap_or_else(|| crate::pipeline::with_suffix(plan_path, ".report"));
     write_report(&plan, &diagnostics, &dir)
 }

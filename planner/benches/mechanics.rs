@@ -1,16 +1,16 @@
 //! Mechanics benches: contact kinematics step, force solves (simplex, clarabel LP,
 //! clarabel SOCP), full-hand collision check, one interval evaluation.
 //!
-//! `cargo bench -p host-planner --bench mechanics -- --quick`
+//! `cargo bench -p planner --bench mechanics -- --quick`
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use host_planner::collision::{CollisionModel, HandConfig};
-use host_planner::contact::{ContactKinematics, RelativeMotion, Shape, Vec3};
-use host_planner::forces::{ForceContact, Friction, Solver, gravity_wrench, solve};
-use host_planner::scene::Scene;
-use host_planner::scene::interval::{IntervalOptions, Mechanics};
+use planner::collision::{CollisionModel, HandConfig};
+use planner::contact::{ContactKinematics, RelativeMotion, Shape, Vec3};
+use planner::forces::{ForceContact, Friction, Solver, gravity_wrench, solve};
+use planner::scene::Scene;
+use planner::scene::interval::{IntervalOptions, Mechanics};
 
 fn kinematics(c: &mut Criterion) {
     let ell = ContactKinematics::new(
@@ -92,7 +92,7 @@ fn collisions(c: &mut Criterion) {
     let mech = Mechanics::new(&s);
     let g = mech.initial_state();
     let mut goal = s.object.pose_world;
-    goal.rot = host_planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
+    goal.rot = planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
     let motions = [
         RelativeMotion::SlideX(0.005),
         RelativeMotion::RollY(0.2),

@@ -1,9 +1,9 @@
 //! Collision checks and the workspace condition on the demo scene.
 
-use host_planner::collision::{Body, CollisionModel, HandConfig, WorkspaceError};
-use host_planner::contact::{RelativeMotion, Vec3};
-use host_planner::scene::interval::{IntervalOptions, Mechanics, PalmMotion};
-use host_planner::scene::{DEMO_SCENE, Scene};
+use planner::collision::{Body, CollisionModel, HandConfig, WorkspaceError};
+use planner::contact::{RelativeMotion, Vec3};
+use planner::scene::interval::{IntervalOptions, Mechanics, PalmMotion};
+use planner::scene::{DEMO_SCENE, Scene};
 use robot_model::Pose;
 
 fn hand_cfg(s: &Scene) -> HandConfig {

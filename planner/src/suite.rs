@@ -9,7 +9,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::local::{self, Algorithm, SegmentProblem};
-use crate::planner::{self, PlanOptions, plan_scene};
+use crate::pipeline::{self, PlanOptions, plan_scene};
 use crate::scene::Scene;
 use crate::scene::interval::Mechanics;
 
@@ -158,8 +158,8 @@ pub fn compare_first_segment(
 ) -> Option<Comparison> {
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
-    let g = planner::global_plan(scene, options.plan.global).ok()?;
-    let goal = planner::model_pose(g.subgoals.first()?);
+    let g = pipeline::global_plan(scene, options.plan.global).ok()?;
+    let goal = pipeline::model_pose(g.subgoals.first()?);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let mut opts = options.plan.local.clone();
     opts.seed = seed;

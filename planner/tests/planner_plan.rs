@@ -1,12 +1,12 @@
 //! The planned demo scene end to end: a plan the hardware can execute.
 
-use host_planner::collision::{CollisionModel, HandConfig};
-use host_planner::contact::Vec3;
-use host_planner::global;
-use host_planner::planner::{self, PlanError, PlanOptions, SceneSpace, plan_scene};
-use host_planner::report;
-use host_planner::scene::Scene;
 use nalgebra::{Quaternion, UnitQuaternion};
+use planner::collision::{CollisionModel, HandConfig};
+use planner::contact::Vec3;
+use planner::global;
+use planner::pipeline::{self, PlanError, PlanOptions, SceneSpace, plan_scene};
+use planner::report;
+use planner::scene::Scene;
 use protocol::plan::{NO_SLIDING_FINGER, Plan};
 use robot_model::Pose;
 
@@ -110,22 +110,22 @@ fn demo_plan_is_executable() {
     }
     // The object is at the global planner's subgoals at the segment ends.
     let g = global::plan(
-        &planner::object_pose(&scene.object.pose_world),
-        &planner::object_pose(&scene.object.goal_world),
+        &pipeline::object_pose(&scene.object.pose_world),
+        &pipeline::object_pose(&scene.object.goal_world),
         &SceneSpace::new(&scene),
-        &planner::global_options(&scene),
+        &pipeline::global_options(&scene),
     )
     .unwrap();
     assert_eq!(g.subgoals.len(), d.segments.len());
     let per_segment = (plan.steps.len() - 1) / d.segments.len();
     for (s, sub) in g.subgoals.iter().enumerate() {
         let step = &plan.steps[(s + 1) * per_segment];
-        let p = planner::object_pose(&pose_of(&step.object_pose_world));
+        let p = pipeline::object_pose(&pose_of(&step.object_pose_world));
         assert!((p.pos_m - sub.pos_m).norm() < 1e-6, "segment {s}");
         assert!(p.angle_to(sub) < 1e-5, "segment {s}");
     }
-    let last = planner::object_pose(&pose_of(&plan.steps.last().unwrap().object_pose_world));
-    let goal = planner::object_pose(&scene.object.goal_world);
+    let last = pipeline::object_pose(&pose_of(&plan.steps.last().unwrap().object_pose_world));
+    let goal = pipeline::object_pose(&scene.object.goal_world);
     assert!((last.pos_m - goal.pos_m).norm() < 1e-6 && last.angle_to(&goal) < 1e-5);
     // Time increases.
     assert!(plan.steps.windows(2).all(|w| w[1].t_s > w[0].t_s));
@@ -134,7 +134,7 @@ fn demo_plan_is_executable() {
     let dir = std::env::temp_dir().join(format!("planner-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("demo.plan");
-    planner::write_plan(plan, &path).unwrap();
+    pipeline::write_plan(plan, &path).unwrap();
     let back = Plan::decode(&std::fs::read(&path).unwrap()).unwrap();
     assert_eq!(back.steps.len(), plan.steps.len());
     let json: Plan =
@@ -157,7 +157,7 @@ fn demo_plan_is_executable() {
     );
     // The CLI path: plan + JSON + diagnostics, then the report from the plan file.
     let cli = dir.join("cli.plan");
-    planner::write_outputs(&out, &cli).unwrap();
+    pipeline::write_outputs(&out, &cli).unwrap();
     let files = report::report_plan_file(&cli, None).unwrap();
     assert!(files.summary_md.starts_with(dir.join("cli.plan.report")));
     assert!(
@@ -177,7 +177,7 @@ fn demo_plan_is_executable() {
 
 #[test]
 fn goal_inside_the_table_is_an_infeasible_task() {
-    let text = host_planner::scene::DEMO_SCENE.replace(
+    let text = planner::scene::DEMO_SCENE.replace(
         "goal = { position_m = [0.5, 0.1, 0.42]",
         "goal = { position_m = [0.5, 0.1, 0.21]",
     );
@@ -189,7 +189,7 @@ fn goal_inside_the_table_is_an_infeasible_task() {
 #[test]
 fn frictionless_grasp_that_cannot_hold_is_an_infeasible_task() {
     // Contacts on the equator of a frictionless ball cannot carry its weight.
-    let text = host_planner::scene::DEMO_SCENE
+    let text = planner::scene::DEMO_SCENE
         .replace("finger_object = 0.6", "finger_object = 0.0")
         .replace("-0.010261]", "0.0]")
         .replace("[0.028191, 0.0,", "[0.03, 0.0,")
@@ -215,7 +215,7 @@ fn extent(poly: &[(f64, f64)]) -> [f64; 4] {
 
 #[test]
 fn motion_figure_outline_is_the_projected_shape() {
-    use host_planner::contact::Shape;
+    use planner::contact::Shape;
     let close = |a: [f64; 4], b: [f64; 4]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9);
     // Rounded box 60 x 40 x 20 mm, edge radius 5 mm, turned 30 degrees about z, centre
     // (0.1, 0.2, 0.3). Half width along world x: (hx - r) cos 30 + (hy - r) sin 30 + r.
@@ -257,7 +257,7 @@ fn motion_figure_outline_is_the_projected_shape() {
     let poly = report::projected_outline(&report::outline_samples(&cyl), [0.0; 3], q);
     assert!(close(extent(&poly), [-0.025, 0.025, -0.03, 0.03]));
     // A tetrahedron's outline from above is the triangle of its base.
-    let tet = host_planner::contact::Polyhedron::from_vertices(vec![
+    let tet = planner::contact::Polyhedron::from_vertices(vec![
         Vec3::new(0.0, 0.0, 0.0),
         Vec3::new(0.04, 0.0, 0.0),
         Vec3::new(0.0, 0.03, 0.0),

@@ -1,21 +1,21 @@
 //! Planner benches: one local-planner segment (n = 10, k = 3, accelerated SA, one
 //! restart, one thread) and the demo scene end to end.
 //!
-//! `cargo bench -p host-planner --bench planner -- --quick`
+//! `cargo bench -p planner --bench planner -- --quick`
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use host_planner::local::{self, LocalOptions};
-use host_planner::planner::{self, PlanOptions, plan_scene};
-use host_planner::scene::Scene;
-use host_planner::scene::interval::Mechanics;
+use planner::local::{self, LocalOptions};
+use planner::pipeline::{self, PlanOptions, plan_scene};
+use planner::scene::Scene;
+use planner::scene::interval::Mechanics;
 
 fn segment(c: &mut Criterion) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = planner::global_plan(&scene, None).expect("demo scene has a global path");
-    let goal = planner::model_pose(&g.subgoals[0]);
+    let g = pipeline::global_plan(&scene, None).expect("demo scene has a global path");
+    let goal = pipeline::model_pose(&g.subgoals[0]);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let start = mech.initial_state();
     let opts = LocalOptions::default();

@@ -1,10 +1,10 @@
 //! Scene files: the examples load, validation errors carry file, line and field, and an
 //! interval of the demo scene evaluates.
 
-use host_planner::contact::RelativeMotion;
-use host_planner::forces::ForceOutcome;
-use host_planner::scene::interval::{IntervalOptions, Mechanics};
-use host_planner::scene::{DEMO_SCENE, Scene};
+use planner::contact::RelativeMotion;
+use planner::forces::ForceOutcome;
+use planner::scene::interval::{IntervalOptions, Mechanics};
+use planner::scene::{DEMO_SCENE, Scene};
 
 fn examples_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes")
@@ -44,7 +44,7 @@ fn example_scenes_load() {
     }
 }
 
-fn err_of(text: &str) -> host_planner::scene::SceneError {
+fn err_of(text: &str) -> planner::scene::SceneError {
     let e = Scene::parse("test.toml", text).expect_err("must be rejected");
     eprintln!("{e}");
     e
@@ -151,9 +151,9 @@ fn demo_interval_rotates_the_ball() {
     let g = m.initial_state();
     // Turn 10 deg about z: the fingertips must move; they spin/roll relative to the ball.
     let mut goal = s.object.pose_world;
-    goal.rot = host_planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
+    goal.rot = planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
     let opts = IntervalOptions {
-        palm: host_planner::scene::interval::PalmMotion::Fixed,
+        palm: planner::scene::interval::PalmMotion::Fixed,
         ..Default::default()
     };
     let r = m.evaluate_interval(
@@ -183,8 +183,8 @@ fn sliding_finger_force_follows_the_sliding_direction() {
     let m = Mechanics::new(&s);
     let g = m.initial_state();
     let opts = IntervalOptions {
-        friction: host_planner::forces::Friction::Cone,
-        solver: host_planner::forces::Solver::Clarabel,
+        friction: planner::forces::Friction::Cone,
+        solver: planner::forces::Solver::Clarabel,
         ..Default::default()
     };
     // Finger 0 slides along the contact-frame y axis (horizontal here): its force is on
@@ -224,11 +224,11 @@ fn table_carries_the_box_before_the_lift() {
     let mut fc = m.force_contacts(&g.contacts, &[]).unwrap();
     fc.extend(table);
     let w = m.load_wrench(&s.object.pose_world, &[0.0; 6]);
-    let out = host_planner::forces::solve(
+    let out = planner::forces::solve(
         &fc,
         &w,
-        host_planner::forces::Friction::Pyramid4,
-        host_planner::forces::Solver::Simplex,
+        planner::forces::Friction::Pyramid4,
+        planner::forces::Solver::Simplex,
     )
     .unwrap();
     let sol = out.solution().unwrap();

@@ -3,7 +3,7 @@
 //! TOML, every key carries its unit in the name (`_m`, `_kg`, `_deg`, `_m_s2`); angles
 //! are in degrees only (`rpy_deg`). A key with the wrong unit (`radius_mm`) is an unknown
 //! key and is reported with the expected name. Every error names the file, line, column
-//! and field. See `host-planner/MECHANICS.md` for the format reference and
+//! and field. See `planner/MECHANICS.md` for the format reference and
 //! `examples/scenes/` for examples; [`DEMO_SCENE`] is built in.
 //!
 //! Frames: **world** (gravity given here; the arm base, table, obstacles, palm and the

@@ -1,7 +1,7 @@
 //! Contact kinematics against closed-form trajectories and an independent integration
 //! of the fingertip pose (projection onto the object instead of Montana's equations).
 
-use host_planner::contact::{
+use planner::contact::{
     ContactEvent, ContactKinematics, ContactState, Mat3, Polyhedron, RelativeMotion, Shape, Vec3,
 };
 

@@ -1,8 +1,6 @@
 //! The benchmark suite's engine (fast settings; `host-planner bench` runs the full one).
 
-use host_planner::suite::{
-    SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes,
-};
+use planner::suite::{SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes};
 
 /// One scene of the suite with a reduced budget (debug builds are slow); the full
 /// budget runs in `host-planner bench`.
@@ -73,25 +71,25 @@ fn percentiles_use_nearest_rank() {
 }
 
 /// The bench figures of PLANNER.md (release):
-/// `cargo test --release -p host-planner --test planner_suite -- --ignored --nocapture`
+/// `cargo test --release -p planner --test planner_suite -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn full_suite_figures() {
-    let r = host_planner::suite::run_suite(&[1, 2, 3, 4, 5], &SuiteOptions::default());
+    let r = planner::suite::run_suite(&[1, 2, 3, 4, 5], &SuiteOptions::default());
     println!("{r}");
     assert_eq!(r.success_rate, 1.0);
 }
 
 /// The comparison against the previous plain SA schedule (T0 = 0.5 -> 0.01), PLANNER.md:
-/// `cargo test --release -p host-planner --test planner_suite -- --ignored --nocapture previous_plain`
+/// `cargo test --release -p planner --test planner_suite -- --ignored --nocapture previous_plain`
 #[test]
 #[ignore]
 fn comparison_against_the_previous_plain_schedule() {
     let mut opts = SuiteOptions::default();
-    opts.plan.local.sa = host_planner::local::SaParams {
+    opts.plan.local.sa = planner::local::SaParams {
         t0: 0.5,
         t_end: 0.01,
     };
-    let r = host_planner::suite::run_suite(&[1, 2, 3, 4, 5], &opts);
+    let r = planner::suite::run_suite(&[1, 2, 3, 4, 5], &opts);
     println!("{r}");
 }
