@@ -1,7 +1,7 @@
 //! `host-planner demo`: the end-to-end demonstration run.
 //!
-//! 1. Plan the built-in demo scene ([`planner::scene::Scene::demo`]) with the global and
-//!    local planners ([`planner::pipeline::plan_scene`]).
+//! 1. Plan the built-in demo scene ([`planner::Scene::demo`]) with the global and
+//!    local planners ([`planner::plan_scene`]).
 //! 2. Split the plan into the boards' parts ([`topology::BOARDS`], [`Plan::split`]: the ARC
 //!    boards' arm joint trajectories, the hand trajectory) and upload each to its
 //!    simulated board over the in-memory CAN bus with fault injection on, sealed per
@@ -64,7 +64,7 @@ impl Default for DemoOptions {
 pub enum DemoError {
     /// Planning the demo scene failed.
     #[error("planning the demo scene failed: {0}")]
-    Planning(#[from] planner::pipeline::PlanError),
+    Planning(#[from] planner::PlanError),
     /// The plan could not be encoded.
     #[error("plan encoding failed: {0}")]
     Plan(#[from] PlanError),
@@ -248,14 +248,10 @@ fn fault_free_data_bytes(content: &[u8], chunk_len: usize) -> u64 {
 
 /// Plan the built-in demo scene.
 pub fn plan_demo_scene(
-    progress: &mut dyn FnMut(planner::pipeline::Progress),
+    progress: &mut dyn FnMut(planner::Progress),
 ) -> Result<(Plan, PlanningSummary), DemoError> {
-    let scene = planner::scene::Scene::demo();
-    let out = planner::pipeline::plan_scene(
-        &scene,
-        &planner::pipeline::PlanOptions::default(),
-        progress,
-    )?;
+    let scene = planner::Scene::demo();
+    let out = planner::plan_scene(&scene, &planner::PlanOptions::default(), progress)?;
     let d = &out.diagnostics;
     let summary = PlanningSummary {
         scene: d.scene.clone(),

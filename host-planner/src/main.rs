@@ -192,15 +192,15 @@ fn plan_command(
     seed: Option<u64>,
     algorithm: &str,
 ) -> ExitCode {
-    use planner::pipeline::{self, PlanOptions, Progress};
-    let scene = match planner::scene::Scene::load(scene_path) {
+    use planner::{PlanOptions, Progress};
+    let scene = match planner::Scene::load(scene_path) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("host-planner plan: {e}");
             return ExitCode::FAILURE;
         }
     };
-    let Some(algorithm) = pipeline::parse_algorithm(algorithm) else {
+    let Some(algorithm) = planner::parse_algorithm(algorithm) else {
         eprintln!(
             "host-planner plan: unknown algorithm {algorithm:?} (accelerated-sa, plain-sa, greedy)"
         );
@@ -225,7 +225,7 @@ fn plan_command(
         );
         bar
     });
-    let result = pipeline::plan_scene(&scene, &options, &mut |p| {
+    let result = planner::plan_scene(&scene, &options, &mut |p| {
         if let Some(bar) = &bar {
             match p {
                 Progress::Global { subgoals, .. } => bar.set_length(subgoals as u64),
@@ -246,7 +246,7 @@ fn plan_command(
             return ExitCode::FAILURE;
         }
     };
-    if let Err(e) = pipeline::write_outputs(&out, &output) {
+    if let Err(e) = planner::write_outputs(&out, &output) {
         eprintln!("host-planner plan: cannot write {}: {e}", output.display());
         return ExitCode::FAILURE;
     }
@@ -404,7 +404,7 @@ fn main() -> ExitCode {
             algorithm,
         } => plan_command(&scene, output, seed, &algorithm),
         Command::Report { plan, output } => {
-            match planner::report::report_plan_file(&plan, output.as_deref()) {
+            match planner::report_plan_file(&plan, output.as_deref()) {
                 Ok(files) => {
                     println!("{files:#?}");
                     ExitCode::SUCCESS
@@ -417,8 +417,7 @@ fn main() -> ExitCode {
         }
         Command::Bench { seeds, json } => {
             let seeds: Vec<u64> = (1..=seeds.max(1)).collect();
-            let report =
-                planner::suite::run_suite(&seeds, &planner::suite::SuiteOptions::default());
+            let report = planner::run_suite(&seeds, &planner::SuiteOptions::default());
             println!("{report}");
             if let Some(path) = json {
                 let text = match serde_json::to_string_pretty(&report) {

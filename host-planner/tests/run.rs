@@ -9,8 +9,8 @@ use std::sync::OnceLock;
 use host_planner::run::{
     self, Injection, Outcome, RunEvent, RunFault, RunOptions, RunReport, SAFE_DEADLINE_US,
 };
-use planner::pipeline::{PlanOptions, plan_scene};
-use planner::scene::Scene;
+use planner::Scene;
+use planner::{PlanOptions, plan_scene};
 use protocol::NodeId;
 use protocol::plan::Plan;
 use virtual_can::FaultConfig;

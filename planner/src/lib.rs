@@ -27,5 +27,12 @@ pub mod report;
 pub mod scene;
 pub mod suite;
 
-pub use pipeline::{Diagnostics, PlanError, PlanOptions, PlanOutput, Progress, plan_scene};
-pub use scene::Scene;
+// The API the command line and the tests outside this crate use.
+pub use local::Algorithm;
+pub use pipeline::{
+    Diagnostics, PlanError, PlanOptions, PlanOutput, Progress, parse_algorithm, plan_scene,
+    write_outputs,
+};
+pub use report::{ReportError, ReportFiles, report_plan_file};
+pub use scene::{Scene, SceneError};
+pub use suite::{SuiteOptions, SuiteReport, run_suite};
