@@ -11,7 +11,7 @@
 //!    host verifies the stored bytes.
 //! 3. Report frames, bytes, efficiency and bus time at 1 Mbit/s from the frames that
 //!    really crossed the bus.
-//! 4. Execute the plan on the simulated system ([`crate::run::run_in_process`]: the
+//! 4. Execute the plan on the simulated system ([`host_ops::run::run_in_process`]: the
 //!    ARC and tendon applications on simulated plants, the same faulty bus) and print
 //!    the run report: tracking errors, tensions, bus load.
 //!
@@ -29,7 +29,7 @@ use protocol::plan::{Plan, PlanError, PlanStep, Pose};
 use protocol::{FrameId, MessageClass};
 use virtual_can::{BusStats, FaultConfig, VirtualBus};
 
-use crate::sim::SimBoard;
+use system_sim::SimBoard;
 
 /// Knobs of the demo run.
 #[derive(Clone, Copy, Debug)]
@@ -73,7 +73,7 @@ pub enum DemoError {
     Link(#[from] LinkError),
     /// Reading a board's upload counter or sealing the plan failed.
     #[error(transparent)]
-    Seal(#[from] crate::upload::UploadError),
+    Seal(#[from] host_ops::upload::UploadError),
     /// A board stored something else than what was sent.
     #[error("board {node}: stored plan differs from the uploaded one ({detail})")]
     Mismatch {
@@ -84,7 +84,7 @@ pub enum DemoError {
     },
     /// Executing the plan on the simulated system failed to start.
     #[error("executing the plan failed: {0}")]
-    Run(#[from] crate::run::RunError),
+    Run(#[from] host_ops::run::RunError),
     /// Bad option.
     #[error("invalid option: {0}")]
     Option(String),
@@ -169,7 +169,7 @@ pub struct DemoReport {
     /// Data bytes the chunks of all boards' uploads take without any fault.
     pub fault_free_data_bytes: u64,
     /// The planned plan executed on the simulated system (not for synthetic plans).
-    pub execution: Option<crate::run::RunReport>,
+    pub execution: Option<host_ops::run::RunReport>,
 }
 
 impl DemoReport {
@@ -292,12 +292,12 @@ pub fn run(
     if options.synthetic_steps.is_none() {
         // 4. Execute it: the firmware applications on the simulated robot, the same
         //    faulty bus (`host-planner run` without `--iface`).
-        let inject = crate::run::Injection {
+        let inject = host_ops::run::Injection {
             bus: FaultConfig::uniform(options.seed, options.fault_rate),
-            ..crate::run::Injection::default()
+            ..host_ops::run::Injection::default()
         };
-        let mut on_event = |e: &crate::run::RunEvent| {
-            if let crate::run::RunEvent::Progress { t_s, duration_s } = e {
+        let mut on_event = |e: &host_ops::run::RunEvent| {
+            if let host_ops::run::RunEvent::Progress { t_s, duration_s } = e {
                 progress(
                     "executing (plan ms)",
                     (t_s * 1e3) as usize,
@@ -305,10 +305,10 @@ pub fn run(
                 );
             }
         };
-        let run = crate::run::run_in_process(
+        let run = host_ops::run::run_in_process(
             &plan,
-            &crate::upload::dev_signing_key(),
-            &crate::run::RunOptions::default(),
+            &host_ops::upload::dev_signing_key(),
+            &host_ops::run::RunOptions::default(),
             &inject,
             &mut on_event,
         )?;
@@ -330,7 +330,7 @@ pub fn upload_plan(
         .iter()
         .map(|b| plan.split(b.part()))
         .collect::<Result<Vec<_>, _>>()?;
-    let key = crate::upload::dev_signing_key();
+    let key = host_ops::upload::dev_signing_key();
     let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
     bus.record();
     let mut host = HostLink::new(bus.attach());
@@ -361,8 +361,8 @@ pub fn upload_plan(
                 b.poll(now);
             }
         };
-        let counter = crate::upload::next_counter(&mut host, node, &mut clock, &mut idle)?;
-        let sealed = crate::upload::seal_for(&key, node, counter, part)?;
+        let counter = host_ops::upload::next_counter(&mut host, node, &mut clock, &mut idle)?;
+        let sealed = host_ops::upload::seal_for(&key, node, counter, part)?;
         let upload = Upload {
             node,
             target: BulkTarget::Plan,

@@ -1,15 +1,9 @@
-//! # host-planner: the host side of the hand/arm system
+//! # host-planner: the command line of the hand/arm system
 //!
-//! The bus tools ([`upload`], [`trace`], [`flash`], [`run`]), the end-to-end demo
-//! ([`demo`]) with simulated boards ([`sim`]), and the JSON-lines interfaces
-//! ([`kin`], [`mechanics_cli`]). The planner itself is the `planner` crate. See
-//! ARCHITECTURE.md.
+//! The end-to-end demo ([`demo`]) and the JSON-lines interfaces ([`kin`],
+//! [`mechanics_cli`]). The planner is the `planner` crate, the operations on a
+//! running system `host-ops`, the simulated boards `system-sim`. See ARCHITECTURE.md.
 
 pub mod demo;
-pub mod flash;
 pub mod kin;
 pub mod mechanics_cli;
-pub mod run;
-pub mod sim;
-pub mod trace;
-pub mod upload;

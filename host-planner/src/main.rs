@@ -4,9 +4,9 @@ use std::io::{self, IsTerminal};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use host_ops::{flash, trace, upload};
 use host_planner::demo::{self, DemoOptions};
 use host_planner::kin::{self, KinModel};
-use host_planner::{flash, trace, upload};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser, Debug)]
@@ -495,7 +495,7 @@ fn main() -> ExitCode {
                 let multi = indicatif::MultiProgress::new();
                 let bars: Vec<(protocol::NodeId, ProgressBar)> = parts
                     .iter()
-                    .map(|(node, bytes)| {
+                    .map(|upload::Part { node, bytes }| {
                         let name = topology::board(*node).map_or("board", |b| b.name);
                         // Drawn only once it is in `multi`, with its name and length.
                         let bar = ProgressBar::hidden()
@@ -708,7 +708,7 @@ fn run_command(
         host_stall,
         fault_rate,
     } = faults;
-    use host_planner::run;
+    use host_ops::run;
     let fail = |msg: String| {
         eprintln!("host-planner run: {msg}");
         ExitCode::FAILURE

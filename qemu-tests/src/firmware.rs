@@ -4,7 +4,7 @@
 //! body: the image's ELF executable with its section headers dropped and the file
 //! cut after the last byte a `PT_LOAD` segment needs (the symbol tables go, the boot
 //! stage reads only the program headers and segments). The host seals it per board
-//! (`protocol::auth`, target `Firmware`) when it uploads it (`host_planner::flash`).
+//! (`protocol::auth`, target `Firmware`) when it uploads it (`host_ops::flash`).
 //!
 //! The board's flash is a 1 MiB file mapped into QEMU as ivshmem memory
 //! ([`FLASH_SIZE`]); it has the geometry of `bootloader::sim::FileFlash` (4 KiB

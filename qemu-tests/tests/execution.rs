@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
-use host_planner::run::planned_tip_m;
+use host_ops::run::planned_tip_m;
 use protocol::messages::{
     BulkTarget, DriveState, ExecCommand, ExecState, NackReason, NmtCommand, NodeState, Telemetry,
 };
@@ -116,7 +116,7 @@ impl SyncedHost {
     /// and the board's next upload counter.
     fn try_upload(&mut self, node: NodeId, content: &[u8]) -> Result<(), host_link::LinkError> {
         let counter =
-            host_planner::upload::next_counter(&mut self.host, node, &mut self.clock, &mut nap)
+            host_ops::upload::next_counter(&mut self.host, node, &mut self.clock, &mut nap)
                 .expect("upload counter");
         let content = qemu_tests::plans::sealed(node, counter, content);
         let upload = Upload {

@@ -1,7 +1,7 @@
 //! Flashing scenarios: the `boot-stage` image on a board with a file-backed flash
 //! (ivshmem over `memory-backend-file`, reset for real), provisioned with the
 //! factory image `flash-node` 0.1.0 in slot A, updated over SocketCAN by
-//! `host_planner::flash` (the same code as `host-planner flash --iface`): a new image
+//! `host_ops::flash` (the same code as `host-planner flash --iface`): a new image
 //! flashed and booted, corrupted and wrongly signed images refused with the flash
 //! unchanged, an image that never confirms rolled back after its trial deadline, and
 //! a blank board whose boot stage takes its first image over CAN.
@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use bootloader::{RECORD_LEN, Slot};
 use host_link::{HostLink, SystemClock};
-use host_planner::flash::{FlashError, FlashJob, SealedImage, flash_sealed_to, flash_to};
+use host_ops::flash::{FlashError, FlashJob, SealedImage, flash_sealed_to, flash_to};
 use protocol::auth::{SigningKey, seal};
 use protocol::messages::{BulkTarget, NackReason, ParamId, ParamRequest, ParamValue};
 use protocol::{Message, MessageClass, NodeId};
@@ -163,7 +163,7 @@ impl Bench {
         &mut self,
         image: &[u8],
         health_window_us: u64,
-    ) -> Result<host_planner::flash::FlashReport, FlashError> {
+    ) -> Result<host_ops::flash::FlashReport, FlashError> {
         let key = SigningKey::dev();
         let job = FlashJob {
             node: node(),

@@ -570,7 +570,7 @@ fn plan_uploads_verified_and_bad_ones_rejected() {
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn host_planner_upload_and_monitor_on_three_boards() {
-    use host_planner::upload;
+    use host_ops::upload;
     let mut r = rig(&NodeSpec::system(), "node-cli");
     for n in topology::nodes() {
         r.wait("boot message", BOOT_TIMEOUT_US, |m| {
@@ -579,7 +579,7 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     }
     // The `monitor` command's engine decodes live traffic: heartbeats of all three.
     let mut out = Vec::new();
-    host_planner::trace::monitor(VCAN, Some(12), Some(Duration::from_secs(5)), &mut out)
+    host_ops::trace::monitor(VCAN, Some(12), Some(Duration::from_secs(5)), &mut out)
         .expect("monitor");
     let text = String::from_utf8(out).expect("utf-8");
     println!("{text}");
@@ -594,7 +594,14 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     })
     .expect("upload");
     assert_eq!(results.len(), 3);
-    for ((n, result), (part_node, part)) in r.cluster.nodes.iter_mut().zip(&results).zip(&parts) {
+    for (
+        (n, result),
+        upload::Part {
+            node: part_node,
+            bytes: part,
+        },
+    ) in r.cluster.nodes.iter_mut().zip(&results).zip(&parts)
+    {
         assert_eq!((result.node, result.counter), (part_node.raw(), 1));
         assert_eq!(progress[&result.node], (result.bytes, result.bytes));
         let content = sealed(node(result.node), result.counter, part);

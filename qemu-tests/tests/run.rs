@@ -10,7 +10,7 @@
 
 use std::time::Duration;
 
-use host_planner::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
+use host_ops::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
 use protocol::plan::{Plan, PlanStep};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::suite::{self, VCAN};
@@ -98,7 +98,7 @@ fn run_or_dump(
     host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> RunReport {
-    let key = host_planner::upload::dev_signing_key();
+    let key = host_ops::upload::dev_signing_key();
     match run::run_socketcan(VCAN, plan, &key, opts, host_faults, on_event) {
         Ok(r) => {
             println!("{}", r.to_markdown());
@@ -187,7 +187,7 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     let cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-demo")
         .expect("start the boards");
     let t = std::time::Instant::now();
-    let key = host_planner::upload::dev_signing_key();
+    let key = host_ops::upload::dev_signing_key();
     let report = run_or_dump(&cluster, &plan, &opts(), FaultConfig::NONE, &mut show);
     println!("run took {:.1} s", t.elapsed().as_secs_f64());
     if report.outcome != Outcome::Completed {

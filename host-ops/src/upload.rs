@@ -28,11 +28,17 @@ use protocol::messages::{BulkTarget, NackReason, ParamId, ParamRequest, ParamVal
 use protocol::plan::{Plan, PlanError};
 use protocol::{Message, MessageClass, NodeId};
 
-use crate::sim::SimBoard;
+use system_sim::SimBoard;
 use topology::BOARDS;
 
 /// One board's upload: its node id and its part of the plan, encoded.
-pub type Part = (NodeId, Vec<u8>);
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Part {
+    /// The board.
+    pub node: NodeId,
+    /// Its part of the plan, encoded (before sealing).
+    pub bytes: Vec<u8>,
+}
 
 /// Chunk size of plan uploads, bytes.
 pub const CHUNK_LEN: usize = 1024;
@@ -260,7 +266,7 @@ pub fn split_plan(plan: &Plan) -> Result<Vec<Part>, UploadError> {
         .map(|b| (b.node, b.part()))
         .map(|(node, part)| {
             plan.split(part)
-                .map(|bytes| (node, bytes))
+                .map(|bytes| Part { node, bytes })
                 .map_err(|source| UploadError::Split {
                     node: node.raw(),
                     source,
@@ -296,8 +302,7 @@ pub fn upload_to_with_key<C: embedded_can::nb::Can>(
     mut progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     let mut results = Vec::new();
-    for (node, bytes) in parts {
-        let node = *node;
+    for &Part { node, ref bytes } in parts {
         let link = |source| UploadError::Link {
             node: node.raw(),
             source,
@@ -387,7 +392,7 @@ pub fn upload_socketcan(
 
 /// Upload `parts` to the roster's simulated boards on the in-process bus (no faults),
 /// sealed with `key`; the boards accept the development key and only their own part
-/// ([`crate::sim::SimBoard::for_board`]).
+/// ([`system_sim::SimBoard::for_board`]).
 pub fn upload_in_process(
     parts: &[Part],
     key: &SigningKey,
@@ -397,7 +402,7 @@ pub fn upload_in_process(
     let mut host = HostLink::new(bus.attach());
     let capacity = parts
         .iter()
-        .map(|(_, b)| b.len())
+        .map(|p| p.bytes.len())
         .max()
         .unwrap_or(0)
         .max(1024);
@@ -421,13 +426,37 @@ pub fn upload_in_process(
 mod tests {
     use super::*;
 
+    // FIXTURE-TODO: test-fixtures
+    fn demo_plan(steps: usize) -> Plan {
+        use protocol::plan::{PlanStep, Pose};
+        let n = steps.max(2);
+        Plan::new(
+            (0..n)
+                .map(|i| {
+                    let u = i as f32 / (n - 1) as f32;
+                    PlanStep {
+                        t_s: i as f32 * 0.01,
+                        object_pose_world: Pose::IDENTITY,
+                        sliding_finger: (i * 3 / n) as u8,
+                        fingertip_palm_m: [[0.03, 0.0, 0.09]; 3],
+                        finger_joints_rad: [[0.2 * u, 0.6, 0.4]; 3],
+                        arm_joints_rad: [0.1 * u, -0.6, 0.9, 0.0, 0.8, u],
+                    }
+                })
+                .collect(),
+        )
+    }
+
     #[test]
     fn in_process_upload_gives_each_board_its_part_and_verifies_it() {
-        let plan = crate::demo::demo_plan(100);
+        let plan = demo_plan(100);
         let parts = split_plan(&plan).unwrap();
         // From the roster: joints 1-4, joints 5-6, the hand (100 steps of 21, 13 and
         // 77 bytes after 17, 17 and 15 header bytes).
-        let lens: Vec<(u8, usize)> = parts.iter().map(|(n, b)| (n.raw(), b.len())).collect();
+        let lens: Vec<(u8, usize)> = parts
+            .iter()
+            .map(|p| (p.node.raw(), p.bytes.len()))
+            .collect();
         assert_eq!(lens, [(0x11, 2117), (0x12, 1317), (0x20, 7715)]);
         let mut seen = std::collections::BTreeMap::new();
         let results = upload_in_process(&parts, &dev_signing_key(), |n, done, total| {
@@ -435,7 +464,7 @@ mod tests {
         })
         .unwrap();
         assert_eq!(results.len(), 3);
-        for ((node, bytes), r) in parts.iter().zip(&results) {
+        for (Part { node, bytes }, r) in parts.iter().zip(&results) {
             let sealed_len = bytes.len() + protocol::auth::TRAILER_LEN;
             assert_eq!((r.node, r.bytes, r.counter), (node.raw(), sealed_len, 1));
             // The last progress report of each board is its complete upload.
@@ -445,10 +474,10 @@ mod tests {
 
     #[test]
     fn a_board_given_another_boards_part_refuses_it_and_the_upload_aborts() {
-        let plan = crate::demo::demo_plan(20);
+        let plan = demo_plan(20);
         let mut parts = split_plan(&plan).unwrap();
         // Board 2's part to board 1, whole plan to the hand.
-        parts[0].1 = parts[1].1.clone();
+        parts[0].bytes = parts[1].bytes.clone();
         let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
         assert!(
             matches!(
@@ -464,7 +493,7 @@ mod tests {
             "{e}"
         );
         let mut parts = split_plan(&plan).unwrap();
-        parts[2].1 = plan.encode().unwrap();
+        parts[2].bytes = plan.encode().unwrap();
         let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
         assert!(
             e.to_string().contains("0x20") && e.to_string().contains("WrongContent"),
@@ -495,8 +524,8 @@ mod tests {
         let mine = SigningKey::from_seed([0x5a; 32]).unwrap();
         let (mut host, mut boards) = two_boards(mine.public_key());
         let n1 = NodeId::new(0x11).unwrap();
-        let first = crate::demo::demo_plan(20).encode().unwrap();
-        let second = crate::demo::demo_plan(30).encode().unwrap();
+        let first = demo_plan(20).encode().unwrap();
+        let second = demo_plan(30).encode().unwrap();
         let mut clock = SimClock {
             now_us: 0,
             step_us: 20,
@@ -505,7 +534,10 @@ mod tests {
         for (round, plan) in [&first, &second, &first].into_iter().enumerate() {
             let r = upload_to_with_key(
                 &mut host,
-                &[(n1, plan.clone())],
+                &[Part {
+                    node: n1,
+                    bytes: plan.clone(),
+                }],
                 &mine,
                 &mut clock,
                 &mut idle,
@@ -517,7 +549,10 @@ mod tests {
         // The development key (upload_to) is refused by this board: nothing changes.
         let e = upload_to(
             &mut host,
-            &[(n1, second.clone())],
+            &[Part {
+                node: n1,
+                bytes: second.clone(),
+            }],
             &mut clock,
             &mut idle,
             |_, _, _| {},
@@ -547,7 +582,7 @@ mod tests {
         // board holds exactly it.
         let (mut host, mut boards) = two_boards(protocol::auth::DEV_PUBLIC_KEY);
         let node = NodeId::new(0x12).unwrap();
-        let plan = crate::demo::demo_plan(10).encode().unwrap();
+        let plan = demo_plan(10).encode().unwrap();
         let sealed = seal_for(&dev_signing_key(), node, 1, &plan).unwrap();
         let mut clock = SimClock {
             now_us: 0,
@@ -574,7 +609,10 @@ mod tests {
         // A fresh upload_to reads the counter and seals with 2.
         let r = upload_to(
             &mut host,
-            &[(node, plan.clone())],
+            &[Part {
+                node,
+                bytes: plan.clone(),
+            }],
             &mut clock,
             &mut idle,
             |_, _, _| {},

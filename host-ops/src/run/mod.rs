@@ -23,7 +23,7 @@
 //! whose clocks run N times slower, as the emulated ones in the QEMU tests) the host
 //! stretches its own waits by N.
 //!
-//! [`run_in_process`] drives the simulated system ([`crate::sim::SystemSim`]) on the
+//! [`run_in_process`] drives the simulated system ([`system_sim::SystemSim`]) on the
 //! in-process bus, with fault injection ([`Injection`]); [`run_socketcan`] a real bus.
 
 mod report;
@@ -40,7 +40,9 @@ use protocol::messages::{
 use protocol::plan::{Plan, PlanStep};
 use protocol::{Message, MessageClass, NodeId, Sync};
 use serde::Serialize;
-use virtual_can::{FaultConfig, FaultyCan, VirtualBus};
+pub use system_sim::Injection;
+use system_sim::SimWorld;
+use virtual_can::{FaultConfig, FaultyCan};
 
 pub use report::{BoardRun, PathSample, RunReport, Tracking, planned_tip_m, write_report};
 
@@ -239,7 +241,7 @@ pub enum RunError {
     Upload(#[from] UploadError),
     /// The simulated system could not be built.
     #[error(transparent)]
-    Sim(#[from] crate::sim::SimError),
+    Sim(#[from] system_sim::SimError),
     /// The bus refused a frame.
     #[error("sending on the bus failed: {0}")]
     Link(#[from] host_link::LinkError),
@@ -918,31 +920,9 @@ pub fn resume_plan(plan: &Plan, at_s: f64) -> Result<Plan, RunError> {
     Ok(Plan::new(std::iter::once(now).chain(later).collect()))
 }
 
-/// Faults injected into an in-process run.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Injection {
-    /// Cut the power of board `node` at plan time `t_s`.
-    pub kill: Option<(NodeId, f64)>,
-    /// The host stalls at plan time `.0` for `.1` seconds: it sends and reads nothing
-    /// while the boards run on (heartbeat loss on the boards' side).
-    pub host_stall: Option<(f64, f64)>,
-    /// Bus faults (drops, duplicates, reordering, bit flips, with their seed) from the
-    /// start, upload included.
-    pub bus: FaultConfig,
-}
-
-impl Default for Injection {
-    fn default() -> Self {
-        Injection {
-            kill: None,
-            host_stall: None,
-            bus: FaultConfig::NONE,
-        }
-    }
-}
-
-/// Run `plan` on the simulated system ([`crate::sim::SystemSim`]) on the in-process
-/// bus, with `inject`ed faults. Simulated time advances [`SIM_STEP_US`] per host step.
+/// Run `plan` on the simulated system ([`system_sim::SystemSim`]) on the in-process
+/// bus, with `inject`ed faults. Simulated time advances [`system_sim::SIM_STEP_US`]
+/// per host step.
 pub fn run_in_process(
     plan: &Plan,
     key: &SigningKey,
@@ -953,14 +933,12 @@ pub fn run_in_process(
     InProcessSystem::new(plan)?.run(plan, key, opts, inject, on_event)
 }
 
-/// The in-process system of [`run_in_process`], kept between runs: a stopped run can be
-/// followed by another from where the boards stopped (their faults still latched).
+/// The in-process system of [`run_in_process`] and the host's port on its bus, kept
+/// between runs: a stopped run can be followed by another from where the boards
+/// stopped (their faults still latched).
 pub struct InProcessSystem {
-    bus: VirtualBus,
+    world: SimWorld,
     host: HostLink<virtual_can::VirtualCan>,
-    sim: crate::sim::SystemSim,
-    /// Simulated time, us, shared by host and boards.
-    time_us: Cell<u64>,
 }
 
 impl InProcessSystem {
@@ -968,20 +946,14 @@ impl InProcessSystem {
     pub fn new(plan: &Plan) -> Result<Self, RunError> {
         let largest = crate::upload::split_plan(plan)?
             .iter()
-            .map(|(_, b)| b.len())
+            .map(|p| p.bytes.len())
             .max()
             .unwrap_or(0);
-        let bus = VirtualBus::default();
-        let host = HostLink::new(bus.attach());
         // Room for the largest part and its signature trailer.
         let capacity = (largest + protocol::auth::TRAILER_LEN).max(1024);
-        let sim = crate::sim::SystemSim::new(&bus, plan, capacity)?;
-        Ok(InProcessSystem {
-            bus,
-            host,
-            sim,
-            time_us: Cell::new(0),
-        })
+        let world = SimWorld::new(plan, capacity)?;
+        let host = HostLink::new(world.attach());
+        Ok(InProcessSystem { world, host })
     }
 
     /// Run `plan` with `inject`ed faults (the bus faults for this run only).
@@ -993,38 +965,8 @@ impl InProcessSystem {
         inject: &Injection,
         on_event: &mut dyn FnMut(&RunEvent),
     ) -> Result<RunReport, RunError> {
-        self.bus.set_faults(inject.bus);
-        let time_us = &self.time_us;
-        let sim = &mut self.sim;
-        let mut clock = SharedClock {
-            now_us: time_us,
-            step_us: SIM_STEP_US,
-        };
+        self.world.set_faults(inject.bus);
         let started = Cell::new(None::<u64>);
-        let mut stall = inject.host_stall;
-        let kill = inject.kill;
-        let mut idle = |now: u64| {
-            let plan_us = |t_s: f64| started.get().map(|t0| t0 + (t_s * 1e6) as u64);
-            if let Some((node, t_s)) = kill
-                && plan_us(t_s).is_some_and(|t| now >= t)
-            {
-                sim.kill(node);
-            }
-            sim.poll(now);
-            if let Some((at_s, for_s)) = stall
-                && plan_us(at_s).is_some_and(|t| now >= t)
-            {
-                // The boards run on while the host is away; its clock jumps.
-                stall = None;
-                let end = now + (for_s * 1e6) as u64;
-                let mut t = now;
-                while t < end {
-                    t += SIM_STEP_US;
-                    sim.poll(t);
-                }
-                time_us.set(end);
-            }
-        };
         let mut events = |e: &RunEvent| {
             if let RunEvent::Started { at_us } = e {
                 started.set(Some(*at_us));
@@ -1036,33 +978,20 @@ impl InProcessSystem {
             max_clock_offset_us: 0,
             ..*opts
         };
-        let report = execute(
-            &mut self.host,
-            &mut clock,
-            &mut idle,
-            plan,
-            key,
-            &opts,
-            &mut events,
-        );
-        self.bus.set_faults(FaultConfig::NONE);
+        let report = {
+            let (mut clock, mut idle) = self.world.run_parts(inject, &started);
+            execute(
+                &mut self.host,
+                &mut clock,
+                &mut idle,
+                plan,
+                key,
+                &opts,
+                &mut events,
+            )
+        };
+        self.world.set_faults(FaultConfig::NONE);
         report
-    }
-}
-
-/// Simulated time per host step of an in-process run, us.
-const SIM_STEP_US: u64 = 20;
-
-/// A simulated clock that fault injection can move forward (a host stall).
-struct SharedClock<'a> {
-    now_us: &'a Cell<u64>,
-    step_us: u64,
-}
-
-impl Clock for SharedClock<'_> {
-    fn now_us(&mut self) -> u64 {
-        self.now_us.set(self.now_us.get() + self.step_us);
-        self.now_us.get()
     }
 }
 
@@ -1112,7 +1041,7 @@ mod tests {
 
     #[test]
     fn only_an_abort_after_this_runs_arming_stops_the_run() {
-        let bus = VirtualBus::default();
+        let bus = virtual_can::VirtualBus::default();
         let mut host = HostLink::new(bus.attach());
         let mut clock = SystemClock::default();
         let mut idle = |_: u64| {};

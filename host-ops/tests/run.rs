@@ -6,11 +6,9 @@
 
 use std::sync::OnceLock;
 
-use host_planner::run::{
+use host_ops::run::{
     self, Injection, Outcome, RunEvent, RunFault, RunOptions, RunReport, SAFE_DEADLINE_US,
 };
-use planner::Scene;
-use planner::{PlanOptions, plan_scene};
 use protocol::NodeId;
 use protocol::plan::Plan;
 use virtual_can::FaultConfig;
@@ -24,18 +22,18 @@ const TIP_BOUND_M: f64 = 0.5e-3;
 /// motion's velocity (see `run::resume_plan`).
 const RESUME_JOINT_BOUND_RAD: f64 = 5e-3;
 
+/// The demo scene's plan as the planner makes it (planner/tests/golden_plan.rs holds
+/// the recorded file to what planning the scene gives).
 fn demo_plan() -> &'static Plan {
     static PLAN: OnceLock<Plan> = OnceLock::new();
     PLAN.get_or_init(|| {
-        plan_scene(&Scene::demo(), &PlanOptions::default(), &mut |_| {})
-            .expect("the demo scene plans")
-            .plan
+        Plan::decode(include_bytes!("../../examples/plans/sphere-rotate.plan")).expect("a plan")
     })
 }
 
 fn run_with(opts: &RunOptions, inject: &Injection) -> (RunReport, Vec<RunEvent>) {
     let mut events = Vec::new();
-    let key = host_planner::upload::dev_signing_key();
+    let key = host_ops::upload::dev_signing_key();
     let report = run::run_in_process(demo_plan(), &key, opts, inject, &mut |e| {
         events.push(e.clone())
     })
@@ -187,7 +185,7 @@ fn an_operator_stop_puts_every_board_in_its_safe_state_at_once() {
 #[test]
 fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_the_end() {
     let plan = demo_plan();
-    let key = host_planner::upload::dev_signing_key();
+    let key = host_ops::upload::dev_signing_key();
     let mut system = run::InProcessSystem::new(plan).expect("system");
     let stop = RunOptions {
         operator_stop_at_s: Some(0.7),
@@ -259,7 +257,7 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
 #[test]
 fn a_completed_run_is_followed_by_the_way_back_on_the_same_boards() {
     let plan = demo_plan();
-    let key = host_planner::upload::dev_signing_key();
+    let key = host_ops::upload::dev_signing_key();
     let mut system = run::InProcessSystem::new(plan).expect("system");
     let opts = RunOptions::default();
     let r = system
@@ -366,7 +364,7 @@ fn a_lossy_bus_still_uploads_verified_plans_and_runs_them() {
 fn bad_options_are_refused_before_anything_starts() {
     let err = run::run_in_process(
         demo_plan(),
-        &host_planner::upload::dev_signing_key(),
+        &host_ops::upload::dev_signing_key(),
         &RunOptions {
             time_scale: 0,
             ..RunOptions::default()
@@ -390,7 +388,7 @@ fn a_missing_board_is_named_before_anything_is_sent() {
     };
     // Only the tendon controller is on this bus, and it never answers: its node is
     // polled once (boot message and heartbeat) and then left alone.
-    let mut hand = host_planner::sim::SimBoard::new(
+    let mut hand = system_sim::SimBoard::new(
         NodeId::new(0x20).unwrap(),
         protocol::messages::NodeKind::TendonHand,
         4096,
@@ -403,7 +401,7 @@ fn a_missing_board_is_named_before_anything_is_sent() {
         &mut clock,
         &mut |_| {},
         &plan,
-        &host_planner::upload::dev_signing_key(),
+        &host_ops::upload::dev_signing_key(),
         &RunOptions::default(),
         &mut |_| {},
     )

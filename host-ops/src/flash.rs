@@ -18,24 +18,16 @@
 //! (reopened from its file at every reset, like a QEMU restart), provisioned with a
 //! factory image 0.1.0.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use bootloader::sim::{FileFlash, SIM_ERASE_SIZE};
-use bootloader::{
-    BootDecision, BootMode, Config, FirmwareReceiver, IMAGE_INFO_LEN, ImageInfo, SlotManager,
-    TrialDeadline,
-};
-use embedded_storage::nor_flash::ReadNorFlash;
+use bootloader::{IMAGE_INFO_LEN, ImageInfo};
 use host_link::{Clock, HostLink, LinkError, SimClock, SystemClock, Upload};
-use node_shell::{Application, Layer, Node, NodeConfig, ShellOnly};
-use protocol::auth::{PublicKey, SealError, SigningKey};
+use protocol::auth::{SealError, SigningKey};
 use protocol::bulk::BulkError;
-use protocol::messages::{
-    BulkResponse, BulkStage, BulkTarget, NackReason, NodeKind, NodeState, ParamError, ParamId,
-    ParamValue,
-};
+use protocol::messages::{BulkResponse, BulkStage, BulkTarget, NackReason, ParamId};
 use protocol::{BulkRequest, Message, MessageClass, NodeId};
-use virtual_can::{VirtualCan, VirtualFrame};
+use system_sim::SimFlashNode;
+use virtual_can::VirtualCan;
 
 use crate::upload::read_u32_param;
 
@@ -47,15 +39,9 @@ pub const BOOT_TIMEOUT_US: u64 = 5_000_000;
 /// Default health window after the new image booted, microseconds: longer than the
 /// boards' trial deadline ([`SIM_TRIAL_DEADLINE_US`] for the simulated one).
 pub const HEALTH_WINDOW_US: u64 = 3_000_000;
-/// The simulated board's health deadline for a trial image, microseconds.
-pub const SIM_TRIAL_DEADLINE_US: u64 = 1_000_000;
-/// A healthy simulated image confirms itself after running this long, microseconds.
-pub const SIM_CONFIRM_AFTER_US: u64 = 200_000;
-/// A simulated image whose body starts with this never confirms itself (the
-/// simulated CPU's stand-in for a firmware that hangs or fails its self-test).
-pub const SIM_UNHEALTHY_MARKER: &[u8] = b"sim:unhealthy";
-/// Version of the simulated board's factory image.
-pub const SIM_FACTORY_VERSION: [u8; 3] = [0, 1, 0];
+pub use system_sim::flash_board::{
+    SIM_CONFIRM_AFTER_US, SIM_FACTORY_VERSION, SIM_TRIAL_DEADLINE_US, SIM_UNHEALTHY_MARKER,
+};
 
 /// Errors of a firmware update.
 #[derive(Debug, thiserror::Error)]
@@ -156,9 +142,9 @@ pub enum FlashError {
         /// The version running now.
         now: [u8; 3],
     },
-    /// The simulated board could not be set up.
+    /// The simulated board failed.
     #[error("simulated board: {0}")]
-    Sim(String),
+    Sim(#[from] system_sim::FlashBoardError),
 }
 
 /// What a successful update did.
@@ -430,213 +416,6 @@ pub fn flash_socketcan(
     flash_to(&mut host, job, &mut clock, &mut idle, progress)
 }
 
-/// The application of the simulated bootloader board: the shell alone plus the
-/// firmware receiver.
-struct BootApp {
-    shell: ShellOnly,
-    rx: FirmwareReceiver<FileFlash>,
-}
-
-impl Layer for BootApp {
-    type Inner = ShellOnly;
-    fn inner(&self) -> &ShellOnly {
-        &self.shell
-    }
-    fn inner_mut(&mut self) -> &mut ShellOnly {
-        &mut self.shell
-    }
-    fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
-        match id {
-            ParamId::UploadCounter(BulkTarget::Firmware) => {
-                Ok(ParamValue::U32(self.rx.manager().firmware_counter()))
-            }
-            _ => self.shell.read_param(id),
-        }
-    }
-    fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
-        Some(self.rx.handle(request))
-    }
-}
-
-/// What the simulated board's last reset booted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct SimBoot {
-    /// Version announced (0.0.0 in the bootloader without an image).
-    pub version: [u8; 3],
-    /// How it booted; `None` when no image was valid (bootloader mode).
-    pub mode: Option<BootMode>,
-}
-
-/// A simulated board with a bootloader and a file-backed flash: at every reset
-/// (`Activate`, NMT `Reset`, or the trial deadline) the flash file is opened again
-/// and [`SlotManager::boot_decision`] picks the image; the node then announces
-/// that image's version. A trial image confirms itself after
-/// [`SIM_CONFIRM_AFTER_US`] unless its body starts with [`SIM_UNHEALTHY_MARKER`];
-/// one that has not confirmed by [`SIM_TRIAL_DEADLINE_US`] resets the board.
-/// Each reset leaks the new node's two 256-byte plan slots (the node borrows them
-/// for `'static`): fine for a simulation of a few hundred resets.
-pub struct SimFlashNode {
-    path: PathBuf,
-    sectors: usize,
-    config: NodeConfig,
-    port: VirtualCan,
-    node: Option<Node<'static, BootApp, VirtualFrame>>,
-    trial: Option<(TrialDeadline, u64, bool)>,
-    /// Every boot so far, oldest first.
-    pub boots: Vec<SimBoot>,
-    /// The first error of the simulated hardware (the board halts on it).
-    pub error: Option<String>,
-}
-
-impl SimFlashNode {
-    /// A board `node_id` on `port` whose flash is the file `path` (created with
-    /// room for `image_capacity` bytes per slot when missing). It trusts `key`.
-    pub fn new(
-        node_id: NodeId,
-        port: VirtualCan,
-        path: &Path,
-        image_capacity: usize,
-        key: PublicKey,
-    ) -> Self {
-        let per_slot = (image_capacity + 64).div_ceil(SIM_ERASE_SIZE).max(2);
-        let mut config = NodeConfig::new(node_id, NodeKind::Bootloader).with_upload_key(key);
-        config.version = [0, 0, 0];
-        SimFlashNode {
-            path: path.to_path_buf(),
-            sectors: 2 + 2 * per_slot,
-            config,
-            port,
-            node: None,
-            trial: None,
-            boots: Vec::new(),
-            error: None,
-        }
-    }
-
-    fn manager(&self) -> Result<SlotManager<FileFlash>, String> {
-        let flash = FileFlash::open(&self.path, self.sectors).map_err(|e| e.to_string())?;
-        let key = self
-            .config
-            .upload_key
-            .unwrap_or(protocol::auth::DEV_PUBLIC_KEY);
-        SlotManager::open(
-            flash,
-            Config {
-                key,
-                node: self.config.node_id,
-                max_trial_boots: 1,
-            },
-        )
-        .map_err(|e| e.to_string())
-    }
-
-    /// Install a factory image of `version` (sealed with `key`, counter 1) as the
-    /// confirmed one, as a production line would, and reset.
-    pub fn provision(&mut self, version: [u8; 3], key: &SigningKey) -> Result<(), String> {
-        self.node = None;
-        let image = ImageInfo::build(version, b"factory image");
-        let sealed =
-            protocol::auth::seal(key, BulkTarget::Firmware, self.config.node_id, 1, &image)
-                .map_err(|e| e.to_string())?;
-        let mut m = self.manager()?;
-        let e = |e: bootloader::Error<_>| e.to_string();
-        m.begin_image(sealed.len() as u32).map_err(e)?;
-        m.write_chunk(0, &sealed).map_err(e)?;
-        m.commit_image(protocol::crc::crc32(&sealed)).map_err(e)?;
-        m.boot_decision().map_err(e)?;
-        m.confirm_healthy().map_err(e)
-    }
-
-    /// The boot state in the flash file (for tests).
-    pub fn boot_state(&self) -> Result<bootloader::BootState, String> {
-        Ok(self.manager()?.state())
-    }
-
-    fn reset(&mut self, now_us: u64) -> Result<(), String> {
-        // Drop the node and its flash (closing the file), then boot from the file.
-        self.node = None;
-        self.trial = None;
-        let mut m = self.manager()?;
-        let decision = m.boot_decision().map_err(|e| e.to_string())?;
-        let mut config = self.config;
-        let mut boot = SimBoot {
-            version: [0, 0, 0],
-            mode: None,
-        };
-        if let BootDecision::Boot { slot, header, mode } = decision {
-            config.kind = NodeKind::ArcAxes;
-            config.version = header.version;
-            boot = SimBoot {
-                version: header.version,
-                mode: Some(mode),
-            };
-            if let BootMode::Trial { .. } = mode {
-                let mut body = [0u8; 13];
-                let at = m.layout().content_offset(slot) + IMAGE_INFO_LEN as u32;
-                m.flash_mut()
-                    .read(at, &mut body)
-                    .map_err(|e| format!("{e:?}"))?;
-                let healthy = !body.starts_with(SIM_UNHEALTHY_MARKER);
-                self.trial = Some((
-                    TrialDeadline::new(now_us, SIM_TRIAL_DEADLINE_US),
-                    now_us,
-                    healthy,
-                ));
-            }
-        }
-        self.boots.push(boot);
-        let (a, b) = (
-            Box::leak(vec![0u8; 256].into_boxed_slice()),
-            Box::leak(vec![0u8; 256].into_boxed_slice()),
-        );
-        let app = BootApp {
-            shell: ShellOnly::default(),
-            rx: FirmwareReceiver::new(m),
-        };
-        self.node = Some(Node::new(config, app, a, b));
-        Ok(())
-    }
-
-    /// Run the board once.
-    pub fn poll(&mut self, now_us: u64) {
-        if self.error.is_some() {
-            return;
-        }
-        if let Err(e) = self.step(now_us) {
-            self.error = Some(e);
-        }
-    }
-
-    fn step(&mut self, now_us: u64) -> Result<(), String> {
-        if self.node.is_none() {
-            self.reset(now_us)?;
-        }
-        let Some(node) = self.node.as_mut() else {
-            return Ok(());
-        };
-        node.poll(&mut self.port, now_us);
-        let activate = node.app_mut().rx.take_activation();
-        // NMT Reset: the shell re-initialises; the board resets for real.
-        let nmt_reset = node.state() == NodeState::Initialising;
-        if let Some((deadline, boot_us, healthy)) = self.trial {
-            if healthy && now_us.saturating_sub(boot_us) >= SIM_CONFIRM_AFTER_US {
-                node.app_mut()
-                    .rx
-                    .manager_mut()
-                    .confirm_healthy()
-                    .map_err(|e| e.to_string())?;
-                self.trial = None;
-            } else if deadline.expired(now_us) {
-                return self.reset(now_us);
-            }
-        }
-        if activate || nmt_reset {
-            self.reset(now_us)?;
-        }
-        Ok(())
-    }
-}
-
 /// A host and one simulated bootloader board on an in-process bus, in simulated
 /// time; several updates can run one after the other on the same board.
 pub struct SimBench {
@@ -667,9 +446,7 @@ impl SimBench {
             protocol::auth::DEV_PUBLIC_KEY,
         );
         if fresh {
-            board
-                .provision(SIM_FACTORY_VERSION, &SigningKey::dev())
-                .map_err(FlashError::Sim)?;
+            board.provision(SIM_FACTORY_VERSION, &SigningKey::dev())?;
         }
         Ok(SimBench {
             host,
@@ -696,7 +473,7 @@ impl SimBench {
             health_window_us,
         } = self;
         let job = FlashJob {
-            node: board.config.node_id,
+            node: board.node_id(),
             image,
             key,
             health_window_us: *health_window_us,
@@ -748,6 +525,10 @@ pub fn flash_in_process(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bootloader::BootMode;
+    use bootloader::sim::SIM_ERASE_SIZE;
+    use std::path::PathBuf;
+    use system_sim::SimBoot;
 
     const N: u8 = 0x11;
 
