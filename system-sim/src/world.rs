@@ -63,20 +63,18 @@ pub struct SimWorld {
 
 impl SimWorld {
     /// The boards at rest at `plan`'s first step, with plan slots of `plan_capacity`
-    /// bytes.
-    pub fn new(plan: &Plan, plan_capacity: usize) -> Result<Self, SimError> {
+    /// bytes, and the host's port on their bus (attached before the boards', which
+    /// fixes the bus's delivery order and so makes runs repeatable).
+    pub fn new(plan: &Plan, plan_capacity: usize) -> Result<(Self, VirtualCan), SimError> {
         let bus = VirtualBus::default();
+        let host = bus.attach();
         let sim = SystemSim::new(&bus, plan, plan_capacity)?;
-        Ok(SimWorld {
+        let world = SimWorld {
             bus,
             sim,
             time_us: Cell::new(0),
-        })
-    }
-
-    /// A new port on the bus (the host's).
-    pub fn attach(&self) -> VirtualCan {
-        self.bus.attach()
+        };
+        Ok((world, host))
     }
 
     /// Bus faults from now on.

@@ -951,9 +951,11 @@ impl InProcessSystem {
             .unwrap_or(0);
         // Room for the largest part and its signature trailer.
         let capacity = (largest + protocol::auth::TRAILER_LEN).max(1024);
-        let world = SimWorld::new(plan, capacity)?;
-        let host = HostLink::new(world.attach());
-        Ok(InProcessSystem { world, host })
+        let (world, port) = SimWorld::new(plan, capacity)?;
+        Ok(InProcessSystem {
+            world,
+            host: HostLink::new(port),
+        })
     }
 
     /// Run `plan` with `inject`ed faults (the bus faults for this run only).
