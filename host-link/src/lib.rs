@@ -7,6 +7,17 @@
 //! non-blocking mode) and on the in-memory `virtual-can` bus alike. Time comes from a
 //! [`Clock`]; on a simulated bus the caller's `idle` closure steps the simulated nodes
 //! and advances simulated time, so runs are deterministic.
+//!
+//! On top of it: [`client`] (requests resent until answered, parameter access, NMT
+//! confirmed by heartbeats), [`sync`] (the host's sync schedule) and [`socket`]
+//! (opening SocketCAN).
+
+pub mod client;
+pub mod socket;
+pub mod sync;
+
+pub use client::{Exchange, Polled, Retry};
+pub use sync::SyncSchedule;
 
 use std::collections::{HashMap, VecDeque};
 use std::time::Instant;

@@ -406,13 +406,13 @@ pub fn flash_socketcan(
     job: FlashJob<'_>,
     progress: impl FnMut(usize, usize),
 ) -> Result<FlashReport, FlashError> {
-    let sock = crate::upload::open_socket(iface).map_err(|source| FlashError::Open {
+    let sock = host_link::socket::open(iface).map_err(|source| FlashError::Open {
         iface: iface.to_string(),
         source,
     })?;
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
-    let mut idle = crate::upload::nap;
+    let mut idle = host_link::socket::nap;
     flash_to(&mut host, job, &mut clock, &mut idle, progress)
 }
 

@@ -21,12 +21,13 @@
 
 use std::path::Path;
 
+use host_link::client::{self, Polled, Retry};
 use host_link::{Clock, HostLink, LinkError, SimClock, SystemClock, Upload};
 use protocol::auth::{SealError, SigningKey};
 use protocol::bulk::BulkError;
-use protocol::messages::{BulkTarget, NackReason, ParamId, ParamRequest, ParamValue};
+use protocol::messages::{BulkTarget, NackReason, ParamId};
 use protocol::plan::{Plan, PlanError};
-use protocol::{Message, MessageClass, NodeId};
+use protocol::{Message, NodeId};
 
 use system_sim::SimBoard;
 use topology::BOARDS;
@@ -47,9 +48,12 @@ pub const CHUNK_LEN: usize = 1024;
 /// for production** (see [`protocol::auth::DEV_SIGNING_SEED`]).
 pub const DEV_SIGNING_KEY: [u8; 32] = protocol::auth::DEV_SIGNING_SEED;
 
-/// Parameter reads are resent this many times when no answer comes (reads are
+/// Parameter reads are resent when no answer comes within a second (reads are
 /// idempotent; a lossy bus may drop the request or the response).
-const PARAM_READ_TRIES: u32 = 3;
+const PARAM_READ: Retry = Retry {
+    tries: 3,
+    timeout_us: 1_000_000,
+};
 
 /// Errors of an upload.
 #[derive(Debug, thiserror::Error)]
@@ -174,7 +178,7 @@ pub fn read_plan(path: &Path) -> Result<(Plan, Vec<u8>), UploadError> {
     Ok((plan, bytes))
 }
 
-/// Read a u32 parameter of `node`, resending the request when no answer comes.
+/// Read the u32 parameter `id` of `node` ([`PARAM_READ`] tries).
 pub(crate) fn read_u32_param<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     node: NodeId,
@@ -182,29 +186,13 @@ pub(crate) fn read_u32_param<C: embedded_can::nb::Can>(
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
 ) -> Result<u32, UploadError> {
-    let link = |source| UploadError::Link {
-        node: node.raw(),
-        source,
-    };
-    for _ in 0..PARAM_READ_TRIES {
-        host.send(node, &Message::ParamRequest(ParamRequest::Read(id)))
-            .map_err(link)?;
-        let answer = host.wait_for(clock, 1_000_000, idle, |m| {
-            m.node == node
-                && m.class == MessageClass::ParamResponse
-                && matches!(m.message(), Ok(Message::ParamResponse(p)) if p.id == id)
-        });
-        match answer.as_ref().map(|r| r.message()) {
-            Some(Ok(Message::ParamResponse(p))) => {
-                return match p.result {
-                    Ok(ParamValue::U32(v)) => Ok(v),
-                    _ => Err(UploadError::NoAnswer { node: node.raw() }),
-                };
-            }
-            _ => continue,
-        }
-    }
-    Err(UploadError::NoAnswer { node: node.raw() })
+    let mut x = Polled { host, clock, idle };
+    client::read_u32(&mut x, node, id, PARAM_READ)
+        .map_err(|source| UploadError::Link {
+            node: node.raw(),
+            source,
+        })?
+        .ok_or(UploadError::NoAnswer { node: node.raw() })
 }
 
 /// Read a signing key file: the 32-byte Ed25519 seed as 64 hex digits (whitespace
@@ -360,19 +348,6 @@ pub fn upload_to_with_key<C: embedded_can::nb::Can>(
     Ok(results)
 }
 
-/// A non-blocking SocketCAN socket on `iface` (for [`HostLink`]).
-pub(crate) fn open_socket(iface: &str) -> std::io::Result<socketcan::CanSocket> {
-    use socketcan::{CanSocket, Socket};
-    let sock = CanSocket::open(iface)?;
-    sock.set_nonblocking(true)?;
-    Ok(sock)
-}
-
-/// The host's idle step on a real bus: a 100 us sleep.
-pub(crate) fn nap(_now_us: u64) {
-    std::thread::sleep(std::time::Duration::from_micros(100));
-}
-
 /// Upload `parts` over a SocketCAN interface, sealed with `key`.
 pub fn upload_socketcan(
     iface: &str,
@@ -380,13 +355,13 @@ pub fn upload_socketcan(
     key: &SigningKey,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
-    let sock = open_socket(iface).map_err(|source| UploadError::Open {
+    let sock = host_link::socket::open(iface).map_err(|source| UploadError::Open {
         iface: iface.to_string(),
         source,
     })?;
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
-    let mut idle = nap;
+    let mut idle = host_link::socket::nap;
     upload_to_with_key(&mut host, parts, key, &mut clock, &mut idle, progress)
 }
 

@@ -10,6 +10,7 @@ use host_ops::run::{
     self, Injection, Outcome, RunEvent, RunFault, RunOptions, RunReport, SAFE_DEADLINE_US,
 };
 use protocol::NodeId;
+use protocol::messages::{ExecState, Faults};
 use protocol::plan::Plan;
 use virtual_can::FaultConfig;
 
@@ -57,7 +58,7 @@ fn assert_every_board_ends_done_without_faults(r: &RunReport) {
         assert!(n >= 3, "{b:?}");
         assert_eq!(
             &b.exec_states[n - 3..],
-            ["Armed", "Running", "Done"],
+            [ExecState::Armed, ExecState::Running, ExecState::Done],
             "{b:?}"
         );
         assert!(b.faults_seen.is_empty(), "{b:?}");
@@ -85,7 +86,11 @@ fn the_demo_plan_runs_to_the_end_in_lockstep_within_the_tracking_bounds() {
     assert_eq!(r.outcome, Outcome::Completed);
     assert!(r.not_at_rest.is_empty(), "{:?}", r.not_at_rest);
     for b in &r.boards {
-        assert_eq!(&b.exec_states[..3], ["Armed", "Running", "Done"], "{b:?}");
+        assert_eq!(
+            &b.exec_states[..3],
+            [ExecState::Armed, ExecState::Running, ExecState::Done],
+            "{b:?}"
+        );
         assert!(b.faults_seen.is_empty(), "{b:?}");
         assert!(b.heartbeats >= 10, "{b:?}");
     }
@@ -155,8 +160,8 @@ fn a_board_killed_mid_run_is_detected_and_the_others_go_safe_in_time() {
                 .is_some_and(|ms| ms <= SAFE_DEADLINE_US as f64 / 1000.0),
             "{b:?}"
         );
-        assert!(b.faults_seen.iter().any(|f| f == "emergency-stop"), "{b:?}");
-        assert_eq!(b.exec_states.last().map(String::as_str), Some("Aborted"));
+        assert!(b.faults_seen.contains(Faults::EMERGENCY_STOP), "{b:?}");
+        assert_eq!(b.exec_states.last(), Some(&ExecState::Aborted));
     }
 }
 
@@ -176,7 +181,7 @@ fn an_operator_stop_puts_every_board_in_its_safe_state_at_once() {
     for b in &r.boards {
         // The stop is handled in the board's next poll and announced at once.
         assert!(b.safe_after_ms.is_some_and(|ms| ms < 1.0), "{b:?}");
-        assert!(b.faults_seen.iter().any(|f| f == "emergency-stop"), "{b:?}");
+        assert!(b.faults_seen.contains(Faults::EMERGENCY_STOP), "{b:?}");
     }
     // The tracking analysis stops at the stop.
     assert!(r.joint_path.last().is_some_and(|p| p.t_s <= 0.5 + 1e-9));
@@ -212,10 +217,10 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
     let run::RunError::LatchedFaults(latched) = &err else {
         panic!("{err}");
     };
-    let nodes: Vec<u8> = latched.iter().map(|(n, _)| *n).collect();
+    let nodes: Vec<u8> = latched.iter().map(|l| l.node).collect();
     assert_eq!(nodes, [0x11, 0x12, 0x20], "{err}");
-    for (_, faults) in latched {
-        assert!(faults.iter().any(|f| f == "emergency-stop"), "{err}");
+    for run::LatchedBoard { faults, .. } in latched {
+        assert!(faults.contains(Faults::EMERGENCY_STOP), "{err}");
     }
     assert!(err.to_string().contains("--clear-faults"), "{err}");
 
@@ -231,7 +236,7 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
         })
         .expect("resumed run");
     assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
-    assert!(events.contains(&RunEvent::Phase("clearing faults")));
+    assert!(events.contains(&RunEvent::Phase(run::Phase::ClearingFaults)));
     // The boards stopped at rest while the plan was moving: the resumed plan asks for
     // that motion's velocity at once, so it starts with a velocity step (the wrist, the
     // fastest joint there, lags 2 mrad at first); on the whole it tracks as usual.
@@ -331,14 +336,14 @@ fn a_stalled_host_is_caught_by_every_boards_watchdog() {
     );
     let (fault, at_s, all_safe) = stopped(&r);
     assert!(
-        matches!(fault, RunFault::NodeFault { faults, .. } if faults.iter().any(|f| f == "heartbeat-loss")),
+        matches!(fault, RunFault::NodeFault { faults, .. } if faults.contains(Faults::HEARTBEAT_LOSS)),
         "{fault:?}"
     );
     // The host notices when it is back: at the end of its stall.
     assert!((at_s - 1.3).abs() < 0.01, "{at_s}");
     assert!(all_safe);
     for b in &r.boards {
-        assert!(b.faults_seen.iter().any(|f| f == "heartbeat-loss"), "{b:?}");
+        assert!(b.faults_seen.contains(Faults::HEARTBEAT_LOSS), "{b:?}");
         // They were safe before the host came back.
         assert_eq!(b.safe_after_ms, Some(0.0), "{b:?}");
     }

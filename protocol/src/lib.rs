@@ -15,7 +15,9 @@
 //! 5. [`plan`]: the versioned plan format; [`trajectory`]: the per-board parts split
 //!    from it (arm joint trajectories for the ARC boards, the hand trajectory for the
 //!    tendon controller), which is what the boards are uploaded.
-//! 6. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
+//! 6. [`endpoint`]: which message answers which request (parameter access, bulk
+//!    sessions, NMT confirmed by the heartbeat).
+//! 7. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
 //!    counter and payload); boards accept only content sealed with their key.
 //!
 //! [`bittiming`] computes frame lengths on the wire (exact and worst-case stuffing) for
@@ -78,6 +80,7 @@ pub mod auth;
 pub mod bittiming;
 pub mod bulk;
 pub mod crc;
+pub mod endpoint;
 pub mod id;
 pub mod messages;
 pub mod plan;

@@ -11,6 +11,7 @@
 use std::time::Duration;
 
 use host_ops::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
+use protocol::messages::{ExecState, Faults};
 use protocol::plan::{Plan, PlanStep};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::suite::{self, VCAN};
@@ -195,7 +196,11 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
         panic!("the demo plan did not complete: {:?}", report.outcome);
     }
     for b in &report.boards {
-        assert_eq!(&b.exec_states[..3], ["Armed", "Running", "Done"], "{b:?}");
+        assert_eq!(
+            &b.exec_states[..3],
+            [ExecState::Armed, ExecState::Running, ExecState::Done],
+            "{b:?}"
+        );
     }
     assert!(report.not_at_rest.is_empty(), "{:?}", report.not_at_rest);
     check_tracking(&report, &cluster);
@@ -216,7 +221,7 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     let (fault, stopped_at_s) = stopped_safe(&report, &cluster);
     assert_eq!(fault, &RunFault::OperatorStop);
     for b in &report.boards {
-        assert!(b.faults_seen.iter().any(|f| f == "emergency-stop"), "{b:?}");
+        assert!(b.faults_seen.contains(Faults::EMERGENCY_STOP), "{b:?}");
         println!(
             "FIGURE|QEMU board {:#04x} safe after an operator stop|{:.1}|ms",
             b.node,
@@ -228,7 +233,7 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     let rest = run::resume_plan(&back, stopped_at_s).expect("resume the way back");
     match run::run_socketcan(VCAN, &rest, &key, &opts(), FaultConfig::NONE, &mut show) {
         Err(run::RunError::LatchedFaults(latched)) => {
-            let nodes: Vec<u8> = latched.iter().map(|(n, _)| *n).collect();
+            let nodes: Vec<u8> = latched.iter().map(|l| l.node).collect();
             assert_eq!(nodes, [0x11, 0x12, 0x20], "{latched:?}");
         }
         other => {
@@ -258,12 +263,12 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     // heartbeat or its aborted status (the watchdog's consequence) is read first when
     // the host is back varies; every board must have reported the heartbeat loss.
     assert!(
-        matches!(fault, RunFault::NodeFault { faults, .. } if faults.iter().any(|f| f == "heartbeat-loss"))
+        matches!(fault, RunFault::NodeFault { faults, .. } if faults.contains(Faults::HEARTBEAT_LOSS))
             || matches!(fault, RunFault::Aborted { .. }),
         "{fault:?}"
     );
     for b in &report.boards {
-        assert!(b.faults_seen.iter().any(|f| f == "heartbeat-loss"), "{b:?}");
+        assert!(b.faults_seen.contains(Faults::HEARTBEAT_LOSS), "{b:?}");
     }
     // The boards stopped when their watchdogs fired, a host timeout after the stall
     // began (the host notices only when it is back).

@@ -90,6 +90,8 @@ pub struct Board {
     pub node: NodeId,
     /// What it is, for people (reports, progress bars).
     pub name: &'static str,
+    /// A short name for table headers.
+    pub label: &'static str,
     /// What it drives.
     pub role: Role,
 }
@@ -151,18 +153,21 @@ pub const ARC_2_JOINTS: ArmJoints = joints(4, 2);
 pub const ARC_1: Board = Board {
     node: node(0x11),
     name: "ARC board 1 (PUMA axes 1-4)",
+    label: "ARC 1",
     role: Role::Arm(ARC_1_JOINTS),
 };
 /// ARC board 2.
 pub const ARC_2: Board = Board {
     node: node(0x12),
     name: "ARC board 2 (PUMA axes 5-6)",
+    label: "ARC 2",
     role: Role::Arm(ARC_2_JOINTS),
 };
 /// The tendon hand controller.
 pub const HAND: Board = Board {
     node: node(0x20),
     name: "tendon hand controller",
+    label: "hand",
     role: Role::Hand,
 };
 
@@ -220,6 +225,7 @@ mod tests {
             for b in &BOARDS[i + 1..] {
                 assert_ne!(a.node, b.node);
                 assert_ne!(a.name, b.name);
+                assert_ne!(a.label, b.label);
             }
         }
         assert_eq!(board_raw(0x7f), None);

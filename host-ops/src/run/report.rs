@@ -7,15 +7,15 @@ use std::path::Path;
 
 use firmware_arc::ctc::JointReference;
 use firmware_arc::player::PlanPlayer;
-use host_link::Received;
+use host_link::{LinkStats, Received};
 use protocol::Message;
-use protocol::messages::{Faults, Heartbeat, Telemetry};
+use protocol::messages::{ExecState, Faults, Heartbeat, Telemetry};
 use protocol::plan::Plan;
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 
-use super::{Outcome, RunFault, RunOptions, SAFE_DEADLINE_US, fault_names};
-use protocol::trajectory::BoardPart;
-use topology::BOARDS;
+use super::fault::{fault_list, serialize_faults};
+use super::{Outcome, RunOptions, SAFE_DEADLINE_US};
+use crate::upload::BoardResult;
 
 /// Per-board result of a run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -27,14 +27,16 @@ pub struct BoardRun {
     /// Upload retransmissions.
     pub upload_retries: u32,
     /// Execution states reported, in order (repeats collapsed).
-    pub exec_states: Vec<String>,
+    #[serde(serialize_with = "serialize_states")]
+    pub exec_states: Vec<ExecState>,
     /// Sync tick of its first `Running` report (the common start tick when it started
     /// in lockstep).
     pub started_at_tick: Option<u32>,
     /// Heartbeats received.
     pub heartbeats: usize,
     /// Faults reported at any time.
-    pub faults_seen: Vec<String>,
+    #[serde(serialize_with = "serialize_faults")]
+    pub faults_seen: Faults,
     /// Whether it went silent.
     pub lost: bool,
     /// After a stop: time until its heartbeat showed a safe drive state, ms.
@@ -43,6 +45,11 @@ pub struct BoardRun {
     pub loop_overruns: u32,
     /// Worst task execution time reported, us.
     pub max_exec_us: u32,
+}
+
+/// Execution states by name (`["Armed", "Running", "Done"]`).
+fn serialize_states<S: Serializer>(states: &[ExecState], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(states.iter().map(|st| format!("{st:?}")))
 }
 
 /// Tracking of one joint or fingertip.
@@ -84,9 +91,9 @@ pub struct RunReport {
     pub joints: Vec<Tracking>,
     /// Fingertip centres (palm frame), m.
     pub fingertips: Vec<Tracking>,
-    /// Host/board clock offsets used for the comparison, ms: ARC board 1, ARC board
-    /// 2, tendon controller.
-    pub clock_offsets_ms: [f64; 3],
+    /// Host/board clock offsets used for the comparison, ms, per board in roster
+    /// order ([`topology::BOARDS`]: ARC board 1, ARC board 2, tendon controller).
+    pub clock_offsets_ms: Vec<f64>,
     /// Smallest and largest tendon tension reported, N.
     pub tension_range_n: Option<(f64, f64)>,
     /// Tendon tension reports.
@@ -116,10 +123,54 @@ impl RunReport {
         self.fingertips.iter().map(|t| t.max).fold(0.0, f64::max)
     }
 
+    /// Frames and load on the bus between the host's counters `before` and `after`,
+    /// over `run_s` seconds.
+    pub(super) fn add_bus_load(&mut self, before: LinkStats, after: LinkStats, run_s: f64) {
+        let bits = (after.rx_bits + after.tx_bits) - (before.rx_bits + before.tx_bits);
+        self.bus_frames =
+            (after.rx_frames + after.tx_frames) - (before.rx_frames + before.tx_frames);
+        self.bus_load_percent = if run_s > 0.0 {
+            bits as f64 / (run_s * 1e6) * 100.0
+        } else {
+            0.0
+        };
+    }
+
     /// The report as markdown.
     pub fn to_markdown(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "# Run report\n");
+        self.outcome_markdown(&mut s);
+        let labels: Vec<&str> = topology::BOARDS.iter().map(|b| b.label).collect();
+        let offsets: Vec<String> = self
+            .clock_offsets_ms
+            .iter()
+            .map(|ms| format!("{ms:.1}"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "Plan {:.2} s, start tick {}, run {:.2} s, {} frames, bus load {:.1} % at 1 Mbit/s, clock offsets ({}) {} ms.\n",
+            self.plan_duration_s,
+            self.start_tick,
+            self.duration_s,
+            self.bus_frames,
+            self.bus_load_percent,
+            labels.join(", "),
+            offsets.join(" / ")
+        );
+        self.boards_markdown(&mut s);
+        self.tracking_markdown(&mut s);
+        if let Some((lo, hi)) = self.tension_range_n {
+            let _ = writeln!(
+                s,
+                "\nTendon tensions: {lo:.2} to {hi:.2} N ({} reports).",
+                self.tension_samples
+            );
+        }
+        s
+    }
+
+    fn outcome_markdown(&self, s: &mut String) {
         match &self.outcome {
             Outcome::Completed => {
                 let _ = writeln!(s, "Outcome: **completed** (every board reported done).\n");
@@ -144,35 +195,27 @@ impl RunReport {
                 );
             }
         }
-        let _ = writeln!(
-            s,
-            "Plan {:.2} s, start tick {}, run {:.2} s, {} frames, bus load {:.1} % at 1 Mbit/s, clock offsets (ARC 1, ARC 2, hand) {:.1} / {:.1} / {:.1} ms.\n",
-            self.plan_duration_s,
-            self.start_tick,
-            self.duration_s,
-            self.bus_frames,
-            self.bus_load_percent,
-            self.clock_offsets_ms[0],
-            self.clock_offsets_ms[1],
-            self.clock_offsets_ms[2]
-        );
+    }
+
+    fn boards_markdown(&self, s: &mut String) {
         let _ = writeln!(
             s,
             "| board | node | execution | heartbeats | faults | lost | safe after | overruns | max exec |"
         );
         let _ = writeln!(s, "|---|---|---|---:|---|:-:|---:|---:|---:|");
         for b in &self.boards {
+            let states: Vec<String> = b.exec_states.iter().map(|st| format!("{st:?}")).collect();
             let _ = writeln!(
                 s,
                 "| {} | {:#04x} | {} | {} | {} | {} | {} | {} | {} us |",
                 b.name,
                 b.node,
-                b.exec_states.join(" > "),
+                states.join(" > "),
                 b.heartbeats,
                 if b.faults_seen.is_empty() {
                     "none".to_string()
                 } else {
-                    b.faults_seen.join(", ")
+                    fault_list(b.faults_seen)
                 },
                 if b.lost { "yes" } else { "no" },
                 b.safe_after_ms
@@ -181,6 +224,9 @@ impl RunReport {
                 b.max_exec_us
             );
         }
+    }
+
+    fn tracking_markdown(&self, s: &mut String) {
         let _ = writeln!(s, "\n| tracked | samples | RMS | max |");
         let _ = writeln!(s, "|---|---:|---:|---:|");
         for t in &self.joints {
@@ -203,14 +249,6 @@ impl RunReport {
                 t.max * 1e3
             );
         }
-        if let Some((lo, hi)) = self.tension_range_n {
-            let _ = writeln!(
-                s,
-                "\nTendon tensions: {lo:.2} to {hi:.2} N ({} reports).",
-                self.tension_samples
-            );
-        }
-        s
     }
 }
 
@@ -220,7 +258,7 @@ impl RunReport {
 fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
     let n = (f64::from(plan.header.duration_s) * 1000.0).ceil() as usize + 1;
     let mut out = vec![[0.0; 6]; n];
-    for (board, _) in topology::arm_boards() {
+    for (board, joints) in topology::arm_boards() {
         let Ok(bytes) = plan.split(board.part()) else {
             return Vec::new();
         };
@@ -232,15 +270,8 @@ fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
         for (k, q) in out.iter_mut().enumerate() {
             let now_us = k as u64 * 1000;
             player.sample(Some(&bytes), now_us, Some((0, 0)), 10_000, &mut r);
-            if let BoardPart::Arm {
-                first_joint,
-                joint_count,
-            } = board.part()
-            {
-                let first = usize::from(first_joint);
-                let joints = first..first + usize::from(joint_count);
-                q[joints.clone()].copy_from_slice(&r.q_rad[joints]);
-            }
+            let own = joints.first_joint()..joints.first_joint() + joints.axes();
+            q[own.clone()].copy_from_slice(&r.q_rad[own]);
         }
     }
     out
@@ -296,49 +327,55 @@ fn rms_max(e: &[f64]) -> (f64, f64) {
     (rms, e.iter().copied().fold(0.0, f64::max))
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(super) fn analyse(
-    plan: &Plan,
-    log: &[Received],
-    gaps: &[u64],
-    concluded_us: Option<u64>,
-    start_us: Option<u64>,
-    opts: &RunOptions,
-    outcome: Outcome,
-    start_tick: u32,
-    safe_after: &BTreeMap<u8, u64>,
-    uploads: &[crate::upload::BoardResult],
-) -> RunReport {
-    let scale = opts.time_scale.max(1) as f64;
-    let duration_s = f64::from(plan.header.duration_s);
-    let plan_t = |at_us: u64| start_us.map(|t0| (at_us as f64 - t0 as f64) * 1e-6 / scale);
-    let lost = match &outcome {
-        Outcome::Stopped {
-            fault: RunFault::NodeSilent { node, .. },
-            ..
-        } => Some(*node),
-        _ => None,
+/// What a run left for the analysis: the host's log and when things happened.
+pub(super) struct RunLog<'a> {
+    /// Everything received during the run, in order.
+    pub log: &'a [Received],
+    /// Host times after a host pause: messages stamped then are left out.
+    pub gaps: &'a [u64],
+    /// Host time a completed run completed at (statuses after it are not the run's).
+    pub concluded_us: Option<u64>,
+    /// Host time of plan time 0.
+    pub start_us: Option<u64>,
+    /// The common start tick.
+    pub start_tick: u32,
+    /// After a stop: per board, host us from the stop to safe.
+    pub safe_after: &'a BTreeMap<u8, u64>,
+    /// The uploads before the run.
+    pub uploads: &'a [BoardResult],
+}
+
+/// Telemetry samples during the plan (and before any stop), in plan time.
+#[derive(Default)]
+struct Samples {
+    /// (plan time s, arm joint, angle rad).
+    axis: Vec<(f64, usize, f64)>,
+    /// (plan time s, finger, tip in the palm frame m).
+    tips: Vec<(f64, usize, [f64; 3])>,
+    /// Tendon tensions, N.
+    tensions: Vec<f64>,
+}
+
+/// The samples in `run`'s log between plan time 0 and `end_s`.
+fn samples(run: &RunLog<'_>, scale: f64, end_s: f64) -> Samples {
+    let plan_t = |at_us: u64| {
+        run.start_us
+            .map(|t0| (at_us as f64 - t0 as f64) * 1e-6 / scale)
     };
-    let end_s = match &outcome {
-        Outcome::Stopped { at_plan_s, .. } => at_plan_s.min(duration_s),
-        Outcome::Completed => duration_s,
-    };
-    // Samples during the plan (and before any stop).
-    let mut axis: Vec<(f64, usize, f64)> = Vec::new();
-    let mut tips: Vec<(f64, usize, [f64; 3])> = Vec::new();
-    let mut tensions: Vec<f64> = Vec::new();
-    for r in log {
+    let mut out = Samples::default();
+    for r in run.log {
         let Ok(Message::Telemetry(t)) = r.message() else {
             continue;
         };
-        if gaps.contains(&r.at_us) {
+        if run.gaps.contains(&r.at_us) {
             continue;
         }
         let Some(ts) = plan_t(r.at_us) else { continue };
         match t {
             _ if ts < 0.0 || ts > end_s => {}
             Telemetry::Tendons { tension_cn, .. } => {
-                tensions.extend(tension_cn.iter().map(|&c| f64::from(c) * 0.01));
+                out.tensions
+                    .extend(tension_cn.iter().map(|&c| f64::from(c) * 0.01));
             }
             Telemetry::Axis {
                 axis: a,
@@ -348,14 +385,14 @@ pub(super) fn analyse(
                 if let Some(j) =
                     topology::board(r.node).and_then(|b| b.joint_of_axis(usize::from(a)))
                 {
-                    axis.push((ts, j, f64::from(position_urad) * 1e-6));
+                    out.axis.push((ts, j, f64::from(position_urad) * 1e-6));
                 }
             }
             Telemetry::Fingertip {
                 finger,
                 tip_palm_um,
             } if usize::from(finger) < 3 => {
-                tips.push((
+                out.tips.push((
                     ts,
                     usize::from(finger),
                     tip_palm_um.map(|v| f64::from(v) * 1e-6),
@@ -364,54 +401,121 @@ pub(super) fn analyse(
             _ => {}
         }
     }
-    let reference = arm_reference(plan);
-    let ref_at = |t: f64, j: usize| -> f64 {
-        if reference.is_empty() {
+    out
+}
+
+/// The planned arm reference of [`arm_reference`], looked up by plan time.
+struct ArmReference(Vec<[f64; 6]>);
+
+impl ArmReference {
+    /// Joint `j`'s reference at plan time `t` s (the nearest millisecond).
+    fn at(&self, t: f64, j: usize) -> f64 {
+        if self.0.is_empty() {
             return 0.0;
         }
-        let k = ((t * 1000.0).round().max(0.0) as usize).min(reference.len() - 1);
-        reference[k][j]
-    };
-    // One constant host/board offset per board (the host knows plan time from when it
-    // sent the start tick, each board from when the tick arrived there; its reports
-    // arrive a little after they were taken): the best within +-`max_clock_offset_us`,
-    // in 0.5 ms steps.
-    let joint_error = |off: f64, &(t, j, q): &(f64, usize, f64)| (q - ref_at(t - off, j)).abs();
-    let tip_error = |off: f64, (t, f, p): &(f64, usize, [f64; 3])| {
-        let q = planned_tip_m(plan, *f, t - off);
-        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-    };
-    let steps = (opts.max_clock_offset_us / 500) as i32;
-    let best = |err: &dyn Fn(f64) -> Vec<f64>| -> f64 {
-        (-steps..=steps)
-            .map(|k| f64::from(k) * 0.5e-3)
-            .min_by(|a, b| rms_max(&err(*a)).0.total_cmp(&rms_max(&err(*b)).0))
-            .unwrap_or(0.0)
-    };
-    // Joints 0-3 are board 0x11's, 4-5 board 0x12's.
-    let board_of_joint = |j: usize| usize::from(j >= 4);
-    let off_arm: [f64; 2] = core::array::from_fn(|b| {
-        let mine: Vec<_> = axis.iter().filter(|s| board_of_joint(s.1) == b).collect();
-        if mine.is_empty() {
+        let k = ((t * 1000.0).round().max(0.0) as usize).min(self.0.len() - 1);
+        self.0[k][j]
+    }
+
+    /// Error of an arm sample read at clock offset `off` s.
+    fn error(&self, off: f64, &(t, j, q): &(f64, usize, f64)) -> f64 {
+        (q - self.at(t - off, j)).abs()
+    }
+}
+
+/// Error of a fingertip sample read at clock offset `off` s.
+fn tip_error(plan: &Plan, off: f64, (t, f, p): &(f64, usize, [f64; 3])) -> f64 {
+    let q = planned_tip_m(plan, *f, t - off);
+    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+}
+
+/// The index, among the roster's ARC boards, of the board that drives arm joint `j`.
+fn arm_board_index(j: usize) -> usize {
+    topology::arm_boards()
+        .position(|(_, joints)| joints.owns(j))
+        .unwrap_or(0)
+}
+
+/// One constant host/board clock offset per board, s (the host knows plan time from
+/// when it sent the start tick, each board from when the tick arrived there; its
+/// reports arrive a little after they were taken): the best within
+/// +-`max_clock_offset_us`, in 0.5 ms steps.
+struct Offsets {
+    /// Per ARC board, in roster order.
+    arm_s: Vec<f64>,
+    /// The tendon controller's.
+    tips_s: f64,
+}
+
+impl Offsets {
+    fn fit(plan: &Plan, reference: &ArmReference, samples: &Samples, opts: &RunOptions) -> Self {
+        let steps = (opts.max_clock_offset_us / 500) as i32;
+        let best = |err: &dyn Fn(f64) -> Vec<f64>| -> f64 {
+            let candidates: Vec<(f64, f64)> = (-steps..=steps)
+                .map(|k| f64::from(k) * 0.5e-3)
+                .map(|off| (off, rms_max(&err(off)).0))
+                .collect();
+            candidates
+                .iter()
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or(0.0, |c| c.0)
+        };
+        let arm_s = (0..topology::arm_boards().count())
+            .map(|b| {
+                let mine: Vec<_> = samples
+                    .axis
+                    .iter()
+                    .filter(|s| arm_board_index(s.1) == b)
+                    .collect();
+                if mine.is_empty() {
+                    0.0
+                } else {
+                    best(&|off| mine.iter().map(|s| reference.error(off, s)).collect())
+                }
+            })
+            .collect();
+        let tips_s = if samples.tips.is_empty() {
             0.0
         } else {
-            best(&|off| mine.iter().map(|s| joint_error(off, s)).collect())
-        }
-    });
-    let off_tips = if tips.is_empty() {
-        0.0
-    } else {
-        best(&|off| tips.iter().map(|s| tip_error(off, s)).collect())
-    };
-    let off_joint = |j: usize| off_arm[board_of_joint(j)];
-    let je: Vec<f64> = axis
-        .iter()
-        .map(|s| joint_error(off_joint(s.1), s))
-        .collect();
-    let te: Vec<f64> = tips.iter().map(|s| tip_error(off_tips, s)).collect();
-    let joints = tracking(6, axis.iter().map(|s| s.1).zip(je));
-    let fingertips = tracking(3, tips.iter().map(|s| s.1).zip(te));
-    // Paths on a 10 ms grid: the latest sample of each joint / tip up to that time.
+            best(&|off| {
+                samples
+                    .tips
+                    .iter()
+                    .map(|s| tip_error(plan, off, s))
+                    .collect()
+            })
+        };
+        Offsets { arm_s, tips_s }
+    }
+
+    /// The offset of the board driving arm joint `j`.
+    fn joint(&self, j: usize) -> f64 {
+        self.arm_s[arm_board_index(j)]
+    }
+
+    /// Per roster board, ms.
+    fn per_board_ms(&self) -> Vec<f64> {
+        let mut arm = self.arm_s.iter();
+        topology::BOARDS
+            .iter()
+            .map(|b| match b.role {
+                topology::Role::Arm(_) => arm.next().copied().unwrap_or(0.0) * 1e3,
+                topology::Role::Hand => self.tips_s * 1e3,
+            })
+            .collect()
+    }
+}
+
+/// Joint and fingertip paths on a 10 ms grid up to `end_s`: the latest sample of each
+/// joint / tip up to that time, beside the plan.
+fn paths(
+    plan: &Plan,
+    reference: &ArmReference,
+    samples: &Samples,
+    off: &Offsets,
+    end_s: f64,
+) -> (Vec<PathSample>, Vec<PathSample>) {
+    let (axis, tips) = (&samples.axis, &samples.tips);
     let mut joint_path = Vec::new();
     let mut fingertip_path = Vec::new();
     let mut last_q = [f64::NAN; 6];
@@ -419,18 +523,18 @@ pub(super) fn analyse(
     let (mut ia, mut it) = (0, 0);
     let mut t = 0.0;
     while t <= end_s + 1e-9 {
-        while ia < axis.len() && axis[ia].0 - off_joint(axis[ia].1) <= t {
+        while ia < axis.len() && axis[ia].0 - off.joint(axis[ia].1) <= t {
             last_q[axis[ia].1] = axis[ia].2;
             ia += 1;
         }
-        while it < tips.len() && tips[it].0 - off_tips <= t {
+        while it < tips.len() && tips[it].0 - off.tips_s <= t {
             last_tip[tips[it].1] = tips[it].2;
             it += 1;
         }
         if !axis.is_empty() {
             joint_path.push(PathSample {
                 t_s: t,
-                planned: (0..6).map(|j| ref_at(t, j)).collect(),
+                planned: (0..6).map(|j| reference.at(t, j)).collect(),
                 achieved: last_q.to_vec(),
             });
         }
@@ -443,65 +547,109 @@ pub(super) fn analyse(
         }
         t += 0.01;
     }
-    let boards = BOARDS
+    (joint_path, fingertip_path)
+}
+
+/// What each roster board did, from its messages in the log.
+fn board_runs(run: &RunLog<'_>, lost: Option<u8>, scale: f64) -> Vec<BoardRun> {
+    topology::BOARDS
         .iter()
         .map(|&topology::Board { node, name, .. }| {
             let id = node.raw();
-            let mine = || log.iter().filter(move |r| r.node == node);
-            let mut exec_states: Vec<String> = Vec::new();
-            let mut faults = Faults::NONE;
-            let mut heartbeats = 0;
-            let (mut overruns, mut max_exec_us) = (0, 0);
-            let mut started_at_tick = None;
-            for r in mine() {
-                match r.message() {
-                    // After a completed run the host disables the drives: what the
-                    // players report then is not part of the run.
-                    Ok(Message::ExecStatus(_)) if concluded_us.is_some_and(|t| r.at_us > t) => {}
-                    Ok(Message::ExecStatus(st)) => {
-                        if st.state == protocol::messages::ExecState::Running
-                            && started_at_tick.is_none()
-                        {
-                            started_at_tick = Some(st.tick);
-                        }
-                        let name = format!("{:?}", st.state);
-                        if exec_states.last() != Some(&name) {
-                            exec_states.push(name);
-                        }
-                    }
-                    Ok(Message::Heartbeat(Heartbeat { faults: f, .. })) => {
-                        heartbeats += 1;
-                        faults.insert(f);
-                    }
-                    Ok(Message::Telemetry(Telemetry::Timing {
-                        max_exec_us: e,
-                        overruns: o,
-                        ..
-                    })) => {
-                        overruns = overruns.max(o);
-                        max_exec_us = max_exec_us.max(e);
-                    }
-                    _ => {}
-                }
-            }
-            BoardRun {
+            let mut b = BoardRun {
                 node: id,
                 name: name.to_string(),
-                upload_retries: uploads
+                upload_retries: run
+                    .uploads
                     .iter()
                     .find(|u| u.node == id)
                     .map_or(0, |u| u.retries),
-                exec_states,
-                started_at_tick,
-                heartbeats,
-                faults_seen: fault_names(faults),
+                exec_states: Vec::new(),
+                started_at_tick: None,
+                heartbeats: 0,
+                faults_seen: Faults::NONE,
                 lost: lost == Some(id),
-                safe_after_ms: safe_after.get(&id).map(|&us| us as f64 / scale / 1000.0),
-                loop_overruns: overruns,
-                max_exec_us,
+                safe_after_ms: run
+                    .safe_after
+                    .get(&id)
+                    .map(|&us| us as f64 / scale / 1000.0),
+                loop_overruns: 0,
+                max_exec_us: 0,
+            };
+            for r in run.log.iter().filter(|r| r.node == node) {
+                b.note(r, run.concluded_us);
             }
+            b
         })
+        .collect()
+}
+
+impl BoardRun {
+    /// Take one of the board's messages into account.
+    fn note(&mut self, r: &Received, concluded_us: Option<u64>) {
+        match r.message() {
+            // After a completed run the host disables the drives: what the players
+            // report then is not part of the run.
+            Ok(Message::ExecStatus(_)) if concluded_us.is_some_and(|t| r.at_us > t) => {}
+            Ok(Message::ExecStatus(st)) => {
+                if st.state == ExecState::Running && self.started_at_tick.is_none() {
+                    self.started_at_tick = Some(st.tick);
+                }
+                if self.exec_states.last() != Some(&st.state) {
+                    self.exec_states.push(st.state);
+                }
+            }
+            Ok(Message::Heartbeat(Heartbeat { faults, .. })) => {
+                self.heartbeats += 1;
+                self.faults_seen.insert(faults);
+            }
+            Ok(Message::Telemetry(Telemetry::Timing {
+                max_exec_us,
+                overruns,
+                ..
+            })) => {
+                self.loop_overruns = self.loop_overruns.max(overruns);
+                self.max_exec_us = self.max_exec_us.max(max_exec_us);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The run report of `plan` from what the run left: tracking against the plan, what
+/// each board did, tensions. Bus figures, duration and boards left not at rest are
+/// the caller's to fill in.
+pub(super) fn analyse(
+    plan: &Plan,
+    run: &RunLog<'_>,
+    opts: &RunOptions,
+    outcome: Outcome,
+) -> RunReport {
+    let scale = opts.time_scale.max(1) as f64;
+    let duration_s = f64::from(plan.header.duration_s);
+    let (lost, end_s) = match &outcome {
+        Outcome::Stopped {
+            fault, at_plan_s, ..
+        } => (fault.lost_node(), at_plan_s.min(duration_s)),
+        Outcome::Completed => (None, duration_s),
+    };
+    let samples = samples(run, scale, end_s);
+    let reference = ArmReference(arm_reference(plan));
+    let off = Offsets::fit(plan, &reference, &samples, opts);
+    let je: Vec<f64> = samples
+        .axis
+        .iter()
+        .map(|s| reference.error(off.joint(s.1), s))
         .collect();
+    let te: Vec<f64> = samples
+        .tips
+        .iter()
+        .map(|s| tip_error(plan, off.tips_s, s))
+        .collect();
+    let joints = tracking(6, samples.axis.iter().map(|s| s.1).zip(je));
+    let fingertips = tracking(3, samples.tips.iter().map(|s| s.1).zip(te));
+    let (joint_path, fingertip_path) = paths(plan, &reference, &samples, &off, end_s);
+    let tensions = &samples.tensions;
     let tension_range_n = (!tensions.is_empty()).then(|| {
         (
             tensions.iter().copied().fold(f64::INFINITY, f64::min),
@@ -511,11 +659,11 @@ pub(super) fn analyse(
     RunReport {
         outcome,
         plan_duration_s: duration_s,
-        start_tick,
-        boards,
+        start_tick: run.start_tick,
+        boards: board_runs(run, lost, scale),
         joints,
         fingertips,
-        clock_offsets_ms: [off_arm[0] * 1e3, off_arm[1] * 1e3, off_tips * 1e3],
+        clock_offsets_ms: off.per_board_ms(),
         tension_range_n,
         tension_samples: tensions.len(),
         bus_frames: 0,
@@ -602,18 +750,16 @@ mod tests {
                 max_clock_offset_us: max_offset_us,
                 ..RunOptions::default()
             };
-            analyse(
-                &plan,
-                &log,
-                &[],
-                None,
-                Some(t0_us),
-                &opts,
-                Outcome::Completed,
-                0,
-                &BTreeMap::new(),
-                &[],
-            )
+            let run = RunLog {
+                log: &log,
+                gaps: &[],
+                concluded_us: None,
+                start_us: Some(t0_us),
+                start_tick: 0,
+                safe_after: &BTreeMap::new(),
+                uploads: &[],
+            };
+            analyse(&plan, &run, &opts, Outcome::Completed)
         };
         let fitted = analyse_with(20_000);
         assert!(
