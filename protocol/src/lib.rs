@@ -14,7 +14,10 @@
 //! 4. [`bulk`]: plan and firmware upload sessions (begin, chunks, commit, ack/nack).
 //! 5. [`plan`]: the versioned plan format; [`trajectory`]: the per-board parts split
 //!    from it (arm joint trajectories for the ARC boards, the hand trajectory for the
-//!    tendon controller), which is what the boards are uploaded.
+//!    tendon controller), which is what the boards are uploaded. Both are formats of
+//!    [`content`] (content kinds and magics, schema hash, the shared in-place reader
+//!    and encoder); `plan` depends on `content` alone, `trajectory` on `content` and
+//!    `plan` (it derives the parts from a whole plan: `Plan::split`).
 //! 6. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
 //!    counter and payload); boards accept only content sealed with their key.
 //!
@@ -77,6 +80,7 @@
 pub mod auth;
 pub mod bittiming;
 pub mod bulk;
+pub mod content;
 pub mod crc;
 pub mod id;
 pub mod messages;

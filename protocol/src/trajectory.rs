@@ -1,5 +1,5 @@
 //! Per-board trajectories: what each board is uploaded and executes, split from a
-//! whole [`crate::plan`] on the host ([`crate::plan::Plan::split`]).
+//! whole [`crate::plan`] on the host (`Plan::split`, defined here, feature `std`).
 //!
 //! * **Arm trajectory** ([`ArmHeader`] + [`ArmStep`]s, magic `VARM`): the joint angles
 //!   of the arm joints one ARC board drives, `first_joint .. first_joint +
@@ -11,7 +11,8 @@
 //!
 //! Same conventions as the whole plan: postcard header followed by `step_count`
 //! postcard steps, nothing after; a schema string whose FNV-1a hash is in every
-//! header; in-place readers that validate as they go ([`Reader`]). The object pose
+//! header; in-place readers that validate as they go ([`Reader`], shared with the
+//! whole plan through [`crate::content`]). The object pose
 //! stays on the host (no board needs it). The JSON mirrors are the serde forms of
 //! [`ArmTrajectory`] and [`HandTrajectory`] (feature `std`).
 //!
@@ -20,16 +21,16 @@
 //! joints) is refused with [`NackReason::WrongContent`], anything malformed with
 //! [`NackReason::Invalid`] ([`nack_reason`]).
 
-use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::content::{
+    ARM_JOINTS, FINGER_JOINTS, FINGERS, NO_SLIDING_FINGER, PlanError, check_time, impl_header,
+};
+pub use crate::content::{
+    ARM_MAGIC, ContentKind, Format, HAND_MAGIC, Reader, encode_into, step_at,
+};
 use crate::messages::NackReason;
-use crate::plan::{ARM_JOINTS, FINGER_JOINTS, FINGERS, NO_SLIDING_FINGER, PLAN_MAGIC, PlanError};
 
-/// First bytes of an arm trajectory.
-pub const ARM_MAGIC: [u8; 4] = *b"VARM";
-/// First bytes of a hand trajectory.
-pub const HAND_MAGIC: [u8; 4] = *b"VHND";
 /// Format version of both trajectory kinds; bumped on any incompatible change.
 pub const TRAJECTORY_FORMAT_VERSION: u16 = 1;
 /// Most joints in one arm trajectory (axis channels of an ARC board).
@@ -41,37 +42,14 @@ pub const ARM_SCHEMA: &str = "ArmHeader{magic:[u8;4],format_version:u16,schema_h
 step_count:u32,duration_s:f32,first_joint:u8,joint_count:u8}ArmStep{t_s:f32,\
 joints_rad:Vec<f32,4>}";
 /// FNV-1a (32 bit) of [`ARM_SCHEMA`].
-pub const ARM_SCHEMA_HASH: u32 = crate::plan::fnv1a32(ARM_SCHEMA.as_bytes());
+pub const ARM_SCHEMA_HASH: u32 = crate::content::fnv1a32(ARM_SCHEMA.as_bytes());
 
 /// Field-by-field description of the hand trajectory.
 pub const HAND_SCHEMA: &str = "HandHeader{magic:[u8;4],format_version:u16,schema_hash:u32,\
 step_count:u32,duration_s:f32}HandStep{t_s:f32,sliding_finger:u8,\
 fingertip_palm_m:[[f32;3];3],finger_joints_rad:[[f32;3];3]}";
 /// FNV-1a (32 bit) of [`HAND_SCHEMA`].
-pub const HAND_SCHEMA_HASH: u32 = crate::plan::fnv1a32(HAND_SCHEMA.as_bytes());
-
-/// What an uploaded plan-target content is, from its magic.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum ContentKind {
-    /// A whole plan ([`crate::plan`]).
-    Plan,
-    /// An ARC board's arm trajectory.
-    Arm,
-    /// The tendon controller's hand trajectory.
-    Hand,
-}
-
-impl ContentKind {
-    /// The kind named by the first four bytes, if any.
-    pub fn of(bytes: &[u8]) -> Option<ContentKind> {
-        match bytes.get(..4)? {
-            m if m == PLAN_MAGIC => Some(ContentKind::Plan),
-            m if m == ARM_MAGIC => Some(ContentKind::Arm),
-            m if m == HAND_MAGIC => Some(ContentKind::Hand),
-            _ => None,
-        }
-    }
-}
+pub const HAND_SCHEMA_HASH: u32 = crate::content::fnv1a32(HAND_SCHEMA.as_bytes());
 
 /// Which part of a plan a board executes (the host's board roster names one per
 /// board; [`crate::plan::Plan::split`] produces it).
@@ -144,32 +122,6 @@ pub struct HandStep {
     pub finger_joints_rad: [[f32; FINGER_JOINTS]; FINGERS],
 }
 
-/// One trajectory kind: its header and step types and their checks.
-pub trait Format {
-    /// Header type.
-    type Header: Copy + Serialize + DeserializeOwned;
-    /// Step type.
-    type Step: Clone + Serialize + DeserializeOwned;
-    /// The kind.
-    const KIND: ContentKind;
-    /// Magic bytes.
-    const MAGIC: [u8; 4];
-    /// Schema hash.
-    const SCHEMA_HASH: u32;
-    /// Largest encoded header, bytes.
-    const HEADER_MAX: usize;
-    /// Format version, schema hash, step count and duration of a header.
-    fn common(header: &Self::Header) -> (u16, u32, u32, f32);
-    /// A header like `template` for `step_count` steps ending at `duration_s`.
-    fn with_counts(template: &Self::Header, step_count: u32, duration_s: f32) -> Self::Header;
-    /// Kind-specific header checks.
-    fn check_header(header: &Self::Header) -> Result<(), PlanError>;
-    /// Kind-specific step checks (finite values, sizes, ranges).
-    fn check_step(header: &Self::Header, step: &Self::Step, index: u32) -> Result<(), PlanError>;
-    /// Time of a step, s.
-    fn t_s(step: &Self::Step) -> f32;
-}
-
 /// The arm trajectory format.
 #[derive(Clone, Copy, Debug)]
 pub struct Arm;
@@ -178,23 +130,15 @@ pub struct Arm;
 #[derive(Clone, Copy, Debug)]
 pub struct Hand;
 
+impl_header!(ArmHeader, HandHeader);
+
 impl Format for Arm {
     type Header = ArmHeader;
     type Step = ArmStep;
     const KIND: ContentKind = ContentKind::Arm;
-    const MAGIC: [u8; 4] = ARM_MAGIC;
+    const FORMAT_VERSION: u16 = TRAJECTORY_FORMAT_VERSION;
     const SCHEMA_HASH: u32 = ARM_SCHEMA_HASH;
     const HEADER_MAX: usize = 4 + 3 + 5 + 5 + 4 + 1 + 1;
-    fn common(h: &ArmHeader) -> (u16, u32, u32, f32) {
-        (h.format_version, h.schema_hash, h.step_count, h.duration_s)
-    }
-    fn with_counts(t: &ArmHeader, step_count: u32, duration_s: f32) -> ArmHeader {
-        ArmHeader {
-            step_count,
-            duration_s,
-            ..*t
-        }
-    }
     fn check_header(h: &ArmHeader) -> Result<(), PlanError> {
         let n = h.joint_count as usize;
         if n == 0 || n > ARM_AXES_MAX || h.first_joint as usize + n > ARM_JOINTS {
@@ -202,14 +146,19 @@ impl Format for Arm {
         }
         Ok(())
     }
-    fn check_step(h: &ArmHeader, s: &ArmStep, index: u32) -> Result<(), PlanError> {
+    fn check_step(
+        h: &ArmHeader,
+        s: &ArmStep,
+        index: u32,
+        previous_t_s: Option<f32>,
+    ) -> Result<(), PlanError> {
         if s.joints_rad.len() != h.joint_count as usize {
             return Err(PlanError::Malformed { step: Some(index) });
         }
         if !s.t_s.is_finite() || !s.joints_rad.iter().all(|v| v.is_finite()) {
             return Err(PlanError::NotFinite { step: index });
         }
-        Ok(())
+        check_time(s.t_s, previous_t_s, index)
     }
     fn t_s(s: &ArmStep) -> f32 {
         s.t_s
@@ -220,23 +169,15 @@ impl Format for Hand {
     type Header = HandHeader;
     type Step = HandStep;
     const KIND: ContentKind = ContentKind::Hand;
-    const MAGIC: [u8; 4] = HAND_MAGIC;
+    const FORMAT_VERSION: u16 = TRAJECTORY_FORMAT_VERSION;
     const SCHEMA_HASH: u32 = HAND_SCHEMA_HASH;
     const HEADER_MAX: usize = 4 + 3 + 5 + 5 + 4;
-    fn common(h: &HandHeader) -> (u16, u32, u32, f32) {
-        (h.format_version, h.schema_hash, h.step_count, h.duration_s)
-    }
-    fn with_counts(t: &HandHeader, step_count: u32, duration_s: f32) -> HandHeader {
-        HandHeader {
-            step_count,
-            duration_s,
-            ..*t
-        }
-    }
-    fn check_header(_: &HandHeader) -> Result<(), PlanError> {
-        Ok(())
-    }
-    fn check_step(_: &HandHeader, s: &HandStep, index: u32) -> Result<(), PlanError> {
+    fn check_step(
+        _: &HandHeader,
+        s: &HandStep,
+        index: u32,
+        previous_t_s: Option<f32>,
+    ) -> Result<(), PlanError> {
         let finite = core::iter::once(s.t_s)
             .chain(s.fingertip_palm_m.iter().flatten().copied())
             .chain(s.finger_joints_rad.iter().flatten().copied())
@@ -247,7 +188,7 @@ impl Format for Hand {
         if s.sliding_finger != NO_SLIDING_FINGER && s.sliding_finger as usize >= FINGERS {
             return Err(PlanError::BadFinger { step: index });
         }
-        Ok(())
+        check_time(s.t_s, previous_t_s, index)
     }
     fn t_s(s: &HandStep) -> f32 {
         s.t_s
@@ -282,154 +223,10 @@ impl HandHeader {
     }
 }
 
-/// Decode the step at byte `offset` of `bytes`: the step and the offset after it.
-pub fn step_at<F: Format>(bytes: &[u8], offset: usize) -> Result<(F::Step, usize), PlanError> {
-    let malformed = PlanError::Malformed { step: None };
-    let rest = bytes.get(offset..).ok_or(malformed)?;
-    let (step, after): (F::Step, _) = postcard::take_from_bytes(rest).map_err(|_| malformed)?;
-    Ok((step, bytes.len() - after.len()))
-}
-
-/// Reads an encoded trajectory of format `F` in place, validating as it goes.
-#[derive(Clone, Copy, Debug)]
-pub struct Reader<'a, F: Format> {
-    header: F::Header,
-    bytes: &'a [u8],
-    steps_offset: usize,
-}
-
 /// Reader of arm trajectories.
 pub type ArmReader<'a> = Reader<'a, Arm>;
 /// Reader of hand trajectories.
 pub type HandReader<'a> = Reader<'a, Hand>;
-
-impl<'a, F: Format> Reader<'a, F> {
-    /// Parse and check the header; steps are checked by [`Reader::validate`] and while
-    /// iterating. Content of another known kind is [`PlanError::WrongKind`].
-    pub fn new(bytes: &'a [u8]) -> Result<Self, PlanError> {
-        match ContentKind::of(bytes) {
-            Some(k) if k == F::KIND => {}
-            Some(found) => return Err(PlanError::WrongKind { found }),
-            None => return Err(PlanError::NotAPlan),
-        }
-        let (header, rest): (F::Header, _) =
-            postcard::take_from_bytes(bytes).map_err(|_| PlanError::Malformed { step: None })?;
-        let (version, schema_hash, step_count, _) = F::common(&header);
-        if version != TRAJECTORY_FORMAT_VERSION {
-            return Err(PlanError::UnsupportedVersion(version));
-        }
-        if schema_hash != F::SCHEMA_HASH {
-            return Err(PlanError::SchemaMismatch {
-                found: schema_hash,
-                expected: F::SCHEMA_HASH,
-            });
-        }
-        if step_count == 0 {
-            return Err(PlanError::Empty);
-        }
-        F::check_header(&header)?;
-        Ok(Reader {
-            header,
-            bytes,
-            steps_offset: bytes.len() - rest.len(),
-        })
-    }
-
-    /// The header.
-    pub fn header(&self) -> &F::Header {
-        &self.header
-    }
-
-    /// Number of steps.
-    pub fn step_count(&self) -> u32 {
-        F::common(&self.header).2
-    }
-
-    /// Byte offset of the first step (for [`step_at`]).
-    pub fn steps_offset(&self) -> usize {
-        self.steps_offset
-    }
-
-    /// Check every step, the time order, the duration and the absence of trailing
-    /// bytes.
-    pub fn validate(&self) -> Result<(), PlanError> {
-        let mut offset = self.steps_offset;
-        let mut previous: Option<f32> = None;
-        for i in 0..self.step_count() {
-            let (step, next) = step_at::<F>(self.bytes, offset)
-                .map_err(|_| PlanError::Malformed { step: Some(i) })?;
-            F::check_step(&self.header, &step, i)?;
-            let t = F::t_s(&step);
-            if previous.is_some_and(|p| t <= p) {
-                return Err(PlanError::TimeNotIncreasing { step: i });
-            }
-            previous = Some(t);
-            offset = next;
-        }
-        if offset != self.bytes.len() {
-            return Err(PlanError::TrailingBytes);
-        }
-        if previous != Some(F::common(&self.header).3) {
-            return Err(PlanError::DurationMismatch);
-        }
-        Ok(())
-    }
-
-    /// Iterate over the steps (stops being useful at the first malformed one).
-    pub fn steps(&self) -> impl Iterator<Item = Result<F::Step, PlanError>> + 'a {
-        let bytes = self.bytes;
-        let mut offset = self.steps_offset;
-        (0..self.step_count()).map(move |i| {
-            let (step, next) =
-                step_at::<F>(bytes, offset).map_err(|_| PlanError::Malformed { step: Some(i) })?;
-            offset = next;
-            Ok(step)
-        })
-    }
-}
-
-/// Encode `steps` under a header like `template` (its counts are set from the steps)
-/// into `buf`; returns the bytes used.
-pub fn encode_into<'s, F: Format>(
-    template: &F::Header,
-    steps: impl IntoIterator<Item = &'s F::Step>,
-    buf: &mut [u8],
-) -> Result<usize, PlanError>
-where
-    F::Step: 's,
-{
-    F::check_header(template)?;
-    // Steps go after room for the largest header, which is then moved up to them.
-    if buf.len() < F::HEADER_MAX {
-        return Err(PlanError::BufferTooSmall);
-    }
-    let (mut used, mut count, mut duration_s) = (0, 0u32, 0.0);
-    let mut previous: Option<f32> = None;
-    for step in steps {
-        F::check_step(template, step, count)?;
-        let t = F::t_s(step);
-        if previous.is_some_and(|p| t <= p) {
-            return Err(PlanError::TimeNotIncreasing { step: count });
-        }
-        previous = Some(t);
-        duration_s = t;
-        used += postcard::to_slice(step, &mut buf[F::HEADER_MAX + used..])
-            .map_err(|_| PlanError::BufferTooSmall)?
-            .len();
-        count += 1;
-    }
-    if count == 0 {
-        return Err(PlanError::Empty);
-    }
-    let header = F::with_counts(template, count, duration_s);
-    let mut hbuf = [0u8; 32];
-    let hlen = postcard::to_slice(&header, &mut hbuf)
-        .map_err(|_| PlanError::BufferTooSmall)?
-        .len();
-    buf.copy_within(F::HEADER_MAX..F::HEADER_MAX + used, hlen);
-    buf[..hlen].copy_from_slice(&hbuf[..hlen]);
-    Ok(hlen + used)
-}
 
 /// Validate content of any known kind completely (whole plan or trajectory).
 pub fn validate_any(bytes: &[u8]) -> Result<ContentKind, PlanError> {
@@ -500,34 +297,16 @@ pub struct HandTrajectory {
 }
 
 #[cfg(feature = "std")]
-fn encode_vec<F: Format>(
-    header: &F::Header,
-    steps: &[F::Step],
-    step_max: usize,
-) -> Result<std::vec::Vec<u8>, PlanError> {
-    let mut buf = std::vec![0u8; F::HEADER_MAX + steps.len() * step_max];
-    let n = encode_into::<F>(header, steps, &mut buf)?;
-    buf.truncate(n);
-    Ok(buf)
-}
-
-#[cfg(feature = "std")]
-fn decode_vec<F: Format>(bytes: &[u8]) -> Result<(F::Header, std::vec::Vec<F::Step>), PlanError> {
-    let reader = Reader::<F>::new(bytes)?;
-    reader.validate()?;
-    Ok((*reader.header(), reader.steps().collect::<Result<_, _>>()?))
-}
-
-#[cfg(feature = "std")]
 impl ArmTrajectory {
     /// The compact upload form.
     pub fn encode(&self) -> Result<std::vec::Vec<u8>, PlanError> {
-        encode_vec::<Arm>(&self.header, &self.steps, 4 + 1 + 4 * ARM_AXES_MAX)
+        let room = Arm::HEADER_MAX + self.steps.len() * (4 + 1 + 4 * ARM_AXES_MAX);
+        crate::content::encode_vec::<Arm>(&self.header, &self.steps, room)
     }
 
     /// Decode and validate the compact form.
     pub fn decode(bytes: &[u8]) -> Result<Self, PlanError> {
-        let (header, steps) = decode_vec::<Arm>(bytes)?;
+        let (header, steps) = crate::content::decode_vec::<Arm>(bytes)?;
         Ok(ArmTrajectory { header, steps })
     }
 }
@@ -536,12 +315,123 @@ impl ArmTrajectory {
 impl HandTrajectory {
     /// The compact upload form.
     pub fn encode(&self) -> Result<std::vec::Vec<u8>, PlanError> {
-        encode_vec::<Hand>(&self.header, &self.steps, 4 + 1 + 4 * 18)
+        let room = Hand::HEADER_MAX + self.steps.len() * (4 + 1 + 4 * 18);
+        crate::content::encode_vec::<Hand>(&self.header, &self.steps, room)
     }
 
     /// Decode and validate the compact form.
     pub fn decode(bytes: &[u8]) -> Result<Self, PlanError> {
-        let (header, steps) = decode_vec::<Hand>(bytes)?;
+        let (header, steps) = crate::content::decode_vec::<Hand>(bytes)?;
         Ok(HandTrajectory { header, steps })
+    }
+}
+
+#[cfg(feature = "std")]
+impl crate::plan::Plan {
+    /// The arm trajectory of joints `first_joint ..` (`joint_count` of them): what an
+    /// ARC board executes.
+    pub fn arm_trajectory(
+        &self,
+        first_joint: u8,
+        joint_count: u8,
+    ) -> Result<ArmTrajectory, PlanError> {
+        let header = ArmHeader::new(
+            first_joint,
+            joint_count,
+            self.steps.len() as u32,
+            self.header.duration_s,
+        );
+        Arm::check_header(&header)?;
+        let joints = first_joint as usize..first_joint as usize + joint_count as usize;
+        let steps = self
+            .steps
+            .iter()
+            .map(|s| ArmStep {
+                t_s: s.t_s,
+                joints_rad: s.arm_joints_rad[joints.clone()].iter().copied().collect(),
+            })
+            .collect();
+        Ok(ArmTrajectory { header, steps })
+    }
+
+    /// The hand trajectory: what the tendon controller executes.
+    pub fn hand_trajectory(&self) -> HandTrajectory {
+        HandTrajectory {
+            header: HandHeader::new(self.steps.len() as u32, self.header.duration_s),
+            steps: self
+                .steps
+                .iter()
+                .map(|s| HandStep {
+                    t_s: s.t_s,
+                    sliding_finger: s.sliding_finger,
+                    fingertip_palm_m: s.fingertip_palm_m,
+                    finger_joints_rad: s.finger_joints_rad,
+                })
+                .collect(),
+        }
+    }
+
+    /// The encoded content for a board executing `part` of this plan.
+    pub fn split(&self, part: BoardPart) -> Result<std::vec::Vec<u8>, PlanError> {
+        match part {
+            BoardPart::Arm {
+                first_joint,
+                joint_count,
+            } => self.arm_trajectory(first_joint, joint_count)?.encode(),
+            BoardPart::Hand => self.hand_trajectory().encode(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{PlanStep, Pose};
+
+    /// Each format reports its checks in its own order: a step that goes back in
+    /// time and names a finger out of range is `TimeNotIncreasing` in a whole plan
+    /// and `BadFinger` in a hand trajectory.
+    #[test]
+    fn each_format_keeps_its_order_of_step_checks() {
+        let plan_step = |t_s, sliding_finger| PlanStep {
+            t_s,
+            object_pose_world: Pose::IDENTITY,
+            sliding_finger,
+            fingertip_palm_m: [[0.0; 3]; FINGERS],
+            finger_joints_rad: [[0.0; FINGER_JOINTS]; FINGERS],
+            arm_joints_rad: [0.0; ARM_JOINTS],
+        };
+        let mut buf = [0u8; 512];
+        let plan = [plan_step(1.0, NO_SLIDING_FINGER), plan_step(0.5, 7)];
+        assert_eq!(
+            crate::plan::encode_into(&plan, &mut buf),
+            Err(PlanError::TimeNotIncreasing { step: 1 })
+        );
+        let hand_step = |t_s, sliding_finger| HandStep {
+            t_s,
+            sliding_finger,
+            fingertip_palm_m: [[0.0; 3]; FINGERS],
+            finger_joints_rad: [[0.0; FINGER_JOINTS]; FINGERS],
+        };
+        let hand = [hand_step(1.0, NO_SLIDING_FINGER), hand_step(0.5, 7)];
+        assert_eq!(
+            encode_into::<Hand>(&HandHeader::new(0, 0.0), &hand, &mut buf),
+            Err(PlanError::BadFinger { step: 1 })
+        );
+        // A NaN time is not finite before it is out of order, in every format.
+        let arm = [
+            ArmStep {
+                t_s: 1.0,
+                joints_rad: heapless::Vec::from_slice(&[0.0; 2]).unwrap(),
+            },
+            ArmStep {
+                t_s: f32::NAN,
+                joints_rad: heapless::Vec::from_slice(&[0.0; 2]).unwrap(),
+            },
+        ];
+        assert_eq!(
+            encode_into::<Arm>(&ArmHeader::new(4, 2, 0, 0.0), &arm, &mut buf),
+            Err(PlanError::NotFinite { step: 1 })
+        );
     }
 }
