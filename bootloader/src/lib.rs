@@ -41,8 +41,9 @@
 //!   becomes the confirmed slot. The image must do so within its deadline
 //!   ([`TrialDeadline`]), else the board resets and the next decision rolls back.
 //!
-//! [`FirmwareReceiver`] adapts `BulkRequest`s with target `Firmware` (Begin, Chunk,
-//! Commit, Activate, Abort) to the slot manager and answers with `BulkResponse`s.
+//! [`FirmwareReceiver`] answers `BulkRequest`s with target `Firmware` (Begin, Chunk,
+//! Commit, Activate, Abort) with protocol's upload session
+//! (`protocol::bulk::BulkSession`), the slot manager's staging slot as its sink.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 

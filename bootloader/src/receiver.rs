@@ -1,25 +1,22 @@
 //! Bulk upload adapter: `BulkRequest`s with target `Firmware` into the slot manager.
 
 use embedded_storage::nor_flash::NorFlash;
-use protocol::messages::{BulkRequest, BulkResponse, BulkStage, BulkTarget, NackReason};
+use protocol::bulk::{BulkSession, BulkSink};
+use protocol::messages::{BulkRequest, BulkResponse, BulkTarget, NackReason};
 
 use crate::manager::{Error, SlotManager};
 
-#[derive(Clone, Copy, Debug)]
-struct Session {
-    crc32: u32,
-}
-
-/// Answers firmware upload requests like `protocol::bulk::BulkReceiver` does for
-/// plans (same acks, same idempotent retransmissions), but streams the image into
-/// the staging slot of a [`SlotManager`] instead of RAM:
+/// Answers firmware upload requests with the same session as
+/// `protocol::bulk::BulkReceiver` answers plans ([`BulkSession`]: same acks, same
+/// idempotent retransmissions), but streams the image into the staging slot of a
+/// [`SlotManager`] instead of RAM:
 ///
 /// - `Begin { target: Firmware }`: [`SlotManager::begin_image`] (`TooLarge`, or
 ///   `WrongState` while a trial image runs);
 /// - `Chunk`: [`SlotManager::write_chunk`]; a chunk already received is acked again;
-/// - `Commit`: [`SlotManager::commit_image`] (`Incomplete`, `CrcMismatch`,
-///   `Unsigned`, `BadSignature`, `Replayed`, `Invalid`); a repeated commit after
-///   success is acked again;
+/// - `Commit`: [`SlotManager::commit_image`] (`CrcMismatch`, `Unsigned`,
+///   `BadSignature`, `Replayed`, `Invalid`; `Incomplete` from the session); a
+///   repeated commit after success is acked again, with the committed length;
 /// - `Activate`: acked when a verified image is pending; the board then resets
 ///   ([`take_activation`](Self::take_activation)) and the boot decision boots it;
 /// - `Abort`: drops the transfer.
@@ -28,169 +25,114 @@ struct Session {
 /// and counted in [`flash_errors`](Self::flash_errors).
 #[derive(Debug)]
 pub struct FirmwareReceiver<F: NorFlash> {
+    slot: FlashSlot<F>,
+    session: BulkSession,
+}
+
+/// The [`BulkSink`] of firmware uploads: the slot manager's staging slot.
+#[derive(Debug)]
+struct FlashSlot<F: NorFlash> {
     manager: SlotManager<F>,
-    session: Option<Session>,
-    just_committed: Option<u32>,
     activation: bool,
     flash_errors: u32,
 }
 
-impl<F: NorFlash> FirmwareReceiver<F> {
-    /// A receiver writing through `manager`.
-    pub fn new(manager: SlotManager<F>) -> Self {
-        FirmwareReceiver {
-            manager,
-            session: None,
-            just_committed: None,
-            activation: false,
-            flash_errors: 0,
-        }
-    }
-
-    /// The slot manager.
-    pub fn manager(&self) -> &SlotManager<F> {
-        &self.manager
-    }
-
-    /// The slot manager, mutably (for `confirm_healthy`).
-    pub fn manager_mut(&mut self) -> &mut SlotManager<F> {
-        &mut self.manager
-    }
-
-    /// Give the slot manager back.
-    pub fn into_manager(self) -> SlotManager<F> {
-        self.manager
-    }
-
-    /// Flash errors seen while receiving.
-    pub fn flash_errors(&self) -> u32 {
-        self.flash_errors
-    }
-
-    /// Whether an `Activate` was acknowledged since the last call: reset now.
-    pub fn take_activation(&mut self) -> bool {
-        core::mem::take(&mut self.activation)
-    }
-
-    fn next_offset(&self) -> u32 {
-        self.manager.received().unwrap_or(0)
-    }
-
-    fn ack(&self, stage: BulkStage) -> BulkResponse {
-        BulkResponse::Ack {
-            stage,
-            next_offset: self.next_offset(),
-        }
-    }
-
-    fn nack(&mut self, error: Error<F::Error>) -> BulkResponse {
-        let reason = match error {
+impl<F: NorFlash> FlashSlot<F> {
+    fn refusal(&mut self, error: Error<F::Error>) -> NackReason {
+        match error {
             Error::Refused(r) => r,
             Error::Flash(_) | Error::Geometry => {
                 self.flash_errors += 1;
                 NackReason::Invalid
             }
             Error::NotInTrial | Error::NotBooted => NackReason::WrongState,
-        };
-        if self.manager.received().is_none() {
-            self.session = None;
         }
-        BulkResponse::Nack {
-            reason,
-            next_offset: self.next_offset(),
+    }
+}
+
+impl<F: NorFlash> BulkSink for FlashSlot<F> {
+    const REPEATED_COMMIT_ACKS_LEN: bool = true;
+    const OFFSET_CHECKED_FIRST: bool = true;
+
+    fn begin(&mut self, total_len: u32) -> Result<(), NackReason> {
+        self.manager
+            .begin_image(total_len)
+            .map(|_| ())
+            .map_err(|e| self.refusal(e))
+    }
+
+    fn write(&mut self, offset: u32, data: &[u8]) -> Result<(), NackReason> {
+        self.manager
+            .write_chunk(offset, data)
+            .map_err(|e| self.refusal(e))
+    }
+
+    fn commit(&mut self, _total_len: u32, crc32: u32) -> Result<(), NackReason> {
+        match self.manager.commit_image(crc32) {
+            Ok(_) => Ok(()),
+            Err(e) => {
+                // Verification failed: the transfer is over (the sender restarts
+                // from Begin after a CRC mismatch).
+                self.manager.abort_image();
+                Err(self.refusal(e))
+            }
         }
+    }
+
+    fn abort(&mut self) {
+        self.manager.abort_image();
+    }
+
+    fn activate(&mut self) -> Result<(), NackReason> {
+        if !self.manager.activation_ready() {
+            return Err(NackReason::NoTransfer);
+        }
+        self.activation = true;
+        Ok(())
+    }
+}
+
+impl<F: NorFlash> FirmwareReceiver<F> {
+    /// A receiver writing through `manager`.
+    pub fn new(manager: SlotManager<F>) -> Self {
+        FirmwareReceiver {
+            slot: FlashSlot {
+                manager,
+                activation: false,
+                flash_errors: 0,
+            },
+            session: BulkSession::new(BulkTarget::Firmware),
+        }
+    }
+
+    /// The slot manager.
+    pub fn manager(&self) -> &SlotManager<F> {
+        &self.slot.manager
+    }
+
+    /// The slot manager, mutably (for `confirm_healthy`).
+    pub fn manager_mut(&mut self) -> &mut SlotManager<F> {
+        &mut self.slot.manager
+    }
+
+    /// Give the slot manager back.
+    pub fn into_manager(self) -> SlotManager<F> {
+        self.slot.manager
+    }
+
+    /// Flash errors seen while receiving.
+    pub fn flash_errors(&self) -> u32 {
+        self.slot.flash_errors
+    }
+
+    /// Whether an `Activate` was acknowledged since the last call: reset now.
+    pub fn take_activation(&mut self) -> bool {
+        core::mem::take(&mut self.slot.activation)
     }
 
     /// Handle one request and return the response to send.
     pub fn handle(&mut self, request: &BulkRequest<'_>) -> BulkResponse {
-        let committed = self.just_committed.take();
-        match *request {
-            BulkRequest::Begin {
-                target,
-                total_len,
-                crc32,
-            } => {
-                if target != BulkTarget::Firmware {
-                    return self.nack(Error::Refused(NackReason::BadTarget));
-                }
-                self.session = None;
-                match self.manager.begin_image(total_len) {
-                    Ok(_) => {
-                        self.session = Some(Session { crc32 });
-                        self.ack(BulkStage::Begun)
-                    }
-                    Err(e) => self.nack(e),
-                }
-            }
-            BulkRequest::Chunk { offset, data } => {
-                let Some(received) = self.manager.received() else {
-                    return self.nack(Error::Refused(NackReason::NoTransfer));
-                };
-                let end = offset as u64 + data.len() as u64;
-                if end <= received as u64 && offset < received {
-                    // A retransmission of bytes already programmed: its ack was lost.
-                    return self.ack(BulkStage::Receiving);
-                }
-                match self.manager.write_chunk(offset, data) {
-                    Ok(()) => self.ack(BulkStage::Receiving),
-                    Err(e) => self.nack(e),
-                }
-            }
-            BulkRequest::Commit => {
-                let Some(session) = self.session else {
-                    if let Some(len) = committed {
-                        self.just_committed = Some(len);
-                        return BulkResponse::Ack {
-                            stage: BulkStage::Committed,
-                            next_offset: len,
-                        };
-                    }
-                    return self.nack(Error::Refused(NackReason::NoTransfer));
-                };
-                let received = self.next_offset();
-                match self.manager.commit_image(session.crc32) {
-                    Ok(header) => {
-                        self.session = None;
-                        self.just_committed = Some(header.content_len);
-                        BulkResponse::Ack {
-                            stage: BulkStage::Committed,
-                            next_offset: header.content_len,
-                        }
-                    }
-                    Err(Error::Refused(NackReason::Incomplete)) => BulkResponse::Nack {
-                        reason: NackReason::Incomplete,
-                        next_offset: received,
-                    },
-                    Err(e) => {
-                        // Verification failed: the transfer is over (the sender
-                        // restarts from Begin after a CRC mismatch).
-                        self.session = None;
-                        self.manager.abort_image();
-                        let r = self.nack(e);
-                        if let BulkResponse::Nack { reason, .. } = r {
-                            return BulkResponse::Nack {
-                                reason,
-                                next_offset: 0,
-                            };
-                        }
-                        r
-                    }
-                }
-            }
-            BulkRequest::Activate => {
-                if self.manager.activation_ready() {
-                    self.activation = true;
-                    self.ack(BulkStage::Activating)
-                } else {
-                    self.nack(Error::Refused(NackReason::NoTransfer))
-                }
-            }
-            BulkRequest::Abort => {
-                self.session = None;
-                self.manager.abort_image();
-                self.ack(BulkStage::Aborted)
-            }
-        }
+        self.session.handle(&mut self.slot, request)
     }
 }
 

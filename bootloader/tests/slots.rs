@@ -10,7 +10,7 @@ use bootloader::{
 use embedded_storage::nor_flash::NorFlash;
 use protocol::NodeId;
 use protocol::auth::{DEV_PUBLIC_KEY, SigningKey, seal};
-use protocol::bulk::{BulkError, BulkSender};
+use protocol::bulk::{BulkError, BulkSender, run_in_process};
 use protocol::crc::crc32;
 use protocol::messages::{BulkRequest, BulkResponse, BulkStage, BulkTarget, NackReason};
 
@@ -421,19 +421,68 @@ fn upload(
     lose_every: usize,
 ) -> Result<(), BulkError> {
     let mut tx = BulkSender::new(BulkTarget::Firmware, content, 700)?.with_retry(10, 5);
-    let (mut t, mut n) = (0, 0);
-    while !tx.is_done() {
-        t += 1;
-        if let Some(req) = tx.poll_request(t)? {
-            n += 1;
-            let resp = rx.handle(&req);
-            if lose_every == 0 || n % lose_every != 0 {
-                tx.on_response(resp)?;
-            }
+    run_in_process(&mut tx, |req| rx.handle(req), lose_every, 1_000_000).map(|_| ())
+}
+
+/// The answers that are the flash receiver's own: a chunk that neither continues the
+/// image nor fits it is `BadOffset`, and a repeated commit is acked with the
+/// committed length.
+#[test]
+fn the_bulk_adapter_checks_the_offset_first_and_acks_a_repeated_commit_with_the_length() {
+    let mut m = SlotManager::open(provisioned(), config(1)).unwrap();
+    booted(&mut m);
+    let mut rx = FirmwareReceiver::new(m);
+    let v2 = sealed(V2, 2);
+    let begin = BulkRequest::Begin {
+        target: BulkTarget::Firmware,
+        total_len: v2.len() as u32,
+        crc32: crc32(&v2),
+    };
+    assert!(matches!(rx.handle(&begin), BulkResponse::Ack { .. }));
+    assert!(matches!(
+        rx.handle(&BulkRequest::Chunk {
+            offset: 0,
+            data: &v2[..100]
+        }),
+        BulkResponse::Ack { .. }
+    ));
+    let past_the_end = vec![0u8; v2.len()];
+    assert_eq!(
+        rx.handle(&BulkRequest::Chunk {
+            offset: 200,
+            data: &past_the_end,
+        }),
+        BulkResponse::Nack {
+            reason: NackReason::BadOffset,
+            next_offset: 100
         }
-        assert!(t < 1_000_000);
+    );
+    assert_eq!(
+        rx.handle(&BulkRequest::Chunk {
+            offset: 100,
+            data: &past_the_end,
+        }),
+        BulkResponse::Nack {
+            reason: NackReason::Overrun,
+            next_offset: 100
+        }
+    );
+    assert!(matches!(
+        rx.handle(&BulkRequest::Chunk {
+            offset: 100,
+            data: &v2[100..]
+        }),
+        BulkResponse::Ack { .. }
+    ));
+    for _ in 0..2 {
+        assert_eq!(
+            rx.handle(&BulkRequest::Commit),
+            BulkResponse::Ack {
+                stage: BulkStage::Committed,
+                next_offset: v2.len() as u32
+            }
+        );
     }
-    Ok(())
 }
 
 #[test]

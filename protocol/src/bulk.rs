@@ -8,6 +8,11 @@
 //! never touches the content already stored. Retransmitted requests (after a lost
 //! ack) are answered idempotently.
 //!
+//! The node side is one state machine, [`BulkSession`], over a [`BulkSink`] that
+//! says where the bytes go and what commit verifies: [`BulkReceiver`] is the RAM
+//! double buffer (plans), the bootloader's `FirmwareReceiver` the inactive flash
+//! slot (firmware images).
+//!
 //! The content check can also strip a suffix: [`BulkReceiver::handle_with`] takes a
 //! check that returns the payload length, so a signed upload (`payload || trailer`,
 //! see [`crate::auth`]) is verified whole and [`BulkReceiver::current`] then gives
@@ -20,11 +25,214 @@ use crate::messages::{BulkRequest, BulkResponse, BulkStage, BulkTarget, NackReas
 /// A content check run at commit (e.g. plan header and schema validation).
 pub type Validator = fn(&[u8]) -> Result<(), NackReason>;
 
+/// Where the bytes of an upload go and what its commit verifies: the storage side
+/// of a [`BulkSession`]. The session keeps the transfer (announced length and
+/// CRC-32, bytes received) and answers every request; the sink is called only for
+/// what it must do:
+///
+/// - [`begin`](Self::begin) for a `Begin` of the session's target (the session has
+///   dropped any previous transfer);
+/// - [`write`](Self::write) for the next bytes of the transfer, `offset` being
+///   exactly the bytes received so far and `offset + data.len()` within the
+///   announced length (retransmissions of bytes already stored are acked without
+///   it);
+/// - [`commit`](Self::commit) once all bytes arrived;
+/// - [`abort`](Self::abort) and [`activate`](Self::activate).
+///
+/// An error from `begin`, `write` or `commit` ends the transfer: the session nacks
+/// with the sink's reason and `next_offset` 0, and the sender starts over from
+/// `Begin` (or gives up, as the reason says).
+///
+/// Implementations: [`BulkReceiver`] (RAM, two slots: a staging slot that becomes
+/// current at commit) and the bootloader's `FirmwareReceiver` (the inactive flash
+/// slot, erased ahead and programmed as the chunks come).
+pub trait BulkSink {
+    /// The `next_offset` of the ack to a `Commit` repeated after a successful one
+    /// (its ack was lost): `false`, 0 (the offset of no transfer, what
+    /// [`BulkReceiver`] answers), `true`, the committed length (the flash
+    /// receiver's answer). The host ends the upload on either.
+    const REPEATED_COMMIT_ACKS_LEN: bool = false;
+    /// The order of the two refusals of a chunk that neither continues the transfer
+    /// nor fits it: `false`, [`NackReason::Overrun`] (the length is checked first,
+    /// [`BulkReceiver`]); `true`, [`NackReason::BadOffset`] (the flash receiver).
+    const OFFSET_CHECKED_FIRST: bool = false;
+    /// Prepare to store `total_len` bytes (a `Begin`): refuse with the reason
+    /// ([`NackReason::TooLarge`], [`NackReason::WrongState`], ...).
+    fn begin(&mut self, total_len: u32) -> Result<(), NackReason>;
+    /// Store `data` at `offset` of the content.
+    fn write(&mut self, offset: u32, data: &[u8]) -> Result<(), NackReason>;
+    /// All `total_len` bytes are stored: verify them against `crc32` (and whatever
+    /// else this sink requires) and make them current, or refuse with the reason
+    /// leaving the current content as it was.
+    fn commit(&mut self, total_len: u32, crc32: u32) -> Result<(), NackReason>;
+    /// The transfer in progress is dropped (an `Abort`).
+    fn abort(&mut self) {}
+    /// An `Activate` of committed firmware (the session has checked that its target
+    /// is [`BulkTarget::Firmware`]): `Ok` when there is something to activate.
+    fn activate(&mut self) -> Result<(), NackReason>;
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Session {
-    total_len: usize,
+struct Transfer {
+    total_len: u32,
     crc32: u32,
-    received: usize,
+    received: u32,
+}
+
+/// The receiving side of upload sessions for one target, over any [`BulkSink`]:
+/// `Begin` opens a transfer, `Chunk`s must continue it, `Commit` hands it to the
+/// sink once complete, `Abort` drops it; every request gets an `Ack` or a `Nack`
+/// carrying the offset the sender continues from. Requests repeated because their
+/// ack was lost are answered again without effect: a chunk already received is
+/// acked again, and so is a `Commit` right after a successful one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BulkSession {
+    target: BulkTarget,
+    transfer: Option<Transfer>,
+    /// Length of the content the last request committed (a repeated `Commit` is
+    /// acked again).
+    just_committed: Option<u32>,
+}
+
+impl BulkSession {
+    /// A session receiving `target` content.
+    pub const fn new(target: BulkTarget) -> Self {
+        BulkSession {
+            target,
+            transfer: None,
+            just_committed: None,
+        }
+    }
+
+    /// The target this session receives.
+    pub fn target(&self) -> BulkTarget {
+        self.target
+    }
+
+    /// Whether a transfer is open.
+    pub fn in_progress(&self) -> bool {
+        self.transfer.is_some()
+    }
+
+    /// Bytes of the open transfer received so far.
+    pub fn received(&self) -> Option<u32> {
+        self.transfer.map(|t| t.received)
+    }
+
+    fn next_offset(&self) -> u32 {
+        self.received().unwrap_or(0)
+    }
+
+    fn nack(&self, reason: NackReason) -> BulkResponse {
+        BulkResponse::Nack {
+            reason,
+            next_offset: self.next_offset(),
+        }
+    }
+
+    fn ack(&self, stage: BulkStage) -> BulkResponse {
+        BulkResponse::Ack {
+            stage,
+            next_offset: self.next_offset(),
+        }
+    }
+
+    /// End the transfer because the sink refused: nack with offset 0.
+    fn fail(&mut self, reason: NackReason) -> BulkResponse {
+        self.transfer = None;
+        self.nack(reason)
+    }
+
+    /// Handle one request with `sink` as the storage and return the response to
+    /// send.
+    pub fn handle<S: BulkSink>(&mut self, sink: &mut S, request: &BulkRequest<'_>) -> BulkResponse {
+        let just_committed = self.just_committed.take();
+        match *request {
+            BulkRequest::Begin {
+                target,
+                total_len,
+                crc32,
+            } => {
+                if target != self.target {
+                    return self.nack(NackReason::BadTarget);
+                }
+                self.transfer = None;
+                if let Err(reason) = sink.begin(total_len) {
+                    return self.fail(reason);
+                }
+                self.transfer = Some(Transfer {
+                    total_len,
+                    crc32,
+                    received: 0,
+                });
+                self.ack(BulkStage::Begun)
+            }
+            BulkRequest::Chunk { offset, data } => {
+                let Some(mut t) = self.transfer else {
+                    return self.nack(NackReason::NoTransfer);
+                };
+                let end = offset as u64 + data.len() as u64;
+                if end <= t.received as u64 && offset < t.received {
+                    // A retransmission of a chunk we already have: its ack was lost.
+                    return self.ack(BulkStage::Receiving);
+                }
+                let overrun = end > t.total_len as u64;
+                let bad_offset = offset != t.received;
+                match (S::OFFSET_CHECKED_FIRST, overrun, bad_offset) {
+                    (true, _, true) | (false, false, true) => {
+                        return self.nack(NackReason::BadOffset);
+                    }
+                    (_, true, _) => return self.nack(NackReason::Overrun),
+                    _ => {}
+                }
+                if let Err(reason) = sink.write(offset, data) {
+                    return self.fail(reason);
+                }
+                // `end` is within `total_len`, a u32.
+                t.received = end as u32;
+                self.transfer = Some(t);
+                self.ack(BulkStage::Receiving)
+            }
+            BulkRequest::Commit => {
+                let Some(t) = self.transfer else {
+                    if let Some(len) = just_committed {
+                        self.just_committed = Some(len);
+                        return BulkResponse::Ack {
+                            stage: BulkStage::Committed,
+                            next_offset: if S::REPEATED_COMMIT_ACKS_LEN { len } else { 0 },
+                        };
+                    }
+                    return self.nack(NackReason::NoTransfer);
+                };
+                if t.received != t.total_len {
+                    return self.nack(NackReason::Incomplete);
+                }
+                if let Err(reason) = sink.commit(t.total_len, t.crc32) {
+                    return self.fail(reason);
+                }
+                self.transfer = None;
+                self.just_committed = Some(t.total_len);
+                BulkResponse::Ack {
+                    stage: BulkStage::Committed,
+                    next_offset: t.total_len,
+                }
+            }
+            BulkRequest::Activate => {
+                if self.target != BulkTarget::Firmware {
+                    return self.nack(NackReason::BadTarget);
+                }
+                match sink.activate() {
+                    Ok(()) => self.ack(BulkStage::Activating),
+                    Err(reason) => self.nack(reason),
+                }
+            }
+            BulkRequest::Abort => {
+                self.transfer = None;
+                sink.abort();
+                self.ack(BulkStage::Aborted)
+            }
+        }
+    }
 }
 
 /// Location of the current content.
@@ -40,16 +248,84 @@ pub struct Committed {
     pub payload_len: usize,
 }
 
-/// Node side: receives one kind of content into two slots (current and staging).
+/// Node side: receives one kind of content into two RAM slots (current and
+/// staging) through a [`BulkSession`].
 #[derive(Debug)]
 pub struct BulkReceiver<'s> {
-    target: BulkTarget,
+    session: BulkSession,
     slots: [&'s mut [u8]; 2],
     current: Option<Committed>,
-    session: Option<Session>,
-    /// The last request was a successful commit (answer a repeated Commit with Ack).
-    just_committed: bool,
     validator: Validator,
+}
+
+/// The [`BulkSink`] of a [`BulkReceiver`] for one request: the staging slot is the
+/// one not holding the current content; commit checks the CRC-32, then `check`.
+struct StagingSlot<'r, 's, C> {
+    slots: &'r mut [&'s mut [u8]; 2],
+    current: &'r mut Option<Committed>,
+    check: Option<C>,
+}
+
+impl<C> StagingSlot<'_, '_, C> {
+    fn staging(&self) -> usize {
+        staging_slot(*self.current)
+    }
+}
+
+fn staging_slot(current: Option<Committed>) -> usize {
+    match current {
+        Some(c) => 1 - c.slot,
+        None => 0,
+    }
+}
+
+impl<C: FnOnce(&[u8]) -> Result<usize, NackReason>> BulkSink for StagingSlot<'_, '_, C> {
+    fn begin(&mut self, total_len: u32) -> Result<(), NackReason> {
+        let capacity = self.slots[0].len().min(self.slots[1].len());
+        if total_len as usize > capacity || total_len == 0 {
+            return Err(NackReason::TooLarge);
+        }
+        Ok(())
+    }
+
+    fn write(&mut self, offset: u32, data: &[u8]) -> Result<(), NackReason> {
+        let slot = self.staging();
+        let start = offset as usize;
+        let stored = self.slots[slot]
+            .get_mut(start..start + data.len())
+            .ok_or(NackReason::Overrun)?;
+        stored.copy_from_slice(data);
+        Ok(())
+    }
+
+    fn commit(&mut self, total_len: u32, crc32: u32) -> Result<(), NackReason> {
+        let slot = self.staging();
+        let len = total_len as usize;
+        let content = self.slots[slot].get(..len).ok_or(NackReason::Invalid)?;
+        if CRC32.checksum(content) != crc32 {
+            return Err(NackReason::CrcMismatch);
+        }
+        let check = self.check.take().ok_or(NackReason::Invalid)?;
+        let payload_len = match check(content) {
+            Ok(n) if n <= len => n,
+            Ok(_) => return Err(NackReason::Invalid),
+            Err(reason) => return Err(reason),
+        };
+        *self.current = Some(Committed {
+            slot,
+            len,
+            crc32,
+            payload_len,
+        });
+        Ok(())
+    }
+
+    fn activate(&mut self) -> Result<(), NackReason> {
+        match self.current {
+            Some(_) => Ok(()),
+            None => Err(NackReason::NoTransfer),
+        }
+    }
 }
 
 impl<'s> BulkReceiver<'s> {
@@ -61,11 +337,9 @@ impl<'s> BulkReceiver<'s> {
         validator: Validator,
     ) -> Self {
         BulkReceiver {
-            target,
+            session: BulkSession::new(target),
             slots: [slot_a, slot_b],
             current: None,
-            session: None,
-            just_committed: false,
             validator,
         }
     }
@@ -93,32 +367,7 @@ impl<'s> BulkReceiver<'s> {
 
     /// Whether an upload is in progress.
     pub fn in_progress(&self) -> bool {
-        self.session.is_some()
-    }
-
-    fn staging_slot(&self) -> usize {
-        match self.current {
-            Some(c) => 1 - c.slot,
-            None => 0,
-        }
-    }
-
-    fn next_offset(&self) -> u32 {
-        self.session.map_or(0, |s| s.received as u32)
-    }
-
-    fn nack(&self, reason: NackReason) -> BulkResponse {
-        BulkResponse::Nack {
-            reason,
-            next_offset: self.next_offset(),
-        }
-    }
-
-    fn ack(&self, stage: BulkStage) -> BulkResponse {
-        BulkResponse::Ack {
-            stage,
-            next_offset: self.next_offset(),
-        }
+        self.session.in_progress()
     }
 
     /// Handle one request with the validator given at construction.
@@ -139,105 +388,41 @@ impl<'s> BulkReceiver<'s> {
         request: &BulkRequest<'_>,
         check: impl FnOnce(&[u8]) -> Result<usize, NackReason>,
     ) -> BulkResponse {
-        let was_committed = core::mem::replace(&mut self.just_committed, false);
-        match *request {
-            BulkRequest::Begin {
-                target,
-                total_len,
-                crc32,
-            } => {
-                if target != self.target {
-                    return self.nack(NackReason::BadTarget);
-                }
-                if total_len as usize > self.capacity() || total_len == 0 {
-                    self.session = None;
-                    return self.nack(NackReason::TooLarge);
-                }
-                self.session = Some(Session {
-                    total_len: total_len as usize,
-                    crc32,
-                    received: 0,
-                });
-                self.ack(BulkStage::Begun)
-            }
-            BulkRequest::Chunk { offset, data } => {
-                let Some(mut s) = self.session else {
-                    return self.nack(NackReason::NoTransfer);
-                };
-                let offset = offset as usize;
-                let end = offset.saturating_add(data.len());
-                if end > s.total_len {
-                    return self.nack(NackReason::Overrun);
-                }
-                if end <= s.received && offset < s.received {
-                    // A retransmission of a chunk we already have: its ack was lost.
-                    return self.ack(BulkStage::Receiving);
-                }
-                if offset != s.received {
-                    return self.nack(NackReason::BadOffset);
-                }
-                let slot = self.staging_slot();
-                self.slots[slot][offset..end].copy_from_slice(data);
-                s.received = end;
-                self.session = Some(s);
-                self.ack(BulkStage::Receiving)
-            }
-            BulkRequest::Commit => {
-                let Some(s) = self.session else {
-                    if was_committed {
-                        self.just_committed = true;
-                        return self.ack(BulkStage::Committed);
-                    }
-                    return self.nack(NackReason::NoTransfer);
-                };
-                if s.received != s.total_len {
-                    return self.nack(NackReason::Incomplete);
-                }
-                let slot = self.staging_slot();
-                let content = &self.slots[slot][..s.total_len];
-                if CRC32.checksum(content) != s.crc32 {
-                    self.session = None;
-                    return self.nack(NackReason::CrcMismatch);
-                }
-                let payload_len = match check(content) {
-                    Ok(n) if n <= s.total_len => n,
-                    Ok(_) => {
-                        self.session = None;
-                        return self.nack(NackReason::Invalid);
-                    }
-                    Err(reason) => {
-                        self.session = None;
-                        return self.nack(reason);
-                    }
-                };
-                self.current = Some(Committed {
-                    slot,
-                    len: s.total_len,
-                    crc32: s.crc32,
-                    payload_len,
-                });
-                self.session = None;
-                self.just_committed = true;
-                BulkResponse::Ack {
-                    stage: BulkStage::Committed,
-                    next_offset: s.total_len as u32,
-                }
-            }
-            BulkRequest::Activate => {
-                if self.target != BulkTarget::Firmware {
-                    return self.nack(NackReason::BadTarget);
-                }
-                if self.current.is_none() {
-                    return self.nack(NackReason::NoTransfer);
-                }
-                self.ack(BulkStage::Activating)
-            }
-            BulkRequest::Abort => {
-                self.session = None;
-                self.ack(BulkStage::Aborted)
+        let mut sink = StagingSlot {
+            slots: &mut self.slots,
+            current: &mut self.current,
+            check: Some(check),
+        };
+        self.session.handle(&mut sink, request)
+    }
+}
+
+/// Run `tx` to the end against a receiver in the same process (`node` answers each
+/// request), one tick of time per poll, losing every `lose_every`-th response (0:
+/// none): the upload loop of tests and simulations without a bus. Gives up with
+/// [`BulkError::RetriesExhausted`] when not done after `max_ticks`.
+#[cfg(any(test, feature = "std"))]
+pub fn run_in_process(
+    tx: &mut BulkSender<'_>,
+    mut node: impl FnMut(&BulkRequest<'_>) -> BulkResponse,
+    lose_every: usize,
+    max_ticks: u64,
+) -> Result<BulkStats, BulkError> {
+    let (mut t, mut n) = (0, 0);
+    while !tx.is_done() {
+        t += 1;
+        if t >= max_ticks {
+            return Err(BulkError::RetriesExhausted);
+        }
+        if let Some(req) = tx.poll_request(t)? {
+            n += 1;
+            let resp = node(&req);
+            if lose_every == 0 || n % lose_every != 0 {
+                tx.on_response(resp)?;
             }
         }
     }
+    Ok(tx.stats())
 }
 
 /// Why an upload failed on the host side.
@@ -483,20 +668,7 @@ mod tests {
         lose_every: usize,
     ) -> Result<BulkStats, BulkError> {
         let mut tx = BulkSender::new(BulkTarget::Plan, content, 100)?.with_retry(10, 5);
-        let mut t = 0;
-        let mut n = 0;
-        while !tx.is_done() {
-            t += 1;
-            if let Some(req) = tx.poll_request(t)? {
-                n += 1;
-                let resp = rx.handle(&req);
-                if lose_every == 0 || n % lose_every != 0 {
-                    tx.on_response(resp)?;
-                }
-            }
-            assert!(t < 100_000);
-        }
-        Ok(tx.stats())
+        run_in_process(&mut tx, |req| rx.handle(req), lose_every, 100_000)
     }
 
     #[test]
@@ -649,6 +821,71 @@ mod tests {
             }
         ));
         assert_eq!(rx.current(), Some(&first[..]));
+    }
+
+    /// The answers that are the RAM receiver's own: a chunk that neither continues
+    /// the content nor fits it is `Overrun`, and a repeated commit is acked with
+    /// offset 0.
+    #[test]
+    fn the_ram_receiver_checks_the_length_first_and_acks_a_repeated_commit_at_zero() {
+        let (mut a, mut b) = ([0u8; 64], [0u8; 64]);
+        let mut rx = BulkReceiver::new(BulkTarget::Plan, &mut a, &mut b, accept);
+        let content = [3u8; 10];
+        rx.handle(&BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: 10,
+            crc32: CRC32.checksum(&content),
+        });
+        rx.handle(&BulkRequest::Chunk {
+            offset: 0,
+            data: &content[..4],
+        });
+        let r = rx.handle(&BulkRequest::Chunk {
+            offset: 6,
+            data: &[3; 8],
+        });
+        assert_eq!(
+            r,
+            BulkResponse::Nack {
+                reason: NackReason::Overrun,
+                next_offset: 4
+            }
+        );
+        let r = rx.handle(&BulkRequest::Chunk {
+            offset: 6,
+            data: &[3; 2],
+        });
+        assert_eq!(
+            r,
+            BulkResponse::Nack {
+                reason: NackReason::BadOffset,
+                next_offset: 4
+            }
+        );
+        rx.handle(&BulkRequest::Chunk {
+            offset: 4,
+            data: &content[4..],
+        });
+        let committed = BulkResponse::Ack {
+            stage: BulkStage::Committed,
+            next_offset: 10,
+        };
+        assert_eq!(rx.handle(&BulkRequest::Commit), committed);
+        let repeated = BulkResponse::Ack {
+            stage: BulkStage::Committed,
+            next_offset: 0,
+        };
+        assert_eq!(rx.handle(&BulkRequest::Commit), repeated);
+        assert_eq!(rx.handle(&BulkRequest::Commit), repeated);
+        // Any other request in between ends the repetition.
+        rx.handle(&BulkRequest::Abort);
+        assert!(matches!(
+            rx.handle(&BulkRequest::Commit),
+            BulkResponse::Nack {
+                reason: NackReason::NoTransfer,
+                ..
+            }
+        ));
     }
 
     #[test]
