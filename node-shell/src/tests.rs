@@ -5,7 +5,12 @@ use super::*;
 use proptest::prelude::*;
 use protocol::auth::{DEV_PUBLIC_KEY, SigningKey, seal};
 use protocol::messages::BulkStage;
+use protocol::messages::{
+    BulkResponse, BulkTarget, DriveState, ExecCommand, ExecStatus, Faults, NackReason, NodeKind,
+    NodeState, ParamError, ParamId, ParamRequest, ParamValue, Setpoint,
+};
 use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep, Pose};
+use protocol::{BulkRequest, NodeId};
 use virtual_can::VirtualFrame;
 
 const N: NodeId = match NodeId::new(0x11) {
@@ -277,7 +282,7 @@ impl Application for FirmwareApp {
 
 #[test]
 fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
-    // The default application refuses firmware as before.
+    // The default application refuses firmware.
     let mut plain = node(None);
     let begin_fw = BulkRequest::Begin {
         target: BulkTarget::Firmware,

@@ -1,0 +1,145 @@
+//! Plan uploads into the node's double-buffered plan store, through protocol's upload
+//! session ([`protocol::bulk::BulkReceiver`]), and the routing of firmware transfers
+//! to the application. No upload while executing with drives on or while stopped; a
+//! commit checks the signature (with a key configured), then the application's content
+//! check, and only then makes the staging slot current.
+
+use embedded_can::Frame;
+use protocol::BulkRequest;
+use protocol::NodeId;
+use protocol::auth::PublicKey;
+use protocol::messages::{BulkResponse, BulkTarget, DriveState, NackReason, NodeState};
+
+use crate::{Application, Node};
+
+/// Any valid content of a known kind (whole plan or trajectory): the content check
+/// of a node without a control application.
+pub(crate) fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
+    protocol::trajectory::validate_any(bytes)
+        .map(|_| ())
+        .map_err(protocol::trajectory::nack_reason)
+}
+
+/// The commit check of plan uploads: the signature (when a key is configured), then
+/// the content inside (`check`, the application's). Returns the payload length and
+/// the counter to record.
+fn check_plan_upload(
+    key: Option<&PublicKey>,
+    node: NodeId,
+    last_counter: u32,
+    content: &[u8],
+    check: impl FnOnce(&[u8]) -> Result<(), NackReason>,
+) -> Result<(usize, Option<u32>), NackReason> {
+    let (payload, counter) = match key {
+        Some(key) => {
+            let opened = protocol::auth::open(key, BulkTarget::Plan, node, last_counter, content)?;
+            (opened.payload, Some(opened.counter))
+        }
+        // Development mode: strip a trailer unverified, record no counter.
+        None => match protocol::auth::split(content) {
+            Some((payload, _)) => (payload, None),
+            None => (content, None),
+        },
+    };
+    check(payload)?;
+    Ok((payload.len(), counter))
+}
+
+impl<'s, A: Application, F: Frame> Node<'s, A, F> {
+    /// Where the committed plan is (slot, length, CRC-32).
+    pub fn committed_plan(&self) -> Option<protocol::bulk::Committed> {
+        self.plan.committed()
+    }
+
+    /// The committed plan, if any (without its signature trailer).
+    pub fn plan(&self) -> Option<&[u8]> {
+        self.plan.current()
+    }
+
+    /// The committed plan content as uploaded (signature trailer included).
+    pub fn plan_content(&self) -> Option<&[u8]> {
+        self.plan.current_content()
+    }
+
+    /// Last upload counter accepted for plans (0 when none).
+    pub fn upload_counter(&self) -> u32 {
+        self.plan_upload_counter
+    }
+
+    /// Raise the plan upload counter to `counter` (never lowers it): a board that
+    /// keeps the counter in non-volatile storage restores it at boot.
+    pub fn restore_upload_counter(&mut self, counter: u32) {
+        self.plan_upload_counter = self.plan_upload_counter.max(counter);
+    }
+
+    pub(crate) fn on_bulk(&mut self, req: &BulkRequest<'_>) -> BulkResponse {
+        // No uploads while executing with drives on: the plan being run must not change.
+        let busy = self.state == NodeState::Operational && self.drive == DriveState::Enabled;
+        if busy && !matches!(req, BulkRequest::Abort) || self.state == NodeState::Stopped {
+            self.stats.uploads_refused += 1;
+            return BulkResponse::Nack {
+                reason: NackReason::WrongState,
+                next_offset: 0,
+            };
+        }
+        let to_firmware = match req {
+            BulkRequest::Begin { target, .. } => {
+                self.firmware_transfer = *target == BulkTarget::Firmware;
+                self.firmware_transfer
+            }
+            BulkRequest::Activate => true,
+            _ => self.firmware_transfer,
+        };
+        if to_firmware {
+            let response = self
+                .app
+                .on_firmware_request(req)
+                .unwrap_or(BulkResponse::Nack {
+                    reason: NackReason::BadTarget,
+                    next_offset: 0,
+                });
+            self.count_refusal(&response);
+            return response;
+        }
+        let key = self.config.upload_key;
+        let node = self.config.node_id;
+        let last = self.plan_upload_counter;
+        let mut accepted_counter = None;
+        let app = &self.app;
+        let response = self.plan.handle_with(req, |content| {
+            let (payload_len, counter) =
+                check_plan_upload(key.as_ref(), node, last, content, |p| app.check_plan(p))?;
+            accepted_counter = counter;
+            Ok(payload_len)
+        });
+        match response {
+            BulkResponse::Ack {
+                stage: protocol::messages::BulkStage::Committed,
+                ..
+            } if matches!(req, BulkRequest::Commit) => {
+                if let Some(counter) = accepted_counter {
+                    self.plan_upload_counter = counter;
+                }
+                if let Some(plan) = self.plan.current() {
+                    self.stats.plans_committed += 1;
+                    self.app.on_plan_committed(plan);
+                }
+            }
+            BulkResponse::Nack { .. } => self.count_refusal(&response),
+            _ => {}
+        }
+        response
+    }
+
+    fn count_refusal(&mut self, response: &BulkResponse) {
+        if let BulkResponse::Nack { reason, .. } = response {
+            self.stats.uploads_refused += 1;
+            if matches!(
+                reason,
+                NackReason::Unsigned | NackReason::BadSignature | NackReason::Replayed
+            ) {
+                self.stats.uploads_unauthenticated += 1;
+            }
+        }
+    }
+}

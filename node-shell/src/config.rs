@@ -1,0 +1,47 @@
+//! The static configuration of a node.
+
+use protocol::NodeId;
+use protocol::auth::PublicKey;
+use protocol::messages::NodeKind;
+
+/// Static configuration of a node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NodeConfig {
+    /// This node's id.
+    pub node_id: NodeId,
+    /// Firmware kind announced at boot.
+    pub kind: NodeKind,
+    /// Firmware version.
+    pub version: [u8; 3],
+    /// Heartbeat period, milliseconds.
+    pub heartbeat_period_ms: u32,
+    /// Host liveness timeout, milliseconds.
+    pub host_timeout_ms: u32,
+    /// Flow control window announced for uploads (frames).
+    pub upload_window: u8,
+    /// Key that plan uploads must be signed with; `None` is the development mode
+    /// (nothing verified, see the crate docs).
+    pub upload_key: Option<PublicKey>,
+}
+
+impl NodeConfig {
+    /// Defaults: heartbeat 100 ms, host timeout 500 ms, upload window 8 frames, no
+    /// upload key (development mode).
+    pub const fn new(node_id: NodeId, kind: NodeKind) -> Self {
+        NodeConfig {
+            node_id,
+            kind,
+            version: [0, 1, 0],
+            heartbeat_period_ms: 100,
+            host_timeout_ms: 500,
+            upload_window: 8,
+            upload_key: None,
+        }
+    }
+
+    /// The same configuration requiring uploads signed with `key`.
+    pub const fn with_upload_key(mut self, key: PublicKey) -> Self {
+        self.upload_key = Some(key);
+        self
+    }
+}
