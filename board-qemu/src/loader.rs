@@ -6,8 +6,11 @@
 //! Only program headers and segment contents are read: section headers may be absent
 //! (the slot images drop them). Every segment must lie in
 //! [`LOAD_START`]..[`LOAD_END`], above the boot stage itself, and the entry inside a
-//! segment; anything else is refused before a byte of RAM is written.
+//! segment; anything else is refused before a byte of RAM is written. The headers are
+//! parsed by the image format's ELF reader ([`bootloader::elf`]) as they are read
+//! from flash.
 
+use bootloader::elf::{EHDR_LEN, FileHeader, PHDR_LEN, ProgramHeader};
 use embedded_storage::nor_flash::ReadNorFlash;
 use heapless::Vec;
 
@@ -20,12 +23,6 @@ pub const LOAD_START: u64 = 0x40_0000;
 pub const LOAD_END: u64 = 0x100_0000;
 /// Most `PT_LOAD` segments an image may have.
 pub const MAX_SEGMENTS: usize = 8;
-
-const EHDR_LEN: usize = 64;
-const PHDR_LEN: usize = 56;
-const PT_LOAD: u32 = 1;
-const ET_EXEC: u16 = 2;
-const EM_X86_64: u16 = 62;
 
 /// Why an image cannot be loaded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,18 +71,6 @@ pub struct LoadPlan {
     pub segments: Vec<Segment, MAX_SEGMENTS>,
 }
 
-fn u16_at(b: &[u8], o: usize) -> u16 {
-    u16::from_le_bytes([b[o], b[o + 1]])
-}
-
-fn u32_at(b: &[u8], o: usize) -> u32 {
-    u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]])
-}
-
-fn u64_at(b: &[u8], o: usize) -> u64 {
-    u64::from(u32_at(b, o)) | (u64::from(u32_at(b, o + 4)) << 32)
-}
-
 /// Check the ELF image of `len` bytes at `base` in `flash`, refusing segments that
 /// would start below `lowest` (the end of the running boot stage, or above).
 pub fn plan<F: ReadNorFlash>(
@@ -99,41 +84,31 @@ pub fn plan<F: ReadNorFlash>(
         return Err(LoadError::NotElf);
     }
     flash.read(base, &mut ehdr).map_err(|_| LoadError::Flash)?;
-    if ehdr[..4] != *b"\x7fELF"
-        || ehdr[4] != 2
-        || ehdr[5] != 1
-        || u16_at(&ehdr, 16) != ET_EXEC
-        || u16_at(&ehdr, 18) != EM_X86_64
-    {
+    let header = FileHeader::parse(&ehdr).map_err(|_| LoadError::NotElf)?;
+    if !header.is_x86_64_executable() {
         return Err(LoadError::NotElf);
     }
-    let entry = u64_at(&ehdr, 24);
-    let phoff = u64_at(&ehdr, 32);
-    let phentsize = usize::from(u16_at(&ehdr, 54));
-    let phnum = u64::from(u16_at(&ehdr, 56));
-    if phentsize != PHDR_LEN || phoff + phnum * PHDR_LEN as u64 > u64::from(len) {
+    let entry = header.entry;
+    let file_len = u64::from(len);
+    if usize::from(header.phentsize) != PHDR_LEN || header.program_headers_end(file_len).is_err() {
         return Err(LoadError::BadHeaders);
     }
     let low = lowest.max(LOAD_START);
     let mut segments = Vec::new();
-    for i in 0..phnum {
-        let mut ph = [0u8; PHDR_LEN];
-        let at = base as u64 + phoff + i * PHDR_LEN as u64;
-        flash
-            .read(at as u32, &mut ph)
-            .map_err(|_| LoadError::Flash)?;
-        if u32_at(&ph, 0) != PT_LOAD {
+    for i in 0..header.phnum {
+        let mut raw = [0u8; PHDR_LEN];
+        let at = header
+            .program_header_offset(i, file_len)
+            .map_err(|_| LoadError::BadHeaders)?;
+        // Within the image (`at` + PHDR_LEN <= len), so within the flash.
+        let at = base.checked_add(at as u32).ok_or(LoadError::BadHeaders)?;
+        flash.read(at, &mut raw).map_err(|_| LoadError::Flash)?;
+        let ph = ProgramHeader::parse(&raw).map_err(|_| LoadError::BadHeaders)?;
+        if !ph.is_load() {
             continue;
         }
-        let offset = u64_at(&ph, 8);
-        let addr = u64_at(&ph, 24);
-        let file_len = u64_at(&ph, 32);
-        let mem_len = u64_at(&ph, 40);
-        if file_len > mem_len
-            || offset
-                .checked_add(file_len)
-                .is_none_or(|end| end > u64::from(len))
-        {
+        let (offset, addr, file_len, mem_len) = (ph.offset, ph.paddr, ph.file_len, ph.mem_len);
+        if file_len > mem_len || ph.file_end().is_none_or(|end| end > u64::from(len)) {
             return Err(LoadError::Truncated);
         }
         if mem_len == 0 {
@@ -208,6 +183,7 @@ pub unsafe fn jump(entry: u64, handoff: Handoff) -> ! {
 mod tests {
     use super::*;
     use crate::flash::MemFlash;
+    use bootloader::elf::{EM_X86_64, ET_EXEC};
 
     /// A minimal ELF64 executable: header, `phnum` program headers, segment bytes.
     fn elf(entry: u64, segments: &[(u32, u64, u64, u64)]) -> std::vec::Vec<u8> {

@@ -41,12 +41,18 @@
 //!   becomes the confirmed slot. The image must do so within its deadline
 //!   ([`TrialDeadline`]), else the board resets and the next decision rolls back.
 //!
+//! ## Image bodies
+//! The payload after the [`ImageInfo`] is the firmware's ELF64 executable; [`elf`]
+//! reads it (the boot stage's loader, the host tools that cut slot bodies and report
+//! image sizes).
+//!
 //! [`FirmwareReceiver`] answers `BulkRequest`s with target `Firmware` (Begin, Chunk,
 //! Commit, Activate, Abort) with protocol's upload session
 //! (`protocol::bulk::BulkSession`), the slot manager's staging slot as its sink.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
+pub mod elf;
 mod format;
 mod manager;
 mod receiver;

@@ -11,6 +11,7 @@
 //! sectors), so [`provision`] writes the factory image with the same slot manager the
 //! board runs.
 
+use bootloader::elf::{Elf, ElfError, SECTION_FIELDS};
 use bootloader::sim::{FileFlash, SIM_ERASE_SIZE};
 use bootloader::{Config, ImageInfo, SlotManager};
 use protocol::NodeId;
@@ -23,35 +24,20 @@ pub const FLASH_SIZE: usize = 1 << 20;
 /// The flash in erase sectors.
 pub const FLASH_SECTORS: usize = FLASH_SIZE / SIM_ERASE_SIZE;
 
-fn le(b: &[u8], at: usize, n: usize) -> Result<u64, String> {
-    let s = b.get(at..at + n).ok_or("truncated ELF")?;
-    Ok(s.iter().rev().fold(0, |v, &x| (v << 8) | u64::from(x)))
-}
-
 /// The slot body of an ELF executable: section headers dropped, file cut after the
-/// ELF header, program headers and loaded segment bytes.
+/// ELF header, program headers and loaded segment bytes ([`Elf::load_end`]).
 pub fn slot_body(elf: &[u8]) -> Result<Vec<u8>, String> {
-    if elf.get(..4) != Some(b"\x7fELF") || elf.get(4) != Some(&2) || elf.get(5) != Some(&1) {
-        return Err("not an ELF64 little-endian file".into());
-    }
-    let phoff = le(elf, 0x20, 8)?;
-    let phentsize = le(elf, 0x36, 2)?;
-    let phnum = le(elf, 0x38, 2)?;
-    let mut end = phoff + phentsize * phnum;
-    for i in 0..phnum {
-        let ph = usize::try_from(phoff + i * phentsize).map_err(|e| e.to_string())?;
-        if le(elf, ph, 4)? == 1 {
-            end = end.max(le(elf, ph + 8, 8)? + le(elf, ph + 32, 8)?);
-        }
-    }
+    let parsed = Elf::parse(elf).map_err(|e| e.to_string())?;
+    let end = parsed.load_end().map_err(|e| match e {
+        ElfError::Truncated => "segments beyond the end of the file".to_string(),
+        e => e.to_string(),
+    })?;
     let end = usize::try_from(end).map_err(|e| e.to_string())?;
-    let mut body = elf
-        .get(..end)
-        .ok_or("segments beyond the end of the file")?
-        .to_vec();
+    let mut body = elf[..end].to_vec();
     // e_shoff, e_shnum, e_shstrndx: no section headers.
-    body[0x28..0x30].fill(0);
-    body[0x3C..0x40].fill(0);
+    for field in SECTION_FIELDS {
+        body[field].fill(0);
+    }
     Ok(body)
 }
 

@@ -1,6 +1,8 @@
-//! Section sizes of an ELF64 little-endian image (text/data/bss like `size -A` totals).
+//! Section sizes of an ELF64 little-endian image (text/data/bss like `size -A` totals),
+//! read with the image format's ELF reader (`bootloader::elf`).
 
-use anyhow::{Result, bail};
+use anyhow::Result;
+use bootloader::elf::{Elf, SHF_ALLOC, SHF_WRITE, SHT_NOBITS};
 
 /// Sizes in bytes.
 #[derive(Debug, Clone, Copy, Default)]
@@ -13,55 +15,69 @@ pub struct Sizes {
     pub bss: u64,
 }
 
-fn u16_at(b: &[u8], o: usize) -> Result<u16> {
-    Ok(u16::from_le_bytes(
-        b.get(o..o + 2)
-            .ok_or_else(|| anyhow::anyhow!("truncated ELF"))?
-            .try_into()?,
-    ))
-}
-fn u32_at(b: &[u8], o: usize) -> Result<u32> {
-    Ok(u32::from_le_bytes(
-        b.get(o..o + 4)
-            .ok_or_else(|| anyhow::anyhow!("truncated ELF"))?
-            .try_into()?,
-    ))
-}
-fn u64_at(b: &[u8], o: usize) -> Result<u64> {
-    Ok(u64::from_le_bytes(
-        b.get(o..o + 8)
-            .ok_or_else(|| anyhow::anyhow!("truncated ELF"))?
-            .try_into()?,
-    ))
-}
-
-/// Parses the section headers.
+/// Adds up the allocated sections by kind.
 pub fn sizes(bytes: &[u8]) -> Result<Sizes> {
-    if bytes.get(0..4) != Some(b"\x7fELF") || bytes.get(4) != Some(&2) || bytes.get(5) != Some(&1) {
-        bail!("not an ELF64 little-endian file");
-    }
-    let shoff = usize::try_from(u64_at(bytes, 0x28)?)?;
-    let shentsize = usize::from(u16_at(bytes, 0x3A)?);
-    let shnum = usize::from(u16_at(bytes, 0x3C)?);
+    let elf = Elf::parse(bytes)?;
     let mut s = Sizes::default();
-    for i in 0..shnum {
-        let h = shoff + i * shentsize;
-        let sh_type = u32_at(bytes, h + 4)?;
-        let flags = u64_at(bytes, h + 8)?;
-        let size = u64_at(bytes, h + 0x20)?;
-        const ALLOC: u64 = 0x2;
-        const WRITE: u64 = 0x1;
-        const NOBITS: u32 = 8;
-        if flags & ALLOC == 0 {
+    for section in elf.section_headers() {
+        let section = section?;
+        if section.flags & SHF_ALLOC == 0 {
             continue;
         }
-        if sh_type == NOBITS {
-            s.bss += size;
-        } else if flags & WRITE != 0 {
-            s.data += size;
+        if section.kind == SHT_NOBITS {
+            s.bss += section.size;
+        } else if section.flags & SHF_WRITE != 0 {
+            s.data += section.size;
         } else {
-            s.text += size;
+            s.text += section.size;
         }
     }
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// This test's own executable against `readelf -SW` (binutils): the allocated
+    /// sections (flag `A`) added up as `NOBITS`, writable and the rest.
+    #[test]
+    fn the_sizes_of_a_built_executable_match_readelf_sections() {
+        let exe = std::env::current_exe().unwrap();
+        let ours = sizes(&std::fs::read(&exe).unwrap()).unwrap();
+        let Ok(out) = std::process::Command::new("readelf")
+            .arg("-SW")
+            .arg(&exe)
+            .output()
+        else {
+            eprintln!("readelf not found: the comparison with binutils is skipped");
+            return;
+        };
+        let mut theirs = Sizes::default();
+        for line in String::from_utf8(out.stdout).unwrap().lines() {
+            // `[Nr] Name Type Address Off Size ES Flg Lk Inf Al`; Flg is absent when
+            // a section has no flags.
+            let Some((_, rest)) = line.split_once(']') else {
+                continue;
+            };
+            let t: Vec<&str> = rest.split_whitespace().collect();
+            if t.len() != 10 || !t[6].contains('A') {
+                continue;
+            }
+            let size = u64::from_str_radix(t[4], 16).unwrap();
+            if t[1] == "NOBITS" {
+                theirs.bss += size;
+            } else if t[6].contains('W') {
+                theirs.data += size;
+            } else {
+                theirs.text += size;
+            }
+        }
+        assert_eq!(
+            (ours.text, ours.data, ours.bss),
+            (theirs.text, theirs.data, theirs.bss)
+        );
+        assert!(ours.text > 0 && ours.data > 0 && ours.bss > 0);
+        assert!(sizes(b"not an elf").is_err());
+    }
 }
