@@ -23,7 +23,6 @@ mod boot;
 
 pub mod board;
 pub mod flash;
-pub mod frame;
 pub mod fw_cfg;
 pub mod handoff;
 pub mod loader;
@@ -36,7 +35,7 @@ pub mod sja1000;
 pub mod time;
 
 pub use board::{Board, BoardCan, BoardError, ImageInfo};
-pub use frame::CanFrame;
+pub use protocol::frame::CanFrame;
 pub use rt::{exit, reset};
 pub use serial::Serial;
 pub use time::{Clock, now_us};

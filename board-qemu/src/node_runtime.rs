@@ -8,7 +8,6 @@
 
 use crate::board::{Board, BoardCan};
 use crate::flash::MemFlash;
-use crate::frame::CanFrame;
 use crate::println;
 use bootloader::{Config, FirmwareReceiver, SlotManager, TrialDeadline};
 use embedded_can::nb::Can;
@@ -16,6 +15,7 @@ use embedded_can::{Frame, Id, StandardId};
 use heapless::Deque;
 use node_shell::{Application, Layer, Node, NodeConfig};
 use protocol::auth::PublicKey;
+use protocol::frame::CanFrame;
 use protocol::messages::{
     BulkResponse, BulkTarget, Faults, NodeKind, ParamError, ParamId, ParamValue,
 };

@@ -10,8 +10,8 @@
 //! in reset mode *before* leaving reset; BTR0/BTR1/OCR are not stored; there is no
 //! self-reception, no ACK/error frames and no bus-off.
 
-use crate::frame::CanFrame;
 use embedded_can::{ErrorKind, ExtendedId, Frame, Id, StandardId};
+use protocol::frame::CanFrame;
 
 /// PCI vendor id of Kvaser.
 pub const KVASER_VENDOR_ID: u16 = 0x10E8;

@@ -21,6 +21,9 @@
 //! 6. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
 //!    counter and payload); boards accept only content sealed with their key.
 //!
+//! [`frame`] is a concrete classic CAN frame ([`frame::CanFrame`], an
+//! `embedded_can::Frame`) for the buses the workspace implements itself.
+//!
 //! [`bittiming`] computes frame lengths on the wire (exact and worst-case stuffing) for
 //! bus time and load figures.
 //!
@@ -82,6 +85,7 @@ pub mod bittiming;
 pub mod bulk;
 pub mod content;
 pub mod crc;
+pub mod frame;
 pub mod id;
 pub mod messages;
 pub mod plan;

@@ -26,79 +26,23 @@ use embedded_can::{ErrorKind, Frame, Id};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// A classic CAN frame (data or remote, up to 8 bytes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct VirtualFrame {
-    id: Id,
-    data: [u8; 8],
-    dlc: u8,
-    remote: bool,
-}
-
-impl Frame for VirtualFrame {
-    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        if data.len() > 8 {
-            return None;
-        }
-        let mut buf = [0; 8];
-        buf[..data.len()].copy_from_slice(data);
-        Some(VirtualFrame {
-            id: id.into(),
-            data: buf,
-            dlc: data.len() as u8,
-            remote: false,
-        })
-    }
-
-    fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
-        if dlc > 8 {
-            return None;
-        }
-        Some(VirtualFrame {
-            id: id.into(),
-            data: [0; 8],
-            dlc: dlc as u8,
-            remote: true,
-        })
-    }
-
-    fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-
-    fn is_remote_frame(&self) -> bool {
-        self.remote
-    }
-
-    fn id(&self) -> Id {
-        self.id
-    }
-
-    fn dlc(&self) -> usize {
-        self.dlc as usize
-    }
-
-    fn data(&self) -> &[u8] {
-        if self.remote {
-            &[]
-        } else {
-            &self.data[..self.dlc as usize]
-        }
-    }
-}
+/// A classic CAN frame (data or remote, up to 8 bytes): protocol's frame type, the
+/// one the board driver uses too.
+pub type VirtualFrame = protocol::frame::CanFrame;
 
 /// Arbitration key: lower wins. The 29-bit layout of the arbitration field (base id,
 /// SRR/IDE, extension, RTR) as it goes on the wire.
 fn arbitration_key(f: &VirtualFrame) -> u64 {
-    match f.id {
+    let remote = f.is_remote_frame() as u64;
+    match f.id() {
         Id::Standard(s) => {
             // base(11) | RTR | IDE=0 ; standard beats extended of the same base id.
-            ((s.as_raw() as u64) << 20) | ((f.remote as u64) << 19)
+            ((s.as_raw() as u64) << 20) | (remote << 19)
         }
         Id::Extended(e) => {
             let raw = e.as_raw() as u64;
             let base = raw >> 18;
-            (base << 20) | (1 << 19) | (1 << 18) | ((raw & 0x3FFFF) << 1) | f.remote as u64
+            (base << 20) | (1 << 19) | (1 << 18) | ((raw & 0x3FFFF) << 1) | remote
         }
     }
 }
@@ -206,9 +150,9 @@ impl BusState {
                 self.stats.dropped += 1;
                 continue;
             }
-            if !copy.remote && copy.dlc > 0 && self.rng.random_bool(f.bit_flip) {
-                let bit = self.rng.random_range(0..copy.dlc as usize * 8);
-                copy.data[bit / 8] ^= 1 << (bit % 8);
+            if !copy.is_remote_frame() && copy.dlc() > 0 && self.rng.random_bool(f.bit_flip) {
+                let bit = self.rng.random_range(0..copy.dlc() * 8);
+                copy.data_mut()[bit / 8] ^= 1 << (bit % 8);
                 self.stats.bit_flips += 1;
             }
             let held = self.ports[to].held_back.take();

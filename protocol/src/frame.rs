@@ -1,4 +1,7 @@
-//! Classic CAN 2.0 frame implementing [`embedded_can::Frame`].
+//! Classic CAN 2.0 frame implementing [`embedded_can::Frame`]: the frame type of the
+//! QEMU board's SJA1000 driver (`board-qemu`) and of the in-memory bus
+//! (`virtual-can`, as `VirtualFrame`). Node code stays generic over
+//! `embedded_can::Frame`; this is the one concrete frame the workspace's own buses use.
 
 use embedded_can::{ExtendedId, Id, StandardId};
 
@@ -20,6 +23,16 @@ impl CanFrame {
     /// A data frame with an extended id; `None` if `id > 0x1FFF_FFFF` or `data.len() > 8`.
     pub fn new_extended(id: u32, data: &[u8]) -> Option<Self> {
         embedded_can::Frame::new(ExtendedId::new(id)?, data)
+    }
+
+    /// The data bytes, mutably (empty for a remote frame): a fault injector flips
+    /// bits here.
+    pub fn data_mut(&mut self) -> &mut [u8] {
+        if self.remote {
+            &mut []
+        } else {
+            &mut self.data[..usize::from(self.dlc)]
+        }
     }
 
     /// The raw identifier (11 or 29 bit).
