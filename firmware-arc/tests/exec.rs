@@ -18,7 +18,7 @@ fn started<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> (ArcNode<
     let mut node = arc_node_with(q0, config, a, b);
     rig.run(&mut node, 10_000);
     let amp = [0.3, -0.2, 0.25, 0.4];
-    rig.upload(&mut node, &board1_part(&smooth_plan(q0, amp, 0.8, 1.0)));
+    rig.upload(&mut node, &board1_part(&arm_plan(q0, amp, 0.8, 1.0)));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));
     rig.run(&mut node, 50_000);
@@ -66,7 +66,7 @@ fn pause_holds_and_resume_completes() {
     // The board's own angle (potentiometer homing: the plant differs by the pot error).
     for c in 0..4 {
         let q = node.app().axis(c).unwrap().q_measured_rad();
-        let want = plan_q(PUMA_NOMINAL_Q_RAD, amp, 0.8, c, 1.0);
+        let want = arm_plan_q(PUMA_NOMINAL_Q_RAD, amp, 0.8, c, 1.0);
         assert!(
             (q - want).abs() < 5e-4,
             "joint {c} at the end: {q} vs {want}"

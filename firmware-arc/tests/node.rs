@@ -18,7 +18,7 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
     rig.run(&mut node, 20_000);
     let amp = [0.3, -0.2, 0.25, 0.4];
     let (t_move, t_total) = (0.8, 1.0);
-    let plan = smooth_plan(q0, amp, t_move, t_total);
+    let plan = arm_plan(q0, amp, t_move, t_total);
     let bytes = board1_part(&plan);
     rig.upload(&mut node, &bytes);
     assert_eq!(node.plan(), Some(&bytes[..]));
@@ -93,7 +93,7 @@ fn host_runs_a_plan_and_checks_tracking_from_telemetry() {
     for c in 0..4 {
         let q = node.app().hw().plant.q_rad[c];
         assert!(
-            (q - plan_q(q0, amp, t_move, c, t_total)).abs() < 5e-4,
+            (q - arm_plan_q(q0, amp, t_move, c, t_total)).abs() < 5e-4,
             "joint {c} at {q}"
         );
     }
@@ -113,7 +113,7 @@ fn payload_run(adaptive: bool) -> (f64, f64, f64) {
     let mut rig = NodeRig::new();
     rig.run(&mut node, 20_000);
     let amp = [0.3, -0.2, 0.25, 0.4];
-    let plan = smooth_plan(q0, amp, 0.8, 1.0);
+    let plan = arm_plan(q0, amp, 0.8, 1.0);
     rig.upload(&mut node, &board1_part(&plan));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));
@@ -181,7 +181,7 @@ fn a_board_refuses_content_that_is_not_its_trajectory() {
     let mut node = arc_node(q0, &mut a, &mut b);
     let mut rig = NodeRig::new();
     rig.run(&mut node, 20_000);
-    let plan = smooth_plan(q0, [0.1; 4], 0.2, 0.3);
+    let plan = arm_plan(q0, [0.1; 4], 0.2, 0.3);
     let own = board1_part(&plan);
     rig.upload(&mut node, &own);
     let other = plan

@@ -12,7 +12,6 @@ use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
 use firmware_arc::plant::{BoardId, PumaPlant, SharedArmPort};
 use node_shell::{Node, NodeConfig};
 use protocol::messages::{ExecCommand, NmtCommand, NodeKind, Sync, Telemetry};
-use protocol::plan::{Plan, PlanStep, Pose};
 use protocol::{Message, NodeId};
 use virtual_can::VirtualFrame;
 
@@ -75,21 +74,7 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
     );
     let mut rig = NodeRig::new();
     let mut port2 = rig.bus.attach();
-    let plan = Plan::new(
-        (0..=(T_TOTAL / 0.01).round() as usize)
-            .map(|i| {
-                let t = i as f64 * 0.01;
-                PlanStep {
-                    t_s: t as f32,
-                    object_pose_world: Pose::IDENTITY,
-                    sliding_finger: protocol::plan::NO_SLIDING_FINGER,
-                    fingertip_palm_m: [[0.0; 3]; 3],
-                    finger_joints_rad: [[0.0; 3]; 3],
-                    arm_joints_rad: core::array::from_fn(|j| q_of(j, t) as f32),
-                }
-            })
-            .collect(),
-    );
+    let plan = arm_path_plan(T_TOTAL, q_of);
     // Each board is uploaded its own joints' trajectory.
     let parts = [
         (N1, plan.split(BoardId::Arm0to3.part()).unwrap()),

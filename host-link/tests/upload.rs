@@ -6,7 +6,7 @@ use protocol::messages::{
     BulkTarget, DriveState, ExecCommand, ExecState, ExecStatus, Faults, NmtCommand, NodeKind,
     NodeState, ParamError, ParamId, ParamRequest, ParamValue, Setpoint,
 };
-use protocol::plan::{Plan, PlanStep, Pose};
+use protocol::plan::Plan;
 use protocol::{Message, MessageClass, NodeId};
 use virtual_can::{FaultConfig, VirtualBus, VirtualCan, VirtualFrame};
 
@@ -61,27 +61,6 @@ impl Application for TestApp {
     }
 }
 
-fn demo_plan(steps: usize) -> Plan {
-    Plan::new(
-        (0..steps)
-            .map(|i| {
-                let t = i as f32 * 0.01;
-                PlanStep {
-                    t_s: t,
-                    object_pose_world: Pose {
-                        pos_m: [0.5, 0.0, 0.3 + 0.01 * t],
-                        quat_wxyz: [1.0, 0.0, 0.0, 0.0],
-                    },
-                    sliding_finger: (i % 3) as u8,
-                    fingertip_palm_m: [[0.01 * t, 0.02, 0.1]; 3],
-                    finger_joints_rad: [[0.1, 0.2 + t, 0.3]; 3],
-                    arm_joints_rad: [0.0, 0.5, -0.5, 0.0, t, 0.0],
-                }
-            })
-            .collect(),
-    )
-}
-
 struct Rig {
     bus: VirtualBus,
     host: HostLink<VirtualCan>,
@@ -111,7 +90,7 @@ const N5: NodeId = match NodeId::new(5) {
 
 #[test]
 fn plan_upload_survives_a_faulty_bus_and_arrives_bit_exact() {
-    let plan = demo_plan(300);
+    let plan = test_fixtures::upload_plan(300);
     let bytes = plan.encode().unwrap();
     for seed in 0..4 {
         let mut r = rig(FaultConfig::uniform(seed, 0.002));

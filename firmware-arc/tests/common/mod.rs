@@ -93,7 +93,7 @@ use firmware_arc::plant::{BoardId, SimBoard};
 use host_link::{HostLink, Received, SimClock};
 use node_shell::{Node, NodeConfig};
 use protocol::messages::{NodeKind, Sync};
-use protocol::plan::{Plan, PlanStep, Pose};
+use protocol::plan::Plan;
 use protocol::{Message, NodeId};
 use virtual_can::{FaultConfig, VirtualBus, VirtualCan, VirtualFrame};
 
@@ -207,36 +207,10 @@ impl NodeRig {
 }
 
 /// A plan for board 1's joints: from `q0`, joint c moves by `amp[c] (1 - cos(pi t/T))/2`
-/// over `T`, steps every 10 ms, then holds; wrist joints 4, 5 stay at `q0`.
-pub fn smooth_plan(q0: [f64; 6], amp: [f64; 4], t_move_s: f64, t_total_s: f64) -> Plan {
-    let n = (t_total_s / 0.01).round() as usize + 1;
-    Plan::new(
-        (0..n)
-            .map(|i| {
-                let t = i as f64 * 0.01;
-                PlanStep {
-                    t_s: t as f32,
-                    object_pose_world: Pose::IDENTITY,
-                    sliding_finger: protocol::plan::NO_SLIDING_FINGER,
-                    fingertip_palm_m: [[0.0; 3]; 3],
-                    finger_joints_rad: [[0.0; 3]; 3],
-                    arm_joints_rad: core::array::from_fn(|j| {
-                        plan_q(q0, amp, t_move_s, j, t) as f32
-                    }),
-                }
-            })
-            .collect(),
-    )
-}
-
-/// The continuous motion `smooth_plan` samples.
-pub fn plan_q(q0: [f64; 6], amp: [f64; 4], t_move_s: f64, j: usize, t: f64) -> f64 {
-    if j >= 4 {
-        return q0[j];
-    }
-    let s = (t / t_move_s).clamp(0.0, 1.0);
-    q0[j] + amp[j] * 0.5 * (1.0 - (std::f64::consts::PI * s).cos())
-}
+/// over `T`, steps every 10 ms, then holds; wrist joints 4, 5 stay at `q0`
+/// ([`arm_plan`]), and the continuous motion it samples ([`arm_plan_q`]).
+#[allow(unused_imports)]
+pub use test_fixtures::{arm_path_plan, arm_plan, arm_plan_q};
 
 /// Piecewise-linear interpolation of the plan's arm joint `j` at time `t`.
 pub fn plan_interp(plan: &Plan, j: usize, t: f64) -> f64 {

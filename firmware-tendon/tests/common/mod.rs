@@ -11,7 +11,7 @@ use firmware_tendon::plant::{HandPlant, PlantParams};
 use node_shell::{AppContext, Application, Outbox, SyncPoint};
 use protocol::messages::{DriveState, NodeState};
 use protocol::messages::{ExecCommand, ExecState};
-use protocol::plan::{Plan, PlanStep, Pose};
+use protocol::plan::Plan;
 use robot_model::{Hand, HandParams};
 
 /// Simulated time shared by the test loop and the application's clock; every
@@ -106,29 +106,8 @@ pub fn hand() -> Hand {
 }
 
 /// A plan whose fingertips are the FK of `q_of_t` sampled every `dt_s` up to `dur_s`.
-pub fn plan_from_joint_path(dur_s: f64, dt_s: f64, q_of_t: impl Fn(f64) -> [[f64; 3]; 3]) -> Plan {
-    let h = hand();
-    let n = (dur_s / dt_s).round() as usize;
-    let steps = (0..=n)
-        .map(|i| {
-            let t = i as f64 * dt_s;
-            let q = q_of_t(t);
-            let tips: [[f32; 3]; 3] = core::array::from_fn(|f| {
-                let p = h.tip_palm_m(f, &q[f]).unwrap();
-                [p.x as f32, p.y as f32, p.z as f32]
-            });
-            PlanStep {
-                t_s: t as f32,
-                object_pose_world: Pose::IDENTITY,
-                sliding_finger: protocol::plan::NO_SLIDING_FINGER,
-                fingertip_palm_m: tips,
-                finger_joints_rad: q.map(|qf| qf.map(|v| v as f32)),
-                arm_joints_rad: [0.0; 6],
-            }
-        })
-        .collect();
-    Plan::new(steps)
-}
+#[allow(unused_imports)]
+pub use test_fixtures::finger_plan as plan_from_joint_path;
 
 /// Linear interpolation of the plan's fingertip of finger `f` at time `t_s`.
 pub fn plan_tip_at(plan: &Plan, f: usize, t_s: f64) -> [f64; 3] {
