@@ -226,7 +226,8 @@ impl Updater {
 
 /// An application with the board's firmware updates added: every call goes to
 /// `app`, except firmware requests and `UploadCounter(Firmware)`, which the
-/// [`Updater`] answers when there is one (else they behave as before: `BadTarget`).
+/// [`Updater`] answers when there is one (without one they reach `app` too, whose
+/// default refuses firmware requests with `BadTarget`).
 pub struct WithFirmware<A> {
     /// The firmware's application.
     pub app: A,
@@ -356,7 +357,7 @@ pub fn upload_key_or_exit() -> PublicKey {
 /// [`handoff`](crate::handoff::handoff)), the image reopens the flash, resumes its
 /// slot (announcing the slot's version), takes firmware uploads and confirms a
 /// trial boot once healthy (see [`Updater`]); booted directly by QEMU it runs
-/// without flash, version 0.1.0, as before.
+/// without flash, version 0.1.0.
 pub fn run_with_options<A: Application>(
     board: Board,
     kind: NodeKind,

@@ -1,7 +1,8 @@
 //! # bootloader: A/B firmware slots in NOR flash with trial boot and rollback
 //!
 //! `#![no_std]`, no allocation, generic over `embedded-storage`'s
-//! [`NorFlash`](embedded_storage::nor_flash::NorFlash). Issue #9, "Flashing".
+//! [`NorFlash`](embedded_storage::nor_flash::NorFlash). See ARCHITECTURE.md,
+//! "Firmware updates", for how the host flashes a board.
 //!
 //! ## Flash layout
 //!

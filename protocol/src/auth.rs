@@ -1,4 +1,4 @@
-//! Authenticated uploads: an Ed25519 signature trailer on bulk content (issue #9).
+//! Authenticated uploads: an Ed25519 signature trailer on bulk content.
 //!
 //! A signed upload's content is `payload || trailer`, uploaded with the ordinary
 //! [`bulk`](crate::bulk) session (the `Begin` CRC-32 covers both). The trailer is
