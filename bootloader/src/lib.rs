@@ -1,7 +1,8 @@
 //! # bootloader: A/B firmware slots in NOR flash with trial boot and rollback
 //!
 //! `#![no_std]`, no allocation, generic over `embedded-storage`'s
-//! [`NorFlash`](embedded_storage::nor_flash::NorFlash). Issue #9, "Flashing".
+//! [`NorFlash`](embedded_storage::nor_flash::NorFlash). See ARCHITECTURE.md,
+//! "Firmware updates", for how the host flashes a board.
 //!
 //! ## Flash layout
 //!
@@ -41,11 +42,18 @@
 //!   becomes the confirmed slot. The image must do so within its deadline
 //!   ([`TrialDeadline`]), else the board resets and the next decision rolls back.
 //!
-//! [`FirmwareReceiver`] adapts `BulkRequest`s with target `Firmware` (Begin, Chunk,
-//! Commit, Activate, Abort) to the slot manager and answers with `BulkResponse`s.
+//! ## Image bodies
+//! The payload after the [`ImageInfo`] is the firmware's ELF64 executable; [`elf`]
+//! reads it (the boot stage's loader, the host tools that cut slot bodies and report
+//! image sizes).
+//!
+//! [`FirmwareReceiver`] answers `BulkRequest`s with target `Firmware` (Begin, Chunk,
+//! Commit, Activate, Abort) with protocol's upload session
+//! (`protocol::bulk::BulkSession`), the slot manager's staging slot as its sink.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
+pub mod elf;
 mod format;
 mod manager;
 mod receiver;

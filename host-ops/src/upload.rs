@@ -401,25 +401,9 @@ pub fn upload_in_process(
 mod tests {
     use super::*;
 
-    // FIXTURE-TODO: test-fixtures
+    /// A valid plan of `steps` steps for every board.
     fn demo_plan(steps: usize) -> Plan {
-        use protocol::plan::{PlanStep, Pose};
-        let n = steps.max(2);
-        Plan::new(
-            (0..n)
-                .map(|i| {
-                    let u = i as f32 / (n - 1) as f32;
-                    PlanStep {
-                        t_s: i as f32 * 0.01,
-                        object_pose_world: Pose::IDENTITY,
-                        sliding_finger: (i * 3 / n) as u8,
-                        fingertip_palm_m: [[0.03, 0.0, 0.09]; 3],
-                        finger_joints_rad: [[0.2 * u, 0.6, 0.4]; 3],
-                        arm_joints_rad: [0.1 * u, -0.6, 0.9, 0.0, 0.8, u],
-                    }
-                })
-                .collect(),
-        )
+        test_fixtures::test_plan(steps, 0.25)
     }
 
     #[test]

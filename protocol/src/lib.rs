@@ -14,11 +14,17 @@
 //! 4. [`bulk`]: plan and firmware upload sessions (begin, chunks, commit, ack/nack).
 //! 5. [`plan`]: the versioned plan format; [`trajectory`]: the per-board parts split
 //!    from it (arm joint trajectories for the ARC boards, the hand trajectory for the
-//!    tendon controller), which is what the boards are uploaded.
+//!    tendon controller), which is what the boards are uploaded. Both are formats of
+//!    [`content`] (content kinds and magics, schema hash, the shared in-place reader
+//!    and encoder); `plan` depends on `content` alone, `trajectory` on `content` and
+//!    `plan` (it derives the parts from a whole plan: `Plan::split`).
 //! 6. [`endpoint`]: which message answers which request (parameter access, bulk
 //!    sessions, NMT confirmed by the heartbeat).
 //! 7. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
 //!    counter and payload); boards accept only content sealed with their key.
+//!
+//! [`frame`] is a concrete classic CAN frame ([`frame::CanFrame`], an
+//! `embedded_can::Frame`) for the buses the workspace implements itself.
 //!
 //! [`bittiming`] computes frame lengths on the wire (exact and worst-case stuffing) for
 //! bus time and load figures.
@@ -79,8 +85,10 @@
 pub mod auth;
 pub mod bittiming;
 pub mod bulk;
+pub mod content;
 pub mod crc;
 pub mod endpoint;
+pub mod frame;
 pub mod id;
 pub mod messages;
 pub mod plan;
