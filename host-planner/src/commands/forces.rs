@@ -1,4 +1,4 @@
-//! The scriptable `forces` command: JSON lines in, JSON lines out.
+//! `host-planner forces`: minimal contact forces, JSON lines in, JSON lines out.
 //!
 //! Input, one problem per line (object frame, metres and newtons):
 //!
@@ -20,11 +20,15 @@
 //! goes on. `pyramid4` and `inscribed<m>` are solved by the simplex of
 //! [`planner::forces`], `cone` by clarabel (SOCP).
 
-use std::io::{BufRead, Write};
+use std::io::{self, BufRead, Write};
+use std::process::ExitCode;
 
 use serde::Deserialize;
 
 use planner::forces::{self, ForceContact, ForceOutcome, Friction, Solver, Vec3};
+
+use crate::error::CliError;
+use crate::json_lines;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -62,7 +66,7 @@ fn parse_friction(s: &str) -> Result<Friction, String> {
 }
 
 /// Solves one JSON problem line; `Err` is the message for the error object.
-pub fn solve_line(line: &str) -> Result<serde_json::Value, String> {
+fn solve_line(line: &str) -> Result<serde_json::Value, String> {
     let p: ProblemIn = serde_json::from_str(line).map_err(|e| e.to_string())?;
     let friction = parse_friction(&p.friction)?;
     let mut contacts = Vec::with_capacity(p.contacts.len());
@@ -97,17 +101,13 @@ pub fn solve_line(line: &str) -> Result<serde_json::Value, String> {
     })
 }
 
-/// Runs the `forces` command over a stream of JSON lines (see the module docs).
-pub fn run_forces(input: impl BufRead, mut output: impl Write) -> std::io::Result<()> {
-    for (i, line) in input.lines().enumerate() {
-        let line = line?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let v = solve_line(&line)
-            .unwrap_or_else(|e| serde_json::json!({"error": format!("line {}: {e}", i + 1)}));
-        writeln!(output, "{v}")?;
-        output.flush()?;
-    }
-    Ok(())
+/// Answer a stream of problems (see the module docs).
+pub fn serve(input: impl BufRead, output: impl Write) -> io::Result<()> {
+    json_lines::serve(input, output, solve_line)
+}
+
+/// `host-planner forces` on stdin and stdout.
+pub fn run() -> Result<ExitCode, CliError> {
+    serve(io::stdin().lock(), io::stdout().lock()).map_err(CliError::Stream)?;
+    Ok(ExitCode::SUCCESS)
 }

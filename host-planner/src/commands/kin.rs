@@ -24,77 +24,74 @@
 //! Example: `echo '{"q":[0,0,0,0,0,0]}' | host-planner kin puma fk`.
 
 use std::io::{self, BufRead, Write};
+use std::process::ExitCode;
 
 use robot_model::hand::{FINGERS, Hand, HandParams};
 use robot_model::pose::{Pose, Vec3};
 use robot_model::puma560::{DriveTerms, Puma560};
 use serde_json::{Map, Value, json};
 
-/// Which model the `kin` subcommand queries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+use crate::error::CliError;
+use crate::json_lines;
+
+/// Which model `kin` queries, and the operation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::Subcommand)]
 pub enum KinModel {
     /// The PUMA 560 arm.
-    Puma,
+    Puma {
+        /// Operation.
+        #[arg(value_enum)]
+        op: PumaOp,
+    },
     /// One finger of the TUB-PC hand.
-    Finger,
+    Finger {
+        /// Operation.
+        #[arg(value_enum)]
+        op: FingerOp,
+    },
 }
 
-/// Operations accepted per model.
-const PUMA_OPS: &[&str] = &["fk", "ik", "rne"];
-const FINGER_OPS: &[&str] = &["fk", "ik", "tension"];
+/// Queries of the PUMA 560 model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PumaOp {
+    /// Forward kinematics.
+    Fk,
+    /// Inverse kinematics (every branch within the limits).
+    Ik,
+    /// Inverse dynamics (recursive Newton-Euler).
+    Rne,
+}
+
+/// Queries of the finger model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FingerOp {
+    /// Forward kinematics.
+    Fk,
+    /// Inverse kinematics.
+    Ik,
+    /// Tendon tensions for joint torques.
+    Tension,
+}
+
+/// `host-planner kin` on stdin and stdout.
+pub fn run_stdio(model: KinModel) -> Result<ExitCode, CliError> {
+    run(model, io::stdin().lock(), io::stdout().lock()).map_err(CliError::Kin)?;
+    Ok(ExitCode::SUCCESS)
+}
 
 /// Runs the query loop: reads JSON lines from `input`, writes one JSON line per
-/// non-blank input line to `output`. Returns `InvalidInput` for an unknown `op`
-/// (before reading anything), and I/O errors of the streams.
-pub fn run(
-    model: KinModel,
-    op: &str,
-    input: impl BufRead,
-    mut output: impl Write,
-) -> io::Result<()> {
-    let ops = match model {
-        KinModel::Puma => PUMA_OPS,
-        KinModel::Finger => FINGER_OPS,
-    };
-    if !ops.contains(&op) {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidInput,
-            format!("unknown op {op:?} for model {model:?}; expected one of {ops:?}"),
-        ));
-    }
+/// non-blank input line to `output`; only I/O errors of the streams end it early.
+pub fn run(model: KinModel, input: impl BufRead, output: impl Write) -> io::Result<()> {
     let puma = Puma560::standard();
     let hand = Hand::new(HandParams::default())
         .map_err(|e| io::Error::other(format!("default hand parameters rejected: {e}")))?;
-    for (idx, raw) in input.split(b'\n').enumerate() {
-        let raw = raw?;
-        let line = match std::str::from_utf8(&raw) {
-            Ok(l) => Ok(l),
-            Err(e) => Err(format!("invalid UTF-8: {e}")),
-        };
-        if line.as_ref().is_ok_and(|l| l.trim().is_empty()) {
-            continue;
+    json_lines::serve(input, output, |line| {
+        let obj = json_lines::object(line)?;
+        match model {
+            KinModel::Puma { op } => puma_query(&puma, op, &obj),
+            KinModel::Finger { op } => finger_query(&hand, op, &obj),
         }
-        let answer = line
-            .and_then(|l| {
-                serde_json::from_str::<Value>(l).map_err(|e| format!("invalid JSON: {e}"))
-            })
-            .and_then(|v| match v {
-                Value::Object(obj) => Ok(obj),
-                _ => Err("expected a JSON object".to_string()),
-            })
-            .and_then(|obj| match model {
-                KinModel::Puma => puma_query(&puma, op, &obj),
-                KinModel::Finger => finger_query(&hand, op, &obj),
-            });
-        let out = match answer {
-            Ok(v) => v,
-            Err(msg) => json!({ "error": format!("line {}: {msg}", idx + 1) }),
-        };
-        serde_json::to_writer(&mut output, &out)?;
-        output.write_all(b"\n")?;
-        output.flush()?;
-    }
-    Ok(())
+    })
 }
 
 type Obj = Map<String, Value>;
@@ -172,13 +169,13 @@ fn opt_finger(obj: &Obj) -> Result<Option<usize>, String> {
     }
 }
 
-fn puma_query(puma: &Puma560, op: &str, obj: &Obj) -> Result<Value, String> {
+fn puma_query(puma: &Puma560, op: PumaOp, obj: &Obj) -> Result<Value, String> {
     match op {
-        "fk" => {
+        PumaOp::Fk => {
             let q = array::<6>(obj, "q")?;
             Ok(json!({ "T": puma.fk(&q).to_rows() }))
         }
-        "ik" => {
+        PumaOp::Ik => {
             let rows = matrix4(obj, "T")?;
             let pose = Pose::from_rows(&rows)
                 .map_err(|e| format!("field \"T\": not a rigid transform: {e}"))?;
@@ -191,7 +188,7 @@ fn puma_query(puma: &Puma560, op: &str, obj: &Obj) -> Result<Value, String> {
                 Err(e) => json!({ "solutions": [], "reason": e.to_string() }),
             })
         }
-        "rne" => {
+        PumaOp::Rne => {
             let q = array::<6>(obj, "q")?;
             let qd = array::<6>(obj, "qd")?;
             let qdd = array::<6>(obj, "qdd")?;
@@ -202,17 +199,16 @@ fn puma_query(puma: &Puma560, op: &str, obj: &Obj) -> Result<Value, String> {
             };
             Ok(json!({ "tau": puma.inverse_dynamics(&q, &qd, &qdd, drive).to_vec() }))
         }
-        _ => Err(format!("unknown op {op:?}")),
     }
 }
 
-fn finger_query(hand: &Hand, op: &str, obj: &Obj) -> Result<Value, String> {
+fn finger_query(hand: &Hand, op: FingerOp, obj: &Obj) -> Result<Value, String> {
     let finger_idx = opt_finger(obj)?;
     let finger = hand
         .finger(finger_idx.unwrap_or(0))
         .ok_or("field \"finger\": no such finger")?;
     match op {
-        "fk" => {
+        FingerOp::Fk => {
             let q = array::<3>(obj, "q")?;
             let (p, frame) = match finger_idx {
                 Some(i) => (
@@ -224,7 +220,7 @@ fn finger_query(hand: &Hand, op: &str, obj: &Obj) -> Result<Value, String> {
             };
             Ok(json!({ "p": [p.x, p.y, p.z], "frame": frame }))
         }
-        "ik" => {
+        FingerOp::Ik => {
             let p = Vec3::from(array::<3>(obj, "p")?);
             let res = match finger_idx {
                 Some(i) => hand.ik_palm(i, &p),
@@ -237,12 +233,11 @@ fn finger_query(hand: &Hand, op: &str, obj: &Obj) -> Result<Value, String> {
                 Err(e) => json!({ "solutions": [], "reason": e.to_string() }),
             })
         }
-        "tension" => {
+        FingerOp::Tension => {
             let tau = array::<3>(obj, "tau")?;
             let sol = hand.tendons().tensions(&tau).map_err(|e| e.to_string())?;
             Ok(json!({ "f": sol.f_n.to_vec(), "alpha": sol.alpha_n }))
         }
-        _ => Err(format!("unknown op {op:?}")),
     }
 }
 
@@ -250,9 +245,9 @@ fn finger_query(hand: &Hand, op: &str, obj: &Obj) -> Result<Value, String> {
 mod tests {
     use super::*;
 
-    fn run_str(model: KinModel, op: &str, input: &str) -> Vec<Value> {
+    fn run_str(model: KinModel, input: &str) -> Vec<Value> {
         let mut out = Vec::new();
-        run(model, op, input.as_bytes(), &mut out).unwrap();
+        run(model, input.as_bytes(), &mut out).unwrap();
         String::from_utf8(out)
             .unwrap()
             .lines()
@@ -263,8 +258,7 @@ mod tests {
     #[test]
     fn puma_fk_reference_and_errors() {
         let out = run_str(
-            KinModel::Puma,
-            "fk",
+            KinModel::Puma { op: PumaOp::Fk },
             "{\"q\":[0,0,0,0,0,0]}\n\n{\"q\":[0,0]}\nnot json\n{\"x\":1}\r\n  \n{\"q\":[0,0,0,0,\"a\",0]}",
         );
         assert_eq!(out.len(), 5);
@@ -291,7 +285,7 @@ mod tests {
         let t = serde_json::to_string(&puma.fk(&q).to_rows()).unwrap();
         let far = "[[1,0,0,3],[0,1,0,0],[0,0,1,0],[0,0,0,1]]";
         let input = format!("{{\"T\":{t}}}\n{{\"T\":{far}}}\n");
-        let out = run_str(KinModel::Puma, "ik", &input);
+        let out = run_str(KinModel::Puma { op: PumaOp::Ik }, &input);
         let sols = out[0]["solutions"].as_array().unwrap();
         assert!(
             sols.iter()
@@ -305,7 +299,7 @@ mod tests {
     fn puma_rne_gravity_and_drive() {
         let input = "{\"q\":[0,0,0,0,0,0],\"qd\":[0,0,0,0,0,0],\"qdd\":[0,0,0,0,0,0]}\n\
                      {\"q\":[0,0,0,0,0,0],\"qd\":[1,0,0,0,0,0],\"qdd\":[0,0,0,0,0,0],\"drive\":true}\n";
-        let out = run_str(KinModel::Puma, "rne", input);
+        let out = run_str(KinModel::Puma { op: PumaOp::Rne }, input);
         let puma = Puma560::standard();
         let g = puma.gravity_torque(&[0.0; 6]);
         for i in 0..6 {
@@ -318,8 +312,7 @@ mod tests {
     #[test]
     fn finger_ops() {
         let out = run_str(
-            KinModel::Finger,
-            "fk",
+            KinModel::Finger { op: FingerOp::Fk },
             "{\"q\":[0,0,0]}\n{\"q\":[0,0,0],\"finger\":1}\n{\"q\":[0,0,0],\"finger\":7}\n",
         );
         let p = &out[0]["p"];
@@ -327,15 +320,15 @@ mod tests {
         assert_eq!(out[1]["frame"], "palm");
         assert!(out[2]["error"].as_str().unwrap().contains("finger"));
         let out = run_str(
-            KinModel::Finger,
-            "ik",
+            KinModel::Finger { op: FingerOp::Ik },
             "{\"p\":[0.01,0,0.105]}\n{\"p\":[1,1,1]}\n",
         );
         assert!(!out[0]["solutions"].as_array().unwrap().is_empty());
         assert!(out[1]["reason"].as_str().is_some());
         let out = run_str(
-            KinModel::Finger,
-            "tension",
+            KinModel::Finger {
+                op: FingerOp::Tension,
+            },
             "{\"tau\":[0.01,0.02,-0.01]}\n{\"tau\":[0,0,50]}\n",
         );
         assert_eq!(out[0]["f"].as_array().unwrap().len(), 4);
@@ -348,7 +341,7 @@ mod tests {
         input.extend_from_slice(&[0xff, 0xfe, b'\n']);
         input.extend_from_slice(b"{\"q\":[0,0,0]}\n");
         let mut out = Vec::new();
-        run(KinModel::Finger, "fk", &input[..], &mut out).unwrap();
+        run(KinModel::Finger { op: FingerOp::Fk }, &input[..], &mut out).unwrap();
         let lines: Vec<Value> = String::from_utf8(out)
             .unwrap()
             .lines()
@@ -362,11 +355,5 @@ mod tests {
                 .starts_with("line 2: invalid UTF-8")
         );
         assert!(lines[2]["p"].is_array());
-    }
-
-    #[test]
-    fn unknown_op_is_rejected() {
-        let err = run(KinModel::Puma, "tension", "".as_bytes(), Vec::new()).unwrap_err();
-        assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
     }
 }

@@ -1,0 +1,131 @@
+//! The planner's commands: `plan` (a scene file to a plan file), `report` (plots and a
+//! summary of a plan) and `bench` (the scene suite over several seeds).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use planner::{PlanOptions, Progress};
+
+use crate::error::CliError;
+use crate::progress;
+
+/// `host-planner plan`.
+#[derive(clap::Args, Debug)]
+pub struct PlanArgs {
+    /// Scene file (TOML, see examples/scenes/).
+    scene: PathBuf,
+    /// Output plan file (default: the scene's name with extension .plan).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Seed of the local planner.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Local optimiser: accelerated-sa, plain-sa or greedy.
+    #[arg(long, default_value = "accelerated-sa", value_parser = parse_algorithm)]
+    algorithm: planner::Algorithm,
+}
+
+fn parse_algorithm(text: &str) -> Result<planner::Algorithm, String> {
+    planner::parse_algorithm(text)
+        .ok_or_else(|| "unknown algorithm (accelerated-sa, plain-sa, greedy)".to_string())
+}
+
+/// Plan the scene, write `PLAN`, `PLAN.json` and `PLAN.diag.json`, print a summary.
+pub fn plan(args: PlanArgs) -> Result<ExitCode, CliError> {
+    let scene = planner::Scene::load(&args.scene)?;
+    let mut options = PlanOptions::default();
+    options.local.algorithm = args.algorithm;
+    if let Some(seed) = args.seed {
+        options.local.seed = seed;
+    }
+    let output = args.output.unwrap_or_else(|| default_output(&args.scene));
+    let bar = progress::styled(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} segments")
+            .expect("static template"),
+    );
+    let result = planner::plan_scene(&scene, &options, &mut |p| show_progress(&bar, p));
+    progress::finish(bar);
+    let out = result.map_err(|source| CliError::Planning {
+        path: args.scene.clone(),
+        source,
+    })?;
+    planner::write_outputs(&out, &output).map_err(|source| CliError::Write {
+        path: output.clone(),
+        source,
+    })?;
+    let d = &out.diagnostics;
+    println!(
+        "{}: {} segments, {} steps, {:.2} s of motion, total energy {:.3}, planned in {:.3} s -> {}",
+        args.scene.display(),
+        d.segments.len(),
+        out.plan.steps.len(),
+        out.plan.header.duration_s,
+        d.energy_total,
+        d.time_s,
+        output.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The scene's file name with extension `.plan`, in the current directory.
+fn default_output(scene: &Path) -> PathBuf {
+    let stem = scene
+        .file_stem()
+        .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
+    PathBuf::from(format!("{stem}.plan"))
+}
+
+fn show_progress(bar: &Option<ProgressBar>, p: Progress) {
+    let Some(bar) = bar else { return };
+    match p {
+        Progress::Global { subgoals, .. } => bar.set_length(subgoals as u64),
+        Progress::Segment { index, energy, .. } => {
+            bar.set_position(index as u64 + 1);
+            bar.set_message(format!("energy {energy:.3}"));
+        }
+    }
+}
+
+/// `host-planner report`.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// The plan file (its PLAN.diag.json is read too).
+    plan: PathBuf,
+    /// Output directory (default: PLAN.report).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+}
+
+/// Write the plan's report and print what was written.
+pub fn report(args: ReportArgs) -> Result<ExitCode, CliError> {
+    let files = planner::report_plan_file(&args.plan, args.output.as_deref())?;
+    println!("{files:#?}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `host-planner bench`.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Seeds 1..=N.
+    #[arg(long, default_value_t = 5)]
+    seeds: u64,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Plan the suite, print its tables (and write JSON); fails unless every scene planned.
+pub fn bench(args: BenchArgs) -> Result<ExitCode, CliError> {
+    let seeds: Vec<u64> = (1..=args.seeds.max(1)).collect();
+    let report = planner::run_suite(&seeds, &planner::SuiteOptions::default());
+    println!("{report}");
+    if let Some(path) = args.json {
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(&path, text).map_err(|source| CliError::Write { path, source })?;
+    }
+    if report.success_rate < 1.0 {
+        return Err(CliError::BenchIncomplete);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,96 @@
+//! `host-planner upload`: a plan file's parts to the boards, one progress bar each.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use host_ops::upload::{self, Part};
+use indicatif::{MultiProgress, ProgressBar};
+use protocol::NodeId;
+use protocol::auth::SigningKey;
+
+use crate::error::CliError;
+use crate::progress;
+
+/// `host-planner upload`.
+#[derive(clap::Args, Debug)]
+pub struct UploadArgs {
+    /// SocketCAN interface; without it, simulated boards on the in-process bus.
+    #[arg(long)]
+    iface: Option<String>,
+    /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Without it the
+    /// public development key (never for production) signs.
+    #[arg(long)]
+    key: Option<PathBuf>,
+    /// The plan (postcard form, as written by `plan`).
+    plan: PathBuf,
+}
+
+/// The signing key of `--key`, or the development key with a warning on stderr (when
+/// `warn`).
+pub fn signing_key(command: &str, key: Option<&Path>, warn: bool) -> Result<SigningKey, CliError> {
+    match key {
+        Some(path) => Ok(upload::load_signing_key(path)?),
+        None => {
+            if warn {
+                eprintln!(
+                    "host-planner {command}: signing with the development key (public, never for production); use --key FILE"
+                );
+            }
+            Ok(upload::dev_signing_key())
+        }
+    }
+}
+
+/// Split, upload and verify; one line per board.
+pub fn run(args: UploadArgs) -> Result<ExitCode, CliError> {
+    let (plan, _) = upload::read_plan(&args.plan)?;
+    let parts = upload::split_plan(&plan)?;
+    let key = signing_key("upload", args.key.as_deref(), true)?;
+    let bars = board_bars(&parts);
+    let progress = |node: NodeId, done: usize, total: usize| {
+        if let Some((_, bars)) = &bars
+            && let Some((_, bar)) = bars.iter().find(|(n, _)| *n == node)
+        {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        }
+    };
+    let result = match &args.iface {
+        Some(iface) => upload::upload_socketcan(iface, &parts, &key, progress),
+        None => upload::upload_in_process(&parts, &key, progress),
+    };
+    if let Some((multi, bars)) = &bars {
+        for (_, bar) in bars {
+            bar.finish();
+        }
+        let _ = multi.clear();
+    }
+    for r in result? {
+        let name = topology::board_raw(r.node).map_or("board", |b| b.name);
+        println!(
+            "{name} ({:#04x}): its part, {} bytes sealed with counter {}, verified (CRC and length read back), {} retries, {:.2} s",
+            r.node, r.bytes, r.counter, r.retries, r.seconds
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One byte bar per board (its part, sealed), on a terminal.
+fn board_bars(parts: &[Part]) -> Option<(MultiProgress, Vec<(NodeId, ProgressBar)>)> {
+    progress::bytes_bar().map(|_| {
+        let multi = MultiProgress::new();
+        let bars = parts
+            .iter()
+            .map(|Part { node, bytes }| {
+                let name = topology::board(*node).map_or("board", |b| b.name);
+                // Drawn only once it is in `multi`, with its name and length.
+                let bar = ProgressBar::hidden()
+                    .with_style(progress::bytes_style())
+                    .with_message(format!("{name} ({:#04x})", node.raw()));
+                bar.set_length((bytes.len() + protocol::auth::TRAILER_LEN) as u64);
+                (*node, multi.add(bar))
+            })
+            .collect();
+        (multi, bars)
+    })
+}
