@@ -37,7 +37,7 @@ pub trait Application {
     /// default, for nodes without a control application, accepts any valid content of
     /// a known kind ([`protocol::trajectory::validate_any`]).
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
-        crate::bulk::plan_validator(payload)
+        plan_validator(payload)
     }
     /// Faults the application detects on its own (latched by the shell).
     fn faults(&self) -> Faults;
@@ -160,4 +160,12 @@ impl Application for ShellOnly {
     fn faults(&self) -> Faults {
         Faults::NONE
     }
+}
+
+/// Any valid content of a known kind (whole plan or trajectory): the content check
+/// of a node without a control application.
+pub(crate) fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
+    protocol::trajectory::validate_any(bytes)
+        .map(|_| ())
+        .map_err(protocol::trajectory::nack_reason)
 }

@@ -12,14 +12,6 @@ use protocol::messages::{BulkResponse, BulkTarget, DriveState, NackReason, NodeS
 
 use crate::{Application, Node};
 
-/// Any valid content of a known kind (whole plan or trajectory): the content check
-/// of a node without a control application.
-pub(crate) fn plan_validator(bytes: &[u8]) -> Result<(), NackReason> {
-    protocol::trajectory::validate_any(bytes)
-        .map(|_| ())
-        .map_err(protocol::trajectory::nack_reason)
-}
-
 /// The commit check of plan uploads: the signature (when a key is configured), then
 /// the content inside (`check`, the application's). Returns the payload length and
 /// the counter to record.

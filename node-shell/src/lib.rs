@@ -159,7 +159,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 protocol::messages::BulkTarget::Plan,
                 plan_slot_a,
                 plan_slot_b,
-                bulk::plan_validator,
+                app::plan_validator,
             ),
             plan_upload_counter: 0,
             firmware_transfer: false,

@@ -205,10 +205,10 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     assert!(report.not_at_rest.is_empty(), "{:?}", report.not_at_rest);
     check_tracking(&report, &cluster);
 
-    // The way back on freshly booted boards resting at the plan's end pose (a run
-    // right after a completed one once saw board 0x12 latch a following error while
-    // arming; not yet understood, so these scenarios do not depend on it), stopped by
-    // the operator early on: every board safe at once.
+    // The way back on freshly booted boards resting at the plan's end pose (a second
+    // run on the same emulated boards right after a completed one can latch a
+    // following error on board 0x12 while arming, not understood: these scenarios do
+    // not depend on it), stopped by the operator early on: every board safe at once.
     let back = run::reversed_plan(&plan);
     drop(cluster);
     let mut cluster = Cluster::start(&boards(pose_of(&back.steps[0])), VCAN, "run-back")

@@ -10,7 +10,11 @@ use protocol::plan::Plan;
 use system_sim::{Injection, SimWorld};
 use virtual_can::FaultConfig;
 
-use super::{RunError, RunEvent, RunOptions, RunReport, execute};
+use super::error::RunError;
+use super::event::RunEvent;
+use super::execute::execute;
+use super::options::RunOptions;
+use super::report::RunReport;
 
 /// Run `plan` on the simulated system ([`system_sim::SystemSim`]) on the in-process
 /// bus, with `inject`ed faults. Simulated time advances [`system_sim::SIM_STEP_US`]

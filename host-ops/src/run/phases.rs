@@ -7,48 +7,11 @@ use protocol::endpoint::NmtConfirm;
 use protocol::messages::{DriveState, ExecCommand, ExecState, NmtCommand, NodeState, ParamId};
 use protocol::{Message, MessageClass, NodeId};
 
+use super::error::{LatchedBoard, RunError};
+use super::event::{Phase, RunEvent};
+use super::fault::{ArmFailure, RunFault};
+use super::options::RunOptions;
 use super::session::Session;
-use super::{ArmFailure, LatchedBoard, RunError, RunEvent, RunFault, RunOptions};
-
-/// The phases of a run, in order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Phase {
-    /// Every board must be heard on the bus before anything is sent.
-    Discovery,
-    /// Each board is uploaded its part and verified.
-    Upload,
-    /// Latched faults are cleared (only when the operator asked for it).
-    ClearingFaults,
-    /// Operational with drives enabled.
-    BringUp,
-    /// Waiting for `ReadyForMotion` (the ARC boards home their axes).
-    Homing,
-    /// `StartAtTick` on one common tick, each board's `Armed` confirmed.
-    Arming,
-    /// The plan runs, monitored.
-    Executing,
-}
-
-impl Phase {
-    /// The phase's name in progress displays.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Phase::Discovery => "discovery",
-            Phase::Upload => "upload",
-            Phase::ClearingFaults => "clearing faults",
-            Phase::BringUp => "bring-up",
-            Phase::Homing => "homing",
-            Phase::Arming => "arming",
-            Phase::Executing => "executing",
-        }
-    }
-}
-
-impl std::fmt::Display for Phase {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
 
 /// Why a phase did not complete: a fault (the run is stopped and reported) or an error
 /// (the run cannot go on at all).

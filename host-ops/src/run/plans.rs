@@ -3,7 +3,7 @@
 
 use protocol::plan::{Plan, PlanStep};
 
-use super::RunError;
+use super::error::RunError;
 
 /// `plan` backwards, from its last step to its first with the same timing: the motion
 /// that takes the system from the plan's end back to its start.

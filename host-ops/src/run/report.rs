@@ -13,8 +13,9 @@ use protocol::messages::{ExecState, Faults, Heartbeat, Telemetry};
 use protocol::plan::Plan;
 use serde::{Serialize, Serializer};
 
+use super::fault::Outcome;
 use super::fault::{fault_list, serialize_faults};
-use super::{Outcome, RunOptions, SAFE_DEADLINE_US};
+use super::options::{RunOptions, SAFE_DEADLINE_US};
 use crate::upload::BoardResult;
 
 /// Per-board result of a run.

@@ -10,7 +10,8 @@ use host_link::{Clock, HostLink, LinkError, Received, SyncSchedule};
 use protocol::messages::{DriveState, EmergencyStop, ExecState, Faults, StopReason};
 use protocol::{Message, NodeId};
 
-use super::{RunFault, RunOptions};
+use super::fault::RunFault;
+use super::options::RunOptions;
 
 /// A pause of the host loop longer than this (board time) makes the arrival times of
 /// the messages read after it unreliable; they are left out of the tracking analysis.

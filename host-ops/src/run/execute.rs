@@ -1,0 +1,166 @@
+//! [`execute`]: a whole run over any bus, from discovery to the report, and the same
+//! over SocketCAN.
+
+use host_link::{Clock, HostLink, SystemClock};
+use protocol::auth::SigningKey;
+use protocol::plan::Plan;
+use virtual_can::{FaultConfig, FaultyCan};
+
+use super::error::RunError;
+use super::event::{Phase, RunEvent};
+use super::fault::{Outcome, RunFault};
+use super::options::RunOptions;
+use super::phases;
+use super::report::{self, RunReport};
+use super::session::Session;
+use crate::upload::{UploadError, upload_to_with_key};
+
+/// Run `plan` on the boards of [`topology::BOARDS`] over `host`: each board is
+/// uploaded its part, signed with `key`, then driven through every [`Phase`].
+pub fn execute<C: embedded_can::nb::Can>(
+    host: &mut HostLink<C>,
+    clock: &mut impl Clock,
+    idle: &mut impl FnMut(u64),
+    plan: &Plan,
+    key: &SigningKey,
+    opts: &RunOptions,
+    on_event: &mut dyn FnMut(&RunEvent),
+) -> Result<RunReport, RunError> {
+    if opts.time_scale == 0 || opts.sync_period_us == 0 {
+        return Err(RunError::Option(
+            "time scale and sync period must be positive".into(),
+        ));
+    }
+    let parts = crate::upload::split_plan(plan)?;
+    let nodes = topology::nodes().collect::<Vec<_>>();
+    on_event(&RunEvent::Phase(Phase::Discovery));
+    phases::discover(host, clock, idle, &nodes, opts)?;
+    on_event(&RunEvent::Phase(Phase::Upload));
+    let uploads = upload_to_with_key(host, &parts, key, clock, idle, |n, done, total| {
+        on_event(&RunEvent::UploadProgress {
+            node: n.raw(),
+            done,
+            total,
+        })
+    })?;
+    for u in &uploads {
+        on_event(&RunEvent::Uploaded {
+            node: u.node,
+            bytes: u.bytes,
+        });
+    }
+    let stats_before = host.stats();
+    let t_begin = clock.now_us();
+    let mut s = Session::new(host, clock, idle, *opts, nodes, t_begin);
+    let duration_s = f64::from(plan.header.duration_s);
+    let fault = s.drive(duration_s, on_event)?;
+    let stop_us = s.now_us;
+    let ending = conclude(&mut s, fault, on_event)?;
+    let stats = s.host.stats();
+    let run_s = s.now_us.saturating_sub(t_begin) as f64 * 1e-6 / opts.time_scale as f64;
+    let outcome = match ending.fault {
+        None => Outcome::Completed,
+        Some(fault) => Outcome::Stopped {
+            at_plan_s: s.start_us.map_or(-1.0, |t0| {
+                (stop_us as f64 - t0 as f64) * 1e-6 / opts.time_scale as f64
+            }),
+            all_safe_in_time: ending.all_safe,
+            fault,
+        },
+    };
+    let mut report = report::analyse(
+        plan,
+        &report::RunLog {
+            log: &s.log,
+            gaps: &s.gaps,
+            concluded_us: ending.completed_at_us,
+            start_us: s.start_us,
+            start_tick: s.start_tick,
+            safe_after: &ending.safe_after,
+            uploads: &uploads,
+        },
+        opts,
+        outcome,
+    );
+    report.duration_s = run_s;
+    report.not_at_rest = ending.not_at_rest;
+    report.add_bus_load(stats_before, stats, run_s);
+    Ok(report)
+}
+
+/// How the boards were left after the run's phases.
+struct Ending {
+    /// The fault that stopped the run.
+    fault: Option<RunFault>,
+    /// After a stop: per board, host us from the first stop frame to safe.
+    safe_after: std::collections::BTreeMap<u8, u64>,
+    /// After a stop: whether every remaining board was safe within the deadline.
+    all_safe: bool,
+    /// After a completed run: host time it completed at.
+    completed_at_us: Option<u64>,
+    /// After a completed run: boards that never confirmed drives off and
+    /// pre-operational.
+    not_at_rest: Vec<u8>,
+}
+
+/// After the phases: on a fault, stop every board and time how fast each was safe;
+/// after a completed run, leave the system at rest (drives off, configuration state,
+/// each board's heartbeat shows it; commands resent when lost).
+fn conclude<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)>(
+    s: &mut Session<'_, C, K, I>,
+    fault: Option<RunFault>,
+    on_event: &mut dyn FnMut(&RunEvent),
+) -> Result<Ending, RunError> {
+    let mut ending = Ending {
+        fault: None,
+        safe_after: Default::default(),
+        all_safe: true,
+        completed_at_us: None,
+        not_at_rest: Vec::new(),
+    };
+    if let Some(f) = fault {
+        on_event(&RunEvent::Fault(f.clone()));
+        ending.safe_after = s.stop_all(&f)?;
+        let lost = f.lost_node();
+        let deadline = s.host_us(s.opts.safe_deadline_us);
+        ending.all_safe = s.nodes.iter().all(|n| {
+            Some(n.raw()) == lost
+                || ending
+                    .safe_after
+                    .get(&n.raw())
+                    .is_some_and(|&t| t <= deadline)
+        });
+        ending.fault = Some(f);
+    } else {
+        ending.completed_at_us = Some(s.now_us);
+        for n in s.nodes.clone() {
+            if !s.rest(n)? {
+                ending.not_at_rest.push(n.raw());
+            }
+        }
+    }
+    Ok(ending)
+}
+
+/// Run `plan` on the boards on SocketCAN interface `iface`; `host_faults` drops and
+/// duplicates frames at the host side (both directions; [`FaultConfig::NONE`] for a
+/// plain run).
+pub fn run_socketcan(
+    iface: &str,
+    plan: &Plan,
+    key: &SigningKey,
+    opts: &RunOptions,
+    host_faults: FaultConfig,
+    on_event: &mut dyn FnMut(&RunEvent),
+) -> Result<RunReport, RunError> {
+    let sock = host_link::socket::open(iface).map_err(|source| {
+        RunError::Upload(UploadError::Open {
+            iface: iface.to_string(),
+            source,
+        })
+    })?;
+    let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
+    let mut clock = SystemClock::default();
+    let mut idle = host_link::socket::nap;
+    execute(&mut host, &mut clock, &mut idle, plan, key, opts, on_event)
+}
