@@ -7,6 +7,7 @@
 //! 1..=127 name the boards. The host has no node id: it is the only sender of the
 //! host-to-node classes and the only consumer of the node-to-host classes.
 
+#[cfg(feature = "can")]
 use embedded_can::{Id, StandardId};
 use serde::{Deserialize, Serialize};
 
@@ -118,9 +119,15 @@ impl MessageClass {
         self as u8
     }
 
+    /// The 11-bit identifier of this class for `node`, as a number.
+    pub const fn raw_id(self, node: NodeId) -> u16 {
+        ((self as u16) << NODE_BITS) | node.0 as u16
+    }
+
     /// The identifier of this class for `node`.
+    #[cfg(feature = "can")]
     pub const fn id(self, node: NodeId) -> StandardId {
-        let raw = ((self as u16) << NODE_BITS) | node.0 as u16;
+        let raw = self.raw_id(node);
         // Cannot fail: class < 16 and node < 128 give raw <= 0x7FF.
         match StandardId::new(raw) {
             Some(id) => id,
@@ -144,35 +151,56 @@ impl FrameId {
         FrameId { class, node }
     }
 
+    /// Parse an 11-bit identifier; `None` for unassigned classes and values above
+    /// 0x7FF.
+    pub fn parse_raw(raw: u16) -> Option<Self> {
+        if raw > 0x7FF {
+            return None;
+        }
+        let class = MessageClass::from_code((raw >> NODE_BITS) as u8)?;
+        Some(FrameId {
+            class,
+            node: NodeId((raw & 0x7F) as u8),
+        })
+    }
+
     /// Parse an identifier; `None` for extended ids and unassigned classes.
+    #[cfg(feature = "can")]
     pub fn parse(id: Id) -> Option<Self> {
         match id {
-            Id::Standard(sid) => {
-                let raw = sid.as_raw();
-                let class = MessageClass::from_code((raw >> NODE_BITS) as u8)?;
-                Some(FrameId {
-                    class,
-                    node: NodeId((raw & 0x7F) as u8),
-                })
-            }
+            Id::Standard(sid) => Self::parse_raw(sid.as_raw()),
             Id::Extended(_) => None,
         }
     }
 
     /// The 11-bit identifier.
+    #[cfg(feature = "can")]
     pub const fn standard_id(self) -> StandardId {
         self.class.id(self.node)
     }
 
     /// The identifier as an [`embedded_can::Id`].
+    #[cfg(feature = "can")]
     pub fn id(self) -> Id {
         Id::Standard(self.standard_id())
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "can"))]
 mod tests {
     use super::*;
+
+    #[test]
+    fn raw_ids_are_the_embedded_can_ids() {
+        for &class in MessageClass::ALL {
+            for raw in 0..128u8 {
+                let fid = FrameId::new(class, NodeId::new(raw).unwrap());
+                assert_eq!(fid.class.raw_id(fid.node), fid.standard_id().as_raw());
+                assert_eq!(FrameId::parse_raw(fid.class.raw_id(fid.node)), Some(fid));
+            }
+        }
+        assert_eq!(FrameId::parse_raw(0x800), None);
+    }
 
     #[test]
     fn ids_round_trip_for_every_class_and_node() {

@@ -83,11 +83,13 @@
 #![warn(missing_docs)]
 
 pub mod auth;
+#[cfg(feature = "can")]
 pub mod bittiming;
 pub mod bulk;
 pub mod content;
 pub mod crc;
 pub mod endpoint;
+#[cfg(feature = "can")]
 pub mod frame;
 pub mod id;
 pub mod messages;

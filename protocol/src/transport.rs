@@ -86,6 +86,7 @@ impl FrameData {
     }
 
     /// Build a CAN data frame with identifier `id`.
+    #[cfg(feature = "can")]
     pub fn to_frame<F: embedded_can::Frame>(&self, id: impl Into<embedded_can::Id>) -> Option<F> {
         F::new(id, self.as_slice())
     }
