@@ -2,7 +2,10 @@
 //! adaptive (RLS + redesign) update, one 6-joint computed-torque step.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use firmware_arc::bench_support::{AdaptiveFixture, CascadeFixture, CtcFixture};
+#[path = "support/fixtures.rs"]
+mod fixtures;
+
+use fixtures::{AdaptiveFixture, CascadeFixture, CtcFixture};
 use std::hint::black_box;
 
 fn control(c: &mut Criterion) {

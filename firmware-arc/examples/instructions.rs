@@ -12,7 +12,10 @@
 //! included); `sizes` prints the memory footprint of the board application and the
 //! plant.
 
-use firmware_arc::bench_support::{AdaptiveFixture, CascadeFixture, CtcFixture};
+#[path = "../benches/support/fixtures.rs"]
+mod fixtures;
+
+use fixtures::{AdaptiveFixture, CascadeFixture, CtcFixture};
 use std::hint::black_box;
 
 fn main() {

@@ -5,7 +5,6 @@
 pub mod adaptive;
 pub mod app;
 pub mod axis;
-pub mod bench_support;
 pub mod ctc;
 pub mod drive;
 pub mod hw;

@@ -6,11 +6,14 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use firmware_tendon::app::{AppConfig, TendonApp};
-use firmware_tendon::control::{ControlParams, DriveMode, HandController};
-use firmware_tendon::hw::{AnalogInput, Clock, FixedIo};
+use firmware_tendon::hw::Clock;
 use firmware_tendon::plant::{HandPlant, PlantParams};
 use node_shell::{AppContext, Application, Outbox, SyncPoint};
 use protocol::messages::{DriveState, NodeState};
+
+#[path = "support/tracking.rs"]
+mod support;
+use support::tracking;
 
 struct Counter(u64);
 impl Clock for Counter {
@@ -20,33 +23,8 @@ impl Clock for Counter {
     }
 }
 
-fn setup() -> (HandController, FixedIo, Vec<[Option<[f64; 3]>; 3]>) {
-    let q0 = [[0.1, 0.6, 0.7]; 3];
-    let mut plant = HandPlant::new(PlantParams::default(), q0).unwrap();
-    let mut counts = [0u16; 16];
-    plant.read_all(&mut counts);
-    let mut io = FixedIo::new(counts);
-    let mut ctrl = HandController::new(ControlParams::default()).unwrap();
-    ctrl.control(&mut io);
-    ctrl.set_mode(DriveMode::Track);
-    ctrl.control(&mut io);
-    let hand = *ctrl.hand();
-    let targets = (0..1000)
-        .map(|k| {
-            let a = k as f64 * 0.00628;
-            core::array::from_fn(|f| {
-                let p = hand
-                    .tip_palm_m(f, &[0.1 + 0.05 * a.sin(), 0.6 + 0.05 * a.cos(), 0.7])
-                    .unwrap();
-                Some([p.x, p.y, p.z])
-            })
-        })
-        .collect();
-    (ctrl, io, targets)
-}
-
 fn benches(c: &mut Criterion) {
-    let (mut ctrl, mut io, targets) = setup();
+    let (_, mut ctrl, mut io, targets) = tracking();
     let mut k = 0;
     c.bench_function("hand_tick", |b| {
         b.iter(|| {

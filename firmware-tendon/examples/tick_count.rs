@@ -8,9 +8,13 @@
 //! ```
 //! Instructions per tick = the collected `Ir` total / N.
 
-use firmware_tendon::control::{ControlParams, DriveMode, HandController};
-use firmware_tendon::hw::{AnalogInput, FixedIo};
-use firmware_tendon::plant::{HandPlant, PlantParams};
+use firmware_tendon::control::HandController;
+use firmware_tendon::hw::AnalogInput;
+use firmware_tendon::plant::HandPlant;
+
+#[path = "../benches/support/tracking.rs"]
+mod support;
+use support::tracking;
 
 /// A clock type for the size report.
 struct Ns;
@@ -25,28 +29,7 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(10_000);
-    let q0 = [[0.1, 0.6, 0.7]; 3];
-    let mut plant = HandPlant::new(PlantParams::default(), q0).unwrap();
-    let mut counts = [0u16; 16];
-    plant.read_all(&mut counts);
-    let mut io = FixedIo::new(counts);
-    let mut ctrl = HandController::new(ControlParams::default()).unwrap();
-    ctrl.control(&mut io);
-    ctrl.set_mode(DriveMode::Track);
-    ctrl.control(&mut io);
-    // Fingertip targets on small circles around the start: the IK runs every tick.
-    let hand = *ctrl.hand();
-    let targets: Vec<[Option<[f64; 3]>; 3]> = (0..1000)
-        .map(|k| {
-            let a = k as f64 * 0.00628;
-            core::array::from_fn(|f| {
-                let p = hand
-                    .tip_palm_m(f, &[0.1 + 0.05 * a.sin(), 0.6 + 0.05 * a.cos(), 0.7])
-                    .unwrap();
-                Some([p.x, p.y, p.z])
-            })
-        })
-        .collect();
+    let (mut plant, mut ctrl, mut io, targets) = tracking();
     // The plant runs outside the counted function: its pot readings are handed to
     // the controller through FixedIo, the DAC words go back to it.
     for k in 0..n {

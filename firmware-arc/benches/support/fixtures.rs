@@ -1,11 +1,11 @@
 //! Fixtures shared by the criterion benchmarks and the instruction-count example:
 //! the three measured workloads, set up exactly as in operation.
 
-use crate::adaptive::{AdaptiveConfig, SelfTuning};
-use crate::axis::{Axis, AxisInput, AxisLimits, CascadeGains, DEFAULT_OMEGA_V_RAD_S};
-use crate::ctc::{ComputedTorque, CtcGains, JointReference};
-use crate::drive::{PUMA_NOMINAL_Q_RAD, puma560_drives};
-use crate::hw::CHANNELS;
+use firmware_arc::adaptive::{AdaptiveConfig, SelfTuning};
+use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains, DEFAULT_OMEGA_V_RAD_S};
+use firmware_arc::ctc::{ComputedTorque, CtcGains, JointReference};
+use firmware_arc::drive::{PUMA_NOMINAL_Q_RAD, puma560_drives};
+use firmware_arc::hw::CHANNELS;
 use robot_model::Puma560;
 
 /// Four enabled, homed axes (PUMA joints 1-4) holding a reference.
