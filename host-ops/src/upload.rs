@@ -22,7 +22,7 @@
 use std::path::Path;
 
 use host_link::client::{self, Polled, Retry};
-use host_link::{Clock, HostLink, LinkError, SimClock, SystemClock, Upload};
+use host_link::{Clock, HostLink, LinkError, SimClock, Upload};
 use protocol::auth::{SealError, SigningKey};
 use protocol::bulk::BulkError;
 use protocol::messages::{BulkTarget, NackReason, ParamId};
@@ -359,10 +359,9 @@ pub fn upload_socketcan(
         iface: iface.to_string(),
         source,
     })?;
-    let mut host = HostLink::new(sock);
-    let mut clock = SystemClock::default();
-    let mut idle = host_link::socket::nap;
-    upload_to_with_key(&mut host, parts, key, &mut clock, &mut idle, progress)
+    host_link::socket::in_real_time(sock, |host, clock, idle| {
+        upload_to_with_key(host, parts, key, clock, idle, progress)
+    })
 }
 
 /// Upload `parts` to the roster's simulated boards on the in-process bus (no faults),

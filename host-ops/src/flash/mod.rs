@@ -21,7 +21,7 @@
 use std::path::Path;
 
 use bootloader::{IMAGE_INFO_LEN, ImageInfo};
-use host_link::{Clock, HostLink, LinkError, SystemClock, Upload};
+use host_link::{Clock, HostLink, LinkError, Upload};
 use protocol::auth::{SealError, SigningKey};
 use protocol::bulk::BulkError;
 use protocol::messages::{BulkResponse, BulkStage, BulkTarget, NackReason, ParamId};
@@ -463,8 +463,7 @@ pub fn flash_socketcan(
         iface: iface.to_string(),
         source,
     })?;
-    let mut host = HostLink::new(sock);
-    let mut clock = SystemClock::default();
-    let mut idle = host_link::socket::nap;
-    flash_to(&mut host, job, &mut clock, &mut idle, progress)
+    host_link::socket::in_real_time(sock, |host, clock, idle| {
+        flash_to(host, job, clock, idle, progress)
+    })
 }

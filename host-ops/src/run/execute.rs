@@ -1,7 +1,7 @@
 //! [`execute`]: a whole run over any bus, from discovery to the report, and the same
 //! over SocketCAN.
 
-use host_link::{Clock, HostLink, SystemClock};
+use host_link::{Clock, HostLink};
 use protocol::auth::SigningKey;
 use protocol::plan::Plan;
 use virtual_can::{FaultConfig, FaultyCan};
@@ -159,8 +159,7 @@ pub fn run_socketcan(
             source,
         })
     })?;
-    let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
-    let mut clock = SystemClock::default();
-    let mut idle = host_link::socket::nap;
-    execute(&mut host, &mut clock, &mut idle, plan, key, opts, on_event)
+    host_link::socket::in_real_time(FaultyCan::new(sock, host_faults), |host, clock, idle| {
+        execute(host, clock, idle, plan, key, opts, on_event)
+    })
 }
