@@ -80,6 +80,98 @@ impl NodeSpec {
     }
 }
 
+/// The nested QEMU of one board: TCG, 32 MiB, its serial log (appended across
+/// restarts when it has a flash), its flash file (ivshmem), a kvaser_pci on a private
+/// `can-bus` bridged to `iface`, and the node's fw_cfg settings.
+fn qemu_command(spec: &NodeSpec, iface: &str, image: &Path, log: &Path) -> Result<Command> {
+    let mut cmd = Command::new("qemu-system-x86_64");
+    cmd.args([
+        "-accel",
+        "tcg",
+        "-m",
+        "32",
+        "-nodefaults",
+        "-display",
+        "none",
+        "-monitor",
+        "none",
+    ])
+    .args([
+        "-no-reboot",
+        "-device",
+        "isa-debug-exit,iobase=0xf4,iosize=0x04",
+    ]);
+    match &spec.flash {
+        // The serial log survives the restarts (append).
+        Some(_) => cmd
+            .arg("-chardev")
+            .arg(format!("file,id=serial0,path={},append=on", log.display()))
+            .args(["-serial", "chardev:serial0"]),
+        None => cmd.arg("-serial").arg(format!("file:{}", log.display())),
+    };
+    if let Some(path) = &spec.flash {
+        let size = std::fs::metadata(path)
+            .map_err(Error::io(format!("flash file {}", path.display())))?
+            .len();
+        cmd.arg("-object")
+            .arg(format!(
+                "memory-backend-file,id=flash,share=on,mem-path={},size={size}",
+                path.display()
+            ))
+            .args(["-device", "ivshmem-plain,memdev=flash"]);
+    }
+    cmd.args(["-object", "can-bus,id=cbus"])
+        .arg("-object")
+        .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
+        .args(["-device", "kvaser_pci,canbus=cbus"])
+        .args(fw_cfg(spec))
+        .arg("-kernel")
+        .arg(image)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit());
+    Ok(cmd)
+}
+
+/// The node's fw_cfg settings as QEMU arguments: node id, time scale, application, and
+/// the start pose in micro-radians (QEMU's option syntax escapes a comma as two).
+fn fw_cfg(spec: &NodeSpec) -> Vec<String> {
+    let mut args = vec![
+        "-fw_cfg".to_string(),
+        format!("name=opt/node_id,string={}", spec.node_id),
+        "-fw_cfg".to_string(),
+        format!("name=opt/time_scale,string={}", spec.time_scale),
+        "-fw_cfg".to_string(),
+        format!("name=opt/application,string={}", u8::from(spec.application)),
+    ];
+    if let Some(pose) = &spec.start_pose_rad {
+        let urad: Vec<String> = pose
+            .iter()
+            .map(|q| ((q * 1e6).round() as i32).to_string())
+            .collect();
+        args.push("-fw_cfg".to_string());
+        args.push(format!("name=opt/start_pose,string={}", urad.join(",,")));
+    }
+    args
+}
+
+/// `qemu` run again whenever it exits with status 0: a board reset (`-no-reboot`) is a
+/// power-on reset on the same flash file. QEMU 7.2's own warm reset is not used: after
+/// it the SJA1000 model hands the firmware garbled frames (wrong ids and lengths).
+fn restarting(qemu: &Command) -> Command {
+    let qemu_args: Vec<std::ffi::OsString> = qemu.get_args().map(|a| a.to_os_string()).collect();
+    let mut cmd = Command::new("sh");
+    cmd.arg("-c")
+        .arg(r#"while :; do "$@"; st=$?; [ "$st" -eq 0 ] || exit "$st"; done"#)
+        .arg("sh")
+        .arg("qemu-system-x86_64")
+        .args(qemu_args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit());
+    cmd
+}
+
 /// A running firmware node; its QEMU process group is killed on drop.
 #[derive(Debug)]
 pub struct Node {
@@ -112,89 +204,9 @@ impl Node {
         std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
         let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
         let _ = std::fs::remove_file(&log);
-        let mut cmd = Command::new("qemu-system-x86_64");
-        cmd.args([
-            "-accel",
-            "tcg",
-            "-m",
-            "32",
-            "-nodefaults",
-            "-display",
-            "none",
-            "-monitor",
-            "none",
-        ])
-        .args([
-            "-no-reboot",
-            "-device",
-            "isa-debug-exit,iobase=0xf4,iosize=0x04",
-        ]);
-        match &spec.flash {
-            // The serial log survives the restarts (append).
-            Some(_) => cmd
-                .arg("-chardev")
-                .arg(format!("file,id=serial0,path={},append=on", log.display()))
-                .args(["-serial", "chardev:serial0"]),
-            None => cmd.arg("-serial").arg(format!("file:{}", log.display())),
-        };
-        if let Some(path) = &spec.flash {
-            {
-                let size = std::fs::metadata(path)
-                    .map_err(Error::io(format!("flash file {}", path.display())))?
-                    .len();
-                cmd.arg("-object")
-                    .arg(format!(
-                        "memory-backend-file,id=flash,share=on,mem-path={},size={size}",
-                        path.display()
-                    ))
-                    .args(["-device", "ivshmem-plain,memdev=flash"]);
-            }
-        }
-        cmd.args(["-object", "can-bus,id=cbus"])
-            .arg("-object")
-            .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
-            .args(["-device", "kvaser_pci,canbus=cbus"])
-            .arg("-fw_cfg")
-            .arg(format!("name=opt/node_id,string={}", spec.node_id))
-            .arg("-fw_cfg")
-            .arg(format!("name=opt/time_scale,string={}", spec.time_scale))
-            .arg("-fw_cfg")
-            .arg(format!(
-                "name=opt/application,string={}",
-                u8::from(spec.application)
-            ))
-            .args(spec.start_pose_rad.iter().flat_map(|pose| {
-                // Micro-radians; QEMU's option syntax escapes a comma as two.
-                let urad: Vec<String> = pose
-                    .iter()
-                    .map(|q| ((q * 1e6).round() as i32).to_string())
-                    .collect();
-                [
-                    "-fw_cfg".to_string(),
-                    format!("name=opt/start_pose,string={}", urad.join(",,")),
-                ]
-            }))
-            .arg("-kernel")
-            .arg(&image)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit());
+        let mut cmd = qemu_command(spec, iface, &image, &log)?;
         if spec.flash.is_some() {
-            // A board reset (-no-reboot: QEMU exits with status 0) is a power-on
-            // reset: QEMU starts again on the same flash file. QEMU 7.2's own warm
-            // reset is not used: after it the SJA1000 model handed the firmware
-            // garbled frames (seen as wrong ids and lengths).
-            let qemu_args: Vec<std::ffi::OsString> =
-                cmd.get_args().map(|a| a.to_os_string()).collect();
-            cmd = Command::new("sh");
-            cmd.arg("-c")
-                .arg(r#"while :; do "$@"; st=$?; [ "$st" -eq 0 ] || exit "$st"; done"#)
-                .arg("sh")
-                .arg("qemu-system-x86_64")
-                .args(qemu_args)
-                .stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .stderr(Stdio::inherit());
+            cmd = restarting(&cmd);
         }
         let child = GroupChild::spawn(&format!("{}-{:02x}", spec.image, spec.node_id), &mut cmd)?;
         Ok(Node {

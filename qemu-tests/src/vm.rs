@@ -76,11 +76,56 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     std::fs::create_dir_all(&script_dir).map_err(Error::io("create vm-run dir"))?;
     let script_path = script_dir.join(format!("run-{}-{}.sh", std::process::id(), unique()));
     std::fs::write(&script_path, script).map_err(Error::io("write VM script"))?;
-
     let rw = config
         .rw_dir
         .canonicalize()
         .map_err(Error::io("canonicalize rw dir"))?;
+    let mut cmd = vm_command(&qemu, assets, config, &script_path, &rw);
+    let start = Instant::now();
+    let mut child = GroupChild::spawn("vm", &mut cmd)?;
+    let console = Console::attach(&mut child, start, config.echo);
+    let status = child.wait_timeout(config.timeout);
+    let (console, ready_after) = console.join();
+    let _ = std::fs::remove_file(&script_path);
+    let status = match status {
+        Ok(s) => s,
+        // A hung scenario: say where it hung (CI shows only the end of the output).
+        Err(Error::Timeout(after, what)) => {
+            return Err(Error::Timeout(
+                after,
+                format!("{what}; last console lines:\n{}", tail(&console, 60)),
+            ));
+        }
+        Err(e) => return Err(e),
+    };
+    Ok(VmRun {
+        outcome: outcome_of(status.code().unwrap_or(-1)),
+        console,
+        wall: start.elapsed(),
+        ready_after,
+    })
+}
+
+/// The guest's exit code from QEMU's: `isa-debug-exit` turns code N into 2N + 1, so an
+/// even status (a panic, `poweroff -f`) is no result.
+fn outcome_of(code: i32) -> VmOutcome {
+    if code > 0 && code % 2 == 1 {
+        VmOutcome::Exited(u8::try_from((code - 1) / 2).unwrap_or(u8::MAX))
+    } else {
+        VmOutcome::NoResult(code)
+    }
+}
+
+/// The QEMU command of the test VM: TCG (or KVM on request), the host `/` read-only
+/// and `rw` read-write over 9p, two kvaser_pci CAN controllers on one bus, the kernel
+/// and initrd of `assets`, and the script to run as kernel parameters.
+fn vm_command(
+    qemu: &Path,
+    assets: &VmAssets,
+    config: &VmConfig,
+    script_path: &Path,
+    rw: &Path,
+) -> Command {
     let mut cmd = Command::new(qemu);
     cmd.args(["-accel", if config.kvm { "kvm" } else { "tcg" }])
         .args([
@@ -131,12 +176,27 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    let start = Instant::now();
-    let mut child = GroupChild::spawn("vm", &mut cmd)?;
-    let console = Arc::new(Mutex::new(String::new()));
-    let ready: Arc<Mutex<Option<Duration>>> = Arc::new(Mutex::new(None));
-    let mut readers = Vec::new();
-    if let Some(c) = child.child_mut() {
+    cmd
+}
+
+/// The VM's console, read from its stdout and stderr by one thread each: every line
+/// kept (and echoed when asked), and when the guest's init said it was ready.
+struct Console {
+    text: Arc<Mutex<String>>,
+    ready: Arc<Mutex<Option<Duration>>>,
+    readers: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Console {
+    fn attach(child: &mut GroupChild, start: Instant, echo: bool) -> Console {
+        let mut console = Console {
+            text: Arc::new(Mutex::new(String::new())),
+            ready: Arc::new(Mutex::new(None)),
+            readers: Vec::new(),
+        };
+        let Some(c) = child.child_mut() else {
+            return console;
+        };
         let pipes: Vec<Box<dyn std::io::Read + Send>> = [
             c.stdout
                 .take()
@@ -149,10 +209,9 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         .flatten()
         .collect();
         for pipe in pipes {
-            let console = Arc::clone(&console);
-            let ready = Arc::clone(&ready);
-            let echo = config.echo;
-            readers.push(std::thread::spawn(move || {
+            let text = Arc::clone(&console.text);
+            let ready = Arc::clone(&console.ready);
+            console.readers.push(std::thread::spawn(move || {
                 for line in BufReader::new(pipe).lines() {
                     let Ok(line) = line else { break };
                     let line = line.trim_end_matches('\r').to_string();
@@ -164,44 +223,25 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
                     if echo {
                         println!("vm| {line}");
                     }
-                    if let Ok(mut c) = console.lock() {
+                    if let Ok(mut c) = text.lock() {
                         c.push_str(&line);
                         c.push('\n');
                     }
                 }
             }));
         }
+        console
     }
-    let status = child.wait_timeout(config.timeout);
-    for r in readers {
-        let _ = r.join();
-    }
-    let _ = std::fs::remove_file(&script_path);
-    let console = console.lock().map(|c| c.clone()).unwrap_or_default();
-    let status = match status {
-        Ok(s) => s,
-        // A hung scenario: say where it hung (CI shows only the end of the output).
-        Err(Error::Timeout(after, what)) => {
-            return Err(Error::Timeout(
-                after,
-                format!("{what}; last console lines:\n{}", tail(&console, 60)),
-            ));
+
+    /// Wait for the readers (the pipes closed) and return the text and the ready time.
+    fn join(self) -> (String, Option<Duration>) {
+        for r in self.readers {
+            let _ = r.join();
         }
-        Err(e) => return Err(e),
-    };
-    let code = status.code().unwrap_or(-1);
-    let outcome = if code > 0 && code % 2 == 1 {
-        VmOutcome::Exited(u8::try_from((code - 1) / 2).unwrap_or(u8::MAX))
-    } else {
-        VmOutcome::NoResult(code)
-    };
-    let ready_after = ready.lock().ok().and_then(|r| *r);
-    Ok(VmRun {
-        outcome,
-        console,
-        wall: start.elapsed(),
-        ready_after,
-    })
+        let text = self.text.lock().map(|c| c.clone()).unwrap_or_default();
+        let ready = self.ready.lock().ok().and_then(|r| *r);
+        (text, ready)
+    }
 }
 
 /// The last `n` lines of `text`.

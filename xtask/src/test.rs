@@ -199,56 +199,7 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     }
 
     if !qemu_only {
-        cargo_step(
-            &mut s,
-            "host tests",
-            &["test", "--workspace", "--exclude", "board-qemu"],
-            &[],
-            true,
-        );
-        cargo_step(
-            &mut s,
-            "board-qemu unit tests",
-            &["test", "-p", "board-qemu", "--lib"],
-            &[],
-            true,
-        );
-        for krate in NO_STD_CRATES {
-            cargo_step(
-                &mut s,
-                &format!("no_std {krate}"),
-                &["build", "-p", krate, "--no-default-features"],
-                &[],
-                false,
-            );
-        }
-        if installed_targets().iter().any(|t| t == BARE_METAL_TARGET) {
-            for krate in NO_STD_CRATES {
-                cargo_step(
-                    &mut s,
-                    &format!("no_std {krate} ({BARE_METAL_TARGET})"),
-                    &[
-                        "build",
-                        "-p",
-                        krate,
-                        "--no-default-features",
-                        "--target",
-                        BARE_METAL_TARGET,
-                    ],
-                    &[],
-                    false,
-                );
-            }
-        } else {
-            let start = Instant::now();
-            s.record(
-                &format!("no_std on {BARE_METAL_TARGET}"),
-                start,
-                Outcome::Skip(format!(
-                    "target not installed (rustup target add {BARE_METAL_TARGET})"
-                )),
-            );
-        }
+        host_steps(&mut s);
     }
 
     let start = Instant::now();
@@ -290,6 +241,61 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
         true,
     );
     finish(&s, t0)
+}
+
+/// The steps before the images: host tests, board-qemu's unit tests, the no_std
+/// builds (and on the bare-metal target when it is installed).
+fn host_steps(s: &mut Summary) {
+    cargo_step(
+        s,
+        "host tests",
+        &["test", "--workspace", "--exclude", "board-qemu"],
+        &[],
+        true,
+    );
+    cargo_step(
+        s,
+        "board-qemu unit tests",
+        &["test", "-p", "board-qemu", "--lib"],
+        &[],
+        true,
+    );
+    for krate in NO_STD_CRATES {
+        cargo_step(
+            s,
+            &format!("no_std {krate}"),
+            &["build", "-p", krate, "--no-default-features"],
+            &[],
+            false,
+        );
+    }
+    if installed_targets().iter().any(|t| t == BARE_METAL_TARGET) {
+        for krate in NO_STD_CRATES {
+            cargo_step(
+                s,
+                &format!("no_std {krate} ({BARE_METAL_TARGET})"),
+                &[
+                    "build",
+                    "-p",
+                    krate,
+                    "--no-default-features",
+                    "--target",
+                    BARE_METAL_TARGET,
+                ],
+                &[],
+                false,
+            );
+        }
+    } else {
+        let start = Instant::now();
+        s.record(
+            &format!("no_std on {BARE_METAL_TARGET}"),
+            start,
+            Outcome::Skip(format!(
+                "target not installed (rustup target add {BARE_METAL_TARGET})"
+            )),
+        );
+    }
 }
 
 fn finish(s: &Summary, t0: Instant) -> Result<()> {
