@@ -6,11 +6,12 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use planner::collision::{CollisionModel, HandConfig};
-use planner::contact::{ContactKinematics, RelativeMotion, Shape, Vec3};
-use planner::forces::{ForceContact, Friction, Solver, gravity_wrench, solve};
+use planner::geometry::{Shape, Vec3};
+use planner::mechanics::collision::{CollisionModel, HandConfig};
+use planner::mechanics::contact::{ContactKinematics, RelativeMotion};
+use planner::mechanics::forces::{ForceContact, Friction, Solver, gravity_wrench, solve};
+use planner::mechanics::interval::{IntervalOptions, Mechanics};
 use planner::scene::Scene;
-use planner::scene::interval::{IntervalOptions, Mechanics};
 
 fn kinematics(c: &mut Criterion) {
     let ell = ContactKinematics::new(
@@ -92,7 +93,7 @@ fn collisions(c: &mut Criterion) {
     let mech = Mechanics::new(&s);
     let g = mech.initial_state();
     let mut goal = s.object.pose_world;
-    goal.rot = planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
+    goal.rot = planner::geometry::pose::rpy_rot(&[0.0, 0.0, 10.0]);
     let motions = [
         RelativeMotion::SlideX(0.005),
         RelativeMotion::RollY(0.2),

@@ -6,16 +6,17 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use planner::global;
 use planner::local::{self, LocalOptions};
-use planner::pipeline::{self, PlanOptions, plan_scene};
+use planner::mechanics::interval::Mechanics;
+use planner::pipeline::{PlanOptions, plan_scene};
 use planner::scene::Scene;
-use planner::scene::interval::Mechanics;
 
 fn segment(c: &mut Criterion) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = pipeline::global_plan(&scene, None).expect("demo scene has a global path");
-    let goal = pipeline::model_pose(&g.subgoals[0]);
+    let g = global::global_plan(&scene, None).expect("demo scene has a global path");
+    let goal = global::model_pose(&g.subgoals[0]);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let start = mech.initial_state();
     let opts = LocalOptions::default();

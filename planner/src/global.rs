@@ -25,7 +25,11 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, Translation3, UnitQuaternion, Vector3};
+
+use crate::geometry::{Pose, Vec3};
+use crate::mechanics::collision::{self, CollisionModel, HandConfig};
+use crate::scene::Scene;
 
 /// A rigid pose of the object in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -359,32 +363,122 @@ fn finish(
     }
 }
 
-/// Free space made of spheres: the object is a sphere of `object_radius_m` around its
-/// origin; obstacles are spheres and the table a half space `z <= table_z_m`.
-#[derive(Clone, Debug)]
-pub struct SphereWorld {
-    /// Object bounding radius, metres.
-    pub object_radius_m: f64,
-    /// Obstacle centres and radii, world frame, metres.
-    pub obstacles: Vec<(Vector3<f64>, f64)>,
-    /// Table surface height, metres (`None`: no table).
-    pub table_z_m: Option<f64>,
+/// robot-model pose -> global planner pose.
+pub fn object_pose(p: &Pose) -> ObjectPose {
+    ObjectPose::new(
+        p.pos_m,
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(p.rot)),
+    )
 }
 
-impl FreeSpace for SphereWorld {
+/// Global planner pose -> robot-model pose.
+pub fn model_pose(p: &ObjectPose) -> Pose {
+    Pose::new(*p.rot.to_rotation_matrix().matrix(), p.pos_m)
+}
+
+/// Free space of the object for the global planner: the object, carried with the hand
+/// (palm following the object, fingers at the initial grasp joints), must not collide
+/// with the table or the obstacles (or the hand with them), and the palm pose must have
+/// a PUMA IK solution.
+pub struct SceneSpace<'a> {
+    scene: &'a Scene,
+    model: CollisionModel,
+    hand: HandConfig,
+}
+
+impl<'a> SceneSpace<'a> {
+    /// Free space of `scene` with the hand in the initial grasp.
+    pub fn new(scene: &'a Scene) -> Self {
+        let mut fq = [None; robot_model::hand::FINGERS];
+        for (c, q) in scene.contacts.iter().zip(&scene.finger_q_rad) {
+            if c.finger < fq.len() {
+                fq[c.finger] = Some(*q);
+            }
+        }
+        Self {
+            scene,
+            model: CollisionModel::new(scene),
+            hand: HandConfig {
+                palm_world: scene.palm_world,
+                finger_q_rad: fq,
+            },
+        }
+    }
+
+    /// Palm pose carried with the object at `object_world`.
+    pub fn palm_at(&self, object_world: &Pose) -> Pose {
+        object_world
+            .compose(&self.scene.object.pose_world.inverse())
+            .compose(&self.scene.palm_world)
+    }
+}
+
+impl FreeSpace for SceneSpace<'_> {
     fn is_free(&self, pose: &ObjectPose) -> bool {
-        let r = self.object_radius_m;
-        self.table_z_m.is_none_or(|z| pose.pos_m.z - r >= z)
-            && self
-                .obstacles
-                .iter()
-                .all(|(c, rc)| (pose.pos_m - c).norm() >= r + rc)
+        let obj = model_pose(pose);
+        let palm = self.palm_at(&obj);
+        let hand = HandConfig {
+            palm_world: palm,
+            ..self.hand
+        };
+        self.model.check(self.scene, &obj, &hand).is_empty()
+            && collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad).is_ok()
+    }
+}
+
+/// The scene's global plan: A* from the object's start to its goal pose in the scene's
+/// free space ([`SceneSpace`]), with `options` or else [`global_options`].
+pub fn global_plan(
+    scene: &Scene,
+    options: Option<GlobalOptions>,
+) -> Result<GlobalPlan, GlobalError> {
+    plan(
+        &object_pose(&scene.object.pose_world),
+        &object_pose(&scene.object.goal_world),
+        &SceneSpace::new(scene),
+        &options.unwrap_or_else(|| global_options(scene)),
+    )
+}
+
+/// Default global options for a scene: bounds 0.15 m around start and goal.
+pub fn global_options(scene: &Scene) -> GlobalOptions {
+    let a = scene.object.pose_world.pos_m;
+    let b = scene.object.goal_world.pos_m;
+    let m = Vec3::repeat(0.15);
+    GlobalOptions {
+        bounds_min_m: a.inf(&b) - m,
+        bounds_max_m: a.sup(&b) + m,
+        max_expansions: 20_000,
+        ..GlobalOptions::default()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Free space made of spheres: the object is a sphere of `object_radius_m` around its
+    /// origin; obstacles are spheres and the table a half space `z <= table_z_m`.
+    #[derive(Clone, Debug)]
+    pub struct SphereWorld {
+        /// Object bounding radius, metres.
+        pub object_radius_m: f64,
+        /// Obstacle centres and radii, world frame, metres.
+        pub obstacles: Vec<(Vector3<f64>, f64)>,
+        /// Table surface height, metres (`None`: no table).
+        pub table_z_m: Option<f64>,
+    }
+
+    impl FreeSpace for SphereWorld {
+        fn is_free(&self, pose: &ObjectPose) -> bool {
+            let r = self.object_radius_m;
+            self.table_z_m.is_none_or(|z| pose.pos_m.z - r >= z)
+                && self
+                    .obstacles
+                    .iter()
+                    .all(|(c, rc)| (pose.pos_m - c).norm() >= r + rc)
+        }
+    }
 
     fn at(x: f64, y: f64, z: f64) -> ObjectPose {
         ObjectPose::new(Vector3::new(x, y, z), UnitQuaternion::identity())

@@ -4,35 +4,38 @@
 //! scene, plans, and returns a [`protocol::plan::Plan`] (the format the boards'
 //! parts are split from) with [`Diagnostics`] for reports.
 //!
-//! - the mechanics the planners evaluate: [`scene`] (scene files, the object, table,
-//!   obstacles, the hand on the arm; [`scene::interval`], one interval of rolling and
-//!   sliding), [`contact`] (Montana's contact kinematics), [`forces`] (the minimal
-//!   contact forces, LP/SOCP), [`collision`] (parry3d, workspace);
+//! - [`geometry`]: shapes, their surface charts, poses;
+//! - [`scene`]: scene files (the object, table, obstacles, the hand on the arm, the
+//!   initial grasp, the goal) and their validation;
+//! - [`mechanics`]: what the planners evaluate: contact kinematics, contact forces,
+//!   collisions and the workspace, one interval of motion;
 //! - the planners: [`global`] (A* over the object's pose lattice: the subgoals),
-//!   [`local`] (simulated annealing over the relative-velocity matrix V;
-//!   [`block_space`], the accelerated SA's coarse phase), [`pipeline`] (a whole plan:
-//!   global, then local per segment);
-//! - their products: [`report`] (SVG plots, summary), [`suite`] (the bench suite).
+//!   [`local`] (the optimisers over the relative-velocity matrix V), [`pipeline`] (a
+//!   whole plan: global, then local per segment);
+//! - their products: [`diagnostics`] (`PLAN.diag.json`), [`report`] (SVG plots,
+//!   summary), [`bench`] (the bench suite); [`files`] (output files).
 //!
 //! See `PLANNER.md` and `MECHANICS.md` in this crate.
 
-pub mod block_space;
-pub mod collision;
-pub mod contact;
-pub mod forces;
+pub mod bench;
+pub mod diagnostics;
+pub mod files;
+pub mod geometry;
 pub mod global;
 pub mod local;
+pub mod mechanics;
 pub mod pipeline;
 pub mod report;
 pub mod scene;
-pub mod suite;
+
+pub use mechanics::forces;
 
 // The API the command line and the tests outside this crate use.
+pub use bench::{SuiteOptions, SuiteReport, run_suite};
+pub use diagnostics::Diagnostics;
 pub use local::Algorithm;
 pub use pipeline::{
-    Diagnostics, PlanError, PlanOptions, PlanOutput, Progress, parse_algorithm, plan_scene,
-    write_outputs,
+    PlanError, PlanOptions, PlanOutput, Progress, parse_algorithm, plan_scene, write_outputs,
 };
 pub use report::{ReportError, ReportFiles, report_plan_file};
 pub use scene::{Scene, SceneError};
-pub use suite::{SuiteOptions, SuiteReport, run_suite};

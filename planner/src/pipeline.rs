@@ -10,18 +10,19 @@
 
 use std::time::Instant;
 
-use nalgebra::{Rotation3, UnitQuaternion};
 use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep};
-use robot_model::Pose;
-use serde::{Deserialize, Serialize};
 
-use crate::collision::{self, CollisionModel, HandConfig};
-use crate::contact::Vec3;
-use crate::forces::{self, ForceOutcome, Friction, Solver};
-use crate::global::{self, FreeSpace, GlobalError, GlobalOptions, ObjectPose};
+use crate::diagnostics::{
+    Diagnostics, GlobalStats, SegmentStats, arr, interval_record, motion_name, pose_record,
+};
+use crate::files::{self, with_suffix};
+use crate::geometry::{Pose, Vec3};
+use crate::global::{self, GlobalError, GlobalOptions, model_pose};
 use crate::local::{self, Algorithm, LocalError, LocalOptions};
+use crate::mechanics::collision;
+use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
+use crate::mechanics::interval::{GraspState, Mechanics, PalmMotion};
 use crate::scene::Scene;
-use crate::scene::interval::{GraspState, Mechanics, PalmMotion};
 
 /// Options of [`plan_scene`].
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -83,124 +84,6 @@ pub enum Progress {
     },
 }
 
-/// A pose in the diagnostics (world frame).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PoseRecord {
-    /// Position, m.
-    pub pos_m: [f64; 3],
-    /// Quaternion (w, x, y, z).
-    pub quat_wxyz: [f64; 4],
-}
-
-/// Global planner statistics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GlobalStats {
-    /// Lattice path length (poses).
-    pub path_len: usize,
-    /// Path cost in the planner metric.
-    pub cost: f64,
-    /// Nodes expanded.
-    pub expanded: usize,
-    /// Wall time, s.
-    pub time_s: f64,
-}
-
-/// One segment's statistics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SegmentStats {
-    /// Index.
-    pub index: usize,
-    /// Best energy.
-    pub energy: f64,
-    /// Energy evaluations (all restarts).
-    pub evaluations: usize,
-    /// Intervals simulated by the best run (memo misses).
-    pub simulated: usize,
-    /// Wall time, s.
-    pub time_s: f64,
-    /// Reheats of the best run: local minimum, near memory.
-    pub reheats: [usize; 2],
-    /// Best energy per restart.
-    pub restart_energies: Vec<f64>,
-    /// Best run: `(evaluation, current energy, best energy)`.
-    pub energy_trace: Vec<(usize, f64, f64)>,
-    /// The best matrix V as motion names, `[interval][contact]`.
-    pub v: Vec<Vec<String>>,
-}
-
-/// One interval of the final plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct IntervalRecord {
-    /// Segment.
-    pub segment: usize,
-    /// Interval in the segment.
-    pub interval: usize,
-    /// Plan time at the interval end, s.
-    pub t_end_s: f64,
-    /// Finger index that slides.
-    pub sliding_finger: Option<usize>,
-    /// Finger per contact.
-    pub fingers: Vec<usize>,
-    /// Object pose at the end.
-    pub object_world: PoseRecord,
-    /// Contact points at the end, object frame, m.
-    pub contact_points_obj_m: Vec<[f64; 3]>,
-    /// Inward unit normals, object frame.
-    pub normals_obj: Vec<[f64; 3]>,
-    /// Contact points, world, m.
-    pub contact_points_world_m: Vec<[f64; 3]>,
-    /// Fingertip centres, world, m.
-    pub tips_world_m: Vec<[f64; 3]>,
-    /// Contact forces on the object, object frame, N (empty without equilibrium).
-    pub forces_obj_n: Vec<[f64; 3]>,
-    /// Contact forces on the object, world frame, N.
-    pub forces_world_n: Vec<[f64; 3]>,
-    /// External load (gravity) wrench, object frame, about the object origin.
-    pub load_wrench_obj: [f64; 6],
-    /// Sum of normal forces, N.
-    pub sum_fn_n: f64,
-    /// `|sum f + load|_inf`, N / N m.
-    pub equilibrium_residual: f64,
-    /// All constraints satisfied.
-    pub admissible: bool,
-}
-
-/// Diagnostics of a planning run (serde; input of the report).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Diagnostics {
-    /// Scene name.
-    pub scene: String,
-    /// Seed.
-    pub seed: u64,
-    /// Local optimiser.
-    pub algorithm: String,
-    /// Intervals per segment.
-    pub intervals_per_segment: usize,
-    /// Bounding radius of the object, m (report drawings).
-    pub object_radius_m: f64,
-    /// Fingertip radius, m.
-    pub tip_radius_m: f64,
-    /// Object surface samples, object frame, m ([`crate::report::outline_samples`]; the
-    /// report draws the hull of their projection).
-    #[serde(default)]
-    pub object_outline_obj_m: Vec<[f64; 3]>,
-    /// Global planner figures.
-    pub global: GlobalStats,
-    /// Subgoal poses (goal included).
-    pub subgoals: Vec<PoseRecord>,
-    /// Fingertip centres of the initial grasp in the world frame, m (plan time 0).
-    #[serde(default)]
-    pub initial_tips_world_m: Vec<[f64; 3]>,
-    /// Per segment.
-    pub segments: Vec<SegmentStats>,
-    /// Per interval of the plan.
-    pub intervals: Vec<IntervalRecord>,
-    /// Total energy (sum of segment energies).
-    pub energy_total: f64,
-    /// Total wall time, s.
-    pub time_s: f64,
-}
-
 /// A plan with its diagnostics.
 #[derive(Debug, Clone)]
 pub struct PlanOutput {
@@ -210,129 +93,11 @@ pub struct PlanOutput {
     pub diagnostics: Diagnostics,
 }
 
-/// robot-model pose -> global planner pose.
-pub fn object_pose(p: &Pose) -> ObjectPose {
-    ObjectPose::new(
-        p.pos_m,
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(p.rot)),
-    )
-}
-
-/// Global planner pose -> robot-model pose.
-pub fn model_pose(p: &ObjectPose) -> Pose {
-    Pose::new(*p.rot.to_rotation_matrix().matrix(), p.pos_m)
-}
-
-/// Pose record of a robot-model pose.
-pub fn pose_record(p: &Pose) -> PoseRecord {
-    let q = object_pose(p).rot;
-    PoseRecord {
-        pos_m: [p.pos_m.x, p.pos_m.y, p.pos_m.z],
-        quat_wxyz: [q.w, q.i, q.j, q.k],
-    }
-}
-
 fn proto_pose(p: &Pose) -> protocol::plan::Pose {
     let r = pose_record(p);
     protocol::plan::Pose {
         pos_m: r.pos_m.map(|x| x as f32),
         quat_wxyz: r.quat_wxyz.map(|x| x as f32),
-    }
-}
-
-fn arr(v: &Vec3) -> [f64; 3] {
-    [v.x, v.y, v.z]
-}
-
-/// Free space of the object for the global planner: the object, carried with the hand
-/// (palm following the object, fingers at the initial grasp joints), must not collide
-/// with the table or the obstacles (or the hand with them), and the palm pose must have
-/// a PUMA IK solution.
-pub struct SceneSpace<'a> {
-    scene: &'a Scene,
-    model: CollisionModel,
-    hand: HandConfig,
-}
-
-impl<'a> SceneSpace<'a> {
-    /// Free space of `scene` with the hand in the initial grasp.
-    pub fn new(scene: &'a Scene) -> Self {
-        let mut fq = [None; robot_model::hand::FINGERS];
-        for (c, q) in scene.contacts.iter().zip(&scene.finger_q_rad) {
-            if c.finger < fq.len() {
-                fq[c.finger] = Some(*q);
-            }
-        }
-        Self {
-            scene,
-            model: CollisionModel::new(scene),
-            hand: HandConfig {
-                palm_world: scene.palm_world,
-                finger_q_rad: fq,
-            },
-        }
-    }
-
-    /// Palm pose carried with the object at `object_world`.
-    pub fn palm_at(&self, object_world: &Pose) -> Pose {
-        object_world
-            .compose(&self.scene.object.pose_world.inverse())
-            .compose(&self.scene.palm_world)
-    }
-}
-
-impl FreeSpace for SceneSpace<'_> {
-    fn is_free(&self, pose: &ObjectPose) -> bool {
-        let obj = model_pose(pose);
-        let palm = self.palm_at(&obj);
-        let hand = HandConfig {
-            palm_world: palm,
-            ..self.hand
-        };
-        self.model.check(self.scene, &obj, &hand).is_empty()
-            && collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad).is_ok()
-    }
-}
-
-/// The scene's global plan: A* from the object's start to its goal pose in the scene's
-/// free space ([`SceneSpace`]), with `options` or else [`global_options`].
-pub fn global_plan(
-    scene: &Scene,
-    options: Option<GlobalOptions>,
-) -> Result<global::GlobalPlan, GlobalError> {
-    global::plan(
-        &object_pose(&scene.object.pose_world),
-        &object_pose(&scene.object.goal_world),
-        &SceneSpace::new(scene),
-        &options.unwrap_or_else(|| global_options(scene)),
-    )
-}
-
-/// Default global options for a scene: bounds 0.15 m around start and goal.
-pub fn global_options(scene: &Scene) -> GlobalOptions {
-    let a = scene.object.pose_world.pos_m;
-    let b = scene.object.goal_world.pos_m;
-    let m = Vec3::repeat(0.15);
-    GlobalOptions {
-        bounds_min_m: a.inf(&b) - m,
-        bounds_max_m: a.sup(&b) + m,
-        max_expansions: 20_000,
-        ..GlobalOptions::default()
-    }
-}
-
-/// Motion name of value `x` for reports.
-fn motion_name(m: &crate::contact::RelativeMotion) -> String {
-    use crate::contact::RelativeMotion as R;
-    let s = |v: f64| if v >= 0.0 { "+" } else { "-" };
-    match *m {
-        R::None => "0".into(),
-        R::SlideX(v) => format!("{}vx", s(v)),
-        R::SlideY(v) => format!("{}vy", s(v)),
-        R::RollX(w) => format!("{}wx", s(w)),
-        R::RollY(w) => format!("{}wy", s(w)),
-        R::Spin(w) => format!("{}wz", s(w)),
-        R::Twist { .. } => "twist".into(),
     }
 }
 
@@ -363,7 +128,7 @@ pub fn plan_scene(
     }
     // Global plan.
     let tg = Instant::now();
-    let gplan = global_plan(scene, options.global).map_err(|e| match e {
+    let gplan = global::global_plan(scene, options.global).map_err(|e| match e {
         GlobalError::StartInCollision => {
             PlanError::InfeasibleTask("the start pose collides or is out of the arm's reach".into())
         }
@@ -502,7 +267,7 @@ pub fn plan_scene(
         intervals_per_segment: n,
         object_radius_m: collision::parry_shape(&scene.object.shape).1,
         tip_radius_m: scene.tip_radius_m(),
-        object_outline_obj_m: crate::report::outline_samples(&scene.object.shape),
+        object_outline_obj_m: scene.object.shape.outline_samples(),
         global: global_stats,
         subgoals: gplan
             .subgoals
@@ -553,58 +318,6 @@ fn initial_step(scene: &Scene, mech: &Mechanics, s: &GraspState) -> PlanStep {
     step
 }
 
-fn interval_record(
-    mech: &Mechanics,
-    segment: usize,
-    interval: usize,
-    t_end_s: f64,
-    sliding_finger: Option<usize>,
-    iv: &local::IntervalEval,
-) -> IntervalRecord {
-    let r = &iv.result;
-    let end = &r.end;
-    let obj = &end.object_world;
-    let geoms: Vec<_> = end
-        .contacts
-        .iter()
-        .map(|c| mech.kin.frame(&c.state))
-        .collect();
-    let load = mech.load_wrench(obj, &[0.0; 6]);
-    let (f_obj, sum_fn, resid) = match &r.forces {
-        Ok(ForceOutcome::Optimal(sol)) => {
-            let fc = mech.force_contacts(&end.contacts, &[]).unwrap_or_default();
-            let resid = forces::equilibrium_residual(&fc, &sol.f_n, &load);
-            (sol.f_n.clone(), sol.sum_fn, resid)
-        }
-        _ => (Vec::new(), 0.0, f64::INFINITY),
-    };
-    IntervalRecord {
-        segment,
-        interval,
-        t_end_s,
-        sliding_finger,
-        fingers: end.contacts.iter().map(|c| c.finger).collect(),
-        object_world: pose_record(obj),
-        contact_points_obj_m: geoms.iter().map(|g| arr(&g.p)).collect(),
-        normals_obj: geoms.iter().map(|g| arr(&-g.n)).collect(),
-        contact_points_world_m: geoms
-            .iter()
-            .map(|g| arr(&obj.transform_point(&g.p)))
-            .collect(),
-        tips_world_m: end
-            .contacts
-            .iter()
-            .map(|c| arr(&obj.transform_point(&mech.kin.tip_centre(&c.state))))
-            .collect(),
-        forces_world_n: f_obj.iter().map(|f| arr(&(obj.rot * f))).collect(),
-        forces_obj_n: f_obj.iter().map(arr).collect(),
-        load_wrench_obj: load,
-        sum_fn_n: sum_fn,
-        equilibrium_residual: resid,
-        admissible: iv.cost.admissible(),
-    }
-}
-
 /// The algorithm name for options from a string (`accelerated-sa`, `plain-sa`, `greedy`).
 pub fn parse_algorithm(s: &str) -> Option<Algorithm> {
     match s {
@@ -615,22 +328,10 @@ pub fn parse_algorithm(s: &str) -> Option<Algorithm> {
     }
 }
 
-/// `path` with `suffix` appended (`plan.bin` -> `plan.bin.json`).
-pub fn with_suffix(path: &std::path::Path, suffix: &str) -> std::path::PathBuf {
-    let mut p = path.as_os_str().to_owned();
-    p.push(suffix);
-    std::path::PathBuf::from(p)
-}
-
-/// Where [`write_outputs`] puts the diagnostics of the plan at `plan_path`.
-pub fn diagnostics_path(plan_path: &std::path::Path) -> std::path::PathBuf {
-    with_suffix(plan_path, ".diag.json")
-}
-
 /// Writes the plan as postcard (`path`) and JSON (`path.json`) without leaving a partial
 /// file on error (everything is written to temporary files first, then renamed).
 pub fn write_plan(plan: &Plan, path: &std::path::Path) -> std::io::Result<()> {
-    write_files(&plan_files(plan, path)?)
+    files::write_files(&plan_files(plan, path)?)
 }
 
 /// Writes `path` (postcard plan), `path.json` (plan as JSON) and `path.diag.json`
@@ -639,10 +340,10 @@ pub fn write_plan(plan: &Plan, path: &std::path::Path) -> std::io::Result<()> {
 pub fn write_outputs(out: &PlanOutput, path: &std::path::Path) -> std::io::Result<()> {
     let mut files = plan_files(&out.plan, path)?;
     files.push((
-        diagnostics_path(path),
+        crate::diagnostics::diagnostics_path(path),
         serde_json::to_vec_pretty(&out.diagnostics).map_err(std::io::Error::other)?,
     ));
-    write_files(&files)
+    files::write_files(&files)
 }
 
 fn plan_files(
@@ -657,37 +358,4 @@ fn plan_files(
         (path.to_path_buf(), bytes),
         (with_suffix(path, ".json"), json),
     ])
-}
-
-fn write_files(files: &[(std::path::PathBuf, Vec<u8>)]) -> std::io::Result<()> {
-    let tmps: Vec<_> = files.iter().map(|(p, _)| with_suffix(p, ".tmp")).collect();
-    let cleanup = |tmps: &[std::path::PathBuf]| {
-        for t in tmps {
-            let _ = std::fs::remove_file(t);
-        }
-    };
-    for ((_, bytes), tmp) in files.iter().zip(&tmps) {
-        if let Err(e) = std::fs::write(tmp, bytes) {
-            cleanup(&tmps);
-            return Err(e);
-        }
-    }
-    for ((path, _), tmp) in files.iter().zip(&tmps) {
-        if let Err(e) = std::fs::rename(tmp, path) {
-            cleanup(&tmps);
-            return Err(e);
-        }
-    }
-    Ok(())
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same directory.
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path).inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
 }

@@ -1,8 +1,9 @@
 //! Collision checks and the workspace condition on the demo scene.
 
-use planner::collision::{Body, CollisionModel, HandConfig, WorkspaceError};
-use planner::contact::{RelativeMotion, Vec3};
-use planner::scene::interval::{IntervalOptions, Mechanics, PalmMotion};
+use planner::geometry::Vec3;
+use planner::mechanics::collision::{Body, CollisionModel, HandConfig, WorkspaceError};
+use planner::mechanics::contact::RelativeMotion;
+use planner::mechanics::interval::{IntervalOptions, Mechanics, PalmMotion};
 use planner::scene::{DEMO_SCENE, Scene};
 use robot_model::Pose;
 

@@ -1,9 +1,8 @@
 //! Contact kinematics against closed-form trajectories and an independent integration
 //! of the fingertip pose (projection onto the object instead of Montana's equations).
 
-use planner::contact::{
-    ContactEvent, ContactKinematics, ContactState, Mat3, Polyhedron, RelativeMotion, Shape, Vec3,
-};
+use planner::geometry::{Mat3, Polyhedron, Shape, Vec3};
+use planner::mechanics::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion};
 
 fn rot(axis: &Vec3, angle: f64) -> Mat3 {
     *nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(*axis), angle).matrix()

@@ -1,7 +1,7 @@
 //! Contact force LP/SOCP: analytic optima, infeasibility, simplex against clarabel,
 //! and pyramid against cone.
 
-use planner::forces::{
+use planner::mechanics::forces::{
     ForceContact, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap, equilibrium_residual,
     gravity_wrench, solve,
 };

@@ -1,9 +1,9 @@
 //! Scene files: the examples load, validation errors carry file, line and field, and an
 //! interval of the demo scene evaluates.
 
-use planner::contact::RelativeMotion;
-use planner::forces::ForceOutcome;
-use planner::scene::interval::{IntervalOptions, Mechanics};
+use planner::mechanics::contact::RelativeMotion;
+use planner::mechanics::forces::ForceOutcome;
+use planner::mechanics::interval::{IntervalOptions, Mechanics};
 use planner::scene::{DEMO_SCENE, Scene};
 
 fn examples_dir() -> std::path::PathBuf {
@@ -151,9 +151,9 @@ fn demo_interval_rotates_the_ball() {
     let g = m.initial_state();
     // Turn 10 deg about z: the fingertips must move; they spin/roll relative to the ball.
     let mut goal = s.object.pose_world;
-    goal.rot = planner::scene::rpy_rot(&[0.0, 0.0, 10.0]);
+    goal.rot = planner::geometry::pose::rpy_rot(&[0.0, 0.0, 10.0]);
     let opts = IntervalOptions {
-        palm: planner::scene::interval::PalmMotion::Fixed,
+        palm: planner::mechanics::interval::PalmMotion::Fixed,
         ..Default::default()
     };
     let r = m.evaluate_interval(
@@ -183,8 +183,8 @@ fn sliding_finger_force_follows_the_sliding_direction() {
     let m = Mechanics::new(&s);
     let g = m.initial_state();
     let opts = IntervalOptions {
-        friction: planner::forces::Friction::Cone,
-        solver: planner::forces::Solver::Clarabel,
+        friction: planner::mechanics::forces::Friction::Cone,
+        solver: planner::mechanics::forces::Solver::Clarabel,
         ..Default::default()
     };
     // Finger 0 slides along the contact-frame y axis (horizontal here): its force is on
@@ -224,11 +224,11 @@ fn table_carries_the_box_before_the_lift() {
     let mut fc = m.force_contacts(&g.contacts, &[]).unwrap();
     fc.extend(table);
     let w = m.load_wrench(&s.object.pose_world, &[0.0; 6]);
-    let out = planner::forces::solve(
+    let out = planner::mechanics::forces::solve(
         &fc,
         &w,
-        planner::forces::Friction::Pyramid4,
-        planner::forces::Solver::Simplex,
+        planner::mechanics::forces::Friction::Pyramid4,
+        planner::mechanics::forces::Solver::Simplex,
     )
     .unwrap();
     let sol = out.solution().unwrap();

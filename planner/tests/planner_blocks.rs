@@ -1,10 +1,10 @@
 //! Block matrices and the accelerated SA's coarse phase.
 
-use planner::block_space::{BlockPattern, CoarseLimits, coarse_descent};
+use planner::global;
+use planner::local::coarse::{BlockPattern, CoarseLimits, coarse_descent};
 use planner::local::{self, Algorithm, LocalOptions, SegmentProblem, velocity_changes};
-use planner::pipeline;
+use planner::mechanics::interval::Mechanics;
 use planner::scene::Scene;
-use planner::scene::interval::Mechanics;
 
 /// The pattern of the hand-written matrices below: 6 intervals, finger 2 slides first,
 /// then 0, then 1.
@@ -83,8 +83,8 @@ fn neighbours_are_the_distinct_one_parameter_changes() {
 fn demo_problem(n: usize, f: impl FnOnce(&mut SegmentProblem)) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = pipeline::global_plan(&scene, None).unwrap();
-    let goal = pipeline::model_pose(&g.subgoals[0]);
+    let g = global::global_plan(&scene, None).unwrap();
+    let goal = global::model_pose(&g.subgoals[0]);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let opts = LocalOptions {
         intervals: n,

@@ -1,18 +1,18 @@
 //! Local planner: energy, incremental evaluation, memory of minima, reproducibility.
 
+use planner::global;
 use planner::local::{
     self, Algorithm, AsaController, AsaParams, DontLook, IntervalCost, LocalOptions, MinimaMemory,
     Reheat, SegmentProblem, Weights, energy_from_parts, velocity_changes,
 };
-use planner::pipeline;
+use planner::mechanics::interval::Mechanics;
 use planner::scene::Scene;
-use planner::scene::interval::Mechanics;
 use proptest::prelude::*;
 use robot_model::Pose;
 
 fn first_subgoal(scene: &Scene) -> Pose {
-    let g = pipeline::global_plan(scene, None).unwrap();
-    pipeline::model_pose(&g.subgoals[0])
+    let g = global::global_plan(scene, None).unwrap();
+    global::model_pose(&g.subgoals[0])
 }
 
 fn small_opts(n: usize) -> LocalOptions {
@@ -85,7 +85,7 @@ fn segment_energy_is_the_sum_of_its_terms() {
     assert_eq!(ev.energy, want);
     // Force term: the LP's forces at each interval end.
     for iv in &ev.intervals {
-        if let Ok(planner::forces::ForceOutcome::Optimal(s)) = &iv.result.forces {
+        if let Ok(planner::mechanics::forces::ForceOutcome::Optimal(s)) = &iv.result.forces {
             let sum: f64 = s.f_n.iter().map(|f| f.norm()).sum();
             assert!((iv.cost.force_sum_n - sum).abs() < 1e-12);
         }

@@ -1,10 +1,12 @@
 //! The planned demo scene end to end: a plan the hardware can execute.
 
 use nalgebra::{Quaternion, UnitQuaternion};
-use planner::collision::{CollisionModel, HandConfig};
-use planner::contact::Vec3;
+use planner::diagnostics;
+use planner::geometry::Vec3;
 use planner::global;
-use planner::pipeline::{self, PlanError, PlanOptions, SceneSpace, plan_scene};
+use planner::global::SceneSpace;
+use planner::mechanics::collision::{CollisionModel, HandConfig};
+use planner::pipeline::{self, PlanError, PlanOptions, plan_scene};
 use planner::report;
 use planner::scene::Scene;
 use protocol::plan::{NO_SLIDING_FINGER, Plan};
@@ -110,22 +112,22 @@ fn demo_plan_is_executable() {
     }
     // The object is at the global planner's subgoals at the segment ends.
     let g = global::plan(
-        &pipeline::object_pose(&scene.object.pose_world),
-        &pipeline::object_pose(&scene.object.goal_world),
+        &global::object_pose(&scene.object.pose_world),
+        &global::object_pose(&scene.object.goal_world),
         &SceneSpace::new(&scene),
-        &pipeline::global_options(&scene),
+        &global::global_options(&scene),
     )
     .unwrap();
     assert_eq!(g.subgoals.len(), d.segments.len());
     let per_segment = (plan.steps.len() - 1) / d.segments.len();
     for (s, sub) in g.subgoals.iter().enumerate() {
         let step = &plan.steps[(s + 1) * per_segment];
-        let p = pipeline::object_pose(&pose_of(&step.object_pose_world));
+        let p = global::object_pose(&pose_of(&step.object_pose_world));
         assert!((p.pos_m - sub.pos_m).norm() < 1e-6, "segment {s}");
         assert!(p.angle_to(sub) < 1e-5, "segment {s}");
     }
-    let last = pipeline::object_pose(&pose_of(&plan.steps.last().unwrap().object_pose_world));
-    let goal = pipeline::object_pose(&scene.object.goal_world);
+    let last = global::object_pose(&pose_of(&plan.steps.last().unwrap().object_pose_world));
+    let goal = global::object_pose(&scene.object.goal_world);
     assert!((last.pos_m - goal.pos_m).norm() < 1e-6 && last.angle_to(&goal) < 1e-5);
     // Time increases.
     assert!(plan.steps.windows(2).all(|w| w[1].t_s > w[0].t_s));
@@ -150,9 +152,9 @@ fn demo_plan_is_executable() {
             .unwrap()
             .contains("<svg")
     );
-    report::write_diagnostics(d, &dir.join("demo.diag.json")).unwrap();
+    diagnostics::write_diagnostics(d, &dir.join("demo.diag.json")).unwrap();
     assert_eq!(
-        &report::read_diagnostics(&dir.join("demo.diag.json")).unwrap(),
+        &diagnostics::read_diagnostics(&dir.join("demo.diag.json")).unwrap(),
         d
     );
     // The CLI path: plan + JSON + diagnostics, then the report from the plan file.
@@ -215,7 +217,7 @@ fn extent(poly: &[(f64, f64)]) -> [f64; 4] {
 
 #[test]
 fn motion_figure_outline_is_the_projected_shape() {
-    use planner::contact::Shape;
+    use planner::geometry::Shape;
     let close = |a: [f64; 4], b: [f64; 4]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9);
     // Rounded box 60 x 40 x 20 mm, edge radius 5 mm, turned 30 degrees about z, centre
     // (0.1, 0.2, 0.3). Half width along world x: (hx - r) cos 30 + (hy - r) sin 30 + r.
@@ -225,7 +227,7 @@ fn motion_figure_outline_is_the_projected_shape() {
     };
     let a = 30f64.to_radians();
     let q = [(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()];
-    let poly = report::projected_outline(&report::outline_samples(&boxed), [0.1, 0.2, 0.3], q);
+    let poly = report::projected_outline(&boxed.outline_samples(), [0.1, 0.2, 0.3], q);
     let wx = 0.025 * a.cos() + 0.015 * a.sin() + 0.005;
     let wy = 0.025 * a.sin() + 0.015 * a.cos() + 0.005;
     assert!(close(
@@ -254,10 +256,10 @@ fn motion_figure_outline_is_the_projected_shape() {
     };
     let b = 90f64.to_radians();
     let q = [(b / 2.0).cos(), (b / 2.0).sin(), 0.0, 0.0];
-    let poly = report::projected_outline(&report::outline_samples(&cyl), [0.0; 3], q);
+    let poly = report::projected_outline(&cyl.outline_samples(), [0.0; 3], q);
     assert!(close(extent(&poly), [-0.025, 0.025, -0.03, 0.03]));
     // A tetrahedron's outline from above is the triangle of its base.
-    let tet = planner::contact::Polyhedron::from_vertices(vec![
+    let tet = planner::geometry::Polyhedron::from_vertices(vec![
         Vec3::new(0.0, 0.0, 0.0),
         Vec3::new(0.04, 0.0, 0.0),
         Vec3::new(0.0, 0.03, 0.0),
@@ -265,7 +267,7 @@ fn motion_figure_outline_is_the_projected_shape() {
     ])
     .unwrap();
     let poly = report::projected_outline(
-        &report::outline_samples(&Shape::Polyhedron(tet)),
+        &Shape::Polyhedron(tet).outline_samples(),
         [0.0; 3],
         [1.0, 0.0, 0.0, 0.0],
     );

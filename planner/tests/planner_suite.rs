@@ -1,6 +1,6 @@
 //! The benchmark suite's engine (fast settings; `host-planner bench` runs the full one).
 
-use planner::suite::{SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes};
+use planner::bench::{SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes};
 
 /// One scene of the suite with a reduced budget (debug builds are slow); the full
 /// budget runs in `host-planner bench`.
@@ -75,7 +75,7 @@ fn percentiles_use_nearest_rank() {
 #[test]
 #[ignore]
 fn full_suite_figures() {
-    let r = planner::suite::run_suite(&[1, 2, 3, 4, 5], &SuiteOptions::default());
+    let r = planner::bench::run_suite(&[1, 2, 3, 4, 5], &SuiteOptions::default());
     println!("{r}");
     assert_eq!(r.success_rate, 1.0);
 }
@@ -90,6 +90,6 @@ fn comparison_against_the_previous_plain_schedule() {
         t0: 0.5,
         t_end: 0.01,
     };
-    let r = planner::suite::run_suite(&[1, 2, 3, 4, 5], &opts);
+    let r = planner::bench::run_suite(&[1, 2, 3, 4, 5], &opts);
     println!("{r}");
 }

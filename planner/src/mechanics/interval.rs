@@ -19,11 +19,11 @@
 //!    gravity (and an optional external wrench); sliding contacts are on the cone
 //!    boundary along the sliding direction.
 
-use robot_model::Pose;
-
-use crate::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
-use crate::contact::{ContactEvent, ContactKinematics, ContactState, Mat3, RelativeMotion, Vec3};
-use crate::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
+use super::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
+use super::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion};
+use super::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
+use crate::geometry::pose::interpolate_pose;
+use crate::geometry::{Mat3, Pose, Vec3};
 use crate::scene::Scene;
 
 /// One finger contact of a grasp state.
@@ -155,82 +155,6 @@ impl IntervalResult {
     }
 }
 
-/// Extreme points of `shape` (object frame) in the direction `d` (unit), those within
-/// `tol_m` of the extreme support value.
-pub fn support_points(shape: &crate::contact::Shape, d: &Vec3, tol_m: f64) -> Vec<Vec3> {
-    use crate::contact::Shape;
-    let pick = |cands: Vec<Vec3>, offset: f64| -> Vec<Vec3> {
-        let best = cands
-            .iter()
-            .map(|p| p.dot(d))
-            .fold(f64::NEG_INFINITY, f64::max);
-        cands
-            .into_iter()
-            .filter(|p| p.dot(d) >= best - tol_m)
-            .map(|p| p + d * offset)
-            .collect()
-    };
-    match shape {
-        Shape::Sphere { radius_m } => vec![d * *radius_m],
-        Shape::Ellipsoid { semi_axes_m: a } => {
-            let a2 = Vec3::new(a[0] * a[0], a[1] * a[1], a[2] * a[2]);
-            let q = a2.component_mul(d);
-            vec![q / d.dot(&q).sqrt()]
-        }
-        Shape::RoundedBox {
-            half_extents_m: h,
-            edge_radius_m: r,
-        } => {
-            let hi = Vec3::from(*h) - Vec3::repeat(*r);
-            let corners = (0..8)
-                .map(|i| {
-                    Vec3::new(
-                        if i & 1 == 0 { -hi.x } else { hi.x },
-                        if i & 2 == 0 { -hi.y } else { hi.y },
-                        if i & 4 == 0 { -hi.z } else { hi.z },
-                    )
-                })
-                .collect();
-            let mut v = pick(corners, *r);
-            v.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
-            v
-        }
-        Shape::Cylinder {
-            radius_m,
-            half_height_m,
-        } => {
-            let rim = (0..64)
-                .map(|j| {
-                    let a = std::f64::consts::TAU * (j % 32) as f64 / 32.0;
-                    let z = if j < 32 {
-                        *half_height_m
-                    } else {
-                        -half_height_m
-                    };
-                    Vec3::new(radius_m * a.cos(), radius_m * a.sin(), z)
-                })
-                .collect();
-            pick(rim, 0.0)
-        }
-        Shape::Polyhedron(p) => pick(p.vertices.clone(), 0.0),
-        Shape::Plane => Vec::new(),
-    }
-}
-
-/// SE(3) interpolation: position linear, rotation slerp, `s` in [0, 1].
-pub fn interpolate_pose(a: &Pose, b: &Pose, s: f64) -> Pose {
-    use nalgebra::{Rotation3, UnitQuaternion};
-    let qa = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(a.rot));
-    let qb = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(b.rot));
-    let q = qa
-        .try_slerp(&qb, s, 1e-12)
-        .unwrap_or(if s < 0.5 { qa } else { qb });
-    Pose::new(
-        *q.to_rotation_matrix().matrix(),
-        a.pos_m + (b.pos_m - a.pos_m) * s,
-    )
-}
-
 /// Mechanics of a scene: contact kinematics, collision model, force LP.
 pub struct Mechanics<'a> {
     /// The scene.
@@ -309,7 +233,7 @@ impl<'a> Mechanics<'a> {
         let up = inv.rot * t.pose_world.rot.column(2).into_owned();
         let top = inv.transform_point(&t.pose_world.pos_m);
         let d = -up; // direction of the table from the object
-        let pts = support_points(&self.scene.object.shape, &d, tol_m);
+        let pts = self.scene.object.shape.support_points(&d, tol_m);
         let mut out = Vec::new();
         for p in pts {
             let gap = (p - top).dot(&up);

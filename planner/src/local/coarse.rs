@@ -19,7 +19,7 @@ use std::collections::HashSet;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use crate::local::{Evaluated, SegmentProblem};
+use super::problem::{Evaluated, SegmentProblem};
 
 /// A block matrix for `k` fingers and `n` intervals (see the module docs).
 #[derive(Debug, Clone, PartialEq, Eq)]

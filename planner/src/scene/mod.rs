@@ -10,8 +10,6 @@
 //! object poses are world poses), **object** (origin at the shape centre; contact points,
 //! centre of mass), **palm** (= PUMA tool frame, see robot-model).
 
-pub mod interval;
-
 use std::ops::Range;
 
 use robot_model::hand::FingerIkSolution;
@@ -19,11 +17,11 @@ use robot_model::{Hand, HandParams, Puma560};
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::contact::{Mat3, Polyhedron, Shape, Vec3};
-use robot_model::Pose;
+use crate::geometry::pose::rpy_rot;
+use crate::geometry::{Polyhedron, Pose, Shape, Vec3};
 
 /// The built-in demo scene (`examples/scenes/sphere-rotate.toml`).
-pub const DEMO_SCENE: &str = include_str!("../../examples/scenes/sphere-rotate.toml");
+pub const DEMO_SCENE: &str = include_str!("../../../examples/scenes/sphere-rotate.toml");
 /// File name reported for errors in [`DEMO_SCENE`].
 pub const DEMO_SCENE_NAME: &str = "examples/scenes/sphere-rotate.toml";
 
@@ -66,12 +64,6 @@ impl PoseSpec {
     pub fn pose(&self) -> Pose {
         Pose::new(rpy_rot(&self.rpy_deg), Vec3::from(self.position_m))
     }
-}
-
-/// `Rz(yaw) Ry(pitch) Rx(roll)` from degrees.
-pub fn rpy_rot(rpy_deg: &[f64; 3]) -> Mat3 {
-    let r = rpy_deg.map(f64::to_radians);
-    *nalgebra::Rotation3::from_euler_angles(r[0], r[1], r[2]).matrix()
 }
 
 /// Shape description, `type = "sphere" | "ellipsoid" | "cylinder" | "box" | "polyhedron"`.

@@ -8,10 +8,11 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::global;
 use crate::local::{self, Algorithm, SegmentProblem};
-use crate::pipeline::{self, PlanOptions, plan_scene};
+use crate::mechanics::interval::Mechanics;
+use crate::pipeline::{PlanOptions, plan_scene};
 use crate::scene::Scene;
-use crate::scene::interval::Mechanics;
 
 /// The built-in scenes: (file name, TOML text).
 pub const SUITE: [(&str, &str); 5] = [
@@ -158,8 +159,8 @@ pub fn compare_first_segment(
 ) -> Option<Comparison> {
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
-    let g = pipeline::global_plan(scene, options.plan.global).ok()?;
-    let goal = pipeline::model_pose(g.subgoals.first()?);
+    let g = global::global_plan(scene, options.plan.global).ok()?;
+    let goal = global::model_pose(g.subgoals.first()?);
     let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
     let mut opts = options.plan.local.clone();
     opts.seed = seed;

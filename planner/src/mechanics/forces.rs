@@ -20,10 +20,10 @@
 //! thousands of random grasps) and [`Solver::Microlp`] (microlp on the same edge LP, for
 //! comparison).
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::DMatrix;
+pub use robot_model::Vec3;
 
-/// 3-vector, f64 (object frame unless said otherwise).
-pub type Vec3 = Vector3<f64>;
+use crate::geometry::chart::any_perpendicular;
 
 /// Relative motion class of a contact, as far as the force constraints are concerned.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -195,16 +195,6 @@ impl ForceContact {
         }
         Ok(())
     }
-}
-
-/// A unit vector perpendicular to `n` (unit), deterministic.
-pub fn any_perpendicular(n: &Vec3) -> Vec3 {
-    let a = if n.x.abs() < 0.9 {
-        Vec3::x()
-    } else {
-        Vec3::y()
-    };
-    (a - n * n.dot(&a)).normalize()
 }
 
 /// Optimal contact forces.

@@ -19,8 +19,8 @@ use parry3d::math::{Pose as PPose, Vector as PVec};
 use parry3d::shape::SharedShape;
 use robot_model::Pose;
 
-use crate::contact::{Shape, Vec3};
-use crate::scene::Scene;
+use crate::geometry::{Shape, Vec3};
+use crate::scene::{self, Scene};
 
 /// A body of the scene.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -378,7 +378,7 @@ pub fn finger_ik(
         .hand
         .ik_palm(finger, &tip_palm)
         .map_err(|reason| WorkspaceError::Finger { finger, reason })?;
-    Ok(crate::scene::nearest_finger_solution(sols.as_slice(), q_prev).unwrap_or(*q_prev))
+    Ok(scene::nearest_finger_solution(sols.as_slice(), q_prev).unwrap_or(*q_prev))
 }
 
 /// Workspace condition for the arm: PUMA joint angles for the palm (tool) pose in world,

@@ -1,0 +1,229 @@
+//! The diagnostics of a planning run (`PLAN.diag.json`, the input of the report): global
+//! planner figures, per-segment optimiser figures and per-interval mechanics records.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::files;
+use crate::geometry::{Pose, Vec3};
+use crate::local::IntervalEval;
+use crate::mechanics::contact::RelativeMotion;
+use crate::mechanics::forces::{self, ForceOutcome};
+use crate::mechanics::interval::Mechanics;
+
+/// A pose in the diagnostics (world frame).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseRecord {
+    /// Position, m.
+    pub pos_m: [f64; 3],
+    /// Quaternion (w, x, y, z).
+    pub quat_wxyz: [f64; 4],
+}
+
+/// Global planner statistics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GlobalStats {
+    /// Lattice path length (poses).
+    pub path_len: usize,
+    /// Path cost in the planner metric.
+    pub cost: f64,
+    /// Nodes expanded.
+    pub expanded: usize,
+    /// Wall time, s.
+    pub time_s: f64,
+}
+
+/// One segment's statistics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmentStats {
+    /// Index.
+    pub index: usize,
+    /// Best energy.
+    pub energy: f64,
+    /// Energy evaluations (all restarts).
+    pub evaluations: usize,
+    /// Intervals simulated by the best run (memo misses).
+    pub simulated: usize,
+    /// Wall time, s.
+    pub time_s: f64,
+    /// Reheats of the best run: local minimum, near memory.
+    pub reheats: [usize; 2],
+    /// Best energy per restart.
+    pub restart_energies: Vec<f64>,
+    /// Best run: `(evaluation, current energy, best energy)`.
+    pub energy_trace: Vec<(usize, f64, f64)>,
+    /// The best matrix V as motion names, `[interval][contact]`.
+    pub v: Vec<Vec<String>>,
+}
+
+/// One interval of the final plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntervalRecord {
+    /// Segment.
+    pub segment: usize,
+    /// Interval in the segment.
+    pub interval: usize,
+    /// Plan time at the interval end, s.
+    pub t_end_s: f64,
+    /// Finger index that slides.
+    pub sliding_finger: Option<usize>,
+    /// Finger per contact.
+    pub fingers: Vec<usize>,
+    /// Object pose at the end.
+    pub object_world: PoseRecord,
+    /// Contact points at the end, object frame, m.
+    pub contact_points_obj_m: Vec<[f64; 3]>,
+    /// Inward unit normals, object frame.
+    pub normals_obj: Vec<[f64; 3]>,
+    /// Contact points, world, m.
+    pub contact_points_world_m: Vec<[f64; 3]>,
+    /// Fingertip centres, world, m.
+    pub tips_world_m: Vec<[f64; 3]>,
+    /// Contact forces on the object, object frame, N (empty without equilibrium).
+    pub forces_obj_n: Vec<[f64; 3]>,
+    /// Contact forces on the object, world frame, N.
+    pub forces_world_n: Vec<[f64; 3]>,
+    /// External load (gravity) wrench, object frame, about the object origin.
+    pub load_wrench_obj: [f64; 6],
+    /// Sum of normal forces, N.
+    pub sum_fn_n: f64,
+    /// `|sum f + load|_inf`, N / N m.
+    pub equilibrium_residual: f64,
+    /// All constraints satisfied.
+    pub admissible: bool,
+}
+
+/// Diagnostics of a planning run (serde; input of the report).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// Scene name.
+    pub scene: String,
+    /// Seed.
+    pub seed: u64,
+    /// Local optimiser.
+    pub algorithm: String,
+    /// Intervals per segment.
+    pub intervals_per_segment: usize,
+    /// Bounding radius of the object, m (report drawings).
+    pub object_radius_m: f64,
+    /// Fingertip radius, m.
+    pub tip_radius_m: f64,
+    /// Object surface samples, object frame, m ([`crate::geometry::Shape::outline_samples`]; the
+    /// report draws the hull of their projection).
+    #[serde(default)]
+    pub object_outline_obj_m: Vec<[f64; 3]>,
+    /// Global planner figures.
+    pub global: GlobalStats,
+    /// Subgoal poses (goal included).
+    pub subgoals: Vec<PoseRecord>,
+    /// Fingertip centres of the initial grasp in the world frame, m (plan time 0).
+    #[serde(default)]
+    pub initial_tips_world_m: Vec<[f64; 3]>,
+    /// Per segment.
+    pub segments: Vec<SegmentStats>,
+    /// Per interval of the plan.
+    pub intervals: Vec<IntervalRecord>,
+    /// Total energy (sum of segment energies).
+    pub energy_total: f64,
+    /// Total wall time, s.
+    pub time_s: f64,
+}
+
+/// Pose record of a robot-model pose.
+pub fn pose_record(p: &Pose) -> PoseRecord {
+    let q = crate::global::object_pose(p).rot;
+    PoseRecord {
+        pos_m: [p.pos_m.x, p.pos_m.y, p.pos_m.z],
+        quat_wxyz: [q.w, q.i, q.j, q.k],
+    }
+}
+
+/// Motion name of value `x` for reports.
+pub fn motion_name(m: &RelativeMotion) -> String {
+    use RelativeMotion as R;
+    let s = |v: f64| if v >= 0.0 { "+" } else { "-" };
+    match *m {
+        R::None => "0".into(),
+        R::SlideX(v) => format!("{}vx", s(v)),
+        R::SlideY(v) => format!("{}vy", s(v)),
+        R::RollX(w) => format!("{}wx", s(w)),
+        R::RollY(w) => format!("{}wy", s(w)),
+        R::Spin(w) => format!("{}wz", s(w)),
+        R::Twist { .. } => "twist".into(),
+    }
+}
+
+pub fn interval_record(
+    mech: &Mechanics,
+    segment: usize,
+    interval: usize,
+    t_end_s: f64,
+    sliding_finger: Option<usize>,
+    iv: &IntervalEval,
+) -> IntervalRecord {
+    let r = &iv.result;
+    let end = &r.end;
+    let obj = &end.object_world;
+    let geoms: Vec<_> = end
+        .contacts
+        .iter()
+        .map(|c| mech.kin.frame(&c.state))
+        .collect();
+    let load = mech.load_wrench(obj, &[0.0; 6]);
+    let (f_obj, sum_fn, resid) = match &r.forces {
+        Ok(ForceOutcome::Optimal(sol)) => {
+            let fc = mech.force_contacts(&end.contacts, &[]).unwrap_or_default();
+            let resid = forces::equilibrium_residual(&fc, &sol.f_n, &load);
+            (sol.f_n.clone(), sol.sum_fn, resid)
+        }
+        _ => (Vec::new(), 0.0, f64::INFINITY),
+    };
+    IntervalRecord {
+        segment,
+        interval,
+        t_end_s,
+        sliding_finger,
+        fingers: end.contacts.iter().map(|c| c.finger).collect(),
+        object_world: pose_record(obj),
+        contact_points_obj_m: geoms.iter().map(|g| arr(&g.p)).collect(),
+        normals_obj: geoms.iter().map(|g| arr(&-g.n)).collect(),
+        contact_points_world_m: geoms
+            .iter()
+            .map(|g| arr(&obj.transform_point(&g.p)))
+            .collect(),
+        tips_world_m: end
+            .contacts
+            .iter()
+            .map(|c| arr(&obj.transform_point(&mech.kin.tip_centre(&c.state))))
+            .collect(),
+        forces_world_n: f_obj.iter().map(|f| arr(&(obj.rot * f))).collect(),
+        forces_obj_n: f_obj.iter().map(arr).collect(),
+        load_wrench_obj: load,
+        sum_fn_n: sum_fn,
+        equilibrium_residual: resid,
+        admissible: iv.cost.admissible(),
+    }
+}
+
+pub fn arr(v: &Vec3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// Where [`write_outputs`] puts the diagnostics of the plan at `plan_path`.
+pub fn diagnostics_path(plan_path: &Path) -> PathBuf {
+    files::with_suffix(plan_path, ".diag.json")
+}
+
+/// Writes the diagnostics as JSON (for `host-planner report PLAN`: the planner writes
+/// `PLAN.diag.json` next to the plan).
+pub fn write_diagnostics(diagnostics: &Diagnostics, path: &Path) -> std::io::Result<()> {
+    let json = serde_json::to_vec_pretty(diagnostics).map_err(std::io::Error::other)?;
+    files::write_atomic(path, &json)
+}
+
+/// Reads diagnostics JSON.
+pub fn read_diagnostics(path: &Path) -> std::io::Result<Diagnostics> {
+    let bytes = std::fs::read(path)?;
+    serde_json::from_slice(&bytes).map_err(std::io::Error::other)
+}

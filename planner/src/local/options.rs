@@ -1,0 +1,213 @@
+//! The local planner's options: the value set of V, the energy weights, the optimiser
+//! and its parameters, budgets, restarts and the seed.
+
+use serde::{Deserialize, Serialize};
+
+use crate::mechanics::interval::PalmMotion;
+
+/// Weights of the energy terms.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Weights {
+    /// Per interval with a collision (paper `Kc`).
+    pub k_c: f64,
+    /// Per interval without equilibrium (paper `Ke`).
+    pub k_e: f64,
+    /// Per interval outside the workspace (finger/arm IK failed, contact stopped at a
+    /// sharp edge, joint torque over the limit).
+    pub k_w: f64,
+    /// Per newton of `sum |f_ij|` (paper `Kf`).
+    pub k_f: f64,
+    /// Per velocity change `V[j][i] != V[j-1][i]` (the paper's penalty on changes).
+    pub k_v: f64,
+    /// Per metre of distance of the final contact points from the reference grasp.
+    pub k_g: f64,
+}
+
+impl Default for Weights {
+    fn default() -> Self {
+        Self {
+            k_c: 100.0,
+            k_e: 100.0,
+            k_w: 100.0,
+            k_f: 1.0,
+            k_v: 0.05,
+            k_g: 100.0,
+        }
+    }
+}
+
+/// Which optimiser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Algorithm {
+    /// Accelerated SA: freeze (T = 0 descent) / heat cycles with a memory of minima.
+    Accelerated,
+    /// Plain SA with geometric cooling.
+    Plain,
+    /// Greedy first-improvement descent.
+    Greedy,
+}
+
+impl std::fmt::Display for Algorithm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Algorithm::Accelerated => "accelerated-sa",
+            Algorithm::Plain => "plain-sa",
+            Algorithm::Greedy => "greedy",
+        })
+    }
+}
+
+/// Parameters of the accelerated SA.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AsaParams {
+    /// Temperature of a heating period (energy units).
+    pub t_heat: f64,
+    /// Evaluations per heating period.
+    pub heat_len: usize,
+    /// Rejected moves in a row that make a freeze phase stop at a local minimum (0: the
+    /// neighbourhood size, i.e. a true local minimum of the one-move neighbourhood, since
+    /// the freeze phase tries the moves in a random permutation).
+    pub patience: usize,
+    /// Fraction of equal elements that makes V "close" to a remembered minimum (0.9).
+    pub similarity: f64,
+    /// After a local minimum worse than the best so far, heat from the best.
+    pub reheat_from_best: bool,
+    /// Freeze phase order: a cyclic sweep over the moves in interval order, from a random
+    /// position after every heating (true), or a random permutation (false).
+    pub sweep: bool,
+    /// Freeze phase: after an improving move that set entry `(j, i)` to value `x`, first
+    /// try `x` at `(j + 1, i)` and `(j - 1, i)` (propagates a good motion along the
+    /// finger's row and removes the velocity changes it created).
+    pub follow: bool,
+    /// Freeze phase with don't-look bits (`Some(r)`): a rejected move is not tried again
+    /// until an accepted change within `r` intervals of its interval; the phase ends at a
+    /// local minimum when every move is marked (instead of after `patience` rejections).
+    pub dont_look: Option<usize>,
+    /// Coarse phase before the first freeze phase of a run from the neutral matrix:
+    /// a descent over block matrices ([`super::coarse::coarse_descent`]; needs the
+    /// one-sliding rule and `k >= 2`, otherwise skipped).
+    pub coarse: bool,
+}
+
+impl Default for AsaParams {
+    fn default() -> Self {
+        Self {
+            t_heat: 0.2,
+            heat_len: 5,
+            patience: 0,
+            similarity: 0.9,
+            reheat_from_best: true,
+            sweep: false,
+            follow: true,
+            dont_look: Some(0),
+            coarse: true,
+        }
+    }
+}
+
+/// Parameters of the plain SA.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SaParams {
+    /// Initial temperature.
+    pub t0: f64,
+    /// Final temperature (reached at the end of the budget, geometric schedule).
+    pub t_end: f64,
+}
+
+impl Default for SaParams {
+    fn default() -> Self {
+        Self {
+            t0: 0.2,
+            t_end: 0.001,
+        }
+    }
+}
+
+/// Local planner options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalOptions {
+    /// Intervals per segment (`n`).
+    pub intervals: usize,
+    /// Duration of one segment, s (`t_s`; an interval lasts `t_s / n`).
+    pub segment_duration_s: f64,
+    /// `v_max` of the quantized set, m/s.
+    pub v_max_m_s: f64,
+    /// `w_max` of the quantized set, rad/s.
+    pub w_max_rad_s: f64,
+    /// Value set: indices of [`crate::mechanics::contact::RelativeMotion::quantized`] (0 = no motion).
+    pub values: Vec<usize>,
+    /// Exactly one sliding finger per interval (the paper's modification).
+    pub one_sliding: bool,
+    /// Energy weights.
+    pub weights: Weights,
+    /// Sample times per interval for IK and collisions.
+    pub samples: usize,
+    /// RK4 steps per interval.
+    pub rk4_steps: usize,
+    /// Palm motion during the segment.
+    pub palm: PalmMotion,
+    /// Joint torque limit of the finger joints, N m (`|J^T f|_inf`).
+    pub tau_max_nm: f64,
+    /// Optimiser.
+    pub algorithm: Algorithm,
+    /// Energy evaluations per restart.
+    pub budget: usize,
+    /// While no admissible matrix is found, a restart continues past `budget` up to this
+    /// many evaluations (0: stop at `budget`).
+    pub max_budget: usize,
+    /// Stop a restart after this many evaluations without improvement of its best, once
+    /// its best is admissible (0: never).
+    pub stall: usize,
+    /// Independent restarts.
+    pub restarts: usize,
+    /// If no restart found an admissible matrix, up to this many further restarts (from
+    /// random matrices, in batches of `threads`) are run.
+    pub retry_restarts: usize,
+    /// Worker threads for the restarts (results do not depend on it).
+    pub threads: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Accelerated SA parameters.
+    pub asa: AsaParams,
+    /// Plain SA parameters.
+    pub sa: SaParams,
+    /// Entries of the prefix memo before it is cleared.
+    pub memo_cap: usize,
+}
+
+impl Default for LocalOptions {
+    fn default() -> Self {
+        Self {
+            intervals: 10,
+            segment_duration_s: 2.0,
+            v_max_m_s: 0.005,
+            w_max_rad_s: 0.2,
+            values: (0..9).collect(),
+            one_sliding: true,
+            weights: Weights::default(),
+            samples: 1,
+            rk4_steps: 2,
+            palm: PalmMotion::FollowObject,
+            tau_max_nm: 0.5,
+            algorithm: Algorithm::Accelerated,
+            budget: 400,
+            max_budget: 3000,
+            stall: 120,
+            restarts: 1,
+            retry_restarts: 6,
+            threads: 1,
+            seed: 1,
+            asa: AsaParams::default(),
+            sa: SaParams::default(),
+            memo_cap: 100_000,
+        }
+    }
+}
+
+/// Why the local planner cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocalError {
+    /// Bad options.
+    #[error("invalid local planner options: {0}")]
+    BadOptions(String),
+}

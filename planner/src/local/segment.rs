@@ -1,0 +1,108 @@
+//! One segment planned: restarts of the chosen optimiser, in parallel, reproducible
+//! whatever the thread count.
+
+use std::time::Instant;
+
+use super::annealing::{RunResult, restart_rng, run};
+use super::options::{LocalError, LocalOptions};
+use super::problem::SegmentProblem;
+use crate::geometry::{Pose, Vec3};
+use crate::mechanics::interval::{GraspState, Mechanics};
+
+/// Result of [`plan_segment`].
+#[derive(Debug, Clone)]
+pub struct SegmentResult {
+    /// Best run over all restarts (ties: lowest restart index).
+    pub best: RunResult,
+    /// Energy evaluations over all restarts.
+    pub evaluations: usize,
+    /// Wall time, s.
+    pub time_s: f64,
+    /// Best energy per restart.
+    pub restart_energies: Vec<f64>,
+}
+
+/// Plans one segment: `opts.restarts` independent runs of `opts.algorithm` (restart 0
+/// from the neutral matrix, the others from random matrices), in parallel on
+/// `opts.threads` threads (each worker builds its own [`Mechanics`] of the scene); if none
+/// is admissible, up to `opts.retry_restarts` more. Restart `r` uses the ChaCha8 stream
+/// `r` of `opts.seed`, so the result does not depend on the thread count.
+pub fn plan_segment(
+    mech: &Mechanics,
+    start: &GraspState,
+    goal_world: &Pose,
+    reference: &[Vec3],
+    opts: &LocalOptions,
+) -> Result<SegmentResult, LocalError> {
+    let t0 = Instant::now();
+    let restarts = opts.restarts.max(1);
+    let threads = opts.threads.clamp(1, restarts);
+    // Validate once.
+    SegmentProblem::new(mech, start.clone(), goal_world, reference.to_vec(), opts)?;
+    let one = |r: usize, m: &Mechanics| -> RunResult {
+        let mut p = SegmentProblem::new(m, start.clone(), goal_world, reference.to_vec(), opts)
+            .expect("validated");
+        let mut rng = restart_rng(opts.seed, r);
+        let init = (r > 0).then(|| p.random(&mut rng));
+        let mut res = run(
+            &mut p,
+            opts.algorithm,
+            init,
+            &mut rng,
+            opts.budget,
+            opts.max_budget,
+            None,
+        );
+        res.restart = r;
+        res
+    };
+    let batch = |from: usize, to: usize| -> Vec<RunResult> {
+        if threads == 1 || to - from == 1 {
+            (from..to).map(|r| one(r, mech)).collect()
+        } else {
+            let scene = mech.scene;
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|w| {
+                        let one = &one;
+                        s.spawn(move || {
+                            let m = Mechanics::new(scene);
+                            (from + w..to)
+                                .step_by(threads)
+                                .map(|r| one(r, &m))
+                                .collect::<Vec<_>>()
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().expect("restart worker panicked"))
+                    .collect()
+            })
+        }
+    };
+    let mut results = batch(0, restarts);
+    let mut next = restarts;
+    while !results.iter().any(|r| r.best.admissible()) && next < restarts + opts.retry_restarts {
+        let to = (next + threads).min(restarts + opts.retry_restarts);
+        results.extend(batch(next, to));
+        next = to;
+    }
+    results.sort_by_key(|r| r.restart);
+    let evaluations = results.iter().map(|r| r.evaluations).sum();
+    let restart_energies = results.iter().map(|r| r.best.energy).collect();
+    let best = results
+        .into_iter()
+        .min_by(|a, b| {
+            (!a.best.admissible(), a.best.energy, a.restart)
+                .partial_cmp(&(!b.best.admissible(), b.best.energy, b.restart))
+                .expect("finite energies")
+        })
+        .expect("at least one restart");
+    Ok(SegmentResult {
+        best,
+        evaluations,
+        time_s: t0.elapsed().as_secs_f64(),
+        restart_energies,
+    })
+}

@@ -1,0 +1,15 @@
+//! The mechanics the planners evaluate: contact kinematics, contact forces, collisions
+//! and the workspace, and their coupling over one interval.
+//!
+//! - [`contact`]: Montana's contact kinematics of a spherical fingertip on the object;
+//! - [`forces`]: the minimal contact forces (the paper's LP, eq. 1; the SOCP of the exact
+//!   cone);
+//! - [`collision`]: the collision model of hand, object, table and obstacles (parry3d)
+//!   and the workspace condition (finger and arm IK);
+//! - [`interval`]: one interval of the relative-velocity matrix V simulated: contact
+//!   motion, object and palm poses, IK, collisions, forces at the end pose.
+
+pub mod collision;
+pub mod contact;
+pub mod forces;
+pub mod interval;

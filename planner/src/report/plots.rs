@@ -1,0 +1,296 @@
+//! The energy, force and trajectory plots.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+use protocol::plan::Plan;
+
+use crate::diagnostics::Diagnostics;
+
+pub const COLOURS: [RGBColor; 6] = [
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(80, 80, 80),
+];
+
+/// Fraction of the data range to add above the curves so that a legend of `entries` lines
+/// (about 14 px each, plus its frame and offset) fits above them in a plot of
+/// `area_px` height (`used_px` of it taken by caption, x labels and margins).
+pub fn legend_headroom(area_px: u32, used_px: u32, entries: usize) -> f64 {
+    let plot = area_px.saturating_sub(used_px) as f64;
+    let legend = 14.0 * entries as f64 + 18.0;
+    legend / (plot - legend).max(0.25 * plot).max(1.0)
+}
+
+pub fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-6);
+    (lo - pad, hi + pad)
+}
+
+/// Writes `energy.svg`.
+pub fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let xmax = d
+        .segments
+        .iter()
+        .flat_map(|s| s.energy_trace.iter().map(|t| t.0 as f64))
+        .fold(1.0, f64::max);
+    let (ylo, yhi) = range(
+        d.segments
+            .iter()
+            .flat_map(|s| s.energy_trace.iter().map(|t| t.2)),
+    );
+    // Penalties (100 per inadmissible interval) dwarf the admissible energies (~10):
+    // a log axis shows both. Current energy can spike far above the best (infeasible
+    // moves): clip the axis at twice the best's maximum.
+    let best_min = d
+        .segments
+        .iter()
+        .flat_map(|s| s.energy_trace.iter().map(|t| t.2))
+        .filter(|e| *e > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let ylo = if best_min.is_finite() {
+        0.8 * best_min
+    } else {
+        ylo.max(1e-3)
+    };
+    let yhi = (2.0 * yhi).max(ylo * 10.0);
+    // Legend above the curves: extra decades on the log axis (current energies are
+    // clipped at `yhi`, below the legend).
+    let h = legend_headroom(root.dim_in_pixel().1, 36 + 24 + 24, d.segments.len());
+    let ytop = yhi * (yhi / ylo).powf(h);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Energy per evaluation (best run of each segment)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..xmax, (ylo..ytop).log_scale())
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("energy evaluations")
+        .y_desc("energy E(V), log scale")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, s) in d.segments.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                s.energy_trace
+                    .iter()
+                    .map(|t| (t.0 as f64, t.1.clamp(ylo, yhi))),
+                c.mix(0.35),
+            ))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(LineSeries::new(
+                s.energy_trace
+                    .iter()
+                    .map(|t| (t.0 as f64, t.2.clamp(ylo, yhi))),
+                c.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("segment {} best (light: current)", s.index))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Writes `forces.svg`.
+pub fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    let xmax = d.intervals.len().max(1) as f64;
+    let (_, yhi) = range(
+        d.intervals
+            .iter()
+            .flat_map(|i| i.forces_obj_n.iter().map(norm).chain([i.sum_fn_n])),
+    );
+    let k = d
+        .intervals
+        .iter()
+        .map(|i| i.forces_obj_n.len())
+        .max()
+        .unwrap_or(0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Contact forces per interval (LP, eq. 1)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(
+            0.0..xmax,
+            0.0..yhi * (1.0 + legend_headroom(root.dim_in_pixel().1, 36 + 24 + 24, k + 1)),
+        )
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("interval (all segments)")
+        .y_desc("force, N")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for c in 0..k {
+        let col = COLOURS[c % COLOURS.len()];
+        let finger = d
+            .intervals
+            .first()
+            .and_then(|i| i.fingers.get(c))
+            .copied()
+            .unwrap_or(c);
+        chart
+            .draw_series(LineSeries::new(
+                d.intervals
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(x, i)| i.forces_obj_n.get(c).map(|f| (x as f64 + 1.0, norm(f)))),
+                col.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("|f| finger {finger}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        // Sliding intervals of this finger marked with a dot.
+        chart
+            .draw_series(d.intervals.iter().enumerate().filter_map(|(x, i)| {
+                (i.sliding_finger == Some(finger))
+                    .then(|| {
+                        i.forces_obj_n
+                            .get(c)
+                            .map(|f| Circle::new((x as f64 + 1.0, norm(f)), 4, col.filled()))
+                    })
+                    .flatten()
+            }))
+            .map_err(|e| e.to_string())?;
+    }
+    let grey = COLOURS[5];
+    chart
+        .draw_series(LineSeries::new(
+            d.intervals
+                .iter()
+                .enumerate()
+                .map(|(x, i)| (x as f64 + 1.0, i.sum_fn_n)),
+            grey.stroke_width(1),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("sum of normal forces (dots: sliding finger)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Writes `trajectories.svg`.
+pub fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((3, 1));
+    let tmax = plan.steps.last().map_or(1.0, |s| s.t_s as f64).max(1e-3);
+    for (axis, area) in panels.iter().enumerate() {
+        let name = ["x", "y", "z"][axis];
+        // Object centre from the plan; fingertips (world) from the interval ends.
+        let obj: Vec<(f64, f64)> = plan
+            .steps
+            .iter()
+            .map(|s| (s.t_s as f64, s.object_pose_world.pos_m[axis] as f64))
+            .collect();
+        let k = d
+            .intervals
+            .iter()
+            .map(|i| i.tips_world_m.len())
+            .max()
+            .unwrap_or(0);
+        // From the initial grasp (t = 0) through every interval end.
+        let tips: Vec<Vec<(f64, f64)>> = (0..k)
+            .map(|c| {
+                d.initial_tips_world_m
+                    .get(c)
+                    .map(|p| (0.0, p[axis]))
+                    .into_iter()
+                    .chain(
+                        d.intervals
+                            .iter()
+                            .filter_map(|i| i.tips_world_m.get(c).map(|p| (i.t_end_s, p[axis]))),
+                    )
+                    .collect()
+            })
+            .collect();
+        let (lo, hi) = range(
+            obj.iter()
+                .map(|p| p.1)
+                .chain(tips.iter().flat_map(|t| t.iter().map(|p| p.1))),
+        );
+        let mut chart = ChartBuilder::on(area)
+            .caption(
+                format!("world {name} of object centre and fingertip centres"),
+                ("sans-serif", 14),
+            )
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(60)
+            // Headroom above the curves for the legend.
+            .build_cartesian_2d(
+                0.0..tmax,
+                lo..hi + legend_headroom(area.dim_in_pixel().1, 28 + 16 + 18, k + 1) * (hi - lo),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("t, s")
+            .y_desc(format!("{name}, m"))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let black = COLOURS[5];
+        chart
+            .draw_series(LineSeries::new(obj, black.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label("object")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(2))
+            });
+        for (c, t) in tips.into_iter().enumerate() {
+            let col = COLOURS[c % COLOURS.len()];
+            chart
+                .draw_series(LineSeries::new(t, col))
+                .map_err(|e| e.to_string())?
+                .label(format!("tip {c}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| e.to_string())
+}

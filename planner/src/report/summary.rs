@@ -1,0 +1,77 @@
+//! The markdown summary of a plan.
+
+use std::fmt::Write as _;
+
+use protocol::plan::Plan;
+
+use crate::diagnostics::Diagnostics;
+
+/// The markdown summary.
+pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Plan report: {}\n", d.scene);
+    let _ = writeln!(
+        s,
+        "Seed {}, optimiser {}, {} intervals per segment; {} plan steps over {:.2} s; total energy {:.3}; planning time {:.1} ms.\n",
+        d.seed,
+        d.algorithm,
+        d.intervals_per_segment,
+        plan.steps.len(),
+        plan.header.duration_s,
+        d.energy_total,
+        d.time_s * 1e3
+    );
+    let _ = writeln!(
+        s,
+        "Global planner: {} lattice poses, cost {:.4}, {} nodes expanded, {:.1} ms; {} subgoals.\n",
+        d.global.path_len,
+        d.global.cost,
+        d.global.expanded,
+        d.global.time_s * 1e3,
+        d.subgoals.len()
+    );
+    let _ = writeln!(
+        s,
+        "| segment | energy | evaluations | intervals simulated | time ms | reheats (minimum / memory) |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|");
+    for g in &d.segments {
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {} | {} | {:.1} | {} / {} |",
+            g.index,
+            g.energy,
+            g.evaluations,
+            g.simulated,
+            g.time_s * 1e3,
+            g.reheats[0],
+            g.reheats[1]
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n| segment | interval | t end s | sliding finger | motions V | sum f_n N | equilibrium residual | admissible |"
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---|---:|---:|:-:|");
+    for iv in &d.intervals {
+        let v = d
+            .segments
+            .get(iv.segment)
+            .and_then(|g| g.v.get(iv.interval))
+            .map(|r| r.join(" "))
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.2} | {} | {} | {:.3} | {:.1e} | {} |",
+            iv.segment,
+            iv.interval,
+            iv.t_end_s,
+            iv.sliding_finger.map_or("-".into(), |f| f.to_string()),
+            v,
+            iv.sum_fn_n,
+            iv.equilibrium_residual,
+            if iv.admissible { "yes" } else { "NO" }
+        );
+    }
+    s
+}
