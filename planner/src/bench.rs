@@ -9,7 +9,9 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::global;
-use crate::local::{self, Algorithm, SegmentProblem};
+use crate::local::{
+    self, AcceleratedSa, Greedy, LocalPlanner, PlainSa, RunLimits, RunResult, SegmentProblem,
+};
 use crate::mechanics::interval::Mechanics;
 use crate::pipeline::{PlanOptions, plan_scene};
 use crate::scene::Scene;
@@ -151,12 +153,16 @@ pub fn percentile(values: &[f64], p: f64) -> f64 {
     v[rank.min(v.len()) - 1]
 }
 
-/// Runs the comparison on the first segment of `scene`.
-pub fn compare_first_segment(
+/// Runs every planner in `planners` once on the first segment of `scene` (as OMPL's
+/// Benchmark: the same problem, energy, move set and generator seed for each, restart 0
+/// from the neutral matrix, `options.compare_budget` evaluations, no stall stop), in the
+/// order given. `None` if the scene has no global plan or the options no valid problem.
+pub fn run_planners(
     scene: &Scene,
     options: &SuiteOptions,
     seed: u64,
-) -> Option<Comparison> {
+    planners: &[&dyn LocalPlanner],
+) -> Option<Vec<RunResult>> {
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
     let g = global::global_plan(scene, options.plan.global).ok()?;
@@ -165,16 +171,33 @@ pub fn compare_first_segment(
     let mut opts = options.plan.local.clone();
     opts.seed = seed;
     opts.stall = 0;
-    let budget = options.compare_budget;
-    let go = |alg: Algorithm, target: Option<f64>| {
-        let mut p =
-            SegmentProblem::new(&mech, state.clone(), &goal, reference.clone(), &opts).ok()?;
-        let mut rng = local::restart_rng(seed, 0);
-        Some(local::run(&mut p, alg, None, &mut rng, budget, 0, target))
+    let limits = RunLimits {
+        budget: options.compare_budget,
+        max_budget: 0,
+        target: None,
     };
-    let plain = go(Algorithm::Plain, None)?;
-    let asa_full = go(Algorithm::Accelerated, None)?;
-    let greedy = go(Algorithm::Greedy, None)?;
+    planners
+        .iter()
+        .map(|planner| {
+            let mut p =
+                SegmentProblem::new(&mech, state.clone(), &goal, reference.clone(), &opts).ok()?;
+            let mut rng = local::restart_rng(seed, 0);
+            Some(planner.run(&mut p, None, &mut rng, limits))
+        })
+        .collect()
+}
+
+/// The published comparison on the first segment of `scene`: plain SA (the reference),
+/// accelerated SA and greedy, run by [`run_planners`].
+pub fn compare_first_segment(
+    scene: &Scene,
+    options: &SuiteOptions,
+    seed: u64,
+) -> Option<Comparison> {
+    let runs = run_planners(scene, options, seed, &[&PlainSa, &AcceleratedSa, &Greedy])?;
+    let [plain, asa_full, greedy] = &runs[..] else {
+        unreachable!("one run per planner");
+    };
     let target = plain.best.energy;
     let reach = asa_full
         .trace

@@ -18,7 +18,7 @@ use crate::diagnostics::{
 use crate::files::{self, with_suffix};
 use crate::geometry::{Pose, Vec3};
 use crate::global::{self, GlobalError, GlobalOptions, model_pose};
-use crate::local::{self, Algorithm, LocalError, LocalOptions};
+use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
 use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
 use crate::mechanics::interval::{GraspState, Mechanics, PalmMotion};
@@ -316,16 +316,6 @@ fn initial_step(scene: &Scene, mech: &Mechanics, s: &GraspState) -> PlanStep {
         step.finger_joints_rad[c.finger] = s.finger_q_rad[i].map(|x| x as f32);
     }
     step
-}
-
-/// The algorithm name for options from a string (`accelerated-sa`, `plain-sa`, `greedy`).
-pub fn parse_algorithm(s: &str) -> Option<Algorithm> {
-    match s {
-        "accelerated-sa" | "asa" | "accelerated" => Some(Algorithm::Accelerated),
-        "plain-sa" | "sa" | "plain" => Some(Algorithm::Plain),
-        "greedy" => Some(Algorithm::Greedy),
-        _ => None,
-    }
 }
 
 /// Writes the plan as postcard (`path`) and JSON (`path.json`) without leaving a partial

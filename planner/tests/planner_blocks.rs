@@ -2,7 +2,9 @@
 
 use planner::global;
 use planner::local::coarse::{BlockPattern, CoarseLimits, coarse_descent};
-use planner::local::{self, Algorithm, LocalOptions, SegmentProblem, velocity_changes};
+use planner::local::{
+    self, AcceleratedSa, LocalOptions, LocalPlanner, RunLimits, SegmentProblem, velocity_changes,
+};
 use planner::mechanics::interval::Mechanics;
 use planner::scene::Scene;
 
@@ -186,7 +188,12 @@ fn accelerated_run_traces_every_evaluation_of_its_coarse_phase() {
     demo_problem(4, |p| {
         let run = |p: &mut SegmentProblem| {
             let mut rng = local::restart_rng(3, 0);
-            local::run(p, Algorithm::Accelerated, None, &mut rng, 80, 0, None)
+            let limits = RunLimits {
+                budget: 80,
+                max_budget: 0,
+                target: None,
+            };
+            AcceleratedSa.run(p, None, &mut rng, limits)
         };
         let r = run(p);
         assert_eq!(r.evaluations, 80);

@@ -1,14 +1,23 @@
-//! The optimisers over V: the accelerated SA (freeze/heat cycles, a memory of local
-//! minima with the 90%-equal test, don't-look bits), the plain SA and greedy descent,
-//! one run each from a seeded generator.
+//! The optimisers over V, each a [`LocalPlanner`] on the shared search loop
+//! ([`super::planner::search`]):
+//!
+//! - [`AcceleratedSa`], the paper's accelerated SA: a coarse phase over block matrices
+//!   ([`super::coarse`]), then freeze phases (temperature 0: stochastic descent over the
+//!   one-move neighbourhood, with follow-up moves and don't-look bits) alternating with
+//!   short heating periods, and a memory of the local minima found: a matrix 90% equal
+//!   to a remembered minimum heats at once ([`AsaController`]);
+//! - [`PlainSa`]: Metropolis with random moves and geometric cooling over the budget;
+//! - [`Greedy`]: first-improvement descent scanning the neighbourhood cyclically, ending
+//!   at the first local minimum.
 
 use std::collections::VecDeque;
 
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::coarse;
-use super::options::{Algorithm, AsaParams};
+use super::options::{Algorithm, AsaParams, SaParams};
+use super::planner::{Flow, LocalPlanner, MoveOutcome, RunLimits, RunResult, Strategy, search};
 use super::problem::{Evaluated, SegmentProblem};
 
 /// Memory of explored local minima (the paper's 90%-equal test).
@@ -139,237 +148,324 @@ impl AsaController {
     }
 }
 
-/// Result of one optimiser run.
-#[derive(Debug, Clone)]
-pub struct RunResult {
-    /// Best matrix found.
-    pub best: Evaluated,
-    /// `(evaluation, current energy, best energy)` after every evaluation.
-    pub trace: Vec<(usize, f64, f64)>,
-    /// Evaluations used.
-    pub evaluations: usize,
-    /// Intervals simulated (memo misses).
-    pub simulated: usize,
-    /// Reheats (accelerated SA): (local minimum, near memory).
-    pub reheats: (usize, usize),
-    /// Restart index.
-    pub restart: usize,
+impl Algorithm {
+    /// The optimiser this selector names.
+    pub fn planner(self) -> &'static dyn LocalPlanner {
+        match self {
+            Algorithm::Accelerated => &AcceleratedSa,
+            Algorithm::Plain => &PlainSa,
+            Algorithm::Greedy => &Greedy,
+        }
+    }
 }
 
-/// Seeded generator of restart `r`.
-pub fn restart_rng(seed: u64, r: usize) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(r as u64);
-    rng
+/// The accelerated SA (parameters: `LocalOptions::asa`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AcceleratedSa;
+
+impl LocalPlanner for AcceleratedSa {
+    fn name(&self) -> &'static str {
+        Algorithm::Accelerated.name()
+    }
+
+    fn run(
+        &self,
+        p: &mut SegmentProblem,
+        init: Option<Vec<u8>>,
+        rng: &mut ChaCha8Rng,
+        limits: RunLimits,
+    ) -> RunResult {
+        let mut strategy = AsaSearch::new(p, init.is_none());
+        search(p, &mut strategy, init, rng, limits)
+    }
 }
 
-/// One optimiser run from `init` (or the neutral matrix) with the given generator:
-/// `budget` evaluations (up to `max_budget` while the best is not admissible), fewer if
-/// `target` energy is reached or (without a target) the best is admissible and has not
-/// improved for `stall` evaluations.
-pub fn run(
-    p: &mut SegmentProblem,
-    algorithm: Algorithm,
-    init: Option<Vec<u8>>,
-    rng: &mut ChaCha8Rng,
-    budget: usize,
-    max_budget: usize,
-    target: Option<f64>,
-) -> RunResult {
-    let e0 = p.evaluations;
-    let s0 = p.simulated;
-    let budget = budget.max(1);
-    let mut asa_params = p.options().asa;
-    let mut trace = Vec::new();
-    let coarse = init.is_none()
-        && algorithm == Algorithm::Accelerated
-        && asa_params.coarse
-        && p.options().one_sliding
-        && p.k() >= 2;
-    let mut cur = if coarse {
+/// The state of an accelerated SA run.
+struct AsaSearch {
+    params: AsaParams,
+    asa: AsaController,
+    /// The coarse phase runs first (a run from the neutral matrix with the one-sliding
+    /// rule and `k >= 2`, if `AsaParams::coarse`).
+    coarse: bool,
+    /// Moves in the neighbourhood.
+    nb: usize,
+    perm: Vec<usize>,
+    perm_pos: usize,
+    sweep_pos: usize,
+    /// Follow-up moves to try first in the freeze phase.
+    pending: VecDeque<usize>,
+    looks: DontLook,
+    /// Intervals changed by accepted moves of the current heating period.
+    heat_changed: Vec<usize>,
+    /// The last move was made in a freeze phase (the first freeze phase sweeps from the
+    /// first move).
+    was_freezing: bool,
+}
+
+impl AsaSearch {
+    fn new(p: &SegmentProblem, from_neutral: bool) -> Self {
+        let mut params = p.options().asa;
+        let coarse = from_neutral && params.coarse && p.options().one_sliding && p.k() >= 2;
+        let nb = p.neighbourhood();
+        if params.patience == 0 {
+            params.patience = nb;
+        }
+        if params.dont_look.is_some() {
+            // The bits decide when a freeze phase is at a local minimum.
+            params.patience = usize::MAX;
+        }
+        Self {
+            params,
+            asa: AsaController::new(params),
+            coarse,
+            nb,
+            perm: (0..nb).collect(),
+            perm_pos: 0,
+            sweep_pos: 0,
+            pending: VecDeque::new(),
+            looks: DontLook::new(p.n(), nb / p.n()),
+            heat_changed: Vec::new(),
+            was_freezing: true,
+        }
+    }
+
+    /// Freeze-phase move: follow-up moves first, then the permutation, skipping moves
+    /// marked by don't-look bits.
+    fn freeze_move(&mut self, rng: &mut ChaCha8Rng) -> usize {
+        if !self.was_freezing {
+            // A new freeze phase: the follow-ups of the last phase are stale; the
+            // intervals the heating changed (and their neighbours) are looked at again.
+            self.pending.clear();
+            if let Some(r) = self.params.dont_look {
+                for &jj in &self.heat_changed {
+                    self.looks.clear_around(jj, r);
+                }
+            }
+            self.heat_changed.clear();
+        }
+        if self.looks.all() {
+            self.looks.clear_all();
+        }
+        if let Some(m) = self.pending.pop_front() {
+            return m;
+        }
+        loop {
+            if self.perm_pos == 0 {
+                shuffle(&mut self.perm, rng);
+            }
+            let m = self.perm[self.perm_pos];
+            self.perm_pos = (self.perm_pos + 1) % self.nb;
+            if !self.looks.marked(m) {
+                return m;
+            }
+        }
+    }
+}
+
+impl Strategy for AsaSearch {
+    fn start(
+        &mut self,
+        p: &mut SegmentProblem,
+        init: Option<Vec<u8>>,
+        rng: &mut ChaCha8Rng,
+        limits: RunLimits,
+        trace: &mut Vec<(usize, f64, f64)>,
+    ) -> Evaluated {
+        if !self.coarse {
+            let v0 = init.unwrap_or_else(|| p.initial());
+            let e = p.evaluate_from(&v0, None, 0);
+            trace.push((1, e.energy, e.energy));
+            return e;
+        }
         // Every evaluation of the phase reports once, so the trace numbers them.
         let mut record = |current: f64, best: f64| trace.push((trace.len() + 1, current, best));
         coarse::coarse_descent(
             p,
             rng,
             coarse::CoarseLimits {
-                evaluations: budget,
-                target,
+                evaluations: limits.budget,
+                target: limits.target,
                 on_evaluation: &mut record,
             },
         )
         .best
-    } else {
-        let v0 = init.unwrap_or_else(|| p.initial());
-        let e = p.evaluate_from(&v0, None, 0);
-        trace.push((1, e.energy, e.energy));
-        e
-    };
-    let mut best = cur.clone();
-    if asa_params.patience == 0 {
-        asa_params.patience = p.neighbourhood();
     }
-    let mut asa = AsaController::new(asa_params);
-    let sa = p.options().sa;
-    let stall_limit = p.options().stall;
-    let mut since_best = 0usize;
-    // Greedy: systematic first-improvement scan from a random offset.
-    let nb = p.neighbourhood();
-    let mut scan = 0usize;
-    let mut scanned = 0usize;
-    let mut perm: Vec<usize> = (0..nb).collect();
-    let mut perm_pos = 0usize;
-    let mut sweep_pos = 0usize;
-    // Freeze-phase move ordering of the accelerated SA: follow-up moves first, then the
-    // permutation, skipping moves marked by don't-look bits.
-    let dont_look = asa_params.dont_look;
-    if dont_look.is_some() {
-        // The bits decide when a freeze phase is at a local minimum.
-        asa_params.patience = usize::MAX;
-        asa = AsaController::new(asa_params);
+
+    fn next_move(&mut self, p: &SegmentProblem, rng: &mut ChaCha8Rng) -> usize {
+        if !self.asa.freezing() {
+            return p.random_move(rng);
+        }
+        if self.params.sweep {
+            // A cyclic sweep; a new freeze phase sweeps from a random position.
+            if !self.was_freezing {
+                self.sweep_pos = rng.random_range(0..self.nb);
+            }
+            let m = self.sweep_pos;
+            self.sweep_pos = (self.sweep_pos + 1) % self.nb;
+            return m;
+        }
+        // Stochastic descent over a random permutation of the neighbourhood (every move
+        // tried once before any repeats).
+        self.freeze_move(rng)
     }
-    let mut pending: VecDeque<usize> = VecDeque::new();
-    let mut looks = DontLook::new(p.n(), nb / p.n());
-    let mut heat_changed: Vec<usize> = Vec::new();
-    // The first freeze phase sweeps from the first move (interval 0 first).
-    let mut was_freezing = true;
-    let hard = max_budget.max(budget);
-    let done = |best: &Evaluated, used: usize, since: usize| {
-        used >= hard
-            || (used >= budget && best.admissible())
-            || target.is_some_and(|t| best.energy <= t)
-            || (stall_limit > 0 && since >= stall_limit && best.admissible() && target.is_none())
-    };
-    while !done(&best, p.evaluations - e0, since_best) {
-        let mut v = cur.v.clone();
-        let mv = match algorithm {
-            Algorithm::Greedy => {
-                let m = (scan + scanned) % nb;
-                scanned += 1;
-                m
+
+    fn temperature(&self, _used: usize, _budget: usize) -> f64 {
+        self.asa.temperature()
+    }
+
+    fn after_move(
+        &mut self,
+        p: &SegmentProblem,
+        o: MoveOutcome,
+        cur: &mut Evaluated,
+        best: &Evaluated,
+    ) -> Flow {
+        self.was_freezing = self.asa.freezing();
+        let dont_look = self.params.dont_look;
+        if !self.was_freezing {
+            if o.accepted {
+                self.heat_changed.push(o.interval);
             }
-            // Freeze phase: stochastic descent over a random permutation of the
-            // neighbourhood (every move tried once before any repeats).
-            Algorithm::Accelerated if asa.freezing() && asa_params.sweep => {
-                if !was_freezing {
-                    // A new freeze phase sweeps from a random position.
-                    sweep_pos = rng.random_range(0..nb);
-                }
-                let m = sweep_pos;
-                sweep_pos = (sweep_pos + 1) % nb;
-                m
+        } else if o.improved {
+            if let Some(r) = dont_look {
+                self.looks.clear_around(o.interval, r);
             }
-            Algorithm::Accelerated if asa.freezing() => {
-                if !was_freezing {
-                    // A new freeze phase: the follow-ups of the last phase are stale; the
-                    // intervals the heating changed (and their neighbours) are looked at
-                    // again.
-                    pending.clear();
-                    if let Some(r) = dont_look {
-                        for &jj in &heat_changed {
-                            looks.clear_around(jj, r);
-                        }
-                    }
-                    heat_changed.clear();
-                }
-                if looks.all() {
-                    looks.clear_all();
-                }
-                if let Some(m) = pending.pop_front() {
-                    m
-                } else {
-                    loop {
-                        if perm_pos == 0 {
-                            shuffle(&mut perm, rng);
-                        }
-                        let m = perm[perm_pos];
-                        perm_pos = (perm_pos + 1) % nb;
-                        if !looks.marked(m) {
-                            break m;
-                        }
-                    }
+            if self.params.follow {
+                for f in p.follow_moves(&cur.v, o.mv).into_iter().rev() {
+                    self.pending.push_front(f);
                 }
             }
-            _ => p.random_move(rng),
+        } else if dont_look.is_some() {
+            self.looks.mark(o.mv);
+        }
+        let mut reheat = self.asa.after_move(&cur.v, o.improved);
+        if reheat.is_none() && self.was_freezing && dont_look.is_some() && self.looks.all() {
+            reheat = Some(self.asa.reached_minimum(&cur.v));
+        }
+        if reheat == Some(Reheat::LocalMinimum)
+            && self.params.reheat_from_best
+            && best.energy < cur.energy
+        {
+            // Heat from the best minimum found so far rather than from a worse one (it
+            // was the end of a freeze phase: every move there was looked at).
+            *cur = best.clone();
+            if dont_look.is_some() {
+                self.looks.mark_all();
+            }
+        }
+        Flow::Continue
+    }
+
+    fn reheats(&self) -> (usize, usize) {
+        (self.asa.minimum_reheats, self.asa.memory_reheats)
+    }
+}
+
+/// The plain SA: random moves, Metropolis acceptance, geometric cooling from `t0` to
+/// `t_end` over the budget (parameters: `LocalOptions::sa`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PlainSa;
+
+impl LocalPlanner for PlainSa {
+    fn name(&self) -> &'static str {
+        Algorithm::Plain.name()
+    }
+
+    fn run(
+        &self,
+        p: &mut SegmentProblem,
+        init: Option<Vec<u8>>,
+        rng: &mut ChaCha8Rng,
+        limits: RunLimits,
+    ) -> RunResult {
+        let mut strategy = Cooling(p.options().sa);
+        search(p, &mut strategy, init, rng, limits)
+    }
+}
+
+/// The plain SA's schedule.
+struct Cooling(SaParams);
+
+impl Strategy for Cooling {
+    fn next_move(&mut self, p: &SegmentProblem, rng: &mut ChaCha8Rng) -> usize {
+        p.random_move(rng)
+    }
+
+    fn temperature(&self, used: usize, budget: usize) -> f64 {
+        let sa = &self.0;
+        sa.t0 * (sa.t_end / sa.t0).powf(used as f64 / budget as f64)
+    }
+
+    fn after_move(
+        &mut self,
+        _: &SegmentProblem,
+        _: MoveOutcome,
+        _: &mut Evaluated,
+        _: &Evaluated,
+    ) -> Flow {
+        Flow::Continue
+    }
+}
+
+/// Greedy first-improvement descent: scans the neighbourhood cyclically from the move
+/// after the last improvement and stops at a local minimum of the whole neighbourhood.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Greedy;
+
+impl LocalPlanner for Greedy {
+    fn name(&self) -> &'static str {
+        Algorithm::Greedy.name()
+    }
+
+    fn run(
+        &self,
+        p: &mut SegmentProblem,
+        init: Option<Vec<u8>>,
+        rng: &mut ChaCha8Rng,
+        limits: RunLimits,
+    ) -> RunResult {
+        let mut strategy = Scan {
+            nb: p.neighbourhood(),
+            scan: 0,
+            scanned: 0,
         };
-        let j = p.apply_move(&mut v, mv);
-        let cand = p.evaluate_from(&v, Some(&cur), j);
-        let de = cand.energy - cur.energy;
-        let t = match algorithm {
-            Algorithm::Accelerated => asa.temperature(),
-            Algorithm::Plain => {
-                let used = (p.evaluations - e0) as f64;
-                sa.t0 * (sa.t_end / sa.t0).powf(used / budget as f64)
-            }
-            Algorithm::Greedy => 0.0,
-        };
-        let accept = de < 0.0 || (t > 0.0 && rng.random::<f64>() < (-de / t).exp());
-        let improved = de < 0.0;
-        if accept {
-            cur = cand;
-        }
-        if algorithm == Algorithm::Greedy {
-            if improved {
-                scan = (scan + scanned) % nb;
-                scanned = 0;
-            } else if scanned >= nb {
-                // Local minimum of the full neighbourhood: greedy stops.
-                if cur.energy < best.energy {
-                    best = cur.clone();
-                }
-                trace.push((p.evaluations - e0, cur.energy, best.energy));
-                break;
-            }
-        }
-        was_freezing = asa.freezing();
-        if algorithm == Algorithm::Accelerated {
-            if !was_freezing {
-                if accept {
-                    heat_changed.push(j);
-                }
-            } else if improved {
-                if let Some(r) = dont_look {
-                    looks.clear_around(j, r);
-                }
-                if asa_params.follow {
-                    for f in p.follow_moves(&cur.v, mv).into_iter().rev() {
-                        pending.push_front(f);
-                    }
-                }
-            } else if dont_look.is_some() {
-                looks.mark(mv);
-            }
-            let mut reheat = asa.after_move(&cur.v, improved);
-            if reheat.is_none() && was_freezing && dont_look.is_some() && looks.all() {
-                reheat = Some(asa.reached_minimum(&cur.v));
-            }
-            if reheat == Some(Reheat::LocalMinimum)
-                && asa_params.reheat_from_best
-                && best.energy < cur.energy
-            {
-                // Heat from the best minimum found so far rather than from a worse one
-                // (it was the end of a freeze phase: every move there was looked at).
-                cur = best.clone();
-                if dont_look.is_some() {
-                    looks.mark_all();
-                }
-            }
-        }
-        if cur.energy < best.energy {
-            best = cur.clone();
-            since_best = 0;
-        } else {
-            since_best += 1;
-        }
-        trace.push((p.evaluations - e0, cur.energy, best.energy));
+        search(p, &mut strategy, init, rng, limits)
     }
-    RunResult {
-        best,
-        trace,
-        evaluations: p.evaluations - e0,
-        simulated: p.simulated - s0,
-        reheats: (asa.minimum_reheats, asa.memory_reheats),
-        restart: 0,
+}
+
+/// The greedy scan: the next move is `scan + scanned` (mod the neighbourhood).
+struct Scan {
+    nb: usize,
+    scan: usize,
+    scanned: usize,
+}
+
+impl Strategy for Scan {
+    fn next_move(&mut self, _: &SegmentProblem, _: &mut ChaCha8Rng) -> usize {
+        let m = (self.scan + self.scanned) % self.nb;
+        self.scanned += 1;
+        m
+    }
+
+    fn temperature(&self, _used: usize, _budget: usize) -> f64 {
+        0.0
+    }
+
+    fn after_move(
+        &mut self,
+        _: &SegmentProblem,
+        o: MoveOutcome,
+        _: &mut Evaluated,
+        _: &Evaluated,
+    ) -> Flow {
+        if o.improved {
+            self.scan = (self.scan + self.scanned) % self.nb;
+            self.scanned = 0;
+        } else if self.scanned >= self.nb {
+            // Local minimum of the full neighbourhood: greedy stops.
+            return Flow::Stop;
+        }
+        Flow::Continue
     }
 }
 

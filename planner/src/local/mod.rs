@@ -28,13 +28,20 @@
 pub mod annealing;
 pub mod coarse;
 pub mod options;
+pub mod planner;
 pub mod problem;
 pub mod segment;
 
-pub use annealing::{AsaController, DontLook, MinimaMemory, Reheat, RunResult, restart_rng, run};
-pub use options::{Algorithm, AsaParams, LocalError, LocalOptions, SaParams, Weights};
+pub use annealing::{
+    AcceleratedSa, AsaController, DontLook, Greedy, MinimaMemory, PlainSa, Reheat,
+};
+pub use options::{
+    Algorithm, AsaParams, LocalError, LocalOptions, SaParams, UnknownAlgorithm, Weights,
+    parse_algorithm,
+};
+pub use planner::{LocalPlanner, RunLimits, RunResult, restart_rng};
 pub use problem::{
     EQUILIBRIUM_TOL, Evaluated, IntervalCost, IntervalEval, SegmentProblem, energy_from_parts,
     velocity_changes,
 };
-pub use segment::{SegmentResult, plan_segment};
+pub use segment::{SegmentResult, plan_segment, plan_segment_with};

@@ -36,25 +36,70 @@ impl Default for Weights {
     }
 }
 
-/// Which optimiser.
+/// Which optimiser: the user-facing selector of the [`super::planner::LocalPlanner`]s of
+/// [`super::annealing`] (`Algorithm::planner`). Names: `accelerated-sa`, `plain-sa`,
+/// `greedy` (also accepted: `asa`/`accelerated`, `sa`/`plain`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Algorithm {
     /// Accelerated SA: freeze (T = 0 descent) / heat cycles with a memory of minima.
+    #[cfg_attr(
+        feature = "clap",
+        value(name = "accelerated-sa", alias = "asa", alias = "accelerated")
+    )]
     Accelerated,
     /// Plain SA with geometric cooling.
+    #[cfg_attr(
+        feature = "clap",
+        value(name = "plain-sa", alias = "sa", alias = "plain")
+    )]
     Plain,
     /// Greedy first-improvement descent.
+    #[cfg_attr(feature = "clap", value(name = "greedy"))]
     Greedy,
+}
+
+impl Algorithm {
+    /// Every optimiser, in the order the command line lists them.
+    pub const ALL: [Algorithm; 3] = [Algorithm::Accelerated, Algorithm::Plain, Algorithm::Greedy];
+
+    /// The name (`accelerated-sa`, `plain-sa`, `greedy`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Accelerated => "accelerated-sa",
+            Algorithm::Plain => "plain-sa",
+            Algorithm::Greedy => "greedy",
+        }
+    }
 }
 
 impl std::fmt::Display for Algorithm {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Algorithm::Accelerated => "accelerated-sa",
-            Algorithm::Plain => "plain-sa",
-            Algorithm::Greedy => "greedy",
-        })
+        f.write_str(self.name())
     }
+}
+
+/// A name that is no [`Algorithm`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown algorithm {0:?} (accelerated-sa, plain-sa, greedy)")]
+pub struct UnknownAlgorithm(pub String);
+
+impl std::str::FromStr for Algorithm {
+    type Err = UnknownAlgorithm;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "accelerated-sa" | "asa" | "accelerated" => Ok(Algorithm::Accelerated),
+            "plain-sa" | "sa" | "plain" => Ok(Algorithm::Plain),
+            "greedy" => Ok(Algorithm::Greedy),
+            _ => Err(UnknownAlgorithm(s.to_string())),
+        }
+    }
+}
+
+/// The algorithm named `s` (see [`Algorithm`]'s names), if any.
+pub fn parse_algorithm(s: &str) -> Option<Algorithm> {
+    s.parse().ok()
 }
 
 /// Parameters of the accelerated SA.
@@ -210,4 +255,45 @@ pub enum LocalError {
     /// Bad options.
     #[error("invalid local planner options: {0}")]
     BadOptions(String),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_back_with_their_aliases() {
+        for a in Algorithm::ALL {
+            assert_eq!(a.to_string().parse::<Algorithm>(), Ok(a));
+            assert_eq!(parse_algorithm(a.name()), Some(a));
+        }
+        for (alias, a) in [
+            ("asa", Algorithm::Accelerated),
+            ("accelerated", Algorithm::Accelerated),
+            ("sa", Algorithm::Plain),
+            ("plain", Algorithm::Plain),
+        ] {
+            assert_eq!(parse_algorithm(alias), Some(a));
+        }
+        assert_eq!(
+            "annealing".parse::<Algorithm>().unwrap_err().to_string(),
+            "unknown algorithm \"annealing\" (accelerated-sa, plain-sa, greedy)"
+        );
+    }
+
+    #[cfg(feature = "clap")]
+    #[test]
+    fn clap_values_are_the_names() {
+        use clap::ValueEnum;
+        for a in Algorithm::ALL {
+            let v = a.to_possible_value().expect("no skipped variant");
+            assert_eq!(v.get_name(), a.name());
+            assert_eq!(Algorithm::from_str(a.name(), false), Ok(a));
+        }
+        assert_eq!(
+            Algorithm::from_str("asa", false),
+            Ok(Algorithm::Accelerated)
+        );
+        assert_eq!(Algorithm::from_str("sa", false), Ok(Algorithm::Plain));
+    }
 }

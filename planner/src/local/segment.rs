@@ -3,8 +3,8 @@
 
 use std::time::Instant;
 
-use super::annealing::{RunResult, restart_rng, run};
 use super::options::{LocalError, LocalOptions};
+use super::planner::{LocalPlanner, RunLimits, RunResult, restart_rng};
 use super::problem::SegmentProblem;
 use crate::geometry::{Pose, Vec3};
 use crate::mechanics::interval::{GraspState, Mechanics};
@@ -22,12 +22,34 @@ pub struct SegmentResult {
     pub restart_energies: Vec<f64>,
 }
 
-/// Plans one segment: `opts.restarts` independent runs of `opts.algorithm` (restart 0
-/// from the neutral matrix, the others from random matrices), in parallel on
-/// `opts.threads` threads (each worker builds its own [`Mechanics`] of the scene); if none
-/// is admissible, up to `opts.retry_restarts` more. Restart `r` uses the ChaCha8 stream
-/// `r` of `opts.seed`, so the result does not depend on the thread count.
+/// Plans one segment with the optimiser `opts.algorithm` selects, see
+/// [`plan_segment_with`].
 pub fn plan_segment(
+    mech: &Mechanics,
+    start: &GraspState,
+    goal_world: &Pose,
+    reference: &[Vec3],
+    opts: &LocalOptions,
+) -> Result<SegmentResult, LocalError> {
+    plan_segment_with(
+        opts.algorithm.planner(),
+        mech,
+        start,
+        goal_world,
+        reference,
+        opts,
+    )
+}
+
+/// Plans one segment from `start` to the object pose `goal_world`: `opts.restarts`
+/// independent runs of `planner` (restart 0 from the neutral matrix, the others from
+/// random matrices), in parallel on `opts.threads` threads (each worker builds its own
+/// [`Mechanics`] of the scene); if none is admissible, up to `opts.retry_restarts` more.
+/// Restart `r` uses the ChaCha8 stream `r` of `opts.seed`, so the result does not depend
+/// on the thread count. `reference` are the contact points (object frame) the grasp term
+/// pulls the final contacts to.
+pub fn plan_segment_with(
+    planner: &dyn LocalPlanner,
     mech: &Mechanics,
     start: &GraspState,
     goal_world: &Pose,
@@ -44,15 +66,12 @@ pub fn plan_segment(
             .expect("validated");
         let mut rng = restart_rng(opts.seed, r);
         let init = (r > 0).then(|| p.random(&mut rng));
-        let mut res = run(
-            &mut p,
-            opts.algorithm,
-            init,
-            &mut rng,
-            opts.budget,
-            opts.max_budget,
-            None,
-        );
+        let limits = RunLimits {
+            budget: opts.budget,
+            max_budget: opts.max_budget,
+            target: None,
+        };
+        let mut res = planner.run(&mut p, init, &mut rng, limits);
         res.restart = r;
         res
     };
