@@ -6,6 +6,9 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+
+#[path = "../tests/support/microlp.rs"]
+mod microlp;
 use planner::geometry::{Shape, Vec3};
 use planner::mechanics::collision::{CollisionModel, HandConfig};
 use planner::mechanics::contact::{ContactKinematics, RelativeMotion};
@@ -66,7 +69,7 @@ fn forces(c: &mut Criterion) {
         b.iter(|| solve(black_box(&k), &w, Friction::Inscribed(8), Solver::Simplex).unwrap())
     });
     c.bench_function("force_microlp_pyramid4", |b| {
-        b.iter(|| solve(black_box(&k), &w, Friction::Pyramid4, Solver::Microlp).unwrap())
+        b.iter(|| microlp::solve(black_box(&k), &w, Friction::Pyramid4).unwrap())
     });
     c.bench_function("force_clarabel_lp_pyramid4", |b| {
         b.iter(|| solve(black_box(&k), &w, Friction::Pyramid4, Solver::Clarabel).unwrap())

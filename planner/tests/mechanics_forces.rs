@@ -1,10 +1,34 @@
 //! Contact force LP/SOCP: analytic optima, infeasibility, simplex against clarabel,
 //! and pyramid against cone.
 
+#[path = "support/microlp.rs"]
+mod microlp;
+
 use planner::mechanics::forces::{
-    ForceContact, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap, equilibrium_residual,
-    gravity_wrench, solve,
+    ForceContact, ForceError, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap,
+    equilibrium_residual, gravity_wrench,
 };
+
+/// The solvers compared: the crate's two and microlp on the simplex's edge LP.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum By {
+    Simplex,
+    Clarabel,
+    Microlp,
+}
+
+fn solve(
+    c: &[ForceContact],
+    w: &[f64; 6],
+    fr: Friction,
+    by: By,
+) -> Result<ForceOutcome, ForceError> {
+    match by {
+        By::Simplex => planner::mechanics::forces::solve(c, w, fr, Solver::Simplex),
+        By::Clarabel => planner::mechanics::forces::solve(c, w, fr, Solver::Clarabel),
+        By::Microlp => microlp::solve(c, w, fr),
+    }
+}
 
 /// Symmetric three-finger grasp of a sphere at latitude -beta with tangent `t1` rotated
 /// by `tilt` from the upward meridian.
@@ -29,12 +53,12 @@ fn symmetric_sphere_grasp_known_optimum() {
     let exact = m * g / (beta.sin() + mu * beta.cos());
     let c = sym_grasp(0.03, beta, mu, 0.0);
     for (fr, solver) in [
-        (Friction::Pyramid4, Solver::Simplex),
-        (Friction::Pyramid4, Solver::Microlp),
-        (Friction::Pyramid4, Solver::Clarabel),
-        (Friction::Inscribed(4), Solver::Simplex),
-        (Friction::Inscribed(4), Solver::Clarabel),
-        (Friction::Cone, Solver::Clarabel),
+        (Friction::Pyramid4, By::Simplex),
+        (Friction::Pyramid4, By::Microlp),
+        (Friction::Pyramid4, By::Clarabel),
+        (Friction::Inscribed(4), By::Simplex),
+        (Friction::Inscribed(4), By::Clarabel),
+        (Friction::Cone, By::Clarabel),
     ] {
         let s = solve(&c, &w, fr, solver).unwrap();
         let s = s
@@ -50,9 +74,9 @@ fn symmetric_sphere_grasp_known_optimum() {
     // Tangents at 45 deg: the circumscribed pyramid allows sqrt(2) mu along the meridian.
     let c = sym_grasp(0.03, beta, mu, std::f64::consts::FRAC_PI_4);
     let exact45 = m * g / (beta.sin() + 2f64.sqrt() * mu * beta.cos());
-    let s = solve(&c, &w, Friction::Pyramid4, Solver::Simplex).unwrap();
+    let s = solve(&c, &w, Friction::Pyramid4, By::Simplex).unwrap();
     assert!((s.solution().unwrap().sum_fn - exact45).abs() < 1e-6 * exact45);
-    let s = solve(&c, &w, Friction::Cone, Solver::Clarabel).unwrap();
+    let s = solve(&c, &w, Friction::Cone, By::Clarabel).unwrap();
     assert!((s.solution().unwrap().sum_fn - exact).abs() < 1e-6 * exact);
 }
 
@@ -64,14 +88,14 @@ fn sliding_contact_force_on_cone_boundary() {
     // Finger 0 slides upwards (drags the object up): f0 = fn (n + mu up).
     let up = c[0].t1;
     c[0] = c[0].sliding(up).unwrap();
-    for solver in [Solver::Simplex, Solver::Microlp, Solver::Clarabel] {
+    for solver in [By::Simplex, By::Microlp, By::Clarabel] {
         let s = solve(&c, &w, Friction::Cone, solver);
         let s = match solver {
-            Solver::Simplex | Solver::Microlp => {
+            By::Simplex | By::Microlp => {
                 assert!(s.is_err(), "simplex must refuse the cone");
                 solve(&c, &w, Friction::Pyramid4, solver).unwrap()
             }
-            Solver::Clarabel => s.unwrap(),
+            By::Clarabel => s.unwrap(),
         };
         let s = s.solution().unwrap().clone();
         let f0 = s.f_n[0];
@@ -88,9 +112,9 @@ fn one_hemisphere_against_gravity_is_infeasible() {
     let w = gravity_wrench(m, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -g));
     let c = sym_grasp(0.03, -1.0, 0.1, 0.0);
     for (fr, solver) in [
-        (Friction::Pyramid4, Solver::Simplex),
-        (Friction::Pyramid4, Solver::Clarabel),
-        (Friction::Cone, Solver::Clarabel),
+        (Friction::Pyramid4, By::Simplex),
+        (Friction::Pyramid4, By::Clarabel),
+        (Friction::Cone, By::Clarabel),
     ] {
         assert_eq!(
             solve(&c, &w, fr, solver).unwrap(),
@@ -117,13 +141,13 @@ fn one_hemisphere_against_gravity_is_infeasible() {
     ];
     let torque = [0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
     assert_eq!(
-        solve(&c2, &torque, Friction::Pyramid4, Solver::Simplex).unwrap(),
+        solve(&c2, &torque, Friction::Pyramid4, By::Simplex).unwrap(),
         ForceOutcome::Infeasible
     );
     // ...but they can squeeze-hold against a small force along their line? No: against
     // gravity along y with mu 0.5 they can.
     let gy = [0.0, -1.0, 0.0, 0.0, 0.0, 0.0];
-    let s = solve(&c2, &gy, Friction::Pyramid4, Solver::Simplex).unwrap();
+    let s = solve(&c2, &gy, Friction::Pyramid4, By::Simplex).unwrap();
     assert!((s.solution().unwrap().sum_fn - 2.0).abs() < 1e-9);
 }
 
@@ -179,18 +203,17 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
         } else {
             Friction::Inscribed(6)
         };
-        let a = solve(&c, &w, fr, Solver::Simplex).unwrap();
+        let a = solve(&c, &w, fr, By::Simplex).unwrap();
         // microlp on the same edge LP (checked on a subset: it is the slowest here).
         if i % 4 == 0 {
-            match solve(&c, &w, fr, Solver::Microlp) {
+            match solve(&c, &w, fr, By::Microlp) {
                 Ok(ForceOutcome::Optimal(m)) => {
                     let Some(s) = a.solution() else {
                         panic!(
                             "case {i}: microlp optimal {} (residual {:e}), simplex infeasible, clarabel {:?}, gap {:?}",
                             m.sum_fn,
                             equilibrium_residual(&c, &m.f_n, &w),
-                            solve(&c, &w, fr, Solver::Clarabel)
-                                .map(|o| o.solution().map(|s| s.sum_fn)),
+                            solve(&c, &w, fr, By::Clarabel).map(|o| o.solution().map(|s| s.sum_fn)),
                             equilibrium_gap(&c, &w, fr)
                         )
                     };
@@ -211,7 +234,7 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
                 }
             }
         }
-        let b = match solve(&c, &w, fr, Solver::Clarabel) {
+        let b = match solve(&c, &w, fr, By::Clarabel) {
             Ok(b) => b,
             Err(e) => {
                 // solve() falls back to the elastic problem when clarabel stalls on
@@ -261,12 +284,12 @@ fn pyramids_bracket_the_cone() {
     for _ in 0..300 {
         let (mut c, w) = random_grasp(&mut rng);
         c.truncate(3);
-        let Ok(cone) = solve(&c, &w, Friction::Cone, Solver::Clarabel) else {
+        let Ok(cone) = solve(&c, &w, Friction::Cone, By::Clarabel) else {
             errors += 1;
             continue;
         };
-        let outer = solve(&c, &w, Friction::Pyramid4, Solver::Simplex).unwrap();
-        let inner = solve(&c, &w, Friction::Inscribed(8), Solver::Simplex).unwrap();
+        let outer = solve(&c, &w, Friction::Pyramid4, By::Simplex).unwrap();
+        let inner = solve(&c, &w, Friction::Inscribed(8), By::Simplex).unwrap();
         if let Some(i) = inner.solution() {
             let co = cone
                 .solution()

@@ -14,11 +14,11 @@
 //! All vectors are in the **object frame**, metres and newtons; `n` is the inward unit
 //! normal of the object surface (the direction a pushing finger applies force).
 //!
-//! Solvers: [`Solver::Clarabel`] (interior point, LP and SOCP, the reference),
+//! Solvers: [`Solver::Clarabel`] (interior point, LP and SOCP, the reference) and
 //! [`Solver::Simplex`] (a dense two-phase simplex with Bland's rule over the pyramid edge
-//! generators, for the polyhedral models only; a test compares it with clarabel on
-//! thousands of random grasps) and [`Solver::Microlp`] (microlp on the same edge LP, for
-//! comparison).
+//! generators, for the polyhedral models only; a test compares it with clarabel, and
+//! with microlp on the same edge LP built from [`edge_generators`] and
+//! [`wrench_column`], on thousands of random grasps).
 
 use nalgebra::DMatrix;
 pub use robot_model::Vec3;
@@ -58,9 +58,6 @@ pub enum Solver {
     Simplex,
     /// clarabel interior point (LP for pyramids, SOCP for the cone).
     Clarabel,
-    /// microlp simplex over the same edge generators as [`Solver::Simplex`]
-    /// (polyhedral models only; for comparison).
-    Microlp,
 }
 
 /// One point contact with friction, object frame.
@@ -242,14 +239,7 @@ pub fn solve(
     friction: Friction,
     solver: Solver,
 ) -> Result<ForceOutcome, ForceError> {
-    if !wrench.iter().all(|x| x.is_finite()) {
-        return Err(ForceError::BadWrench);
-    }
-    for (i, c) in contacts.iter().enumerate() {
-        if !(c.mu.is_finite() && c.mu >= 0.0) {
-            return Err(ForceError::BadMu(i));
-        }
-    }
+    check_inputs(contacts, wrench)?;
     match solver {
         Solver::Simplex => solve_simplex(contacts, wrench, friction),
         Solver::Clarabel => match solve_clarabel(contacts, wrench, friction, false) {
@@ -265,8 +255,21 @@ pub fn solve(
             }
             Err(e) => Err(e),
         },
-        Solver::Microlp => solve_microlp(contacts, wrench, friction),
     }
+}
+
+/// The checks [`solve`] makes before any solver runs: a finite wrench and every friction
+/// coefficient finite and `>= 0`.
+pub fn check_inputs(contacts: &[ForceContact], wrench: &[f64; 6]) -> Result<(), ForceError> {
+    if !wrench.iter().all(|x| x.is_finite()) {
+        return Err(ForceError::BadWrench);
+    }
+    for (i, c) in contacts.iter().enumerate() {
+        if !(c.mu.is_finite() && c.mu >= 0.0) {
+            return Err(ForceError::BadMu(i));
+        }
+    }
+    Ok(())
 }
 
 /// Equilibrium gap: the least `|r|_1` over contact forces within the friction model,
@@ -289,14 +292,18 @@ pub fn equilibrium_gap(
     }
 }
 
-/// Wrench column of a force `g` at `p`.
-fn wrench_col(p: &Vec3, g: &Vec3) -> [f64; 6] {
+/// Wrench column `[g; p x g]` of a force `g` at `p`: a column of the structure matrix of
+/// the equilibrium rows.
+pub fn wrench_column(p: &Vec3, g: &Vec3) -> [f64; 6] {
     let t = p.cross(g);
     [g.x, g.y, g.z, t.x, t.y, t.z]
 }
 
-/// Edge generators of all contacts and the contact owning each.
-fn all_generators(
+/// Edge generators of all contacts (each with unit normal component, see
+/// [`ForceContact`]'s friction models) and the contact owning each: the columns of the
+/// edge LP `min sum lambda s.t. sum_j lambda_j [g_j; p_j x g_j] + wrench = 0, lambda >= 0`
+/// the simplex solves.
+pub fn edge_generators(
     contacts: &[ForceContact],
     friction: Friction,
 ) -> Result<(Vec<Vec3>, Vec<usize>), ForceError> {
@@ -310,74 +317,16 @@ fn all_generators(
     Ok((gens, owner))
 }
 
-fn solve_microlp(
-    contacts: &[ForceContact],
-    wrench: &[f64; 6],
-    friction: Friction,
-) -> Result<ForceOutcome, ForceError> {
-    use microlp::{ComparisonOp, OptimizationDirection, Problem};
-    let (gens, owner) = all_generators(contacts, friction)?;
-    let mut p = Problem::new(OptimizationDirection::Minimize);
-    let vars: Vec<_> = gens
-        .iter()
-        .map(|_| p.add_var(1.0, (0.0, f64::INFINITY)))
-        .collect();
-    let cols: Vec<[f64; 6]> = gens
-        .iter()
-        .zip(&owner)
-        .map(|(g, &i)| wrench_col(&contacts[i].p_m, g))
-        .collect();
-    // Torque rows scaled by the grasp size, as for clarabel.
-    let len = contacts
-        .iter()
-        .fold(0.0f64, |s, c| s.max(c.p_m.norm()))
-        .max(1e-6);
-    for r in 0..6 {
-        let sc = if r < 3 { 1.0 } else { 1.0 / len };
-        let terms: Vec<_> = vars
-            .iter()
-            .zip(&cols)
-            .filter(|(_, c)| c[r] != 0.0)
-            .map(|(v, c)| (*v, sc * c[r]))
-            .collect();
-        p.add_constraint(terms.as_slice(), ComparisonOp::Eq, -sc * wrench[r]);
-    }
-    match p.solve() {
-        Ok(out) => {
-            let sol = out
-                .into_solution()
-                .map_err(|_| ForceError::Solver("microlp interrupted".into()))?;
-            let mut f = vec![Vec3::zeros(); contacts.len()];
-            let mut sum_fn = 0.0;
-            for (j, v) in vars.iter().enumerate() {
-                let l = sol.var_value(*v).max(0.0);
-                f[owner[j]] += gens[j] * l;
-                sum_fn += l;
-            }
-            // microlp can return a "solution" far off on near-degenerate problems.
-            let scale = 1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            if equilibrium_residual(contacts, &f, wrench) > 1e-6 * scale {
-                return Err(ForceError::Solver(
-                    "microlp: returned point violates equilibrium".into(),
-                ));
-            }
-            Ok(ForceOutcome::Optimal(ForceSolution { f_n: f, sum_fn }))
-        }
-        Err(microlp::Error::Infeasible) => Ok(ForceOutcome::Infeasible),
-        Err(e) => Err(ForceError::Solver(format!("microlp: {e:?}"))),
-    }
-}
-
 fn solve_simplex(
     contacts: &[ForceContact],
     wrench: &[f64; 6],
     friction: Friction,
 ) -> Result<ForceOutcome, ForceError> {
-    let (gens, owner) = all_generators(contacts, friction)?;
+    let (gens, owner) = edge_generators(contacts, friction)?;
     let n = gens.len();
     let mut a = DMatrix::<f64>::zeros(6, n);
     for (j, g) in gens.iter().enumerate() {
-        let col = wrench_col(&contacts[owner[j]].p_m, g);
+        let col = wrench_column(&contacts[owner[j]].p_m, g);
         for r in 0..6 {
             a[(r, j)] = col[r];
         }
@@ -582,11 +531,11 @@ fn solve_clarabel(
             match c.mode {
                 ContactMode::Fixed => {
                     for (k, d) in [c.n, c.t1, c.t2].iter().enumerate() {
-                        row[off[i] + k] = sc * wrench_col(&c.p_m, d)[r];
+                        row[off[i] + k] = sc * wrench_column(&c.p_m, d)[r];
                     }
                 }
                 ContactMode::Sliding { dir } => {
-                    row[off[i]] = sc * wrench_col(&c.p_m, &(c.n + dir.normalize() * c.mu))[r];
+                    row[off[i]] = sc * wrench_column(&c.p_m, &(c.n + dir.normalize() * c.mu))[r];
                 }
             }
         }
@@ -716,7 +665,7 @@ fn solve_clarabel(
 pub fn equilibrium_residual(contacts: &[ForceContact], f: &[Vec3], wrench: &[f64; 6]) -> f64 {
     let mut r = *wrench;
     for (c, fi) in contacts.iter().zip(f) {
-        let col = wrench_col(&c.p_m, fi);
+        let col = wrench_column(&c.p_m, fi);
         for k in 0..6 {
             r[k] += col[k];
         }
