@@ -17,7 +17,7 @@ fn segment(c: &mut Criterion) {
     let mech = Mechanics::new(&scene);
     let g = global::global_plan(&scene, None).expect("demo scene has a global path");
     let goal = global::model_pose(&g.subgoals[0]);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let reference = scene.reference_points();
     let start = mech.initial_state();
     let opts = LocalOptions::default();
     assert_eq!((opts.intervals, start.contacts.len()), (10, 3));

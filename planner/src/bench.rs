@@ -167,7 +167,7 @@ pub fn run_planners(
     let state = mech.initial_state();
     let g = global::global_plan(scene, options.plan.global).ok()?;
     let goal = global::model_pose(g.subgoals.first()?);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let reference = scene.reference_points();
     let mut opts = options.plan.local.clone();
     opts.seed = seed;
     opts.stall = 0;

@@ -16,7 +16,7 @@ use crate::diagnostics::{
     Diagnostics, GlobalStats, SegmentStats, arr, interval_record, motion_name, pose_record,
 };
 use crate::files::{self, with_suffix};
-use crate::geometry::{Pose, Vec3};
+use crate::geometry::Pose;
 use crate::global::{self, GlobalError, GlobalOptions, model_pose};
 use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
@@ -152,7 +152,7 @@ pub fn plan_scene(
     });
     let mut lopts = options.local.clone();
     lopts.palm = PalmMotion::FollowObject;
-    let reference: Vec<Vec3> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let reference = scene.reference_points();
     let n = lopts.intervals;
     let dt = lopts.segment_duration_s / n.max(1) as f64;
     let mut steps = vec![initial_step(scene, &mech, &start_state)];

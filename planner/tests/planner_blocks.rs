@@ -87,7 +87,7 @@ fn demo_problem(n: usize, f: impl FnOnce(&mut SegmentProblem)) {
     let mech = Mechanics::new(&scene);
     let g = global::global_plan(&scene, None).unwrap();
     let goal = global::model_pose(&g.subgoals[0]);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let reference = scene.reference_points();
     let opts = LocalOptions {
         intervals: n,
         ..LocalOptions::default()

@@ -67,7 +67,7 @@ fn segment_energy_is_the_sum_of_its_terms() {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
     let goal = first_subgoal(&scene);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let reference = scene.reference_points();
     let opts = small_opts(4);
     let mut p =
         SegmentProblem::new(&mech, mech.initial_state(), &goal, reference.clone(), &opts).unwrap();
@@ -217,7 +217,7 @@ proptest! {
         let scene = Scene::demo();
         let mech = Mechanics::new(&scene);
         let goal = first_subgoal(&scene);
-        let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+        let reference = scene.reference_points();
         let opts = small_opts(5);
         let mut p = SegmentProblem::new(&mech, mech.initial_state(), &goal, reference, &opts).unwrap();
         let mut rng = local::restart_rng(seed, 0);
@@ -306,7 +306,7 @@ fn optimisers_are_reproducible_from_a_seed() {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
     let goal = first_subgoal(&scene);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let reference = scene.reference_points();
     for alg in [Algorithm::Accelerated, Algorithm::Plain, Algorithm::Greedy] {
         let opts = LocalOptions {
             algorithm: alg,

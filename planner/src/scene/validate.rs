@@ -1,0 +1,441 @@
+//! The checks of a scene file, in the order they run (the first failing one is the
+//! error): object, friction, world (gravity, table, obstacles), arm base, hand, the
+//! arm's reach of the palm pose, the grasp contacts. Each names its field and span.
+
+use robot_model::hand::{FINGERS, FingerIkSolution, HandError};
+use robot_model::{Hand, HandParams, Puma560};
+
+use super::model::{FrictionPairs, GraspContact, ObjectModel, Obstacle, Table};
+use super::source::{SceneError, Src};
+use super::spec::{
+    ArmToml, ContactToml, FrictionToml, GraspToml, HandToml, ObjectToml, PoseSpec, ShapeSpec,
+    WorldToml,
+};
+use crate::geometry::{Polyhedron, Pose, Shape, Vec3};
+
+/// Tolerance for "contact point on the surface", m.
+pub const ON_SURFACE_TOL_M: f64 = 1e-4;
+
+fn finite3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+fn pose_ok(p: &PoseSpec) -> bool {
+    finite3(&p.position_m) && finite3(&p.rpy_deg)
+}
+
+fn mu_ok(m: f64) -> bool {
+    m.is_finite() && m >= 0.0
+}
+
+/// The shape of a spec: sizes positive and finite; a box's edge radius in `(0, min half
+/// extent]` for the object (its contact charts need round edges), `[0, ..]` for
+/// obstacles. The message is the error's text.
+pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> {
+    let pos = |x: f64| x.is_finite() && x > 0.0;
+    Ok(match spec {
+        ShapeSpec::Sphere { radius_m } => {
+            if !pos(*radius_m) {
+                return Err("radius_m must be > 0".into());
+            }
+            Shape::Sphere {
+                radius_m: *radius_m,
+            }
+        }
+        ShapeSpec::Ellipsoid { semi_axes_m } => {
+            if !semi_axes_m.iter().all(|x| pos(*x)) {
+                return Err("semi_axes_m must all be > 0".into());
+            }
+            Shape::Ellipsoid {
+                semi_axes_m: *semi_axes_m,
+            }
+        }
+        ShapeSpec::Cylinder {
+            radius_m,
+            half_height_m,
+        } => {
+            if !pos(*radius_m) || !pos(*half_height_m) {
+                return Err("radius_m and half_height_m must be > 0".into());
+            }
+            Shape::Cylinder {
+                radius_m: *radius_m,
+                half_height_m: *half_height_m,
+            }
+        }
+        ShapeSpec::Box {
+            half_extents_m,
+            edge_radius_m,
+        } => {
+            if !half_extents_m.iter().all(|x| pos(*x)) {
+                return Err("half_extents_m must all be > 0".into());
+            }
+            let min = half_extents_m.iter().cloned().fold(f64::INFINITY, f64::min);
+            let r_ok = if object {
+                pos(*edge_radius_m)
+            } else {
+                edge_radius_m.is_finite() && *edge_radius_m >= 0.0
+            };
+            if !r_ok || *edge_radius_m > min {
+                return Err(format!(
+                    "edge_radius_m must be in {} .. {min} (smallest half extent){}",
+                    if object { "(0" } else { "[0" },
+                    if object {
+                        "; use a polyhedron for sharp edges"
+                    } else {
+                        ""
+                    }
+                ));
+            }
+            Shape::RoundedBox {
+                half_extents_m: *half_extents_m,
+                edge_radius_m: *edge_radius_m,
+            }
+        }
+        ShapeSpec::Polyhedron { vertices_m } => {
+            if !vertices_m.iter().all(finite3) {
+                return Err("vertices_m must be finite".into());
+            }
+            let p = Polyhedron::from_vertices(vertices_m.iter().map(|v| Vec3::from(*v)).collect())
+                .ok_or("vertices_m must hold 4..200 points spanning a volume")?;
+            Shape::Polyhedron(p)
+        }
+    })
+}
+
+/// The object: shape, mass, centre of mass inside the shape, start and goal poses.
+pub(super) fn object(src: &Src, o: &ObjectToml) -> Result<ObjectModel, SceneError> {
+    let shape = shape_from_spec(o.shape.get_ref(), true)
+        .map_err(|m| src.err(Some(o.shape.span()), "object.shape", m))?;
+    let mass = *o.mass_kg.get_ref();
+    if !(mass.is_finite() && mass > 0.0) {
+        return Err(src.err(Some(o.mass_kg.span()), "object.mass_kg", "mass must be > 0"));
+    }
+    if !finite3(&o.com_m) {
+        return Err(src.err(None, "object.com_m", "not finite"));
+    }
+    for (p, name) in [(&o.pose, "object.pose"), (&o.goal, "object.goal")] {
+        if !pose_ok(p.get_ref()) {
+            return Err(src.err(Some(p.span()), name, "pose not finite"));
+        }
+    }
+    let object = ObjectModel {
+        shape,
+        mass_kg: mass,
+        com_m: Vec3::from(o.com_m),
+        pose_world: Pose::from(o.pose.get_ref()),
+        goal_world: Pose::from(o.goal.get_ref()),
+    };
+    if object.shape.signed_distance(&object.com_m) > 0.0 {
+        return Err(src.err(None, "object.com_m", "centre of mass outside the object"));
+    }
+    Ok(object)
+}
+
+/// The friction coefficients, all finite and `>= 0`.
+pub(super) fn friction(src: &Src, f: &FrictionToml) -> Result<FrictionPairs, SceneError> {
+    let mu = *f.finger_object.get_ref();
+    if !mu_ok(mu) || !mu_ok(f.object_table) || !mu_ok(f.object_obstacle) {
+        return Err(src.err(
+            Some(f.finger_object.span()),
+            "friction",
+            "friction coefficients must be finite and >= 0",
+        ));
+    }
+    Ok(FrictionPairs {
+        finger_object: mu,
+        object_table: f.object_table,
+        object_obstacle: f.object_obstacle,
+    })
+}
+
+/// Gravity, the table and the obstacles.
+pub(super) fn world(
+    src: &Src,
+    w: &WorldToml,
+) -> Result<(Vec3, Option<Table>, Vec<Obstacle>), SceneError> {
+    if !finite3(&w.gravity_m_s2) {
+        return Err(src.err(None, "world.gravity_m_s2", "not finite"));
+    }
+    let table = match &w.table {
+        None => None,
+        Some(t) => {
+            let he = t.half_extents_m.get_ref();
+            if !he.iter().all(|x| x.is_finite() && *x > 0.0)
+                || !t.thickness_m.is_finite()
+                || t.thickness_m <= 0.0
+                || !pose_ok(&t.pose)
+            {
+                return Err(src.err(
+                    Some(t.half_extents_m.span()),
+                    "world.table",
+                    "half_extents_m and thickness_m must be > 0, pose finite",
+                ));
+            }
+            Some(Table {
+                pose_world: Pose::from(&t.pose),
+                half_extents_m: *he,
+                thickness_m: t.thickness_m,
+            })
+        }
+    };
+    let mut obstacles = Vec::new();
+    for (i, ob) in w.obstacles.iter().enumerate() {
+        let field = format!("world.obstacles[{i}].shape");
+        let shape = shape_from_spec(ob.shape.get_ref(), false)
+            .map_err(|m| src.err(Some(ob.shape.span()), &field, m))?;
+        if !pose_ok(&ob.pose) {
+            return Err(src.err(
+                Some(ob.shape.span()),
+                &format!("world.obstacles[{i}].pose"),
+                "pose not finite",
+            ));
+        }
+        obstacles.push(Obstacle {
+            name: if ob.name.is_empty() {
+                format!("obstacle {i}")
+            } else {
+                ob.name.clone()
+            },
+            shape,
+            pose_world: Pose::from(&ob.pose),
+        });
+    }
+    Ok((Vec3::from(w.gravity_m_s2), table, obstacles))
+}
+
+/// The arm base pose in world.
+pub(super) fn arm_base(src: &Src, arm: &ArmToml) -> Result<Pose, SceneError> {
+    if !pose_ok(&arm.base) {
+        return Err(src.err(None, "arm.base", "pose not finite"));
+    }
+    Ok(Pose::from(&arm.base))
+}
+
+/// The hand model (robot-model's defaults with the file's sizes), its collision sizes
+/// checked, and the palm pose in world.
+pub(super) fn hand(src: &Src, h: &HandToml) -> Result<(Hand, Pose), SceneError> {
+    let mut params = HandParams::default();
+    if let Some(r) = h.palm_radius_m {
+        params.palm_radius_m = r;
+    }
+    if let Some(s) = &h.slide_m {
+        params.slide_m = *s.get_ref();
+    }
+    if let Some(l) = h.link_m {
+        params.finger.link_m = l;
+    }
+    if let Some(r) = h.tip_radius_m {
+        params.finger.tip_radius_m = r;
+    }
+    let hand = Hand::new(params).map_err(|e| {
+        let span = match (&e, &h.slide_m) {
+            (HandError::SlideOutOfRange { .. }, Some(s)) => Some(s.span()),
+            _ => Some(h.palm.span()),
+        };
+        src.err(
+            span,
+            "hand",
+            format!(
+                "{e} (slide range {} .. {} m)",
+                params.finger.slide_min_m, params.finger.slide_max_m
+            ),
+        )
+    })?;
+    let tip_r = params.finger.tip_radius_m;
+    if !(h.link_radius_m.is_finite() && h.link_radius_m > 0.0 && h.link_radius_m < tip_r) {
+        return Err(src.err(
+            None,
+            "hand.link_radius_m",
+            format!("must be in (0, tip radius {tip_r})"),
+        ));
+    }
+    if !(h.palm_thickness_m.is_finite() && h.palm_thickness_m > 0.0) {
+        return Err(src.err(None, "hand.palm_thickness_m", "must be > 0"));
+    }
+    if !pose_ok(h.palm.get_ref()) {
+        return Err(src.err(Some(h.palm.span()), "hand.palm", "pose not finite"));
+    }
+    Ok((hand, Pose::from(h.palm.get_ref())))
+}
+
+/// The PUMA joint angles placing the palm at `palm_world` (the IK solution nearest to
+/// zero): the arm must reach the initial grasp.
+pub(super) fn arm_reach(
+    src: &Src,
+    h: &HandToml,
+    arm: &Puma560,
+    arm_base_world: &Pose,
+    palm_world: &Pose,
+) -> Result<[f64; 6], SceneError> {
+    let tool_base = arm_base_world.inverse().compose(palm_world);
+    match arm.ik(&tool_base, 0.0) {
+        Ok(sols) => sols
+            .iter()
+            .map(|s| s.q_rad)
+            .min_by(|a, b| {
+                let n = |q: &[f64; 6]| q.iter().map(|x| x * x).sum::<f64>();
+                n(a).total_cmp(&n(b))
+            })
+            .ok_or_else(|| src.err(Some(h.palm.span()), "hand.palm", "no arm IK solution")),
+        Err(e) => Err(src.err(
+            Some(h.palm.span()),
+            "hand.palm",
+            format!("palm pose not reachable by the PUMA 560: {e}"),
+        )),
+    }
+}
+
+/// The grasp: contacts and the finger joint angles reaching them.
+pub(super) struct Grasp {
+    /// Contacts, on the object surface.
+    pub contacts: Vec<GraspContact>,
+    /// Finger joint angles per contact, rad (zero where unreachable).
+    pub finger_q_rad: Vec<[f64; 3]>,
+}
+
+/// What the grasp contacts are checked against.
+pub(super) struct GraspFrame<'a> {
+    /// The object (shape, start pose).
+    pub object: &'a ObjectModel,
+    /// The hand.
+    pub hand: &'a Hand,
+    /// The palm in world.
+    pub palm_world: &'a Pose,
+    /// Default friction coefficient of a contact.
+    pub mu: f64,
+}
+
+/// The grasp contacts: fingers 0..3 each used once, points on the object surface,
+/// friction coefficients, and every fingertip reachable (if none is, the object is not
+/// in the hand's workspace: reported at the object pose).
+pub(super) fn grasp(
+    src: &Src,
+    g: &GraspToml,
+    o: &ObjectToml,
+    frame: &GraspFrame,
+) -> Result<Grasp, SceneError> {
+    let cs = g.contacts.get_ref();
+    if cs.is_empty() {
+        return Err(src.err(Some(g.contacts.span()), "grasp.contacts", "no contacts"));
+    }
+    let mut grasp = Grasp {
+        contacts: Vec::new(),
+        finger_q_rad: Vec::new(),
+    };
+    let mut used = [false; FINGERS];
+    let mut unreachable = 0;
+    let mut first_unreach: Option<SceneError> = None;
+    for (i, c) in cs.iter().enumerate() {
+        let (contact, reach) = grasp_contact(src, i, c, &mut used, frame)?;
+        match reach {
+            Ok(q) => grasp.finger_q_rad.push(q),
+            Err(e) => {
+                unreachable += 1;
+                if first_unreach.is_none() {
+                    first_unreach = Some(e);
+                }
+                grasp.finger_q_rad.push([0.0; 3]);
+            }
+        }
+        grasp.contacts.push(contact);
+    }
+    if unreachable == grasp.contacts.len() {
+        let e = first_unreach.expect("set");
+        return Err(src.err(
+            Some(o.pose.span()),
+            "object.pose",
+            format!(
+                "object not in the hand workspace: no contact is reachable ({})",
+                e.message
+            ),
+        ));
+    }
+    if let Some(e) = first_unreach {
+        return Err(e);
+    }
+    Ok(grasp)
+}
+
+/// Contact `i`: the contact (its point projected onto the surface) and its finger's joint
+/// angles, or the error that the finger cannot reach it.
+#[allow(clippy::type_complexity)]
+fn grasp_contact(
+    src: &Src,
+    i: usize,
+    c: &toml::Spanned<ContactToml>,
+    used: &mut [bool; FINGERS],
+    frame: &GraspFrame,
+) -> Result<(GraspContact, Result<[f64; 3], SceneError>), SceneError> {
+    let object = frame.object;
+    let c_ref = c.get_ref();
+    let f = *c_ref.finger.get_ref();
+    let field = |k: &str| format!("grasp.contacts[{i}].{k}");
+    if f >= FINGERS {
+        return Err(src.err(
+            Some(c_ref.finger.span()),
+            &field("finger"),
+            "finger must be 0, 1 or 2",
+        ));
+    }
+    if used[f] {
+        return Err(src.err(
+            Some(c_ref.finger.span()),
+            &field("finger"),
+            format!("finger {f} used twice"),
+        ));
+    }
+    used[f] = true;
+    let p = *c_ref.point_m.get_ref();
+    if !finite3(&p) {
+        return Err(src.err(Some(c_ref.point_m.span()), &field("point_m"), "not finite"));
+    }
+    let p = Vec3::from(p);
+    let d = object.shape.signed_distance(&p);
+    if d.abs() > ON_SURFACE_TOL_M {
+        let (q, _) = object.shape.project(&p);
+        return Err(src.err(
+            Some(c_ref.point_m.span()),
+            &field("point_m"),
+            format!(
+                "contact point not on the object surface (distance {:.4} m; nearest surface point [{:.5}, {:.5}, {:.5}])",
+                d, q.x, q.y, q.z
+            ),
+        ));
+    }
+    let mu_c = c_ref.mu.unwrap_or(frame.mu);
+    if !mu_ok(mu_c) {
+        return Err(src.err(Some(c.span()), &field("mu"), "must be finite and >= 0"));
+    }
+    let (q, n) = object.shape.project(&p);
+    let tip_r = frame.hand.params().finger.tip_radius_m;
+    let tip_world = object.pose_world.transform_point(&(q + n * tip_r));
+    let tip_palm = frame.palm_world.inverse().transform_point(&tip_world);
+    let reach = match frame.hand.ik_palm(f, &tip_palm) {
+        Ok(sols) => Ok(nearest_finger_solution(sols.as_slice(), &[0.0; 3]).unwrap_or([0.0; 3])),
+        Err(e) => Err(src.err(
+            Some(c_ref.point_m.span()),
+            &field("point_m"),
+            format!(
+                "contact not reachable by finger {f}: {e} (fingertip centre in the palm frame [{:.4}, {:.4}, {:.4}] m)",
+                tip_palm.x, tip_palm.y, tip_palm.z
+            ),
+        )),
+    };
+    let contact = GraspContact {
+        finger: f,
+        point_m: q,
+        mu: mu_c,
+    };
+    Ok((contact, reach))
+}
+
+/// Nearest (max-norm) IK solution to `q_ref`.
+pub fn nearest_finger_solution(sols: &[FingerIkSolution], q_ref: &[f64; 3]) -> Option<[f64; 3]> {
+    sols.iter()
+        .map(|s| s.q_rad)
+        .min_by(|a, b| dist3(a, q_ref).total_cmp(&dist3(b, q_ref)))
+}
+
+fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+}
