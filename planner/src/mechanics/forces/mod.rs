@@ -1,0 +1,124 @@
+//! Contact forces of one interval (Vass, Payandeh and Lantos 2000, eq. 1).
+//!
+//! The paper's LP: minimise the sum of the normal components of the contact forces
+//! subject to the equilibrium of the object (quasi-static: contact forces balance gravity
+//! and the external wrench) and the friction constraints of each contact:
+//!
+//! * rolling, stationary or spinning contact ([`ContactMode::Fixed`]): the force lies in
+//!   the friction cone, linearised as a pyramid ([`Friction::Pyramid4`],
+//!   [`Friction::Inscribed`]) or exact ([`Friction::Cone`], an SOCP);
+//! * sliding contact ([`ContactMode::Sliding`]): the force lies on the boundary of the
+//!   Coulomb cone, its tangential part along the sliding direction of the finger relative
+//!   to the object (paper: "same direction and sign"), `f = f_n (n + mu d)`.
+//!
+//! All vectors are in the **object frame**, metres and newtons; `n` is the inward unit
+//! normal of the object surface (the direction a pushing finger applies force).
+//!
+//! Solvers: [`Solver::Clarabel`] (interior point, LP and SOCP, the reference) and
+//! [`Solver::Simplex`] (a dense two-phase simplex with Bland's rule over the pyramid edge
+//! generators, for the polyhedral models only; a test compares it with clarabel, and
+//! with microlp on the same edge LP built from [`edge_generators`] and
+//! [`wrench_column`], on thousands of random grasps).
+
+pub mod conic;
+pub mod model;
+pub mod simplex;
+
+use nalgebra::DMatrix;
+
+pub use model::{
+    ContactMode, ForceContact, ForceError, ForceOutcome, ForceSolution, Friction, Solver, Vec3,
+    edge_generators, equilibrium_residual, gravity_wrench, wrench_column,
+};
+pub use simplex::simplex_min_sum;
+
+/// Solves the paper's LP (or the SOCP for [`Friction::Cone`]): minimise `sum_i f_i . n_i`
+/// subject to `sum_i [f_i; p_i x f_i] + wrench = 0` and the friction constraint of each
+/// contact. `wrench` is the external wrench on the object about the object-frame origin.
+pub fn solve(
+    contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+    solver: Solver,
+) -> Result<ForceOutcome, ForceError> {
+    check_inputs(contacts, wrench)?;
+    match solver {
+        Solver::Simplex => solve_simplex(contacts, wrench, friction),
+        Solver::Clarabel => match conic::solve(contacts, wrench, friction, false) {
+            Ok(r) => Ok(r.0),
+            // clarabel sometimes stalls on infeasible problems without a certificate:
+            // decide with the (always feasible) elastic problem.
+            Err(ForceError::Solver(msg)) => {
+                let tol = 1e-6 * (1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs())));
+                match equilibrium_gap(contacts, wrench, friction) {
+                    Ok(gap) if gap > tol => Ok(ForceOutcome::Infeasible),
+                    _ => Err(ForceError::Solver(msg)),
+                }
+            }
+            Err(e) => Err(e),
+        },
+    }
+}
+
+/// The checks [`solve`] makes before any solver runs: a finite wrench and every friction
+/// coefficient finite and `>= 0`.
+pub fn check_inputs(contacts: &[ForceContact], wrench: &[f64; 6]) -> Result<(), ForceError> {
+    if !wrench.iter().all(|x| x.is_finite()) {
+        return Err(ForceError::BadWrench);
+    }
+    for (i, c) in contacts.iter().enumerate() {
+        if !(c.mu.is_finite() && c.mu >= 0.0) {
+            return Err(ForceError::BadMu(i));
+        }
+    }
+    Ok(())
+}
+
+/// Equilibrium gap: the least `|r|_1` over contact forces within the friction model,
+/// `r = sum_i [f_i; p_i x f_i / L] + [wrench_f; wrench_t / L]` with `L` the largest
+/// contact distance from the origin (so the gap is in newtons). Zero (to solver
+/// tolerance) iff the LP/SOCP is feasible; always solvable, so it is also the graded
+/// "no equilibrium" penalty a planner can use, and an independent infeasibility
+/// certificate for [`solve`]. clarabel.
+pub fn equilibrium_gap(
+    contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<f64, ForceError> {
+    if !wrench.iter().all(|x| x.is_finite()) {
+        return Err(ForceError::BadWrench);
+    }
+    match conic::solve(contacts, wrench, friction, true)? {
+        (_, Some(gap)) => Ok(gap),
+        _ => Err(ForceError::Solver("elastic problem not solved".into())),
+    }
+}
+
+fn solve_simplex(
+    contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<ForceOutcome, ForceError> {
+    let (gens, owner) = edge_generators(contacts, friction)?;
+    let n = gens.len();
+    let mut a = DMatrix::<f64>::zeros(6, n);
+    for (j, g) in gens.iter().enumerate() {
+        let col = wrench_column(&contacts[owner[j]].p_m, g);
+        for r in 0..6 {
+            a[(r, j)] = col[r];
+        }
+    }
+    let b: [f64; 6] = core::array::from_fn(|r| -wrench[r]);
+    match simplex_min_sum(&a, &b) {
+        None => Ok(ForceOutcome::Infeasible),
+        Some(lambda) => {
+            let mut f = vec![Vec3::zeros(); contacts.len()];
+            let mut sum_fn = 0.0;
+            for j in 0..n {
+                f[owner[j]] += gens[j] * lambda[j];
+                sum_fn += lambda[j];
+            }
+            Ok(ForceOutcome::Optimal(ForceSolution { f_n: f, sum_fn }))
+        }
+    }
+}
