@@ -147,17 +147,35 @@ pub fn coarse_descent(
     rng: &mut ChaCha8Rng,
     limits: CoarseLimits,
 ) -> CoarseResult {
-    let (n, k) = (p.n(), p.k());
-    let slides = p.sliding_values();
-    let others = p.non_sliding_values();
-    let rest = p.rest_value();
     let mut phase = Phase {
         seen: HashSet::new(),
         used: 0,
         limits,
         best: None,
     };
-    // Each finger sliding alone.
+    let Some((single, single_evals)) = single_sliders(p, &mut phase) else {
+        return phase.into_best();
+    };
+    for start in block_starts(p, &single) {
+        if phase.stop() {
+            break;
+        }
+        descend(p, rng, &mut phase, start, &single_evals);
+    }
+    phase.into_best()
+}
+
+/// Every finger sliding alone with each sliding value while the others rest: per finger
+/// the lowest energy and its sliding value, and the matrices evaluated; `None` if the
+/// phase reached its limits.
+#[allow(clippy::type_complexity)]
+fn single_sliders(
+    p: &mut SegmentProblem,
+    phase: &mut Phase,
+) -> Option<(Vec<(f64, u8)>, Vec<Evaluated>)> {
+    let (n, k) = (p.n(), p.k());
+    let slides = p.sliding_values();
+    let rest = p.rest_value();
     let mut single: Vec<(f64, u8)> = vec![(f64::INFINITY, slides[0]); k];
     let mut single_evals: Vec<Evaluated> = Vec::new();
     for (f, best) in single.iter_mut().enumerate() {
@@ -177,17 +195,25 @@ pub fn coarse_descent(
                 single_evals.push(e);
             }
             if phase.stop() {
-                return phase.into_best();
+                return None;
             }
         }
     }
+    Some((single, single_evals))
+}
+
+/// The two starts of the descent, each finger with its best single sliding value: equal
+/// blocks in finger order, and all intervals to the best single slider.
+fn block_starts(p: &SegmentProblem, single: &[(f64, u8)]) -> [BlockPattern; 2] {
+    let (n, k) = (p.n(), p.k());
+    let rest = p.rest_value();
     let slide: Vec<u8> = single.iter().map(|s| s.1).collect();
     let first = (0..k)
         .min_by(|&a, &b| single[a].0.total_cmp(&single[b].0))
         .expect("k >= 2");
     let mut order = vec![first];
     order.extend((0..k).filter(|&f| f != first));
-    let starts = [
+    [
         BlockPattern {
             order: (0..k).collect(),
             bounds: (1..k).map(|b| b * n / k).collect(),
@@ -200,44 +226,53 @@ pub fn coarse_descent(
             slide,
             other: vec![rest; k],
         },
-    ];
-    for start in starts {
-        if phase.stop() {
-            break;
-        }
-        let v = start.matrix(n);
-        let known = single_evals.iter().find(|e| e.v == v).cloned();
-        let Some(mut cur_eval) = known.or_else(|| {
-            let e = phase.evaluate(p, &start, None)?;
-            phase.report(e.energy);
-            Some(e)
-        }) else {
-            continue;
-        };
-        let mut cur = start;
-        'descent: while !phase.stop() {
-            let mut cands = cur.neighbours(n, &slides, &others);
-            cands.shuffle(rng);
-            for cand in cands {
-                if let Some(e) = phase.evaluate(p, &cand, Some(&cur_eval)) {
-                    let improved = e.energy < cur_eval.energy;
-                    if improved {
-                        cur_eval = e;
-                        cur = cand;
-                    }
-                    phase.report(cur_eval.energy);
-                    if improved {
-                        continue 'descent;
-                    }
+    ]
+}
+
+/// Stochastic first-improvement descent over block patterns from `start` (its matrix
+/// taken from `known` if evaluated there), until no neighbour is lower or the phase
+/// reaches its limits.
+fn descend(
+    p: &mut SegmentProblem,
+    rng: &mut ChaCha8Rng,
+    phase: &mut Phase,
+    start: BlockPattern,
+    known: &[Evaluated],
+) {
+    let n = p.n();
+    let slides = p.sliding_values();
+    let others = p.non_sliding_values();
+    let v = start.matrix(n);
+    let known = known.iter().find(|e| e.v == v).cloned();
+    let Some(mut cur_eval) = known.or_else(|| {
+        let e = phase.evaluate(p, &start, None)?;
+        phase.report(e.energy);
+        Some(e)
+    }) else {
+        return;
+    };
+    let mut cur = start;
+    'descent: while !phase.stop() {
+        let mut cands = cur.neighbours(n, &slides, &others);
+        cands.shuffle(rng);
+        for cand in cands {
+            if let Some(e) = phase.evaluate(p, &cand, Some(&cur_eval)) {
+                let improved = e.energy < cur_eval.energy;
+                if improved {
+                    cur_eval = e;
+                    cur = cand;
                 }
-                if phase.stop() {
-                    break 'descent;
+                phase.report(cur_eval.energy);
+                if improved {
+                    continue 'descent;
                 }
             }
-            break;
+            if phase.stop() {
+                break 'descent;
+            }
         }
+        break;
     }
-    phase.into_best()
 }
 
 /// Evaluation bookkeeping of a coarse phase.

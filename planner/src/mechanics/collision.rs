@@ -97,56 +97,11 @@ fn ppose(p: &Pose) -> PPose {
 pub fn parry_shape(shape: &Shape) -> (SharedShape, f64) {
     match shape {
         Shape::Sphere { radius_m } => (SharedShape::ball(*radius_m as f32), *radius_m),
-        Shape::Ellipsoid { semi_axes_m: a } => {
-            let (nu, nv) = (8usize, 16usize);
-            // Circumscribe: scale the sampled hull by 1/(cos(pi/nv) cos(pi/(2 nu))).
-            let s = 1.0
-                / ((std::f64::consts::PI / nv as f64).cos()
-                    * (std::f64::consts::PI / (2 * nu) as f64).cos());
-            let mut pts = Vec::new();
-            for i in 0..=nu {
-                let u = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / nu as f64;
-                for j in 0..nv {
-                    let v = std::f64::consts::TAU * j as f64 / nv as f64;
-                    pts.push(pv(&Vec3::new(
-                        a[0] * u.cos() * v.cos(),
-                        a[1] * u.cos() * v.sin(),
-                        a[2] * u.sin(),
-                    )
-                    .scale(s)));
-                }
-            }
-            let r = a.iter().cloned().fold(0.0, f64::max) * s;
-            (
-                SharedShape::convex_hull(&pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
-                r,
-            )
-        }
+        Shape::Ellipsoid { semi_axes_m: a } => ellipsoid_hull(a),
         Shape::Cylinder {
             radius_m,
             half_height_m,
-        } => {
-            // parry's cylinder axis is y; the scene's is z: rotate the points via a hull
-            // of the two rims (exact cylinder via a compound would need a pose).
-            let mut pts = Vec::new();
-            let n = 32;
-            let s = 1.0 / (std::f64::consts::PI / n as f64).cos();
-            for j in 0..n {
-                let v = std::f64::consts::TAU * j as f64 / n as f64;
-                for z in [-half_height_m, *half_height_m] {
-                    pts.push(pv(&Vec3::new(
-                        radius_m * s * v.cos(),
-                        radius_m * s * v.sin(),
-                        z,
-                    )));
-                }
-            }
-            let r = (radius_m * radius_m * s * s + half_height_m * half_height_m).sqrt();
-            (
-                SharedShape::convex_hull(&pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
-                r,
-            )
-        }
+        } => cylinder_hull(*radius_m, *half_height_m),
         Shape::RoundedBox {
             half_extents_m: h,
             edge_radius_m: r,
@@ -167,13 +122,62 @@ pub fn parry_shape(shape: &Shape) -> (SharedShape, f64) {
         Shape::Polyhedron(p) => {
             let pts: Vec<PVec> = p.vertices.iter().map(pv).collect();
             let r = p.vertices.iter().fold(0.0f64, |s, v| s.max(v.norm()));
-            (
-                SharedShape::convex_hull(&pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
-                r,
-            )
+            hull_or_ball(&pts, r)
         }
         Shape::Plane => (SharedShape::cuboid(1e3, 1e3, 1e-3), 2e3),
     }
+}
+
+/// The convex hull of `pts` (a ball of radius `r` if they span no volume) and `r`.
+fn hull_or_ball(pts: &[PVec], r: f64) -> (SharedShape, f64) {
+    (
+        SharedShape::convex_hull(pts).unwrap_or_else(|| SharedShape::ball(r as f32)),
+        r,
+    )
+}
+
+/// A convex hull circumscribing the ellipsoid of semi-axes `a`: 16 x 8 samples scaled
+/// by `1/(cos(pi/nv) cos(pi/(2 nu)))`.
+fn ellipsoid_hull(a: &[f64; 3]) -> (SharedShape, f64) {
+    let (nu, nv) = (8usize, 16usize);
+    let s = 1.0
+        / ((std::f64::consts::PI / nv as f64).cos()
+            * (std::f64::consts::PI / (2 * nu) as f64).cos());
+    let mut pts = Vec::new();
+    for i in 0..=nu {
+        let u = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * i as f64 / nu as f64;
+        for j in 0..nv {
+            let v = std::f64::consts::TAU * j as f64 / nv as f64;
+            pts.push(pv(&Vec3::new(
+                a[0] * u.cos() * v.cos(),
+                a[1] * u.cos() * v.sin(),
+                a[2] * u.sin(),
+            )
+            .scale(s)));
+        }
+    }
+    let r = a.iter().cloned().fold(0.0, f64::max) * s;
+    hull_or_ball(&pts, r)
+}
+
+/// A convex hull circumscribing the cylinder along z: its two rims of 32 points (parry's
+/// own cylinder has its axis along y).
+fn cylinder_hull(radius_m: f64, half_height_m: f64) -> (SharedShape, f64) {
+    let mut pts = Vec::new();
+    let n = 32;
+    let s = 1.0 / (std::f64::consts::PI / n as f64).cos();
+    for j in 0..n {
+        let v = std::f64::consts::TAU * j as f64 / n as f64;
+        for z in [-half_height_m, half_height_m] {
+            pts.push(pv(&Vec3::new(
+                radius_m * s * v.cos(),
+                radius_m * s * v.sin(),
+                z,
+            )));
+        }
+    }
+    let r = (radius_m * radius_m * s * s + half_height_m * half_height_m).sqrt();
+    hull_or_ball(&pts, r)
 }
 
 /// Hand configuration for a collision check: palm pose in world and the joint angles of
@@ -246,6 +250,48 @@ impl CollisionModel {
 
     /// All colliding pairs for the object at `object_world` and the hand at `hand`.
     pub fn check(&self, scene: &Scene, object_world: &Pose, hand: &HandConfig) -> Vec<Collision> {
+        let moving = self.moving_bodies(scene, object_world, hand);
+        let mut out = Vec::new();
+        let finger_of = |b: &Body| match b {
+            Body::Link { finger, .. } | Body::Tip { finger } => Some(*finger),
+            _ => None,
+        };
+        for i in 0..moving.len() {
+            let a = &moving[i];
+            for s in &self.statics {
+                self.test(a, s, &mut out);
+            }
+            for b in &moving[i + 1..] {
+                let skip = match (a.body, b.body) {
+                    // Links are mounted on the palm.
+                    (Body::Palm, Body::Link { .. }) => true,
+                    _ => {
+                        let (fa, fb) = (finger_of(&a.body), finger_of(&b.body));
+                        fa.is_some() && fa == fb
+                    }
+                };
+                if let (Body::Object, Body::Tip { .. }) = (a.body, b.body) {
+                    // Exact: the fingertip is meant to touch the object.
+                    let c = object_world.inverse().transform_point(&b.centre);
+                    let depth = self.tip_radius_m - scene.object.shape.signed_distance(&c);
+                    if depth > self.tolerance_m {
+                        out.push(Collision {
+                            a: a.body,
+                            b: b.body,
+                            depth_m: depth,
+                        });
+                    }
+                } else if !skip {
+                    self.test(a, b, &mut out);
+                }
+            }
+        }
+        out
+    }
+
+    /// The bodies that move with the object and the hand, placed in world: the object,
+    /// the palm, and per used finger its links 1..=3 and its tip.
+    fn moving_bodies(&self, scene: &Scene, object_world: &Pose, hand: &HandConfig) -> Vec<Placed> {
         let mut moving: Vec<Placed> = Vec::with_capacity(14);
         moving.push(Placed {
             body: Body::Object,
@@ -291,42 +337,7 @@ impl CollisionModel {
                 radius: self.tip_radius_m,
             });
         }
-        let mut out = Vec::new();
-        let finger_of = |b: &Body| match b {
-            Body::Link { finger, .. } | Body::Tip { finger } => Some(*finger),
-            _ => None,
-        };
-        for i in 0..moving.len() {
-            let a = &moving[i];
-            for s in &self.statics {
-                self.test(a, s, &mut out);
-            }
-            for b in &moving[i + 1..] {
-                let skip = match (a.body, b.body) {
-                    // Links are mounted on the palm.
-                    (Body::Palm, Body::Link { .. }) => true,
-                    _ => {
-                        let (fa, fb) = (finger_of(&a.body), finger_of(&b.body));
-                        fa.is_some() && fa == fb
-                    }
-                };
-                if let (Body::Object, Body::Tip { .. }) = (a.body, b.body) {
-                    // Exact: the fingertip is meant to touch the object.
-                    let c = object_world.inverse().transform_point(&b.centre);
-                    let depth = self.tip_radius_m - scene.object.shape.signed_distance(&c);
-                    if depth > self.tolerance_m {
-                        out.push(Collision {
-                            a: a.body,
-                            b: b.body,
-                            depth_m: depth,
-                        });
-                    }
-                } else if !skip {
-                    self.test(a, b, &mut out);
-                }
-            }
-        }
-        out
+        moving
     }
 
     fn test(&self, a: &Placed, b: &Placed, out: &mut Vec<Collision>) {

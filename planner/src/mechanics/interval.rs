@@ -20,7 +20,7 @@
 //!    boundary along the sliding direction.
 
 use super::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
-use super::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion};
+use super::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion, Trace};
 use super::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
 use crate::geometry::pose::interpolate_pose;
 use crate::geometry::{Mat3, Pose, Vec3};
@@ -61,6 +61,20 @@ pub enum PalmMotion {
     Fixed,
     /// Interpolated on SE(3) to this pose (world).
     To(Pose),
+}
+
+impl PalmMotion {
+    /// The palm pose at the end of an interval from `start` that ends with the object at
+    /// `object_end_world`.
+    pub fn end_pose(&self, start: &GraspState, object_end_world: &Pose) -> Pose {
+        match *self {
+            PalmMotion::FollowObject => object_end_world
+                .compose(&start.object_world.inverse())
+                .compose(&start.palm_world),
+            PalmMotion::Fixed => start.palm_world,
+            PalmMotion::To(p) => p,
+        }
+    }
 }
 
 /// Options of [`Mechanics::evaluate_interval`].
@@ -277,7 +291,7 @@ impl<'a> Mechanics<'a> {
         let n = start.contacts.len();
         let samples = opts.samples.max(1);
         let motion = |i: usize| motions.get(i).copied().unwrap_or(RelativeMotion::None);
-        let traces: Vec<_> = (0..n)
+        let traces: Vec<Trace> = (0..n)
             .map(|i| {
                 self.kin.integrate_trace(
                     &start.contacts[i].state,
@@ -293,74 +307,16 @@ impl<'a> Mechanics<'a> {
             .enumerate()
             .filter_map(|(i, t)| t.event.map(|e| (i, e)))
             .collect();
-        let palm_end = match opts.palm {
-            PalmMotion::FollowObject => object_end_world
-                .compose(&start.object_world.inverse())
-                .compose(&start.palm_world),
-            PalmMotion::Fixed => start.palm_world,
-            PalmMotion::To(p) => p,
-        };
-        let mut q_f = start.finger_q_rad.clone();
-        q_f.resize(n, [0.0; 3]);
-        let mut q_arm = start.arm_q_rad;
-        let mut out_samples = Vec::with_capacity(samples);
-        let mut collisions = Vec::new();
-        let mut workspace = Vec::new();
-        for k in 1..=samples {
-            let s = k as f64 / samples as f64;
-            let t_s = s * opts.duration_s;
-            let obj = interpolate_pose(&start.object_world, object_end_world, s);
-            let palm = interpolate_pose(&start.palm_world, &palm_end, s);
-            let mut tips = Vec::with_capacity(n);
-            let mut rots = Vec::with_capacity(n);
-            let mut fq = Vec::with_capacity(n);
-            let mut cfg = HandConfig {
-                palm_world: palm,
-                finger_q_rad: [None; robot_model::hand::FINGERS],
-            };
-            for i in 0..n {
-                let st = &traces[i].states[k];
-                let tip = obj.transform_point(&self.kin.tip_centre(st));
-                tips.push(tip);
-                rots.push(obj.rot * self.kin.tip_rotation(st));
-                let f = start.contacts[i].finger;
-                match collision::finger_ik(self.scene, &palm, f, &tip, &q_f[i]) {
-                    Ok(q) => {
-                        q_f[i] = q;
-                        fq.push(Some(q));
-                        if f < cfg.finger_q_rad.len() {
-                            cfg.finger_q_rad[f] = Some(q);
-                        }
-                    }
-                    Err(e) => {
-                        workspace.push((t_s, e));
-                        fq.push(None);
-                    }
-                }
-            }
-            let arm = match collision::arm_ik(self.scene, &palm, &q_arm) {
-                Ok(q) => {
-                    q_arm = q;
-                    Some(q)
-                }
-                Err(e) => {
-                    workspace.push((t_s, e));
-                    None
-                }
-            };
-            for c in self.collision.check(self.scene, &obj, &cfg) {
-                collisions.push((t_s, c));
-            }
-            out_samples.push(Sample {
-                t_s,
-                object_world: obj,
-                palm_world: palm,
-                tip_centres_world: tips,
-                tip_rotations_world: rots,
-                finger_q_rad: fq,
-                arm_q_rad: arm,
-            });
-        }
+        let palm_end = opts.palm.end_pose(start, object_end_world);
+        let mut walk = Walk::new(start);
+        let out_samples = (1..=samples)
+            .map(|k| {
+                let s = k as f64 / samples as f64;
+                let obj = interpolate_pose(&start.object_world, object_end_world, s);
+                let palm = interpolate_pose(&start.palm_world, &palm_end, s);
+                self.sample(start, &traces, k, s * opts.duration_s, obj, palm, &mut walk)
+            })
+            .collect();
         let end_contacts: Vec<FingerContact> = (0..n)
             .map(|i| FingerContact {
                 state: *traces[i].states.last().expect("samples"),
@@ -368,14 +324,7 @@ impl<'a> Mechanics<'a> {
             })
             .collect();
         let sliding: Vec<Option<Vec3>> = (0..n)
-            .map(|i| {
-                let m = motion(i);
-                let stopped = traces[i].event.is_some();
-                (m.is_sliding() && !stopped).then(|| {
-                    let (v, _) = m.twist();
-                    traces[i].motion_x * v[0] + traces[i].motion_y * v[1]
-                })
-            })
+            .map(|i| sliding_direction(motion(i), &traces[i]))
             .collect();
         let forces = self.force_contacts(&end_contacts, &sliding).and_then(|fc| {
             forces::solve(
@@ -390,14 +339,114 @@ impl<'a> Mechanics<'a> {
                 object_world: *object_end_world,
                 palm_world: palm_end,
                 contacts: end_contacts,
-                finger_q_rad: q_f,
-                arm_q_rad: q_arm,
+                finger_q_rad: walk.finger_q_rad,
+                arm_q_rad: walk.arm_q_rad,
             },
             samples: out_samples,
             forces,
-            collisions,
-            workspace,
+            collisions: walk.collisions,
+            workspace: walk.workspace,
             edge_events,
         }
     }
+
+    /// Sample `k` at time `t_s` with the object at `obj` and the palm at `palm`:
+    /// fingertip centres and orientations from the contact states, finger and arm IK
+    /// (from the joint angles of the previous sample), collisions.
+    #[allow(clippy::too_many_arguments)]
+    fn sample(
+        &self,
+        start: &GraspState,
+        traces: &[Trace],
+        k: usize,
+        t_s: f64,
+        obj: Pose,
+        palm: Pose,
+        walk: &mut Walk,
+    ) -> Sample {
+        let n = start.contacts.len();
+        let mut tips = Vec::with_capacity(n);
+        let mut rots = Vec::with_capacity(n);
+        let mut fq = Vec::with_capacity(n);
+        let mut cfg = HandConfig {
+            palm_world: palm,
+            finger_q_rad: [None; robot_model::hand::FINGERS],
+        };
+        for (i, trace) in traces.iter().enumerate() {
+            let st = &trace.states[k];
+            let tip = obj.transform_point(&self.kin.tip_centre(st));
+            tips.push(tip);
+            rots.push(obj.rot * self.kin.tip_rotation(st));
+            let f = start.contacts[i].finger;
+            match collision::finger_ik(self.scene, &palm, f, &tip, &walk.finger_q_rad[i]) {
+                Ok(q) => {
+                    walk.finger_q_rad[i] = q;
+                    fq.push(Some(q));
+                    if f < cfg.finger_q_rad.len() {
+                        cfg.finger_q_rad[f] = Some(q);
+                    }
+                }
+                Err(e) => {
+                    walk.workspace.push((t_s, e));
+                    fq.push(None);
+                }
+            }
+        }
+        let arm = match collision::arm_ik(self.scene, &palm, &walk.arm_q_rad) {
+            Ok(q) => {
+                walk.arm_q_rad = q;
+                Some(q)
+            }
+            Err(e) => {
+                walk.workspace.push((t_s, e));
+                None
+            }
+        };
+        for c in self.collision.check(self.scene, &obj, &cfg) {
+            walk.collisions.push((t_s, c));
+        }
+        Sample {
+            t_s,
+            object_world: obj,
+            palm_world: palm,
+            tip_centres_world: tips,
+            tip_rotations_world: rots,
+            finger_q_rad: fq,
+            arm_q_rad: arm,
+        }
+    }
+}
+
+/// What the samples of an interval carry from one to the next: the joint angles of the
+/// last reachable configuration (IK picks the branch nearest to them) and the
+/// violations found so far.
+struct Walk {
+    finger_q_rad: Vec<[f64; 3]>,
+    arm_q_rad: [f64; 6],
+    collisions: Vec<(f64, Collision)>,
+    workspace: Vec<(f64, WorkspaceError)>,
+}
+
+impl Walk {
+    fn new(start: &GraspState) -> Self {
+        let mut finger_q_rad = start.finger_q_rad.clone();
+        finger_q_rad.resize(start.contacts.len(), [0.0; 3]);
+        Self {
+            finger_q_rad,
+            arm_q_rad: start.arm_q_rad,
+            collisions: Vec::new(),
+            workspace: Vec::new(),
+        }
+    }
+}
+
+/// The sliding direction (object frame) at the end of a contact's trace: the twist's
+/// tangential velocity in the transported motion frame; `None` unless the motion slides
+/// and the contact was not stopped at an edge.
+fn sliding_direction(m: RelativeMotion, trace: &Trace) -> Option<Vec3> {
+    let stopped = trace.event.is_some();
+    (m.is_sliding() && !stopped).then(|| {
+        let (v, _) = m.twist();
+        trace.motion_x * v[0] + trace.motion_y * v[1]
+    })
 }
