@@ -188,27 +188,11 @@ pub fn plan(
     space: &impl FreeSpace,
     options: &GlobalOptions,
 ) -> Result<GlobalPlan, GlobalError> {
-    if !(options.step_m > 0.0 && options.step_rad > 0.0 && options.rot_weight_m >= 0.0) {
-        return Err(GlobalError::BadOptions(
-            "steps must be positive, rotation weight non-negative",
-        ));
-    }
-    let turns = std::f64::consts::TAU / options.step_rad;
-    let steps_per_turn = turns.round() as i64;
-    if (turns - steps_per_turn as f64).abs() > 1e-6 || steps_per_turn < 2 {
-        return Err(GlobalError::BadOptions(
-            "the rotation step must divide a full turn",
-        ));
-    }
-    let inside = |p: &Vector3<f64>| {
-        (0..3).all(|i| {
-            p[i] >= options.bounds_min_m[i] - 1e-12 && p[i] <= options.bounds_max_m[i] + 1e-12
-        })
-    };
-    if !inside(&start.pos_m) {
+    let lattice = Lattice::new(start, options)?;
+    if !lattice.inside(&start.pos_m) {
         return Err(GlobalError::OutOfBounds("start"));
     }
-    if !inside(&goal.pos_m) {
+    if !lattice.inside(&goal.pos_m) {
         return Err(GlobalError::OutOfBounds("goal"));
     }
     if !space.is_free(start) {
@@ -218,41 +202,23 @@ pub fn plan(
         return Err(GlobalError::GoalInCollision);
     }
     let w = options.rot_weight_m;
-    let orientation = |e: &[i64; 3]| -> UnitQuaternion<f64> {
-        let s = options.step_rad;
-        start.rot
-            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), e[2] as f64 * s)
-            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), e[1] as f64 * s)
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), e[0] as f64 * s)
-    };
-    // Nodes: pose, lattice indices, parent and the move that led to it.
-    let mut poses = vec![*start];
-    let mut keys: Vec<Key> = vec![([0; 3], [0; 3])];
-    let mut parents: Vec<Option<(usize, usize)>> = vec![None];
-    let mut best_g: HashMap<Key, f64> = HashMap::new();
-    best_g.insert(keys[0], 0.0);
-    let mut open = BinaryHeap::new();
-    open.push(Open {
-        f: distance(start, goal, w),
-        g: 0.0,
-        node: 0,
-    });
+    let mut tree = Tree::new(start, distance(start, goal, w));
     let mut expanded = 0;
-    let reached = |p: &ObjectPose| {
-        (p.pos_m - goal.pos_m).norm() <= options.step_m / 2.0 + 1e-12
-            && p.angle_to(goal) <= options.step_rad / 2.0 + 1e-9
-    };
-    while let Some(Open { g, node, .. }) = open.pop() {
-        let here = poses[node];
-        if best_g.get(&keys[node]).is_some_and(|&bg| bg < g - 1e-12) {
+    while let Some(Open { g, node, .. }) = tree.open.pop() {
+        let here = tree.poses[node];
+        if tree
+            .best_g
+            .get(&tree.keys[node])
+            .is_some_and(|&bg| bg < g - 1e-12)
+        {
             continue; // stale entry
         }
-        if reached(&here) && space.is_motion_free(&here, goal, options.edge_samples) {
+        if lattice.reached(&here, goal) && space.is_motion_free(&here, goal, options.edge_samples) {
             return Ok(finish(
                 node,
                 goal,
-                &poses,
-                &parents,
+                &tree.poses,
+                &tree.parents,
                 g + distance(&here, goal, w),
                 expanded,
                 options,
@@ -263,48 +229,138 @@ pub fn plan(
             return Err(GlobalError::BudgetExhausted(options.max_expansions));
         }
         for kind in 0..12 {
-            let (mut grid, mut euler) = keys[node];
-            let step = if kind % 2 == 0 { 1 } else { -1 };
-            let axis = (kind / 2) % 3;
-            if kind < 6 {
-                grid[axis] += step;
-            } else {
-                euler[axis] = (euler[axis] + step).rem_euclid(steps_per_turn);
-            }
-            let pos_m = start.pos_m
-                + Vector3::new(grid[0] as f64, grid[1] as f64, grid[2] as f64) * options.step_m;
-            if !inside(&pos_m) {
+            let Some((k, next)) = lattice.neighbour(tree.keys[node], &here, kind) else {
                 continue;
-            }
-            let next = ObjectPose::new(
-                pos_m,
-                if kind < 6 {
-                    here.rot
-                } else {
-                    orientation(&euler)
-                },
-            );
+            };
             let ng = g + distance(&here, &next, w);
-            let k = (grid, euler);
-            if best_g.get(&k).is_some_and(|&bg| bg <= ng + 1e-12) {
+            if tree.best_g.get(&k).is_some_and(|&bg| bg <= ng + 1e-12) {
                 continue;
             }
             if !space.is_motion_free(&here, &next, options.edge_samples) {
                 continue;
             }
-            let id = poses.len();
-            poses.push(next);
-            keys.push(k);
-            parents.push(Some((node, kind)));
-            best_g.insert(k, ng);
-            open.push(Open {
-                f: ng + distance(&next, goal, w),
-                g: ng,
-                node: id,
-            });
+            tree.add(next, k, (node, kind), ng, ng + distance(&next, goal, w));
         }
     }
     Err(GlobalError::NoPath { expanded })
+}
+
+/// The lattice around the start pose (see the module docs).
+struct Lattice<'a> {
+    start: &'a ObjectPose,
+    options: &'a GlobalOptions,
+    /// Rotation steps per full turn.
+    steps_per_turn: i64,
+}
+
+impl<'a> Lattice<'a> {
+    /// Checks the options: positive steps, a non-negative rotation weight, a rotation
+    /// step dividing the full turn.
+    fn new(start: &'a ObjectPose, options: &'a GlobalOptions) -> Result<Self, GlobalError> {
+        if !(options.step_m > 0.0 && options.step_rad > 0.0 && options.rot_weight_m >= 0.0) {
+            return Err(GlobalError::BadOptions(
+                "steps must be positive, rotation weight non-negative",
+            ));
+        }
+        let turns = std::f64::consts::TAU / options.step_rad;
+        let steps_per_turn = turns.round() as i64;
+        if (turns - steps_per_turn as f64).abs() > 1e-6 || steps_per_turn < 2 {
+            return Err(GlobalError::BadOptions(
+                "the rotation step must divide a full turn",
+            ));
+        }
+        Ok(Self {
+            start,
+            options,
+            steps_per_turn,
+        })
+    }
+
+    /// The position lies within the bounds.
+    fn inside(&self, p: &Vector3<f64>) -> bool {
+        let o = self.options;
+        (0..3).all(|i| p[i] >= o.bounds_min_m[i] - 1e-12 && p[i] <= o.bounds_max_m[i] + 1e-12)
+    }
+
+    /// The orientation of the rotation indices `e`: `R_start Rz Ry Rx`.
+    fn orientation(&self, e: &[i64; 3]) -> UnitQuaternion<f64> {
+        let s = self.options.step_rad;
+        self.start.rot
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), e[2] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), e[1] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), e[0] as f64 * s)
+    }
+
+    /// The node reached from `key` (at pose `here`) by move `kind` (0..6: a translation
+    /// step, -/+ along x, y, z; 6..12: a rotation step about the intrinsic x, y, z axis),
+    /// if inside the bounds.
+    fn neighbour(&self, key: Key, here: &ObjectPose, kind: usize) -> Option<(Key, ObjectPose)> {
+        let (mut grid, mut euler) = key;
+        let step = if kind.is_multiple_of(2) { 1 } else { -1 };
+        let axis = (kind / 2) % 3;
+        if kind < 6 {
+            grid[axis] += step;
+        } else {
+            euler[axis] = (euler[axis] + step).rem_euclid(self.steps_per_turn);
+        }
+        let pos_m = self.start.pos_m
+            + Vector3::new(grid[0] as f64, grid[1] as f64, grid[2] as f64) * self.options.step_m;
+        if !self.inside(&pos_m) {
+            return None;
+        }
+        let rot = if kind < 6 {
+            here.rot
+        } else {
+            self.orientation(&euler)
+        };
+        Some(((grid, euler), ObjectPose::new(pos_m, rot)))
+    }
+
+    /// The node is within half a step of the goal in position and angle.
+    fn reached(&self, p: &ObjectPose, goal: &ObjectPose) -> bool {
+        (p.pos_m - goal.pos_m).norm() <= self.options.step_m / 2.0 + 1e-12
+            && p.angle_to(goal) <= self.options.step_rad / 2.0 + 1e-9
+    }
+}
+
+/// The A* search tree: per node its pose, lattice indices, parent and the move that led
+/// to it; the best cost of every key reached; the open list.
+struct Tree {
+    poses: Vec<ObjectPose>,
+    keys: Vec<Key>,
+    parents: Vec<Option<(usize, usize)>>,
+    best_g: HashMap<Key, f64>,
+    open: BinaryHeap<Open>,
+}
+
+impl Tree {
+    /// The start node at the lattice origin with heuristic `h0`.
+    fn new(start: &ObjectPose, h0: f64) -> Self {
+        let mut tree = Self {
+            poses: vec![*start],
+            keys: vec![([0; 3], [0; 3])],
+            parents: vec![None],
+            best_g: HashMap::new(),
+            open: BinaryHeap::new(),
+        };
+        tree.best_g.insert(tree.keys[0], 0.0);
+        tree.open.push(Open {
+            f: h0,
+            g: 0.0,
+            node: 0,
+        });
+        tree
+    }
+
+    /// A node reached with cost `g` (estimate `f`) from `parent` by a move.
+    fn add(&mut self, pose: ObjectPose, key: Key, parent: (usize, usize), g: f64, f: f64) {
+        let id = self.poses.len();
+        self.poses.push(pose);
+        self.keys.push(key);
+        self.parents.push(Some(parent));
+        self.best_g.insert(key, g);
+        self.open.push(Open { f, g, node: id });
+    }
 }
 
 fn finish(

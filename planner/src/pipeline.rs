@@ -13,15 +13,18 @@ use std::time::Instant;
 use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep};
 
 use crate::diagnostics::{
-    Diagnostics, GlobalStats, SegmentStats, arr, interval_record, motion_name, pose_record,
+    Diagnostics, GlobalStats, IntervalRecord, SegmentStats, arr, interval_record, motion_name,
+    pose_record,
 };
 use crate::files::{self, with_suffix};
-use crate::geometry::Pose;
+use crate::geometry::{Pose, Vec3};
 use crate::global::{self, GlobalError, GlobalOptions, model_pose};
 use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
 use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
-use crate::mechanics::interval::{GraspState, Mechanics, PalmMotion};
+use crate::mechanics::interval::{
+    FingerContact, GraspState, IntervalResult, Mechanics, PalmMotion, Sample,
+};
 use crate::scene::Scene;
 
 /// Options of [`plan_scene`].
@@ -110,36 +113,9 @@ pub fn plan_scene(
     let t0 = Instant::now();
     let mech = Mechanics::new(scene);
     let start_state = mech.initial_state();
-    // The initial grasp must hold the object.
-    let fc = mech
-        .force_contacts(&start_state.contacts, &[])
-        .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
-    let held = forces::solve(
-        &fc,
-        &mech.load_wrench(&start_state.object_world, &[0.0; 6]),
-        Friction::Inscribed(8),
-        Solver::Simplex,
-    )
-    .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
-    if !matches!(held, ForceOutcome::Optimal(_)) {
-        return Err(PlanError::InfeasibleTask(
-            "the initial grasp cannot hold the object (no equilibrium)".into(),
-        ));
-    }
-    // Global plan.
+    check_initial_grasp(&mech, &start_state)?;
     let tg = Instant::now();
-    let gplan = global::global_plan(scene, options.global).map_err(|e| match e {
-        GlobalError::StartInCollision => {
-            PlanError::InfeasibleTask("the start pose collides or is out of the arm's reach".into())
-        }
-        GlobalError::GoalInCollision => {
-            PlanError::InfeasibleTask("the goal pose collides or is out of the arm's reach".into())
-        }
-        GlobalError::OutOfBounds(w) => {
-            PlanError::InfeasibleTask(format!("{w} pose outside the planning bounds"))
-        }
-        e => PlanError::NoGlobalPath(e),
-    })?;
+    let gplan = global::global_plan(scene, options.global).map_err(global_failure)?;
     let global_stats = GlobalStats {
         path_len: gplan.path.len(),
         cost: gplan.cost,
@@ -152,44 +128,137 @@ pub fn plan_scene(
     });
     let mut lopts = options.local.clone();
     lopts.palm = PalmMotion::FollowObject;
-    let reference = scene.reference_points();
-    let n = lopts.intervals;
-    let dt = lopts.segment_duration_s / n.max(1) as f64;
-    let mut steps = vec![initial_step(scene, &mech, &start_state)];
-    let mut segments = Vec::new();
-    let mut intervals = Vec::new();
     let initial_tips_world_m: Vec<[f64; 3]> = start_state
         .contacts
         .iter()
-        .map(|c| {
-            let t = start_state
-                .object_world
-                .transform_point(&mech.kin.tip_centre(&c.state));
-            [t.x, t.y, t.z]
-        })
+        .map(|c| arr(&tip_world(&mech, &start_state, c)))
         .collect();
+    let mut record = Record {
+        steps: vec![initial_step(scene, &mech, &start_state)],
+        segments: Vec::new(),
+        intervals: Vec::new(),
+        energy_total: 0.0,
+    };
     let mut state = start_state;
-    let mut energy_total = 0.0;
     let nseg = gplan.subgoals.len();
     for (si, sub) in gplan.subgoals.iter().enumerate() {
-        let mut seg_opts = lopts.clone();
-        seg_opts.seed = lopts.seed.wrapping_add(si as u64 * 0x9E37_79B9);
-        let goal_pose = model_pose(sub);
-        let res = local::plan_segment(&mech, &state, &goal_pose, &reference, &seg_opts)?;
-        let best = &res.best.best;
-        let problem = local::SegmentProblem::new(
-            &mech,
-            state.clone(),
-            &goal_pose,
-            reference.clone(),
-            &seg_opts,
-        )?;
-        let k = problem.k();
+        let segment = plan_segment(&mech, &lopts, si, &model_pose(sub), &state)?;
         progress(Progress::Segment {
             index: si,
             of: nseg,
-            energy: best.energy,
+            energy: segment.result.best.best.energy,
         });
+        state = record.add_segment(&mech, &lopts, si, &segment)?;
+    }
+    let diagnostics = Diagnostics {
+        scene: scene.name.clone(),
+        seed: lopts.seed,
+        algorithm: lopts.algorithm.to_string(),
+        intervals_per_segment: lopts.intervals,
+        object_radius_m: collision::parry_shape(&scene.object.shape).1,
+        tip_radius_m: scene.tip_radius_m(),
+        object_outline_obj_m: scene.object.shape.outline_samples(),
+        global: global_stats,
+        subgoals: gplan
+            .subgoals
+            .iter()
+            .map(|p| pose_record(&model_pose(p)))
+            .collect(),
+        initial_tips_world_m,
+        segments: record.segments,
+        intervals: record.intervals,
+        energy_total: record.energy_total,
+        time_s: t0.elapsed().as_secs_f64(),
+    };
+    Ok(PlanOutput {
+        plan: Plan::new(record.steps),
+        diagnostics,
+    })
+}
+
+/// The initial grasp must hold the object: the LP of the start state has a solution.
+fn check_initial_grasp(mech: &Mechanics, start: &GraspState) -> Result<(), PlanError> {
+    let fc = mech
+        .force_contacts(&start.contacts, &[])
+        .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
+    let held = forces::solve(
+        &fc,
+        &mech.load_wrench(&start.object_world, &[0.0; 6]),
+        Friction::Inscribed(8),
+        Solver::Simplex,
+    )
+    .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
+    if !matches!(held, ForceOutcome::Optimal(_)) {
+        return Err(PlanError::InfeasibleTask(
+            "the initial grasp cannot hold the object (no equilibrium)".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// A global planner failure as a planning error: start or goal unusable make the task
+/// infeasible, anything else means no global path.
+fn global_failure(e: GlobalError) -> PlanError {
+    match e {
+        GlobalError::StartInCollision => {
+            PlanError::InfeasibleTask("the start pose collides or is out of the arm's reach".into())
+        }
+        GlobalError::GoalInCollision => {
+            PlanError::InfeasibleTask("the goal pose collides or is out of the arm's reach".into())
+        }
+        GlobalError::OutOfBounds(w) => {
+            PlanError::InfeasibleTask(format!("{w} pose outside the planning bounds"))
+        }
+        e => PlanError::NoGlobalPath(e),
+    }
+}
+
+/// A planned segment with the problem it was planned on.
+struct Segment<'a> {
+    problem: local::SegmentProblem<'a>,
+    result: local::SegmentResult,
+}
+
+/// Plans segment `si` from `state` to the subgoal `goal_world`, with the segment's seed
+/// (the plan's seed plus `si` times a golden-ratio step).
+fn plan_segment<'a>(
+    mech: &'a Mechanics<'a>,
+    lopts: &LocalOptions,
+    si: usize,
+    goal_world: &Pose,
+    state: &GraspState,
+) -> Result<Segment<'a>, PlanError> {
+    let mut seg_opts = lopts.clone();
+    seg_opts.seed = lopts.seed.wrapping_add(si as u64 * 0x9E37_79B9);
+    let reference = mech.scene.reference_points();
+    let result = local::plan_segment(mech, state, goal_world, &reference, &seg_opts)?;
+    let problem =
+        local::SegmentProblem::new(mech, state.clone(), goal_world, reference, &seg_opts)?;
+    Ok(Segment { problem, result })
+}
+
+/// The plan as it grows segment by segment: its steps and the diagnostics records.
+struct Record {
+    steps: Vec<PlanStep>,
+    segments: Vec<SegmentStats>,
+    intervals: Vec<IntervalRecord>,
+    energy_total: f64,
+}
+
+impl Record {
+    /// Adds segment `si` (its best matrix must be admissible): statistics, one plan step
+    /// per sample of every interval, one record per interval. Returns the segment's end
+    /// state, the next segment's start.
+    fn add_segment(
+        &mut self,
+        mech: &Mechanics,
+        lopts: &LocalOptions,
+        si: usize,
+        segment: &Segment,
+    ) -> Result<GraspState, PlanError> {
+        let (problem, res) = (&segment.problem, &segment.result);
+        let best = &res.best.best;
+        let n = lopts.intervals;
         if !best.admissible() {
             return Err(PlanError::LocalFailure {
                 segment: si,
@@ -202,55 +271,21 @@ pub fn plan_scene(
                 intervals: n,
             });
         }
-        segments.push(SegmentStats {
-            index: si,
-            energy: best.energy,
-            evaluations: res.evaluations,
-            simulated: res.best.simulated,
-            time_s: res.time_s,
-            reheats: [res.best.reheats.0, res.best.reheats.1],
-            restart_energies: res.restart_energies.clone(),
-            energy_trace: res.best.trace.clone(),
-            v: (0..n)
-                .map(|j| {
-                    (0..k)
-                        .map(|i| motion_name(&problem.motions()[best.v[j * k + i] as usize]))
-                        .collect()
-                })
-                .collect(),
-        });
-        energy_total += best.energy;
+        self.segments.push(segment_stats(si, n, problem, res));
+        self.energy_total += best.energy;
+        let dt = lopts.segment_duration_s / n.max(1) as f64;
         let t_seg = si as f64 * lopts.segment_duration_s;
         for (j, iv) in best.intervals.iter().enumerate() {
             let r = &iv.result;
             let slider = problem.sliding_contact(&best.v, j);
             let sliding_finger = slider.map(|i| r.end.contacts[i].finger);
             for s in &r.samples {
-                let mut step = PlanStep {
-                    t_s: (t_seg + j as f64 * dt + s.t_s) as f32,
-                    object_pose_world: proto_pose(&s.object_world),
-                    sliding_finger: sliding_finger.map_or(NO_SLIDING_FINGER, |f| f as u8),
-                    fingertip_palm_m: [[0.0; 3]; 3],
-                    finger_joints_rad: [[0.0; 3]; 3],
-                    arm_joints_rad: s.arm_q_rad.unwrap_or(r.end.arm_q_rad).map(|x| x as f32),
-                };
-                fill_idle_fingers(scene, &mut step);
-                for (i, c) in r.end.contacts.iter().enumerate() {
-                    if c.finger >= 3 {
-                        continue;
-                    }
-                    let tip = s
-                        .palm_world
-                        .inverse()
-                        .transform_point(&s.tip_centres_world[i]);
-                    step.fingertip_palm_m[c.finger] = arr(&tip).map(|x| x as f32);
-                    let q = s.finger_q_rad[i].unwrap_or(r.end.finger_q_rad[i]);
-                    step.finger_joints_rad[c.finger] = q.map(|x| x as f32);
-                }
-                steps.push(step);
+                let t_s = (t_seg + j as f64 * dt + s.t_s) as f32;
+                self.steps
+                    .push(sample_step(mech.scene, t_s, r, s, sliding_finger));
             }
-            intervals.push(interval_record(
-                &mech,
+            self.intervals.push(interval_record(
+                mech,
                 si,
                 j,
                 t_seg + (j + 1) as f64 * dt,
@@ -258,32 +293,76 @@ pub fn plan_scene(
                 iv,
             ));
         }
-        state = best.intervals.last().expect("n > 0").result.end.clone();
+        Ok(best.intervals.last().expect("n > 0").result.end.clone())
     }
-    let diagnostics = Diagnostics {
-        scene: scene.name.clone(),
-        seed: lopts.seed,
-        algorithm: lopts.algorithm.to_string(),
-        intervals_per_segment: n,
-        object_radius_m: collision::parry_shape(&scene.object.shape).1,
-        tip_radius_m: scene.tip_radius_m(),
-        object_outline_obj_m: scene.object.shape.outline_samples(),
-        global: global_stats,
-        subgoals: gplan
-            .subgoals
-            .iter()
-            .map(|p| pose_record(&model_pose(p)))
+}
+
+/// The statistics of segment `si` (`n` intervals), with its best matrix as motion names.
+fn segment_stats(
+    si: usize,
+    n: usize,
+    problem: &local::SegmentProblem,
+    res: &local::SegmentResult,
+) -> SegmentStats {
+    let best = &res.best.best;
+    let k = problem.k();
+    SegmentStats {
+        index: si,
+        energy: best.energy,
+        evaluations: res.evaluations,
+        simulated: res.best.simulated,
+        time_s: res.time_s,
+        reheats: [res.best.reheats.0, res.best.reheats.1],
+        restart_energies: res.restart_energies.clone(),
+        energy_trace: res.best.trace.clone(),
+        v: (0..n)
+            .map(|j| {
+                (0..k)
+                    .map(|i| motion_name(&problem.motions()[best.v[j * k + i] as usize]))
+                    .collect()
+            })
             .collect(),
-        initial_tips_world_m,
-        segments,
-        intervals,
-        energy_total,
-        time_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// The plan step of sample `s` of interval result `r` at plan time `t_s`: fingertip
+/// targets in the palm frame, joint angles (the interval end's where a sample was
+/// unreachable), the sliding finger.
+fn sample_step(
+    scene: &Scene,
+    t_s: f32,
+    r: &IntervalResult,
+    s: &Sample,
+    sliding_finger: Option<usize>,
+) -> PlanStep {
+    let mut step = PlanStep {
+        t_s,
+        object_pose_world: proto_pose(&s.object_world),
+        sliding_finger: sliding_finger.map_or(NO_SLIDING_FINGER, |f| f as u8),
+        fingertip_palm_m: [[0.0; 3]; 3],
+        finger_joints_rad: [[0.0; 3]; 3],
+        arm_joints_rad: s.arm_q_rad.unwrap_or(r.end.arm_q_rad).map(|x| x as f32),
     };
-    Ok(PlanOutput {
-        plan: Plan::new(steps),
-        diagnostics,
-    })
+    fill_idle_fingers(scene, &mut step);
+    for (i, c) in r.end.contacts.iter().enumerate() {
+        if c.finger >= 3 {
+            continue;
+        }
+        let tip = s
+            .palm_world
+            .inverse()
+            .transform_point(&s.tip_centres_world[i]);
+        step.fingertip_palm_m[c.finger] = arr(&tip).map(|x| x as f32);
+        let q = s.finger_q_rad[i].unwrap_or(r.end.finger_q_rad[i]);
+        step.finger_joints_rad[c.finger] = q.map(|x| x as f32);
+    }
+    step
+}
+
+/// The fingertip centre of contact `c` of `s` in world.
+fn tip_world(mech: &Mechanics, s: &GraspState, c: &FingerContact) -> Vec3 {
+    s.object_world
+        .transform_point(&mech.kin.tip_centre(&c.state))
 }
 
 fn fill_idle_fingers(scene: &Scene, step: &mut PlanStep) {
@@ -308,10 +387,10 @@ fn initial_step(scene: &Scene, mech: &Mechanics, s: &GraspState) -> PlanStep {
         if c.finger >= 3 {
             continue;
         }
-        let tip_w = s
-            .object_world
-            .transform_point(&mech.kin.tip_centre(&c.state));
-        let tip = s.palm_world.inverse().transform_point(&tip_w);
+        let tip = s
+            .palm_world
+            .inverse()
+            .transform_point(&tip_world(mech, s, c));
         step.fingertip_palm_m[c.finger] = arr(&tip).map(|x| x as f32);
         step.finger_joints_rad[c.finger] = s.finger_q_rad[i].map(|x| x as f32);
     }
