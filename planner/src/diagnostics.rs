@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use nalgebra::{Quaternion, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::files;
@@ -19,6 +20,14 @@ pub struct PoseRecord {
     pub pos_m: [f64; 3],
     /// Quaternion (w, x, y, z).
     pub quat_wxyz: [f64; 4],
+}
+
+impl PoseRecord {
+    /// The orientation.
+    pub fn rotation(&self) -> UnitQuaternion<f64> {
+        let q = self.quat_wxyz;
+        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))
+    }
 }
 
 /// Global planner statistics.

@@ -1,7 +1,7 @@
 //! The planned demo scene end to end: a plan the hardware can execute.
 
 use nalgebra::{Quaternion, UnitQuaternion};
-use planner::diagnostics;
+use planner::diagnostics::{self, PoseRecord};
 use planner::geometry::Vec3;
 use planner::global;
 use planner::global::SceneSpace;
@@ -227,7 +227,13 @@ fn motion_figure_outline_is_the_projected_shape() {
     };
     let a = 30f64.to_radians();
     let q = [(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()];
-    let poly = report::projected_outline(&boxed.outline_samples(), [0.1, 0.2, 0.3], q);
+    let poly = report::projected_outline(
+        &boxed.outline_samples(),
+        &PoseRecord {
+            pos_m: [0.1, 0.2, 0.3],
+            quat_wxyz: q,
+        },
+    );
     let wx = 0.025 * a.cos() + 0.015 * a.sin() + 0.005;
     let wy = 0.025 * a.sin() + 0.015 * a.cos() + 0.005;
     assert!(close(
@@ -256,7 +262,13 @@ fn motion_figure_outline_is_the_projected_shape() {
     };
     let b = 90f64.to_radians();
     let q = [(b / 2.0).cos(), (b / 2.0).sin(), 0.0, 0.0];
-    let poly = report::projected_outline(&cyl.outline_samples(), [0.0; 3], q);
+    let poly = report::projected_outline(
+        &cyl.outline_samples(),
+        &PoseRecord {
+            pos_m: [0.0; 3],
+            quat_wxyz: q,
+        },
+    );
     assert!(close(extent(&poly), [-0.025, 0.025, -0.03, 0.03]));
     // A tetrahedron's outline from above is the triangle of its base.
     let tet = planner::geometry::Polyhedron::from_vertices(vec![
@@ -268,8 +280,10 @@ fn motion_figure_outline_is_the_projected_shape() {
     .unwrap();
     let poly = report::projected_outline(
         &Shape::Polyhedron(tet).outline_samples(),
-        [0.0; 3],
-        [1.0, 0.0, 0.0, 0.0],
+        &PoseRecord {
+            pos_m: [0.0; 3],
+            quat_wxyz: [1.0, 0.0, 0.0, 0.0],
+        },
     );
     assert_eq!(poly, vec![(0.0, 0.0), (0.04, 0.0), (0.0, 0.03), (0.0, 0.0)]);
 }

@@ -23,6 +23,7 @@ use crate::diagnostics::{self, Diagnostics};
 use crate::files;
 
 pub use motion::projected_outline;
+pub use plots::PlotError;
 pub use summary::summary_markdown;
 
 /// Report failures.
@@ -35,12 +36,12 @@ pub enum ReportError {
     #[error("{0}")]
     Input(String),
     /// Drawing.
-    #[error("plot {file}: {message}")]
+    #[error("plot {file}: {source}")]
     Plot {
         /// Which file.
         file: String,
         /// What failed.
-        message: String,
+        source: PlotError,
     },
 }
 
@@ -72,10 +73,10 @@ impl ReportFiles {
     }
 }
 
-fn plot_err(file: &Path) -> impl Fn(String) -> ReportError + '_ {
-    move |message| ReportError::Plot {
+fn plot_err(file: &Path) -> impl Fn(PlotError) -> ReportError + '_ {
+    move |source| ReportError::Plot {
         file: file.display().to_string(),
-        message,
+        source,
     }
 }
 

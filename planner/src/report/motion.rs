@@ -2,23 +2,17 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::plots::COLOURS;
-use crate::diagnostics::Diagnostics;
+use super::plots::{COLOURS, PlotError};
+use crate::diagnostics::{Diagnostics, IntervalRecord, PoseRecord};
 
-/// The outline of the object at pose (`pos_m`, `quat_wxyz`) projected on the world x-y
-/// plane: the convex hull of the projected `samples` (object frame), counter-clockwise,
-/// closed (first point repeated). Empty for no samples.
-pub fn projected_outline(
-    samples: &[[f64; 3]],
-    pos_m: [f64; 3],
-    quat_wxyz: [f64; 4],
-) -> Vec<(f64, f64)> {
-    let q = quat_wxyz;
-    let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        q[0], q[1], q[2], q[3],
-    ));
+/// The outline of the object at `pose` (world) projected on the world x-y plane: the
+/// convex hull of the projected `samples` (object frame), counter-clockwise, closed
+/// (first point repeated). Empty for no samples.
+pub fn projected_outline(samples: &[[f64; 3]], pose: &PoseRecord) -> Vec<(f64, f64)> {
+    let (pos_m, rot) = (pose.pos_m, pose.rotation());
     let mut pts: Vec<(f64, f64)> = samples
         .iter()
         .map(|s| {
@@ -57,13 +51,19 @@ pub fn projected_outline(
     hull
 }
 
-/// Writes `motion.svg`.
-pub fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+/// The chart of one panel: world x-y around the object centre.
+type Panel<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Writes `motion.svg`: a figure like the paper's Fig. 3, one panel per interval end (12
+/// evenly chosen ones at most), projected on the world x-y plane: the object outline
+/// with its x axis as a radial line, fingertips as circles (thick: the sliding finger),
+/// contact force arrows.
+pub fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), PlotError> {
     let n = d.intervals.len().clamp(1, 12);
     let cols = n.min(4);
     let rows = n.div_ceil(cols);
     let root = SVGBackend::new(path, (260 * cols as u32, 280 * rows as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let panels = root.split_evenly((rows, cols));
     // Evenly chosen intervals if there are more than 12.
     let picks: Vec<usize> = (0..n)
@@ -100,90 +100,93 @@ pub fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
                 ("sans-serif", 13),
             )
             .margin(6)
-            .build_cartesian_2d(c[0] - half..c[0] + half, c[1] - half..c[1] + half)
-            .map_err(|e| e.to_string())?;
-        // Object outline (the bounding circle if the diagnostics have no samples) and
-        // its x axis (rotation about world z shows as a radial line).
-        let mut outline = projected_outline(
-            &d.object_outline_obj_m,
-            iv.object_world.pos_m,
-            iv.object_world.quat_wxyz,
-        );
-        if outline.len() < 3 {
-            outline = (0..=48)
-                .map(|j| {
-                    let a = std::f64::consts::TAU * j as f64 / 48.0;
-                    (
-                        c[0] + d.object_radius_m * a.cos(),
-                        c[1] + d.object_radius_m * a.sin(),
-                    )
-                })
-                .collect();
-        }
-        chart
-            .draw_series(std::iter::once(PathElement::new(outline.clone(), BLACK)))
-            .map_err(|e| e.to_string())?;
-        let q = iv.object_world.quat_wxyz;
-        let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            q[0], q[1], q[2], q[3],
-        ));
-        // The x axis drawn from the centre to the outline (its support along the axis).
-        let xa = rot * nalgebra::Vector3::x();
-        let l = xa.x.hypot(xa.y);
-        if l > 1e-9 {
-            let u = (xa.x / l, xa.y / l);
-            let reach = outline
-                .iter()
-                .map(|p| (p.0 - c[0]) * u.0 + (p.1 - c[1]) * u.1)
-                .fold(0.0, f64::max);
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    vec![(c[0], c[1]), (c[0] + reach * u.0, c[1] + reach * u.1)],
-                    BLACK,
-                )))
-                .map_err(|e| e.to_string())?;
-        }
-        for (k, tip) in iv.tips_world_m.iter().enumerate() {
-            let col = COLOURS[iv.fingers.get(k).copied().unwrap_or(k) % COLOURS.len()];
-            let tip_ring: Vec<(f64, f64)> = (0..=24)
-                .map(|j| {
-                    let a = std::f64::consts::TAU * j as f64 / 24.0;
-                    (
-                        tip[0] + d.tip_radius_m * a.cos(),
-                        tip[1] + d.tip_radius_m * a.sin(),
-                    )
-                })
-                .collect();
-            let sliding = iv.sliding_finger == iv.fingers.get(k).copied();
-            let style = if sliding {
-                col.stroke_width(3)
-            } else {
-                col.stroke_width(1)
-            };
-            chart
-                .draw_series(std::iter::once(PathElement::new(tip_ring, style)))
-                .map_err(|e| e.to_string())?;
-            if let (Some(p), Some(f)) = (iv.contact_points_world_m.get(k), iv.forces_world_n.get(k))
-            {
-                let e = (p[0] + f[0] * arrow_scale, p[1] + f[1] * arrow_scale);
-                let (dx, dy) = (e.0 - p[0], e.1 - p[1]);
-                let l = (dx * dx + dy * dy).sqrt().max(1e-12);
-                let (ux, uy) = (dx / l, dy / l);
-                let h = 0.25 * l.min(half * 0.3);
-                let head = |s: f64| {
-                    (
-                        e.0 - h * (ux * 0.87 - s * uy * 0.5),
-                        e.1 - h * (uy * 0.87 + s * ux * 0.5),
-                    )
-                };
-                chart
-                    .draw_series([
-                        PathElement::new(vec![(p[0], p[1]), e], col.stroke_width(2)),
-                        PathElement::new(vec![head(1.0), e, head(-1.0)], col.stroke_width(2)),
-                    ])
-                    .map_err(|e| e.to_string())?;
-            }
+            .build_cartesian_2d(c[0] - half..c[0] + half, c[1] - half..c[1] + half)?;
+        draw_object(&mut chart, d, iv)?;
+        for k in 0..iv.tips_world_m.len() {
+            draw_finger(&mut chart, d, iv, k, half, arrow_scale)?;
         }
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()
+}
+
+/// The object outline (the bounding circle if the diagnostics have no samples) and its
+/// x axis from the centre to the outline (rotation about world z shows as a radial
+/// line).
+fn draw_object(chart: &mut Panel, d: &Diagnostics, iv: &IntervalRecord) -> Result<(), PlotError> {
+    let c = iv.object_world.pos_m;
+    let mut outline = projected_outline(&d.object_outline_obj_m, &iv.object_world);
+    if outline.len() < 3 {
+        outline = (0..=48)
+            .map(|j| {
+                let a = std::f64::consts::TAU * j as f64 / 48.0;
+                (
+                    c[0] + d.object_radius_m * a.cos(),
+                    c[1] + d.object_radius_m * a.sin(),
+                )
+            })
+            .collect();
+    }
+    chart.draw_series(std::iter::once(PathElement::new(outline.clone(), BLACK)))?;
+    let xa = iv.object_world.rotation() * nalgebra::Vector3::x();
+    let l = xa.x.hypot(xa.y);
+    if l > 1e-9 {
+        let u = (xa.x / l, xa.y / l);
+        let reach = outline
+            .iter()
+            .map(|p| (p.0 - c[0]) * u.0 + (p.1 - c[1]) * u.1)
+            .fold(0.0, f64::max);
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(c[0], c[1]), (c[0] + reach * u.0, c[1] + reach * u.1)],
+            BLACK,
+        )))?;
+    }
+    Ok(())
+}
+
+/// Fingertip `k` as a circle (thick if its finger slides) and its contact force as an
+/// arrow from the contact point.
+fn draw_finger(
+    chart: &mut Panel,
+    d: &Diagnostics,
+    iv: &IntervalRecord,
+    k: usize,
+    half: f64,
+    arrow_scale: f64,
+) -> Result<(), PlotError> {
+    let tip = &iv.tips_world_m[k];
+    let col = COLOURS[iv.fingers.get(k).copied().unwrap_or(k) % COLOURS.len()];
+    let tip_ring: Vec<(f64, f64)> = (0..=24)
+        .map(|j| {
+            let a = std::f64::consts::TAU * j as f64 / 24.0;
+            (
+                tip[0] + d.tip_radius_m * a.cos(),
+                tip[1] + d.tip_radius_m * a.sin(),
+            )
+        })
+        .collect();
+    let sliding = iv.sliding_finger == iv.fingers.get(k).copied();
+    let style = if sliding {
+        col.stroke_width(3)
+    } else {
+        col.stroke_width(1)
+    };
+    chart.draw_series(std::iter::once(PathElement::new(tip_ring, style)))?;
+    if let (Some(p), Some(f)) = (iv.contact_points_world_m.get(k), iv.forces_world_n.get(k)) {
+        let e = (p[0] + f[0] * arrow_scale, p[1] + f[1] * arrow_scale);
+        let (dx, dy) = (e.0 - p[0], e.1 - p[1]);
+        let l = (dx * dx + dy * dy).sqrt().max(1e-12);
+        let (ux, uy) = (dx / l, dy / l);
+        let h = 0.25 * l.min(half * 0.3);
+        let head = |s: f64| {
+            (
+                e.0 - h * (ux * 0.87 - s * uy * 0.5),
+                e.1 - h * (uy * 0.87 + s * ux * 0.5),
+            )
+        };
+        chart.draw_series([
+            PathElement::new(vec![(p[0], p[1]), e], col.stroke_width(2)),
+            PathElement::new(vec![head(1.0), e, head(-1.0)], col.stroke_width(2)),
+        ])?;
+    }
+    Ok(())
 }

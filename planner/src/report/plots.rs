@@ -1,12 +1,19 @@
-//! The energy, force and trajectory plots.
+//! The energy, force and trajectory plots, and what the report's figures share: colours,
+//! legends, axis ranges.
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use protocol::plan::Plan;
 
 use crate::diagnostics::Diagnostics;
 
+/// Why a figure could not be drawn (plotters' error of the SVG backend).
+pub type PlotError = DrawingAreaErrorKind<std::io::Error>;
+
+/// Series colours by index (the last, grey, for sums and the object).
 pub const COLOURS: [RGBColor; 6] = [
     RGBColor(214, 39, 40),
     RGBColor(31, 119, 180),
@@ -25,6 +32,8 @@ pub fn legend_headroom(area_px: u32, used_px: u32, entries: usize) -> f64 {
     legend / (plot - legend).max(0.25 * plot).max(1.0)
 }
 
+/// The finite range of `values` padded by 5% (at least 1e-6); `(0, 1)` without finite
+/// values.
 pub fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
@@ -38,10 +47,28 @@ pub fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Writes `energy.svg`.
-pub fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+/// The legend entry of a line series: a 20 px line in `style`.
+pub fn legend_line(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style)
+}
+
+/// The legend of every labelled series, upper right, on a translucent white box.
+pub fn draw_legend<'a, 'b: 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, SVGBackend<'b>, CT>,
+) -> Result<(), PlotError> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+}
+
+/// Writes `energy.svg`: current and best energy per evaluation of every segment's best
+/// run, on a log axis.
+pub fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let xmax = d
         .segments
         .iter()
@@ -79,50 +106,39 @@ pub fn energy_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..xmax, (ylo..ytop).log_scale())
-        .map_err(|e| e.to_string())?;
+        .build_cartesian_2d(0.0..xmax, (ylo..ytop).log_scale())?;
     chart
         .configure_mesh()
         .x_desc("energy evaluations")
         .y_desc("energy E(V), log scale")
-        .draw()
-        .map_err(|e| e.to_string())?;
+        .draw()?;
     for (i, s) in d.segments.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(LineSeries::new(
-                s.energy_trace
-                    .iter()
-                    .map(|t| (t.0 as f64, t.1.clamp(ylo, yhi))),
-                c.mix(0.35),
-            ))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(LineSeries::new(
+            s.energy_trace
+                .iter()
+                .map(|t| (t.0 as f64, t.1.clamp(ylo, yhi))),
+            c.mix(0.35),
+        ))?;
         chart
             .draw_series(LineSeries::new(
                 s.energy_trace
                     .iter()
                     .map(|t| (t.0 as f64, t.2.clamp(ylo, yhi))),
                 c.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
+            ))?
             .label(format!("segment {} best (light: current)", s.index))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .legend(legend_line(c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+    draw_legend(&mut chart)?;
+    root.present()
 }
 
-/// Writes `forces.svg`.
-pub fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
+/// Writes `forces.svg`: the contact force magnitude per contact (dots where its finger
+/// slides) and the LP objective per interval.
+pub fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let norm = |f: &[f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    root.fill(&WHITE)?;
     let xmax = d.intervals.len().max(1) as f64;
     let (_, yhi) = range(
         d.intervals
@@ -146,45 +162,14 @@ pub fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
         .build_cartesian_2d(
             0.0..xmax,
             0.0..yhi * (1.0 + legend_headroom(root.dim_in_pixel().1, 36 + 24 + 24, k + 1)),
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
     chart
         .configure_mesh()
         .x_desc("interval (all segments)")
         .y_desc("force, N")
-        .draw()
-        .map_err(|e| e.to_string())?;
+        .draw()?;
     for c in 0..k {
-        let col = COLOURS[c % COLOURS.len()];
-        let finger = d
-            .intervals
-            .first()
-            .and_then(|i| i.fingers.get(c))
-            .copied()
-            .unwrap_or(c);
-        chart
-            .draw_series(LineSeries::new(
-                d.intervals
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(x, i)| i.forces_obj_n.get(c).map(|f| (x as f64 + 1.0, norm(f)))),
-                col.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
-            .label(format!("|f| finger {finger}"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
-        // Sliding intervals of this finger marked with a dot.
-        chart
-            .draw_series(d.intervals.iter().enumerate().filter_map(|(x, i)| {
-                (i.sliding_finger == Some(finger))
-                    .then(|| {
-                        i.forces_obj_n
-                            .get(c)
-                            .map(|f| Circle::new((x as f64 + 1.0, norm(f)), 4, col.filled()))
-                    })
-                    .flatten()
-            }))
-            .map_err(|e| e.to_string())?;
+        draw_contact_forces(&mut chart, d, c)?;
     }
     let grey = COLOURS[5];
     chart
@@ -194,103 +179,136 @@ pub fn forces_svg(d: &Diagnostics, path: &Path) -> Result<(), String> {
                 .enumerate()
                 .map(|(x, i)| (x as f64 + 1.0, i.sum_fn_n)),
             grey.stroke_width(1),
-        ))
-        .map_err(|e| e.to_string())?
+        ))?
         .label("sum of normal forces (dots: sliding finger)")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+        .legend(legend_line(grey.into()));
+    draw_legend(&mut chart)?;
+    root.present()
 }
 
-/// Writes `trajectories.svg`.
-pub fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), String> {
+fn norm(f: &[f64; 3]) -> f64 {
+    (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()
+}
+
+/// The force magnitude of contact `c` per interval, with a dot where its finger slides.
+fn draw_contact_forces(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    d: &Diagnostics,
+    c: usize,
+) -> Result<(), PlotError> {
+    let col = COLOURS[c % COLOURS.len()];
+    let finger = d
+        .intervals
+        .first()
+        .and_then(|i| i.fingers.get(c))
+        .copied()
+        .unwrap_or(c);
+    chart
+        .draw_series(LineSeries::new(
+            d.intervals
+                .iter()
+                .enumerate()
+                .filter_map(|(x, i)| i.forces_obj_n.get(c).map(|f| (x as f64 + 1.0, norm(f)))),
+            col.stroke_width(2),
+        ))?
+        .label(format!("|f| finger {finger}"))
+        .legend(legend_line(col.stroke_width(2)));
+    chart.draw_series(d.intervals.iter().enumerate().filter_map(|(x, i)| {
+        (i.sliding_finger == Some(finger))
+            .then(|| {
+                i.forces_obj_n
+                    .get(c)
+                    .map(|f| Circle::new((x as f64 + 1.0, norm(f)), 4, col.filled()))
+            })
+            .flatten()
+    }))?;
+    Ok(())
+}
+
+/// Writes `trajectories.svg`: the object centre (from the plan) and the fingertip
+/// centres (world, from the initial grasp and the interval ends) over time, one panel
+/// per world axis.
+pub fn trajectories_svg(plan: &Plan, d: &Diagnostics, path: &Path) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let panels = root.split_evenly((3, 1));
     let tmax = plan.steps.last().map_or(1.0, |s| s.t_s as f64).max(1e-3);
     for (axis, area) in panels.iter().enumerate() {
-        let name = ["x", "y", "z"][axis];
-        // Object centre from the plan; fingertips (world) from the interval ends.
-        let obj: Vec<(f64, f64)> = plan
-            .steps
-            .iter()
-            .map(|s| (s.t_s as f64, s.object_pose_world.pos_m[axis] as f64))
-            .collect();
-        let k = d
-            .intervals
-            .iter()
-            .map(|i| i.tips_world_m.len())
-            .max()
-            .unwrap_or(0);
-        // From the initial grasp (t = 0) through every interval end.
-        let tips: Vec<Vec<(f64, f64)>> = (0..k)
-            .map(|c| {
-                d.initial_tips_world_m
-                    .get(c)
-                    .map(|p| (0.0, p[axis]))
-                    .into_iter()
-                    .chain(
-                        d.intervals
-                            .iter()
-                            .filter_map(|i| i.tips_world_m.get(c).map(|p| (i.t_end_s, p[axis]))),
-                    )
-                    .collect()
-            })
-            .collect();
-        let (lo, hi) = range(
-            obj.iter()
-                .map(|p| p.1)
-                .chain(tips.iter().flat_map(|t| t.iter().map(|p| p.1))),
-        );
-        let mut chart = ChartBuilder::on(area)
-            .caption(
-                format!("world {name} of object centre and fingertip centres"),
-                ("sans-serif", 14),
-            )
-            .margin(8)
-            .x_label_area_size(28)
-            .y_label_area_size(60)
-            // Headroom above the curves for the legend.
-            .build_cartesian_2d(
-                0.0..tmax,
-                lo..hi + legend_headroom(area.dim_in_pixel().1, 28 + 16 + 18, k + 1) * (hi - lo),
-            )
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("t, s")
-            .y_desc(format!("{name}, m"))
-            .draw()
-            .map_err(|e| e.to_string())?;
-        let black = COLOURS[5];
-        chart
-            .draw_series(LineSeries::new(obj, black.stroke_width(2)))
-            .map_err(|e| e.to_string())?
-            .label("object")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(2))
-            });
-        for (c, t) in tips.into_iter().enumerate() {
-            let col = COLOURS[c % COLOURS.len()];
-            chart
-                .draw_series(LineSeries::new(t, col))
-                .map_err(|e| e.to_string())?
-                .label(format!("tip {c}"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        trajectory_panel(plan, d, area, axis, tmax)?;
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()
+}
+
+/// The panel of world axis `axis` (0, 1, 2: x, y, z).
+fn trajectory_panel(
+    plan: &Plan,
+    d: &Diagnostics,
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    axis: usize,
+    tmax: f64,
+) -> Result<(), PlotError> {
+    let name = ["x", "y", "z"][axis];
+    // Object centre from the plan; fingertips (world) from the interval ends.
+    let obj: Vec<(f64, f64)> = plan
+        .steps
+        .iter()
+        .map(|s| (s.t_s as f64, s.object_pose_world.pos_m[axis] as f64))
+        .collect();
+    let k = d
+        .intervals
+        .iter()
+        .map(|i| i.tips_world_m.len())
+        .max()
+        .unwrap_or(0);
+    // From the initial grasp (t = 0) through every interval end.
+    let tips: Vec<Vec<(f64, f64)>> = (0..k)
+        .map(|c| {
+            d.initial_tips_world_m
+                .get(c)
+                .map(|p| (0.0, p[axis]))
+                .into_iter()
+                .chain(
+                    d.intervals
+                        .iter()
+                        .filter_map(|i| i.tips_world_m.get(c).map(|p| (i.t_end_s, p[axis]))),
+                )
+                .collect()
+        })
+        .collect();
+    let (lo, hi) = range(
+        obj.iter()
+            .map(|p| p.1)
+            .chain(tips.iter().flat_map(|t| t.iter().map(|p| p.1))),
+    );
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!("world {name} of object centre and fingertip centres"),
+            ("sans-serif", 14),
+        )
+        .margin(8)
+        .x_label_area_size(28)
+        .y_label_area_size(60)
+        // Headroom above the curves for the legend.
+        .build_cartesian_2d(
+            0.0..tmax,
+            lo..hi + legend_headroom(area.dim_in_pixel().1, 28 + 16 + 18, k + 1) * (hi - lo),
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc("t, s")
+        .y_desc(format!("{name}, m"))
+        .draw()?;
+    let black = COLOURS[5];
+    chart
+        .draw_series(LineSeries::new(obj, black.stroke_width(2)))?
+        .label("object")
+        .legend(legend_line(black.stroke_width(2)));
+    for (c, t) in tips.into_iter().enumerate() {
+        let col = COLOURS[c % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(t, col))?
+            .label(format!("tip {c}"))
+            .legend(legend_line(col.into()));
+    }
+    draw_legend(&mut chart)
 }
