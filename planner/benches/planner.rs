@@ -25,8 +25,15 @@ fn segment(c: &mut Criterion) {
     group.sample_size(20);
     group.bench_function("local_segment_n10_k3", |b| {
         b.iter(|| {
-            local::plan_segment(&mech, black_box(&start), &goal, &reference, &opts)
-                .expect("valid options")
+            local::plan_segment(
+                opts.algorithm.planner(),
+                &mech,
+                black_box(&start),
+                &goal,
+                &reference,
+                &opts,
+            )
+            .expect("valid options")
         })
     });
     group.bench_function("demo_scene_end_to_end", |b| {

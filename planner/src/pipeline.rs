@@ -231,7 +231,8 @@ fn plan_segment<'a>(
     let mut seg_opts = lopts.clone();
     seg_opts.seed = lopts.seed.wrapping_add(si as u64 * 0x9E37_79B9);
     let reference = mech.scene.reference_points();
-    let result = local::plan_segment(mech, state, goal_world, &reference, &seg_opts)?;
+    let planner = seg_opts.algorithm.planner();
+    let result = local::plan_segment(planner, mech, state, goal_world, &reference, &seg_opts)?;
     let problem =
         local::SegmentProblem::new(mech, state.clone(), goal_world, reference, &seg_opts)?;
     Ok(Segment { problem, result })

@@ -15,6 +15,16 @@ fn first_subgoal(scene: &Scene) -> Pose {
     global::model_pose(&g.subgoals[0])
 }
 
+/// `f` on the demo scene's first segment with `n` intervals and no reference grasp.
+fn with_problem(n: usize, f: impl FnOnce(&SegmentProblem)) {
+    let scene = Scene::demo();
+    let mech = Mechanics::new(&scene);
+    let goal = first_subgoal(&scene);
+    let opts = small_opts(n);
+    let p = SegmentProblem::new(&mech, mech.initial_state(), &goal, vec![], &opts).unwrap();
+    f(&p)
+}
+
 fn small_opts(n: usize) -> LocalOptions {
     LocalOptions {
         intervals: n,
@@ -94,73 +104,67 @@ fn segment_energy_is_the_sum_of_its_terms() {
 
 #[test]
 fn moves_keep_exactly_one_sliding_finger() {
-    let scene = Scene::demo();
-    let mech = Mechanics::new(&scene);
-    let goal = first_subgoal(&scene);
-    let opts = small_opts(3);
-    let p = SegmentProblem::new(&mech, mech.initial_state(), &goal, vec![], &opts).unwrap();
-    let v0 = p.initial();
-    let one = |v: &[u8]| {
-        (0..p.n()).all(|j| {
-            (0..p.k())
-                .filter(|&i| p.is_sliding_value(v[j * p.k() + i]))
-                .count()
-                == 1
-        })
-    };
-    assert!(one(&v0));
-    for mv in 0..p.neighbourhood() {
-        let mut v = v0.clone();
-        let j = p.apply_move(&mut v, mv);
-        assert!(one(&v), "move {mv}");
-        assert_ne!(v, v0, "move {mv} changes V");
-        // Only column j changed.
-        for jj in 0..p.n() {
-            if jj != j {
-                assert_eq!(v[jj * 3..jj * 3 + 3], v0[jj * 3..jj * 3 + 3]);
+    with_problem(3, |p| {
+        let v0 = p.initial();
+        let one = |v: &[u8]| {
+            (0..p.n()).all(|j| {
+                (0..p.k())
+                    .filter(|&i| p.is_sliding_value(v[j * p.k() + i]))
+                    .count()
+                    == 1
+            })
+        };
+        assert!(one(&v0));
+        for mv in 0..p.neighbourhood() {
+            let mut v = v0.clone();
+            let j = p.apply_move(&mut v, mv);
+            assert!(one(&v), "move {mv}");
+            assert_ne!(v, v0, "move {mv} changes V");
+            // Only column j changed.
+            for jj in 0..p.n() {
+                if jj != j {
+                    assert_eq!(v[jj * 3..jj * 3 + 3], v0[jj * 3..jj * 3 + 3]);
+                }
             }
         }
-    }
+    });
 }
 
 #[test]
 fn follow_moves_put_the_new_value_in_the_neighbouring_intervals() {
-    let scene = Scene::demo();
-    let mech = Mechanics::new(&scene);
-    let goal = first_subgoal(&scene);
-    let opts = small_opts(3);
-    let p = SegmentProblem::new(&mech, mech.initial_state(), &goal, vec![], &opts).unwrap();
-    // Values 0..9 (1..=4 slide), 8 moves per entry. Neutral V for n = 3, k = 3: finger j
-    // slides (+vx = 1) in interval j.
-    let v0 = p.initial();
-    assert_eq!(v0, vec![1, 0, 0, 0, 1, 0, 0, 0, 1]);
-    // Entry (1, 0) = cell 3 from 0 to 5 (+wx, rolling): move 3 * 8 + (5 - 0 - 1) = 28.
-    assert_eq!(p.move_setting(&v0, 3, 5), Some(28));
-    assert_eq!(p.move_setting(&v0, 3, 0), None);
-    let mut v = v0.clone();
-    assert_eq!(p.apply_move(&mut v, 28), 1);
-    assert_eq!(v, vec![1, 0, 0, 5, 1, 0, 0, 0, 1]);
-    // Follow-ups: 5 at (2, 0) = cell 6 (from 0: 6 * 8 + 4 = 52), then at (0, 0) = cell 0
-    // (from 1: 0 * 8 + (5 - 1 - 1) = 3).
-    assert_eq!(p.follow_moves(&v, 28), vec![52, 3]);
-    let mut a = v.clone();
-    p.apply_move(&mut a, 52);
-    assert_eq!(a, vec![1, 0, 0, 5, 1, 0, 5, 0, 1]);
-    let mut b = v.clone();
-    p.apply_move(&mut b, 3);
-    // Finger 0 stops sliding in interval 0: finger 1 takes over its value.
-    assert_eq!(b, vec![5, 1, 0, 5, 1, 0, 0, 0, 1]);
-    // Last interval: only the previous one; (2, 1) = cell 7 to 5 is move 60, the
-    // follow-up sets 5 at (1, 1) = cell 4 (from 1: 4 * 8 + 3 = 35).
-    let mut c = v0.clone();
-    p.apply_move(&mut c, 60);
-    assert_eq!(c[7], 5);
-    assert_eq!(p.follow_moves(&c, 60), vec![35]);
-    // No follow-up where a neighbour already holds the value: after 35, (2, 1) is 5
-    // already, only (0, 1) = cell 1 (from 0: 1 * 8 + 4 = 12) remains.
-    let mut d = c.clone();
-    p.apply_move(&mut d, 35);
-    assert_eq!(p.follow_moves(&d, 35), vec![12]);
+    with_problem(3, |p| {
+        // Values 0..9 (1..=4 slide), 8 moves per entry. Neutral V for n = 3, k = 3: finger j
+        // slides (+vx = 1) in interval j.
+        let v0 = p.initial();
+        assert_eq!(v0, vec![1, 0, 0, 0, 1, 0, 0, 0, 1]);
+        // Entry (1, 0) = cell 3 from 0 to 5 (+wx, rolling): move 3 * 8 + (5 - 0 - 1) = 28.
+        assert_eq!(p.move_setting(&v0, 3, 5), Some(28));
+        assert_eq!(p.move_setting(&v0, 3, 0), None);
+        let mut v = v0.clone();
+        assert_eq!(p.apply_move(&mut v, 28), 1);
+        assert_eq!(v, vec![1, 0, 0, 5, 1, 0, 0, 0, 1]);
+        // Follow-ups: 5 at (2, 0) = cell 6 (from 0: 6 * 8 + 4 = 52), then at (0, 0) = cell 0
+        // (from 1: 0 * 8 + (5 - 1 - 1) = 3).
+        assert_eq!(p.follow_moves(&v, 28), vec![52, 3]);
+        let mut a = v.clone();
+        p.apply_move(&mut a, 52);
+        assert_eq!(a, vec![1, 0, 0, 5, 1, 0, 5, 0, 1]);
+        let mut b = v.clone();
+        p.apply_move(&mut b, 3);
+        // Finger 0 stops sliding in interval 0: finger 1 takes over its value.
+        assert_eq!(b, vec![5, 1, 0, 5, 1, 0, 0, 0, 1]);
+        // Last interval: only the previous one; (2, 1) = cell 7 to 5 is move 60, the
+        // follow-up sets 5 at (1, 1) = cell 4 (from 1: 4 * 8 + 3 = 35).
+        let mut c = v0.clone();
+        p.apply_move(&mut c, 60);
+        assert_eq!(c[7], 5);
+        assert_eq!(p.follow_moves(&c, 60), vec![35]);
+        // No follow-up where a neighbour already holds the value: after 35, (2, 1) is 5
+        // already, only (0, 1) = cell 1 (from 0: 1 * 8 + 4 = 12) remains.
+        let mut d = c.clone();
+        p.apply_move(&mut d, 35);
+        assert_eq!(p.follow_moves(&d, 35), vec![12]);
+    });
 }
 
 #[test]
@@ -315,15 +319,30 @@ fn optimisers_are_reproducible_from_a_seed() {
             restarts: 2,
             ..LocalOptions::default()
         };
-        let a =
-            local::plan_segment(&mech, &mech.initial_state(), &goal, &reference, &opts).unwrap();
-        let b =
-            local::plan_segment(&mech, &mech.initial_state(), &goal, &reference, &opts).unwrap();
+        let a = local::plan_segment(
+            alg.planner(),
+            &mech,
+            &mech.initial_state(),
+            &goal,
+            &reference,
+            &opts,
+        )
+        .unwrap();
+        let b = local::plan_segment(
+            alg.planner(),
+            &mech,
+            &mech.initial_state(),
+            &goal,
+            &reference,
+            &opts,
+        )
+        .unwrap();
         assert_eq!(a.best.best.v, b.best.best.v, "{alg}");
         assert_eq!(a.best.trace, b.best.trace, "{alg}");
         assert_eq!(a.restart_energies, b.restart_energies, "{alg}");
         // Threads do not change the result.
         let c = local::plan_segment(
+            alg.planner(),
             &mech,
             &mech.initial_state(),
             &goal,

@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::coarse;
 use super::options::{Algorithm, AsaParams, SaParams};
-use super::planner::{Flow, LocalPlanner, MoveOutcome, RunLimits, RunResult, Strategy, search};
+use super::planner::{Flow, LocalPlanner, MoveOutcome, RunLimits, Strategy, evaluate_start};
 use super::problem::{Evaluated, SegmentProblem};
 
 /// Memory of explored local minima (the paper's 90%-equal test).
@@ -168,15 +168,8 @@ impl LocalPlanner for AcceleratedSa {
         Algorithm::Accelerated.name()
     }
 
-    fn run(
-        &self,
-        p: &mut SegmentProblem,
-        init: Option<Vec<u8>>,
-        rng: &mut ChaCha8Rng,
-        limits: RunLimits,
-    ) -> RunResult {
-        let mut strategy = AsaSearch::new(p, init.is_none());
-        search(p, &mut strategy, init, rng, limits)
+    fn strategy(&self, p: &SegmentProblem, from_neutral: bool) -> Box<dyn Strategy> {
+        Box::new(AsaSearch::new(p, from_neutral))
     }
 }
 
@@ -272,10 +265,7 @@ impl Strategy for AsaSearch {
         trace: &mut Vec<(usize, f64, f64)>,
     ) -> Evaluated {
         if !self.coarse {
-            let v0 = init.unwrap_or_else(|| p.initial());
-            let e = p.evaluate_from(&v0, None, 0);
-            trace.push((1, e.energy, e.energy));
-            return e;
+            return evaluate_start(p, init, trace);
         }
         // Every evaluation of the phase reports once, so the trace numbers them.
         let mut record = |current: f64, best: f64| trace.push((trace.len() + 1, current, best));
@@ -371,15 +361,8 @@ impl LocalPlanner for PlainSa {
         Algorithm::Plain.name()
     }
 
-    fn run(
-        &self,
-        p: &mut SegmentProblem,
-        init: Option<Vec<u8>>,
-        rng: &mut ChaCha8Rng,
-        limits: RunLimits,
-    ) -> RunResult {
-        let mut strategy = Cooling(p.options().sa);
-        search(p, &mut strategy, init, rng, limits)
+    fn strategy(&self, p: &SegmentProblem, _from_neutral: bool) -> Box<dyn Strategy> {
+        Box::new(Cooling(p.options().sa))
     }
 }
 
@@ -417,19 +400,12 @@ impl LocalPlanner for Greedy {
         Algorithm::Greedy.name()
     }
 
-    fn run(
-        &self,
-        p: &mut SegmentProblem,
-        init: Option<Vec<u8>>,
-        rng: &mut ChaCha8Rng,
-        limits: RunLimits,
-    ) -> RunResult {
-        let mut strategy = Scan {
+    fn strategy(&self, p: &SegmentProblem, _from_neutral: bool) -> Box<dyn Strategy> {
+        Box::new(Scan {
             nb: p.neighbourhood(),
             scan: 0,
             scanned: 0,
-        };
-        search(p, &mut strategy, init, rng, limits)
+        })
     }
 }
 

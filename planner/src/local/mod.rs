@@ -39,9 +39,9 @@ pub use options::{
     Algorithm, AsaParams, LocalError, LocalOptions, SaParams, UnknownAlgorithm, Weights,
     parse_algorithm,
 };
-pub use planner::{LocalPlanner, RunLimits, RunResult, restart_rng};
+pub use planner::{LocalPlanner, RunLimits, RunResult, Strategy, restart_rng};
 pub use problem::{
     EQUILIBRIUM_TOL, Evaluated, IntervalCost, IntervalEval, SegmentProblem, energy_from_parts,
     velocity_changes,
 };
-pub use segment::{SegmentResult, plan_segment, plan_segment_with};
+pub use segment::{SegmentResult, plan_segment};

@@ -44,11 +44,16 @@ pub struct RunResult {
 
 /// An optimiser over the relative-velocity matrix V of one segment.
 ///
-/// `Sync`: [`super::segment::plan_segment_with`] runs restarts of one planner on several
-/// threads.
+/// An optimiser on the shared search loop supplies its [`Strategy`]; one of another kind
+/// overrides [`LocalPlanner::run`]. `Sync`: [`super::segment::plan_segment`] runs
+/// restarts of one planner on several threads.
 pub trait LocalPlanner: Sync {
     /// The name reports and the command line use (`accelerated-sa`, `plain-sa`, `greedy`).
     fn name(&self) -> &'static str;
+
+    /// The state of one run on `p` (`from_neutral`: the run starts from the problem's
+    /// neutral matrix, not from a given one).
+    fn strategy(&self, p: &SegmentProblem, from_neutral: bool) -> Box<dyn Strategy>;
 
     /// One run from `init` (or the problem's neutral matrix) with the generator `rng`,
     /// within `limits`; reproducible from the generator's state.
@@ -58,7 +63,10 @@ pub trait LocalPlanner: Sync {
         init: Option<Vec<u8>>,
         rng: &mut ChaCha8Rng,
         limits: RunLimits,
-    ) -> RunResult;
+    ) -> RunResult {
+        let mut strategy = self.strategy(p, init.is_none());
+        search(p, strategy.as_mut(), init, rng, limits)
+    }
 }
 
 /// Seeded generator of restart `r`.
@@ -66,6 +74,19 @@ pub fn restart_rng(seed: u64, r: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(r as u64);
     rng
+}
+
+/// `init` (or the neutral matrix) evaluated as the first current matrix of a run, traced
+/// as its first evaluation.
+pub fn evaluate_start(
+    p: &mut SegmentProblem,
+    init: Option<Vec<u8>>,
+    trace: &mut Vec<(usize, f64, f64)>,
+) -> Evaluated {
+    let v0 = init.unwrap_or_else(|| p.initial());
+    let e = p.evaluate_from(&v0, None, 0);
+    trace.push((1, e.energy, e.energy));
+    e
 }
 
 /// What the search loop does after a move.
@@ -102,10 +123,7 @@ pub trait Strategy {
         _limits: RunLimits,
         trace: &mut Vec<(usize, f64, f64)>,
     ) -> Evaluated {
-        let v0 = init.unwrap_or_else(|| p.initial());
-        let e = p.evaluate_from(&v0, None, 0);
-        trace.push((1, e.energy, e.energy));
-        e
+        evaluate_start(p, init, trace)
     }
 
     /// The next move to try.

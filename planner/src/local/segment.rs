@@ -22,33 +22,15 @@ pub struct SegmentResult {
     pub restart_energies: Vec<f64>,
 }
 
-/// Plans one segment with the optimiser `opts.algorithm` selects, see
-/// [`plan_segment_with`].
-pub fn plan_segment(
-    mech: &Mechanics,
-    start: &GraspState,
-    goal_world: &Pose,
-    reference: &[Vec3],
-    opts: &LocalOptions,
-) -> Result<SegmentResult, LocalError> {
-    plan_segment_with(
-        opts.algorithm.planner(),
-        mech,
-        start,
-        goal_world,
-        reference,
-        opts,
-    )
-}
-
 /// Plans one segment from `start` to the object pose `goal_world`: `opts.restarts`
 /// independent runs of `planner` (restart 0 from the neutral matrix, the others from
 /// random matrices), in parallel on `opts.threads` threads (each worker builds its own
 /// [`Mechanics`] of the scene); if none is admissible, up to `opts.retry_restarts` more.
 /// Restart `r` uses the ChaCha8 stream `r` of `opts.seed`, so the result does not depend
 /// on the thread count. `reference` are the contact points (object frame) the grasp term
-/// pulls the final contacts to.
-pub fn plan_segment_with(
+/// pulls the final contacts to. The optimiser `opts.algorithm` names is
+/// `opts.algorithm.planner()`.
+pub fn plan_segment(
     planner: &dyn LocalPlanner,
     mech: &Mechanics,
     start: &GraspState,

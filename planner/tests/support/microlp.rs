@@ -28,10 +28,7 @@ pub fn solve(
         .map(|(g, &i)| forces::wrench_column(&contacts[i].p_m, g))
         .collect();
     // Torque rows scaled by the grasp size, as for clarabel.
-    let len = contacts
-        .iter()
-        .fold(0.0f64, |s, c| s.max(c.p_m.norm()))
-        .max(1e-6);
+    let len = forces::torque_scale(contacts);
     for r in 0..6 {
         let sc = if r < 3 { 1.0 } else { 1.0 / len };
         let terms: Vec<_> = vars

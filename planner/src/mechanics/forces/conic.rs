@@ -14,7 +14,7 @@ use clarabel::solver::{
 
 use super::model::{
     ContactMode, ForceContact, ForceError, ForceOutcome, ForceSolution, Friction, Vec3,
-    wrench_column,
+    torque_scale, wrench_column,
 };
 
 /// The minimal sum of normal forces (or, `elastic`, the least equilibrium residual
@@ -124,10 +124,7 @@ fn equilibrium_rows(
     let (off, nf, nv) = (&vars.off, vars.nf, vars.nv);
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut b: Vec<f64> = Vec::new();
-    let len = contacts
-        .iter()
-        .fold(0.0f64, |s, c| s.max(c.p_m.norm()))
-        .max(1e-6);
+    let len = torque_scale(contacts);
     for r in 0..6 {
         let sc = if r < 3 { 1.0 } else { 1.0 / len };
         let mut row = vec![0.0; nv];

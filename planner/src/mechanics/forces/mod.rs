@@ -28,7 +28,7 @@ use nalgebra::DMatrix;
 
 pub use model::{
     ContactMode, ForceContact, ForceError, ForceOutcome, ForceSolution, Friction, Solver, Vec3,
-    edge_generators, equilibrium_residual, gravity_wrench, wrench_column,
+    edge_generators, equilibrium_residual, gravity_wrench, torque_scale, wrench_column,
 };
 pub use simplex::simplex_min_sum;
 

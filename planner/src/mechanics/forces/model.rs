@@ -217,6 +217,16 @@ pub fn wrench_column(p: &Vec3, g: &Vec3) -> [f64; 6] {
     [g.x, g.y, g.z, t.x, t.y, t.z]
 }
 
+/// The grasp size `L`: the largest contact distance from the object-frame origin (at
+/// least 1e-6 m). Solvers divide the torque rows of the equilibrium by it, so that all
+/// six rows are in newtons.
+pub fn torque_scale(contacts: &[ForceContact]) -> f64 {
+    contacts
+        .iter()
+        .fold(0.0f64, |s, c| s.max(c.p_m.norm()))
+        .max(1e-6)
+}
+
 /// Edge generators of all contacts (each with unit normal component, see
 /// [`ForceContact`]'s friction models) and the contact owning each: the columns of the
 /// edge LP `min sum lambda s.t. sum_j lambda_j [g_j; p_j x g_j] + wrench = 0, lambda >= 0`
