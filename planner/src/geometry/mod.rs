@@ -18,4 +18,4 @@ pub mod shape;
 
 pub use chart::{Geom, Mat2, Patch, Vec2};
 pub use robot_model::{Mat3, Pose, Vec3};
-pub use shape::{Face, Polyhedron, Region, Shape, SurfaceCoord};
+pub use shape::{Face, Polyhedron, Region, Shape, ShapeOf, SurfaceCoord};

@@ -9,6 +9,7 @@
 //! separated by sharp edges.
 
 use robot_model::{Mat3, Vec3};
+use serde::Deserialize;
 
 use super::chart::{Geom, Patch, Vec2, any_perpendicular};
 
@@ -108,15 +109,20 @@ impl Polyhedron {
     }
 }
 
-/// Object (or fingertip) shape, in its own frame (origin at the shape's centre).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Shape {
-    /// Sphere of radius `r`.
+/// A shape in its own frame (origin at the shape's centre), generic in how a convex
+/// polyhedron is given: [`Shape`] (with its hull) in the model, its vertices in a scene
+/// file (`scene::ShapeSpec`). The variants and field names are the scene format's
+/// (`type = "sphere" | "ellipsoid" | "cylinder" | "box" | "polyhedron"`, every size with
+/// its unit); the plane is not a scene shape.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ShapeOf<P> {
+    /// Sphere.
     Sphere {
         /// Radius, m.
         radius_m: f64,
     },
-    /// Axis-aligned ellipsoid.
+    /// Ellipsoid with semi-axes along the frame axes.
     Ellipsoid {
         /// Semi-axes along x, y, z, m.
         semi_axes_m: [f64; 3],
@@ -128,19 +134,26 @@ pub enum Shape {
         /// Half height, m.
         half_height_m: f64,
     },
-    /// Box with rounded edges and corners: the inner box `half_extents - edge_radius`
-    /// swept by a ball of radius `edge_radius`.
+    /// Box with rounded edges and corners (`type = "box"`): the inner box
+    /// `half_extents - edge_radius` swept by a ball of radius `edge_radius`.
+    #[serde(rename = "box")]
     RoundedBox {
         /// Outer half extents, m.
         half_extents_m: [f64; 3],
-        /// Edge (and corner) radius, m (0 < r <= min half extent).
+        /// Edge (and corner) radius, m (the object's in `(0, min half extent]`, an
+        /// obstacle's may be 0; default 0).
+        #[serde(default)]
         edge_radius_m: f64,
     },
     /// Convex polyhedron (sharp edges).
-    Polyhedron(Polyhedron),
+    Polyhedron(P),
     /// The plane z = 0 with outward normal +z (a table top in its own frame).
+    #[serde(skip)]
     Plane,
 }
+
+/// Object (or fingertip) shape, in its own frame (origin at the shape's centre).
+pub type Shape = ShapeOf<Polyhedron>;
 
 /// Region of a shape in which one chart is used. Regions of smooth shapes join
 /// smoothly; a change of region on a cylinder or polyhedron crosses a sharp edge.

@@ -21,7 +21,7 @@ use crate::geometry::Vec3;
 
 pub use model::{FrictionPairs, GraspContact, ObjectModel, Obstacle, Scene, Table};
 pub use source::SceneError;
-pub use spec::{PoseSpec, ShapeSpec};
+pub use spec::{PoseSpec, ShapeSpec, VerticesSpec};
 pub use validate::{ON_SURFACE_TOL_M, nearest_finger_solution};
 
 /// The built-in demo scene (`examples/scenes/sphere-rotate.toml`).

@@ -6,7 +6,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::geometry::pose::rpy_rot;
-use crate::geometry::{Pose, Vec3};
+use crate::geometry::{Pose, ShapeOf, Vec3};
 
 /// A pose in the TOML file: position and roll-pitch-yaw (`R = Rz(yaw) Ry(pitch) Rx(roll)`).
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
@@ -27,40 +27,16 @@ impl From<&PoseSpec> for Pose {
     }
 }
 
-/// Shape description, `type = "sphere" | "ellipsoid" | "cylinder" | "box" | "polyhedron"`.
+/// Shape description, `type = "sphere" | "ellipsoid" | "cylinder" | "box" | "polyhedron"`:
+/// a [`ShapeOf`] whose polyhedron is given by its vertices.
+pub type ShapeSpec = ShapeOf<VerticesSpec>;
+
+/// A convex polyhedron as a scene file gives it: the points whose hull it is.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
-pub enum ShapeSpec {
-    /// Sphere.
-    Sphere {
-        /// Radius, m.
-        radius_m: f64,
-    },
-    /// Ellipsoid with semi-axes along the object frame axes.
-    Ellipsoid {
-        /// Semi-axes, m.
-        semi_axes_m: [f64; 3],
-    },
-    /// Cylinder along the object z axis.
-    Cylinder {
-        /// Radius, m.
-        radius_m: f64,
-        /// Half height, m.
-        half_height_m: f64,
-    },
-    /// Box with rounded edges (edge radius > 0 for the object; obstacles may use 0).
-    Box {
-        /// Outer half extents, m.
-        half_extents_m: [f64; 3],
-        /// Edge radius, m.
-        #[serde(default)]
-        edge_radius_m: f64,
-    },
-    /// Convex polyhedron (hull of the vertices).
-    Polyhedron {
-        /// Vertices, m.
-        vertices_m: Vec<[f64; 3]>,
-    },
+#[serde(deny_unknown_fields)]
+pub struct VerticesSpec {
+    /// Vertices, m.
+    pub vertices_m: Vec<[f64; 3]>,
 }
 
 #[derive(Debug, Deserialize)]

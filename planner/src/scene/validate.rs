@@ -9,7 +9,7 @@ use super::model::{FrictionPairs, GraspContact, ObjectModel, Obstacle, Table};
 use super::source::{SceneError, Src};
 use super::spec::{
     ArmToml, ContactToml, FrictionToml, GraspToml, HandToml, ObjectToml, PoseSpec, ShapeSpec,
-    WorldToml,
+    VerticesSpec, WorldToml,
 };
 use crate::geometry::{Polyhedron, Pose, Shape, Vec3};
 
@@ -62,7 +62,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
                 half_height_m: *half_height_m,
             }
         }
-        ShapeSpec::Box {
+        ShapeSpec::RoundedBox {
             half_extents_m,
             edge_radius_m,
         } => {
@@ -91,7 +91,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
                 edge_radius_m: *edge_radius_m,
             }
         }
-        ShapeSpec::Polyhedron { vertices_m } => {
+        ShapeSpec::Polyhedron(VerticesSpec { vertices_m }) => {
             if !vertices_m.iter().all(finite3) {
                 return Err("vertices_m must be finite".into());
             }
@@ -99,6 +99,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
                 .ok_or("vertices_m must hold 4..200 points spanning a volume")?;
             Shape::Polyhedron(p)
         }
+        ShapeSpec::Plane => Shape::Plane,
     })
 }
 
