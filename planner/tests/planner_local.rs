@@ -319,40 +319,27 @@ fn optimisers_are_reproducible_from_a_seed() {
             restarts: 2,
             ..LocalOptions::default()
         };
-        let a = local::plan_segment(
-            alg.planner(),
-            &mech,
-            &mech.initial_state(),
-            &goal,
-            &reference,
-            &opts,
-        )
-        .unwrap();
-        let b = local::plan_segment(
-            alg.planner(),
-            &mech,
-            &mech.initial_state(),
-            &goal,
-            &reference,
-            &opts,
-        )
-        .unwrap();
+        let plan = |opts: &LocalOptions| {
+            local::plan_segment(
+                alg.planner(),
+                &mech,
+                &mech.initial_state(),
+                &goal,
+                &reference,
+                opts,
+            )
+            .unwrap()
+        };
+        let a = plan(&opts);
+        let b = plan(&opts);
         assert_eq!(a.best.best.v, b.best.best.v, "{alg}");
         assert_eq!(a.best.trace, b.best.trace, "{alg}");
         assert_eq!(a.restart_energies, b.restart_energies, "{alg}");
         // Threads do not change the result.
-        let c = local::plan_segment(
-            alg.planner(),
-            &mech,
-            &mech.initial_state(),
-            &goal,
-            &reference,
-            &LocalOptions {
-                threads: 2,
-                ..opts.clone()
-            },
-        )
-        .unwrap();
+        let c = plan(&LocalOptions {
+            threads: 2,
+            ..opts.clone()
+        });
         assert_eq!(a.best.best.v, c.best.best.v, "{alg} threads");
         assert_eq!(a.restart_energies, c.restart_energies, "{alg} threads");
         assert!(
