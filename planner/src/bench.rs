@@ -166,7 +166,7 @@ pub fn run_planners(
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
     let g = global::global_plan(scene, options.plan.global).ok()?;
-    let goal = global::model_pose(g.subgoals.first()?);
+    let goal = *g.subgoals.first()?;
     let reference = scene.reference_points();
     let mut opts = options.plan.local.clone();
     opts.seed = seed;

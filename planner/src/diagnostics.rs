@@ -7,6 +7,7 @@ use nalgebra::{Quaternion, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::files;
+use crate::geometry::pose::quaternion;
 use crate::geometry::{Pose, Vec3};
 use crate::local::IntervalEval;
 use crate::mechanics::contact::RelativeMotion;
@@ -20,6 +21,26 @@ pub struct PoseRecord {
     pub pos_m: [f64; 3],
     /// Quaternion (w, x, y, z).
     pub quat_wxyz: [f64; 4],
+}
+
+impl From<&Pose> for PoseRecord {
+    fn from(p: &Pose) -> Self {
+        let q = quaternion(p);
+        PoseRecord {
+            pos_m: [p.pos_m.x, p.pos_m.y, p.pos_m.z],
+            quat_wxyz: [q.w, q.i, q.j, q.k],
+        }
+    }
+}
+
+impl From<&PoseRecord> for protocol::plan::Pose {
+    /// The plan's pose: the record in `f32`.
+    fn from(r: &PoseRecord) -> Self {
+        protocol::plan::Pose {
+            pos_m: r.pos_m.map(|x| x as f32),
+            quat_wxyz: r.quat_wxyz.map(|x| x as f32),
+        }
+    }
 }
 
 impl PoseRecord {
@@ -139,15 +160,6 @@ pub struct Diagnostics {
     pub time_s: f64,
 }
 
-/// Pose record of a robot-model pose.
-pub fn pose_record(p: &Pose) -> PoseRecord {
-    let q = crate::global::object_pose(p).rot;
-    PoseRecord {
-        pos_m: [p.pos_m.x, p.pos_m.y, p.pos_m.z],
-        quat_wxyz: [q.w, q.i, q.j, q.k],
-    }
-}
-
 /// Motion name of value `x` for reports.
 pub fn motion_name(m: &RelativeMotion) -> String {
     use RelativeMotion as R;
@@ -194,7 +206,7 @@ pub fn interval_record(
         t_end_s,
         sliding_finger,
         fingers: end.contacts.iter().map(|c| c.finger).collect(),
-        object_world: pose_record(obj),
+        object_world: PoseRecord::from(obj),
         contact_points_obj_m: geoms.iter().map(|g| arr(&g.p)).collect(),
         normals_obj: geoms.iter().map(|g| arr(&-g.n)).collect(),
         contact_points_world_m: geoms

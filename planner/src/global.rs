@@ -25,57 +25,85 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use nalgebra::{Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::UnitQuaternion;
 
+use crate::geometry::pose::{from_quaternion, quaternion};
 use crate::geometry::{Pose, Vec3};
 use crate::mechanics::collision::{self, CollisionModel, HandConfig};
 use crate::scene::Scene;
 
-/// A rigid pose of the object in the world frame.
+/// A lattice node's pose: the object in the world frame with its orientation as a unit
+/// quaternion. The lattice's orientations are quaternion products and its edges
+/// quaternion slerps; a [`Pose`] (rotation matrix) is made of a node only where the
+/// world is asked about it ([`FreeSpace::is_free`]) and for the plan's output.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ObjectPose {
+struct LatticePose {
     /// Object origin in the world frame, metres.
-    pub pos_m: Vector3<f64>,
+    pos_m: Vec3,
     /// Object orientation in the world frame.
-    pub rot: UnitQuaternion<f64>,
+    rot: UnitQuaternion<f64>,
 }
 
-impl ObjectPose {
-    /// A pose from position and orientation.
-    pub fn new(pos_m: Vector3<f64>, rot: UnitQuaternion<f64>) -> Self {
-        ObjectPose { pos_m, rot }
+impl LatticePose {
+    /// The quaternion form of an object pose.
+    fn of(pose_world: &Pose) -> Self {
+        Self {
+            pos_m: pose_world.pos_m,
+            rot: quaternion(pose_world),
+        }
     }
 
-    /// As an isometry (object frame to world frame).
-    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
-        nalgebra::Isometry3::from_parts(Translation3::from(self.pos_m), self.rot)
+    /// The rotation-matrix form.
+    fn pose(&self) -> Pose {
+        from_quaternion(&self.rot, self.pos_m)
     }
 
     /// Pose at fraction `s` in [0, 1] from `self` to `other` (linear position, slerp).
-    pub fn interpolate(&self, other: &ObjectPose, s: f64) -> ObjectPose {
-        ObjectPose {
+    fn interpolate(&self, other: &LatticePose, s: f64) -> LatticePose {
+        LatticePose {
             pos_m: self.pos_m.lerp(&other.pos_m, s),
             rot: self.rot.slerp(&other.rot, s),
         }
     }
 
     /// Rotation angle between the two orientations, radians.
-    pub fn angle_to(&self, other: &ObjectPose) -> f64 {
+    fn angle_to(&self, other: &LatticePose) -> f64 {
         self.rot.angle_to(&other.rot)
+    }
+
+    /// The planner metric (see the module docs).
+    fn distance(&self, other: &LatticePose, rot_weight_m: f64) -> f64 {
+        (self.pos_m - other.pos_m).norm() + rot_weight_m * self.angle_to(other)
     }
 }
 
-/// Which configurations and motions are free of collisions.
+/// Which object poses are free of collisions.
 pub trait FreeSpace {
-    /// Whether the object at `pose` collides with nothing.
-    fn is_free(&self, pose: &ObjectPose) -> bool;
+    /// Whether the object at `object_world` collides with nothing.
+    fn is_free(&self, object_world: &Pose) -> bool;
+}
 
-    /// Whether the straight motion from `a` to `b` is free; by default checked at
-    /// `samples` interpolated poses (both ends included).
-    fn is_motion_free(&self, a: &ObjectPose, b: &ObjectPose, samples: usize) -> bool {
-        let n = samples.max(2);
-        (0..n).all(|i| self.is_free(&a.interpolate(b, i as f64 / (n - 1) as f64)))
-    }
+/// Whether the straight motion from `a` to `b` (linear position, slerp) is free: checked
+/// at `samples` interpolated poses, both ends included.
+fn motion_free(space: &impl FreeSpace, a: &LatticePose, b: &LatticePose, samples: usize) -> bool {
+    let n = samples.max(2);
+    (0..n).all(|i| space.is_free(&a.interpolate(b, i as f64 / (n - 1) as f64).pose()))
+}
+
+/// Whether the straight motion of the object from `a_world` to `b_world` is free, as the
+/// planner checks its edges (`samples` poses, both ends included).
+pub fn motion_is_free(
+    space: &impl FreeSpace,
+    a_world: &Pose,
+    b_world: &Pose,
+    samples: usize,
+) -> bool {
+    motion_free(
+        space,
+        &LatticePose::of(a_world),
+        &LatticePose::of(b_world),
+        samples,
+    )
 }
 
 /// Lattice and search settings.
@@ -88,9 +116,9 @@ pub struct GlobalOptions {
     /// Weight of rotation in the metric, metres per radian.
     pub rot_weight_m: f64,
     /// Lower corner of the allowed region of object positions, world frame.
-    pub bounds_min_m: Vector3<f64>,
+    pub bounds_min_m: Vec3,
     /// Upper corner of the allowed region of object positions, world frame.
-    pub bounds_max_m: Vector3<f64>,
+    pub bounds_max_m: Vec3,
     /// Poses checked along every edge.
     pub edge_samples: usize,
     /// Search gives up after expanding this many nodes.
@@ -105,8 +133,8 @@ impl Default for GlobalOptions {
             step_m: 0.01,
             step_rad: 15f64.to_radians(),
             rot_weight_m: 0.1,
-            bounds_min_m: Vector3::new(-1.0, -1.0, 0.0),
-            bounds_max_m: Vector3::new(1.0, 1.0, 1.5),
+            bounds_min_m: Vec3::new(-1.0, -1.0, 0.0),
+            bounds_max_m: Vec3::new(1.0, 1.0, 1.5),
             edge_samples: 4,
             max_expansions: 200_000,
             max_subgoal_moves: 4,
@@ -140,13 +168,14 @@ pub enum GlobalError {
     BadOptions(&'static str),
 }
 
-/// A global plan: the lattice path and the subgoals taken from it.
+/// A global plan: the lattice path and the subgoals taken from it, object poses in the
+/// world frame.
 #[derive(Clone, Debug)]
 pub struct GlobalPlan {
     /// Every pose of the path, start and goal included.
-    pub path: Vec<ObjectPose>,
+    pub path: Vec<Pose>,
     /// Subgoals for the local planner (start excluded, goal included).
-    pub subgoals: Vec<ObjectPose>,
+    pub subgoals: Vec<Pose>,
     /// Path length in the planner's metric.
     pub cost: f64,
     /// Nodes expanded.
@@ -176,18 +205,19 @@ impl PartialOrd for Open {
     }
 }
 
-/// Planner metric between two poses.
-pub fn distance(a: &ObjectPose, b: &ObjectPose, rot_weight_m: f64) -> f64 {
-    (a.pos_m - b.pos_m).norm() + rot_weight_m * a.angle_to(b)
+/// Planner metric between two object poses (see the module docs).
+pub fn distance(a_world: &Pose, b_world: &Pose, rot_weight_m: f64) -> f64 {
+    LatticePose::of(a_world).distance(&LatticePose::of(b_world), rot_weight_m)
 }
 
-/// Plan from `start` to `goal`.
+/// Plans the object from `start_world` to `goal_world` on the lattice around the start.
 pub fn plan(
-    start: &ObjectPose,
-    goal: &ObjectPose,
+    start_world: &Pose,
+    goal_world: &Pose,
     space: &impl FreeSpace,
     options: &GlobalOptions,
 ) -> Result<GlobalPlan, GlobalError> {
+    let (start, goal) = (&LatticePose::of(start_world), &LatticePose::of(goal_world));
     let lattice = Lattice::new(start, options)?;
     if !lattice.inside(&start.pos_m) {
         return Err(GlobalError::OutOfBounds("start"));
@@ -195,14 +225,14 @@ pub fn plan(
     if !lattice.inside(&goal.pos_m) {
         return Err(GlobalError::OutOfBounds("goal"));
     }
-    if !space.is_free(start) {
+    if !space.is_free(&start.pose()) {
         return Err(GlobalError::StartInCollision);
     }
-    if !space.is_free(goal) {
+    if !space.is_free(&goal.pose()) {
         return Err(GlobalError::GoalInCollision);
     }
     let w = options.rot_weight_m;
-    let mut tree = Tree::new(start, distance(start, goal, w));
+    let mut tree = Tree::new(start, start.distance(goal, w));
     let mut expanded = 0;
     while let Some(Open { g, node, .. }) = tree.open.pop() {
         let here = tree.poses[node];
@@ -213,13 +243,13 @@ pub fn plan(
         {
             continue; // stale entry
         }
-        if lattice.reached(&here, goal) && space.is_motion_free(&here, goal, options.edge_samples) {
+        if lattice.reached(&here, goal) && motion_free(space, &here, goal, options.edge_samples) {
             return Ok(finish(
                 node,
                 goal,
                 &tree.poses,
                 &tree.parents,
-                g + distance(&here, goal, w),
+                g + here.distance(goal, w),
                 expanded,
                 options,
             ));
@@ -232,14 +262,14 @@ pub fn plan(
             let Some((k, next)) = lattice.neighbour(tree.keys[node], &here, kind) else {
                 continue;
             };
-            let ng = g + distance(&here, &next, w);
+            let ng = g + here.distance(&next, w);
             if tree.best_g.get(&k).is_some_and(|&bg| bg <= ng + 1e-12) {
                 continue;
             }
-            if !space.is_motion_free(&here, &next, options.edge_samples) {
+            if !motion_free(space, &here, &next, options.edge_samples) {
                 continue;
             }
-            tree.add(next, k, (node, kind), ng, ng + distance(&next, goal, w));
+            tree.add(next, k, (node, kind), ng, ng + next.distance(goal, w));
         }
     }
     Err(GlobalError::NoPath { expanded })
@@ -247,7 +277,7 @@ pub fn plan(
 
 /// The lattice around the start pose (see the module docs).
 struct Lattice<'a> {
-    start: &'a ObjectPose,
+    start: &'a LatticePose,
     options: &'a GlobalOptions,
     /// Rotation steps per full turn.
     steps_per_turn: i64,
@@ -256,7 +286,7 @@ struct Lattice<'a> {
 impl<'a> Lattice<'a> {
     /// Checks the options: positive steps, a non-negative rotation weight, a rotation
     /// step dividing the full turn.
-    fn new(start: &'a ObjectPose, options: &'a GlobalOptions) -> Result<Self, GlobalError> {
+    fn new(start: &'a LatticePose, options: &'a GlobalOptions) -> Result<Self, GlobalError> {
         if !(options.step_m > 0.0 && options.step_rad > 0.0 && options.rot_weight_m >= 0.0) {
             return Err(GlobalError::BadOptions(
                 "steps must be positive, rotation weight non-negative",
@@ -277,7 +307,7 @@ impl<'a> Lattice<'a> {
     }
 
     /// The position lies within the bounds.
-    fn inside(&self, p: &Vector3<f64>) -> bool {
+    fn inside(&self, p: &Vec3) -> bool {
         let o = self.options;
         (0..3).all(|i| p[i] >= o.bounds_min_m[i] - 1e-12 && p[i] <= o.bounds_max_m[i] + 1e-12)
     }
@@ -286,15 +316,15 @@ impl<'a> Lattice<'a> {
     fn orientation(&self, e: &[i64; 3]) -> UnitQuaternion<f64> {
         let s = self.options.step_rad;
         self.start.rot
-            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), e[2] as f64 * s)
-            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), e[1] as f64 * s)
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), e[0] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vec3::z_axis(), e[2] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vec3::y_axis(), e[1] as f64 * s)
+            * UnitQuaternion::from_axis_angle(&Vec3::x_axis(), e[0] as f64 * s)
     }
 
     /// The node reached from `key` (at pose `here`) by move `kind` (0..6: a translation
     /// step, -/+ along x, y, z; 6..12: a rotation step about the intrinsic x, y, z axis),
     /// if inside the bounds.
-    fn neighbour(&self, key: Key, here: &ObjectPose, kind: usize) -> Option<(Key, ObjectPose)> {
+    fn neighbour(&self, key: Key, here: &LatticePose, kind: usize) -> Option<(Key, LatticePose)> {
         let (mut grid, mut euler) = key;
         let step = if kind.is_multiple_of(2) { 1 } else { -1 };
         let axis = (kind / 2) % 3;
@@ -304,7 +334,7 @@ impl<'a> Lattice<'a> {
             euler[axis] = (euler[axis] + step).rem_euclid(self.steps_per_turn);
         }
         let pos_m = self.start.pos_m
-            + Vector3::new(grid[0] as f64, grid[1] as f64, grid[2] as f64) * self.options.step_m;
+            + Vec3::new(grid[0] as f64, grid[1] as f64, grid[2] as f64) * self.options.step_m;
         if !self.inside(&pos_m) {
             return None;
         }
@@ -313,11 +343,11 @@ impl<'a> Lattice<'a> {
         } else {
             self.orientation(&euler)
         };
-        Some(((grid, euler), ObjectPose::new(pos_m, rot)))
+        Some(((grid, euler), LatticePose { pos_m, rot }))
     }
 
     /// The node is within half a step of the goal in position and angle.
-    fn reached(&self, p: &ObjectPose, goal: &ObjectPose) -> bool {
+    fn reached(&self, p: &LatticePose, goal: &LatticePose) -> bool {
         (p.pos_m - goal.pos_m).norm() <= self.options.step_m / 2.0 + 1e-12
             && p.angle_to(goal) <= self.options.step_rad / 2.0 + 1e-9
     }
@@ -326,7 +356,7 @@ impl<'a> Lattice<'a> {
 /// The A* search tree: per node its pose, lattice indices, parent and the move that led
 /// to it; the best cost of every key reached; the open list.
 struct Tree {
-    poses: Vec<ObjectPose>,
+    poses: Vec<LatticePose>,
     keys: Vec<Key>,
     parents: Vec<Option<(usize, usize)>>,
     best_g: HashMap<Key, f64>,
@@ -335,7 +365,7 @@ struct Tree {
 
 impl Tree {
     /// The start node at the lattice origin with heuristic `h0`.
-    fn new(start: &ObjectPose, h0: f64) -> Self {
+    fn new(start: &LatticePose, h0: f64) -> Self {
         let mut tree = Self {
             poses: vec![*start],
             keys: vec![([0; 3], [0; 3])],
@@ -353,7 +383,7 @@ impl Tree {
     }
 
     /// A node reached with cost `g` (estimate `f`) from `parent` by a move.
-    fn add(&mut self, pose: ObjectPose, key: Key, parent: (usize, usize), g: f64, f: f64) {
+    fn add(&mut self, pose: LatticePose, key: Key, parent: (usize, usize), g: f64, f: f64) {
         let id = self.poses.len();
         self.poses.push(pose);
         self.keys.push(key);
@@ -365,8 +395,8 @@ impl Tree {
 
 fn finish(
     last: usize,
-    goal: &ObjectPose,
-    poses: &[ObjectPose],
+    goal: &LatticePose,
+    poses: &[LatticePose],
     parents: &[Option<(usize, usize)>],
     cost: f64,
     expanded: usize,
@@ -383,7 +413,7 @@ fn finish(
         .iter()
         .map(|&id| parents[id].map(|(_, k)| k))
         .collect();
-    let mut path: Vec<ObjectPose> = chain.iter().map(|&id| poses[id]).collect();
+    let mut path: Vec<LatticePose> = chain.iter().map(|&id| poses[id]).collect();
     // Subgoals: the end of every run of equal moves, runs cut at max_subgoal_moves. The
     // last lattice node always ends a run.
     let mut subgoals = Vec::new();
@@ -398,7 +428,7 @@ fn finish(
     }
     let at_goal = path
         .last()
-        .is_some_and(|p| distance(p, goal, options.rot_weight_m) < 1e-9);
+        .is_some_and(|p| p.distance(goal, options.rot_weight_m) < 1e-9);
     if at_goal {
         // The lattice hit the goal up to rounding: use the exact goal pose.
         *path.last_mut().expect("non-empty") = *goal;
@@ -412,24 +442,11 @@ fn finish(
         None => subgoals.push(*goal),
     }
     GlobalPlan {
-        path,
-        subgoals,
+        path: path.iter().map(LatticePose::pose).collect(),
+        subgoals: subgoals.iter().map(LatticePose::pose).collect(),
         cost,
         expanded,
     }
-}
-
-/// robot-model pose -> global planner pose.
-pub fn object_pose(p: &Pose) -> ObjectPose {
-    ObjectPose::new(
-        p.pos_m,
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(p.rot)),
-    )
-}
-
-/// Global planner pose -> robot-model pose.
-pub fn model_pose(p: &ObjectPose) -> Pose {
-    Pose::new(*p.rot.to_rotation_matrix().matrix(), p.pos_m)
 }
 
 /// Free space of the object for the global planner: the object, carried with the hand
@@ -470,14 +487,13 @@ impl<'a> SceneSpace<'a> {
 }
 
 impl FreeSpace for SceneSpace<'_> {
-    fn is_free(&self, pose: &ObjectPose) -> bool {
-        let obj = model_pose(pose);
-        let palm = self.palm_at(&obj);
+    fn is_free(&self, object_world: &Pose) -> bool {
+        let palm = self.palm_at(object_world);
         let hand = HandConfig {
             palm_world: palm,
             ..self.hand
         };
-        self.model.check(self.scene, &obj, &hand).is_empty()
+        self.model.check(self.scene, object_world, &hand).is_empty()
             && collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad).is_ok()
     }
 }
@@ -489,8 +505,8 @@ pub fn global_plan(
     options: Option<GlobalOptions>,
 ) -> Result<GlobalPlan, GlobalError> {
     plan(
-        &object_pose(&scene.object.pose_world),
-        &object_pose(&scene.object.goal_world),
+        &scene.object.pose_world,
+        &scene.object.goal_world,
         &SceneSpace::new(scene),
         &options.unwrap_or_else(|| global_options(scene)),
     )
@@ -512,6 +528,7 @@ pub fn global_options(scene: &Scene) -> GlobalOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::pose::rotation_angle;
 
     /// Free space made of spheres: the object is a sphere of `object_radius_m` around its
     /// origin; obstacles are spheres and the table a half space `z <= table_z_m`.
@@ -520,13 +537,13 @@ mod tests {
         /// Object bounding radius, metres.
         pub object_radius_m: f64,
         /// Obstacle centres and radii, world frame, metres.
-        pub obstacles: Vec<(Vector3<f64>, f64)>,
+        pub obstacles: Vec<(Vec3, f64)>,
         /// Table surface height, metres (`None`: no table).
         pub table_z_m: Option<f64>,
     }
 
     impl FreeSpace for SphereWorld {
-        fn is_free(&self, pose: &ObjectPose) -> bool {
+        fn is_free(&self, pose: &Pose) -> bool {
             let r = self.object_radius_m;
             self.table_z_m.is_none_or(|z| pose.pos_m.z - r >= z)
                 && self
@@ -536,8 +553,8 @@ mod tests {
         }
     }
 
-    fn at(x: f64, y: f64, z: f64) -> ObjectPose {
-        ObjectPose::new(Vector3::new(x, y, z), UnitQuaternion::identity())
+    fn at(x: f64, y: f64, z: f64) -> Pose {
+        Pose::translation(Vec3::new(x, y, z))
     }
 
     fn open_world() -> SphereWorld {
@@ -570,28 +587,28 @@ mod tests {
     #[test]
     fn rotation_goal_uses_rotation_moves() {
         let o = GlobalOptions::default();
-        let goal = ObjectPose::new(
-            Vector3::new(0.0, 0.0, 0.3),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 90f64.to_radians()),
+        let goal = from_quaternion(
+            &UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 90f64.to_radians()),
+            Vec3::new(0.0, 0.0, 0.3),
         );
         let p = plan(&at(0.0, 0.0, 0.3), &goal, &open_world(), &o).unwrap();
         // Six 15-degree steps about z.
         assert_eq!(p.path.len(), 7);
         assert!((p.cost - o.rot_weight_m * std::f64::consts::FRAC_PI_2).abs() < 1e-9);
-        assert!(p.path.last().unwrap().angle_to(&goal) < 1e-9);
+        assert!(rotation_angle(p.path.last().unwrap(), &goal) < 1e-9);
     }
 
     #[test]
     fn path_goes_around_an_obstacle_and_stays_free() {
         let mut world = open_world();
-        world.obstacles.push((Vector3::new(0.1, 0.0, 0.3), 0.04));
+        world.obstacles.push((Vec3::new(0.1, 0.0, 0.3), 0.04));
         let o = GlobalOptions::default();
         let start = at(0.0, 0.0, 0.3);
         let goal = at(0.2, 0.0, 0.3);
         let p = plan(&start, &goal, &world, &o).unwrap();
         assert!(p.cost > 0.2 + 0.05, "must detour: {}", p.cost);
         for w in p.path.windows(2) {
-            assert!(world.is_motion_free(&w[0], &w[1], 10));
+            assert!(motion_is_free(&world, &w[0], &w[1], 10));
         }
         // Admissibility: never shorter than the straight distance.
         assert!(p.cost >= distance(&start, &goal, o.rot_weight_m));
@@ -600,7 +617,7 @@ mod tests {
     #[test]
     fn blocked_goal_and_walled_in_start_are_reported() {
         let mut world = open_world();
-        world.obstacles.push((Vector3::new(0.2, 0.0, 0.3), 0.05));
+        world.obstacles.push((Vec3::new(0.2, 0.0, 0.3), 0.05));
         let o = GlobalOptions::default();
         assert_eq!(
             plan(&at(0.0, 0.0, 0.3), &at(0.2, 0.0, 0.3), &world, &o).unwrap_err(),
@@ -612,14 +629,14 @@ mod tests {
             GlobalError::OutOfBounds("goal")
         );
         // Start inside a closed shell of overlapping spheres: no path out.
-        let centre = Vector3::new(0.0, 0.0, 0.3);
+        let centre = Vec3::new(0.0, 0.0, 0.3);
         let mut shell = open_world();
         shell.object_radius_m = 0.005;
         for dx in -2i32..=2 {
             for dy in -2i32..=2 {
                 for dz in -2i32..=2 {
                     if dx.abs().max(dy.abs()).max(dz.abs()) == 2 {
-                        let offset = Vector3::new(dx as f64, dy as f64, dz as f64) * 0.02;
+                        let offset = Vec3::new(dx as f64, dy as f64, dz as f64) * 0.02;
                         shell.obstacles.push((centre + offset, 0.012));
                     }
                 }

@@ -13,12 +13,12 @@ use std::time::Instant;
 use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep};
 
 use crate::diagnostics::{
-    Diagnostics, GlobalStats, IntervalRecord, SegmentStats, arr, interval_record, motion_name,
-    pose_record,
+    Diagnostics, GlobalStats, IntervalRecord, PoseRecord, SegmentStats, arr, interval_record,
+    motion_name,
 };
 use crate::files::{self, with_suffix};
 use crate::geometry::{Pose, Vec3};
-use crate::global::{self, GlobalError, GlobalOptions, model_pose};
+use crate::global::{self, GlobalError, GlobalOptions};
 use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
 use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
@@ -96,12 +96,9 @@ pub struct PlanOutput {
     pub diagnostics: Diagnostics,
 }
 
+/// The plan's (`f32`) pose of `p`, through its diagnostics record.
 fn proto_pose(p: &Pose) -> protocol::plan::Pose {
-    let r = pose_record(p);
-    protocol::plan::Pose {
-        pos_m: r.pos_m.map(|x| x as f32),
-        quat_wxyz: r.quat_wxyz.map(|x| x as f32),
-    }
+    protocol::plan::Pose::from(&PoseRecord::from(p))
 }
 
 /// Plans the scene end to end (see the module docs).
@@ -142,7 +139,7 @@ pub fn plan_scene(
     let mut state = start_state;
     let nseg = gplan.subgoals.len();
     for (si, sub) in gplan.subgoals.iter().enumerate() {
-        let segment = plan_segment(&mech, &lopts, si, &model_pose(sub), &state)?;
+        let segment = plan_segment(&mech, &lopts, si, sub, &state)?;
         progress(Progress::Segment {
             index: si,
             of: nseg,
@@ -159,11 +156,7 @@ pub fn plan_scene(
         tip_radius_m: scene.tip_radius_m(),
         object_outline_obj_m: scene.object.shape.outline_samples(),
         global: global_stats,
-        subgoals: gplan
-            .subgoals
-            .iter()
-            .map(|p| pose_record(&model_pose(p)))
-            .collect(),
+        subgoals: gplan.subgoals.iter().map(PoseRecord::from).collect(),
         initial_tips_world_m,
         segments: record.segments,
         intervals: record.intervals,

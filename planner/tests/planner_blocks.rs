@@ -86,7 +86,7 @@ fn demo_problem(n: usize, f: impl FnOnce(&mut SegmentProblem)) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
     let g = global::global_plan(&scene, None).unwrap();
-    let goal = global::model_pose(&g.subgoals[0]);
+    let goal = g.subgoals[0];
     let reference = scene.reference_points();
     let opts = LocalOptions {
         intervals: n,

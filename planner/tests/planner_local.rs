@@ -12,7 +12,7 @@ use robot_model::Pose;
 
 fn first_subgoal(scene: &Scene) -> Pose {
     let g = global::global_plan(scene, None).unwrap();
-    global::model_pose(&g.subgoals[0])
+    g.subgoals[0]
 }
 
 /// `f` on the demo scene's first segment with `n` intervals and no reference grasp.

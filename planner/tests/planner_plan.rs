@@ -3,6 +3,7 @@
 use nalgebra::{Quaternion, UnitQuaternion};
 use planner::diagnostics::{self, PoseRecord};
 use planner::geometry::Vec3;
+use planner::geometry::pose::rotation_angle;
 use planner::global;
 use planner::global::SceneSpace;
 use planner::mechanics::collision::{CollisionModel, HandConfig};
@@ -112,8 +113,8 @@ fn demo_plan_is_executable() {
     }
     // The object is at the global planner's subgoals at the segment ends.
     let g = global::plan(
-        &global::object_pose(&scene.object.pose_world),
-        &global::object_pose(&scene.object.goal_world),
+        &scene.object.pose_world,
+        &scene.object.goal_world,
         &SceneSpace::new(&scene),
         &global::global_options(&scene),
     )
@@ -122,13 +123,13 @@ fn demo_plan_is_executable() {
     let per_segment = (plan.steps.len() - 1) / d.segments.len();
     for (s, sub) in g.subgoals.iter().enumerate() {
         let step = &plan.steps[(s + 1) * per_segment];
-        let p = global::object_pose(&pose_of(&step.object_pose_world));
+        let p = pose_of(&step.object_pose_world);
         assert!((p.pos_m - sub.pos_m).norm() < 1e-6, "segment {s}");
-        assert!(p.angle_to(sub) < 1e-5, "segment {s}");
+        assert!(rotation_angle(&p, sub) < 1e-5, "segment {s}");
     }
-    let last = global::object_pose(&pose_of(&plan.steps.last().unwrap().object_pose_world));
-    let goal = global::object_pose(&scene.object.goal_world);
-    assert!((last.pos_m - goal.pos_m).norm() < 1e-6 && last.angle_to(&goal) < 1e-5);
+    let last = pose_of(&plan.steps.last().unwrap().object_pose_world);
+    let goal = scene.object.goal_world;
+    assert!((last.pos_m - goal.pos_m).norm() < 1e-6 && rotation_angle(&last, &goal) < 1e-5);
     // Time increases.
     assert!(plan.steps.windows(2).all(|w| w[1].t_s > w[0].t_s));
 

@@ -77,9 +77,9 @@ pub struct SegmentProblem<'a> {
     mech: &'a Mechanics<'a>,
     start: GraspState,
     /// Object end pose of every interval, world.
-    ends: Vec<Pose>,
+    ends_world: Vec<Pose>,
     /// Reference contact points (object frame) for the grasp term.
-    reference: Vec<Vec3>,
+    reference_object: Vec<Vec3>,
     opts: LocalOptions,
     iopts: IntervalOptions,
     motions: Vec<RelativeMotion>,
@@ -134,13 +134,13 @@ fn torques_ok(mech: &Mechanics, r: &IntervalResult, tau_max: f64) -> bool {
 }
 
 impl<'a> SegmentProblem<'a> {
-    /// A segment from `start` to the object pose `goal_world`; `reference` are the
-    /// contact points (object frame) the grasp term pulls the final contacts to.
+    /// A segment from `start` to the object pose `goal_world`; `reference_object` are
+    /// the contact points (object frame) the grasp term pulls the final contacts to.
     pub fn new(
         mech: &'a Mechanics<'a>,
         start: GraspState,
         goal_world: &Pose,
-        reference: Vec<Vec3>,
+        reference_object: Vec<Vec3>,
         opts: &LocalOptions,
     ) -> Result<Self, LocalError> {
         let n = opts.intervals;
@@ -174,10 +174,10 @@ impl<'a> SegmentProblem<'a> {
                 "one_sliding needs sliding and non-sliding values in the set".into(),
             ));
         }
-        let mut ends = (1..=n)
+        let mut ends_world = (1..=n)
             .map(|j| interpolate_pose(&start.object_world, goal_world, j as f64 / n as f64))
             .collect::<Vec<_>>();
-        *ends.last_mut().expect("n > 0") = *goal_world;
+        *ends_world.last_mut().expect("n > 0") = *goal_world;
         let iopts = IntervalOptions {
             duration_s: opts.segment_duration_s / n as f64,
             rk4_steps: opts.rk4_steps.max(1),
@@ -190,8 +190,8 @@ impl<'a> SegmentProblem<'a> {
         Ok(Self {
             mech,
             start,
-            ends,
-            reference,
+            ends_world,
+            reference_object,
             opts: opts.clone(),
             iopts,
             motions,
@@ -206,7 +206,7 @@ impl<'a> SegmentProblem<'a> {
 
     /// Number of intervals.
     pub fn n(&self) -> usize {
-        self.ends.len()
+        self.ends_world.len()
     }
 
     /// Number of contacts.
@@ -373,7 +373,7 @@ impl<'a> SegmentProblem<'a> {
             .collect();
         let r = self
             .mech
-            .evaluate_interval(start, &motions, &self.ends[j], &self.iopts);
+            .evaluate_interval(start, &motions, &self.ends_world[j], &self.iopts);
         // Equilibrium of the reported forces at the reported end contacts (a guard on
         // the LP result: a solution that does not balance the load counts as none).
         let eq = match &r.forces {
@@ -413,7 +413,7 @@ impl<'a> SegmentProblem<'a> {
         let dist: f64 = end
             .contacts
             .iter()
-            .zip(&self.reference)
+            .zip(&self.reference_object)
             .map(|(c, r)| (self.mech.kin.frame(&c.state).p - r).norm())
             .sum();
         energy_from_parts(

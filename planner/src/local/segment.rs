@@ -27,25 +27,37 @@ pub struct SegmentResult {
 /// random matrices), in parallel on `opts.threads` threads (each worker builds its own
 /// [`Mechanics`] of the scene); if none is admissible, up to `opts.retry_restarts` more.
 /// Restart `r` uses the ChaCha8 stream `r` of `opts.seed`, so the result does not depend
-/// on the thread count. `reference` are the contact points (object frame) the grasp term
-/// pulls the final contacts to. The optimiser `opts.algorithm` names is
+/// on the thread count. `reference_object` are the contact points (object frame) the
+/// grasp term pulls the final contacts to. The optimiser `opts.algorithm` names is
 /// `opts.algorithm.planner()`.
 pub fn plan_segment(
     planner: &dyn LocalPlanner,
     mech: &Mechanics,
     start: &GraspState,
     goal_world: &Pose,
-    reference: &[Vec3],
+    reference_object: &[Vec3],
     opts: &LocalOptions,
 ) -> Result<SegmentResult, LocalError> {
     let t0 = Instant::now();
     let restarts = opts.restarts.max(1);
     let threads = opts.threads.clamp(1, restarts);
     // Validate once.
-    SegmentProblem::new(mech, start.clone(), goal_world, reference.to_vec(), opts)?;
+    SegmentProblem::new(
+        mech,
+        start.clone(),
+        goal_world,
+        reference_object.to_vec(),
+        opts,
+    )?;
     let one = |r: usize, m: &Mechanics| -> RunResult {
-        let mut p = SegmentProblem::new(m, start.clone(), goal_world, reference.to_vec(), opts)
-            .expect("validated");
+        let mut p = SegmentProblem::new(
+            m,
+            start.clone(),
+            goal_world,
+            reference_object.to_vec(),
+            opts,
+        )
+        .expect("validated");
         let mut rng = restart_rng(opts.seed, r);
         let init = (r > 0).then(|| p.random(&mut rng));
         let limits = RunLimits {

@@ -152,11 +152,11 @@ impl ContactKinematics {
         }
     }
 
-    /// Initial contact at the object surface point `p_m` (object frame; projected onto
-    /// the surface). The fingertip touches with its point opposite the object normal in
-    /// a fingertip frame aligned with the object frame, so psi follows from the frames.
-    pub fn initial_state(&self, p_m: &Vec3) -> ContactState {
-        let obj = self.object.locate(p_m);
+    /// Initial contact at the object surface point `point_object_m` (projected onto the
+    /// surface). The fingertip touches with its point opposite the object normal in a
+    /// fingertip frame aligned with the object frame, so psi follows from the frames.
+    pub fn initial_state(&self, point_object_m: &Vec3) -> ContactState {
+        let obj = self.object.locate(point_object_m);
         let g = self.object.geom(&obj);
         let tip = self.tip.locate(&(-g.n * self.tip_radius_m));
         let gf = self.tip.geom(&tip);

@@ -209,12 +209,12 @@ impl<'a> Mechanics<'a> {
         }
     }
 
-    /// Force contacts (object frame) of the given contact states; `sliding[i]` is the
-    /// sliding direction of contact i (object frame) or `None`.
+    /// Force contacts (object frame) of the given contact states; `sliding_object[i]` is
+    /// the sliding direction of contact i or `None`.
     pub fn force_contacts(
         &self,
         contacts: &[FingerContact],
-        sliding: &[Option<Vec3>],
+        sliding_object: &[Option<Vec3>],
     ) -> Result<Vec<ForceContact>, ForceError> {
         contacts
             .iter()
@@ -222,7 +222,7 @@ impl<'a> Mechanics<'a> {
             .map(|(i, c)| {
                 let g = self.kin.frame(&c.state);
                 let fc = ForceContact::checked(i, g.p, -g.n, Some(g.x), c.mu)?;
-                match sliding.get(i).copied().flatten() {
+                match sliding_object.get(i).copied().flatten() {
                     Some(d) => fc.sliding(d).map_err(|_| ForceError::BadSlide(i)),
                     None => Ok(fc),
                 }

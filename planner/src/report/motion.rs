@@ -7,6 +7,7 @@ use plotters::prelude::*;
 
 use super::plots::{COLOURS, PlotError};
 use crate::diagnostics::{Diagnostics, IntervalRecord, PoseRecord};
+use crate::geometry::Vec3;
 
 /// The outline of the object at `pose` (world) projected on the world x-y plane: the
 /// convex hull of the projected `samples` (object frame), counter-clockwise, closed
@@ -16,7 +17,7 @@ pub fn projected_outline(samples: &[[f64; 3]], pose: &PoseRecord) -> Vec<(f64, f
     let mut pts: Vec<(f64, f64)> = samples
         .iter()
         .map(|s| {
-            let w = rot * nalgebra::Vector3::new(s[0], s[1], s[2]);
+            let w = rot * Vec3::new(s[0], s[1], s[2]);
             (pos_m[0] + w.x, pos_m[1] + w.y)
         })
         .collect();
@@ -127,7 +128,7 @@ fn draw_object(chart: &mut Panel, d: &Diagnostics, iv: &IntervalRecord) -> Resul
             .collect();
     }
     chart.draw_series(std::iter::once(PathElement::new(outline.clone(), BLACK)))?;
-    let xa = iv.object_world.rotation() * nalgebra::Vector3::x();
+    let xa = iv.object_world.rotation() * Vec3::x();
     let l = xa.x.hypot(xa.y);
     if l > 1e-9 {
         let u = (xa.x / l, xa.y / l);
