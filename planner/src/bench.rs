@@ -1,7 +1,9 @@
 //! The benchmark suite (`host-planner bench`): every built-in scene planned for every
 //! seed, with success rate, planning-time percentiles and final energies, and the
-//! comparison of accelerated SA, plain SA and greedy on the first segment of every scene
-//! (same energy, same move set, same seed).
+//! comparison of local planners on the first segment of every scene (same energy, same
+//! move set, same seed): [`run_planners`] runs any list of [`LocalPlanner`]s, as OMPL's
+//! Benchmark does; the suite's published comparison ([`Comparison`]) is plain SA (the
+//! reference), accelerated SA and greedy.
 
 use std::fmt;
 use std::time::Instant;

@@ -175,6 +175,9 @@ pub fn motion_name(m: &RelativeMotion) -> String {
     }
 }
 
+/// The record of interval `interval` of segment `segment` (ending at plan time
+/// `t_end_s`): its end pose, contact points and normals, fingertip centres, the LP's
+/// forces and their equilibrium residual under the load.
 pub fn interval_record(
     mech: &Mechanics,
     segment: usize,
@@ -227,11 +230,12 @@ pub fn interval_record(
     }
 }
 
+/// A vector as the records store it.
 pub fn arr(v: &Vec3) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
-/// Where [`write_outputs`] puts the diagnostics of the plan at `plan_path`.
+/// Where [`crate::pipeline::write_outputs`] puts the diagnostics of the plan at `plan_path`.
 pub fn diagnostics_path(plan_path: &Path) -> PathBuf {
     files::with_suffix(plan_path, ".diag.json")
 }

@@ -21,6 +21,20 @@
 //! position and angle; the exact goal is then appended (its segment is checked too).
 //! Subgoals are the path's corners: consecutive moves of the same kind are merged, up to
 //! `max_subgoal_moves` per subgoal, so the local planner gets segments of bounded length.
+//!
+//! ## Poses
+//! Start, goal, the free-space queries ([`FreeSpace`]) and the plan are [`Pose`]s
+//! (rotation matrices), as everywhere in the crate. Inside, a lattice node keeps its
+//! orientation as a unit quaternion: the lattice orientations are quaternion products
+//! (`R_start Rz Ry Rx` above), the edges quaternion slerps and the metric's angle the
+//! quaternions' angle; a node becomes a `Pose` when the world is asked about it and when
+//! the plan is returned. The plan's poses, and so the plans built on them, depend on
+//! this order of evaluation.
+//!
+//! ## The scene's free space
+//! [`SceneSpace`]: the object carried by the hand (palm following the object, fingers
+//! at the initial grasp) collides with nothing and the palm pose is within the arm's
+//! reach; [`global_plan`] plans a scene with it.
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};

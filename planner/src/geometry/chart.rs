@@ -13,12 +13,8 @@
 //! * torsion `T = [y.c_uu, y.c_uv]/|c_u| E^-1`, the rate at which the frame rotates about
 //!   `n` per unit tangent velocity (sphere, latitude u: `T w = -sin u * w_y/(R cos u)`).
 //!
-//! Shapes join patches: a sphere/ellipsoid uses two charts (poles on z and on x,
-//! switched when |latitude| exceeds 1.1 rad), a rounded box has 6 face planes, 12
-//! cylindrical edges and 8 spherical corners (curvature jumps between them: piecewise),
-//! a cylinder has its side and two caps separated by a **sharp** rim, a convex polyhedron
-//! has planar faces separated by sharp edges. A contact does not roll across a sharp
-//! edge: the integrator stops at the edge and reports [`ContactEvent::SharpEdge`].
+//! Shapes join patches ([`super::shape`]); the contact kinematics
+//! ([`crate::mechanics::contact`]) integrates Montana's equations in these charts.
 
 use nalgebra::{Matrix2, RowVector2, Vector2};
 use robot_model::{Mat3, Vec3};

@@ -8,7 +8,7 @@ use std::ops::Range;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{file}:{line}:{column}: {field}: {message}")]
 pub struct SceneError {
-    /// File name as given to [`Scene::parse`].
+    /// File name as given to [`super::Scene::parse`].
     pub file: String,
     /// 1-based line.
     pub line: usize,

@@ -39,6 +39,7 @@ pub struct VerticesSpec {
     pub vertices_m: Vec<[f64; 3]>,
 }
 
+/// `[object]`: shape, mass, centre of mass, start pose, goal pose.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct ObjectToml {
@@ -50,6 +51,7 @@ pub(super) struct ObjectToml {
     pub(super) goal: Spanned<PoseSpec>,
 }
 
+/// `[friction]`: coefficients per contact pair.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct FrictionToml {
@@ -64,6 +66,7 @@ fn default_mu_table() -> f64 {
     0.4
 }
 
+/// `[world.table]`: the table-top frame, extent, slab thickness.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct TableToml {
@@ -78,6 +81,7 @@ fn default_table_thickness() -> f64 {
     0.02
 }
 
+/// `[[world.obstacles]]`: name, pose, shape.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct ObstacleToml {
@@ -88,6 +92,7 @@ pub(super) struct ObstacleToml {
     pub(super) shape: Spanned<ShapeSpec>,
 }
 
+/// `[world]`: gravity, table, obstacles.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct WorldToml {
@@ -113,6 +118,7 @@ impl Default for WorldToml {
     }
 }
 
+/// `[arm]`: the base pose.
 #[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub(super) struct ArmToml {
@@ -120,6 +126,7 @@ pub(super) struct ArmToml {
     pub(super) base: PoseSpec,
 }
 
+/// `[hand]`: the palm pose and the hand's sizes (robot-model's defaults where absent).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct HandToml {
@@ -145,6 +152,7 @@ fn default_palm_thickness() -> f64 {
     0.01
 }
 
+/// One `[[grasp.contacts]]`: finger, point on the object, friction coefficient.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct ContactToml {
@@ -154,12 +162,14 @@ pub(super) struct ContactToml {
     pub(super) mu: Option<f64>,
 }
 
+/// `[grasp]`: the initial contacts.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct GraspToml {
     pub(super) contacts: Spanned<Vec<Spanned<ContactToml>>>,
 }
 
+/// A whole scene file.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct SceneToml {
