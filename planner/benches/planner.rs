@@ -6,17 +6,18 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use planner::global;
 use planner::local::{self, LocalOptions};
-use planner::pipeline::{self, PlanOptions, plan_scene};
+use planner::mechanics::interval::Mechanics;
+use planner::pipeline::{PlanOptions, plan_scene};
 use planner::scene::Scene;
-use planner::scene::interval::Mechanics;
 
 fn segment(c: &mut Criterion) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = pipeline::global_plan(&scene, None).expect("demo scene has a global path");
-    let goal = pipeline::model_pose(&g.subgoals[0]);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let g = global::global_plan(&scene, None).expect("demo scene has a global path");
+    let goal = g.subgoals[0];
+    let reference = scene.reference_points();
     let start = mech.initial_state();
     let opts = LocalOptions::default();
     assert_eq!((opts.intervals, start.contacts.len()), (10, 3));
@@ -24,8 +25,15 @@ fn segment(c: &mut Criterion) {
     group.sample_size(20);
     group.bench_function("local_segment_n10_k3", |b| {
         b.iter(|| {
-            local::plan_segment(&mech, black_box(&start), &goal, &reference, &opts)
-                .expect("valid options")
+            local::plan_segment(
+                opts.algorithm.planner(),
+                &mech,
+                black_box(&start),
+                &goal,
+                &reference,
+                &opts,
+            )
+            .expect("valid options")
         })
     });
     group.bench_function("demo_scene_end_to_end", |b| {

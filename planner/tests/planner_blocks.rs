@@ -1,10 +1,12 @@
 //! Block matrices and the accelerated SA's coarse phase.
 
-use planner::block_space::{BlockPattern, CoarseLimits, coarse_descent};
-use planner::local::{self, Algorithm, LocalOptions, SegmentProblem, velocity_changes};
-use planner::pipeline;
+use planner::global;
+use planner::local::coarse::{BlockPattern, CoarseLimits, coarse_descent};
+use planner::local::{
+    self, AcceleratedSa, LocalOptions, LocalPlanner, RunLimits, SegmentProblem, velocity_changes,
+};
+use planner::mechanics::interval::Mechanics;
 use planner::scene::Scene;
-use planner::scene::interval::Mechanics;
 
 /// The pattern of the hand-written matrices below: 6 intervals, finger 2 slides first,
 /// then 0, then 1.
@@ -83,9 +85,9 @@ fn neighbours_are_the_distinct_one_parameter_changes() {
 fn demo_problem(n: usize, f: impl FnOnce(&mut SegmentProblem)) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = pipeline::global_plan(&scene, None).unwrap();
-    let goal = pipeline::model_pose(&g.subgoals[0]);
-    let reference: Vec<_> = scene.contacts.iter().map(|c| c.point_m).collect();
+    let g = global::global_plan(&scene, None).unwrap();
+    let goal = g.subgoals[0];
+    let reference = scene.reference_points();
     let opts = LocalOptions {
         intervals: n,
         ..LocalOptions::default()
@@ -186,7 +188,12 @@ fn accelerated_run_traces_every_evaluation_of_its_coarse_phase() {
     demo_problem(4, |p| {
         let run = |p: &mut SegmentProblem| {
             let mut rng = local::restart_rng(3, 0);
-            local::run(p, Algorithm::Accelerated, None, &mut rng, 80, 0, None)
+            let limits = RunLimits {
+                budget: 80,
+                max_budget: 0,
+                target: None,
+            };
+            AcceleratedSa.run(p, None, &mut rng, limits)
         };
         let r = run(p);
         assert_eq!(r.evaluations, 80);

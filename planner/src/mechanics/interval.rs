@@ -19,11 +19,11 @@
 //!    gravity (and an optional external wrench); sliding contacts are on the cone
 //!    boundary along the sliding direction.
 
-use robot_model::Pose;
-
-use crate::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
-use crate::contact::{ContactEvent, ContactKinematics, ContactState, Mat3, RelativeMotion, Vec3};
-use crate::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
+use super::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
+use super::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion, Trace};
+use super::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
+use crate::geometry::pose::interpolate_pose;
+use crate::geometry::{Mat3, Pose, Vec3};
 use crate::scene::Scene;
 
 /// One finger contact of a grasp state.
@@ -61,6 +61,20 @@ pub enum PalmMotion {
     Fixed,
     /// Interpolated on SE(3) to this pose (world).
     To(Pose),
+}
+
+impl PalmMotion {
+    /// The palm pose at the end of an interval from `start` that ends with the object at
+    /// `object_end_world`.
+    pub fn end_pose(&self, start: &GraspState, object_end_world: &Pose) -> Pose {
+        match *self {
+            PalmMotion::FollowObject => object_end_world
+                .compose(&start.object_world.inverse())
+                .compose(&start.palm_world),
+            PalmMotion::Fixed => start.palm_world,
+            PalmMotion::To(p) => p,
+        }
+    }
 }
 
 /// Options of [`Mechanics::evaluate_interval`].
@@ -155,82 +169,6 @@ impl IntervalResult {
     }
 }
 
-/// Extreme points of `shape` (object frame) in the direction `d` (unit), those within
-/// `tol_m` of the extreme support value.
-pub fn support_points(shape: &crate::contact::Shape, d: &Vec3, tol_m: f64) -> Vec<Vec3> {
-    use crate::contact::Shape;
-    let pick = |cands: Vec<Vec3>, offset: f64| -> Vec<Vec3> {
-        let best = cands
-            .iter()
-            .map(|p| p.dot(d))
-            .fold(f64::NEG_INFINITY, f64::max);
-        cands
-            .into_iter()
-            .filter(|p| p.dot(d) >= best - tol_m)
-            .map(|p| p + d * offset)
-            .collect()
-    };
-    match shape {
-        Shape::Sphere { radius_m } => vec![d * *radius_m],
-        Shape::Ellipsoid { semi_axes_m: a } => {
-            let a2 = Vec3::new(a[0] * a[0], a[1] * a[1], a[2] * a[2]);
-            let q = a2.component_mul(d);
-            vec![q / d.dot(&q).sqrt()]
-        }
-        Shape::RoundedBox {
-            half_extents_m: h,
-            edge_radius_m: r,
-        } => {
-            let hi = Vec3::from(*h) - Vec3::repeat(*r);
-            let corners = (0..8)
-                .map(|i| {
-                    Vec3::new(
-                        if i & 1 == 0 { -hi.x } else { hi.x },
-                        if i & 2 == 0 { -hi.y } else { hi.y },
-                        if i & 4 == 0 { -hi.z } else { hi.z },
-                    )
-                })
-                .collect();
-            let mut v = pick(corners, *r);
-            v.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
-            v
-        }
-        Shape::Cylinder {
-            radius_m,
-            half_height_m,
-        } => {
-            let rim = (0..64)
-                .map(|j| {
-                    let a = std::f64::consts::TAU * (j % 32) as f64 / 32.0;
-                    let z = if j < 32 {
-                        *half_height_m
-                    } else {
-                        -half_height_m
-                    };
-                    Vec3::new(radius_m * a.cos(), radius_m * a.sin(), z)
-                })
-                .collect();
-            pick(rim, 0.0)
-        }
-        Shape::Polyhedron(p) => pick(p.vertices.clone(), 0.0),
-        Shape::Plane => Vec::new(),
-    }
-}
-
-/// SE(3) interpolation: position linear, rotation slerp, `s` in [0, 1].
-pub fn interpolate_pose(a: &Pose, b: &Pose, s: f64) -> Pose {
-    use nalgebra::{Rotation3, UnitQuaternion};
-    let qa = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(a.rot));
-    let qb = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(b.rot));
-    let q = qa
-        .try_slerp(&qb, s, 1e-12)
-        .unwrap_or(if s < 0.5 { qa } else { qb });
-    Pose::new(
-        *q.to_rotation_matrix().matrix(),
-        a.pos_m + (b.pos_m - a.pos_m) * s,
-    )
-}
-
 /// Mechanics of a scene: contact kinematics, collision model, force LP.
 pub struct Mechanics<'a> {
     /// The scene.
@@ -271,12 +209,12 @@ impl<'a> Mechanics<'a> {
         }
     }
 
-    /// Force contacts (object frame) of the given contact states; `sliding[i]` is the
-    /// sliding direction of contact i (object frame) or `None`.
+    /// Force contacts (object frame) of the given contact states; `sliding_object[i]` is
+    /// the sliding direction of contact i or `None`.
     pub fn force_contacts(
         &self,
         contacts: &[FingerContact],
-        sliding: &[Option<Vec3>],
+        sliding_object: &[Option<Vec3>],
     ) -> Result<Vec<ForceContact>, ForceError> {
         contacts
             .iter()
@@ -284,7 +222,7 @@ impl<'a> Mechanics<'a> {
             .map(|(i, c)| {
                 let g = self.kin.frame(&c.state);
                 let fc = ForceContact::checked(i, g.p, -g.n, Some(g.x), c.mu)?;
-                match sliding.get(i).copied().flatten() {
+                match sliding_object.get(i).copied().flatten() {
                     Some(d) => fc.sliding(d).map_err(|_| ForceError::BadSlide(i)),
                     None => Ok(fc),
                 }
@@ -309,7 +247,7 @@ impl<'a> Mechanics<'a> {
         let up = inv.rot * t.pose_world.rot.column(2).into_owned();
         let top = inv.transform_point(&t.pose_world.pos_m);
         let d = -up; // direction of the table from the object
-        let pts = support_points(&self.scene.object.shape, &d, tol_m);
+        let pts = self.scene.object.shape.support_points(&d, tol_m);
         let mut out = Vec::new();
         for p in pts {
             let gap = (p - top).dot(&up);
@@ -353,7 +291,7 @@ impl<'a> Mechanics<'a> {
         let n = start.contacts.len();
         let samples = opts.samples.max(1);
         let motion = |i: usize| motions.get(i).copied().unwrap_or(RelativeMotion::None);
-        let traces: Vec<_> = (0..n)
+        let traces: Vec<Trace> = (0..n)
             .map(|i| {
                 self.kin.integrate_trace(
                     &start.contacts[i].state,
@@ -369,74 +307,16 @@ impl<'a> Mechanics<'a> {
             .enumerate()
             .filter_map(|(i, t)| t.event.map(|e| (i, e)))
             .collect();
-        let palm_end = match opts.palm {
-            PalmMotion::FollowObject => object_end_world
-                .compose(&start.object_world.inverse())
-                .compose(&start.palm_world),
-            PalmMotion::Fixed => start.palm_world,
-            PalmMotion::To(p) => p,
-        };
-        let mut q_f = start.finger_q_rad.clone();
-        q_f.resize(n, [0.0; 3]);
-        let mut q_arm = start.arm_q_rad;
-        let mut out_samples = Vec::with_capacity(samples);
-        let mut collisions = Vec::new();
-        let mut workspace = Vec::new();
-        for k in 1..=samples {
-            let s = k as f64 / samples as f64;
-            let t_s = s * opts.duration_s;
-            let obj = interpolate_pose(&start.object_world, object_end_world, s);
-            let palm = interpolate_pose(&start.palm_world, &palm_end, s);
-            let mut tips = Vec::with_capacity(n);
-            let mut rots = Vec::with_capacity(n);
-            let mut fq = Vec::with_capacity(n);
-            let mut cfg = HandConfig {
-                palm_world: palm,
-                finger_q_rad: [None; robot_model::hand::FINGERS],
-            };
-            for i in 0..n {
-                let st = &traces[i].states[k];
-                let tip = obj.transform_point(&self.kin.tip_centre(st));
-                tips.push(tip);
-                rots.push(obj.rot * self.kin.tip_rotation(st));
-                let f = start.contacts[i].finger;
-                match collision::finger_ik(self.scene, &palm, f, &tip, &q_f[i]) {
-                    Ok(q) => {
-                        q_f[i] = q;
-                        fq.push(Some(q));
-                        if f < cfg.finger_q_rad.len() {
-                            cfg.finger_q_rad[f] = Some(q);
-                        }
-                    }
-                    Err(e) => {
-                        workspace.push((t_s, e));
-                        fq.push(None);
-                    }
-                }
-            }
-            let arm = match collision::arm_ik(self.scene, &palm, &q_arm) {
-                Ok(q) => {
-                    q_arm = q;
-                    Some(q)
-                }
-                Err(e) => {
-                    workspace.push((t_s, e));
-                    None
-                }
-            };
-            for c in self.collision.check(self.scene, &obj, &cfg) {
-                collisions.push((t_s, c));
-            }
-            out_samples.push(Sample {
-                t_s,
-                object_world: obj,
-                palm_world: palm,
-                tip_centres_world: tips,
-                tip_rotations_world: rots,
-                finger_q_rad: fq,
-                arm_q_rad: arm,
-            });
-        }
+        let palm_end = opts.palm.end_pose(start, object_end_world);
+        let mut walk = Walk::new(start);
+        let out_samples = (1..=samples)
+            .map(|k| {
+                let s = k as f64 / samples as f64;
+                let obj = interpolate_pose(&start.object_world, object_end_world, s);
+                let palm = interpolate_pose(&start.palm_world, &palm_end, s);
+                self.sample(start, &traces, k, s * opts.duration_s, obj, palm, &mut walk)
+            })
+            .collect();
         let end_contacts: Vec<FingerContact> = (0..n)
             .map(|i| FingerContact {
                 state: *traces[i].states.last().expect("samples"),
@@ -444,14 +324,7 @@ impl<'a> Mechanics<'a> {
             })
             .collect();
         let sliding: Vec<Option<Vec3>> = (0..n)
-            .map(|i| {
-                let m = motion(i);
-                let stopped = traces[i].event.is_some();
-                (m.is_sliding() && !stopped).then(|| {
-                    let (v, _) = m.twist();
-                    traces[i].motion_x * v[0] + traces[i].motion_y * v[1]
-                })
-            })
+            .map(|i| sliding_direction(motion(i), &traces[i]))
             .collect();
         let forces = self.force_contacts(&end_contacts, &sliding).and_then(|fc| {
             forces::solve(
@@ -466,14 +339,114 @@ impl<'a> Mechanics<'a> {
                 object_world: *object_end_world,
                 palm_world: palm_end,
                 contacts: end_contacts,
-                finger_q_rad: q_f,
-                arm_q_rad: q_arm,
+                finger_q_rad: walk.finger_q_rad,
+                arm_q_rad: walk.arm_q_rad,
             },
             samples: out_samples,
             forces,
-            collisions,
-            workspace,
+            collisions: walk.collisions,
+            workspace: walk.workspace,
             edge_events,
         }
     }
+
+    /// Sample `k` at time `t_s` with the object at `obj` and the palm at `palm`:
+    /// fingertip centres and orientations from the contact states, finger and arm IK
+    /// (from the joint angles of the previous sample), collisions.
+    #[allow(clippy::too_many_arguments)]
+    fn sample(
+        &self,
+        start: &GraspState,
+        traces: &[Trace],
+        k: usize,
+        t_s: f64,
+        obj: Pose,
+        palm: Pose,
+        walk: &mut Walk,
+    ) -> Sample {
+        let n = start.contacts.len();
+        let mut tips = Vec::with_capacity(n);
+        let mut rots = Vec::with_capacity(n);
+        let mut fq = Vec::with_capacity(n);
+        let mut cfg = HandConfig {
+            palm_world: palm,
+            finger_q_rad: [None; robot_model::hand::FINGERS],
+        };
+        for (i, trace) in traces.iter().enumerate() {
+            let st = &trace.states[k];
+            let tip = obj.transform_point(&self.kin.tip_centre(st));
+            tips.push(tip);
+            rots.push(obj.rot * self.kin.tip_rotation(st));
+            let f = start.contacts[i].finger;
+            match collision::finger_ik(self.scene, &palm, f, &tip, &walk.finger_q_rad[i]) {
+                Ok(q) => {
+                    walk.finger_q_rad[i] = q;
+                    fq.push(Some(q));
+                    if f < cfg.finger_q_rad.len() {
+                        cfg.finger_q_rad[f] = Some(q);
+                    }
+                }
+                Err(e) => {
+                    walk.workspace.push((t_s, e));
+                    fq.push(None);
+                }
+            }
+        }
+        let arm = match collision::arm_ik(self.scene, &palm, &walk.arm_q_rad) {
+            Ok(q) => {
+                walk.arm_q_rad = q;
+                Some(q)
+            }
+            Err(e) => {
+                walk.workspace.push((t_s, e));
+                None
+            }
+        };
+        for c in self.collision.check(self.scene, &obj, &cfg) {
+            walk.collisions.push((t_s, c));
+        }
+        Sample {
+            t_s,
+            object_world: obj,
+            palm_world: palm,
+            tip_centres_world: tips,
+            tip_rotations_world: rots,
+            finger_q_rad: fq,
+            arm_q_rad: arm,
+        }
+    }
+}
+
+/// What the samples of an interval carry from one to the next: the joint angles of the
+/// last reachable configuration (IK picks the branch nearest to them) and the
+/// violations found so far.
+struct Walk {
+    finger_q_rad: Vec<[f64; 3]>,
+    arm_q_rad: [f64; 6],
+    collisions: Vec<(f64, Collision)>,
+    workspace: Vec<(f64, WorkspaceError)>,
+}
+
+impl Walk {
+    fn new(start: &GraspState) -> Self {
+        let mut finger_q_rad = start.finger_q_rad.clone();
+        finger_q_rad.resize(start.contacts.len(), [0.0; 3]);
+        Self {
+            finger_q_rad,
+            arm_q_rad: start.arm_q_rad,
+            collisions: Vec::new(),
+            workspace: Vec::new(),
+        }
+    }
+}
+
+/// The sliding direction (object frame) at the end of a contact's trace: the twist's
+/// tangential velocity in the transported motion frame; `None` unless the motion slides
+/// and the contact was not stopped at an edge.
+fn sliding_direction(m: RelativeMotion, trace: &Trace) -> Option<Vec3> {
+    let stopped = trace.event.is_some();
+    (m.is_sliding() && !stopped).then(|| {
+        let (v, _) = m.twist();
+        trace.motion_x * v[0] + trace.motion_y * v[1]
+    })
 }
