@@ -75,6 +75,17 @@ fn validation_errors_name_file_line_and_field() {
     let t = demo.replace("mass_kg = 0.1", "mass_kg = \"heavy\"");
     let e = err_of(&t);
     assert_eq!(e.line, line_of(&t, "mass_kg"), "{e}");
+    // A shape that is not a table names what the scene format expects there.
+    let e = err_of("name = \"x\"\n[object]\nshape = 3\n");
+    assert_eq!(
+        (e.line, e.column, e.field.as_str()),
+        (3, 9, "object.shape"),
+        "{e}"
+    );
+    assert_eq!(
+        e.message,
+        "invalid type: integer `3`, expected internally tagged enum ShapeSpec"
+    );
     // Impossible mass.
     let t = demo.replace("mass_kg = 0.1", "mass_kg = -1.0");
     let e = err_of(&t);

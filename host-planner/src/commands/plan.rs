@@ -21,14 +21,9 @@ pub struct PlanArgs {
     /// Seed of the local planner.
     #[arg(long)]
     seed: Option<u64>,
-    /// Local optimiser: accelerated-sa, plain-sa or greedy.
-    #[arg(long, default_value = "accelerated-sa", value_parser = parse_algorithm)]
+    /// Local optimiser.
+    #[arg(long, value_enum, default_value_t = planner::Algorithm::Accelerated)]
     algorithm: planner::Algorithm,
-}
-
-fn parse_algorithm(text: &str) -> Result<planner::Algorithm, String> {
-    planner::parse_algorithm(text)
-        .ok_or_else(|| "unknown algorithm (accelerated-sa, plain-sa, greedy)".to_string())
 }
 
 /// Plan the scene, write `PLAN`, `PLAN.json` and `PLAN.diag.json`, print a summary.

@@ -115,7 +115,12 @@ impl Polyhedron {
 /// (`type = "sphere" | "ellipsoid" | "cylinder" | "box" | "polyhedron"`, every size with
 /// its unit); the plane is not a scene shape.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+#[serde(
+    tag = "type",
+    rename_all = "lowercase",
+    deny_unknown_fields,
+    expecting = "internally tagged enum ShapeSpec"
+)]
 pub enum ShapeOf<P> {
     /// Sphere.
     Sphere {
