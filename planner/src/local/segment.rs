@@ -49,51 +49,14 @@ pub fn plan_segment(
         reference_object.to_vec(),
         opts,
     )?;
-    let one = |r: usize, m: &Mechanics| -> RunResult {
-        let mut p = SegmentProblem::new(
-            m,
-            start.clone(),
-            goal_world,
-            reference_object.to_vec(),
-            opts,
-        )
-        .expect("validated");
-        let mut rng = restart_rng(opts.seed, r);
-        let init = (r > 0).then(|| p.random(&mut rng));
-        let limits = RunLimits {
-            budget: opts.budget,
-            max_budget: opts.max_budget,
-            target: None,
-        };
-        let mut res = planner.run(&mut p, init, &mut rng, limits);
-        res.restart = r;
-        res
+    let runs = Restarts {
+        planner,
+        start,
+        goal_world,
+        reference_object,
+        opts,
     };
-    let batch = |from: usize, to: usize| -> Vec<RunResult> {
-        if threads == 1 || to - from == 1 {
-            (from..to).map(|r| one(r, mech)).collect()
-        } else {
-            let scene = mech.scene;
-            std::thread::scope(|s| {
-                let handles: Vec<_> = (0..threads)
-                    .map(|w| {
-                        let one = &one;
-                        s.spawn(move || {
-                            let m = Mechanics::new(scene);
-                            (from + w..to)
-                                .step_by(threads)
-                                .map(|r| one(r, &m))
-                                .collect::<Vec<_>>()
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .flat_map(|h| h.join().expect("restart worker panicked"))
-                    .collect()
-            })
-        }
-    };
+    let batch = |from: usize, to: usize| runs.batch(mech, from, to, threads);
     let mut results = batch(0, restarts);
     let mut next = restarts;
     while !results.iter().any(|r| r.best.admissible()) && next < restarts + opts.retry_restarts {
@@ -118,4 +81,65 @@ pub fn plan_segment(
         time_s: t0.elapsed().as_secs_f64(),
         restart_energies,
     })
+}
+
+/// The independent runs of one segment's planner, restart by restart.
+struct Restarts<'a> {
+    planner: &'a dyn LocalPlanner,
+    start: &'a GraspState,
+    goal_world: &'a Pose,
+    reference_object: &'a [Vec3],
+    opts: &'a LocalOptions,
+}
+
+impl Restarts<'_> {
+    /// Restart `r` on `m`: from the neutral matrix for restart 0, else from a random
+    /// one, on the ChaCha8 stream `r` of the seed.
+    fn one(&self, r: usize, m: &Mechanics) -> RunResult {
+        let opts = self.opts;
+        let mut p = SegmentProblem::new(
+            m,
+            self.start.clone(),
+            self.goal_world,
+            self.reference_object.to_vec(),
+            opts,
+        )
+        .expect("validated");
+        let mut rng = restart_rng(opts.seed, r);
+        let init = (r > 0).then(|| p.random(&mut rng));
+        let limits = RunLimits {
+            budget: opts.budget,
+            max_budget: opts.max_budget,
+            target: None,
+        };
+        let mut res = self.planner.run(&mut p, init, &mut rng, limits);
+        res.restart = r;
+        res
+    }
+
+    /// Restarts `from..to`, on `threads` workers (each with its own [`Mechanics`] of
+    /// the scene) unless one suffices.
+    fn batch(&self, mech: &Mechanics, from: usize, to: usize, threads: usize) -> Vec<RunResult> {
+        if threads == 1 || to - from == 1 {
+            return (from..to).map(|r| self.one(r, mech)).collect();
+        }
+        let scene = mech.scene;
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads)
+                .map(|w| {
+                    s.spawn(move || {
+                        let m = Mechanics::new(scene);
+                        (from + w..to)
+                            .step_by(threads)
+                            .map(|r| self.one(r, &m))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("restart worker panicked"))
+                .collect()
+        })
+    }
 }
