@@ -50,7 +50,7 @@ pub trait Application {
         let _ = request;
         None
     }
-    /// Called on every [`Node::poll`] after the received frames were handled: run
+    /// Called on every [`Node::poll`](crate::Node::poll) after the received frames were handled: run
     /// what is due (control, plan player) and queue telemetry in `ctx`.
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         let _ = (now_us, ctx);

@@ -15,7 +15,7 @@
 //! sealed with that key for this node and carries an upload counter above the last
 //! accepted one ([`protocol::auth`]): the commit checks the signature first, then
 //! the plan inside; an unsigned, wrongly signed or replayed upload is refused with
-//! [`NackReason::Unsigned`], [`NackReason::BadSignature`] or [`NackReason::Replayed`]
+//! `Unsigned`, `BadSignature` or `Replayed` ([`protocol::messages::NackReason`])
 //! and the committed plan stays as it was, byte for byte (the staging slot took the
 //! upload). The last accepted counter is the read-only parameter
 //! `ParamId::UploadCounter(BulkTarget::Plan)`. It lives in RAM: a board without

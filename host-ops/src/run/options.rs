@@ -34,7 +34,7 @@ pub struct RunOptions {
     pub max_clock_offset_us: u64,
     /// Clear the boards' latched faults (e.g. the emergency stop of a previous run)
     /// before bring-up. Without it a board that reports latched faults refuses the run
-    /// before anything is uploaded ([`RunError::LatchedFaults`]): clearing them is the
+    /// before anything is uploaded ([`RunError::LatchedFaults`](super::RunError::LatchedFaults)): clearing them is the
     /// operator's decision.
     pub clear_faults: bool,
 }

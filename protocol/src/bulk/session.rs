@@ -21,18 +21,18 @@ use crate::messages::{BulkRequest, BulkResponse, BulkStage, BulkTarget, NackReas
 /// with the sink's reason and `next_offset` 0, and the sender starts over from
 /// `Begin` (or gives up, as the reason says).
 ///
-/// Implementations: [`BulkReceiver`] (RAM, two slots: a staging slot that becomes
+/// Implementations: [`BulkReceiver`](super::BulkReceiver) (RAM, two slots: a staging slot that becomes
 /// current at commit) and the bootloader's `FirmwareReceiver` (the inactive flash
 /// slot, erased ahead and programmed as the chunks come).
 pub trait BulkSink {
     /// The `next_offset` of the ack to a `Commit` repeated after a successful one
     /// (its ack was lost): `false`, 0 (the offset of no transfer, what
-    /// [`BulkReceiver`] answers), `true`, the committed length (the flash
+    /// [`BulkReceiver`](super::BulkReceiver) answers), `true`, the committed length (the flash
     /// receiver's answer). The host ends the upload on either.
     const REPEATED_COMMIT_ACKS_LEN: bool = false;
     /// The order of the two refusals of a chunk that neither continues the transfer
     /// nor fits it: `false`, [`NackReason::Overrun`] (the length is checked first,
-    /// [`BulkReceiver`]); `true`, [`NackReason::BadOffset`] (the flash receiver).
+    /// [`BulkReceiver`](super::BulkReceiver)); `true`, [`NackReason::BadOffset`] (the flash receiver).
     const OFFSET_CHECKED_FIRST: bool = false;
     /// Prepare to store `total_len` bytes (a `Begin`): refuse with the reason
     /// ([`NackReason::TooLarge`], [`NackReason::WrongState`], ...).
