@@ -18,7 +18,8 @@
 //!   whole plan: global, then local per segment);
 //! - their products: [`diagnostics`] (`PLAN.diag.json`), [`report`] (SVG plots,
 //!   summary), [`bench`](mod@bench) (the bench suite, planners compared); [`files`]
-//!   (output files written all or nothing).
+//!   (output files written all or nothing); [`slip`] (a plan's contact slip measured
+//!   from its joint angles alone).
 //!
 //! Dependencies point one way, each module using only those before it:
 //! `geometry <- scene <- mechanics <- {global, local} <- diagnostics <- pipeline <-
@@ -51,6 +52,7 @@ pub mod mechanics;
 pub mod pipeline;
 pub mod report;
 pub mod scene;
+pub mod slip;
 
 pub use mechanics::forces;
 

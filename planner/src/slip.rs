@@ -1,0 +1,299 @@
+//! Contact slip of a plan, measured from its joint angles alone.
+//!
+//! Rolling without slip (the paper's section 2) means that at a contact the material
+//! point of the fingertip has the velocity of the material point of the object it
+//! touches. This module checks a plan against that from what the boards execute: the
+//! arm and finger joint angles of every step, interpolated linearly between steps as
+//! the boards interpolate, and the object poses of the plan. At every sample:
+//!
+//! - palm pose = arm base pose x PUMA forward kinematics; fingertip sphere centre `c`
+//!   and orientation `R_tip` (the distal link's frame) from the finger's forward
+//!   kinematics in its base frame on the palm;
+//! - the contact `p` = the object surface point closest to `c` (object model of the
+//!   scene), with outward normal `n`;
+//! - slip velocity = the tangential part of `v_tip(p) - v_obj(p)`, where
+//!   `v_tip(p) = c' + w_tip x (p - c)` and `v_obj(p) = o' + w_obj x (p - o)` (`o` the
+//!   object origin; velocities by central differences over the sample step).
+//!
+//! A step's `sliding_finger` names the finger that slides in the interval ending at
+//! that step; every other finger should roll (or rest), so its slip should vanish.
+//! The figures per finger and motion kind: slip velocity RMS and max, slip distance
+//! (the integral of the slip speed), the distance the contact point travelled on the
+//! object surface, the fingertip's rotation relative to the object, and the largest
+//! gap between the fingertip sphere and the surface (contact kept or not).
+
+use robot_model::hand::FINGERS;
+
+use crate::geometry::{Mat3, Pose, Vec3};
+use crate::scene::Scene;
+use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep};
+
+/// How densely a plan is sampled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlipOptions {
+    /// Time between samples, s.
+    pub dt_s: f64,
+}
+
+impl Default for SlipOptions {
+    fn default() -> Self {
+        SlipOptions { dt_s: 1e-3 }
+    }
+}
+
+/// What the contact of one finger did over the samples of one motion kind.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct SlipStats {
+    /// Samples.
+    pub samples: usize,
+    /// RMS of the slip speed, m/s.
+    pub slip_rms_m_s: f64,
+    /// Largest slip speed, m/s.
+    pub slip_max_m_s: f64,
+    /// Integral of the slip speed, m.
+    pub slip_m: f64,
+    /// Distance the contact point travelled on the object surface, m.
+    pub travel_m: f64,
+    /// Integral of the fingertip's angular speed relative to the object, rad.
+    pub tip_rotation_rad: f64,
+    /// Largest distance between the fingertip sphere and the object surface (either
+    /// side), m.
+    pub gap_max_m: f64,
+}
+
+/// The slip of one finger over a plan.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FingerSlip {
+    /// Finger index 0..3.
+    pub finger: usize,
+    /// While another finger slid, or none did: the finger should roll or rest.
+    pub rolling: SlipStats,
+    /// While it was the plan's sliding finger.
+    pub sliding: SlipStats,
+}
+
+/// Why a plan cannot be measured.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SlipError {
+    /// Fewer than two steps: no motion.
+    #[error("the plan has fewer than two steps")]
+    TooShort,
+    /// The sample step is not a positive number.
+    #[error("the sample step must be positive, got {0} s")]
+    BadStep(f64),
+}
+
+/// The world-frame kinematics of the object and one fingertip at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// Object frame in world.
+    pub object_world: Pose,
+    /// Fingertip sphere centre, world, m.
+    pub tip_centre_world_m: Vec3,
+    /// Fingertip (distal link) orientation in world.
+    pub tip_rot_world: Mat3,
+}
+
+/// Slip at the middle of three snapshots `h` apart (`before`, `now`, `after`) of a
+/// fingertip of radius `tip_radius_m` on the surface `project` (closest point and
+/// outward normal, object frame): slip speed (m/s), speed of the contact point over
+/// the object surface (m/s), relative angular speed (rad/s) and gap (m).
+pub fn slip_at(
+    before: &Snapshot,
+    now: &Snapshot,
+    after: &Snapshot,
+    h: f64,
+    tip_radius_m: f64,
+    project: &dyn Fn(&Vec3) -> (Vec3, Vec3),
+) -> (f64, f64, f64, f64) {
+    let contact = |s: &Snapshot| {
+        let c_obj = s
+            .object_world
+            .inverse()
+            .transform_point(&s.tip_centre_world_m);
+        let (p_obj, n_obj) = project(&c_obj);
+        let gap = (c_obj - p_obj).dot(&n_obj) - tip_radius_m;
+        (p_obj, n_obj, gap)
+    };
+    let (p_obj, n_obj, gap) = contact(now);
+    let p = now.object_world.transform_point(&p_obj);
+    let n = now.object_world.rot * n_obj;
+    let c_dot = (after.tip_centre_world_m - before.tip_centre_world_m) / (2.0 * h);
+    let w_tip = angular_velocity(&before.tip_rot_world, &after.tip_rot_world, 2.0 * h);
+    let o_dot = (after.object_world.pos_m - before.object_world.pos_m) / (2.0 * h);
+    let w_obj = angular_velocity(&before.object_world.rot, &after.object_world.rot, 2.0 * h);
+    let v_tip = c_dot + w_tip.cross(&(p - now.tip_centre_world_m));
+    let v_obj = o_dot + w_obj.cross(&(p - now.object_world.pos_m));
+    let rel = v_tip - v_obj;
+    let slip = rel - n * rel.dot(&n);
+    let travel = (contact(after).0 - contact(before).0).norm() / (2.0 * h);
+    (slip.norm(), travel, (w_tip - w_obj).norm(), gap.abs())
+}
+
+/// World angular velocity taking `a` to `b` in `dt` s (`b = exp(w dt) a`).
+fn angular_velocity(a: &Mat3, b: &Mat3, dt: f64) -> Vec3 {
+    let r = b * a.transpose();
+    let cos = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
+    let angle = cos.acos();
+    let axis = Vec3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    );
+    let s = axis.norm();
+    if s < 1e-15 {
+        // No rotation (or a half turn, which a sample step never makes).
+        return Vec3::zeros();
+    }
+    axis / s * angle / dt
+}
+
+/// The distal link's frame of a finger at `q_rad` in its base frame: x along the link
+/// towards the tip, y along the flexion axis, z = x cross y (the finger's forward
+/// kinematics: abduction `q0` turns the finger plane about the base x axis, the
+/// flexions `q1 + q2` the distal link within it).
+pub fn distal_rot_base(q_rad: &[f64; 3]) -> Mat3 {
+    let (s1, c1) = q_rad[0].sin_cos();
+    let (s23, c23) = (q_rad[1] + q_rad[2]).sin_cos();
+    let inward = -Vec3::x();
+    let along = Vec3::new(0.0, -s1, c1);
+    let link = inward * s23 + along * c23;
+    let axis = Vec3::new(0.0, -c1, -s1);
+    Mat3::from_columns(&[link, axis, link.cross(&axis)])
+}
+
+/// Interpolate two plan steps at `s` in 0..1, as the boards interpolate (joints
+/// linearly; the object pose linearly in position, normalised-linearly in
+/// orientation).
+fn lerp_step(a: &PlanStep, b: &PlanStep, s: f64) -> ([f64; 6], [[f64; 3]; 3], Pose) {
+    let lerp = |x: f32, y: f32| f64::from(x) + (f64::from(y) - f64::from(x)) * s;
+    let arm = core::array::from_fn(|j| lerp(a.arm_joints_rad[j], b.arm_joints_rad[j]));
+    let fingers = core::array::from_fn(|f| {
+        core::array::from_fn(|j| lerp(a.finger_joints_rad[f][j], b.finger_joints_rad[f][j]))
+    });
+    let (qa, qb) = (a.object_pose_world.quat_wxyz, b.object_pose_world.quat_wxyz);
+    let sign = if (0..4).map(|i| qa[i] * qb[i]).sum::<f32>() < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    let q = nalgebra::Quaternion::new(
+        lerp(qa[0], sign * qb[0]),
+        lerp(qa[1], sign * qb[1]),
+        lerp(qa[2], sign * qb[2]),
+        lerp(qa[3], sign * qb[3]),
+    );
+    let pos = Vec3::from(core::array::from_fn(|i| {
+        lerp(a.object_pose_world.pos_m[i], b.object_pose_world.pos_m[i])
+    }));
+    let object =
+        crate::geometry::pose::from_quaternion(&nalgebra::UnitQuaternion::from_quaternion(q), pos);
+    (arm, fingers, object)
+}
+
+/// The object and every fingertip at plan time `t_s` (clamped to the plan).
+fn snapshots(scene: &Scene, plan: &Plan, t_s: f64) -> [Snapshot; FINGERS] {
+    let steps = &plan.steps;
+    let k = steps
+        .iter()
+        .position(|st| f64::from(st.t_s) > t_s)
+        .unwrap_or(steps.len() - 1)
+        .max(1);
+    let (a, b) = (&steps[k - 1], &steps[k]);
+    let span = f64::from(b.t_s - a.t_s);
+    let s = if span > 0.0 {
+        ((t_s - f64::from(a.t_s)) / span).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (arm, fingers, object_world) = lerp_step(a, b, s);
+    let palm_world = scene.arm_base_world.compose(&scene.arm.fk(&arm));
+    core::array::from_fn(|f| {
+        let base = palm_world.compose(&scene.hand.finger_base_palm(f).unwrap_or(Pose::IDENTITY));
+        let finger = scene.hand.finger(f).expect("three fingers");
+        let q = fingers[f];
+        Snapshot {
+            object_world,
+            tip_centre_world_m: base.transform_point(&finger.fk(&q).tip_m),
+            tip_rot_world: base.rot * distal_rot_base(&q),
+        }
+    })
+}
+
+/// Accumulates the samples of one motion kind.
+#[derive(Default)]
+struct Acc {
+    stats: SlipStats,
+    sum_sq: f64,
+}
+
+impl Acc {
+    fn add(&mut self, (slip, travel, rotation, gap): (f64, f64, f64, f64), dt: f64) {
+        let s = &mut self.stats;
+        s.samples += 1;
+        self.sum_sq += slip * slip;
+        s.slip_max_m_s = s.slip_max_m_s.max(slip);
+        s.slip_m += slip * dt;
+        s.travel_m += travel * dt;
+        s.tip_rotation_rad += rotation * dt;
+        s.gap_max_m = s.gap_max_m.max(gap);
+    }
+
+    fn finish(mut self) -> SlipStats {
+        if self.stats.samples > 0 {
+            self.stats.slip_rms_m_s = (self.sum_sq / self.stats.samples as f64).sqrt();
+        }
+        self.stats
+    }
+}
+
+/// Measure the slip of every finger of `plan` on `scene`'s object (module docs).
+pub fn measure(
+    scene: &Scene,
+    plan: &Plan,
+    opts: &SlipOptions,
+) -> Result<Vec<FingerSlip>, SlipError> {
+    if plan.steps.len() < 2 {
+        return Err(SlipError::TooShort);
+    }
+    if !(opts.dt_s > 0.0 && opts.dt_s.is_finite()) {
+        return Err(SlipError::BadStep(opts.dt_s));
+    }
+    let h = opts.dt_s / 2.0;
+    let r = scene.tip_radius_m();
+    let shape = &scene.object.shape;
+    let project = |p: &Vec3| shape.project(p);
+    let mut acc: Vec<[Acc; 2]> = (0..FINGERS).map(|_| Default::default()).collect();
+    for pair in plan.steps.windows(2) {
+        let (a, b) = (f64::from(pair[0].t_s), f64::from(pair[1].t_s));
+        let n = ((b - a) / opts.dt_s).round().max(1.0) as usize;
+        let dt = (b - a) / n as f64;
+        for i in 0..n {
+            // Sample midpoints, so no difference straddles a step.
+            let t = a + (i as f64 + 0.5) * dt;
+            let h = h.min(dt / 2.0);
+            let (before, now, after) = (
+                snapshots(scene, plan, t - h),
+                snapshots(scene, plan, t),
+                snapshots(scene, plan, t + h),
+            );
+            for f in 0..FINGERS {
+                let kind = usize::from(
+                    pair[1].sliding_finger != NO_SLIDING_FINGER
+                        && usize::from(pair[1].sliding_finger) == f,
+                );
+                let s = slip_at(&before[f], &now[f], &after[f], h, r, &project);
+                acc[f][kind].add(s, dt);
+            }
+        }
+    }
+    Ok(acc
+        .into_iter()
+        .enumerate()
+        .map(|(finger, [rolling, sliding])| FingerSlip {
+            finger,
+            rolling: rolling.finish(),
+            sliding: sliding.finish(),
+        })
+        .collect())
+}
