@@ -22,9 +22,7 @@ use crate::global::{self, GlobalError, GlobalOptions};
 use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
 use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
-use crate::mechanics::interval::{
-    FingerContact, GraspState, IntervalResult, Mechanics, PalmMotion, Sample,
-};
+use crate::mechanics::interval::{FingerContact, GraspState, IntervalResult, Mechanics, Sample};
 use crate::scene::Scene;
 
 /// Options of [`plan_scene`].
@@ -123,8 +121,7 @@ pub fn plan_scene(
         subgoals: gplan.subgoals.len(),
         expanded: gplan.expanded,
     });
-    let mut lopts = options.local.clone();
-    lopts.palm = PalmMotion::FollowObject;
+    let lopts = options.local.clone();
     let initial_tips_world_m: Vec<[f64; 3]> = start_state
         .contacts
         .iter()

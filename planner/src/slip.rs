@@ -148,20 +148,6 @@ fn angular_velocity(a: &Mat3, b: &Mat3, dt: f64) -> Vec3 {
     axis / s * angle / dt
 }
 
-/// The distal link's frame of a finger at `q_rad` in its base frame: x along the link
-/// towards the tip, y along the flexion axis, z = x cross y (the finger's forward
-/// kinematics: abduction `q0` turns the finger plane about the base x axis, the
-/// flexions `q1 + q2` the distal link within it).
-pub fn distal_rot_base(q_rad: &[f64; 3]) -> Mat3 {
-    let (s1, c1) = q_rad[0].sin_cos();
-    let (s23, c23) = (q_rad[1] + q_rad[2]).sin_cos();
-    let inward = -Vec3::x();
-    let along = Vec3::new(0.0, -s1, c1);
-    let link = inward * s23 + along * c23;
-    let axis = Vec3::new(0.0, -c1, -s1);
-    Mat3::from_columns(&[link, axis, link.cross(&axis)])
-}
-
 /// Interpolate two plan steps at `s` in 0..1, as the boards interpolate (joints
 /// linearly; the object pose linearly in position, normalised-linearly in
 /// orientation).
@@ -215,7 +201,7 @@ fn snapshots(scene: &Scene, plan: &Plan, t_s: f64) -> [Snapshot; FINGERS] {
         Snapshot {
             object_world,
             tip_centre_world_m: base.transform_point(&finger.fk(&q).tip_m),
-            tip_rot_world: base.rot * distal_rot_base(&q),
+            tip_rot_world: base.rot * finger.distal_rot(&q),
         }
     })
 }

@@ -1,11 +1,10 @@
 //! The slip measurement against motions whose slip is known: a ball rolling on a fixed
 //! sphere without slip, the same ball carried around without turning (pure sliding),
-//! the finger's distal frame against robot-model's forward kinematics, and the figures
-//! of the demo plan.
+//! and the figures of the demo plan.
 
 use planner::Scene;
 use planner::geometry::{Mat3, Pose, Vec3};
-use planner::slip::{SlipOptions, Snapshot, distal_rot_base, measure, slip_at};
+use planner::slip::{SlipOptions, Snapshot, measure, slip_at};
 
 const R_OBJ: f64 = 0.03;
 const R_TIP: f64 = 0.008;
@@ -113,25 +112,6 @@ fn a_moving_object_carrying_the_ball_rigidly_has_no_slip() {
         &sphere,
     );
     assert!(slip < 1e-9 && travel < 1e-9 && rotation < 1e-6 && gap < 1e-12);
-}
-
-#[test]
-fn the_distal_frame_follows_the_finger_links() {
-    let hand = robot_model::Hand::new(robot_model::HandParams::default()).unwrap();
-    let finger = hand.finger(0).unwrap();
-    for q in [[0.0, 0.0, 0.0], [0.3, 0.5, 0.7], [-0.4, 1.2, -0.2]] {
-        let r = distal_rot_base(&q);
-        let p = finger.fk(&q).points_m;
-        let link = (p[4] - p[3]).normalize();
-        assert!((r.column(0) - link).norm() < 1e-12, "{q:?}");
-        // The flexion axis is normal to every link of the finger plane.
-        for k in 1..4 {
-            let seg = p[k + 1] - p[k];
-            assert!(r.column(1).dot(&seg).abs() < 1e-12, "{q:?} link {k}");
-        }
-        assert!((r.transpose() * r - Mat3::identity()).norm() < 1e-12);
-        assert!((r.determinant() - 1.0).abs() < 1e-12);
-    }
 }
 
 #[test]

@@ -261,6 +261,18 @@ impl Finger {
         }
     }
 
+    /// Orientation of the distal link (the fingertip sphere is rigid on it) in the
+    /// finger base frame: x along the link towards the tip, y along the flexion axis,
+    /// z = x cross y. Abduction `q[0]` turns the finger plane about the base x axis, the
+    /// flexions `q[1] + q[2]` turn the distal link within it.
+    pub fn distal_rot(&self, q_rad: &[f64; 3]) -> Mat3 {
+        let (s1, c1) = libm::sincos(q_rad[0]);
+        let (s23, c23) = libm::sincos(q_rad[1] + q_rad[2]);
+        let link = Vec3::new(-s23, -s1 * c23, c1 * c23);
+        let axis = Vec3::new(0.0, -c1, -s1);
+        Mat3::from_columns(&[link, axis, link.cross(&axis)])
+    }
+
     /// Positional Jacobian `d tip / d q` of the tip centre, finger base frame (m/rad).
     pub fn jacobian(&self, q_rad: &[f64; 3]) -> Mat3 {
         let [l1, l2, l3] = self.params.link_m;

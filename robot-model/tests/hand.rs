@@ -3,7 +3,7 @@
 
 use proptest::prelude::*;
 use robot_model::hand::{FINGERS, Finger, FingerElbow, FingerIkError, Hand, HandError, HandParams};
-use robot_model::pose::Vec3;
+use robot_model::pose::{Mat3, Vec3};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 fn hand() -> Hand {
@@ -186,4 +186,23 @@ fn joint_limits_and_slide_setting() {
     let mut p = HandParams::default();
     p.finger.link_m[1] = -0.01;
     assert_eq!(Hand::new(p), Err(HandError::InvalidGeometry));
+}
+
+#[test]
+fn the_distal_frame_follows_the_finger_links() {
+    let hand = Hand::new(HandParams::default()).unwrap();
+    let finger = hand.finger(0).unwrap();
+    for q in [[0.0, 0.0, 0.0], [0.3, 0.5, 0.7], [-0.4, 1.2, -0.2]] {
+        let r = finger.distal_rot(&q);
+        let p = finger.fk(&q).points_m;
+        let link = (p[4] - p[3]).normalize();
+        assert!((r.column(0) - link).norm() < 1e-12, "{q:?}");
+        // The flexion axis is normal to every link of the finger plane.
+        for k in 1..4 {
+            let seg = p[k + 1] - p[k];
+            assert!(r.column(1).dot(&seg).abs() < 1e-12, "{q:?} link {k}");
+        }
+        assert!((r.transpose() * r - Mat3::identity()).norm() < 1e-12);
+        assert!((r.determinant() - 1.0).abs() < 1e-12);
+    }
 }

@@ -373,6 +373,21 @@ pub enum WorkspaceError {
     /// The palm pose has no PUMA IK solution.
     #[error("arm: {0}")]
     Arm(robot_model::puma560::IkError),
+    /// The palm and the fingers cannot give the fingertips the poses the contacts ask
+    /// for (the hand-arm realisation did not converge).
+    #[error("hand-arm realisation: residual {residual_m:.2e} m after {iterations} iterations")]
+    Realisation {
+        /// Largest residual row, m.
+        residual_m: f64,
+        /// Iterations taken.
+        iterations: usize,
+    },
+    /// The realisation needs finger `finger` outside its joint limits.
+    #[error("finger {finger}: joint limits")]
+    FingerLimits {
+        /// Finger 0..3.
+        finger: usize,
+    },
 }
 
 /// Workspace condition: joint angles of finger `finger` placing its tip centre at

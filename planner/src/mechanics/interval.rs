@@ -21,6 +21,7 @@
 
 use super::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
 use super::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion, Trace};
+use super::coordinated;
 use super::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
 use crate::geometry::pose::interpolate_pose;
 use crate::geometry::{Mat3, Pose, Vec3};
@@ -61,17 +62,22 @@ pub enum PalmMotion {
     Fixed,
     /// Interpolated on SE(3) to this pose (world).
     To(Pose),
+    /// Moved by the arm with the fingers so that the rolling and resting fingertips
+    /// have the poses the contacts ask for and the sliding one its position (the
+    /// paper's section 5; [`super::coordinated`]).
+    Coordinated,
 }
 
 impl PalmMotion {
     /// The palm pose at the end of an interval from `start` that ends with the object at
-    /// `object_end_world`.
+    /// `object_end_world` (for [`PalmMotion::Coordinated`] the start's: the solve of
+    /// each sample moves it).
     pub fn end_pose(&self, start: &GraspState, object_end_world: &Pose) -> Pose {
         match *self {
             PalmMotion::FollowObject => object_end_world
                 .compose(&start.object_world.inverse())
                 .compose(&start.palm_world),
-            PalmMotion::Fixed => start.palm_world,
+            PalmMotion::Fixed | PalmMotion::Coordinated => start.palm_world,
             PalmMotion::To(p) => p,
         }
     }
@@ -307,16 +313,32 @@ impl<'a> Mechanics<'a> {
             .enumerate()
             .filter_map(|(i, t)| t.event.map(|e| (i, e)))
             .collect();
-        let palm_end = opts.palm.end_pose(start, object_end_world);
+        let mut palm_end = opts.palm.end_pose(start, object_end_world);
         let mut walk = Walk::new(start);
-        let out_samples = (1..=samples)
+        let coordinated = (opts.palm == PalmMotion::Coordinated)
+            .then(|| Coordination::new(self, start, &traces, &motion));
+        let out_samples: Vec<Sample> = (1..=samples)
             .map(|k| {
                 let s = k as f64 / samples as f64;
                 let obj = interpolate_pose(&start.object_world, object_end_world, s);
-                let palm = interpolate_pose(&start.palm_world, &palm_end, s);
+                let palm = match &coordinated {
+                    Some(c) => c.palm(
+                        self,
+                        start,
+                        &traces,
+                        k,
+                        &obj,
+                        &mut walk,
+                        s * opts.duration_s,
+                    ),
+                    None => interpolate_pose(&start.palm_world, &palm_end, s),
+                };
                 self.sample(start, &traces, k, s * opts.duration_s, obj, palm, &mut walk)
             })
             .collect();
+        if coordinated.is_some() {
+            palm_end = out_samples.last().map_or(palm_end, |s| s.palm_world);
+        }
         let end_contacts: Vec<FingerContact> = (0..n)
             .map(|i| FingerContact {
                 state: *traces[i].states.last().expect("samples"),
@@ -423,6 +445,7 @@ impl<'a> Mechanics<'a> {
 struct Walk {
     finger_q_rad: Vec<[f64; 3]>,
     arm_q_rad: [f64; 6],
+    palm_world: Pose,
     collisions: Vec<(f64, Collision)>,
     workspace: Vec<(f64, WorkspaceError)>,
 }
@@ -434,6 +457,7 @@ impl Walk {
         Self {
             finger_q_rad,
             arm_q_rad: start.arm_q_rad,
+            palm_world: start.palm_world,
             collisions: Vec::new(),
             workspace: Vec::new(),
         }
@@ -449,4 +473,94 @@ fn sliding_direction(m: RelativeMotion, trace: &Trace) -> Option<Vec3> {
         let (v, _) = m.twist();
         trace.motion_x * v[0] + trace.motion_y * v[1]
     })
+}
+
+/// A realisation whose fingertips are off by more than this (position, or orientation
+/// times the fingertip radius) is a workspace violation, m: a micrometre, far below
+/// what the boards track (tenths of a millimetre), so a converged solve is exact for
+/// the plan.
+const REALISATION_TOL_M: f64 = 1e-6;
+
+/// The hand-arm realisation of one interval: the mounting of each fingertip on its
+/// distal link (from the interval's start, where the contact states and the joints
+/// are both known) and which contacts slide.
+struct Coordination {
+    /// Per contact: fingertip frame in the distal link's frame.
+    mounting: Vec<Mat3>,
+    /// Per contact: whether it slides (its orientation is free).
+    sliding: Vec<bool>,
+}
+
+impl Coordination {
+    fn new(
+        mech: &Mechanics,
+        start: &GraspState,
+        traces: &[Trace],
+        motion: &dyn Fn(usize) -> RelativeMotion,
+    ) -> Self {
+        let mounting = start
+            .contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let tip0 = start.object_world.rot * mech.kin.tip_rotation(&traces[i].states[0]);
+                let q0 = start.finger_q_rad.get(i).copied().unwrap_or([0.0; 3]);
+                coordinated::mounting(mech.scene, &start.palm_world, c.finger, &q0, &tip0)
+            })
+            .collect();
+        let sliding = (0..start.contacts.len())
+            .map(|i| motion(i).is_sliding())
+            .collect();
+        Coordination { mounting, sliding }
+    }
+
+    /// The palm of sample `k` with the object at `obj`: the solve from the previous
+    /// sample's palm and joints, which it updates. A solve that does not converge, or
+    /// needs a finger outside its limits, is a workspace violation at `t_s` (the palm
+    /// and joints stay where they were).
+    #[allow(clippy::too_many_arguments)]
+    fn palm(
+        &self,
+        mech: &Mechanics,
+        start: &GraspState,
+        traces: &[Trace],
+        k: usize,
+        obj: &Pose,
+        walk: &mut Walk,
+        t_s: f64,
+    ) -> Pose {
+        let mut targets = [None; robot_model::hand::FINGERS];
+        let mut q = [[0.0; 3]; robot_model::hand::FINGERS];
+        for (i, c) in start.contacts.iter().enumerate() {
+            let st = &traces[i].states[k];
+            let rot = (!self.sliding[i])
+                .then(|| obj.rot * mech.kin.tip_rotation(st) * self.mounting[i].transpose());
+            targets[c.finger] = Some(coordinated::TipTarget {
+                centre_world_m: obj.transform_point(&mech.kin.tip_centre(st)),
+                rot_world: rot,
+            });
+            q[c.finger] = walk.finger_q_rad[i];
+        }
+        let opts = coordinated::SolveOptions::default();
+        let r = coordinated::solve(mech.scene, &targets, &walk.palm_world, &q, &opts);
+        if !r.converged(REALISATION_TOL_M) {
+            walk.workspace.push((
+                t_s,
+                WorkspaceError::Realisation {
+                    residual_m: r.residual_m,
+                    iterations: r.iterations,
+                },
+            ));
+            return walk.palm_world;
+        }
+        for c in &start.contacts {
+            let finger = mech.scene.hand.finger(c.finger).expect("three fingers");
+            if !finger.within_limits(&r.finger_q_rad[c.finger]) {
+                walk.workspace
+                    .push((t_s, WorkspaceError::FingerLimits { finger: c.finger }));
+            }
+        }
+        walk.palm_world = r.palm_world;
+        r.palm_world
+    }
 }

@@ -6,10 +6,13 @@
 //!   cone);
 //! - [`collision`]: the collision model of hand, object, table and obstacles (parry3d)
 //!   and the workspace condition (finger and arm IK);
+//! - [`coordinated`]: the hand-arm realisation of section 5: palm and finger joints
+//!   solved together for the fingertip poses rolling asks for;
 //! - [`interval`]: one interval of the relative-velocity matrix V simulated: contact
 //!   motion, object and palm poses, IK, collisions, forces at the end pose.
 
 pub mod collision;
 pub mod contact;
+pub mod coordinated;
 pub mod forces;
 pub mod interval;
