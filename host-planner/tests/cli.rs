@@ -155,3 +155,39 @@ fn upload_refuses_a_file_that_is_not_a_plan() {
         stderr(&out)
     );
 }
+
+#[test]
+fn plan_with_the_palm_realised_writes_a_plan_that_differs_from_following_the_object() {
+    let dir = temp_dir("palm");
+    let scene = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/scenes/sphere-rotate.toml"
+    );
+    let plan = |palm: &str| {
+        let out_path = dir.join(format!("{palm}.plan"));
+        let out = host_planner(
+            &[
+                "plan",
+                scene,
+                "-o",
+                out_path.to_str().unwrap(),
+                "--palm",
+                palm,
+            ],
+            "",
+        );
+        assert!(out.status.success(), "{palm}: {}", stderr(&out));
+        std::fs::read(out_path).expect("the plan file")
+    };
+    let (follow, coordinated) = (plan("follow-object"), plan("coordinated"));
+    // Same steps and timing, different arm and finger joints.
+    assert_eq!(follow.len(), coordinated.len());
+    assert_ne!(follow, coordinated);
+    let out = host_planner(&["plan", scene, "--palm", "floating"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("follow-object, coordinated, fixed"),
+        "{}",
+        stderr(&out)
+    );
+}

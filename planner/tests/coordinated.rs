@@ -116,3 +116,39 @@ fn the_coordinated_demo_plan_rolls_where_following_the_object_slides() {
         assert!(b.rolling.gap_max_m.max(b.sliding.gap_max_m) < 1e-4, "{b:?}");
     }
 }
+
+/// The figures of PLANNER.md, "Hand-arm realisation": every example scene planned with
+/// the palm following the object and with the realisation, the rolling contacts' slip
+/// and travel measured from the plans' joints, and the planning time.
+/// `cargo test --release -p planner --test coordinated -- --ignored --nocapture`
+#[test]
+#[ignore = "figures; run on request in release"]
+fn example_scene_figures() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenes");
+    for name in [
+        "sphere-rotate",
+        "box-lift",
+        "cylinder-turn",
+        "ellipsoid-regrasp",
+        "polyhedron",
+    ] {
+        let path = std::path::PathBuf::from(format!("{dir}/{name}.toml"));
+        let scene = Scene::load(&path).expect("an example scene");
+        for palm in [PalmMotion::FollowObject, PalmMotion::Coordinated] {
+            let mut options = PlanOptions::default();
+            options.local.palm = palm;
+            let t = std::time::Instant::now();
+            let out = plan_scene(&scene, &options, &mut |_| {}).expect("plans");
+            let time_s = t.elapsed().as_secs_f64();
+            let slips = measure(&scene, &out.plan, &SlipOptions::default()).expect("measured");
+            let slip: f64 = slips.iter().map(|s| s.rolling.slip_m).sum();
+            let travel: f64 = slips.iter().map(|s| s.rolling.travel_m).sum();
+            println!(
+                "| {name} | {palm:?} | {:.3} | {:.2} mm | {:.2} mm | {time_s:.2} s |",
+                out.diagnostics.energy_total,
+                slip * 1e3,
+                travel * 1e3
+            );
+        }
+    }
+}

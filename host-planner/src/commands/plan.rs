@@ -24,6 +24,11 @@ pub struct PlanArgs {
     /// Local optimiser.
     #[arg(long, value_enum, default_value_t = planner::Algorithm::Accelerated)]
     algorithm: planner::Algorithm,
+    /// How the palm moves: follow-object (the arm carries the object, the fingers
+    /// re-place the contacts), coordinated (the arm moves the palm with the fingers so
+    /// the rolling fingertips roll: the paper's section 5) or fixed.
+    #[arg(long, value_enum, default_value_t = planner::PalmMode::FollowObject)]
+    palm: planner::PalmMode,
 }
 
 /// Plan the scene, write `PLAN`, `PLAN.json` and `PLAN.diag.json`, print a summary.
@@ -31,6 +36,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, CliError> {
     let scene = planner::Scene::load(&args.scene)?;
     let mut options = PlanOptions::default();
     options.local.algorithm = args.algorithm;
+    options.local.palm = args.palm.into();
     if let Some(seed) = args.seed {
         options.local.seed = seed;
     }
