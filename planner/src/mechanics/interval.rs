@@ -313,32 +313,9 @@ impl<'a> Mechanics<'a> {
             .enumerate()
             .filter_map(|(i, t)| t.event.map(|e| (i, e)))
             .collect();
-        let mut palm_end = opts.palm.end_pose(start, object_end_world);
         let mut walk = Walk::new(start);
-        let coordinated = (opts.palm == PalmMotion::Coordinated)
-            .then(|| Coordination::new(self, start, &traces, &motion));
-        let out_samples: Vec<Sample> = (1..=samples)
-            .map(|k| {
-                let s = k as f64 / samples as f64;
-                let obj = interpolate_pose(&start.object_world, object_end_world, s);
-                let palm = match &coordinated {
-                    Some(c) => c.palm(
-                        self,
-                        start,
-                        &traces,
-                        k,
-                        &obj,
-                        &mut walk,
-                        s * opts.duration_s,
-                    ),
-                    None => interpolate_pose(&start.palm_world, &palm_end, s),
-                };
-                self.sample(start, &traces, k, s * opts.duration_s, obj, palm, &mut walk)
-            })
-            .collect();
-        if coordinated.is_some() {
-            palm_end = out_samples.last().map_or(palm_end, |s| s.palm_world);
-        }
+        let (out_samples, palm_end) =
+            self.walk_samples(start, &traces, &motion, object_end_world, opts, &mut walk);
         let end_contacts: Vec<FingerContact> = (0..n)
             .map(|i| FingerContact {
                 state: *traces[i].states.last().expect("samples"),
@@ -370,6 +347,40 @@ impl<'a> Mechanics<'a> {
             workspace: walk.workspace,
             edge_events,
         }
+    }
+
+    /// The samples of an interval (object interpolated on SE(3), the palm as
+    /// `opts.palm` moves it) and the palm at the end.
+    fn walk_samples(
+        &self,
+        start: &GraspState,
+        traces: &[Trace],
+        motion: &dyn Fn(usize) -> RelativeMotion,
+        object_end_world: &Pose,
+        opts: &IntervalOptions,
+        walk: &mut Walk,
+    ) -> (Vec<Sample>, Pose) {
+        let samples = opts.samples.max(1);
+        let palm_end = opts.palm.end_pose(start, object_end_world);
+        let coordinated = (opts.palm == PalmMotion::Coordinated)
+            .then(|| Coordination::new(self, start, traces, motion));
+        let out: Vec<Sample> = (1..=samples)
+            .map(|k| {
+                let s = k as f64 / samples as f64;
+                let t_s = s * opts.duration_s;
+                let obj = interpolate_pose(&start.object_world, object_end_world, s);
+                let palm = match &coordinated {
+                    Some(c) => c.palm(self, start, traces, k, &obj, walk, t_s),
+                    None => interpolate_pose(&start.palm_world, &palm_end, s),
+                };
+                self.sample(start, traces, k, t_s, obj, palm, walk)
+            })
+            .collect();
+        let palm_end = match coordinated {
+            Some(_) => out.last().map_or(palm_end, |s| s.palm_world),
+            None => palm_end,
+        };
+        (out, palm_end)
     }
 
     /// Sample `k` at time `t_s` with the object at `obj` and the palm at `palm`:
