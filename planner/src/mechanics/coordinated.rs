@@ -4,12 +4,23 @@
 //! and orientation, 6 values each) and the sliding fingertip its position (3 values).
 //! With one sliding finger that is 6 + 6 + 3 = 15 equations for 15 unknowns.
 //!
-//! Unknowns `x = (delta, q_0, q_1, q_2)`: `delta` a world-frame twist applied to the
-//! palm (`palm = exp(delta) palm_k`), `q_f` the joints of finger `f`. Residual per
+//! Unknowns `x = (w, v, q_0, q_1, q_2)`: a world-frame twist of the palm about its
+//! origin (`palm = (exp(w) R, p + v)`), `q_f` the joints of finger `f`. Residual per
 //! fingertip: its centre minus the target centre (m), and for a rolling fingertip the
-//! rotation error `log(R_target R^T)` (rad) scaled by the fingertip radius, so every
-//! row is a length. Damped least squares (Levenberg-Marquardt steps with a
-//! forward-difference Jacobian), warm-started from the previous sample.
+//! rotation error `phi = log(R R_target^T)` (rad) scaled by the fingertip radius, so
+//! every row is a length. Damped least squares (Levenberg-Marquardt) with the analytic
+//! Jacobian, re-linearised at the current palm after every accepted step (so the twist
+//! is always taken at zero), warm-started from the previous sample:
+//!
+//! ```text
+//! d c_f / d w   = -[c_f - p]x          d c_f / d v = I     d c_f / d q_f = R_b J_f(q_f)
+//! d phi / d w   = J_l^-1(phi)           d phi / d q_f = J_l^-1(phi) R_b [e_x, a, a]
+//! ```
+//!
+//! with `R_b` the finger base in world, `J_f` the finger's positional Jacobian
+//! ([`robot_model::hand::Finger::jacobian`]), `e_x` the abduction axis and `a` the
+//! flexion axis of the finger (both in its base frame) and `J_l^-1` the inverse left
+//! Jacobian of SO(3).
 
 use nalgebra::{SMatrix, SVector};
 use robot_model::hand::FINGERS;
@@ -93,69 +104,109 @@ fn exp_rot(w: &Vec3) -> Mat3 {
     nalgebra::Rotation3::new(*w).into_inner()
 }
 
+/// The inverse left Jacobian of SO(3) at rotation vector `phi`: `d log(exp(d) E) / d d`
+/// at `d = 0` for `E = exp(phi)`.
+fn inv_left_jacobian(phi: &Vec3) -> Mat3 {
+    let theta = phi.norm();
+    let k = phi.cross_matrix();
+    if theta < 1e-6 {
+        return Mat3::identity() - k * 0.5 + k * k / 12.0;
+    }
+    let (s, c) = theta.sin_cos();
+    let b = 1.0 / (theta * theta) - (1.0 + c) / (2.0 * theta * s);
+    Mat3::identity() - k * 0.5 + k * k * b
+}
+
+/// The unknowns other than the palm twist: the palm itself (the linearisation point)
+/// and the fingers' joints.
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    palm: Pose,
+    q: [[f64; 3]; FINGERS],
+}
+
+impl Point {
+    /// This point after step `dx` (twist of the palm about its origin in world, then
+    /// the joints).
+    fn stepped(&self, dx: &SVector<f64, N>) -> Point {
+        let w = Vec3::new(dx[0], dx[1], dx[2]);
+        let v = Vec3::new(dx[3], dx[4], dx[5]);
+        Point {
+            palm: Pose {
+                rot: exp_rot(&w) * self.palm.rot,
+                pos_m: self.palm.pos_m + v,
+            },
+            q: core::array::from_fn(|f| core::array::from_fn(|j| self.q[f][j] + dx[6 + 3 * f + j])),
+        }
+    }
+}
+
 /// The hand's kinematics as the solve sees it.
 struct Hand<'a> {
     scene: &'a Scene,
     targets: &'a [Option<TipTarget>; FINGERS],
-    palm: Pose,
     weight_rot_m: f64,
 }
 
 impl Hand<'_> {
-    /// The palm after twist `delta` (world frame, about the palm origin).
-    fn palm_at(&self, x: &SVector<f64, N>) -> Pose {
-        let w = Vec3::new(x[0], x[1], x[2]);
-        let v = Vec3::new(x[3], x[4], x[5]);
-        Pose {
-            rot: exp_rot(&w) * self.palm.rot,
-            pos_m: self.palm.pos_m + v,
-        }
-    }
-
-    /// Centre and distal orientation of finger `f` at `q` with the palm at `palm`.
-    fn tip(&self, palm: &Pose, f: usize, q: &[f64; 3]) -> (Vec3, Mat3) {
-        let base = palm.compose(
+    /// Finger `f`'s base frame in world with the palm at `palm`.
+    fn base(&self, palm: &Pose, f: usize) -> Pose {
+        palm.compose(
             &self
                 .scene
                 .hand
                 .finger_base_palm(f)
                 .unwrap_or(Pose::IDENTITY),
-        );
-        let finger = self.scene.hand.finger(f).expect("three fingers");
-        (
-            base.transform_point(&finger.fk(q).tip_m),
-            base.rot * finger.distal_rot(q),
         )
     }
 
-    /// The residual rows at `x` (unused rows zero).
-    fn residual(&self, x: &SVector<f64, N>) -> SVector<f64, M> {
-        let palm = self.palm_at(x);
+    /// The residual rows at `x` (unused rows zero) and, with `jacobian`, their
+    /// derivatives by the step of [`Point::stepped`].
+    fn linearise(
+        &self,
+        x: &Point,
+        mut jacobian: Option<&mut SMatrix<f64, M, N>>,
+    ) -> SVector<f64, M> {
         let mut r = SVector::<f64, M>::zeros();
+        if let Some(j) = jacobian.as_deref_mut() {
+            j.fill(0.0);
+        }
         for (f, target) in self.targets.iter().enumerate() {
             let Some(t) = target else { continue };
-            let q = [x[6 + 3 * f], x[7 + 3 * f], x[8 + 3 * f]];
-            let (c, rot) = self.tip(&palm, f, &q);
-            let dp = c - t.centre_world_m;
-            r.fixed_rows_mut::<3>(6 * f).copy_from(&dp);
-            if let Some(rt) = t.rot_world {
-                let dr = log_rot(&(rot * rt.transpose())) * self.weight_rot_m;
-                r.fixed_rows_mut::<3>(6 * f + 3).copy_from(&dr);
+            let finger = self.scene.hand.finger(f).expect("three fingers");
+            let base = self.base(&x.palm, f);
+            let q = &x.q[f];
+            let c = base.transform_point(&finger.fk(q).tip_m);
+            r.fixed_rows_mut::<3>(6 * f)
+                .copy_from(&(c - t.centre_world_m));
+            let phi = t.rot_world.map(|rt| {
+                let phi = log_rot(&(base.rot * finger.distal_rot(q) * rt.transpose()));
+                r.fixed_rows_mut::<3>(6 * f + 3)
+                    .copy_from(&(phi * self.weight_rot_m));
+                phi
+            });
+            let Some(j) = jacobian.as_deref_mut() else {
+                continue;
+            };
+            let col = 6 + 3 * f;
+            j.fixed_view_mut::<3, 3>(6 * f, 0)
+                .copy_from(&-(c - x.palm.pos_m).cross_matrix());
+            j.fixed_view_mut::<3, 3>(6 * f, 3)
+                .copy_from(&Mat3::identity());
+            j.fixed_view_mut::<3, 3>(6 * f, col)
+                .copy_from(&(base.rot * finger.jacobian(q)));
+            if let Some(phi) = phi {
+                let jl = inv_left_jacobian(&phi) * self.weight_rot_m;
+                let c1 = q[0].cos();
+                let s1 = q[0].sin();
+                let flexion = base.rot * Vec3::new(0.0, -c1, -s1);
+                let axes = Mat3::from_columns(&[base.rot * Vec3::x(), flexion, flexion]);
+                j.fixed_view_mut::<3, 3>(6 * f + 3, 0).copy_from(&jl);
+                j.fixed_view_mut::<3, 3>(6 * f + 3, col)
+                    .copy_from(&(jl * axes));
             }
         }
         r
-    }
-
-    /// Forward-difference Jacobian of [`Hand::residual`] at `x`.
-    fn jacobian(&self, x: &SVector<f64, N>, r0: &SVector<f64, M>) -> SMatrix<f64, M, N> {
-        const H: f64 = 1e-7;
-        let mut j = SMatrix::<f64, M, N>::zeros();
-        for k in 0..N {
-            let mut xk = *x;
-            xk[k] += H;
-            j.set_column(k, &((self.residual(&xk) - r0) / H));
-        }
-        j
     }
 }
 
@@ -173,41 +224,37 @@ pub fn solve(
     let hand = Hand {
         scene,
         targets,
-        palm: *palm_world,
         weight_rot_m: scene.tip_radius_m(),
     };
-    let mut x = SVector::<f64, N>::zeros();
-    for f in 0..FINGERS {
-        for j in 0..3 {
-            x[6 + 3 * f + j] = q_rad[f][j];
-        }
-    }
-    let worst = |r: &SVector<f64, M>| r.amax();
-    let mut r = hand.residual(&x);
+    let mut x = Point {
+        palm: *palm_world,
+        q: *q_rad,
+    };
+    let mut j = SMatrix::<f64, M, N>::zeros();
+    let mut r = hand.linearise(&x, Some(&mut j));
     let mut lambda = opts.damping;
     let mut iterations = 0;
-    while iterations < opts.max_iterations && worst(&r) > opts.tolerance_m {
+    while iterations < opts.max_iterations && r.amax() > opts.tolerance_m {
         iterations += 1;
-        let j = hand.jacobian(&x, &r);
         let jt = j.transpose();
         let a = jt * j + SMatrix::<f64, N, N>::identity() * lambda;
         let Some(step) = a.cholesky().map(|c| c.solve(&(-(jt * r)))) else {
             break;
         };
-        let x_new = x + step;
-        let r_new = hand.residual(&x_new);
+        let x_new = x.stepped(&step);
+        let r_new = hand.linearise(&x_new, None);
         if r_new.norm() < r.norm() {
             x = x_new;
-            r = r_new;
+            r = hand.linearise(&x, Some(&mut j));
             lambda = (lambda * 0.3).max(1e-12);
         } else {
             lambda *= 10.0;
         }
     }
     Realised {
-        palm_world: hand.palm_at(&x),
-        finger_q_rad: core::array::from_fn(|f| [x[6 + 3 * f], x[7 + 3 * f], x[8 + 3 * f]]),
-        residual_m: worst(&r),
+        palm_world: x.palm,
+        finger_q_rad: x.q,
+        residual_m: r.amax(),
         iterations,
     }
 }
@@ -226,4 +273,75 @@ pub fn mounting(
     let finger = scene.hand.finger(f).expect("three fingers");
     let distal = base.rot * finger.distal_rot(q_rad);
     distal.transpose() * tip_rot_world
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analytic Jacobian against central differences of the residual, at
+    /// configurations away from the solution (large rotation errors included).
+    #[test]
+    fn the_jacobian_is_the_derivative_of_the_residual() {
+        let scene = Scene::demo();
+        let finger = |f: usize| scene.hand.finger(f).unwrap();
+        let q_ref = [[0.1, 0.5, 0.6], [-0.05, 0.4, 0.8], [0.08, 0.6, 0.5]];
+        let targets: [Option<TipTarget>; FINGERS] = core::array::from_fn(|f| {
+            let base = scene
+                .palm_world
+                .compose(&scene.hand.finger_base_palm(f).unwrap());
+            Some(TipTarget {
+                centre_world_m: base.transform_point(&finger(f).fk(&q_ref[f]).tip_m),
+                rot_world: (f != 1).then(|| base.rot * finger(f).distal_rot(&q_ref[f])),
+            })
+        });
+        let hand = Hand {
+            scene: &scene,
+            targets: &targets,
+            weight_rot_m: scene.tip_radius_m(),
+        };
+        for (k, off) in [0.0, 0.3, 1.2].into_iter().enumerate() {
+            let x = Point {
+                palm: Pose {
+                    rot: exp_rot(&Vec3::new(0.2 * off, -0.3 * off, 0.1)) * scene.palm_world.rot,
+                    pos_m: scene.palm_world.pos_m + Vec3::new(0.01, -0.02, 0.005) * off,
+                },
+                q: q_ref.map(|q| q.map(|v| v + 0.1 * off - 0.02 * k as f64)),
+            };
+            let mut j = SMatrix::<f64, M, N>::zeros();
+            hand.linearise(&x, Some(&mut j));
+            const H: f64 = 1e-6;
+            for c in 0..N {
+                let mut d = SVector::<f64, N>::zeros();
+                d[c] = H;
+                let plus = hand.linearise(&x.stepped(&d), None);
+                let minus = hand.linearise(&x.stepped(&-d), None);
+                let numeric = (plus - minus) / (2.0 * H);
+                let err = (numeric - j.column(c)).amax();
+                assert!(err < 1e-7, "offset {off}, column {c}: {err:e}");
+            }
+        }
+    }
+
+    /// `J_l^-1` inverts the left Jacobian `J_l(phi) = sum (phi^)^k / (k + 1)!`.
+    #[test]
+    fn the_inverse_left_jacobian_inverts_the_series() {
+        for phi in [
+            Vec3::new(1e-8, 0.0, 0.0),
+            Vec3::new(0.3, -0.2, 0.1),
+            Vec3::new(1.5, 1.0, -0.7),
+        ] {
+            let k = phi.cross_matrix();
+            let mut jl = Mat3::zeros();
+            let mut term = Mat3::identity();
+            let mut fact = 1.0;
+            for n in 0..40 {
+                fact *= (n + 1) as f64;
+                jl += term / fact;
+                term *= k;
+            }
+            let err = (inv_left_jacobian(&phi) * jl - Mat3::identity()).amax();
+            assert!(err < 1e-12, "{phi:?}: {err:e}");
+        }
+    }
 }
