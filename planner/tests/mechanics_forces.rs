@@ -5,8 +5,8 @@
 mod microlp;
 
 use planner::mechanics::forces::{
-    ForceContact, ForceError, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap,
-    equilibrium_residual, gravity_wrench,
+    ForceContact, ForceError, ForceLimit, ForceOutcome, Friction, Solver, Vec3, equilibrium_gap,
+    equilibrium_residual, gravity_wrench, solve_limited,
 };
 
 /// The solvers compared: the crate's two and microlp on the simplex's edge LP.
@@ -273,6 +273,112 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
         n / 4
     );
     assert!(feasible > n / 10, "only {feasible} feasible cases");
+}
+
+/// Random limit rows around the unlimited optimum `f`: per contact two random
+/// directions `a` with bound `a . f_i + |f_i| u`, `u` in [-0.3, 1], so that a part of
+/// the rows cut the unlimited optimum off and some grasps become infeasible.
+fn random_limits(rng: &mut Rng, f: &[Vec3]) -> Vec<ForceLimit> {
+    f.iter()
+        .enumerate()
+        .map(|(i, fi)| {
+            let mut l = ForceLimit::new(i);
+            for _ in 0..2 {
+                let a = rng.unit();
+                l.row(a, a.dot(fi) + fi.norm() * (1.3 * rng.next() - 0.3));
+            }
+            l
+        })
+        .collect()
+}
+
+/// The force limits (the fingers' joints and tendons in the planner) as LP rows: the
+/// simplex, clarabel and microlp agree on random limited grasps, every optimum keeps the
+/// limits, and limiting never lowers the optimum.
+#[test]
+fn limited_forces_agree_across_solvers() {
+    let mut rng = Rng(0x0bad_cafe_1234_5678);
+    let (mut binding, mut infeasible, mut feasible) = (0, 0, 0);
+    let n = 1200;
+    for i in 0..n {
+        let (c, w) = random_grasp(&mut rng);
+        let fr = if i % 2 == 0 {
+            Friction::Pyramid4
+        } else {
+            Friction::Inscribed(6)
+        };
+        let free = solve(&c, &w, fr, By::Simplex).unwrap();
+        let Some(unlimited) = free.solution() else {
+            continue;
+        };
+        let limits = random_limits(&mut rng, &unlimited.f_n);
+        let a = solve_limited(&c, &limits, &w, fr, Solver::Simplex).unwrap();
+        let b = solve_limited(&c, &limits, &w, fr, Solver::Clarabel).unwrap();
+        let m = microlp::solve_limited(&c, &limits, &w, fr);
+        match (&a, &b) {
+            (ForceOutcome::Optimal(x), ForceOutcome::Optimal(y)) => {
+                feasible += 1;
+                assert!(
+                    (x.sum_fn - y.sum_fn).abs() <= 1e-5 * (1.0 + y.sum_fn),
+                    "case {i}: simplex {} clarabel {}",
+                    x.sum_fn,
+                    y.sum_fn
+                );
+                assert!(equilibrium_residual(&c, &x.f_n, &w) < 1e-8, "case {i}");
+                for l in &limits {
+                    assert!(l.admits(&x.f_n[l.contact], 1e-8), "case {i}");
+                    assert!(l.admits(&y.f_n[l.contact], 1e-5), "case {i}");
+                }
+                assert!(x.sum_fn >= unlimited.sum_fn - 1e-9, "case {i}");
+                if x.sum_fn > unlimited.sum_fn + 1e-6 {
+                    binding += 1;
+                }
+                if let Ok(ForceOutcome::Optimal(z)) = &m {
+                    assert!(
+                        (z.sum_fn - x.sum_fn).abs() <= 1e-6 * (1.0 + x.sum_fn),
+                        "case {i}"
+                    );
+                } else {
+                    panic!("case {i}: microlp {m:?} where the simplex is optimal");
+                }
+            }
+            (ForceOutcome::Infeasible, ForceOutcome::Infeasible) => {
+                infeasible += 1;
+                assert!(
+                    !matches!(m, Ok(ForceOutcome::Optimal(_))),
+                    "case {i}: microlp optimal"
+                );
+            }
+            _ => panic!("case {i}: simplex {a:?}, clarabel {b:?}"),
+        }
+    }
+    println!(
+        "{n} grasps, limited where they hold: {feasible} feasible ({binding} with a binding limit), {infeasible} infeasible"
+    );
+    assert!(
+        binding > 50 && infeasible > 20,
+        "{binding} binding, {infeasible} infeasible"
+    );
+}
+
+/// A limit naming no contact, or with a row that is not finite, is refused.
+#[test]
+fn bad_limits_are_refused() {
+    let c = sym_grasp(0.03, 0.3, 0.5, 0.0);
+    let w = gravity_wrench(0.2, &Vec3::zeros(), &Vec3::new(0.0, 0.0, -9.81));
+    let mut far = ForceLimit::new(3);
+    far.row(Vec3::x(), 1.0);
+    let mut nan = ForceLimit::new(0);
+    nan.row(Vec3::x(), f64::NAN);
+    for (k, l) in [far, nan].into_iter().enumerate() {
+        for solver in [Solver::Simplex, Solver::Clarabel] {
+            assert_eq!(
+                solve_limited(&c, std::slice::from_ref(&l), &w, Friction::Pyramid4, solver),
+                Err(ForceError::BadLimit(0)),
+                "limit {k}"
+            );
+        }
+    }
 }
 
 #[test]

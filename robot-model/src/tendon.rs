@@ -280,6 +280,30 @@ impl Tendons {
         (self.pinv * Vector3::from(*tau_nm)).into()
     }
 
+    /// The joint torques the tendons can exert with tensions in `[t_min_n, t_max_n]`,
+    /// as linear rows `u . tau <= b` (N m): `tau` is realisable iff every row holds.
+    ///
+    /// Why: the tensions are `f = A^+ tau + alpha n` with `n > 0` the null vector, so a
+    /// pretension `alpha` exists iff `max_s (t_min - (A^+ tau)_s) / n_s <= min_t (t_max -
+    /// (A^+ tau)_t) / n_t`, i.e. for every ordered pair `s != t` of tendons
+    /// `((A^+)_t / n_t - (A^+)_s / n_s) . tau <= t_max / n_t - t_min / n_s` (the pairs
+    /// `s = t` hold always). [`Tendons::tensions`] decides the same question for one `tau`.
+    pub fn torque_rows(&self) -> [([f64; JOINTS], f64); TENDONS * (TENDONS - 1)] {
+        let (t_min, t_max) = (self.params.t_min_n, self.params.t_max_n);
+        let mut rows = [([0.0; JOINTS], 0.0); TENDONS * (TENDONS - 1)];
+        let mut k = 0;
+        for t in 0..TENDONS {
+            for s in (0..TENDONS).filter(|&s| s != t) {
+                let u = core::array::from_fn(|j| {
+                    self.pinv[(t, j)] / self.null[t] - self.pinv[(s, j)] / self.null[s]
+                });
+                rows[k] = (u, t_max / self.null[t] - t_min / self.null[s]);
+                k += 1;
+            }
+        }
+        rows
+    }
+
     /// Distributes joint torques (N m) to tensions `f = f_p + alpha n` with the smallest
     /// pretension alpha meeting all lower bounds `t_min_n`, checked against `t_max_n`.
     pub fn tensions(&self, tau_nm: &[f64; JOINTS]) -> Result<TensionSolution, TensionError> {

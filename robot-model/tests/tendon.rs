@@ -164,3 +164,49 @@ fn infeasible_torque_names_conflicting_tendons() {
     assert!((sol.f_n[0] - 2.0).abs() < 1e-12 && (sol.f_n[1] - 2.0).abs() < 1e-12);
     assert!((sol.f_n[2] - 4.0).abs() < 1e-12 && (sol.f_n[3] - 4.0).abs() < 1e-12);
 }
+
+/// Whether tensions in `[t_min, t_max]` realise `tau`, decided by an LP over the four
+/// tensions (microlp): the independent truth for `Tendons::torque_rows`. Returns the
+/// margin: the largest `m` such that tensions within `[t_min + m, t_max - m]` still do
+/// (negative: infeasible by that much, capped at -1).
+fn tension_margin(t: &Tendons, tau: &[f64; 3]) -> f64 {
+    use microlp::{ComparisonOp, OptimizationDirection, Problem};
+    let (lo, hi) = (t.params().t_min_n, t.params().t_max_n);
+    let mut p = Problem::new(OptimizationDirection::Maximize);
+    let f: Vec<_> = (0..4)
+        .map(|_| p.add_var(0.0, (lo - 1.0, hi + 1.0)))
+        .collect();
+    let m = p.add_var(1.0, (-1.0, (hi - lo) / 2.0));
+    let a = t.structure();
+    for j in 0..3 {
+        let terms: Vec<_> = (0..4).map(|k| (f[k], a[(j, k)])).collect();
+        p.add_constraint(terms.as_slice(), ComparisonOp::Eq, tau[j]);
+    }
+    for k in 0..4 {
+        p.add_constraint([(f[k], 1.0), (m, -1.0)], ComparisonOp::Ge, lo);
+        p.add_constraint([(f[k], 1.0), (m, 1.0)], ComparisonOp::Le, hi);
+    }
+    match p.solve().map(|o| o.into_solution()) {
+        Ok(Ok(s)) => s.var_value(m),
+        _ => -1.0,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    /// The torque rows accept exactly the torques some tensions within the bounds
+    /// realise (away from the boundary by 1 mN of tension).
+    #[test]
+    fn torque_rows_are_the_realisable_torques(tau in proptest::array::uniform3(-0.9f64..0.9)) {
+        let t = tendons();
+        let margin = tension_margin(&t, &tau);
+        prop_assume!(margin.abs() > 1e-3);
+        let rows = t.torque_rows();
+        let inside = rows
+            .iter()
+            .all(|(u, b)| u[0] * tau[0] + u[1] * tau[1] + u[2] * tau[2] <= *b);
+        prop_assert_eq!(inside, margin > 0.0, "tau {:?}, margin {}", tau, margin);
+        prop_assert_eq!(inside, t.tensions(&tau).is_ok());
+    }
+}

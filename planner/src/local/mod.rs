@@ -28,8 +28,9 @@
 //!   (structural: the move set keeps exactly one sliding entry per column); its
 //!   orientation is ignored (3-DOF fingers only place the fingertip centre); its force is
 //!   restricted by the LP to `f_n (n + mu d)` (friction boundary along the sliding
-//!   direction `d`) and, after the LP, the joint torques `J^T f` of every finger must stay
-//!   within [`LocalOptions::tau_max_nm`].
+//!   direction `d`), and the LP keeps the joint torques `J^T f` and the tendon tensions
+//!   of every finger (or only the sliding one) within their limits
+//!   ([`LocalOptions::finger_load`], [`crate::mechanics::finger_load`]).
 //! * Energy (see [`Weights`]): `Kc sum c_j + Ke sum e_j + Kw sum w_j + Kf sum |f_ij| +
 //!   Kv (velocity changes) + Kg sum_i |p_i(end) - p_i(ref)|`.
 //! * The optimisers work on the same energy and move set, reproducible from a seed

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::mechanics::finger_load::FingerLoad;
 use crate::mechanics::interval::PalmMotion;
 
 /// Weights of the energy terms.
@@ -218,8 +219,8 @@ pub struct LocalOptions {
     pub rk4_steps: usize,
     /// Palm motion during the segment.
     pub palm: PalmMotion,
-    /// Joint torque limit of the finger joints, N m (`|J^T f|_inf`).
-    pub tau_max_nm: f64,
+    /// What the fingers can exert: joint torque and tendon limits in the force LP.
+    pub finger_load: FingerLoad,
     /// Optimiser.
     pub algorithm: Algorithm,
     /// Energy evaluations per restart.
@@ -260,7 +261,7 @@ impl Default for LocalOptions {
             samples: 1,
             rk4_steps: 2,
             palm: PalmMotion::FollowObject,
-            tau_max_nm: 0.5,
+            finger_load: FingerLoad::default(),
             algorithm: Algorithm::Accelerated,
             budget: 400,
             max_budget: 3000,

@@ -112,27 +112,6 @@ impl Evaluated {
     }
 }
 
-/// Finger joint torques `J^T f` (palm frame) are within `tau_max` for all contacts.
-fn torques_ok(mech: &Mechanics, r: &IntervalResult, tau_max: f64) -> bool {
-    let Ok(ForceOutcome::Optimal(sol)) = &r.forces else {
-        return true;
-    };
-    let end = &r.end;
-    for (i, c) in end.contacts.iter().enumerate() {
-        let f_world = end.object_world.rot * sol.f_n[i];
-        let f_palm = end.palm_world.rot.transpose() * f_world;
-        let q = end.finger_q_rad[i];
-        let Some(j) = mech.scene.hand.jacobian_palm(c.finger, &q) else {
-            continue;
-        };
-        let tau = j.transpose() * f_palm;
-        if tau.iter().any(|t| t.abs() > tau_max) {
-            return false;
-        }
-    }
-    true
-}
-
 impl<'a> SegmentProblem<'a> {
     /// A segment from `start` to the object pose `goal_world`; `reference_object` are
     /// the contact points (object frame) the grasp term pulls the final contacts to.
@@ -186,6 +165,7 @@ impl<'a> SegmentProblem<'a> {
             solver: Solver::Simplex,
             palm: opts.palm,
             external_wrench: [0.0; 6],
+            finger_load: Some(opts.finger_load),
         };
         Ok(Self {
             mech,
@@ -386,11 +366,10 @@ impl<'a> SegmentProblem<'a> {
             }
             _ => false,
         };
-        let torque = torques_ok(self.mech, &r, self.opts.tau_max_nm);
         let cost = IntervalCost {
             collision: !r.collisions.is_empty(),
             no_equilibrium: !eq,
-            workspace: !r.workspace.is_empty() || !r.edge_events.is_empty() || !torque,
+            workspace: !r.workspace.is_empty() || !r.edge_events.is_empty(),
             force_sum_n: match &r.forces {
                 Ok(ForceOutcome::Optimal(s)) => s.f_n.iter().map(|f| f.norm()).sum(),
                 _ => 0.0,

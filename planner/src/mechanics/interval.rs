@@ -17,12 +17,15 @@
 //!    collisions are checked;
 //! 5. at the end pose the paper's LP (or the SOCP) gives the contact forces balancing
 //!    gravity (and an optional external wrench); sliding contacts are on the cone
-//!    boundary along the sliding direction.
+//!    boundary along the sliding direction; every finger's force (or only the sliding
+//!    finger's) within what its joints and tendons can exert at the end configuration
+//!    ([`super::finger_load`], the paper's step 3).
 
 use super::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
 use super::contact::{ContactEvent, ContactKinematics, ContactState, RelativeMotion, Trace};
 use super::coordinated;
-use super::forces::{self, ForceContact, ForceError, ForceOutcome, Friction, Solver};
+use super::finger_load::{self, FingerLoad};
+use super::forces::{self, ForceContact, ForceError, ForceLimit, ForceOutcome, Friction, Solver};
 use crate::geometry::pose::interpolate_pose;
 use crate::geometry::{Mat3, Pose, Vec3};
 use crate::scene::Scene;
@@ -100,11 +103,14 @@ pub struct IntervalOptions {
     pub palm: PalmMotion,
     /// Additional external wrench on the object, object frame, about its origin.
     pub external_wrench: [f64; 6],
+    /// What the fingers can exert, as limits in the force LP (`None`: unlimited).
+    pub finger_load: Option<FingerLoad>,
 }
 
 impl Default for IntervalOptions {
     /// 1 s, 20 RK4 steps, 4 samples, inscribed 8-sided pyramid (conservative) with the
-    /// simplex, palm following the object, no external wrench.
+    /// simplex, palm following the object, no external wrench, the default finger load
+    /// limits.
     fn default() -> Self {
         Self {
             duration_s: 1.0,
@@ -114,6 +120,7 @@ impl Default for IntervalOptions {
             solver: Solver::Simplex,
             palm: PalmMotion::FollowObject,
             external_wrench: [0.0; 6],
+            finger_load: Some(FingerLoad::default()),
         }
     }
 }
@@ -325,9 +332,20 @@ impl<'a> Mechanics<'a> {
         let sliding: Vec<Option<Vec3>> = (0..n)
             .map(|i| sliding_direction(motion(i), &traces[i]))
             .collect();
+        let limits = opts.finger_load.map_or_else(Vec::new, |load| {
+            self.force_limits(
+                &load,
+                start,
+                &sliding,
+                &walk.finger_q_rad,
+                &palm_end,
+                object_end_world,
+            )
+        });
         let forces = self.force_contacts(&end_contacts, &sliding).and_then(|fc| {
-            forces::solve(
+            forces::solve_limited(
                 &fc,
+                &limits,
                 &self.load_wrench(object_end_world, &opts.external_wrench),
                 opts.friction,
                 opts.solver,
@@ -347,6 +365,30 @@ impl<'a> Mechanics<'a> {
             workspace: walk.workspace,
             edge_events,
         }
+    }
+
+    /// The limits `load` puts on the contacts' forces with the fingers at `finger_q_rad`
+    /// (per contact), the palm at `palm_world` and the object at `object_world`: every
+    /// contact's, or only the sliding ones' (`sliding[i]` is `Some`).
+    fn force_limits(
+        &self,
+        load: &FingerLoad,
+        start: &GraspState,
+        sliding: &[Option<Vec3>],
+        finger_q_rad: &[[f64; 3]],
+        palm_world: &Pose,
+        object_world: &Pose,
+    ) -> Vec<ForceLimit> {
+        start
+            .contacts
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| load.all_fingers || sliding.get(*i).is_some_and(|s| s.is_some()))
+            .filter_map(|(i, c)| {
+                let q = finger_q_rad.get(i)?;
+                finger_load::force_limit(self.scene, load, i, c.finger, q, palm_world, object_world)
+            })
+            .collect()
     }
 
     /// The samples of an interval (object interpolated on SE(3), the palm as

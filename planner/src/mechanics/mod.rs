@@ -4,6 +4,8 @@
 //! - [`contact`]: Montana's contact kinematics of a spherical fingertip on the object;
 //! - [`forces`]: the minimal contact forces (the paper's LP, eq. 1; the SOCP of the exact
 //!   cone);
+//! - [`finger_load`]: the forces a finger's joints and tendons can exert, as limit rows
+//!   of that LP (the paper's step 3);
 //! - [`collision`]: the collision model of hand, object, table and obstacles (parry3d)
 //!   and the workspace condition (finger and arm IK);
 //! - [`coordinated`]: the hand-arm realisation of section 5: palm and finger joints
@@ -14,5 +16,6 @@
 pub mod collision;
 pub mod contact;
 pub mod coordinated;
+pub mod finger_load;
 pub mod forces;
 pub mod interval;

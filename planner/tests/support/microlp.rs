@@ -4,14 +4,26 @@
 
 use microlp::{ComparisonOp, OptimizationDirection, Problem};
 use planner::mechanics::forces::{
-    self, ForceContact, ForceError, ForceOutcome, ForceSolution, Friction, Vec3,
+    self, ForceContact, ForceError, ForceLimit, ForceOutcome, ForceSolution, Friction, Vec3,
 };
 
 /// The minimal sum of normal forces over the edge generators of `friction` (polyhedral
 /// models only: the exact cone is refused as by the simplex), with the input checks of
 /// `forces::solve`; a returned point off equilibrium is an error.
+#[allow(dead_code)]
 pub fn solve(
     contacts: &[ForceContact],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<ForceOutcome, ForceError> {
+    solve_limited(contacts, &[], wrench, friction)
+}
+
+/// [`solve`] with the rows of `limits` (`a . f_i <= b` on contact i's force) as
+/// inequality constraints over that contact's generators.
+pub fn solve_limited(
+    contacts: &[ForceContact],
+    limits: &[ForceLimit],
     wrench: &[f64; 6],
     friction: Friction,
 ) -> Result<ForceOutcome, ForceError> {
@@ -38,6 +50,17 @@ pub fn solve(
             .map(|(v, c)| (*v, sc * c[r]))
             .collect();
         p.add_constraint(terms.as_slice(), ComparisonOp::Eq, -sc * wrench[r]);
+    }
+    for l in limits {
+        for (a, b) in &l.rows {
+            let terms: Vec<_> = vars
+                .iter()
+                .zip(gens.iter().zip(&owner))
+                .filter(|(_, (_, i))| **i == l.contact)
+                .map(|(v, (g, _))| (*v, a.dot(g)))
+                .collect();
+            p.add_constraint(terms.as_slice(), ComparisonOp::Le, *b);
+        }
     }
     match p.solve() {
         Ok(out) => {

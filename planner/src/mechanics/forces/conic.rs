@@ -13,14 +13,15 @@ use clarabel::solver::{
 };
 
 use super::model::{
-    ContactMode, ForceContact, ForceError, ForceOutcome, ForceSolution, Friction, Vec3,
+    ContactMode, ForceContact, ForceError, ForceLimit, ForceOutcome, ForceSolution, Friction, Vec3,
     torque_scale, wrench_column,
 };
 
 /// The minimal sum of normal forces (or, `elastic`, the least equilibrium residual
-/// `|s+ + s-|_1`, returned as the gap) within the friction model.
+/// `|s+ + s-|_1`, returned as the gap) within the friction model and the force limits.
 pub fn solve(
     contacts: &[ForceContact],
+    limits: &[ForceLimit],
     wrench: &[f64; 6],
     friction: Friction,
     elastic: bool,
@@ -36,10 +37,13 @@ pub fn solve(
             lin.push(r);
         }
     }
+    b.extend(std::iter::repeat_n(0.0, lin.len()));
+    let (limit_rows, limit_b) = limit_rows(contacts, limits, &vars);
+    lin.extend(limit_rows);
+    b.extend(limit_b);
     if !lin.is_empty() {
         cones.push(SupportedConeT::NonnegativeConeT(lin.len()));
     }
-    b.extend(std::iter::repeat_n(0.0, lin.len()));
     rows.extend(lin);
     for s in socs {
         cones.push(SupportedConeT::SecondOrderConeT(3));
@@ -205,6 +209,37 @@ fn friction_rows(
         }
     }
     Ok((lin, socs))
+}
+
+/// The force limits as non-negative rows `a . f_i <= b` over contact i's variables, and
+/// their right-hand sides.
+fn limit_rows(
+    contacts: &[ForceContact],
+    limits: &[ForceLimit],
+    vars: &Variables,
+) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let mut rows = Vec::new();
+    let mut b = Vec::new();
+    for l in limits {
+        let c = &contacts[l.contact];
+        let o = vars.off[l.contact];
+        for (a, bound) in &l.rows {
+            let mut r = vec![0.0; vars.nv];
+            match c.mode {
+                ContactMode::Fixed => {
+                    for (k, d) in [c.n, c.t1, c.t2].iter().enumerate() {
+                        r[o + k] = a.dot(d);
+                    }
+                }
+                ContactMode::Sliding { dir } => {
+                    r[o] = a.dot(&(c.n + dir.normalize() * c.mu));
+                }
+            }
+            rows.push(r);
+            b.push(*bound);
+        }
+    }
+    (rows, b)
 }
 
 /// The contact forces (object frame) and the sum of their normal components at `x`.

@@ -27,10 +27,11 @@ pub mod simplex;
 use nalgebra::DMatrix;
 
 pub use model::{
-    ContactMode, ForceContact, ForceError, ForceOutcome, ForceSolution, Friction, Solver, Vec3,
-    edge_generators, equilibrium_residual, gravity_wrench, torque_scale, wrench_column,
+    ContactMode, ForceContact, ForceError, ForceLimit, ForceOutcome, ForceSolution, Friction,
+    Solver, Vec3, edge_generators, equilibrium_residual, gravity_wrench, torque_scale,
+    wrench_column,
 };
-pub use simplex::simplex_min_sum;
+pub use simplex::{simplex_min, simplex_min_sum};
 
 /// Solves the paper's LP (or the SOCP for [`Friction::Cone`]): minimise `sum_i f_i . n_i`
 /// subject to `sum_i [f_i; p_i x f_i] + wrench = 0` and the friction constraint of each
@@ -41,16 +42,30 @@ pub fn solve(
     friction: Friction,
     solver: Solver,
 ) -> Result<ForceOutcome, ForceError> {
+    solve_limited(contacts, &[], wrench, friction, solver)
+}
+
+/// [`solve`] with the linear limits `limits` on the contacts' forces as further rows
+/// (the paper's step 3 inside the LP: what the fingers' joints and tendons can exert,
+/// [`super::finger_load`]).
+pub fn solve_limited(
+    contacts: &[ForceContact],
+    limits: &[ForceLimit],
+    wrench: &[f64; 6],
+    friction: Friction,
+    solver: Solver,
+) -> Result<ForceOutcome, ForceError> {
     check_inputs(contacts, wrench)?;
+    check_limits(contacts, limits)?;
     match solver {
-        Solver::Simplex => solve_simplex(contacts, wrench, friction),
-        Solver::Clarabel => match conic::solve(contacts, wrench, friction, false) {
+        Solver::Simplex => solve_simplex(contacts, limits, wrench, friction),
+        Solver::Clarabel => match conic::solve(contacts, limits, wrench, friction, false) {
             Ok(r) => Ok(r.0),
             // clarabel sometimes stalls on infeasible problems without a certificate:
             // decide with the (always feasible) elastic problem.
             Err(ForceError::Solver(msg)) => {
                 let tol = 1e-6 * (1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs())));
-                match equilibrium_gap(contacts, wrench, friction) {
+                match equilibrium_gap_limited(contacts, limits, wrench, friction) {
                     Ok(gap) if gap > tol => Ok(ForceOutcome::Infeasible),
                     _ => Err(ForceError::Solver(msg)),
                 }
@@ -74,6 +89,20 @@ pub fn check_inputs(contacts: &[ForceContact], wrench: &[f64; 6]) -> Result<(), 
     Ok(())
 }
 
+/// Every limit names a contact of `contacts` and has finite rows.
+fn check_limits(contacts: &[ForceContact], limits: &[ForceLimit]) -> Result<(), ForceError> {
+    for (k, l) in limits.iter().enumerate() {
+        let finite = l
+            .rows
+            .iter()
+            .all(|(a, b)| a.iter().all(|x| x.is_finite()) && b.is_finite());
+        if l.contact >= contacts.len() || !finite {
+            return Err(ForceError::BadLimit(k));
+        }
+    }
+    Ok(())
+}
+
 /// Equilibrium gap: the least `|r|_1` over contact forces within the friction model,
 /// `r = sum_i [f_i; p_i x f_i / L] + [wrench_f; wrench_t / L]` with `L` the largest
 /// contact distance from the origin (so the gap is in newtons). Zero (to solver
@@ -85,10 +114,22 @@ pub fn equilibrium_gap(
     wrench: &[f64; 6],
     friction: Friction,
 ) -> Result<f64, ForceError> {
+    equilibrium_gap_limited(contacts, &[], wrench, friction)
+}
+
+/// [`equilibrium_gap`] with the force limits `limits` kept exactly (they admit `f = 0`
+/// whenever their bounds are non-negative, so the problem stays solvable).
+pub fn equilibrium_gap_limited(
+    contacts: &[ForceContact],
+    limits: &[ForceLimit],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<f64, ForceError> {
     if !wrench.iter().all(|x| x.is_finite()) {
         return Err(ForceError::BadWrench);
     }
-    match conic::solve(contacts, wrench, friction, true)? {
+    check_limits(contacts, limits)?;
+    match conic::solve(contacts, limits, wrench, friction, true)? {
         (_, Some(gap)) => Ok(gap),
         _ => Err(ForceError::Solver("elastic problem not solved".into())),
     }
@@ -96,6 +137,7 @@ pub fn equilibrium_gap(
 
 fn solve_simplex(
     contacts: &[ForceContact],
+    limits: &[ForceLimit],
     wrench: &[f64; 6],
     friction: Friction,
 ) -> Result<ForceOutcome, ForceError> {
@@ -109,7 +151,20 @@ fn solve_simplex(
         }
     }
     let b: [f64; 6] = core::array::from_fn(|r| -wrench[r]);
-    match simplex_min_sum(&a, &b) {
+    // A limit row `a . f_i <= b` over the generators of contact i.
+    let rows: Vec<(usize, &(Vec3, f64))> = limits
+        .iter()
+        .flat_map(|l| l.rows.iter().map(move |r| (l.contact, r)))
+        .collect();
+    let mut g = DMatrix::<f64>::zeros(rows.len(), n);
+    let mut h = Vec::with_capacity(rows.len());
+    for (k, (contact, (dir, bound))) in rows.iter().enumerate() {
+        for j in (0..n).filter(|&j| owner[j] == *contact) {
+            g[(k, j)] = dir.dot(&gens[j]);
+        }
+        h.push(*bound);
+    }
+    match simplex_min(&a, &b, &g, &h, &vec![1.0; n]) {
         None => Ok(ForceOutcome::Infeasible),
         Some(lambda) => {
             let mut f = vec![Vec3::zeros(); contacts.len()];

@@ -72,6 +72,9 @@ pub enum ForceError {
     /// mu is not finite and >= 0.
     #[error("contact {0}: friction coefficient must be finite and >= 0")]
     BadMu(usize),
+    /// A force limit names no contact of the problem, or has a row that is not finite.
+    #[error("force limit {0}: no such contact, or a row not finite")]
+    BadLimit(usize),
     /// The wrench contains NaN/inf.
     #[error("wrench not finite")]
     BadWrench,
@@ -171,6 +174,43 @@ impl ForceContact {
             },
         }
         Ok(())
+    }
+}
+
+/// Linear limits on the force of one contact, from what the finger exerting it can
+/// do: rows `a . f <= b` with `f` the contact's force on the object (object frame, N).
+/// [`ForceLimit::row`] stores every row with `|a| = 1`, so that `b` is in newtons and
+/// all rows are conditioned alike.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForceLimit {
+    /// Index of the contact in the contact list.
+    pub contact: usize,
+    /// The rows `(a, b)`.
+    pub rows: Vec<(Vec3, f64)>,
+}
+
+impl ForceLimit {
+    /// No rows yet, for contact `contact`.
+    pub fn new(contact: usize) -> Self {
+        Self {
+            contact,
+            rows: Vec::new(),
+        }
+    }
+
+    /// Adds `a . f <= b` (normalised; a row with `a = 0` is kept as `0 <= b`).
+    pub fn row(&mut self, a: Vec3, b: f64) {
+        let norm = a.norm();
+        if norm > 1e-12 {
+            self.rows.push((a / norm, b / norm));
+        } else {
+            self.rows.push((Vec3::zeros(), b));
+        }
+    }
+
+    /// Whether force `f` keeps every row (to `tol_n` newtons).
+    pub fn admits(&self, f: &Vec3, tol_n: f64) -> bool {
+        self.rows.iter().all(|(a, b)| a.dot(f) <= b + tol_n)
     }
 }
 

@@ -1,37 +1,58 @@
-//! A dense two-phase tableau simplex with Bland's rule for `min 1^T x s.t. A x = b,
-//! x >= 0`: the edge LP of the contact forces (a few dozen columns, six rows).
+//! A dense two-phase tableau simplex with Bland's rule for
+//! `min c^T x s.t. A x = b, G x <= h, x >= 0`: the edge LP of the contact forces (a few
+//! dozen columns, six equality rows, and the rows of the fingers' force limits).
 
 use nalgebra::DMatrix;
 
 /// Reduced costs and pivots below this count as zero.
 const EPS: f64 = 1e-11;
 
-/// `min 1^T x  s.t.  A x = b, x >= 0` by a dense two-phase tableau simplex with Bland's
-/// rule (no cycling). Rows of `A` are scaled to unit max norm first. Returns `None` if
-/// infeasible. The objective is bounded below by 0, so there is no unbounded case.
+/// `min 1^T x  s.t.  A x = b, x >= 0`: [`simplex_min`] without inequality rows and with
+/// unit costs.
 pub fn simplex_min_sum(a: &DMatrix<f64>, b: &[f64]) -> Option<Vec<f64>> {
-    let mut t = Tableau::new(a, b);
+    let g = DMatrix::<f64>::zeros(0, a.ncols());
+    simplex_min(a, b, &g, &[], &vec![1.0; a.ncols()])
+}
+
+/// `min c^T x  s.t.  A x = b, G x <= h, x >= 0` with `c >= 0` by a dense two-phase
+/// tableau simplex with Bland's rule (no cycling). Every row is scaled to unit max norm;
+/// an inequality row gets a slack column, which starts in the basis where `h >= 0`, the
+/// other rows an artificial one. Returns `None` if infeasible. The objective is bounded
+/// below by 0 for `c >= 0`, so there is no unbounded case.
+pub fn simplex_min(
+    a: &DMatrix<f64>,
+    b: &[f64],
+    g: &DMatrix<f64>,
+    h: &[f64],
+    c: &[f64],
+) -> Option<Vec<f64>> {
+    let n = a.ncols();
+    let mut t = Tableau::new(a, b, g, h);
     t.phase1_objective();
-    let (n, m) = (t.n, t.m);
-    t.run(n + m);
+    t.run(t.n + t.artificials);
     // Phase-1 optimum is -t[m][rhs].
-    let infeas = -t.t[t.idx(m, t.w - 1)];
+    let infeas = -t.t[t.idx(t.m, t.w - 1)];
     if infeas > 1e-9 {
         return None;
     }
     t.drive_out_artificials();
-    // Phase 2: costs 1 on originals; artificial columns may not enter (ncols = n).
-    t.phase2_objective();
-    t.run(n);
-    Some(t.solution())
+    // Phase 2: the costs on the originals (slacks cost 0); artificial columns may not
+    // enter.
+    t.phase2_objective(c);
+    t.run(t.n);
+    let mut x = t.solution();
+    x.truncate(n);
+    Some(x)
 }
 
-/// The tableau: `m` constraint rows and the objective row; columns: `n` originals, `m`
-/// artificials, the right-hand side.
+/// The tableau: `m` constraint rows and the objective row; columns: `n` originals (the
+/// variables, then the slacks of the inequality rows), `artificials` artificials, the
+/// right-hand side.
 struct Tableau {
     m: usize,
     n: usize,
-    /// Row width, `n + m + 1`.
+    artificials: usize,
+    /// Row width, `n + artificials + 1`.
     w: usize,
     /// Row-major entries, `(m + 1) * w`.
     t: Vec<f64>,
@@ -40,33 +61,51 @@ struct Tableau {
 }
 
 impl Tableau {
-    /// The scaled rows `sign * A / scale | I | sign * b / scale` (each row's sign makes
-    /// its right-hand side non-negative), the artificials basic.
-    fn new(a: &DMatrix<f64>, b: &[f64]) -> Self {
-        let m = a.nrows();
-        let n = a.ncols();
-        let w = n + m + 1;
+    /// The rows `[A 0; G I] | [b; h]`, each scaled to unit max norm and signed so that
+    /// its right-hand side is non-negative; an inequality row whose slack keeps a `+1`
+    /// starts with the slack basic, every other row with an artificial.
+    fn new(a: &DMatrix<f64>, b: &[f64], g: &DMatrix<f64>, h: &[f64]) -> Self {
+        let (me, mi, nx) = (a.nrows(), g.nrows(), a.ncols());
+        let m = me + mi;
+        let n = nx + mi;
+        let needs_artificial = |r: usize| r < me || h[r - me] < 0.0;
+        let artificials = (0..m).filter(|&r| needs_artificial(r)).count();
+        let w = n + artificials + 1;
         let mut t = vec![0.0; (m + 1) * w];
-        let idx = |r: usize, c: usize| r * w + c;
+        let mut basis = vec![0; m];
+        let mut next_artificial = n;
         for r in 0..m {
-            let mut scale = b[r].abs();
-            for c in 0..n {
-                scale = scale.max(a[(r, c)].abs());
-            }
+            let (row, rhs): (Vec<f64>, f64) = if r < me {
+                ((0..nx).map(|c| a[(r, c)]).collect(), b[r])
+            } else {
+                ((0..nx).map(|c| g[(r - me, c)]).collect(), h[r - me])
+            };
+            let scale = row.iter().fold(rhs.abs(), |s, v| s.max(v.abs()));
             let scale = if scale > 0.0 { 1.0 / scale } else { 1.0 };
-            let sign = if b[r] < 0.0 { -1.0 } else { 1.0 };
-            for c in 0..n {
-                t[idx(r, c)] = sign * scale * a[(r, c)];
+            let sign = if rhs < 0.0 { -1.0 } else { 1.0 };
+            for (c, v) in row.iter().enumerate() {
+                t[r * w + c] = sign * scale * v;
             }
-            t[idx(r, n + r)] = 1.0;
-            t[idx(r, w - 1)] = sign * scale * b[r];
+            t[r * w + w - 1] = sign * scale * rhs;
+            if r >= me {
+                // The slack's own scale is free: keep its coefficient at +-1.
+                t[r * w + nx + r - me] = sign;
+            }
+            if needs_artificial(r) {
+                t[r * w + next_artificial] = 1.0;
+                basis[r] = next_artificial;
+                next_artificial += 1;
+            } else {
+                basis[r] = nx + r - me;
+            }
         }
         Self {
             m,
             n,
+            artificials,
             w,
             t,
-            basis: (n..n + m).collect(),
+            basis,
         }
     }
 
@@ -74,34 +113,42 @@ impl Tableau {
         r * self.w + c
     }
 
-    /// Phase 1 objective: minimise the sum of the artificials; reduced costs = -sum of
-    /// the rows.
+    /// Phase 1 objective: minimise the sum of the artificials; reduced costs = minus the
+    /// sum of the rows whose artificial is basic.
     fn phase1_objective(&mut self) {
         let (m, n) = (self.m, self.n);
         for c in 0..self.w {
             let mut s = 0.0;
             for r in 0..m {
-                s += self.t[self.idx(r, c)];
+                if self.basis[r] >= n {
+                    s += self.t[self.idx(r, c)];
+                }
             }
             let i = self.idx(m, c);
-            self.t[i] = if (n..n + m).contains(&c) { 0.0 } else { -s };
+            self.t[i] = if (n..n + self.artificials).contains(&c) {
+                0.0
+            } else {
+                -s
+            };
         }
     }
 
-    /// Phase 2 objective: costs 1 on the originals, reduced by the basic rows.
-    fn phase2_objective(&mut self) {
+    /// Phase 2 objective: costs `c` on the variables (0 on the slacks), reduced by the
+    /// basic rows.
+    fn phase2_objective(&mut self, c: &[f64]) {
         let (m, n, w) = (self.m, self.n, self.w);
-        for c in 0..w {
-            let i = self.idx(m, c);
-            self.t[i] = if c < n { 1.0 } else { 0.0 };
+        let cost = |col: usize| c.get(col).copied().unwrap_or(0.0);
+        for col in 0..w {
+            let i = self.idx(m, col);
+            self.t[i] = if col < n { cost(col) } else { 0.0 };
         }
         for r in 0..m {
             let bc = self.basis[r];
-            let cost = if bc < n { 1.0 } else { 0.0 };
-            if cost != 0.0 {
-                for c in 0..w {
-                    let (o, s) = (self.idx(m, c), self.idx(r, c));
-                    self.t[o] -= cost * self.t[s];
+            let k = if bc < n { cost(bc) } else { 0.0 };
+            if k != 0.0 {
+                for col in 0..w {
+                    let (o, s) = (self.idx(m, col), self.idx(r, col));
+                    self.t[o] -= k * self.t[s];
                 }
             }
         }
