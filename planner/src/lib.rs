@@ -59,7 +59,7 @@ pub use mechanics::forces;
 // The API the command line and the tests outside this crate use.
 pub use bench::{SuiteOptions, SuiteReport, run_suite};
 pub use diagnostics::Diagnostics;
-pub use local::{Algorithm, PalmMode, parse_algorithm};
+pub use local::{Algorithm, parse_algorithm};
 pub use pipeline::{PlanError, PlanOptions, PlanOutput, Progress, plan_scene, write_outputs};
 pub use report::{ReportError, ReportFiles, report_plan_file};
-pub use scene::{Scene, SceneError};
+pub use scene::{PalmMode, Scene, SceneError};

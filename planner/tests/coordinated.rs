@@ -92,7 +92,7 @@ fn fingertip_poses_no_hand_can_take_do_not_converge() {
 fn demo_slips(palm: PalmMotion) -> Vec<FingerSlip> {
     let scene = Scene::demo();
     let mut options = PlanOptions::default();
-    options.local.palm = palm;
+    options.local.palm = Some(palm);
     let out = plan_scene(&scene, &options, &mut |_| {}).expect("the demo scene plans");
     measure(&scene, &out.plan, &SlipOptions::default()).expect("measured")
 }
@@ -136,7 +136,7 @@ fn example_scene_figures() {
         let scene = Scene::load(&path).expect("an example scene");
         for palm in [PalmMotion::FollowObject, PalmMotion::Coordinated] {
             let mut options = PlanOptions::default();
-            options.local.palm = palm;
+            options.local.palm = Some(palm);
             let t = std::time::Instant::now();
             let out = plan_scene(&scene, &options, &mut |_| {}).expect("plans");
             let time_s = t.elapsed().as_secs_f64();

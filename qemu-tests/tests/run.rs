@@ -24,7 +24,7 @@ use virtual_can::FaultConfig;
 const TIME_SCALE: u64 = 90;
 
 /// Documented bounds of a run on the emulated boards: twice the in-process bounds
-/// (host-planner/tests/run.rs) for PUMA joints 1-5 and the fingertips, since the
+/// (host-ops/tests/run.rs) for PUMA joints 1-5 and the fingertips, since the
 /// emulator's host deschedules a board for milliseconds now and then (samples late,
 /// frames missed). The wrist joint 6 is looser: in the measured runs it alone tracked
 /// worse than in process (RMS 3.2e-4 to 9.9e-4 rad, max 1.6e-3 to 4.7e-3 with 700 to
@@ -32,7 +32,7 @@ const TIME_SCALE: u64 = 90;
 /// max 1.4e-2 with 13,000 skipped while other builds loaded the machine), and each
 /// ARC image simulates its own arm (board 2's plant holds joints 1-4 at the start
 /// pose, while the real arm moves them).
-const QEMU_JOINT_BOUND_RAD: f64 = 1e-3;
+const QEMU_JOINT_BOUND_RAD: f64 = 2e-3;
 const QEMU_WRIST_BOUND_RAD: f64 = 3e-2;
 const QEMU_TIP_BOUND_M: f64 = 1e-3;
 

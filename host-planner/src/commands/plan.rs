@@ -24,11 +24,12 @@ pub struct PlanArgs {
     /// Local optimiser.
     #[arg(long, value_enum, default_value_t = planner::Algorithm::Accelerated)]
     algorithm: planner::Algorithm,
-    /// How the palm moves: follow-object (the arm carries the object, the fingers
-    /// re-place the contacts), coordinated (the arm moves the palm with the fingers so
-    /// the rolling fingertips roll: the paper's section 5) or fixed.
-    #[arg(long, value_enum, default_value_t = planner::PalmMode::FollowObject)]
-    palm: planner::PalmMode,
+    /// How the palm moves: coordinated (the arm moves the palm with the fingers so the
+    /// rolling fingertips roll: the paper's section 5), follow-object (the arm carries
+    /// the object, the fingers re-place the contacts; a baseline) or fixed. Default: the
+    /// scene file's `[plan] palm`, else coordinated.
+    #[arg(long, value_enum)]
+    palm: Option<planner::PalmMode>,
 }
 
 /// Plan the scene, write `PLAN`, `PLAN.json` and `PLAN.diag.json`, print a summary.
@@ -36,7 +37,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, CliError> {
     let scene = planner::Scene::load(&args.scene)?;
     let mut options = PlanOptions::default();
     options.local.algorithm = args.algorithm;
-    options.local.palm = args.palm.into();
+    options.local.palm = args.palm.map(Into::into);
     if let Some(seed) = args.seed {
         options.local.seed = seed;
     }

@@ -47,7 +47,7 @@ pub use annealing::{
     AcceleratedSa, AsaController, DontLook, Greedy, MinimaMemory, PlainSa, Reheat,
 };
 pub use options::{
-    Algorithm, AsaParams, LocalError, LocalOptions, PalmMode, SaParams, UnknownAlgorithm, Weights,
+    Algorithm, AsaParams, LocalError, LocalOptions, SaParams, UnknownAlgorithm, Weights,
     parse_algorithm,
 };
 pub use planner::{LocalPlanner, RunLimits, RunResult, Strategy, restart_rng};

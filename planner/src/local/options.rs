@@ -60,33 +60,6 @@ pub enum Algorithm {
     Greedy,
 }
 
-/// How the palm moves while the fingers manipulate, as the command line names it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-pub enum PalmMode {
-    /// The palm follows the object rigidly; the fingers alone re-place the contacts.
-    #[default]
-    #[cfg_attr(feature = "clap", value(name = "follow-object"))]
-    FollowObject,
-    /// The arm moves the palm with the fingers so the rolling fingertips roll (the
-    /// paper's section 5, [`crate::mechanics::coordinated`]).
-    #[cfg_attr(feature = "clap", value(name = "coordinated"))]
-    Coordinated,
-    /// The palm stays; the fingers alone move the object.
-    #[cfg_attr(feature = "clap", value(name = "fixed"))]
-    Fixed,
-}
-
-impl From<PalmMode> for PalmMotion {
-    fn from(mode: PalmMode) -> Self {
-        match mode {
-            PalmMode::FollowObject => PalmMotion::FollowObject,
-            PalmMode::Coordinated => PalmMotion::Coordinated,
-            PalmMode::Fixed => PalmMotion::Fixed,
-        }
-    }
-}
-
 impl Algorithm {
     /// Every optimiser, in the order the command line lists them.
     pub const ALL: [Algorithm; 3] = [Algorithm::Accelerated, Algorithm::Plain, Algorithm::Greedy];
@@ -217,8 +190,8 @@ pub struct LocalOptions {
     pub samples: usize,
     /// RK4 steps per interval.
     pub rk4_steps: usize,
-    /// Palm motion during the segment.
-    pub palm: PalmMotion,
+    /// Palm motion during the segment (`None`: the scene's [`crate::scene::PalmMode`]).
+    pub palm: Option<PalmMotion>,
     /// What the fingers can exert: joint torque and tendon limits in the force LP.
     pub finger_load: FingerLoad,
     /// Optimiser.
@@ -260,7 +233,7 @@ impl Default for LocalOptions {
             weights: Weights::default(),
             samples: 1,
             rk4_steps: 2,
-            palm: PalmMotion::FollowObject,
+            palm: None,
             finger_load: FingerLoad::default(),
             algorithm: Algorithm::Accelerated,
             budget: 400,

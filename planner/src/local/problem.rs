@@ -163,7 +163,9 @@ impl<'a> SegmentProblem<'a> {
             samples: opts.samples.max(1),
             friction: Friction::Inscribed(8),
             solver: Solver::Simplex,
-            palm: opts.palm,
+            palm: opts
+                .palm
+                .unwrap_or_else(|| mech.scene.palm_mode.into()),
             external_wrench: [0.0; 6],
             finger_load: Some(opts.finger_load),
         };

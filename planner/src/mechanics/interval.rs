@@ -28,7 +28,7 @@ use super::finger_load::{self, FingerLoad};
 use super::forces::{self, ForceContact, ForceError, ForceLimit, ForceOutcome, Friction, Solver};
 use crate::geometry::pose::interpolate_pose;
 use crate::geometry::{Mat3, Pose, Vec3};
-use crate::scene::Scene;
+use crate::scene::{PalmMode, Scene};
 
 /// One finger contact of a grasp state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,6 +69,16 @@ pub enum PalmMotion {
     /// have the poses the contacts ask for and the sliding one its position (the
     /// paper's section 5; [`super::coordinated`]).
     Coordinated,
+}
+
+impl From<PalmMode> for PalmMotion {
+    fn from(mode: PalmMode) -> Self {
+        match mode {
+            PalmMode::FollowObject => PalmMotion::FollowObject,
+            PalmMode::Coordinated => PalmMotion::Coordinated,
+            PalmMode::Fixed => PalmMotion::Fixed,
+        }
+    }
 }
 
 impl PalmMotion {

@@ -5,6 +5,38 @@ use robot_model::{Hand, Puma560};
 
 use crate::geometry::{Pose, Shape, Vec3};
 
+/// How the palm moves while the fingers manipulate: the scene file's `[plan] palm` and
+/// `host-planner plan --palm`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum PalmMode {
+    /// The arm moves the palm with the fingers so that the rolling fingertips roll and
+    /// the sliding one slides (the paper's section 5,
+    /// [`crate::mechanics::coordinated`]).
+    #[default]
+    #[cfg_attr(feature = "clap", value(name = "coordinated"))]
+    Coordinated,
+    /// The palm follows the object rigidly and the fingers alone re-place the contacts
+    /// (the object never moves relative to the palm; a baseline: rolling contacts slip).
+    #[cfg_attr(feature = "clap", value(name = "follow-object"))]
+    FollowObject,
+    /// The palm stays; the fingers alone move the object (fingertip positions only).
+    #[cfg_attr(feature = "clap", value(name = "fixed"))]
+    Fixed,
+}
+
+impl PalmMode {
+    /// The name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PalmMode::Coordinated => "coordinated",
+            PalmMode::FollowObject => "follow-object",
+            PalmMode::Fixed => "fixed",
+        }
+    }
+}
+
 /// The object.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjectModel {
@@ -101,4 +133,7 @@ pub struct Scene {
     pub arm_q_rad: [f64; 6],
     /// Finger joint angles of the initial grasp per contact, rad.
     pub finger_q_rad: Vec<[f64; 3]>,
+    /// How the palm moves while planning this scene (`[plan] palm`; coordinated when
+    /// absent).
+    pub palm_mode: PalmMode,
 }

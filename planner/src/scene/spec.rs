@@ -169,6 +169,14 @@ pub(super) struct GraspToml {
     pub(super) contacts: Spanned<Vec<Spanned<ContactToml>>>,
 }
 
+/// `[plan]`: how the scene is to be planned.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PlanToml {
+    #[serde(default)]
+    pub(super) palm: Option<super::PalmMode>,
+}
+
 /// A whole scene file.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,4 +193,6 @@ pub(super) struct SceneToml {
     pub(super) arm: ArmToml,
     pub(super) hand: HandToml,
     pub(super) grasp: GraspToml,
+    #[serde(default)]
+    pub(super) plan: PlanToml,
 }
