@@ -10,7 +10,7 @@ use crate::files;
 use crate::geometry::pose::quaternion;
 use crate::geometry::{Pose, Vec3};
 use crate::local::IntervalEval;
-use crate::mechanics::contact::RelativeMotion;
+use crate::mechanics::contact::{MotionKind, RelativeMotion};
 use crate::mechanics::forces::{self, ForceOutcome};
 use crate::mechanics::interval::Mechanics;
 
@@ -110,6 +110,20 @@ pub struct IntervalRecord {
     pub contact_points_world_m: Vec<[f64; 3]>,
     /// Fingertip centres, world, m.
     pub tips_world_m: Vec<[f64; 3]>,
+    /// Palm (tool) frame at the end, world.
+    pub palm_world: PoseRecord,
+    /// Fingertip frames of the contact kinematics (origin at the fingertip centre), world,
+    /// per contact: the poses a rolling or resting finger realises.
+    pub tip_frames_world: Vec<PoseRecord>,
+    /// Contact points on the fingertips, each in its fingertip frame, m.
+    pub contact_points_tip_m: Vec<[f64; 3]>,
+    /// What each contact does in the interval.
+    pub motions: Vec<MotionKind>,
+    /// Largest residual of the hand-arm solve over the interval's samples, m (`None`
+    /// unless the palm mode is coordinated).
+    pub realisation_residual_m: Option<f64>,
+    /// Levenberg-Marquardt iterations of the hand-arm solve per sample.
+    pub realisation_iterations: Vec<usize>,
     /// Contact forces on the object, object frame, N (empty without equilibrium).
     pub forces_obj_n: Vec<[f64; 3]>,
     /// Contact forces on the object, world frame, N.
@@ -184,6 +198,7 @@ pub fn interval_record(
     interval: usize,
     t_end_s: f64,
     sliding_finger: Option<usize>,
+    motions: &[RelativeMotion],
     iv: &IntervalEval,
 ) -> IntervalRecord {
     let r = &iv.result;
@@ -220,6 +235,39 @@ pub fn interval_record(
             .contacts
             .iter()
             .map(|c| arr(&obj.transform_point(&mech.kin.tip_centre(&c.state))))
+            .collect(),
+        palm_world: PoseRecord::from(&end.palm_world),
+        tip_frames_world: end
+            .contacts
+            .iter()
+            .map(|c| {
+                PoseRecord::from(&Pose {
+                    rot: obj.rot * mech.kin.tip_rotation(&c.state),
+                    pos_m: obj.transform_point(&mech.kin.tip_centre(&c.state)),
+                })
+            })
+            .collect(),
+        contact_points_tip_m: end
+            .contacts
+            .iter()
+            .zip(&geoms)
+            .map(|(c, g)| {
+                let tip = mech.kin.tip_centre(&c.state);
+                arr(&(mech.kin.tip_rotation(&c.state).transpose() * (g.p - tip)))
+            })
+            .collect(),
+        motions: (0..end.contacts.len())
+            .map(|i| motions.get(i).map_or(MotionKind::Resting, |m| m.kind()))
+            .collect(),
+        realisation_residual_m: r
+            .samples
+            .iter()
+            .filter_map(|s| s.realisation.map(|x| x.residual_m))
+            .reduce(f64::max),
+        realisation_iterations: r
+            .samples
+            .iter()
+            .filter_map(|s| s.realisation.map(|x| x.iterations))
             .collect(),
         forces_world_n: f_obj.iter().map(|f| arr(&(obj.rot * f))).collect(),
         forces_obj_n: f_obj.iter().map(arr).collect(),

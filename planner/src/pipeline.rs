@@ -21,7 +21,8 @@ use crate::geometry::{Pose, Vec3};
 use crate::global::{self, GlobalError, GlobalOptions};
 use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
-use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
+use crate::mechanics::finger_load::FingerLoad;
+use crate::mechanics::forces::{self, ForceLimit, ForceOutcome, Friction, Solver};
 use crate::mechanics::interval::{FingerContact, GraspState, IntervalResult, Mechanics, Sample};
 use crate::scene::Scene;
 
@@ -47,7 +48,7 @@ pub enum PlanError {
     NoGlobalPath(GlobalError),
     /// The local planner found no admissible motion for a segment.
     #[error(
-        "local planner failed on segment {segment}: best energy {best_energy:.3} ({inadmissible} of {intervals} intervals inadmissible)"
+        "local planner failed on segment {segment}: best energy {best_energy:.3} ({inadmissible} of {intervals} intervals inadmissible); first at t = {t_s:.2} s (interval {interval}): {reason}"
     )]
     LocalFailure {
         /// Segment index.
@@ -58,6 +59,13 @@ pub enum PlanError {
         inadmissible: usize,
         /// Intervals per segment.
         intervals: usize,
+        /// The first inadmissible interval of the best matrix.
+        interval: usize,
+        /// Plan time of its first violation, s.
+        t_s: f64,
+        /// What is violated there: the finger and the reason (no convergence of the
+        /// hand-arm realisation, joint limits, reach, collision, no equilibrium).
+        reason: String,
     },
     /// Bad options.
     #[error("{0}")]
@@ -108,7 +116,7 @@ pub fn plan_scene(
     let t0 = Instant::now();
     let mech = Mechanics::new(scene);
     let start_state = mech.initial_state();
-    check_initial_grasp(&mech, &start_state)?;
+    check_initial_grasp(&mech, &start_state, &options.local.finger_load)?;
     let tg = Instant::now();
     let gplan = global::global_plan(scene, options.global).map_err(global_failure)?;
     let global_stats = GlobalStats {
@@ -166,22 +174,50 @@ pub fn plan_scene(
     })
 }
 
-/// The initial grasp must hold the object: the LP of the start state has a solution.
-fn check_initial_grasp(mech: &Mechanics, start: &GraspState) -> Result<(), PlanError> {
+/// The initial grasp must hold the object: the LP of the start state, with the
+/// fingers' load limits `load`, has a solution.
+fn check_initial_grasp(
+    mech: &Mechanics,
+    start: &GraspState,
+    load: &FingerLoad,
+) -> Result<(), PlanError> {
     let fc = mech
         .force_contacts(&start.contacts, &[])
         .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
-    let held = forces::solve(
-        &fc,
-        &mech.load_wrench(&start.object_world, &[0.0; 6]),
-        Friction::Inscribed(8),
-        Solver::Simplex,
-    )
-    .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
-    if !matches!(held, ForceOutcome::Optimal(_)) {
+    let none = vec![None; start.contacts.len()];
+    let limits = mech.force_limits(
+        load,
+        start,
+        &none,
+        &start.finger_q_rad,
+        &start.palm_world,
+        &start.object_world,
+    );
+    let held = |limits: &[ForceLimit]| {
+        forces::solve_limited(
+            &fc,
+            limits,
+            &mech.load_wrench(&start.object_world, &[0.0; 6]),
+            Friction::Inscribed(8),
+            Solver::Simplex,
+        )
+        .map(|o| matches!(o, ForceOutcome::Optimal(_)))
+        .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))
+    };
+    if !held(&[])? {
         return Err(PlanError::InfeasibleTask(
-            "the initial grasp cannot hold the object (no equilibrium)".into(),
+            "the initial grasp cannot hold the object (no equilibrium within the friction cones)"
+                .into(),
         ));
+    }
+    if !held(&limits)? {
+        return Err(PlanError::InfeasibleTask(format!(
+            "the initial grasp cannot hold the object within the fingers' joint torque and \
+             tendon limits ({} N m per joint, tensions {} to {} N)",
+            load.tau_max_nm,
+            mech.scene.hand.tendons().params().t_min_n,
+            mech.scene.hand.tendons().params().t_max_n
+        )));
     }
     Ok(())
 }
@@ -250,7 +286,15 @@ impl Record {
         let (problem, res) = (&segment.problem, &segment.result);
         let best = &res.best.best;
         let n = lopts.intervals;
+        let dt = lopts.segment_duration_s / n.max(1) as f64;
+        let t_seg = si as f64 * lopts.segment_duration_s;
         if !best.admissible() {
+            let (interval, (t, reason)) = best
+                .intervals
+                .iter()
+                .enumerate()
+                .find_map(|(j, i)| i.result.first_violation().map(|v| (j, v)))
+                .unwrap_or((0, (0.0, "the energy's admissibility terms".into())));
             return Err(PlanError::LocalFailure {
                 segment: si,
                 best_energy: best.energy,
@@ -260,12 +304,13 @@ impl Record {
                     .filter(|i| !i.cost.admissible())
                     .count(),
                 intervals: n,
+                interval,
+                t_s: t_seg + interval as f64 * dt + t,
+                reason,
             });
         }
         self.segments.push(segment_stats(si, n, problem, res));
         self.energy_total += best.energy;
-        let dt = lopts.segment_duration_s / n.max(1) as f64;
-        let t_seg = si as f64 * lopts.segment_duration_s;
         for (j, iv) in best.intervals.iter().enumerate() {
             let r = &iv.result;
             let slider = problem.sliding_contact(&best.v, j);
@@ -281,6 +326,9 @@ impl Record {
                 j,
                 t_seg + (j + 1) as f64 * dt,
                 sliding_finger,
+                &(0..problem.k())
+                    .map(|i| problem.motion(&best.v, j, i))
+                    .collect::<Vec<_>>(),
                 iv,
             ));
         }

@@ -203,6 +203,88 @@ fn frictionless_grasp_that_cannot_hold_is_an_infeasible_task() {
     assert!(matches!(err, PlanError::InfeasibleTask(_)), "{err}");
 }
 
+#[test]
+fn a_hand_too_weak_to_hold_the_object_is_an_infeasible_task() {
+    // 2 mN m per joint cannot press hard enough to carry 0.1 kg by friction.
+    let mut options = PlanOptions::default();
+    options.local.finger_load.tau_max_nm = 0.002;
+    let err = plan_scene(&Scene::demo(), &options, &mut |_| {}).unwrap_err();
+    let PlanError::InfeasibleTask(why) = &err else {
+        panic!("{err}")
+    };
+    assert!(why.contains("joint torque and tendon limits"), "{err}");
+}
+
+#[test]
+fn a_goal_the_fingers_cannot_reach_without_the_arm_is_refused_naming_finger_and_reason() {
+    // Lifted 4 cm with the palm fixed: the fingers alone would have to carry the ball
+    // out of their workspace.
+    let text = planner::scene::DEMO_SCENE
+        .replace(
+            "goal = { position_m = [0.5, 0.1, 0.42]",
+            "goal = { position_m = [0.5, 0.1, 0.46]",
+        )
+        .replace(
+            "rpy_deg = [0.0, 0.0, 30.0] }",
+            "rpy_deg = [0.0, 0.0, 0.0] }",
+        );
+    let text = format!("{text}\n[plan]\npalm = \"fixed\"\n");
+    let scene = Scene::parse("lift-fixed-palm.toml", &text).unwrap();
+    assert_eq!(scene.palm_mode, planner::PalmMode::Fixed);
+    let mut options = PlanOptions::default();
+    options.local.budget = 60;
+    options.local.max_budget = 60;
+    options.local.retry_restarts = 0;
+    let err = plan_scene(&scene, &options, &mut |_| {}).unwrap_err();
+    let PlanError::LocalFailure {
+        segment,
+        t_s,
+        reason,
+        ..
+    } = &err
+    else {
+        panic!("{err}")
+    };
+    let message = err.to_string();
+    println!("{message}");
+    assert_eq!(*segment, 0);
+    assert!(*t_s > 0.0 && *t_s <= 2.0 + 1e-9, "{message}");
+    assert!(reason.starts_with("finger "), "{message}");
+    assert!(message.contains("first at t = "), "{message}");
+    // The same scene with the arm moving the palm plans.
+    options.local.palm = Some(planner::PalmMode::Coordinated.into());
+    assert!(plan_scene(&scene, &options, &mut |_| {}).is_ok());
+}
+
+#[test]
+fn the_scene_file_chooses_the_palm_mode_and_names_a_bad_one() {
+    assert_eq!(Scene::demo().palm_mode, planner::PalmMode::Coordinated);
+    for (name, mode) in [
+        ("coordinated", planner::PalmMode::Coordinated),
+        ("follow-object", planner::PalmMode::FollowObject),
+        ("fixed", planner::PalmMode::Fixed),
+    ] {
+        let text = format!(
+            "{}\n[plan]\npalm = \"{name}\"\n",
+            planner::scene::DEMO_SCENE
+        );
+        assert_eq!(Scene::parse("s.toml", &text).unwrap().palm_mode, mode);
+        assert_eq!(mode.name(), name);
+    }
+    let text = format!(
+        "{}\n[plan]\npalm = \"wobbly\"\n",
+        planner::scene::DEMO_SCENE
+    );
+    let err = Scene::parse("bad-palm.toml", &text)
+        .unwrap_err()
+        .to_string();
+    assert!(err.starts_with("bad-palm.toml:"), "{err}");
+    assert!(
+        err.contains("wobbly") && err.contains("follow-object"),
+        "{err}"
+    );
+}
+
 /// x-y extent `(min x, max x, min y, max y)` of a polygon.
 fn extent(poly: &[(f64, f64)]) -> [f64; 4] {
     poly.iter().fold(

@@ -163,9 +163,7 @@ impl<'a> SegmentProblem<'a> {
             samples: opts.samples.max(1),
             friction: Friction::Inscribed(8),
             solver: Solver::Simplex,
-            palm: opts
-                .palm
-                .unwrap_or_else(|| mech.scene.palm_mode.into()),
+            palm: opts.palm.unwrap_or_else(|| mech.scene.palm_mode.into()),
             external_wrench: [0.0; 6],
             finger_load: Some(opts.finger_load),
         };
@@ -236,7 +234,12 @@ impl<'a> SegmentProblem<'a> {
         self.rest_value
     }
 
-    /// The sliding contact of interval `j` (the first, if several).
+    /// Contact `i`'s relative motion in interval `j` of `v`.
+    pub fn motion(&self, v: &[u8], j: usize, i: usize) -> RelativeMotion {
+        self.motions[v[j * self.k + i] as usize]
+    }
+
+    /// The sliding contact of interval `j` of `v` (the first, if several).
     pub fn sliding_contact(&self, v: &[u8], j: usize) -> Option<usize> {
         (0..self.k).find(|&i| self.is_sliding_value(v[j * self.k + i]))
     }

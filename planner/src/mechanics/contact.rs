@@ -95,6 +95,35 @@ impl RelativeMotion {
         let (v, _) = self.twist();
         v[0] != 0.0 || v[1] != 0.0
     }
+
+    /// What the contact does: slides (any tangential velocity), rolls (a tangential
+    /// angular velocity), spins (about the normal only) or rests.
+    pub fn kind(&self) -> MotionKind {
+        let (v, w) = self.twist();
+        if v[0] != 0.0 || v[1] != 0.0 {
+            MotionKind::Sliding
+        } else if w[0] != 0.0 || w[1] != 0.0 {
+            MotionKind::Rolling
+        } else if w[2] != 0.0 {
+            MotionKind::Spinning
+        } else {
+            MotionKind::Resting
+        }
+    }
+}
+
+/// The kind of a contact's relative motion ([`RelativeMotion::kind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionKind {
+    /// No relative motion.
+    Resting,
+    /// Rolling without slip.
+    Rolling,
+    /// Spinning about the normal.
+    Spinning,
+    /// Sliding (the fingertip orientation is free).
+    Sliding,
 }
 
 /// State of one contact: coordinates on the object and on the fingertip, and the angle

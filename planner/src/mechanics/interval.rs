@@ -153,6 +153,19 @@ pub struct Sample {
     pub finger_q_rad: Vec<Option<[f64; 3]>>,
     /// Arm joint angles (`None`: palm pose unreachable).
     pub arm_q_rad: Option<[f64; 6]>,
+    /// How the hand-arm solve ended at this sample (`None` unless the palm is
+    /// [`PalmMotion::Coordinated`]).
+    pub realisation: Option<RealisationStats>,
+}
+
+/// How the hand-arm solve ([`super::coordinated::solve`]) of one sample ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RealisationStats {
+    /// Largest residual row (fingertip position, or orientation times the fingertip
+    /// radius), m.
+    pub residual_m: f64,
+    /// Levenberg-Marquardt iterations.
+    pub iterations: usize,
 }
 
 /// Everything the planner needs to score an interval.
@@ -181,6 +194,44 @@ impl IntervalResult {
             && self.collisions.is_empty()
             && self.workspace.is_empty()
             && self.edge_events.is_empty()
+    }
+
+    /// Why the interval is not admissible, for a person: the first violation in the
+    /// order workspace (finger, arm, realisation), collision, contact stopped at an
+    /// edge, forces, with its time from the interval start, s. `None` if admissible.
+    pub fn first_violation(&self) -> Option<(f64, String)> {
+        if let Some((t, e)) = self.workspace.first() {
+            return Some((*t, e.to_string()));
+        }
+        if let Some((t, c)) = self.collisions.first() {
+            return Some((
+                *t,
+                format!(
+                    "{:?} collides with {:?} ({:.1} mm deep)",
+                    c.a,
+                    c.b,
+                    c.depth_m * 1e3
+                ),
+            ));
+        }
+        if let Some((i, ContactEvent::SharpEdge { t_s })) = self.edge_events.first() {
+            let finger = self.end.contacts.get(*i).map_or(*i, |c| c.finger);
+            return Some((
+                *t_s,
+                format!("finger {finger}: contact stopped at a sharp edge"),
+            ));
+        }
+        let t_end = self.samples.last().map_or(0.0, |s| s.t_s);
+        match &self.forces {
+            Ok(ForceOutcome::Optimal(_)) => None,
+            Ok(ForceOutcome::Infeasible) => Some((
+                t_end,
+                "no contact forces balance the load within the friction cones and the \
+                 fingers' joint torque and tendon limits"
+                    .into(),
+            )),
+            Err(e) => Some((t_end, format!("contact forces: {e}"))),
+        }
     }
 
     /// Sum of the normal forces at the end pose, if in equilibrium.
@@ -380,7 +431,7 @@ impl<'a> Mechanics<'a> {
     /// The limits `load` puts on the contacts' forces with the fingers at `finger_q_rad`
     /// (per contact), the palm at `palm_world` and the object at `object_world`: every
     /// contact's, or only the sliding ones' (`sliding[i]` is `Some`).
-    fn force_limits(
+    pub fn force_limits(
         &self,
         load: &FingerLoad,
         start: &GraspState,
@@ -421,11 +472,17 @@ impl<'a> Mechanics<'a> {
                 let s = k as f64 / samples as f64;
                 let t_s = s * opts.duration_s;
                 let obj = interpolate_pose(&start.object_world, object_end_world, s);
-                let palm = match &coordinated {
-                    Some(c) => c.palm(self, start, traces, k, &obj, walk, t_s),
-                    None => interpolate_pose(&start.palm_world, &palm_end, s),
+                let (palm, realisation) = match &coordinated {
+                    Some(c) => {
+                        let (palm, stats) = c.palm(self, start, traces, k, &obj, walk, t_s);
+                        (palm, Some(stats))
+                    }
+                    None => (interpolate_pose(&start.palm_world, &palm_end, s), None),
                 };
-                self.sample(start, traces, k, t_s, obj, palm, walk)
+                Sample {
+                    realisation,
+                    ..self.sample(start, traces, k, t_s, obj, palm, walk)
+                }
             })
             .collect();
         let palm_end = match coordinated {
@@ -498,6 +555,7 @@ impl<'a> Mechanics<'a> {
             tip_rotations_world: rots,
             finger_q_rad: fq,
             arm_q_rad: arm,
+            realisation: None,
         }
     }
 }
@@ -577,10 +635,10 @@ impl Coordination {
         Coordination { mounting, sliding }
     }
 
-    /// The palm of sample `k` with the object at `obj`: the solve from the previous
-    /// sample's palm and joints, which it updates. A solve that does not converge, or
-    /// needs a finger outside its limits, is a workspace violation at `t_s` (the palm
-    /// and joints stay where they were).
+    /// The palm of sample `k` with the object at `obj`, and how its solve ended: the
+    /// solve from the previous sample's palm and joints, which it updates. A solve that
+    /// does not converge, or needs a finger outside its limits, is a workspace
+    /// violation at `t_s` (the palm and joints stay where they were).
     #[allow(clippy::too_many_arguments)]
     fn palm(
         &self,
@@ -591,7 +649,7 @@ impl Coordination {
         obj: &Pose,
         walk: &mut Walk,
         t_s: f64,
-    ) -> Pose {
+    ) -> (Pose, RealisationStats) {
         let mut targets = [None; robot_model::hand::FINGERS];
         let mut q = [[0.0; 3]; robot_model::hand::FINGERS];
         for (i, c) in start.contacts.iter().enumerate() {
@@ -606,6 +664,10 @@ impl Coordination {
         }
         let opts = coordinated::SolveOptions::default();
         let r = coordinated::solve(mech.scene, &targets, &walk.palm_world, &q, &opts);
+        let stats = RealisationStats {
+            residual_m: r.residual_m,
+            iterations: r.iterations,
+        };
         if !r.converged(REALISATION_TOL_M) {
             walk.workspace.push((
                 t_s,
@@ -614,7 +676,7 @@ impl Coordination {
                     iterations: r.iterations,
                 },
             ));
-            return walk.palm_world;
+            return (walk.palm_world, stats);
         }
         for c in &start.contacts {
             let finger = mech.scene.hand.finger(c.finger).expect("three fingers");
@@ -624,6 +686,6 @@ impl Coordination {
             }
         }
         walk.palm_world = r.palm_world;
-        r.palm_world
+        (r.palm_world, stats)
     }
 }
