@@ -183,10 +183,18 @@ fn plan_with_the_palm_realised_writes_a_plan_that_differs_from_following_the_obj
     // Same steps and timing, different arm and finger joints.
     assert_eq!(follow.len(), coordinated.len());
     assert_ne!(follow, coordinated);
+    // Without --palm the scene's mode applies: coordinated when the file names none.
+    let default_path = dir.join("default.plan");
+    let out = host_planner(&["plan", scene, "-o", default_path.to_str().unwrap()], "");
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(default_path).expect("the plan file"),
+        coordinated
+    );
     let out = host_planner(&["plan", scene, "--palm", "floating"], "");
     assert_eq!(out.status.code(), Some(2));
     assert!(
-        stderr(&out).contains("follow-object, coordinated, fixed"),
+        stderr(&out).contains("coordinated, follow-object, fixed"),
         "{}",
         stderr(&out)
     );

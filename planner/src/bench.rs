@@ -92,6 +92,11 @@ pub struct SceneRun {
     pub segment_times_s: Vec<f64>,
     /// Plan steps.
     pub steps: usize,
+    /// Iterations of the hand-arm solve at every sample of the plan (empty unless the
+    /// palm mode is coordinated).
+    pub realisation_iterations: Vec<usize>,
+    /// Largest residual of the hand-arm solve over the plan's samples, m.
+    pub realisation_residual_m: Option<f64>,
 }
 
 /// The optimiser comparison on one scene's first segment.
@@ -245,6 +250,18 @@ pub fn run_suite_on(scenes: &[Scene], seeds: &[u64], options: &SuiteOptions) -> 
                     segments: o.diagnostics.segments.len(),
                     segment_times_s: o.diagnostics.segments.iter().map(|s| s.time_s).collect(),
                     steps: o.plan.steps.len(),
+                    realisation_iterations: o
+                        .diagnostics
+                        .intervals
+                        .iter()
+                        .flat_map(|i| i.realisation_iterations.iter().copied())
+                        .collect(),
+                    realisation_residual_m: o
+                        .diagnostics
+                        .intervals
+                        .iter()
+                        .filter_map(|i| i.realisation_residual_m)
+                        .reduce(f64::max),
                 },
                 Err(e) => SceneRun {
                     scene: scene.name.clone(),
@@ -256,6 +273,8 @@ pub fn run_suite_on(scenes: &[Scene], seeds: &[u64], options: &SuiteOptions) -> 
                     segments: 0,
                     segment_times_s: Vec::new(),
                     steps: 0,
+                    realisation_iterations: Vec::new(),
+                    realisation_residual_m: None,
                 },
             });
             if options.compare
@@ -327,6 +346,27 @@ impl fmt::Display for SuiteReport {
             self.segment_time_percentiles_s[1] * 1e3,
             self.segment_time_percentiles_s[2] * 1e3,
         )?;
+        let iterations: Vec<f64> = self
+            .runs
+            .iter()
+            .flat_map(|r| r.realisation_iterations.iter().map(|&i| i as f64))
+            .collect();
+        if !iterations.is_empty() {
+            let residual = self
+                .runs
+                .iter()
+                .filter_map(|r| r.realisation_residual_m)
+                .fold(0.0f64, f64::max);
+            writeln!(
+                f,
+                "hand-arm solve at the plans' {} samples: iterations median/p99/max {}/{}/{}, worst residual {:.1e} m",
+                iterations.len(),
+                percentile(&iterations, 50.0),
+                percentile(&iterations, 99.0),
+                percentile(&iterations, 100.0),
+                residual
+            )?;
+        }
         if !self.comparisons.is_empty() {
             writeln!(f)?;
             writeln!(
@@ -361,6 +401,24 @@ impl fmt::Display for SuiteReport {
                 "ASA evaluations / plain SA evaluations: median {:.3}, worst {:.3} (goal <= 0.333)",
                 self.median_asa_ratio, self.max_asa_ratio
             )?;
+            let above = |e: &dyn Fn(&Comparison) -> f64| -> Vec<f64> {
+                self.comparisons
+                    .iter()
+                    .map(|c| 100.0 * (e(c) - c.asa_energy) / c.asa_energy)
+                    .collect()
+            };
+            for (name, v) in [
+                ("plain SA", above(&|c| c.plain_energy)),
+                ("greedy", above(&|c| c.greedy_energy)),
+            ] {
+                writeln!(
+                    f,
+                    "{name} final energy above the accelerated SA's: median {:+.1} %, min {:+.1} %, max {:+.1} %",
+                    percentile(&v, 50.0),
+                    percentile(&v, 0.0),
+                    percentile(&v, 100.0)
+                )?;
+            }
         }
         Ok(())
     }

@@ -44,7 +44,16 @@ fn the_solve_recovers_a_configuration_from_its_fingertip_poses() {
         Vec3::new(0.003, -0.002, 0.001),
     );
     let q0 = q_true.map(|q| q.map(|x| x + 0.05));
-    let opts = SolveOptions::default();
+    // The planner's options stop once progress stalls below a micrometre.
+    let quick = solve(&scene, &targets, &start, &q0, &SolveOptions::default());
+    assert!(quick.converged(1e-6) && quick.iterations <= 6, "{quick:?}");
+    // Run to 1e-9 m: this grasp is near a singular configuration (the smallest singular
+    // value of the Jacobian is three orders below the next), so the last digits come
+    // slowly.
+    let opts = SolveOptions {
+        stall_below_m: 0.0,
+        ..SolveOptions::default()
+    };
     let r = solve(&scene, &targets, &start, &q0, &opts);
     assert!(r.converged(opts.tolerance_m), "{r:?}");
     assert!(r.iterations < 15, "{r:?}");

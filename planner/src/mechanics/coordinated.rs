@@ -43,22 +43,31 @@ pub struct TipTarget {
     pub rot_world: Option<Mat3>,
 }
 
-/// Iteration limits and tolerance of the solve.
+/// Iteration limits and tolerances of the solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveOptions {
     /// Iterations at most.
     pub max_iterations: usize,
     /// Converged when every residual row is below this, m.
     pub tolerance_m: f64,
+    /// Also stop once an accepted step no longer halves the largest row, if that row is
+    /// below this (good enough, m) or the rate cannot bring it below this within the
+    /// iterations left (hopeless). Near a singular configuration of the hand (at the
+    /// demo's grasp the smallest singular value of the Jacobian is 1e-3 of the next) the
+    /// last fraction of a micrometre takes tens of iterations, and a target off the
+    /// reachable set is approached ever more slowly.
+    pub stall_below_m: f64,
     /// Initial damping (Levenberg-Marquardt lambda, squared units of the rows).
     pub damping: f64,
 }
 
 impl Default for SolveOptions {
+    /// 30 iterations, 1e-9 m, stalled below 1e-6 m, damping 1e-6.
     fn default() -> Self {
         SolveOptions {
             max_iterations: 30,
             tolerance_m: 1e-9,
+            stall_below_m: 1e-6,
             damping: 1e-6,
         }
     }
@@ -162,14 +171,10 @@ impl Hand<'_> {
 
     /// The residual rows at `x` (unused rows zero) and, with `jacobian`, their
     /// derivatives by the step of [`Point::stepped`].
-    fn linearise(
-        &self,
-        x: &Point,
-        mut jacobian: Option<&mut SMatrix<f64, M, N>>,
-    ) -> SVector<f64, M> {
+    fn linearise(&self, x: &Point, mut jacobian: Option<&mut Jacobian>) -> SVector<f64, M> {
         let mut r = SVector::<f64, M>::zeros();
         if let Some(j) = jacobian.as_deref_mut() {
-            j.fill(0.0);
+            *j = Jacobian::default();
         }
         for (f, target) in self.targets.iter().enumerate() {
             let Some(t) = target else { continue };
@@ -188,25 +193,69 @@ impl Hand<'_> {
             let Some(j) = jacobian.as_deref_mut() else {
                 continue;
             };
-            let col = 6 + 3 * f;
-            j.fixed_view_mut::<3, 3>(6 * f, 0)
+            let (palm, joints) = (&mut j.palm[f], &mut j.joints[f]);
+            palm.fixed_view_mut::<3, 3>(0, 0)
                 .copy_from(&-(c - x.palm.pos_m).cross_matrix());
-            j.fixed_view_mut::<3, 3>(6 * f, 3)
+            palm.fixed_view_mut::<3, 3>(0, 3)
                 .copy_from(&Mat3::identity());
-            j.fixed_view_mut::<3, 3>(6 * f, col)
+            joints
+                .fixed_view_mut::<3, 3>(0, 0)
                 .copy_from(&(base.rot * finger.jacobian(q)));
             if let Some(phi) = phi {
                 let jl = inv_left_jacobian(&phi) * self.weight_rot_m;
-                let c1 = q[0].cos();
-                let s1 = q[0].sin();
+                let (s1, c1) = q[0].sin_cos();
                 let flexion = base.rot * Vec3::new(0.0, -c1, -s1);
                 let axes = Mat3::from_columns(&[base.rot * Vec3::x(), flexion, flexion]);
-                j.fixed_view_mut::<3, 3>(6 * f + 3, 0).copy_from(&jl);
-                j.fixed_view_mut::<3, 3>(6 * f + 3, col)
-                    .copy_from(&(jl * axes));
+                palm.fixed_view_mut::<3, 3>(3, 0).copy_from(&jl);
+                joints.fixed_view_mut::<3, 3>(3, 0).copy_from(&(jl * axes));
             }
         }
         r
+    }
+}
+
+/// The Jacobian by blocks: finger `f`'s six rows depend on the palm twist (`palm[f]`)
+/// and on its own joints (`joints[f]`) only, so the normal equations are assembled
+/// finger by finger ([`Jacobian::normal_equations`]) at a fraction of the dense cost.
+#[derive(Debug, Clone, Copy, Default)]
+struct Jacobian {
+    palm: [SMatrix<f64, 6, 6>; FINGERS],
+    joints: [SMatrix<f64, 6, 3>; FINGERS],
+}
+
+impl Jacobian {
+    /// `(J^T J, J^T r)`.
+    fn normal_equations(&self, r: &SVector<f64, M>) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
+        let mut a = SMatrix::<f64, N, N>::zeros();
+        let mut g = SVector::<f64, N>::zeros();
+        for f in 0..FINGERS {
+            let (p, q) = (&self.palm[f], &self.joints[f]);
+            let rf = r.fixed_rows::<6>(6 * f);
+            let col = 6 + 3 * f;
+            let pq = p.transpose() * q;
+            let mut pp = a.fixed_view_mut::<6, 6>(0, 0);
+            pp += p.transpose() * p;
+            a.fixed_view_mut::<6, 3>(0, col).copy_from(&pq);
+            a.fixed_view_mut::<3, 6>(col, 0).copy_from(&pq.transpose());
+            a.fixed_view_mut::<3, 3>(col, col)
+                .copy_from(&(q.transpose() * q));
+            let mut top = g.fixed_rows_mut::<6>(0);
+            top += p.transpose() * rf;
+            g.fixed_rows_mut::<3>(col).copy_from(&(q.transpose() * rf));
+        }
+        (a, g)
+    }
+
+    /// The dense Jacobian (rows: 6 per finger; columns: palm twist, then the joints).
+    #[cfg(test)]
+    fn dense(&self) -> SMatrix<f64, M, N> {
+        let mut j = SMatrix::<f64, M, N>::zeros();
+        for f in 0..FINGERS {
+            j.fixed_view_mut::<6, 6>(6 * f, 0).copy_from(&self.palm[f]);
+            j.fixed_view_mut::<6, 3>(6 * f, 6 + 3 * f)
+                .copy_from(&self.joints[f]);
+        }
+        j
     }
 }
 
@@ -230,23 +279,36 @@ pub fn solve(
         palm: *palm_world,
         q: *q_rad,
     };
-    let mut j = SMatrix::<f64, M, N>::zeros();
+    let mut j = Jacobian::default();
     let mut r = hand.linearise(&x, Some(&mut j));
+    let mut normal = j.normal_equations(&r);
     let mut lambda = opts.damping;
     let mut iterations = 0;
     while iterations < opts.max_iterations && r.amax() > opts.tolerance_m {
         iterations += 1;
-        let jt = j.transpose();
-        let a = jt * j + SMatrix::<f64, N, N>::identity() * lambda;
-        let Some(step) = a.cholesky().map(|c| c.solve(&(-(jt * r)))) else {
+        let (jtj, jtr) = &normal;
+        let a = jtj + SMatrix::<f64, N, N>::identity() * lambda;
+        let Some(step) = a.cholesky().map(|c| c.solve(&-jtr)) else {
             break;
         };
         let x_new = x.stepped(&step);
-        let r_new = hand.linearise(&x_new, None);
+        // Linearised at once: most steps are taken.
+        let r_new = hand.linearise(&x_new, Some(&mut j));
         if r_new.norm() < r.norm() {
+            // Slower than halving: good enough below `stall_below_m`, hopeless above it
+            // if the rate cannot get there within the iterations left.
+            let rate = r_new.amax() / r.amax();
+            let left = (opts.max_iterations - iterations) as i32;
+            let stalled = rate > 0.5
+                && (r_new.amax() < opts.stall_below_m
+                    || r_new.amax() * rate.powi(left) > opts.stall_below_m);
             x = x_new;
-            r = hand.linearise(&x, Some(&mut j));
+            r = r_new;
+            normal = j.normal_equations(&r);
             lambda = (lambda * 0.3).max(1e-12);
+            if stalled {
+                break;
+            }
         } else {
             lambda *= 10.0;
         }
@@ -308,8 +370,12 @@ mod tests {
                 },
                 q: q_ref.map(|q| q.map(|v| v + 0.1 * off - 0.02 * k as f64)),
             };
-            let mut j = SMatrix::<f64, M, N>::zeros();
-            hand.linearise(&x, Some(&mut j));
+            let mut blocks = Jacobian::default();
+            let r = hand.linearise(&x, Some(&mut blocks));
+            let j = blocks.dense();
+            let (jtj, jtr) = blocks.normal_equations(&r);
+            assert!((jtj - j.transpose() * j).amax() < 1e-12);
+            assert!((jtr - j.transpose() * r).amax() < 1e-12);
             const H: f64 = 1e-6;
             for c in 0..N {
                 let mut d = SVector::<f64, N>::zeros();

@@ -58,7 +58,7 @@ pub fn solve_limited(
     check_inputs(contacts, wrench)?;
     check_limits(contacts, limits)?;
     match solver {
-        Solver::Simplex => solve_simplex(contacts, limits, wrench, friction),
+        Solver::Simplex => solve_simplex_rows_on_demand(contacts, limits, wrench, friction),
         Solver::Clarabel => match conic::solve(contacts, limits, wrench, friction, false) {
             Ok(r) => Ok(r.0),
             // clarabel sometimes stalls on infeasible problems without a certificate:
@@ -132,6 +132,43 @@ pub fn equilibrium_gap_limited(
     match conic::solve(contacts, limits, wrench, friction, true)? {
         (_, Some(gap)) => Ok(gap),
         _ => Err(ForceError::Solver("elastic problem not solved".into())),
+    }
+}
+
+/// Force limits keep the optimum below this much over a row, N.
+const LIMIT_TOL_N: f64 = 1e-9;
+
+/// The simplex with the limit rows added as they are needed (row generation): solve
+/// with the rows found violated so far, add every row the optimum violates, repeat. Each
+/// round solves a relaxation of the whole problem, so an optimum that keeps every row is
+/// the whole problem's optimum, and an infeasible relaxation proves the whole problem
+/// infeasible. Most grasps need no limit row at all, and the simplex's cost grows with
+/// its rows.
+fn solve_simplex_rows_on_demand(
+    contacts: &[ForceContact],
+    limits: &[ForceLimit],
+    wrench: &[f64; 6],
+    friction: Friction,
+) -> Result<ForceOutcome, ForceError> {
+    let mut active: Vec<ForceLimit> = limits.iter().map(|l| ForceLimit::new(l.contact)).collect();
+    loop {
+        let out = solve_simplex(contacts, &active, wrench, friction)?;
+        let ForceOutcome::Optimal(sol) = &out else {
+            return Ok(out);
+        };
+        let mut added = false;
+        for (l, a) in limits.iter().zip(&mut active) {
+            let f = &sol.f_n[l.contact];
+            for row in &l.rows {
+                if row.0.dot(f) > row.1 + LIMIT_TOL_N && !a.rows.contains(row) {
+                    a.rows.push(*row);
+                    added = true;
+                }
+            }
+        }
+        if !added {
+            return Ok(out);
+        }
     }
 }
 
