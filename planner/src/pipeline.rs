@@ -258,9 +258,14 @@ fn plan_segment<'a>(
     seg_opts.seed = lopts.seed.wrapping_add(si as u64 * 0x9E37_79B9);
     let reference = mech.scene.reference_points();
     let planner = seg_opts.algorithm.planner();
-    let result = local::plan_segment(planner, mech, state, goal_world, &reference, &seg_opts)?;
-    let problem =
+    let mut result = local::plan_segment(planner, mech, state, goal_world, &reference, &seg_opts)?;
+    let mut problem =
         local::SegmentProblem::new(mech, state.clone(), goal_world, reference, &seg_opts)?;
+    // The plan's steps: the chosen matrix at the plan's density, checked again there.
+    if lopts.plan_samples > lopts.samples && result.best.best.admissible() {
+        let v = result.best.best.v.clone();
+        result.best.best = problem.evaluate_resampled(&v, lopts.plan_samples);
+    }
     Ok(Segment { problem, result })
 }
 

@@ -2,7 +2,7 @@
 //! demo scene planned with it against the slip measured from the plan's joints alone.
 
 use planner::geometry::{Pose, Vec3};
-use planner::mechanics::coordinated::{SolveOptions, TipTarget, solve};
+use planner::mechanics::coordinated::{ACCEPT_M, SolveOptions, TipTarget, solve};
 use planner::mechanics::interval::PalmMotion;
 use planner::slip::{FingerSlip, SlipOptions, measure};
 use planner::{PlanOptions, Scene, plan_scene};
@@ -46,7 +46,10 @@ fn the_solve_recovers_a_configuration_from_its_fingertip_poses() {
     let q0 = q_true.map(|q| q.map(|x| x + 0.05));
     // The planner's options stop once progress stalls below a micrometre.
     let quick = solve(&scene, &targets, &start, &q0, &SolveOptions::default());
-    assert!(quick.converged(1e-6) && quick.iterations <= 6, "{quick:?}");
+    assert!(
+        quick.converged(ACCEPT_M) && quick.iterations <= 6,
+        "{quick:?}"
+    );
     // Run to 1e-9 m: this grasp is near a singular configuration (the smallest singular
     // value of the Jacobian is three orders below the next), so the last digits come
     // slowly.

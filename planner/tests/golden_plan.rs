@@ -10,7 +10,7 @@
 use planner::{PlanOptions, Scene, plan_scene};
 
 const RECORDED: &[u8] = include_bytes!("../../examples/plans/sphere-rotate.plan");
-const RECORDED_CRC32: u32 = 0xfdcb_3732;
+const RECORDED_CRC32: u32 = 0x11e6_d53a;
 
 #[test]
 fn demo_scene_plans_the_recorded_bytes() {

@@ -226,6 +226,20 @@ pub struct FingerFk {
     pub points_m: [Vec3; 5],
 }
 
+/// The tip centre's pose and Jacobian at one configuration ([`Finger::tip_kinematics`]),
+/// finger base frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TipKinematics {
+    /// Tip centre, m.
+    pub tip_m: Vec3,
+    /// Orientation of the distal link ([`Finger::distal_rot`]).
+    pub distal_rot: Mat3,
+    /// Positional Jacobian `d tip / d q` (m/rad).
+    pub jacobian: Mat3,
+    /// The flexion joints' axis (abduction turns about the base x axis).
+    pub flexion_axis: Vec3,
+}
+
 /// One finger with its slide setting.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Finger {
@@ -292,6 +306,35 @@ impl Finger {
             -c1 * w,
             -c1 * l3 * s23,
         )
+    }
+
+    /// [`Finger::fk`]'s tip centre, [`Finger::distal_rot`] and [`Finger::jacobian`] at
+    /// once (the joint angles' sines and cosines computed once), finger base frame.
+    pub fn tip_kinematics(&self, q_rad: &[f64; 3]) -> TipKinematics {
+        let [l1, l2, l3] = self.params.link_m;
+        let (s1, c1) = libm::sincos(q_rad[0]);
+        let (s2, c2) = libm::sincos(q_rad[1]);
+        let (s23, c23) = libm::sincos(q_rad[1] + q_rad[2]);
+        let h = l1 + l2 * c2 + l3 * c23;
+        let w = l2 * s2 + l3 * s23;
+        let link = Vec3::new(-s23, -s1 * c23, c1 * c23);
+        let axis = Vec3::new(0.0, -c1, -s1);
+        TipKinematics {
+            tip_m: Vec3::new(self.slide_m - w, -s1 * h, c1 * h),
+            distal_rot: Mat3::from_columns(&[link, axis, link.cross(&axis)]),
+            jacobian: Mat3::new(
+                0.0,
+                -(l2 * c2 + l3 * c23),
+                -l3 * c23,
+                -c1 * h,
+                s1 * w,
+                s1 * l3 * s23,
+                -s1 * h,
+                -c1 * w,
+                -c1 * l3 * s23,
+            ),
+            flexion_axis: axis,
+        }
     }
 
     /// Closed-form IK of the tip centre given in the finger base frame: all solutions

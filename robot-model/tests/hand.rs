@@ -206,3 +206,25 @@ fn the_distal_frame_follows_the_finger_links() {
         assert!((r.determinant() - 1.0).abs() < 1e-12);
     }
 }
+
+/// The combined tip kinematics equal the separate ones.
+#[test]
+fn tip_kinematics_equal_fk_distal_rotation_and_jacobian() {
+    let hand = Hand::new(HandParams::default()).unwrap();
+    for f in 0..3 {
+        let finger = hand.finger(f).unwrap();
+        for k in 0..50 {
+            let t = k as f64 * 0.37;
+            let q = [
+                0.3 * t.sin(),
+                1.2 * (0.7 * t).cos(),
+                0.9 * (1.3 * t).sin() + 0.5,
+            ];
+            let all = finger.tip_kinematics(&q);
+            assert!((all.tip_m - finger.fk(&q).tip_m).norm() < 1e-15);
+            assert!((all.distal_rot - finger.distal_rot(&q)).amax() < 1e-15);
+            assert!((all.jacobian - finger.jacobian(&q)).amax() < 1e-15);
+            assert!((all.flexion_axis - finger.distal_rot(&q).column(1)).amax() < 1e-15);
+        }
+    }
+}

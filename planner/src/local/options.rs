@@ -186,8 +186,14 @@ pub struct LocalOptions {
     pub one_sliding: bool,
     /// Energy weights.
     pub weights: Weights,
-    /// Sample times per interval for IK and collisions.
+    /// Sample times per interval for IK and collisions while searching.
     pub samples: usize,
+    /// Plan steps per interval: the chosen V is simulated once more with this many
+    /// samples (when more than `samples`), and those are the plan's steps and the
+    /// checks it must pass. The boards interpolate linearly between steps while the
+    /// realised joint paths are not linear: four steps per interval cut the rolling
+    /// contacts' slip between steps about fourfold (PLANNER.md, "Hand-arm realisation").
+    pub plan_samples: usize,
     /// RK4 steps per interval.
     pub rk4_steps: usize,
     /// Palm motion during the segment (`None`: the scene's [`crate::scene::PalmMode`]).
@@ -232,6 +238,7 @@ impl Default for LocalOptions {
             one_sliding: true,
             weights: Weights::default(),
             samples: 1,
+            plan_samples: 4,
             rk4_steps: 2,
             palm: None,
             finger_load: FingerLoad::default(),

@@ -416,6 +416,17 @@ impl<'a> SegmentProblem<'a> {
         r
     }
 
+    /// `v` simulated afresh with `samples` sample times per interval (the plan's
+    /// density, [`LocalOptions::plan_samples`]); the memo and the counters stay as they
+    /// were.
+    pub fn evaluate_resampled(&mut self, v: &[u8], samples: usize) -> Evaluated {
+        let saved = (self.iopts, self.evaluations, self.simulated);
+        self.iopts.samples = samples.max(1);
+        let r = self.evaluate_full(v);
+        (self.iopts, self.evaluations, self.simulated) = saved;
+        r
+    }
+
     /// Evaluation reusing the intervals before `from` of `prev` (which must hold the same
     /// entries there).
     pub fn evaluate_from(&mut self, v: &[u8], prev: Option<&Evaluated>, from: usize) -> Evaluated {

@@ -33,6 +33,12 @@ const N: usize = 6 + 3 * FINGERS;
 /// Residual rows at most: 6 per fingertip.
 const M: usize = 6 * FINGERS;
 
+/// A realisation whose fingertips are off by more than this (position, or orientation
+/// times the fingertip radius) is not accepted, m: 5 um, a fiftieth of what the boards
+/// track (tenths of a millimetre), so an accepted solve is exact for the plan. Also the
+/// default [`SolveOptions::stall_below_m`].
+pub const ACCEPT_M: f64 = 5e-6;
+
 /// What one fingertip must do at a sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TipTarget {
@@ -51,10 +57,10 @@ pub struct SolveOptions {
     /// Converged when every residual row is below this, m.
     pub tolerance_m: f64,
     /// Also stop once an accepted step no longer halves the largest row, if that row is
-    /// below this (good enough, m) or the rate cannot bring it below this within the
-    /// iterations left (hopeless). Near a singular configuration of the hand (at the
+    /// below this (good enough, m) or the rate cannot bring it below [`ACCEPT_M`] within
+    /// the iterations left (hopeless). Near a singular configuration of the hand (at the
     /// demo's grasp the smallest singular value of the Jacobian is 1e-3 of the next) the
-    /// last fraction of a micrometre takes tens of iterations, and a target off the
+    /// last micrometres take tens of iterations, and a target off the
     /// reachable set is approached ever more slowly.
     pub stall_below_m: f64,
     /// Initial damping (Levenberg-Marquardt lambda, squared units of the rows).
@@ -62,12 +68,12 @@ pub struct SolveOptions {
 }
 
 impl Default for SolveOptions {
-    /// 30 iterations, 1e-9 m, stalled below 1e-6 m, damping 1e-6.
+    /// 30 iterations, 1e-9 m, stalled below [`ACCEPT_M`], damping 1e-6.
     fn default() -> Self {
         SolveOptions {
             max_iterations: 30,
             tolerance_m: 1e-9,
-            stall_below_m: 1e-6,
+            stall_below_m: ACCEPT_M,
             damping: 1e-6,
         }
     }
@@ -181,11 +187,12 @@ impl Hand<'_> {
             let finger = self.scene.hand.finger(f).expect("three fingers");
             let base = self.base(&x.palm, f);
             let q = &x.q[f];
-            let c = base.transform_point(&finger.fk(q).tip_m);
+            let kin = finger.tip_kinematics(q);
+            let c = base.transform_point(&kin.tip_m);
             r.fixed_rows_mut::<3>(6 * f)
                 .copy_from(&(c - t.centre_world_m));
             let phi = t.rot_world.map(|rt| {
-                let phi = log_rot(&(base.rot * finger.distal_rot(q) * rt.transpose()));
+                let phi = log_rot(&(base.rot * kin.distal_rot * rt.transpose()));
                 r.fixed_rows_mut::<3>(6 * f + 3)
                     .copy_from(&(phi * self.weight_rot_m));
                 phi
@@ -200,11 +207,10 @@ impl Hand<'_> {
                 .copy_from(&Mat3::identity());
             joints
                 .fixed_view_mut::<3, 3>(0, 0)
-                .copy_from(&(base.rot * finger.jacobian(q)));
+                .copy_from(&(base.rot * kin.jacobian));
             if let Some(phi) = phi {
                 let jl = inv_left_jacobian(&phi) * self.weight_rot_m;
-                let (s1, c1) = q[0].sin_cos();
-                let flexion = base.rot * Vec3::new(0.0, -c1, -s1);
+                let flexion = base.rot * kin.flexion_axis;
                 let axes = Mat3::from_columns(&[base.rot * Vec3::x(), flexion, flexion]);
                 palm.fixed_view_mut::<3, 3>(3, 0).copy_from(&jl);
                 joints.fixed_view_mut::<3, 3>(3, 0).copy_from(&(jl * axes));
@@ -295,13 +301,12 @@ pub fn solve(
         // Linearised at once: most steps are taken.
         let r_new = hand.linearise(&x_new, Some(&mut j));
         if r_new.norm() < r.norm() {
-            // Slower than halving: good enough below `stall_below_m`, hopeless above it
-            // if the rate cannot get there within the iterations left.
+            // Slower than halving: good enough below `stall_below_m`, hopeless if the
+            // rate cannot get below `ACCEPT_M` within the iterations left.
             let rate = r_new.amax() / r.amax();
             let left = (opts.max_iterations - iterations) as i32;
             let stalled = rate > 0.5
-                && (r_new.amax() < opts.stall_below_m
-                    || r_new.amax() * rate.powi(left) > opts.stall_below_m);
+                && (r_new.amax() < opts.stall_below_m || r_new.amax() * rate.powi(left) > ACCEPT_M);
             x = x_new;
             r = r_new;
             normal = j.normal_equations(&r);

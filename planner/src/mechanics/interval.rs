@@ -596,12 +596,6 @@ fn sliding_direction(m: RelativeMotion, trace: &Trace) -> Option<Vec3> {
     })
 }
 
-/// A realisation whose fingertips are off by more than this (position, or orientation
-/// times the fingertip radius) is a workspace violation, m: a micrometre, far below
-/// what the boards track (tenths of a millimetre), so a converged solve is exact for
-/// the plan.
-const REALISATION_TOL_M: f64 = 1e-6;
-
 /// The hand-arm realisation of one interval: the mounting of each fingertip on its
 /// distal link (from the interval's start, where the contact states and the joints
 /// are both known) and which contacts slide.
@@ -668,7 +662,7 @@ impl Coordination {
             residual_m: r.residual_m,
             iterations: r.iterations,
         };
-        if !r.converged(REALISATION_TOL_M) {
+        if !r.converged(coordinated::ACCEPT_M) {
             walk.workspace.push((
                 t_s,
                 WorkspaceError::Realisation {
