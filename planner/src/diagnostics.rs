@@ -13,6 +13,7 @@ use crate::local::IntervalEval;
 use crate::mechanics::contact::{MotionKind, RelativeMotion};
 use crate::mechanics::forces::{self, ForceOutcome};
 use crate::mechanics::interval::Mechanics;
+use crate::slip::FingerSlip;
 
 /// A pose in the diagnostics (world frame).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -172,6 +173,11 @@ pub struct Diagnostics {
     pub energy_total: f64,
     /// Total wall time, s.
     pub time_s: f64,
+    /// Every finger's contact slip measured from the plan's joint angles alone
+    /// ([`crate::slip::measure`]: forward kinematics, the boards' linear interpolation,
+    /// 1 ms samples).
+    #[serde(default)]
+    pub slip: Vec<FingerSlip>,
 }
 
 /// Motion name of value `x` for reports.

@@ -25,6 +25,7 @@ use crate::mechanics::finger_load::FingerLoad;
 use crate::mechanics::forces::{self, ForceLimit, ForceOutcome, Friction, Solver};
 use crate::mechanics::interval::{FingerContact, GraspState, IntervalResult, Mechanics, Sample};
 use crate::scene::Scene;
+use crate::slip;
 
 /// Options of [`plan_scene`].
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -167,10 +168,17 @@ pub fn plan_scene(
         intervals: record.intervals,
         energy_total: record.energy_total,
         time_s: t0.elapsed().as_secs_f64(),
+        slip: Vec::new(),
     };
+    let plan = Plan::new(record.steps);
+    // A plan of one step (nothing to do) has no slip to measure.
+    let slip = slip::measure(scene, &plan, &slip::SlipOptions::default()).unwrap_or_default();
     Ok(PlanOutput {
-        plan: Plan::new(record.steps),
-        diagnostics,
+        plan,
+        diagnostics: Diagnostics {
+            slip,
+            ..diagnostics
+        },
     })
 }
 

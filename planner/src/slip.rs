@@ -42,7 +42,7 @@ impl Default for SlipOptions {
 }
 
 /// What the contact of one finger did over the samples of one motion kind.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct SlipStats {
     /// Samples.
     pub samples: usize,
@@ -62,7 +62,7 @@ pub struct SlipStats {
 }
 
 /// The slip of one finger over a plan.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FingerSlip {
     /// Finger index 0..3.
     pub finger: usize,

@@ -153,6 +153,14 @@ fn demo_plan_is_executable() {
             .unwrap()
             .contains("<svg")
     );
+    // The plan's measured slip, in the diagnostics and the summary: the rolling
+    // contacts roll (slip a small part of their travel).
+    assert_eq!(d.slip.len(), 3);
+    for f in &d.slip {
+        assert!(f.rolling.slip_m < 0.05 * f.rolling.travel_m, "{f:?}");
+    }
+    let summary = std::fs::read_to_string(&files.summary_md).unwrap();
+    assert!(summary.contains("Contact slip measured from the plan's joints"));
     diagnostics::write_diagnostics(d, &dir.join("demo.diag.json")).unwrap();
     assert_eq!(
         &diagnostics::read_diagnostics(&dir.join("demo.diag.json")).unwrap(),

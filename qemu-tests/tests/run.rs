@@ -24,16 +24,23 @@ use virtual_can::FaultConfig;
 const TIME_SCALE: u64 = 90;
 
 /// Documented bounds of a run on the emulated boards: twice the in-process bounds
-/// (host-ops/tests/run.rs) for PUMA joints 1-5 and the fingertips, since the
+/// (host-ops/tests/run.rs) for PUMA joints 1-3 and the fingertips, since the
 /// emulator's host deschedules a board for milliseconds now and then (samples late,
-/// frames missed). The wrist joint 6 is looser: in the measured runs it alone tracked
-/// worse than in process (RMS 3.2e-4 to 9.9e-4 rad, max 1.6e-3 to 4.7e-3 with 700 to
-/// 3,700 of the ARC boards' 10 kHz samples skipped by stalled emulators; RMS 5.5e-3,
-/// max 1.4e-2 with 13,000 skipped while other builds loaded the machine), and each
-/// ARC image simulates its own arm (board 2's plant holds joints 1-4 at the start
-/// pose, while the real arm moves them).
+/// frames missed). The wrist joints 4-6 are looser. They move fastest: the coordinated
+/// plan turns the palm with the fingers, up to 0.4 rad/s, and a board that misses d
+/// seconds of its loop falls behind by about speed times d. Each ARC image also
+/// simulates its own arm: board 1's plant holds joints 5-6 at the start pose, board 2's
+/// joints 1-4, while the real arm moves them.
+///
+/// Measured, joint 6 before the plans moved the wrist: RMS 3.2e-4 to 9.9e-4 rad, max
+/// 1.6e-3 to 4.7e-3, with 700 to 3,700 of the ARC boards' 10 kHz samples skipped by
+/// stalled emulators; RMS 5.5e-3, max 1.4e-2 with 13,000 skipped while other builds
+/// loaded the machine. With the coordinated plan: joint 4 max 1.3e-3 and 5.2e-3, joint
+/// 6 1.1e-2 and 7.9e-3, with 3,900 to 7,200 samples skipped per ARC board.
 const QEMU_JOINT_BOUND_RAD: f64 = 2e-3;
 const QEMU_WRIST_BOUND_RAD: f64 = 3e-2;
+/// The first wrist joint's index (PUMA joint 4).
+const FIRST_WRIST_JOINT: usize = 3;
 const QEMU_TIP_BOUND_M: f64 = 1e-3;
 
 /// The boards' host timeout, s (node-shell's default `host_timeout_ms`).
@@ -156,7 +163,7 @@ fn check_tracking(r: &RunReport, cluster: &Cluster) {
         r.joints.len() == 6 && r.fingertips.len() == 3 && r.joints.iter().all(|j| j.samples >= 20);
     let joints_ok = r.joints.iter().all(|j| {
         j.max
-            < if j.index == 5 {
+            < if j.index >= FIRST_WRIST_JOINT {
                 QEMU_WRIST_BOUND_RAD
             } else {
                 QEMU_JOINT_BOUND_RAD

@@ -73,5 +73,37 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
             if iv.admissible { "yes" } else { "NO" }
         );
     }
+    if !d.slip.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nContact slip measured from the plan's joints alone (forward kinematics of arm and fingers, the boards' linear interpolation between steps, 1 ms samples); rolling = while another finger slides:\n"
+        );
+        let _ = writeln!(
+            s,
+            "| finger | rolling: slip mm | travel mm | slip / travel | RMS mm/s | max mm/s | sliding: slip mm | travel mm | largest gap mm |"
+        );
+        let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for f in &d.slip {
+            let (r, g) = (&f.rolling, &f.sliding);
+            let ratio = if r.travel_m > 0.0 {
+                format!("{:.1} %", 100.0 * r.slip_m / r.travel_m)
+            } else {
+                "-".into()
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                f.finger,
+                r.slip_m * 1e3,
+                r.travel_m * 1e3,
+                ratio,
+                r.slip_rms_m_s * 1e3,
+                r.slip_max_m_s * 1e3,
+                g.slip_m * 1e3,
+                g.travel_m * 1e3,
+                r.gap_max_m.max(g.gap_max_m) * 1e3
+            );
+        }
+    }
     s
 }
