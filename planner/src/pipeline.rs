@@ -2,11 +2,12 @@
 //! scene's obstacles and table) -> subgoals -> local planner per segment -> a
 //! [`protocol::plan::Plan`] plus [`Diagnostics`] for reports. See `PLANNER.md`.
 //!
-//! Palm/arm choice: the palm follows the object rigidly ([`PalmMotion::FollowObject`]):
-//! `palm(t) = object(t) object(0)^-1 palm(0)`, so the arm carries the object along the
-//! global path and the fingers only realise the relative motions chosen by the local
-//! planner; every step's arm joints are the PUMA IK of that palm pose (branch nearest to
-//! the previous step).
+//! Palm/arm choice: the scene's [`crate::scene::PalmMode`] unless the options name one;
+//! by default the arm moves the palm with the fingers so that the rolling fingertips
+//! roll ([`crate::mechanics::interval::PalmMotion::Coordinated`], the paper's section 5).
+//! Every step's arm joints are the PUMA IK of the palm pose (branch nearest to the
+//! previous step). Each segment's chosen matrix is simulated again at the plan's density
+//! ([`LocalOptions::plan_samples`]) and those samples are the plan's steps.
 
 use std::time::Instant;
 
@@ -153,6 +154,9 @@ pub fn plan_scene(
         });
         state = record.add_segment(&mech, &lopts, si, &segment)?;
     }
+    let plan = Plan::new(record.steps);
+    // A plan of one step (nothing to do) has no slip to measure.
+    let slip = slip::measure(scene, &plan, &slip::SlipOptions::default()).unwrap_or_default();
     let diagnostics = Diagnostics {
         scene: scene.name.clone(),
         seed: lopts.seed,
@@ -168,18 +172,9 @@ pub fn plan_scene(
         intervals: record.intervals,
         energy_total: record.energy_total,
         time_s: t0.elapsed().as_secs_f64(),
-        slip: Vec::new(),
+        slip,
     };
-    let plan = Plan::new(record.steps);
-    // A plan of one step (nothing to do) has no slip to measure.
-    let slip = slip::measure(scene, &plan, &slip::SlipOptions::default()).unwrap_or_default();
-    Ok(PlanOutput {
-        plan,
-        diagnostics: Diagnostics {
-            slip,
-            ..diagnostics
-        },
-    })
+    Ok(PlanOutput { plan, diagnostics })
 }
 
 /// The initial grasp must hold the object: the LP of the start state, with the

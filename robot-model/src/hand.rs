@@ -280,32 +280,12 @@ impl Finger {
     /// z = x cross y. Abduction `q[0]` turns the finger plane about the base x axis, the
     /// flexions `q[1] + q[2]` turn the distal link within it.
     pub fn distal_rot(&self, q_rad: &[f64; 3]) -> Mat3 {
-        let (s1, c1) = libm::sincos(q_rad[0]);
-        let (s23, c23) = libm::sincos(q_rad[1] + q_rad[2]);
-        let link = Vec3::new(-s23, -s1 * c23, c1 * c23);
-        let axis = Vec3::new(0.0, -c1, -s1);
-        Mat3::from_columns(&[link, axis, link.cross(&axis)])
+        self.tip_kinematics(q_rad).distal_rot
     }
 
     /// Positional Jacobian `d tip / d q` of the tip centre, finger base frame (m/rad).
     pub fn jacobian(&self, q_rad: &[f64; 3]) -> Mat3 {
-        let [l1, l2, l3] = self.params.link_m;
-        let (s1, c1) = libm::sincos(q_rad[0]);
-        let (s2, c2) = libm::sincos(q_rad[1]);
-        let (s23, c23) = libm::sincos(q_rad[1] + q_rad[2]);
-        let h = l1 + l2 * c2 + l3 * c23;
-        let w = l2 * s2 + l3 * s23;
-        Mat3::new(
-            0.0,
-            -(l2 * c2 + l3 * c23),
-            -l3 * c23,
-            -c1 * h,
-            s1 * w,
-            s1 * l3 * s23,
-            -s1 * h,
-            -c1 * w,
-            -c1 * l3 * s23,
-        )
+        self.tip_kinematics(q_rad).jacobian
     }
 
     /// [`Finger::fk`]'s tip centre, [`Finger::distal_rot`] and [`Finger::jacobian`] at

@@ -207,9 +207,12 @@ fn the_distal_frame_follows_the_finger_links() {
     }
 }
 
-/// The combined tip kinematics equal the separate ones.
+/// The combined tip kinematics: the tip equals the forward kinematics' (computed apart,
+/// through the chain points), the flexion axis the distal frame's y axis. (The distal
+/// orientation and the Jacobian are read from them and tested above against geometry
+/// and finite differences.)
 #[test]
-fn tip_kinematics_equal_fk_distal_rotation_and_jacobian() {
+fn tip_kinematics_agree_with_the_chain() {
     let hand = Hand::new(HandParams::default()).unwrap();
     for f in 0..3 {
         let finger = hand.finger(f).unwrap();
@@ -222,8 +225,6 @@ fn tip_kinematics_equal_fk_distal_rotation_and_jacobian() {
             ];
             let all = finger.tip_kinematics(&q);
             assert!((all.tip_m - finger.fk(&q).tip_m).norm() < 1e-15);
-            assert!((all.distal_rot - finger.distal_rot(&q)).amax() < 1e-15);
-            assert!((all.jacobian - finger.jacobian(&q)).amax() < 1e-15);
             assert!((all.flexion_axis - finger.distal_rot(&q).column(1)).amax() < 1e-15);
         }
     }

@@ -9,8 +9,10 @@
 //!    independent of how the object moves in the world);
 //! 2. the object pose is interpolated on SE(3) (position linear, rotation slerp) between
 //!    the start and end poses;
-//! 3. the palm follows the object rigidly ([`PalmMotion::FollowObject`], default), stays
-//!    ([`PalmMotion::Fixed`]) or is interpolated to a given pose ([`PalmMotion::To`]);
+//! 3. the palm follows the object rigidly ([`PalmMotion::FollowObject`], the options'
+//!    default), is moved with the fingers so that the rolling fingertips roll
+//!    ([`PalmMotion::Coordinated`], the planner's default), stays ([`PalmMotion::Fixed`])
+//!    or is interpolated to a given pose ([`PalmMotion::To`]);
 //! 4. at each sample time, fingertip centre = object pose * (contact point + outward
 //!    normal * tip radius); finger IK in the palm frame and PUMA IK for the palm pose give
 //!    the joint angles (nearest branch to the previous sample) or a workspace error;
