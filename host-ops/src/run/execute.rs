@@ -15,6 +15,9 @@ use super::report::{self, RunReport};
 use super::session::Session;
 use crate::upload::{UploadError, upload_to_with_key};
 
+/// The most the upload's timeouts are stretched for slowed boards.
+const UPLOAD_PATIENCE_MAX: u64 = 10;
+
 /// Run `plan` on the boards of [`topology::BOARDS`] over `host`: each board is
 /// uploaded its part, signed with `key`, then driven through every [`Phase`].
 pub fn execute<C: embedded_can::nb::Can>(
@@ -36,13 +39,23 @@ pub fn execute<C: embedded_can::nb::Can>(
     on_event(&RunEvent::Phase(Phase::Discovery));
     phases::discover(host, clock, idle, &nodes, opts)?;
     on_event(&RunEvent::Phase(Phase::Upload));
+    // Boards whose clocks run `time_scale` times slow answer flow control and chunks
+    // that much later: the host waits longer before it resends (at most ten times its
+    // timeouts, so a dead board is still given up on within minutes); the run itself
+    // keeps the link's own timeouts.
+    let patience = opts.time_scale.clamp(1, UPLOAD_PATIENCE_MAX);
+    let timeouts = (host.flow_timeout_us, host.response_timeout_us);
+    host.flow_timeout_us = timeouts.0 * patience;
+    host.response_timeout_us = timeouts.1 * patience;
     let uploads = upload_to_with_key(host, &parts, key, clock, idle, |n, done, total| {
         on_event(&RunEvent::UploadProgress {
             node: n.raw(),
             done,
             total,
         })
-    })?;
+    });
+    (host.flow_timeout_us, host.response_timeout_us) = timeouts;
+    let uploads = uploads?;
     for u in &uploads {
         on_event(&RunEvent::Uploaded {
             node: u.node,
