@@ -12,7 +12,7 @@
 //!   exactly 12 linear rows on `tau` ([`robot_model::tendon::Tendons::torque_rows`]).
 
 use super::forces::ForceLimit;
-use crate::geometry::{Pose, Vec3};
+use crate::geometry::{Mat3, Pose, Vec3};
 use crate::scene::Scene;
 
 /// Which limits the force LP applies, and to which fingers.
@@ -51,9 +51,8 @@ pub fn force_limit(
     palm_world: &Pose,
     object_world: &Pose,
 ) -> Option<ForceLimit> {
-    let j = scene.hand.jacobian_palm(finger, q_rad)?;
-    // tau = G f with G = J^T R_palm^T R_obj; a row u . tau <= b is (G^T u) . f <= b.
-    let g = j.transpose() * palm_world.rot.transpose() * object_world.rot;
+    // tau = G f; a row u . tau <= b is (G^T u) . f <= b.
+    let g = torque_map(scene, finger, q_rad, palm_world, object_world)?;
     let mut limit = ForceLimit::new(contact);
     let mut row = |u: Vec3, b: f64| limit.row(g.transpose() * u, b);
     for k in 0..3 {
@@ -79,6 +78,18 @@ pub fn joint_torques(
     object_world: &Pose,
     f_object: &Vec3,
 ) -> Option<Vec3> {
+    Some(torque_map(scene, finger, q_rad, palm_world, object_world)? * f_object)
+}
+
+/// `G = J^T R_palm^T R_obj`: the joint torques of finger `finger` per newton of contact
+/// force in the object frame, `tau = G f`.
+fn torque_map(
+    scene: &Scene,
+    finger: usize,
+    q_rad: &[f64; 3],
+    palm_world: &Pose,
+    object_world: &Pose,
+) -> Option<Mat3> {
     let j = scene.hand.jacobian_palm(finger, q_rad)?;
-    Some(j.transpose() * palm_world.rot.transpose() * (object_world.rot * f_object))
+    Some(j.transpose() * palm_world.rot.transpose() * object_world.rot)
 }
