@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::global;
 use crate::local::{
-    self, AcceleratedSa, Greedy, LocalPlanner, PlainSa, RunLimits, RunResult, SegmentProblem,
+    self, AcceleratedSa, Greedy, LocalPlanner, PlainSa, PlainSaFromCoarse, RunLimits, RunResult,
+    SegmentProblem, Strategy,
 };
 use crate::mechanics::interval::Mechanics;
 use crate::pipeline::{PlanOptions, plan_scene};
@@ -99,34 +100,92 @@ pub struct SceneRun {
     pub realisation_residual_m: Option<f64>,
 }
 
-/// The optimiser comparison on one scene's first segment.
+/// One optimiser's run in a [`Comparison`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VariantRun {
+    /// Best energy after the run.
+    pub energy: f64,
+    /// Evaluations used.
+    pub evaluations: usize,
+    /// The best matrix is admissible.
+    pub admissible: bool,
+}
+
+impl VariantRun {
+    fn of(r: &RunResult) -> Self {
+        Self {
+            energy: r.best.energy,
+            evaluations: r.evaluations,
+            admissible: r.best.admissible(),
+        }
+    }
+}
+
+/// The optimiser comparison on one scene's first segment: every variant on the same
+/// problem, energy, single-entry move set and generator seed, for the same budget.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// Scene name.
     pub scene: String,
     /// Seed.
     pub seed: u64,
-    /// Plain SA: best energy after the budget.
-    pub plain_energy: f64,
-    /// Plain SA: evaluations used.
-    pub plain_evaluations: usize,
-    /// Accelerated SA: evaluations to reach the plain SA's energy (`None`: not within
-    /// the budget).
-    pub asa_evaluations_to_plain: Option<usize>,
-    /// Accelerated SA: best energy after the full budget.
-    pub asa_energy: f64,
-    /// Greedy: final energy.
-    pub greedy_energy: f64,
-    /// Greedy: evaluations until it stopped.
-    pub greedy_evaluations: usize,
+    /// Plain SA from the neutral matrix.
+    pub plain: VariantRun,
+    /// Plain SA from the coarse phase's start ([`PlainSaFromCoarse`]): the fair baseline.
+    pub plain_from_coarse: VariantRun,
+    /// Accelerated SA (coarse phase, then freeze/heat cycles).
+    pub asa: VariantRun,
+    /// Accelerated SA without the coarse phase (freeze/heat from the neutral matrix).
+    pub asa_without_coarse: VariantRun,
+    /// Greedy descent from the neutral matrix (stops at its first local minimum).
+    pub greedy: VariantRun,
+    /// Evaluations until the accelerated SA's best is at or below `plain_from_coarse`'s
+    /// final energy (`None`: not within the budget).
+    pub asa_to_plain_from_coarse: Option<usize>,
+    /// Evaluations until the accelerated SA's best is at or below `plain`'s.
+    pub asa_to_plain: Option<usize>,
+    /// Evaluations until `asa_without_coarse`'s best is at or below `plain`'s.
+    pub asa_without_coarse_to_plain: Option<usize>,
+}
+
+/// `evaluations / budget` (infinite if never reached).
+fn ratio(reached: Option<usize>, budget: usize) -> f64 {
+    reached.map_or(f64::INFINITY, |e| e as f64 / budget.max(1) as f64)
 }
 
 impl Comparison {
-    /// `asa_evaluations_to_plain / plain_evaluations` (infinite if never reached).
+    /// The headline ratio: evaluations of the accelerated SA to reach the final energy of
+    /// the plain SA with the same coarse start, over the plain SA's evaluations.
     pub fn ratio(&self) -> f64 {
-        self.asa_evaluations_to_plain.map_or(f64::INFINITY, |e| {
-            e as f64 / self.plain_evaluations.max(1) as f64
-        })
+        ratio(
+            self.asa_to_plain_from_coarse,
+            self.plain_from_coarse.evaluations,
+        )
+    }
+
+    /// The same for the accelerated SA against the plain SA, both from the neutral matrix.
+    pub fn ratio_to_plain(&self) -> f64 {
+        ratio(self.asa_to_plain, self.plain.evaluations)
+    }
+
+    /// The same for the accelerated SA without its coarse phase against the plain SA,
+    /// both from the neutral matrix (the paper's two schedules alone).
+    pub fn ratio_without_coarse(&self) -> f64 {
+        ratio(self.asa_without_coarse_to_plain, self.plain.evaluations)
+    }
+}
+
+/// The accelerated SA without its coarse phase: the freeze/heat cycles from the neutral
+/// matrix.
+struct AsaWithoutCoarse;
+
+impl LocalPlanner for AsaWithoutCoarse {
+    fn name(&self) -> &'static str {
+        "accelerated-sa-without-coarse"
+    }
+
+    fn strategy(&self, p: &SegmentProblem, _from_neutral: bool) -> Box<dyn Strategy> {
+        AcceleratedSa.strategy(p, false)
     }
 }
 
@@ -143,10 +202,14 @@ pub struct SuiteReport {
     pub segment_time_percentiles_s: [f64; 3],
     /// Optimiser comparisons.
     pub comparisons: Vec<Comparison>,
-    /// Median of [`Comparison::ratio`].
+    /// Median of [`Comparison::ratio`] (the headline ratio).
     pub median_asa_ratio: f64,
     /// Worst [`Comparison::ratio`].
     pub max_asa_ratio: f64,
+    /// Median of [`Comparison::ratio_to_plain`].
+    pub median_ratio_to_plain: f64,
+    /// Median of [`Comparison::ratio_without_coarse`].
+    pub median_ratio_without_coarse: f64,
 }
 
 /// Percentile (nearest rank) of unsorted values.
@@ -194,32 +257,46 @@ pub fn run_planners(
         .collect()
 }
 
-/// The published comparison on the first segment of `scene`: plain SA (the reference),
-/// accelerated SA and greedy, run by [`run_planners`].
+/// The published comparison on the first segment of `scene`: plain SA from the neutral
+/// matrix and from the coarse start, accelerated SA with and without its coarse phase,
+/// and greedy, run by [`run_planners`].
 pub fn compare_first_segment(
     scene: &Scene,
     options: &SuiteOptions,
     seed: u64,
 ) -> Option<Comparison> {
-    let runs = run_planners(scene, options, seed, &[&PlainSa, &AcceleratedSa, &Greedy])?;
-    let [plain, asa_full, greedy] = &runs[..] else {
+    let runs = run_planners(
+        scene,
+        options,
+        seed,
+        &[
+            &PlainSa,
+            &PlainSaFromCoarse,
+            &AcceleratedSa,
+            &AsaWithoutCoarse,
+            &Greedy,
+        ],
+    )?;
+    let [plain, plain_coarse, asa, asa_fine, greedy] = &runs[..] else {
         unreachable!("one run per planner");
     };
-    let target = plain.best.energy;
-    let reach = asa_full
-        .trace
-        .iter()
-        .find(|(_, _, best)| *best <= target)
-        .map(|(e, _, _)| *e);
+    let reach = |run: &RunResult, target: f64| {
+        run.trace
+            .iter()
+            .find(|(_, _, best)| *best <= target)
+            .map(|(e, _, _)| *e)
+    };
     Some(Comparison {
         scene: scene.name.clone(),
         seed,
-        plain_energy: plain.best.energy,
-        plain_evaluations: plain.evaluations,
-        asa_evaluations_to_plain: reach,
-        asa_energy: asa_full.best.energy,
-        greedy_energy: greedy.best.energy,
-        greedy_evaluations: greedy.evaluations,
+        plain: VariantRun::of(plain),
+        plain_from_coarse: VariantRun::of(plain_coarse),
+        asa: VariantRun::of(asa),
+        asa_without_coarse: VariantRun::of(asa_fine),
+        greedy: VariantRun::of(greedy),
+        asa_to_plain_from_coarse: reach(asa, plain_coarse.best.energy),
+        asa_to_plain: reach(asa, plain.best.energy),
+        asa_without_coarse_to_plain: reach(asa_fine, plain.best.energy),
     })
 }
 
@@ -298,12 +375,17 @@ pub fn run_suite_on(scenes: &[Scene], seeds: &[u64], options: &SuiteOptions) -> 
         ]
     };
     let ratios: Vec<f64> = comparisons.iter().map(Comparison::ratio).collect();
+    let median_of = |f: fn(&Comparison) -> f64| {
+        percentile(&comparisons.iter().map(f).collect::<Vec<_>>(), 50.0)
+    };
     SuiteReport {
         success_rate: ok as f64 / runs.len().max(1) as f64,
         time_percentiles_s: pct(&times),
         segment_time_percentiles_s: pct(&seg),
         median_asa_ratio: percentile(&ratios, 50.0),
         max_asa_ratio: ratios.iter().cloned().fold(f64::NAN, f64::max),
+        median_ratio_to_plain: median_of(Comparison::ratio_to_plain),
+        median_ratio_without_coarse: median_of(Comparison::ratio_without_coarse),
         runs,
         comparisons,
     }
@@ -368,57 +450,115 @@ impl fmt::Display for SuiteReport {
             )?;
         }
         if !self.comparisons.is_empty() {
-            writeln!(f)?;
+            self.fmt_comparisons(f)?;
+        }
+        Ok(())
+    }
+}
+
+/// An energy with a mark for an inadmissible best.
+fn energy_cell(r: &VariantRun) -> String {
+    if r.admissible {
+        format!("{:.3}", r.energy)
+    } else {
+        format!("{:.3} (inadmissible)", r.energy)
+    }
+}
+
+/// Evaluations to reach a target, or "not reached".
+fn reached_cell(e: Option<usize>) -> String {
+    e.map_or("not reached".to_string(), |e| e.to_string())
+}
+
+impl SuiteReport {
+    /// The optimiser comparison: one row per run, the ratios and the distribution of the
+    /// final energies relative to the accelerated SA's.
+    fn fmt_comparisons(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let budget = self.comparisons[0].plain.evaluations;
+        writeln!(f)?;
+        writeln!(
+            f,
+            "First segment, same energy, single-entry moves, seed and budget ({budget} evaluations): final best energies, and evaluations of the accelerated SA to reach a baseline's final energy"
+        )?;
+        writeln!(f)?;
+        writeln!(
+            f,
+            "| scene | seed | plain SA | plain SA from coarse | ASA | ASA without coarse | greedy (evals) | ASA to plain-from-coarse | ASA to plain | ASA without coarse to plain |"
+        )?;
+        writeln!(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+        for c in &self.comparisons {
             writeln!(
                 f,
-                "First segment, same energy/moves/seed: plain SA vs accelerated SA vs greedy"
+                "| {} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} |",
+                c.scene,
+                c.seed,
+                energy_cell(&c.plain),
+                energy_cell(&c.plain_from_coarse),
+                energy_cell(&c.asa),
+                energy_cell(&c.asa_without_coarse),
+                energy_cell(&c.greedy),
+                c.greedy.evaluations,
+                reached_cell(c.asa_to_plain_from_coarse),
+                reached_cell(c.asa_to_plain),
+                reached_cell(c.asa_without_coarse_to_plain),
             )?;
-            writeln!(f)?;
+        }
+        let not_reached = |g: fn(&Comparison) -> f64| {
+            self.comparisons
+                .iter()
+                .filter(|c| g(c).is_infinite())
+                .count()
+        };
+        writeln!(f)?;
+        for (name, median, g) in [
+            (
+                "accelerated SA vs plain SA from the same coarse start (headline)",
+                self.median_asa_ratio,
+                Comparison::ratio as fn(&Comparison) -> f64,
+            ),
+            (
+                "accelerated SA vs plain SA from the neutral matrix",
+                self.median_ratio_to_plain,
+                Comparison::ratio_to_plain,
+            ),
+            (
+                "accelerated SA without coarse phase vs plain SA, both from the neutral matrix",
+                self.median_ratio_without_coarse,
+                Comparison::ratio_without_coarse,
+            ),
+        ] {
             writeln!(
                 f,
-                "| scene | seed | plain SA energy (evals) | ASA evals to reach it | ratio | ASA energy | greedy energy (evals) |"
+                "{name}: evaluations ratio median {median:.3}, not reached in {} of {} runs (goal <= 0.333)",
+                not_reached(g),
+                self.comparisons.len()
             )?;
-            writeln!(f, "|---|---:|---:|---:|---:|---:|---:|")?;
-            for c in &self.comparisons {
-                writeln!(
-                    f,
-                    "| {} | {} | {:.3} ({}) | {} | {:.3} | {:.3} | {:.3} ({}) |",
-                    c.scene,
-                    c.seed,
-                    c.plain_energy,
-                    c.plain_evaluations,
-                    c.asa_evaluations_to_plain
-                        .map_or("not reached".to_string(), |e| e.to_string()),
-                    c.ratio(),
-                    c.asa_energy,
-                    c.greedy_energy,
-                    c.greedy_evaluations
-                )?;
-            }
-            writeln!(f)?;
+        }
+        writeln!(f)?;
+        for (name, g) in [
+            ("plain SA", (|c| &c.plain) as fn(&Comparison) -> &VariantRun),
+            ("plain SA from coarse", |c| &c.plain_from_coarse),
+            ("accelerated SA without coarse", |c| &c.asa_without_coarse),
+            ("greedy", |c| &c.greedy),
+        ] {
+            let above: Vec<f64> = self
+                .comparisons
+                .iter()
+                .map(|c| 100.0 * (g(c).energy - c.asa.energy) / c.asa.energy)
+                .collect();
             writeln!(
                 f,
-                "ASA evaluations / plain SA evaluations: median {:.3}, worst {:.3} (goal <= 0.333)",
-                self.median_asa_ratio, self.max_asa_ratio
+                "{name} final energy above the accelerated SA's: min {:+.1} %, p10 {:+.1} %, median {:+.1} %, p90 {:+.1} %, max {:+.1} %; lower in {}, equal in {}, higher in {} of {} runs",
+                percentile(&above, 0.0),
+                percentile(&above, 10.0),
+                percentile(&above, 50.0),
+                percentile(&above, 90.0),
+                percentile(&above, 100.0),
+                above.iter().filter(|&&a| a < -1e-6).count(),
+                above.iter().filter(|&&a| a.abs() <= 1e-6).count(),
+                above.iter().filter(|&&a| a > 1e-6).count(),
+                above.len()
             )?;
-            let above = |e: &dyn Fn(&Comparison) -> f64| -> Vec<f64> {
-                self.comparisons
-                    .iter()
-                    .map(|c| 100.0 * (e(c) - c.asa_energy) / c.asa_energy)
-                    .collect()
-            };
-            for (name, v) in [
-                ("plain SA", above(&|c| c.plain_energy)),
-                ("greedy", above(&|c| c.greedy_energy)),
-            ] {
-                writeln!(
-                    f,
-                    "{name} final energy above the accelerated SA's: median {:+.1} %, min {:+.1} %, max {:+.1} %",
-                    percentile(&v, 50.0),
-                    percentile(&v, 0.0),
-                    percentile(&v, 100.0)
-                )?;
-            }
         }
         Ok(())
     }

@@ -1,6 +1,12 @@
 //! The benchmark suite's engine (fast settings; `host-planner bench` runs the full one).
 
-use planner::bench::{SuiteOptions, compare_first_segment, percentile, run_suite_on, suite_scenes};
+use planner::bench::{
+    SuiteOptions, compare_first_segment, percentile, run_planners, run_suite_on, suite_scenes,
+};
+use planner::global;
+use planner::local::coarse::{CoarseLimits, coarse_descent};
+use planner::local::{AcceleratedSa, PlainSa, PlainSaFromCoarse, SegmentProblem, restart_rng};
+use planner::mechanics::interval::Mechanics;
 
 /// One scene of the suite with a reduced budget (debug builds are slow); the full
 /// budget runs in `host-planner bench`.
@@ -50,16 +56,89 @@ fn comparison_counts_evaluations_consistently() {
         ..SuiteOptions::default()
     };
     let c = compare_first_segment(scene, &opts, 3).unwrap();
-    assert_eq!(c.plain_evaluations, 150);
-    assert!(c.greedy_evaluations <= 150);
-    if let Some(e) = c.asa_evaluations_to_plain {
-        assert!(e <= 150);
-        assert!(c.asa_energy <= c.plain_energy);
-    } else {
-        assert!(c.asa_energy > c.plain_energy);
+    for run in [
+        &c.plain,
+        &c.plain_from_coarse,
+        &c.asa,
+        &c.asa_without_coarse,
+    ] {
+        assert_eq!(run.evaluations, 150, "{c:?}");
+    }
+    assert!(c.greedy.evaluations <= 150);
+    for (reached, asa, target) in [
+        (c.asa_to_plain_from_coarse, &c.asa, &c.plain_from_coarse),
+        (c.asa_to_plain, &c.asa, &c.plain),
+        (
+            c.asa_without_coarse_to_plain,
+            &c.asa_without_coarse,
+            &c.plain,
+        ),
+    ] {
+        match reached {
+            Some(e) => assert!(e <= 150 && asa.energy <= target.energy, "{c:?}"),
+            None => assert!(asa.energy > target.energy, "{c:?}"),
+        }
     }
     // Same seed, same numbers.
     assert_eq!(compare_first_segment(scene, &opts, 3).unwrap(), c);
+}
+
+/// The fair baseline starts where the accelerated SA starts: both runs begin with the
+/// same coarse phase (same problem, generator stream and evaluations), as the coarse
+/// descent run on its own shows, and only then part.
+#[test]
+fn fair_baseline_shares_the_coarse_start() {
+    let scene = &suite_scenes()[0];
+    let opts = SuiteOptions {
+        compare_budget: 400,
+        ..SuiteOptions::default()
+    };
+    let runs = run_planners(
+        scene,
+        &opts,
+        5,
+        &[&PlainSaFromCoarse, &AcceleratedSa, &PlainSa],
+    )
+    .unwrap();
+    let [plain_coarse, asa, plain] = &runs[..] else {
+        unreachable!()
+    };
+
+    // The coarse phase alone, as the runs set it up.
+    let mech = Mechanics::new(scene);
+    let g = global::global_plan(scene, opts.plan.global).unwrap();
+    let mut lo = opts.plan.local.clone();
+    lo.seed = 5;
+    lo.stall = 0;
+    let mut p = SegmentProblem::new(
+        &mech,
+        mech.initial_state(),
+        &g.subgoals[0],
+        scene.reference_points(),
+        &lo,
+    )
+    .unwrap();
+    let mut rng = restart_rng(5, 0);
+    let mut coarse_trace = Vec::new();
+    let coarse = coarse_descent(
+        &mut p,
+        &mut rng,
+        CoarseLimits {
+            evaluations: 400,
+            target: None,
+            on_evaluation: &mut |cur, best| coarse_trace.push((cur, best)),
+        },
+    );
+    let m = coarse_trace.len();
+    assert!(m > 10 && m < 400, "coarse phase of {m} evaluations");
+    for run in [plain_coarse, asa] {
+        let prefix: Vec<(f64, f64)> = run.trace[..m].iter().map(|&(_, c, b)| (c, b)).collect();
+        assert_eq!(prefix, coarse_trace);
+        assert!(run.best.energy <= coarse.best.energy);
+    }
+    // The neutral-start plain SA begins elsewhere: at the neutral matrix's energy.
+    assert_ne!(plain.trace[0].2, coarse_trace[0].1);
+    assert_ne!(plain_coarse.trace[m..], asa.trace[m..]);
 }
 
 #[test]

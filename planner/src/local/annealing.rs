@@ -7,6 +7,8 @@
 //!   short heating periods, and a memory of the local minima found: a matrix 90% equal
 //!   to a remembered minimum heats at once ([`AsaController`]);
 //! - [`PlainSa`]: Metropolis with random moves and geometric cooling over the budget;
+//!   [`PlainSaFromCoarse`] the same from the accelerated SA's coarse start (the fair
+//!   baseline);
 //! - [`Greedy`]: first-improvement descent scanning the neighbourhood cyclically, ending
 //!   at the first local minimum.
 
@@ -198,7 +200,7 @@ struct AsaSearch {
 impl AsaSearch {
     fn new(p: &SegmentProblem, from_neutral: bool) -> Self {
         let mut params = p.options().asa;
-        let coarse = from_neutral && params.coarse && p.options().one_sliding && p.k() >= 2;
+        let coarse = from_neutral && params.coarse && coarse_applies(p);
         let nb = p.neighbourhood();
         if params.patience == 0 {
             params.patience = nb;
@@ -264,21 +266,11 @@ impl Strategy for AsaSearch {
         limits: RunLimits,
         trace: &mut Vec<(usize, f64, f64)>,
     ) -> Evaluated {
-        if !self.coarse {
-            return evaluate_start(p, init, trace);
+        if self.coarse {
+            coarse_start(p, rng, limits, trace)
+        } else {
+            evaluate_start(p, init, trace)
         }
-        // Every evaluation of the phase reports once, so the trace numbers them.
-        let mut record = |current: f64, best: f64| trace.push((trace.len() + 1, current, best));
-        coarse::coarse_descent(
-            p,
-            rng,
-            coarse::CoarseLimits {
-                evaluations: limits.budget,
-                target: limits.target,
-                on_evaluation: &mut record,
-            },
-        )
-        .best
     }
 
     fn next_move(&mut self, p: &SegmentProblem, rng: &mut ChaCha8Rng) -> usize {
@@ -351,8 +343,35 @@ impl Strategy for AsaSearch {
     }
 }
 
+/// The coarse phase can run on `p`: the one-sliding rule and at least two contacts.
+fn coarse_applies(p: &SegmentProblem) -> bool {
+    p.options().one_sliding && p.k() >= 2
+}
+
+/// A run's start by the coarse phase ([`coarse::coarse_descent`] within the run's limits):
+/// its best matrix, every evaluation of the phase traced and counted in the run.
+fn coarse_start(
+    p: &mut SegmentProblem,
+    rng: &mut ChaCha8Rng,
+    limits: RunLimits,
+    trace: &mut Vec<(usize, f64, f64)>,
+) -> Evaluated {
+    // Every evaluation of the phase reports once, so the trace numbers them.
+    let mut record = |current: f64, best: f64| trace.push((trace.len() + 1, current, best));
+    coarse::coarse_descent(
+        p,
+        rng,
+        coarse::CoarseLimits {
+            evaluations: limits.budget,
+            target: limits.target,
+            on_evaluation: &mut record,
+        },
+    )
+    .best
+}
+
 /// The plain SA: random moves, Metropolis acceptance, geometric cooling from `t0` to
-/// `t_end` over the budget (parameters: `LocalOptions::sa`).
+/// `t_end` over the budget (parameters: `LocalOptions::sa`), from the neutral matrix.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PlainSa;
 
@@ -362,20 +381,61 @@ impl LocalPlanner for PlainSa {
     }
 
     fn strategy(&self, p: &SegmentProblem, _from_neutral: bool) -> Box<dyn Strategy> {
-        Box::new(Cooling(p.options().sa))
+        Box::new(Cooling {
+            sa: p.options().sa,
+            coarse: false,
+        })
     }
 }
 
-/// The plain SA's schedule.
-struct Cooling(SaParams);
+/// The plain SA started where the accelerated SA starts: from the coarse phase's best
+/// matrix (its evaluations counted in the budget; the neutral matrix where the coarse
+/// phase does not apply), with the same single-entry moves. The fair baseline of the
+/// accelerated SA: what remains between the two is the freeze/heat schedule.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PlainSaFromCoarse;
+
+impl LocalPlanner for PlainSaFromCoarse {
+    fn name(&self) -> &'static str {
+        "plain-sa-from-coarse"
+    }
+
+    fn strategy(&self, p: &SegmentProblem, from_neutral: bool) -> Box<dyn Strategy> {
+        Box::new(Cooling {
+            sa: p.options().sa,
+            coarse: from_neutral && coarse_applies(p),
+        })
+    }
+}
+
+/// The plain SA's schedule, and whether its run starts by the coarse phase.
+struct Cooling {
+    sa: SaParams,
+    coarse: bool,
+}
 
 impl Strategy for Cooling {
+    fn start(
+        &mut self,
+        p: &mut SegmentProblem,
+        init: Option<Vec<u8>>,
+        rng: &mut ChaCha8Rng,
+        limits: RunLimits,
+        trace: &mut Vec<(usize, f64, f64)>,
+    ) -> Evaluated {
+        if self.coarse {
+            coarse_start(p, rng, limits, trace)
+        } else {
+            evaluate_start(p, init, trace)
+        }
+    }
+
     fn next_move(&mut self, p: &SegmentProblem, rng: &mut ChaCha8Rng) -> usize {
         p.random_move(rng)
     }
 
     fn temperature(&self, used: usize, budget: usize) -> f64 {
-        let sa = &self.0;
+        let sa = &self.sa;
         sa.t0 * (sa.t_end / sa.t0).powf(used as f64 / budget as f64)
     }
 

@@ -44,7 +44,8 @@ pub mod problem;
 pub mod segment;
 
 pub use annealing::{
-    AcceleratedSa, AsaController, DontLook, Greedy, MinimaMemory, PlainSa, Reheat,
+    AcceleratedSa, AsaController, DontLook, Greedy, MinimaMemory, PlainSa, PlainSaFromCoarse,
+    Reheat,
 };
 pub use options::{
     Algorithm, AsaParams, LocalError, LocalOptions, SaParams, UnknownAlgorithm, Weights,

@@ -388,6 +388,40 @@ pub enum WorkspaceError {
         /// Finger 0..3.
         finger: usize,
     },
+    /// The arm's nearest IK solution leaves the previous sample's branch: joint `joint`
+    /// would move by more than [`ARM_BRANCH_JUMP_RAD`] between two samples (a change of
+    /// IK branch, or a turn by 2 pi where the joint reaches its limit).
+    #[error(
+        "arm: joint {} would jump from {from_rad:.3} to {to_rad:.3} rad between two samples (branch change or joint limit)",
+        joint + 1
+    )]
+    ArmBranchJump {
+        /// Joint 0..6.
+        joint: usize,
+        /// Angle at the previous sample, rad.
+        from_rad: f64,
+        /// Nearest angle within the limits at this sample, rad.
+        to_rad: f64,
+    },
+}
+
+/// Largest change of an arm joint between two samples of an interval that is still a
+/// motion on one IK branch, rad. The plans' samples are a few hundredths of a second
+/// apart and their arm joints move by at most a few hundredths of a radian between
+/// them; a change ten times larger than that is a different branch or a 2 pi alias of a
+/// joint at its limit, which the arm cannot follow between two samples.
+pub const ARM_BRANCH_JUMP_RAD: f64 = 0.5;
+
+/// The first arm joint that moves by more than [`ARM_BRANCH_JUMP_RAD`] from `q_prev` to
+/// `q`, as a workspace error.
+pub fn arm_branch_jump(q_prev: &[f64; 6], q: &[f64; 6]) -> Option<WorkspaceError> {
+    (0..6)
+        .find(|&i| (q[i] - q_prev[i]).abs() > ARM_BRANCH_JUMP_RAD)
+        .map(|joint| WorkspaceError::ArmBranchJump {
+            joint,
+            from_rad: q_prev[joint],
+            to_rad: q[joint],
+        })
 }
 
 /// Workspace condition: joint angles of finger `finger` placing its tip centre at

@@ -15,7 +15,9 @@
 //!    or is interpolated to a given pose ([`PalmMotion::To`]);
 //! 4. at each sample time, fingertip centre = object pose * (contact point + outward
 //!    normal * tip radius); finger IK in the palm frame and PUMA IK for the palm pose give
-//!    the joint angles (nearest branch to the previous sample) or a workspace error;
+//!    the joint angles (nearest branch to the previous sample) or a workspace error; an
+//!    arm joint that would move by more than [`collision::ARM_BRANCH_JUMP_RAD`] between
+//!    two samples (a branch change, or a 2 pi turn at a joint limit) is one too;
 //!    collisions are checked;
 //! 5. at the end pose the paper's LP (or the SOCP) gives the contact forces balancing
 //!    gravity (and an optional external wrench); sliding contacts are on the cone
@@ -538,6 +540,9 @@ impl<'a> Mechanics<'a> {
         }
         let arm = match collision::arm_ik(self.scene, &palm, &walk.arm_q_rad) {
             Ok(q) => {
+                if let Some(e) = collision::arm_branch_jump(&walk.arm_q_rad, &q) {
+                    walk.workspace.push((t_s, e));
+                }
                 walk.arm_q_rad = q;
                 Some(q)
             }
