@@ -20,7 +20,7 @@ use crate::pipeline::{PlanOptions, plan_scene};
 use crate::scene::Scene;
 
 /// The built-in scenes: (file name, TOML text).
-pub const SUITE: [(&str, &str); 5] = [
+pub const SUITE: [(&str, &str); 8] = [
     (
         "examples/scenes/sphere-rotate.toml",
         include_str!("../../examples/scenes/sphere-rotate.toml"),
@@ -40,6 +40,18 @@ pub const SUITE: [(&str, &str); 5] = [
     (
         "examples/scenes/polyhedron.toml",
         include_str!("../../examples/scenes/polyhedron.toml"),
+    ),
+    (
+        "examples/scenes/sphere-turn-120.toml",
+        include_str!("../../examples/scenes/sphere-turn-120.toml"),
+    ),
+    (
+        "examples/scenes/sphere-tilt.toml",
+        include_str!("../../examples/scenes/sphere-tilt.toml"),
+    ),
+    (
+        "examples/scenes/cylinder-tilt.toml",
+        include_str!("../../examples/scenes/cylinder-tilt.toml"),
     ),
 ];
 

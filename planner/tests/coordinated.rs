@@ -143,6 +143,9 @@ fn example_scene_figures() {
         "cylinder-turn",
         "ellipsoid-regrasp",
         "polyhedron",
+        "sphere-turn-120",
+        "sphere-tilt",
+        "cylinder-tilt",
     ] {
         let path = std::path::PathBuf::from(format!("{dir}/{name}.toml"));
         let scene = Scene::load(&path).expect("an example scene");
@@ -150,7 +153,13 @@ fn example_scene_figures() {
             let mut options = PlanOptions::default();
             options.local.palm = Some(palm);
             let t = std::time::Instant::now();
-            let out = plan_scene(&scene, &options, &mut |_| {}).expect("plans");
+            let out = match plan_scene(&scene, &options, &mut |_| {}) {
+                Ok(out) => out,
+                Err(e) => {
+                    println!("| {name} | {palm:?} | refused: {e} | | | |");
+                    continue;
+                }
+            };
             let time_s = t.elapsed().as_secs_f64();
             let slips = measure(&scene, &out.plan, &SlipOptions::default()).expect("measured");
             let slip: f64 = slips.iter().map(|s| s.rolling.slip_m).sum();

@@ -39,6 +39,9 @@ fn example_scenes_load() {
         "ellipsoid-regrasp",
         "polyhedron",
         "sphere-rotate",
+        "sphere-turn-120",
+        "sphere-tilt",
+        "cylinder-tilt",
     ] {
         assert!(names.iter().any(|x| x == n), "missing example {n}");
     }

@@ -47,6 +47,18 @@ fn plans_ellipsoid_regrasp() {
 fn plans_polyhedron() {
     plans(4);
 }
+#[test]
+fn plans_sphere_turn_120() {
+    plans(5);
+}
+#[test]
+fn plans_sphere_tilt() {
+    plans(6);
+}
+#[test]
+fn plans_cylinder_tilt() {
+    plans(7);
+}
 
 #[test]
 fn comparison_counts_evaluations_consistently() {
