@@ -208,6 +208,21 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
         }
     }
 
+    /// The most [`HostLink::stretch_timeouts`] multiplies the timeouts by.
+    pub const PATIENCE_MAX: u64 = 10;
+
+    /// Multiplies the flow-control and response timeouts by `time_scale` (clamped to
+    /// `1..=PATIENCE_MAX`, so a dead board is still given up on within minutes) for
+    /// boards whose clocks run that many times slow; returns the previous
+    /// `(flow_timeout_us, response_timeout_us)` to restore afterwards.
+    pub fn stretch_timeouts(&mut self, time_scale: u64) -> (u64, u64) {
+        let previous = (self.flow_timeout_us, self.response_timeout_us);
+        let patience = time_scale.clamp(1, Self::PATIENCE_MAX);
+        self.flow_timeout_us = previous.0.saturating_mul(patience);
+        self.response_timeout_us = previous.1.saturating_mul(patience);
+        previous
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> LinkStats {
         self.stats

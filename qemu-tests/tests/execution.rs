@@ -125,9 +125,15 @@ impl SyncedHost {
             content: &content,
             chunk_len: 1024,
         };
-        self.host
+        // The boards run `time_scale` times slow: the host waits as much longer before
+        // it resends (as `host_ops::run` does for its uploads).
+        let timeouts = self.host.stretch_timeouts(self.time_scale);
+        let r = self
+            .host
             .upload(upload, &mut self.clock, &mut nap, |_| {})
-            .map(|_| ())
+            .map(|_| ());
+        (self.host.flow_timeout_us, self.host.response_timeout_us) = timeouts;
+        r
     }
 
     /// Upload `node` its part of `plan` (from the roster, [`topology::BOARDS`]),

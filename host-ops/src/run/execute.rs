@@ -15,9 +15,6 @@ use super::report::{self, RunReport};
 use super::session::Session;
 use crate::upload::{UploadError, upload_to_with_key};
 
-/// The most the upload's timeouts are stretched for slowed boards.
-const UPLOAD_PATIENCE_MAX: u64 = 10;
-
 /// Run `plan` on the boards of [`topology::BOARDS`] over `host`: each board is
 /// uploaded its part, signed with `key`, then driven through every [`Phase`].
 pub fn execute<C: embedded_can::nb::Can>(
@@ -43,10 +40,7 @@ pub fn execute<C: embedded_can::nb::Can>(
     // that much later: the host waits longer before it resends (at most ten times its
     // timeouts, so a dead board is still given up on within minutes); the run itself
     // keeps the link's own timeouts.
-    let patience = opts.time_scale.clamp(1, UPLOAD_PATIENCE_MAX);
-    let timeouts = (host.flow_timeout_us, host.response_timeout_us);
-    host.flow_timeout_us = timeouts.0 * patience;
-    host.response_timeout_us = timeouts.1 * patience;
+    let timeouts = host.stretch_timeouts(opts.time_scale);
     let uploads = upload_to_with_key(host, &parts, key, clock, idle, |n, done, total| {
         on_event(&RunEvent::UploadProgress {
             node: n.raw(),
