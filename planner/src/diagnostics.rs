@@ -13,7 +13,7 @@ use crate::local::IntervalEval;
 use crate::mechanics::contact::{MotionKind, RelativeMotion};
 use crate::mechanics::forces::{self, ForceOutcome};
 use crate::mechanics::interval::Mechanics;
-use crate::slip::FingerSlip;
+use crate::slip::{FingerSlip, PlannedSlide, SlideAgreement};
 
 /// A pose in the diagnostics (world frame).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -120,6 +120,9 @@ pub struct IntervalRecord {
     pub contact_points_tip_m: Vec<[f64; 3]>,
     /// What each contact does in the interval.
     pub motions: Vec<MotionKind>,
+    /// Per contact: the planned sliding velocity of the fingertip relative to the object
+    /// at the end, object frame, m/s (`None` unless the contact slides).
+    pub sliding_velocity_obj_m_s: Vec<Option<[f64; 3]>>,
     /// Largest residual of the hand-arm solve over the interval's samples, m (`None`
     /// unless the palm mode is coordinated).
     pub realisation_residual_m: Option<f64>,
@@ -178,6 +181,32 @@ pub struct Diagnostics {
     /// 1 ms samples).
     #[serde(default)]
     pub slip: Vec<FingerSlip>,
+    /// The sliding fingers' measured slip against the planned sliding velocities
+    /// ([`crate::slip::slide_agreement`]; `None` without sliding contacts).
+    #[serde(default)]
+    pub sliding: Option<SlideAgreement>,
+}
+
+/// The slides the intervals plan: per interval with a sliding contact, its finger, the
+/// interval's end and length, and the planned sliding velocity at the end.
+pub fn planned_slides(intervals: &[IntervalRecord]) -> Vec<PlannedSlide> {
+    let mut previous_end_s = 0.0;
+    let mut slides = Vec::new();
+    for iv in intervals {
+        let span_s = iv.t_end_s - previous_end_s;
+        previous_end_s = iv.t_end_s;
+        for (i, v) in iv.sliding_velocity_obj_m_s.iter().enumerate() {
+            if let (Some(v), Some(&finger)) = (v, iv.fingers.get(i)) {
+                slides.push(PlannedSlide {
+                    finger,
+                    t_end_s: iv.t_end_s,
+                    span_s,
+                    velocity_obj_m_s: Vec3::from(*v),
+                });
+            }
+        }
+    }
+    slides
 }
 
 /// Motion name of value `x` for reports.
@@ -264,6 +293,11 @@ pub fn interval_record(
             .collect(),
         motions: (0..end.contacts.len())
             .map(|i| motions.get(i).map_or(MotionKind::Resting, |m| m.kind()))
+            .collect(),
+        sliding_velocity_obj_m_s: r
+            .sliding_velocity_obj_m_s
+            .iter()
+            .map(|v| v.as_ref().map(arr))
             .collect(),
         realisation_residual_m: r
             .samples

@@ -157,6 +157,11 @@ pub fn plan_scene(
     let plan = Plan::new(record.steps);
     // A plan of one step (nothing to do) has no slip to measure.
     let slip = slip::measure(scene, &plan, &slip::SlipOptions::default()).unwrap_or_default();
+    let sliding = slip::slide_agreement(
+        scene,
+        &plan,
+        &crate::diagnostics::planned_slides(&record.intervals),
+    );
     let diagnostics = Diagnostics {
         scene: scene.name.clone(),
         seed: lopts.seed,
@@ -173,6 +178,7 @@ pub fn plan_scene(
         energy_total: record.energy_total,
         time_s: t0.elapsed().as_secs_f64(),
         slip,
+        sliding,
     };
     Ok(PlanOutput { plan, diagnostics })
 }

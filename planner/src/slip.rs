@@ -72,6 +72,74 @@ pub struct FingerSlip {
     pub sliding: SlipStats,
 }
 
+/// A slide the plan asks for: finger `finger` slides with `velocity_obj_m_s` (its
+/// fingertip relative to the object, object frame) at plan time `t_end_s`, the end of
+/// an interval `span_s` long.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannedSlide {
+    /// Finger index 0..3.
+    pub finger: usize,
+    /// End of the interval, plan time, s.
+    pub t_end_s: f64,
+    /// Length of the interval, s.
+    pub span_s: f64,
+    /// Planned sliding velocity at the end, object frame, m/s.
+    pub velocity_obj_m_s: Vec3,
+}
+
+/// How the measured slip of the sliding fingers agrees with the planned slides.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SlideAgreement {
+    /// Samples compared.
+    pub samples: usize,
+    /// Largest angle between measured slip velocity and planned sliding velocity, deg.
+    pub max_angle_deg: f64,
+    /// Smallest measured / planned speed.
+    pub speed_ratio_min: f64,
+    /// Largest measured / planned speed.
+    pub speed_ratio_max: f64,
+}
+
+/// Samples per planned slide in [`slide_agreement`].
+const SLIDE_SAMPLES: usize = 10;
+
+/// Compares every planned slide with the slip measured from the plan's joints
+/// ([`slip_velocity_obj`]) at [`SLIDE_SAMPLES`] instants over the last quarter of its
+/// interval (near the end, where the planned velocity is given); `None` without slides.
+pub fn slide_agreement(
+    scene: &Scene,
+    plan: &Plan,
+    slides: &[PlannedSlide],
+) -> Option<SlideAgreement> {
+    let mut a = SlideAgreement {
+        samples: 0,
+        max_angle_deg: 0.0,
+        speed_ratio_min: f64::INFINITY,
+        speed_ratio_max: 0.0,
+    };
+    for sl in slides {
+        let planned = sl.velocity_obj_m_s;
+        if planned.norm() <= 0.0 {
+            continue;
+        }
+        for k in 0..SLIDE_SAMPLES {
+            let t = sl.t_end_s - sl.span_s * 0.25 * (k as f64 + 0.5) / SLIDE_SAMPLES as f64;
+            let Some(u) = slip_velocity_obj(scene, plan, sl.finger, t, 1e-4) else {
+                continue;
+            };
+            let cos = u.dot(&planned) / (u.norm() * planned.norm()).max(1e-300);
+            let ratio = u.norm() / planned.norm();
+            a.samples += 1;
+            a.max_angle_deg = a
+                .max_angle_deg
+                .max(cos.clamp(-1.0, 1.0).acos().to_degrees());
+            a.speed_ratio_min = a.speed_ratio_min.min(ratio);
+            a.speed_ratio_max = a.speed_ratio_max.max(ratio);
+        }
+    }
+    (a.samples > 0).then_some(a)
+}
+
 /// Why a plan cannot be measured.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum SlipError {
@@ -106,6 +174,32 @@ pub fn slip_at(
     tip_radius_m: f64,
     project: &dyn Fn(&Vec3) -> (Vec3, Vec3),
 ) -> (f64, f64, f64, f64) {
+    let m = contact_motion(before, now, after, h, tip_radius_m, project);
+    (
+        m.slip_world_m_s.norm(),
+        m.travel_m_s,
+        m.rotation_rad_s,
+        m.gap_m,
+    )
+}
+
+/// What the contact does at the middle of three snapshots (see [`slip_at`]).
+struct ContactMotion {
+    /// Slip velocity of the fingertip's material point relative to the object's, world.
+    slip_world_m_s: Vec3,
+    travel_m_s: f64,
+    rotation_rad_s: f64,
+    gap_m: f64,
+}
+
+fn contact_motion(
+    before: &Snapshot,
+    now: &Snapshot,
+    after: &Snapshot,
+    h: f64,
+    tip_radius_m: f64,
+    project: &dyn Fn(&Vec3) -> (Vec3, Vec3),
+) -> ContactMotion {
     let contact = |s: &Snapshot| {
         let c_obj = s
             .object_world
@@ -125,9 +219,41 @@ pub fn slip_at(
     let v_tip = c_dot + w_tip.cross(&(p - now.tip_centre_world_m));
     let v_obj = o_dot + w_obj.cross(&(p - now.object_world.pos_m));
     let rel = v_tip - v_obj;
-    let slip = rel - n * rel.dot(&n);
-    let travel = (contact(after).0 - contact(before).0).norm() / (2.0 * h);
-    (slip.norm(), travel, (w_tip - w_obj).norm(), gap.abs())
+    ContactMotion {
+        slip_world_m_s: rel - n * rel.dot(&n),
+        travel_m_s: (contact(after).0 - contact(before).0).norm() / (2.0 * h),
+        rotation_rad_s: (w_tip - w_obj).norm(),
+        gap_m: gap.abs(),
+    }
+}
+
+/// The slip velocity of finger `finger`'s fingertip material point at the contact
+/// relative to the object's, in the object frame, at plan time `t_s` (central
+/// differences `h_s` either side; the joints interpolated as in [`measure`]), m/s.
+/// `None` for a finger index out of range.
+pub fn slip_velocity_obj(
+    scene: &Scene,
+    plan: &Plan,
+    finger: usize,
+    t_s: f64,
+    h_s: f64,
+) -> Option<Vec3> {
+    if finger >= FINGERS || plan.steps.len() < 2 {
+        return None;
+    }
+    let shape = &scene.object.shape;
+    let project = |p: &Vec3| shape.project(p);
+    let at = |t: f64| snapshots(scene, plan, t)[finger];
+    let now = at(t_s);
+    let m = contact_motion(
+        &at(t_s - h_s),
+        &now,
+        &at(t_s + h_s),
+        h_s,
+        scene.tip_radius_m(),
+        &project,
+    );
+    Some(now.object_world.rot.transpose() * m.slip_world_m_s)
 }
 
 /// World angular velocity taking `a` to `b` in `dt` s (`b = exp(w dt) a`).

@@ -1,10 +1,11 @@
 //! The hand-arm realisation (section 5): the solve against forward kinematics, and the
 //! demo scene planned with it against the slip measured from the plan's joints alone.
 
+use planner::diagnostics::planned_slides;
 use planner::geometry::{Pose, Vec3};
 use planner::mechanics::coordinated::{ACCEPT_M, SolveOptions, TipTarget, solve};
 use planner::mechanics::interval::PalmMotion;
-use planner::slip::{FingerSlip, SlipOptions, measure};
+use planner::slip::{FingerSlip, SlipOptions, measure, slide_agreement};
 use planner::{PlanOptions, Scene, plan_scene};
 
 /// Fingertip centre and distal orientation of finger `f` at `q` with the palm at `palm`.
@@ -171,5 +172,40 @@ fn example_scene_figures() {
                 travel * 1e3
             );
         }
+    }
+}
+
+/// The sliding finger slides the way the plan says: over the last quarter of every
+/// interval, the slip velocity measured from the plan's joints points along the planned
+/// sliding velocity of that interval's end (the diagnostics' `sliding_velocity_obj_m_s`,
+/// from V), on the demo and the tilt scenes; the diagnostics report the same figures.
+#[test]
+fn sliding_contacts_slip_along_the_planned_direction() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenes");
+    for name in ["sphere-rotate", "sphere-tilt", "cylinder-tilt"] {
+        let scene = Scene::load(std::path::Path::new(&format!("{dir}/{name}.toml"))).unwrap();
+        let out = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).expect("plans");
+        let ivs = &out.diagnostics.intervals;
+        let slides = planned_slides(ivs);
+        // One slide per interval: every interval has its sliding finger, and only it.
+        assert_eq!(slides.len(), ivs.len(), "{name}");
+        for (sl, iv) in slides.iter().zip(ivs) {
+            assert_eq!(Some(sl.finger), iv.sliding_finger, "{name}");
+        }
+        let a = slide_agreement(&scene, &out.plan, &slides).expect("slides");
+        println!(
+            "{name}: {} samples, angle between measured slip and planned sliding velocity at most {:.1} deg, speed / planned {:.3} .. {:.3}",
+            a.samples, a.max_angle_deg, a.speed_ratio_min, a.speed_ratio_max
+        );
+        assert_eq!(out.diagnostics.sliding, Some(a));
+        assert_eq!(a.samples, 10 * slides.len());
+        // Measured: within 1.5 deg; the speed 1.2 to 1.4 times the planned one, because
+        // the sliding fingertip's orientation is left to its joints (section 5) and its
+        // turning relative to the object adds to the slip of its material point.
+        assert!(a.max_angle_deg < 5.0, "{name}: {a:?}");
+        assert!(
+            a.speed_ratio_min > 0.7 && a.speed_ratio_max < 1.7,
+            "{name}: {a:?}"
+        );
     }
 }

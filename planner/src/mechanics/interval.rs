@@ -188,6 +188,9 @@ pub struct IntervalResult {
     pub workspace: Vec<(f64, WorkspaceError)>,
     /// Contacts stopped at sharp edges: (contact index, event).
     pub edge_events: Vec<(usize, ContactEvent)>,
+    /// Per contact, at the end: the planned sliding velocity of the fingertip's material
+    /// point relative to the object, object frame, m/s (`None` unless it slides).
+    pub sliding_velocity_obj_m_s: Vec<Option<Vec3>>,
 }
 
 impl IntervalResult {
@@ -429,6 +432,7 @@ impl<'a> Mechanics<'a> {
             collisions: walk.collisions,
             workspace: walk.workspace,
             edge_events,
+            sliding_velocity_obj_m_s: sliding,
         }
     }
 

@@ -105,5 +105,12 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
             );
         }
     }
+    if let Some(a) = &d.sliding {
+        let _ = writeln!(
+            s,
+            "\nSliding contacts against the plan ({} samples over the last quarter of every sliding interval): the measured slip velocity is at most {:.1} deg off the planned sliding velocity; measured / planned speed {:.2} to {:.2}.",
+            a.samples, a.max_angle_deg, a.speed_ratio_min, a.speed_ratio_max
+        );
+    }
     s
 }
