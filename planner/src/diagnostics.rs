@@ -12,7 +12,7 @@ use crate::geometry::{Pose, Vec3};
 use crate::local::IntervalEval;
 use crate::mechanics::contact::{MotionKind, RelativeMotion};
 use crate::mechanics::forces::{self, ForceOutcome};
-use crate::mechanics::interval::Mechanics;
+use crate::mechanics::interval::{FingerContact, IntervalOptions, Mechanics, RealisationStats};
 use crate::slip::{FingerSlip, PlannedSlide, SlideAgreement};
 
 /// A pose in the diagnostics (world frame).
@@ -142,6 +142,158 @@ pub struct IntervalRecord {
     pub admissible: bool,
 }
 
+/// One contact at one plan step ([`StepRecord`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepContact {
+    /// Finger index 0..3.
+    pub finger: usize,
+    /// What the contact does in the step's interval (resting at plan start).
+    pub motion: MotionKind,
+    /// Contact point, object frame, m.
+    pub point_obj_m: [f64; 3],
+    /// Inward unit normal of the object surface at the point, object frame.
+    pub normal_obj: [f64; 3],
+    /// Contact point, world, m.
+    pub point_world_m: [f64; 3],
+    /// Contact point on the fingertip, fingertip frame, m.
+    pub point_tip_m: [f64; 3],
+    /// Fingertip frame of the contact kinematics (origin at the fingertip centre),
+    /// world: the pose a rolling or resting finger realises with the palm; a sliding
+    /// finger realises only its position (paper, section 5).
+    pub tip_frame_world: PoseRecord,
+    /// Planned sliding velocity of the fingertip relative to the object, object frame,
+    /// m/s (`None` unless the contact slides).
+    pub sliding_velocity_obj_m_s: Option<[f64; 3]>,
+    /// Contact force on the object, object frame, N (`None` without equilibrium).
+    pub force_obj_n: Option<[f64; 3]>,
+    /// Contact force on the object, world frame, N.
+    pub force_world_n: Option<[f64; 3]>,
+}
+
+impl StepContact {
+    /// Contact `c` with the object at `object_world`, doing `motion`, sliding with
+    /// `sliding_obj` (object frame), pushing on the object with `force_obj`.
+    fn new(
+        mech: &Mechanics,
+        object_world: &Pose,
+        c: &FingerContact,
+        motion: MotionKind,
+        sliding_obj: Option<&Vec3>,
+        force_obj: Option<&Vec3>,
+    ) -> Self {
+        let g = mech.kin.frame(&c.state);
+        let tip = mech.kin.tip_centre(&c.state);
+        let tip_rot = mech.kin.tip_rotation(&c.state);
+        StepContact {
+            finger: c.finger,
+            motion,
+            point_obj_m: arr(&g.p),
+            normal_obj: arr(&-g.n),
+            point_world_m: arr(&object_world.transform_point(&g.p)),
+            point_tip_m: arr(&(tip_rot.transpose() * (g.p - tip))),
+            tip_frame_world: PoseRecord::from(&Pose {
+                rot: object_world.rot * tip_rot,
+                pos_m: object_world.transform_point(&tip),
+            }),
+            sliding_velocity_obj_m_s: sliding_obj.map(arr),
+            force_obj_n: force_obj.map(arr),
+            force_world_n: force_obj.map(|f| arr(&(object_world.rot * f))),
+        }
+    }
+}
+
+/// One plan step as a validator needs it, index-aligned with the plan's steps: the
+/// poses, every contact's geometry and force, the hand-arm solve's residual.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Plan time, s.
+    pub t_s: f64,
+    /// Object frame, world.
+    pub object_world: PoseRecord,
+    /// Palm (tool) frame, world.
+    pub palm_world: PoseRecord,
+    /// Per contact.
+    pub contacts: Vec<StepContact>,
+    /// Largest residual row of the hand-arm solve, m (`None` unless the palm mode is
+    /// coordinated, and at plan start).
+    pub realisation_residual_m: Option<f64>,
+    /// Levenberg-Marquardt iterations of the hand-arm solve.
+    pub realisation_iterations: Option<usize>,
+    /// Sum of the normal forces, N (`None` without equilibrium).
+    pub sum_fn_n: Option<f64>,
+    /// `|sum f + load|_inf` of the forces, N / N m (`None` without equilibrium).
+    pub equilibrium_residual: Option<f64>,
+}
+
+/// What a plan step is: the contacts with their motions and planned sliding
+/// velocities, the poses and joints, the hand-arm solve's figures.
+pub struct StepInput<'a> {
+    /// Plan time, s.
+    pub t_s: f64,
+    /// Object frame, world.
+    pub object_world: &'a Pose,
+    /// Palm frame, world.
+    pub palm_world: &'a Pose,
+    /// The contacts.
+    pub contacts: &'a [FingerContact],
+    /// Per contact: its motion.
+    pub motions: &'a [MotionKind],
+    /// Per contact: planned sliding velocity, object frame (`None` unless sliding).
+    pub sliding_obj: &'a [Option<Vec3>],
+    /// Per contact: finger joint angles, rad.
+    pub finger_q_rad: &'a [[f64; 3]],
+    /// The hand-arm solve at this step.
+    pub realisation: Option<RealisationStats>,
+}
+
+/// The record of one plan step: the contact forces are the LP's of `opts` at this
+/// step (the same problem the interval ends are held to).
+pub fn step_record(mech: &Mechanics, opts: &IntervalOptions, step: &StepInput) -> StepRecord {
+    let forces = mech.contact_forces(
+        step.contacts,
+        step.sliding_obj,
+        step.finger_q_rad,
+        step.palm_world,
+        step.object_world,
+        opts,
+    );
+    let solution = match &forces {
+        Ok(ForceOutcome::Optimal(sol)) => Some(sol),
+        _ => None,
+    };
+    let residual = solution.map(|sol| {
+        let fc = mech
+            .force_contacts(step.contacts, step.sliding_obj)
+            .unwrap_or_default();
+        let load = mech.load_wrench(step.object_world, &opts.external_wrench);
+        forces::equilibrium_residual(&fc, &sol.f_n, &load)
+    });
+    StepRecord {
+        t_s: step.t_s,
+        object_world: PoseRecord::from(step.object_world),
+        palm_world: PoseRecord::from(step.palm_world),
+        contacts: step
+            .contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                StepContact::new(
+                    mech,
+                    step.object_world,
+                    c,
+                    step.motions.get(i).copied().unwrap_or(MotionKind::Resting),
+                    step.sliding_obj.get(i).and_then(Option::as_ref),
+                    solution.and_then(|sol| sol.f_n.get(i)),
+                )
+            })
+            .collect(),
+        realisation_residual_m: step.realisation.map(|r| r.residual_m),
+        realisation_iterations: step.realisation.map(|r| r.iterations),
+        sum_fn_n: solution.map(|sol| sol.sum_fn),
+        equilibrium_residual: residual,
+    }
+}
+
 /// Diagnostics of a planning run (serde; input of the report).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Diagnostics {
@@ -185,6 +337,9 @@ pub struct Diagnostics {
     /// ([`crate::slip::slide_agreement`]; `None` without sliding contacts).
     #[serde(default)]
     pub sliding: Option<SlideAgreement>,
+    /// Per plan step (index-aligned with the plan's steps): what a validator needs.
+    #[serde(default)]
+    pub steps: Vec<StepRecord>,
 }
 
 /// The slides the intervals plan: per interval with a sliding contact, its finger, the
@@ -239,11 +394,6 @@ pub fn interval_record(
     let r = &iv.result;
     let end = &r.end;
     let obj = &end.object_world;
-    let geoms: Vec<_> = end
-        .contacts
-        .iter()
-        .map(|c| mech.kin.frame(&c.state))
-        .collect();
     let load = mech.load_wrench(obj, &[0.0; 6]);
     let (f_obj, sum_fn, resid) = match &r.forces {
         Ok(ForceOutcome::Optimal(sol)) => {
@@ -253,51 +403,41 @@ pub fn interval_record(
         }
         _ => (Vec::new(), 0.0, f64::INFINITY),
     };
+    let sliding = r.sliding_velocity_end_obj_m_s();
+    let contacts: Vec<StepContact> = end
+        .contacts
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            StepContact::new(
+                mech,
+                obj,
+                c,
+                motions.get(i).map_or(MotionKind::Resting, |m| m.kind()),
+                sliding.get(i).and_then(Option::as_ref),
+                f_obj.get(i),
+            )
+        })
+        .collect();
+    let tips_world_m = contacts.iter().map(|c| c.tip_frame_world.pos_m).collect();
     IntervalRecord {
         segment,
         interval,
         t_end_s,
         sliding_finger,
-        fingers: end.contacts.iter().map(|c| c.finger).collect(),
+        fingers: contacts.iter().map(|c| c.finger).collect(),
         object_world: PoseRecord::from(obj),
-        contact_points_obj_m: geoms.iter().map(|g| arr(&g.p)).collect(),
-        normals_obj: geoms.iter().map(|g| arr(&-g.n)).collect(),
-        contact_points_world_m: geoms
-            .iter()
-            .map(|g| arr(&obj.transform_point(&g.p)))
-            .collect(),
-        tips_world_m: end
-            .contacts
-            .iter()
-            .map(|c| arr(&obj.transform_point(&mech.kin.tip_centre(&c.state))))
-            .collect(),
+        contact_points_obj_m: contacts.iter().map(|c| c.point_obj_m).collect(),
+        normals_obj: contacts.iter().map(|c| c.normal_obj).collect(),
+        contact_points_world_m: contacts.iter().map(|c| c.point_world_m).collect(),
+        tips_world_m,
         palm_world: PoseRecord::from(&end.palm_world),
-        tip_frames_world: end
-            .contacts
+        tip_frames_world: contacts.iter().map(|c| c.tip_frame_world).collect(),
+        contact_points_tip_m: contacts.iter().map(|c| c.point_tip_m).collect(),
+        motions: contacts.iter().map(|c| c.motion).collect(),
+        sliding_velocity_obj_m_s: contacts
             .iter()
-            .map(|c| {
-                PoseRecord::from(&Pose {
-                    rot: obj.rot * mech.kin.tip_rotation(&c.state),
-                    pos_m: obj.transform_point(&mech.kin.tip_centre(&c.state)),
-                })
-            })
-            .collect(),
-        contact_points_tip_m: end
-            .contacts
-            .iter()
-            .zip(&geoms)
-            .map(|(c, g)| {
-                let tip = mech.kin.tip_centre(&c.state);
-                arr(&(mech.kin.tip_rotation(&c.state).transpose() * (g.p - tip)))
-            })
-            .collect(),
-        motions: (0..end.contacts.len())
-            .map(|i| motions.get(i).map_or(MotionKind::Resting, |m| m.kind()))
-            .collect(),
-        sliding_velocity_obj_m_s: r
-            .sliding_velocity_obj_m_s
-            .iter()
-            .map(|v| v.as_ref().map(arr))
+            .map(|c| c.sliding_velocity_obj_m_s)
             .collect(),
         realisation_residual_m: r
             .samples

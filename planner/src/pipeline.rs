@@ -14,14 +14,15 @@ use std::time::Instant;
 use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep};
 
 use crate::diagnostics::{
-    Diagnostics, GlobalStats, IntervalRecord, PoseRecord, SegmentStats, arr, interval_record,
-    motion_name,
+    self, Diagnostics, GlobalStats, IntervalRecord, PoseRecord, SegmentStats, StepInput,
+    StepRecord, arr, interval_record, motion_name,
 };
 use crate::files::{self, with_suffix};
 use crate::geometry::{Pose, Vec3};
 use crate::global::{self, GlobalError, GlobalOptions};
 use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
+use crate::mechanics::contact::MotionKind;
 use crate::mechanics::finger_load::FingerLoad;
 use crate::mechanics::forces::{self, ForceLimit, ForceOutcome, Friction, Solver};
 use crate::mechanics::interval::{FingerContact, GraspState, IntervalResult, Mechanics, Sample};
@@ -139,6 +140,7 @@ pub fn plan_scene(
         .collect();
     let mut record = Record {
         steps: vec![initial_step(scene, &mech, &start_state)],
+        step_records: vec![initial_record(&mech, &lopts, &start_state)],
         segments: Vec::new(),
         intervals: Vec::new(),
         energy_total: 0.0,
@@ -179,6 +181,7 @@ pub fn plan_scene(
         time_s: t0.elapsed().as_secs_f64(),
         slip,
         sliding,
+        steps: record.step_records,
     };
     Ok(PlanOutput { plan, diagnostics })
 }
@@ -196,7 +199,7 @@ fn check_initial_grasp(
     let none = vec![None; start.contacts.len()];
     let limits = mech.force_limits(
         load,
-        start,
+        &start.contacts,
         &none,
         &start.finger_q_rad,
         &start.palm_world,
@@ -281,6 +284,7 @@ fn plan_segment<'a>(
 /// The plan as it grows segment by segment: its steps and the diagnostics records.
 struct Record {
     steps: Vec<PlanStep>,
+    step_records: Vec<StepRecord>,
     segments: Vec<SegmentStats>,
     intervals: Vec<IntervalRecord>,
     energy_total: f64,
@@ -329,10 +333,41 @@ impl Record {
             let r = &iv.result;
             let slider = problem.sliding_contact(&best.v, j);
             let sliding_finger = slider.map(|i| r.end.contacts[i].finger);
+            let motions: Vec<MotionKind> = (0..problem.k())
+                .map(|i| problem.motion(&best.v, j, i).kind())
+                .collect();
             for s in &r.samples {
-                let t_s = (t_seg + j as f64 * dt + s.t_s) as f32;
-                self.steps
-                    .push(sample_step(mech.scene, t_s, r, s, sliding_finger));
+                let t_s = t_seg + j as f64 * dt + s.t_s;
+                let finger_q_rad = sample_finger_q(r, s);
+                self.steps.push(sample_step(
+                    mech.scene,
+                    t_s as f32,
+                    r,
+                    s,
+                    &finger_q_rad,
+                    sliding_finger,
+                ));
+                let contacts: Vec<FingerContact> = r
+                    .end
+                    .contacts
+                    .iter()
+                    .zip(&s.contact_states)
+                    .map(|(c, st)| FingerContact { state: *st, ..*c })
+                    .collect();
+                self.step_records.push(diagnostics::step_record(
+                    mech,
+                    problem.interval_options(),
+                    &StepInput {
+                        t_s,
+                        object_world: &s.object_world,
+                        palm_world: &s.palm_world,
+                        contacts: &contacts,
+                        motions: &motions,
+                        sliding_obj: &s.sliding_velocity_obj_m_s,
+                        finger_q_rad: &finger_q_rad,
+                        realisation: s.realisation,
+                    },
+                ));
             }
             self.intervals.push(interval_record(
                 mech,
@@ -378,14 +413,29 @@ fn segment_stats(
     }
 }
 
+/// The finger joint angles of sample `s` of interval result `r`, per contact: the
+/// interval end's where the sample was unreachable.
+fn sample_finger_q(r: &IntervalResult, s: &Sample) -> Vec<[f64; 3]> {
+    (0..r.end.contacts.len())
+        .map(|i| {
+            s.finger_q_rad
+                .get(i)
+                .copied()
+                .flatten()
+                .unwrap_or(r.end.finger_q_rad[i])
+        })
+        .collect()
+}
+
 /// The plan step of sample `s` of interval result `r` at plan time `t_s`: fingertip
-/// targets in the palm frame, joint angles (the interval end's where a sample was
-/// unreachable), the sliding finger.
+/// targets in the palm frame, the joint angles `finger_q_rad` (per contact), the
+/// sliding finger.
 fn sample_step(
     scene: &Scene,
     t_s: f32,
     r: &IntervalResult,
     s: &Sample,
+    finger_q_rad: &[[f64; 3]],
     sliding_finger: Option<usize>,
 ) -> PlanStep {
     let mut step = PlanStep {
@@ -406,8 +456,7 @@ fn sample_step(
             .inverse()
             .transform_point(&s.tip_centres_world[i]);
         step.fingertip_palm_m[c.finger] = arr(&tip).map(|x| x as f32);
-        let q = s.finger_q_rad[i].unwrap_or(r.end.finger_q_rad[i]);
-        step.finger_joints_rad[c.finger] = q.map(|x| x as f32);
+        step.finger_joints_rad[c.finger] = finger_q_rad[i].map(|x| x as f32);
     }
     step
 }
@@ -424,6 +473,25 @@ fn fill_idle_fingers(scene: &Scene, step: &mut PlanStep) {
             step.fingertip_palm_m[f] = arr(&t).map(|x| x as f32);
         }
     }
+}
+
+/// The record of the plan's first step: the initial grasp at rest.
+fn initial_record(mech: &Mechanics, lopts: &LocalOptions, s: &GraspState) -> StepRecord {
+    let k = s.contacts.len();
+    diagnostics::step_record(
+        mech,
+        &lopts.interval_options(mech.scene),
+        &StepInput {
+            t_s: 0.0,
+            object_world: &s.object_world,
+            palm_world: &s.palm_world,
+            contacts: &s.contacts,
+            motions: &vec![MotionKind::Resting; k],
+            sliding_obj: &vec![None; k],
+            finger_q_rad: &s.finger_q_rad,
+            realisation: None,
+        },
+    )
 }
 
 fn initial_step(scene: &Scene, mech: &Mechanics, s: &GraspState) -> PlanStep {
@@ -453,14 +521,14 @@ fn initial_step(scene: &Scene, mech: &Mechanics, s: &GraspState) -> PlanStep {
 /// Writes the plan as postcard (`path`) and JSON (`path.json`) without leaving a partial
 /// file on error (everything is written to temporary files first, then renamed).
 pub fn write_plan(plan: &Plan, path: &std::path::Path) -> std::io::Result<()> {
-    files::write_files(&plan_files(plan, path)?)
+    files::write_files(&plan_files(plan, &[], path)?)
 }
 
 /// Writes `path` (postcard plan), `path.json` (plan as JSON) and `path.diag.json`
 /// ([`Diagnostics`] as JSON, the input of `report::report_plan_file`), all or nothing as
 /// far as the file system allows (temporary files, then renames).
 pub fn write_outputs(out: &PlanOutput, path: &std::path::Path) -> std::io::Result<()> {
-    let mut files = plan_files(&out.plan, path)?;
+    let mut files = plan_files(&out.plan, &out.diagnostics.steps, path)?;
     files.push((
         crate::diagnostics::diagnostics_path(path),
         serde_json::to_vec_pretty(&out.diagnostics).map_err(std::io::Error::other)?,
@@ -468,14 +536,26 @@ pub fn write_outputs(out: &PlanOutput, path: &std::path::Path) -> std::io::Resul
     files::write_files(&files)
 }
 
+/// The plan's JSON form: the boards' plan (`header`, `steps`) and, index-aligned with
+/// its steps, what a validator needs of each (`step_records`, when known).
+#[derive(serde::Serialize)]
+struct PlanJson<'a> {
+    #[serde(flatten)]
+    plan: &'a Plan,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    step_records: &'a [StepRecord],
+}
+
 fn plan_files(
     plan: &Plan,
+    step_records: &[StepRecord],
     path: &std::path::Path,
 ) -> std::io::Result<Vec<(std::path::PathBuf, Vec<u8>)>> {
     let bytes = plan
         .encode()
         .map_err(|e| std::io::Error::other(format!("plan encoding: {e:?}")))?;
-    let json = serde_json::to_vec_pretty(plan).map_err(std::io::Error::other)?;
+    let json = serde_json::to_vec_pretty(&PlanJson { plan, step_records })
+        .map_err(std::io::Error::other)?;
     Ok(vec![
         (path.to_path_buf(), bytes),
         (with_suffix(path, ".json"), json),

@@ -213,7 +213,7 @@ fn sliding_finger_force_follows_the_sliding_direction() {
     let tr = m
         .kin
         .integrate_trace(&g.contacts[0].state, motion, 1.0, 20, 4);
-    let dir = tr.motion_y;
+    let dir = tr.motion_frame_end().1;
     let Ok(ForceOutcome::Optimal(sol)) = &r.forces else {
         panic!("{:?}", r.forces);
     };

@@ -4,7 +4,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::mechanics::finger_load::FingerLoad;
-use crate::mechanics::interval::PalmMotion;
+use crate::mechanics::forces::{Friction, Solver};
+use crate::mechanics::interval::{IntervalOptions, PalmMotion};
+use crate::scene::Scene;
 
 /// Weights of the energy terms.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -253,6 +255,25 @@ impl Default for LocalOptions {
             asa: AsaParams::default(),
             sa: SaParams::default(),
             memo_cap: 100_000,
+        }
+    }
+}
+
+impl LocalOptions {
+    /// The mechanics options of one interval of a segment planned in `scene`: its
+    /// duration, `samples` sample times, the conservative inscribed 8-sided friction
+    /// pyramid with the simplex, the palm motion (these options' or the scene's) and
+    /// the finger load limits.
+    pub fn interval_options(&self, scene: &Scene) -> IntervalOptions {
+        IntervalOptions {
+            duration_s: self.segment_duration_s / self.intervals.max(1) as f64,
+            rk4_steps: self.rk4_steps.max(1),
+            samples: self.samples.max(1),
+            friction: Friction::Inscribed(8),
+            solver: Solver::Simplex,
+            palm: self.palm.unwrap_or_else(|| scene.palm_mode.into()),
+            external_wrench: [0.0; 6],
+            finger_load: Some(self.finger_load),
         }
     }
 }

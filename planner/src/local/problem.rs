@@ -13,7 +13,7 @@ use super::options::{LocalError, LocalOptions, Weights};
 use crate::geometry::pose::interpolate_pose;
 use crate::geometry::{Pose, Vec3};
 use crate::mechanics::contact::RelativeMotion;
-use crate::mechanics::forces::{self, ForceOutcome, Friction, Solver};
+use crate::mechanics::forces::{self, ForceOutcome};
 use crate::mechanics::interval::{GraspState, IntervalOptions, IntervalResult, Mechanics};
 
 /// Largest accepted equilibrium residual of an LP solution, N / N m.
@@ -157,16 +157,7 @@ impl<'a> SegmentProblem<'a> {
             .map(|j| interpolate_pose(&start.object_world, goal_world, j as f64 / n as f64))
             .collect::<Vec<_>>();
         *ends_world.last_mut().expect("n > 0") = *goal_world;
-        let iopts = IntervalOptions {
-            duration_s: opts.segment_duration_s / n as f64,
-            rk4_steps: opts.rk4_steps.max(1),
-            samples: opts.samples.max(1),
-            friction: Friction::Inscribed(8),
-            solver: Solver::Simplex,
-            palm: opts.palm.unwrap_or_else(|| mech.scene.palm_mode.into()),
-            external_wrench: [0.0; 6],
-            finger_load: Some(opts.finger_load),
-        };
+        let iopts = opts.interval_options(mech.scene);
         Ok(Self {
             mech,
             start,
@@ -197,6 +188,11 @@ impl<'a> SegmentProblem<'a> {
     /// The value set as relative motions.
     pub fn motions(&self) -> &[RelativeMotion] {
         &self.motions
+    }
+
+    /// The mechanics options of its intervals.
+    pub fn interval_options(&self) -> &IntervalOptions {
+        &self.iopts
     }
 
     /// The options.

@@ -367,7 +367,14 @@ impl ContactKinematics {
         let mut s = *start;
         let mut phi = 0.0;
         let mut states = Vec::with_capacity(samples + 1);
+        let mut motion_frames = Vec::with_capacity(samples + 1);
+        let frame = |s: &ContactState, phi: f64| {
+            let g = self.object.geom(&s.obj);
+            let (sm, cm) = phi.sin_cos();
+            (g.x * cm + g.y * sm, -g.x * sm + g.y * cm)
+        };
         states.push(s);
+        motion_frames.push(frame(&s, phi));
         let mut event = None;
         let still = matches!(motion, RelativeMotion::None) || duration_s == 0.0;
         'outer: for k in 0..steps {
@@ -403,18 +410,17 @@ impl ContactKinematics {
             }
             if (k + 1) % per == 0 {
                 states.push(s);
+                motion_frames.push(frame(&s, phi));
             }
         }
         while states.len() < samples + 1 {
             states.push(s);
+            motion_frames.push(frame(&s, phi));
         }
-        let g = self.object.geom(&s.obj);
-        let (sm, cm) = phi.sin_cos();
         Trace {
             states,
             event,
-            motion_x: g.x * cm + g.y * sm,
-            motion_y: -g.x * sm + g.y * cm,
+            motion_frames,
         }
     }
 }
@@ -426,11 +432,20 @@ pub struct Trace {
     pub states: Vec<ContactState>,
     /// Event that stopped the contact, if any.
     pub event: Option<ContactEvent>,
-    /// Motion frame x axis at the end (object frame): the transported contact-frame x
-    /// axis of the interval start, the axis the twist components refer to.
-    pub motion_x: Vec3,
-    /// Motion frame y axis at the end (object frame).
-    pub motion_y: Vec3,
+    /// Motion frame (x, y axes, object frame) at each sample time: the contact-frame
+    /// axes of the interval start transported along the path, the axes the twist
+    /// components refer to.
+    pub motion_frames: Vec<(Vec3, Vec3)>,
+}
+
+impl Trace {
+    /// The motion frame at the end of the interval.
+    pub fn motion_frame_end(&self) -> (Vec3, Vec3) {
+        self.motion_frames
+            .last()
+            .copied()
+            .unwrap_or((Vec3::x(), Vec3::y()))
+    }
 }
 
 fn wrap(a: f64) -> f64 {

@@ -160,6 +160,12 @@ pub struct Sample {
     /// How the hand-arm solve ended at this sample (`None` unless the palm is
     /// [`PalmMotion::Coordinated`]).
     pub realisation: Option<RealisationStats>,
+    /// Per contact: the contact kinematics' state (object- and fingertip-side
+    /// coordinates, psi).
+    pub contact_states: Vec<ContactState>,
+    /// Per contact: the planned sliding velocity of the fingertip's material point
+    /// relative to the object, object frame, m/s (`None` unless it slides).
+    pub sliding_velocity_obj_m_s: Vec<Option<Vec3>>,
 }
 
 /// How the hand-arm solve ([`super::coordinated::solve`]) of one sample ended.
@@ -188,9 +194,6 @@ pub struct IntervalResult {
     pub workspace: Vec<(f64, WorkspaceError)>,
     /// Contacts stopped at sharp edges: (contact index, event).
     pub edge_events: Vec<(usize, ContactEvent)>,
-    /// Per contact, at the end: the planned sliding velocity of the fingertip's material
-    /// point relative to the object, object frame, m/s (`None` unless it slides).
-    pub sliding_velocity_obj_m_s: Vec<Option<Vec3>>,
 }
 
 impl IntervalResult {
@@ -239,6 +242,14 @@ impl IntervalResult {
             )),
             Err(e) => Some((t_end, format!("contact forces: {e}"))),
         }
+    }
+
+    /// Per contact, at the end: the planned sliding velocity of the fingertip's material
+    /// point relative to the object, object frame, m/s (`None` unless it slides).
+    pub fn sliding_velocity_end_obj_m_s(&self) -> &[Option<Vec3>] {
+        self.samples
+            .last()
+            .map_or(&[], |s| s.sliding_velocity_obj_m_s.as_slice())
     }
 
     /// Sum of the normal forces at the end pose, if in equilibrium.
@@ -397,28 +408,17 @@ impl<'a> Mechanics<'a> {
                 ..start.contacts[i]
             })
             .collect();
-        let sliding: Vec<Option<Vec3>> = (0..n)
-            .map(|i| sliding_direction(motion(i), &traces[i]))
-            .collect();
-        let limits = opts.finger_load.map_or_else(Vec::new, |load| {
-            self.force_limits(
-                &load,
-                start,
-                &sliding,
-                &walk.finger_q_rad,
-                &palm_end,
-                object_end_world,
-            )
-        });
-        let forces = self.force_contacts(&end_contacts, &sliding).and_then(|fc| {
-            forces::solve_limited(
-                &fc,
-                &limits,
-                &self.load_wrench(object_end_world, &opts.external_wrench),
-                opts.friction,
-                opts.solver,
-            )
-        });
+        let sliding = out_samples
+            .last()
+            .map_or_else(Vec::new, |s| s.sliding_velocity_obj_m_s.clone());
+        let forces = self.contact_forces(
+            &end_contacts,
+            &sliding,
+            &walk.finger_q_rad,
+            &palm_end,
+            object_end_world,
+            opts,
+        );
         IntervalResult {
             end: GraspState {
                 object_world: *object_end_world,
@@ -432,8 +432,41 @@ impl<'a> Mechanics<'a> {
             collisions: walk.collisions,
             workspace: walk.workspace,
             edge_events,
-            sliding_velocity_obj_m_s: sliding,
         }
+    }
+
+    /// The minimal contact forces (object frame) that hold the object at `object_world`
+    /// under gravity and `opts.external_wrench`: the LP with `opts.friction` and the
+    /// limits `opts.finger_load` puts on the fingers at `finger_q_rad` (per contact) on
+    /// the palm at `palm_world`; `sliding[i]` is contact i's sliding velocity or `None`.
+    pub fn contact_forces(
+        &self,
+        contacts: &[FingerContact],
+        sliding: &[Option<Vec3>],
+        finger_q_rad: &[[f64; 3]],
+        palm_world: &Pose,
+        object_world: &Pose,
+        opts: &IntervalOptions,
+    ) -> Result<ForceOutcome, ForceError> {
+        let limits = opts.finger_load.map_or_else(Vec::new, |load| {
+            self.force_limits(
+                &load,
+                contacts,
+                sliding,
+                finger_q_rad,
+                palm_world,
+                object_world,
+            )
+        });
+        self.force_contacts(contacts, sliding).and_then(|fc| {
+            forces::solve_limited(
+                &fc,
+                &limits,
+                &self.load_wrench(object_world, &opts.external_wrench),
+                opts.friction,
+                opts.solver,
+            )
+        })
     }
 
     /// The limits `load` puts on the contacts' forces with the fingers at `finger_q_rad`
@@ -442,14 +475,13 @@ impl<'a> Mechanics<'a> {
     pub fn force_limits(
         &self,
         load: &FingerLoad,
-        start: &GraspState,
+        contacts: &[FingerContact],
         sliding: &[Option<Vec3>],
         finger_q_rad: &[[f64; 3]],
         palm_world: &Pose,
         object_world: &Pose,
     ) -> Vec<ForceLimit> {
-        start
-            .contacts
+        contacts
             .iter()
             .enumerate()
             .filter(|(i, _)| load.all_fingers || sliding.get(*i).is_some_and(|s| s.is_some()))
@@ -489,7 +521,7 @@ impl<'a> Mechanics<'a> {
                 };
                 Sample {
                     realisation,
-                    ..self.sample(start, traces, k, t_s, obj, palm, walk)
+                    ..self.sample(start, traces, motion, k, t_s, obj, palm, walk)
                 }
             })
             .collect();
@@ -508,6 +540,7 @@ impl<'a> Mechanics<'a> {
         &self,
         start: &GraspState,
         traces: &[Trace],
+        motion: &dyn Fn(usize) -> RelativeMotion,
         k: usize,
         t_s: f64,
         obj: Pose,
@@ -517,6 +550,7 @@ impl<'a> Mechanics<'a> {
         let n = start.contacts.len();
         let mut tips = Vec::with_capacity(n);
         let mut rots = Vec::with_capacity(n);
+        let mut states = Vec::with_capacity(n);
         let mut fq = Vec::with_capacity(n);
         let mut cfg = HandConfig {
             palm_world: palm,
@@ -524,6 +558,7 @@ impl<'a> Mechanics<'a> {
         };
         for (i, trace) in traces.iter().enumerate() {
             let st = &trace.states[k];
+            states.push(*st);
             let tip = obj.transform_point(&self.kin.tip_centre(st));
             tips.push(tip);
             rots.push(obj.rot * self.kin.tip_rotation(st));
@@ -567,6 +602,12 @@ impl<'a> Mechanics<'a> {
             finger_q_rad: fq,
             arm_q_rad: arm,
             realisation: None,
+            contact_states: states,
+            sliding_velocity_obj_m_s: traces
+                .iter()
+                .enumerate()
+                .map(|(i, t)| sliding_velocity(motion(i), t, k))
+                .collect(),
         }
     }
 }
@@ -596,14 +637,15 @@ impl Walk {
     }
 }
 
-/// The sliding direction (object frame) at the end of a contact's trace: the twist's
+/// The sliding velocity (object frame) at sample `k` of a contact's trace: the twist's
 /// tangential velocity in the transported motion frame; `None` unless the motion slides
 /// and the contact was not stopped at an edge.
-fn sliding_direction(m: RelativeMotion, trace: &Trace) -> Option<Vec3> {
+fn sliding_velocity(m: RelativeMotion, trace: &Trace, k: usize) -> Option<Vec3> {
     let stopped = trace.event.is_some();
+    let &(x, y) = trace.motion_frames.get(k)?;
     (m.is_sliding() && !stopped).then(|| {
         let (v, _) = m.twist();
-        trace.motion_x * v[0] + trace.motion_y * v[1]
+        x * v[0] + y * v[1]
     })
 }
 
