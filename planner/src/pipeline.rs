@@ -311,7 +311,10 @@ impl Record {
                 .intervals
                 .iter()
                 .enumerate()
-                .find_map(|(j, i)| i.result.first_violation().map(|v| (j, v)))
+                .find_map(|(j, i)| {
+                    mech.explain_violation(&i.result, problem.interval_options())
+                        .map(|v| (j, v))
+                })
                 .unwrap_or((0, (0.0, "the energy's admissibility terms".into())));
             return Err(PlanError::LocalFailure {
                 segment: si,

@@ -321,13 +321,14 @@ fn snapshots(scene: &Scene, plan: &Plan, t_s: f64) -> [Snapshot; FINGERS] {
     let (arm, fingers, object_world) = lerp_step(a, b, s);
     let palm_world = scene.arm_base_world.compose(&scene.arm.fk(&arm));
     core::array::from_fn(|f| {
-        let base = palm_world.compose(&scene.hand.finger_base_palm(f).unwrap_or(Pose::IDENTITY));
-        let finger = scene.hand.finger(f).expect("three fingers");
-        let q = fingers[f];
+        let distal = scene
+            .hand
+            .distal_pose(f, &palm_world, &fingers[f])
+            .expect("three fingers");
         Snapshot {
             object_world,
-            tip_centre_world_m: base.transform_point(&finger.fk(&q).tip_m),
-            tip_rot_world: base.rot * finger.distal_rot(&q),
+            tip_centre_world_m: distal.pos_m,
+            tip_rot_world: distal.rot,
         }
     })
 }

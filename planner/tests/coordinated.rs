@@ -10,12 +10,8 @@ use planner::{PlanOptions, Scene, plan_scene};
 
 /// Fingertip centre and distal orientation of finger `f` at `q` with the palm at `palm`.
 fn fk(scene: &Scene, palm: &Pose, f: usize, q: &[f64; 3]) -> (Vec3, planner::geometry::Mat3) {
-    let base = palm.compose(&scene.hand.finger_base_palm(f).unwrap());
-    let finger = scene.hand.finger(f).unwrap();
-    (
-        base.transform_point(&finger.fk(q).tip_m),
-        base.rot * finger.distal_rot(q),
-    )
+    let distal = scene.hand.distal_pose(f, palm, q).unwrap();
+    (distal.pos_m, distal.rot)
 }
 
 fn turned(p: &Pose, w: Vec3, v: Vec3) -> Pose {

@@ -190,6 +190,16 @@ fn random_grasp(rng: &mut Rng) -> (Vec<ForceContact>, [f64; 6]) {
     (c, [f.x, f.y, f.z, t.x, t.y, t.z])
 }
 
+/// The friction model of random case `i`: the 4-sided and the inscribed 6-sided
+/// pyramid in turn.
+fn case_friction(i: usize) -> Friction {
+    if i.is_multiple_of(2) {
+        Friction::Pyramid4
+    } else {
+        Friction::Inscribed(6)
+    }
+}
+
 #[test]
 fn simplex_agrees_with_clarabel_on_random_grasps() {
     let mut rng = Rng(0x1234_5678_9abc_def1);
@@ -198,11 +208,7 @@ fn simplex_agrees_with_clarabel_on_random_grasps() {
     let n = 2000;
     for i in 0..n {
         let (c, w) = random_grasp(&mut rng);
-        let fr = if i % 2 == 0 {
-            Friction::Pyramid4
-        } else {
-            Friction::Inscribed(6)
-        };
+        let fr = case_friction(i);
         let a = solve(&c, &w, fr, By::Simplex).unwrap();
         // microlp on the same edge LP (checked on a subset: it is the slowest here).
         if i % 4 == 0 {
@@ -302,11 +308,7 @@ fn limited_forces_agree_across_solvers() {
     let n = 1200;
     for i in 0..n {
         let (c, w) = random_grasp(&mut rng);
-        let fr = if i % 2 == 0 {
-            Friction::Pyramid4
-        } else {
-            Friction::Inscribed(6)
-        };
+        let fr = case_friction(i);
         let free = solve(&c, &w, fr, By::Simplex).unwrap();
         let Some(unlimited) = free.solution() else {
             continue;

@@ -224,6 +224,24 @@ fn a_hand_too_weak_to_hold_the_object_is_an_infeasible_task() {
 }
 
 #[test]
+fn a_finger_too_weak_for_the_task_is_named_in_the_refusal() {
+    // The tilt needs more of finger 0 than 26 mN m per joint allow, though the initial
+    // grasp holds with it (measured: 28 mN m plan, 21 mN m refuses all three fingers).
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenes");
+    let scene = Scene::load(std::path::Path::new(&format!("{dir}/sphere-tilt.toml"))).unwrap();
+    let mut options = PlanOptions::default();
+    options.local.finger_load.tau_max_nm = 0.026;
+    let err = plan_scene(&scene, &options, &mut |_| {}).unwrap_err();
+    let PlanError::LocalFailure { reason, .. } = &err else {
+        panic!("{err}")
+    };
+    assert!(
+        reason.starts_with("finger 0: its joint torque and tendon limits (0.026 N m per joint"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_goal_the_fingers_cannot_reach_without_the_arm_is_refused_naming_finger_and_reason() {
     // Lifted 4 cm with the palm fixed: the fingers alone would have to carry the ball
     // out of their workspace.

@@ -97,14 +97,12 @@ fn every_step_record_agrees_with_the_plans_joints_and_holds_the_object() {
                 );
                 // The finger joints put the fingertip there from the arm's palm.
                 let f = c.finger;
-                let base = palm_fk.compose(&scene.hand.finger_base_palm(f).unwrap());
-                let finger = scene.hand.finger(f).unwrap();
                 let q = st.finger_joints_rad[f].map(f64::from);
-                tip_err =
-                    tip_err.max((base.transform_point(&finger.fk(&q).tip_m) - tip.pos_m).norm());
+                let distal = scene.hand.distal_pose(f, &palm_fk, &q).unwrap();
+                tip_err = tip_err.max((distal.pos_m - tip.pos_m).norm());
                 // A finger that does not slide realises the fingertip frame too: the
                 // frame stays fixed on the distal link (its mounting) from step to step.
-                let mounting = (base.rot * finger.distal_rot(&q)).transpose() * tip.rot;
+                let mounting = distal.rot.transpose() * tip.rot;
                 let sliding = c.motion == MotionKind::Sliding;
                 assert_eq!(
                     sliding,

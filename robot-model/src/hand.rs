@@ -497,6 +497,18 @@ impl Hand {
         Some(base.transform_point(&self.finger(i)?.fk(q_rad).tip_m))
     }
 
+    /// The distal link of finger `i` at `q_rad` with the palm at `palm`: origin at the
+    /// fingertip centre, axes [`Finger::distal_rot`]'s, in the frame `palm` is given
+    /// in (world for a palm pose in world).
+    pub fn distal_pose(&self, i: usize, palm: &Pose, q_rad: &[f64; 3]) -> Option<Pose> {
+        let base = palm.compose(&self.finger_base_palm(i)?);
+        let finger = self.finger(i)?;
+        Some(Pose {
+            rot: base.rot * finger.distal_rot(q_rad),
+            pos_m: base.transform_point(&finger.fk(q_rad).tip_m),
+        })
+    }
+
     /// Chain points of finger `i` in the palm frame (m), see [`FingerFk::points_m`].
     pub fn points_palm_m(&self, i: usize, q_rad: &[f64; 3]) -> Option<[Vec3; 5]> {
         let base = self.finger_base_palm(i)?;

@@ -58,6 +58,28 @@ fn palm_frame_layout() {
     assert!(h.finger_base_palm(3).is_none());
 }
 
+#[test]
+fn distal_pose_moves_with_the_palm() {
+    let h = hand();
+    let q = [0.2, 0.6, 0.4];
+    let palm = robot_model::Pose::rot_z(0.7)
+        .compose(&robot_model::Pose::translation(Vec3::new(0.4, -0.1, 0.5)));
+    for i in 0..FINGERS {
+        let local = h.distal_pose(i, &robot_model::Pose::IDENTITY, &q).unwrap();
+        // In the palm frame: the tip centre of `tip_palm_m`, the distal axes turned
+        // by the finger base.
+        assert!((local.pos_m - h.tip_palm_m(i, &q).unwrap()).amax() < 1e-15);
+        let rot = h.finger_base_palm(i).unwrap().rot * h.finger(i).unwrap().distal_rot(&q);
+        assert!((local.rot - rot).amax() < 1e-15);
+        // Anywhere else: the palm's pose composed with it.
+        let moved = h.distal_pose(i, &palm, &q).unwrap();
+        let want = palm.compose(&local);
+        assert!((moved.pos_m - want.pos_m).amax() < 1e-15);
+        assert!((moved.rot - want.rot).amax() < 1e-15);
+    }
+    assert!(h.distal_pose(3, &palm, &q).is_none());
+}
+
 fn q_in_limits() -> impl Strategy<Value = [f64; 3]> {
     let p = HandParams::default().finger;
     (

@@ -266,11 +266,7 @@ impl Strategy for AsaSearch {
         limits: RunLimits,
         trace: &mut Vec<(usize, f64, f64)>,
     ) -> Evaluated {
-        if self.coarse {
-            coarse_start(p, rng, limits, trace)
-        } else {
-            evaluate_start(p, init, trace)
-        }
+        run_start(self.coarse, p, init, rng, limits, trace)
     }
 
     fn next_move(&mut self, p: &SegmentProblem, rng: &mut ChaCha8Rng) -> usize {
@@ -348,6 +344,22 @@ fn coarse_applies(p: &SegmentProblem) -> bool {
     p.options().one_sliding && p.k() >= 2
 }
 
+/// A run's start: by the coarse phase if `coarse`, else the evaluation of `init`.
+fn run_start(
+    coarse: bool,
+    p: &mut SegmentProblem,
+    init: Option<Vec<u8>>,
+    rng: &mut ChaCha8Rng,
+    limits: RunLimits,
+    trace: &mut Vec<(usize, f64, f64)>,
+) -> Evaluated {
+    if coarse {
+        coarse_start(p, rng, limits, trace)
+    } else {
+        evaluate_start(p, init, trace)
+    }
+}
+
 /// A run's start by the coarse phase ([`coarse::coarse_descent`] within the run's limits):
 /// its best matrix, every evaluation of the phase traced and counted in the run.
 fn coarse_start(
@@ -423,11 +435,7 @@ impl Strategy for Cooling {
         limits: RunLimits,
         trace: &mut Vec<(usize, f64, f64)>,
     ) -> Evaluated {
-        if self.coarse {
-            coarse_start(p, rng, limits, trace)
-        } else {
-            evaluate_start(p, init, trace)
-        }
+        run_start(self.coarse, p, init, rng, limits, trace)
     }
 
     fn next_move(&mut self, p: &SegmentProblem, rng: &mut ChaCha8Rng) -> usize {

@@ -336,10 +336,11 @@ pub fn mounting(
     q_rad: &[f64; 3],
     tip_rot_world: &Mat3,
 ) -> Mat3 {
-    let base = palm_world.compose(&scene.hand.finger_base_palm(f).unwrap_or(Pose::IDENTITY));
-    let finger = scene.hand.finger(f).expect("three fingers");
-    let distal = base.rot * finger.distal_rot(q_rad);
-    distal.transpose() * tip_rot_world
+    let distal = scene
+        .hand
+        .distal_pose(f, palm_world, q_rad)
+        .expect("three fingers");
+    distal.rot.transpose() * tip_rot_world
 }
 
 #[cfg(test)]

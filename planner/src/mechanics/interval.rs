@@ -435,6 +435,76 @@ impl<'a> Mechanics<'a> {
         }
     }
 
+    /// [`IntervalResult::first_violation`] of `r` (an interval evaluated with `opts`),
+    /// with a missing equilibrium explained: the friction cones alone, or which fingers'
+    /// joint torque and tendon limits (each alone) leave no balancing forces.
+    pub fn explain_violation(
+        &self,
+        r: &IntervalResult,
+        opts: &IntervalOptions,
+    ) -> Option<(f64, String)> {
+        let (t, reason) = r.first_violation()?;
+        let only_forces = r.workspace.is_empty()
+            && r.collisions.is_empty()
+            && r.edge_events.is_empty()
+            && matches!(r.forces, Ok(ForceOutcome::Infeasible));
+        let (Some(load), true) = (opts.finger_load, only_forces) else {
+            return Some((t, reason));
+        };
+        let end = &r.end;
+        let sliding = r.sliding_velocity_end_obj_m_s();
+        let held = |limits: &[ForceLimit]| {
+            self.force_contacts(&end.contacts, sliding)
+                .and_then(|fc| {
+                    forces::solve_limited(
+                        &fc,
+                        limits,
+                        &self.load_wrench(&end.object_world, &opts.external_wrench),
+                        opts.friction,
+                        opts.solver,
+                    )
+                })
+                .is_ok_and(|o| matches!(o, ForceOutcome::Optimal(_)))
+        };
+        if !held(&[]) {
+            return Some((
+                t,
+                "no contact forces balance the load within the friction cones".into(),
+            ));
+        }
+        let limits = self.force_limits(
+            &load,
+            &end.contacts,
+            sliding,
+            &end.finger_q_rad,
+            &end.palm_world,
+            &end.object_world,
+        );
+        let binding: Vec<String> = limits
+            .iter()
+            .filter(|l| !held(std::slice::from_ref(*l)))
+            .filter_map(|l| end.contacts.get(l.contact).map(|c| c.finger.to_string()))
+            .collect();
+        let who = match binding.as_slice() {
+            [] => "the fingers' joint torque and tendon limits together".to_string(),
+            [f] => format!("finger {f}: its joint torque and tendon limits"),
+            fs => format!(
+                "fingers {}: their joint torque and tendon limits",
+                fs.join(", ")
+            ),
+        };
+        Some((
+            t,
+            format!(
+                "{who} ({} N m per joint, tensions {} to {} N) leave no contact forces that \
+                 balance the load",
+                load.tau_max_nm,
+                self.scene.hand.tendons().params().t_min_n,
+                self.scene.hand.tendons().params().t_max_n
+            ),
+        ))
+    }
+
     /// The minimal contact forces (object frame) that hold the object at `object_world`
     /// under gravity and `opts.external_wrench`: the LP with `opts.friction` and the
     /// limits `opts.finger_load` puts on the fingers at `finger_q_rad` (per contact) on
