@@ -89,6 +89,7 @@ fn collisions(c: &mut Criterion) {
     let cfg = HandConfig {
         palm_world: s.palm_world,
         finger_q_rad: q,
+        arm_q_rad: Some(s.arm_q_rad),
     };
     c.bench_function("collision_full_hand", |b| {
         b.iter(|| m.check(&s, black_box(&s.object.pose_world), &cfg))

@@ -32,9 +32,9 @@
 //! this order of evaluation.
 //!
 //! ## The scene's free space
-//! [`SceneSpace`]: the object carried by the hand (palm following the object, fingers
-//! at the initial grasp) collides with nothing and the palm pose is within the arm's
-//! reach; [`global_plan`] plans a scene with it.
+//! [`SceneSpace`]: the palm pose is within the arm's reach and the object carried by
+//! the hand (palm following the object, fingers at the initial grasp) and the arm's
+//! links at that palm collide with nothing; [`global_plan`] plans a scene with it.
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
@@ -465,8 +465,9 @@ fn finish(
 
 /// Free space of the object for the global planner: the object, carried with the hand
 /// (palm following the object, fingers at the initial grasp joints), must not collide
-/// with the table or the obstacles (or the hand with them), and the palm pose must have
-/// a PUMA IK solution.
+/// with the table or the obstacles (nor the hand or the arm's links with them), and the
+/// palm pose must have a PUMA IK solution (the one nearest the initial arm joints,
+/// whose links are checked).
 pub struct SceneSpace<'a> {
     scene: &'a Scene,
     model: CollisionModel,
@@ -488,6 +489,7 @@ impl<'a> SceneSpace<'a> {
             hand: HandConfig {
                 palm_world: scene.palm_world,
                 finger_q_rad: fq,
+                arm_q_rad: None,
             },
         }
     }
@@ -500,15 +502,46 @@ impl<'a> SceneSpace<'a> {
     }
 }
 
+impl SceneSpace<'_> {
+    /// Why the object at `object_world` is not free, for a person (`None` if free): out
+    /// of the arm's reach, or the first colliding pair.
+    pub fn blocked(&self, object_world: &Pose) -> Option<String> {
+        let palm = self.palm_at(object_world);
+        let arm_q_rad = match collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad) {
+            Ok(q) => q,
+            Err(e) => return Some(e.to_string()),
+        };
+        let hand = HandConfig {
+            palm_world: palm,
+            arm_q_rad: Some(arm_q_rad),
+            ..self.hand
+        };
+        self.model
+            .check(self.scene, object_world, &hand)
+            .first()
+            .map(|c| {
+                format!(
+                    "{:?} collides with {:?} ({:.1} mm deep)",
+                    c.a,
+                    c.b,
+                    c.depth_m * 1e3
+                )
+            })
+    }
+}
+
 impl FreeSpace for SceneSpace<'_> {
     fn is_free(&self, object_world: &Pose) -> bool {
         let palm = self.palm_at(object_world);
+        let Ok(arm_q_rad) = collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad) else {
+            return false;
+        };
         let hand = HandConfig {
             palm_world: palm,
+            arm_q_rad: Some(arm_q_rad),
             ..self.hand
         };
         self.model.check(self.scene, object_world, &hand).is_empty()
-            && collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad).is_ok()
     }
 }
 

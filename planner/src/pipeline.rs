@@ -121,7 +121,7 @@ pub fn plan_scene(
     let start_state = mech.initial_state();
     check_initial_grasp(&mech, &start_state, &options.local.finger_load)?;
     let tg = Instant::now();
-    let gplan = global::global_plan(scene, options.global).map_err(global_failure)?;
+    let gplan = global::global_plan(scene, options.global).map_err(|e| global_failure(scene, e))?;
     let global_stats = GlobalStats {
         path_len: gplan.path.len(),
         cost: gplan.cost,
@@ -236,14 +236,16 @@ fn check_initial_grasp(
 
 /// A global planner failure as a planning error: start or goal unusable make the task
 /// infeasible, anything else means no global path.
-fn global_failure(e: GlobalError) -> PlanError {
+fn global_failure(scene: &Scene, e: GlobalError) -> PlanError {
+    let blocked = |which: &str, pose: &Pose| {
+        let why = global::SceneSpace::new(scene)
+            .blocked(pose)
+            .unwrap_or_else(|| "not free".into());
+        PlanError::InfeasibleTask(format!("the {which} pose is not free: {why}"))
+    };
     match e {
-        GlobalError::StartInCollision => {
-            PlanError::InfeasibleTask("the start pose collides or is out of the arm's reach".into())
-        }
-        GlobalError::GoalInCollision => {
-            PlanError::InfeasibleTask("the goal pose collides or is out of the arm's reach".into())
-        }
+        GlobalError::StartInCollision => blocked("start", &scene.object.pose_world),
+        GlobalError::GoalInCollision => blocked("goal", &scene.object.goal_world),
         GlobalError::OutOfBounds(w) => {
             PlanError::InfeasibleTask(format!("{w} pose outside the planning bounds"))
         }

@@ -15,6 +15,7 @@ fn hand_cfg(s: &Scene) -> HandConfig {
     HandConfig {
         palm_world: s.palm_world,
         finger_q_rad: q,
+        arm_q_rad: Some(s.arm_q_rad),
     }
 }
 
@@ -99,4 +100,54 @@ fn object_out_of_reach_is_a_workspace_error() {
     let r = mech.evaluate_interval(&g, &[RelativeMotion::None; 3], &far, &opts);
     assert!(r.workspace.is_empty(), "{:?}", r.workspace);
     assert!(r.admissible(), "{:?} {:?}", r.collisions, r.forces);
+}
+
+/// The demo scene with a ball obstacle of radius `r` at `at` (world).
+fn demo_with_ball(at: &Vec3, r: f64) -> Scene {
+    let text = DEMO_SCENE.replace(
+        "[arm]",
+        &format!(
+            "[[world.obstacles]]\nname = \"ball\"\npose = {{ position_m = [{}, {}, {}] }}\nshape = {{ type = \"sphere\", radius_m = {r} }}\n\n[arm]",
+            at.x, at.y, at.z
+        ),
+    );
+    Scene::parse("t.toml", &text).unwrap()
+}
+
+#[test]
+fn an_obstacle_through_the_forearm_is_caught_only_with_the_arm() {
+    // A 2 cm ball on the forearm's axis halfway along it, far from hand and object.
+    let s = Scene::demo();
+    let [_, _, fore] = s.arm.link_capsules(&s.arm_q_rad);
+    let mid = s
+        .arm_base_world
+        .transform_point(&((fore.a_m + fore.b_m) / 2.0));
+    assert!((mid - s.palm_world.pos_m).norm() > 0.15, "{mid:?}");
+    let s = demo_with_ball(&mid, 0.02);
+    let m = CollisionModel::new(&s);
+    let c = m.check(&s, &s.object.pose_world, &hand_cfg(&s));
+    assert_eq!(c.len(), 1, "{c:?}");
+    assert_eq!(
+        (c[0].a, c[0].b),
+        (Body::ArmLink { link: 3 }, Body::Obstacle(0))
+    );
+    // Capsule radius plus ball radius deep, to parry's f32.
+    let depth = planner_arm_radius(3) + 0.02;
+    assert!((c[0].depth_m - depth).abs() < 1e-5, "{c:?}");
+    let no_arm = HandConfig {
+        arm_q_rad: None,
+        ..hand_cfg(&s)
+    };
+    assert!(m.check(&s, &s.object.pose_world, &no_arm).is_empty());
+    // Moved off the axis by the sum of the radii plus 1 mm: free.
+    let [_, upper, _] = s.arm.link_capsules(&s.arm_q_rad);
+    let axis = (fore.b_m - fore.a_m).normalize();
+    let side = axis.cross(&(upper.b_m - upper.a_m)).normalize();
+    let s = demo_with_ball(&(mid + s.arm_base_world.rot * side * (depth + 1e-3)), 0.02);
+    let m = CollisionModel::new(&s);
+    assert!(m.check(&s, &s.object.pose_world, &hand_cfg(&s)).is_empty());
+}
+
+fn planner_arm_radius(link: usize) -> f64 {
+    robot_model::puma560::LINK_CAPSULE_RADII_M[link - 1]
 }

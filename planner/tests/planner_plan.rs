@@ -64,6 +64,7 @@ fn demo_plan_is_executable() {
         let hand = HandConfig {
             palm_world: palm,
             finger_q_rad: fq,
+            arm_q_rad: Some(q_arm),
         };
         let coll = model.check(&scene, &obj, &hand);
         assert!(coll.is_empty(), "step {si}: {coll:?}");
@@ -195,6 +196,25 @@ fn goal_inside_the_table_is_an_infeasible_task() {
     let scene = Scene::parse("goal-in-table.toml", &text).unwrap();
     let err = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).unwrap_err();
     assert!(matches!(err, PlanError::InfeasibleTask(_)), "{err}");
+}
+
+#[test]
+fn a_table_through_the_arms_column_is_refused_naming_the_link() {
+    // The demo's table stretched back over the arm's base: the column (radius 8 cm
+    // about the base's z axis) stands in it, hand and object stay clear of it.
+    let text = planner::scene::DEMO_SCENE.replace(
+        "pose = { position_m = [0.5, 0.1, 0.2], rpy_deg = [0.0, 0.0, 0.0] }\nhalf_extents_m = [0.3, 0.3]",
+        "pose = { position_m = [0.3, 0.1, 0.2], rpy_deg = [0.0, 0.0, 0.0] }\nhalf_extents_m = [0.5, 0.3]",
+    );
+    assert_ne!(text, planner::scene::DEMO_SCENE);
+    let scene = Scene::parse("table-over-base.toml", &text).unwrap();
+    let err = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).unwrap_err();
+    let message = err.to_string();
+    assert!(matches!(err, PlanError::InfeasibleTask(_)), "{message}");
+    assert!(
+        message.contains("the start pose is not free: ArmLink { link: 1 } collides with Table"),
+        "{message}"
+    );
 }
 
 #[test]

@@ -120,6 +120,23 @@ pub struct ArmFrames {
     pub tool: Pose,
 }
 
+/// The radii of the PUMA 560's link bodies as capsules ([`Puma560::link_capsules`]),
+/// m: column (link 1), upper arm (link 2), forearm (link 3). Our estimates, sized to
+/// enclose the arm's proportions (no datasheet gives them): a column about 0.16 m
+/// across, an upper arm about 0.14 m deep, a forearm about 0.09 m across.
+pub const LINK_CAPSULE_RADII_M: [f64; 3] = [0.08, 0.07, 0.045];
+
+/// A link body: the points within `radius_m` of the segment `a_m`-`b_m` (base frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkCapsule {
+    /// Segment start, base frame, m.
+    pub a_m: Vec3,
+    /// Segment end, base frame, m.
+    pub b_m: Vec3,
+    /// Radius, m.
+    pub radius_m: f64,
+}
+
 /// Shoulder branch of the IK, defined by the horizontal reach
 /// `u = a2 c2 + a3 c23 - d4 s23` of the wrist centre along x1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -394,6 +411,41 @@ impl Puma560 {
             link,
             tool: link[N].compose(&self.tool),
         }
+    }
+
+    /// The bodies of links 1..=3 as capsules at `q_rad` (radii
+    /// [`LINK_CAPSULE_RADII_M`]), base frame, along the DH geometry: the column from DH
+    /// frame 0 up to the shoulder (frame 1); the upper arm beside it, offset by `d3`
+    /// along the shoulder axis, from the shoulder to the elbow (frame 2); the forearm
+    /// from the elbow towards the wrist centre (frame 4), ending its radius short of it
+    /// so that its cap reaches the wrist centre and not beyond. The wrist (links 4..6)
+    /// lies within the tool's body and is not among them.
+    pub fn link_capsules(&self, q_rad: &Joints) -> [LinkCapsule; 3] {
+        let fr = self.frames(q_rad);
+        let offset = |i: usize| fr.link[i].rot.column(2) * self.dh[2].d_m;
+        let elbow = fr.link[2].pos_m + offset(2);
+        let wrist = fr.link[4].pos_m;
+        let [r1, r2, r3] = LINK_CAPSULE_RADII_M;
+        let forearm = wrist - elbow;
+        let forearm_end =
+            elbow + forearm * ((forearm.norm() - r3).max(0.0) / forearm.norm().max(1e-12));
+        [
+            LinkCapsule {
+                a_m: fr.link[0].pos_m,
+                b_m: fr.link[1].pos_m,
+                radius_m: r1,
+            },
+            LinkCapsule {
+                a_m: fr.link[1].pos_m + offset(1),
+                b_m: elbow,
+                radius_m: r2,
+            },
+            LinkCapsule {
+                a_m: elbow,
+                b_m: forearm_end,
+                radius_m: r3,
+            },
+        ]
     }
 
     /// Forward kinematics: pose of the tool frame in the base frame.

@@ -432,3 +432,49 @@ fn motor_inertia_term() {
         assert!((inertia[i] - rigid[i] - extra).abs() < 1e-9);
     }
 }
+
+#[test]
+fn link_capsules_follow_the_dh_geometry_at_zero() {
+    use robot_model::puma560::LINK_CAPSULE_RADII_M;
+    let arm = Puma560::standard();
+    let [column, upper, fore] = arm.link_capsules(&[0.0; 6]);
+    // Worked out by hand from the DH table at q = 0: the shoulder at d1 = 0.67183 above
+    // the base, the joint 2 axis along -y, the upper arm offset by d3 = 0.15005 along it
+    // and a2 = 0.4318 long along x, the forearm up along z by d4 = 0.4318 to the wrist
+    // centre (the tool origin at (0.4521, -0.15005, 1.1036)), a3 = 0.0203 along x.
+    let near = |a: Vec3, b: Vec3| (a - b).amax() < 1e-12;
+    assert!(near(column.a_m, Vec3::zeros()));
+    assert!(near(column.b_m, Vec3::new(0.0, 0.0, 0.67183)));
+    assert!(near(upper.a_m, Vec3::new(0.0, -0.15005, 0.67183)));
+    assert!(near(upper.b_m, Vec3::new(0.4318, -0.15005, 0.67183)));
+    assert!(near(fore.a_m, upper.b_m));
+    let wrist = Vec3::new(0.4318 + 0.0203, -0.15005, 0.67183 + 0.4318);
+    assert!(near(arm.fk(&[0.0; 6]).pos_m, wrist));
+    // The forearm ends its radius short of the wrist centre, on the line towards it.
+    let r = LINK_CAPSULE_RADII_M[2];
+    assert!(((wrist - fore.b_m).norm() - r).abs() < 1e-12);
+    let along = (wrist - fore.a_m).normalize();
+    assert!(near((fore.b_m - fore.a_m).normalize(), along));
+    let radii = [column.radius_m, upper.radius_m, fore.radius_m];
+    assert_eq!(radii, LINK_CAPSULE_RADII_M);
+}
+
+#[test]
+fn link_capsules_move_rigidly_with_their_joints() {
+    // Joint 1 turns everything about the base z axis; the column stays.
+    let arm = Puma560::standard();
+    let q = [0.3, -0.4, 0.2, 0.1, 0.5, -0.2];
+    let mut q_turned = q;
+    q_turned[0] += 0.7;
+    let rz = robot_model::Pose::rot_z(0.7);
+    let (a, b) = (arm.link_capsules(&q), arm.link_capsules(&q_turned));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((rz.transform_point(&x.a_m) - y.a_m).amax() < 1e-12);
+        assert!((rz.transform_point(&x.b_m) - y.b_m).amax() < 1e-12);
+    }
+    // The links keep their lengths at any configuration.
+    let c0 = arm.link_capsules(&[0.0; 6]);
+    for (x, y) in a.iter().zip(&c0) {
+        assert!(((x.b_m - x.a_m).norm() - (y.b_m - y.a_m).norm()).abs() < 1e-12);
+    }
+}

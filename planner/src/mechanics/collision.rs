@@ -6,12 +6,16 @@
 //! covered by the palm), fingertips as balls, the palm as a cylinder of radius
 //! `palm_radius + link_radius` and thickness `palm_thickness_m` behind the palm face
 //! (z_P in [-thickness, 0]), the object (ellipsoids as a circumscribed convex hull of 16x8
-//! samples, cylinders, rounded boxes, hulls), obstacles and the table slab.
+//! samples, cylinders, rounded boxes, hulls), obstacles and the table slab, and, when
+//! the arm's joints are given, the PUMA 560's column, upper arm and forearm as capsules
+//! (robot-model's `link_capsules`; the wrist lies within the palm's body).
 //!
 //! Pairs checked: object vs table/obstacles/palm/links/other fingers' tips, every
 //! finger body vs table/obstacles/palm (except its own links) and vs the bodies of the
 //! other fingers, each fingertip vs the object (exactly, with the signed distance of the
-//! object shape, not the parry approximation). A pair collides when the penetration
+//! object shape, not the parry approximation), every arm link vs table, obstacles,
+//! object and finger bodies, and the column vs the forearm (neighbouring links meet at
+//! their joints, the forearm carries the palm). A pair collides when the penetration
 //! depth exceeds `tolerance_m` (default 0.5 mm): fingertips are meant to touch the
 //! object and the object may rest on the table. A bounding-sphere test skips far pairs.
 
@@ -44,6 +48,12 @@ pub enum Body {
     Tip {
         /// Finger 0..3.
         finger: usize,
+    },
+    /// PUMA 560 link `link` (1 column, 2 upper arm, 3 forearm:
+    /// [`robot_model::puma560::Puma560::link_capsules`]).
+    ArmLink {
+        /// Link 1..=3.
+        link: usize,
     },
 }
 
@@ -188,6 +198,8 @@ pub struct HandConfig {
     pub palm_world: Pose,
     /// Joint angles per finger, rad.
     pub finger_q_rad: [Option<[f64; 3]>; robot_model::hand::FINGERS],
+    /// Arm joint angles, rad (`None`: the arm's links are left out).
+    pub arm_q_rad: Option<[f64; 6]>,
 }
 
 impl CollisionModel {
@@ -263,8 +275,11 @@ impl CollisionModel {
             }
             for b in &moving[i + 1..] {
                 let skip = match (a.body, b.body) {
-                    // Links are mounted on the palm.
+                    // Links are mounted on the palm, the palm on the forearm's wrist.
                     (Body::Palm, Body::Link { .. }) => true,
+                    (Body::Palm, Body::ArmLink { .. }) | (Body::ArmLink { .. }, Body::Palm) => true,
+                    // Neighbouring arm links meet at their joint.
+                    (Body::ArmLink { link: i }, Body::ArmLink { link: j }) => i.abs_diff(j) == 1,
                     _ => {
                         let (fa, fb) = (finger_of(&a.body), finger_of(&b.body));
                         fa.is_some() && fa == fb
@@ -336,6 +351,21 @@ impl CollisionModel {
                 centre: w[4],
                 radius: self.tip_radius_m,
             });
+        }
+        if let Some(q) = &hand.arm_q_rad {
+            for (i, c) in scene.arm.link_capsules(q).iter().enumerate() {
+                let (a, b) = (
+                    scene.arm_base_world.transform_point(&c.a_m),
+                    scene.arm_base_world.transform_point(&c.b_m),
+                );
+                moving.push(Placed {
+                    body: Body::ArmLink { link: i + 1 },
+                    shape: SharedShape::capsule(pv(&a), pv(&b), c.radius_m as f32),
+                    pose: PPose::IDENTITY,
+                    centre: (a + b) / 2.0,
+                    radius: (b - a).norm() / 2.0 + c.radius_m,
+                });
+            }
         }
         moving
     }

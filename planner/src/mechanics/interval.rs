@@ -625,6 +625,7 @@ impl<'a> Mechanics<'a> {
         let mut cfg = HandConfig {
             palm_world: palm,
             finger_q_rad: [None; robot_model::hand::FINGERS],
+            arm_q_rad: None,
         };
         for (i, trace) in traces.iter().enumerate() {
             let st = &trace.states[k];
@@ -660,6 +661,7 @@ impl<'a> Mechanics<'a> {
                 None
             }
         };
+        cfg.arm_q_rad = arm;
         for c in self.collision.check(self.scene, &obj, &cfg) {
             walk.collisions.push((t_s, c));
         }
