@@ -463,9 +463,15 @@ fn finish(
     }
 }
 
+/// The clearance the global path keeps from the obstacles, m: the local planner's hand
+/// and arm move differently from the carried hand the global planner checks (the palm
+/// solved with the fingers, the contacts re-placed), by a few millimetres.
+pub const OBSTACLE_CLEARANCE_M: f64 = 0.005;
+
 /// Free space of the object for the global planner: the object, carried with the hand
 /// (palm following the object, fingers at the initial grasp joints), must not collide
-/// with the table or the obstacles (nor the hand or the arm's links with them), and the
+/// with the table or come within [`OBSTACLE_CLEARANCE_M`] of an obstacle (nor may the
+/// hand or the arm's links), and the
 /// palm pose must have a PUMA IK solution (the one nearest the initial arm joints,
 /// whose links are checked).
 pub struct SceneSpace<'a> {
@@ -483,9 +489,11 @@ impl<'a> SceneSpace<'a> {
                 fq[c.finger] = Some(*q);
             }
         }
+        let mut model = CollisionModel::new(scene);
+        model.obstacle_clearance_m = OBSTACLE_CLEARANCE_M;
         Self {
             scene,
-            model: CollisionModel::new(scene),
+            model,
             hand: HandConfig {
                 palm_world: scene.palm_world,
                 finger_q_rad: fq,

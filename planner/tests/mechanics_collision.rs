@@ -151,3 +151,31 @@ fn an_obstacle_through_the_forearm_is_caught_only_with_the_arm() {
 fn planner_arm_radius(link: usize) -> f64 {
     robot_model::puma560::LINK_CAPSULE_RADII_M[link - 1]
 }
+
+#[test]
+fn an_obstacle_clearance_keeps_bodies_that_far_away() {
+    // A 2 cm ball 3 mm off the forearm's surface: free when touching is allowed, 3 mm
+    // too close with a 5 mm clearance (the global planner's).
+    let s = Scene::demo();
+    let [_, upper, fore] = s.arm.link_capsules(&s.arm_q_rad);
+    let mid = (fore.a_m + fore.b_m) / 2.0;
+    let side = (fore.b_m - fore.a_m)
+        .cross(&(upper.b_m - upper.a_m))
+        .normalize();
+    let gap = 0.003;
+    let at = s
+        .arm_base_world
+        .transform_point(&(mid + side * (planner_arm_radius(3) + 0.02 + gap)));
+    let s = demo_with_ball(&at, 0.02);
+    let mut m = CollisionModel::new(&s);
+    assert!(m.check(&s, &s.object.pose_world, &hand_cfg(&s)).is_empty());
+    m.obstacle_clearance_m = planner::global::OBSTACLE_CLEARANCE_M;
+    assert_eq!(m.obstacle_clearance_m, 0.005);
+    let c = m.check(&s, &s.object.pose_world, &hand_cfg(&s));
+    assert_eq!(c.len(), 1, "{c:?}");
+    assert_eq!(
+        (c[0].a, c[0].b),
+        (Body::ArmLink { link: 3 }, Body::Obstacle(0))
+    );
+    assert!((c[0].depth_m + gap).abs() < 1e-5, "{c:?}");
+}

@@ -64,7 +64,8 @@ pub struct Collision {
     pub a: Body,
     /// Second body.
     pub b: Body,
-    /// Penetration depth, m (> tolerance).
+    /// Penetration depth, m (> tolerance; negative: closer to an obstacle than the
+    /// model's `obstacle_clearance_m`).
     pub depth_m: f64,
 }
 
@@ -87,6 +88,9 @@ pub struct CollisionModel {
     palm_thickness_m: f64,
     /// Allowed penetration, m.
     pub tolerance_m: f64,
+    /// Clearance every body must keep from the obstacles, m (0: touching is allowed up
+    /// to `tolerance_m`); a pair closer than this is reported with a negative depth.
+    pub obstacle_clearance_m: f64,
 }
 
 fn pv(v: &Vec3) -> PVec {
@@ -257,6 +261,7 @@ impl CollisionModel {
             tip_radius_m: scene.tip_radius_m(),
             palm_thickness_m: scene.palm_thickness_m,
             tolerance_m: 5e-4,
+            obstacle_clearance_m: 0.0,
         }
     }
 
@@ -371,14 +376,27 @@ impl CollisionModel {
     }
 
     fn test(&self, a: &Placed, b: &Placed, out: &mut Vec<Collision>) {
-        if (a.centre - b.centre).norm() > a.radius + b.radius + 1e-3 {
+        let clearance = match b.body {
+            Body::Obstacle(_) => self.obstacle_clearance_m,
+            _ => 0.0,
+        };
+        if (a.centre - b.centre).norm() > a.radius + b.radius + clearance + 1e-3 {
             return;
         }
-        if let Ok(Some(c)) =
-            parry3d::query::contact(&a.pose, a.shape.as_ref(), &b.pose, b.shape.as_ref(), 0.0)
-        {
+        let threshold = if clearance > 0.0 {
+            -clearance
+        } else {
+            self.tolerance_m
+        };
+        if let Ok(Some(c)) = parry3d::query::contact(
+            &a.pose,
+            a.shape.as_ref(),
+            &b.pose,
+            b.shape.as_ref(),
+            clearance as f32,
+        ) {
             let depth = -(c.dist as f64);
-            if depth > self.tolerance_m {
+            if depth > threshold {
                 out.push(Collision {
                     a: a.body,
                     b: b.body,
