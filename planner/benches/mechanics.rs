@@ -89,10 +89,17 @@ fn collisions(c: &mut Criterion) {
     let cfg = HandConfig {
         palm_world: s.palm_world,
         finger_q_rad: q,
-        arm_q_rad: Some(s.arm_q_rad),
+        arm_q_rad: None,
     };
     c.bench_function("collision_full_hand", |b| {
         b.iter(|| m.check(&s, black_box(&s.object.pose_world), &cfg))
+    });
+    let with_arm = HandConfig {
+        arm_q_rad: Some(s.arm_q_rad),
+        ..cfg
+    };
+    c.bench_function("collision_full_hand_and_arm", |b| {
+        b.iter(|| m.check(&s, black_box(&s.object.pose_world), &with_arm))
     });
     let mech = Mechanics::new(&s);
     let g = mech.initial_state();
