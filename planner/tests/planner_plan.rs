@@ -6,6 +6,7 @@ use planner::geometry::Vec3;
 use planner::geometry::pose::rotation_angle;
 use planner::global;
 use planner::global::SceneSpace;
+use planner::mechanics::collision::ARM_BRANCH_JUMP_RAD;
 use planner::mechanics::collision::{CollisionModel, HandConfig};
 use planner::pipeline::{self, PlanError, PlanOptions, plan_scene};
 use planner::report;
@@ -196,6 +197,69 @@ fn goal_inside_the_table_is_an_infeasible_task() {
     let scene = Scene::parse("goal-in-table.toml", &text).unwrap();
     let err = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).unwrap_err();
     assert!(matches!(err, PlanError::InfeasibleTask(_)), "{err}");
+}
+
+#[test]
+fn the_arm_starts_on_a_branch_that_follows_the_task() {
+    // A downward palm at (0.45, -0.02, 0.498) m: the IK solution nearest zero there is an
+    // over-the-shoulder pose with joint 1 at 2.758 rad, 35 mrad from its limit, and the
+    // goal 0.1 m towards +y would turn joint 1 past it.
+    let text = planner::scene::DEMO_SCENE
+        .replace(
+            "pose = { position_m = [0.5, 0.1, 0.42], rpy_deg = [0.0, 0.0, 0.0] }",
+            "pose = { position_m = [0.45, -0.02, 0.418], rpy_deg = [0.0, 0.0, 0.0] }",
+        )
+        .replace(
+            "goal = { position_m = [0.5, 0.1, 0.42], rpy_deg = [0.0, 0.0, 30.0] }",
+            "goal = { position_m = [0.45, 0.08, 0.418], rpy_deg = [0.0, 0.0, 0.0] }",
+        )
+        .replace(
+            "palm = { position_m = [0.5, 0.1, 0.5]",
+            "palm = { position_m = [0.45, -0.02, 0.498]",
+        );
+    let scene = Scene::parse("branch.toml", &text).unwrap();
+    let arm = &scene.arm;
+    let tool = scene.arm_base_world.inverse().compose(&scene.palm_world);
+    let sols = arm.ik(&tool, 0.0).unwrap();
+    let norm = |q: &[f64; 6]| q.iter().map(|x| x * x).sum::<f64>();
+    let nearest_zero = sols
+        .iter()
+        .map(|s| s.q_rad)
+        .min_by(|a, b| norm(a).total_cmp(&norm(b)))
+        .unwrap();
+    assert!(
+        arm.q_max_rad[0] - nearest_zero[0] < 0.04,
+        "{nearest_zero:?}"
+    );
+    // The scene starts elsewhere, on a branch with room.
+    assert!(scene.arm_q_rad[0].abs() < 1.0, "{:?}", scene.arm_q_rad);
+    assert!((arm.fk(&scene.arm_q_rad).pos_m - tool.pos_m).norm() < 1e-9);
+    let out = plan_scene(&scene, &PlanOptions::default(), &mut |_| {}).expect("plans");
+    let mut margin = f64::INFINITY;
+    for (k, pair) in out.plan.steps.windows(2).enumerate() {
+        let q = pair[1].arm_joints_rad.map(f64::from);
+        margin = margin.min(arm.limit_margin_rad(&q));
+        for (j, (now, before)) in q.iter().zip(pair[0].arm_joints_rad).enumerate() {
+            let d = (now - f64::from(before)).abs();
+            assert!(
+                d <= ARM_BRANCH_JUMP_RAD,
+                "step {k}: joint {} moves {d}",
+                j + 1
+            );
+        }
+    }
+    // Joint 1 stays far inside its limits (it moves from 0.30 to 0.51 rad).
+    let q1 = out
+        .plan
+        .steps
+        .iter()
+        .map(|s| f64::from(s.arm_joints_rad[0]));
+    let (lo, hi) = q1.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    println!("joint 1 from {lo:.3} to {hi:.3} rad, smallest limit margin {margin:.3} rad");
+    assert!(lo > arm.q_min_rad[0] + 1.0 && hi < arm.q_max_rad[0] - 1.0);
+    assert!(margin > 0.1, "{margin}");
 }
 
 #[test]

@@ -448,6 +448,38 @@ impl Puma560 {
         ]
     }
 
+    /// The smallest distance of any joint to its limits at `q_rad`, rad (negative
+    /// outside them).
+    pub fn limit_margin_rad(&self, q_rad: &Joints) -> f64 {
+        (0..N)
+            .map(|i| (q_rad[i] - self.q_min_rad[i]).min(self.q_max_rad[i] - q_rad[i]))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Follows the tool poses `tool_path` (base frame) from the joints `q_start`, taking
+    /// at every pose the IK solution nearest the previous joints (largest joint change
+    /// smallest), and returns the smallest [`Puma560::limit_margin_rad`] along the way;
+    /// `None` if the branch is lost: a pose without an IK solution, or one whose nearest
+    /// solution moves a joint by more than `max_step_rad`.
+    pub fn follow(&self, q_start: &Joints, tool_path: &[Pose], max_step_rad: f64) -> Option<f64> {
+        let mut q = *q_start;
+        let mut margin = self.limit_margin_rad(&q);
+        for pose in tool_path {
+            let sols = self.ik(pose, q[3]).ok()?;
+            let step = |s: &Joints| (0..N).map(|i| (s[i] - q[i]).abs()).fold(0.0, f64::max);
+            let next = sols
+                .iter()
+                .map(|s| s.q_rad)
+                .min_by(|a, b| step(a).total_cmp(&step(b)))?;
+            if step(&next) > max_step_rad {
+                return None;
+            }
+            q = next;
+            margin = margin.min(self.limit_margin_rad(&q));
+        }
+        Some(margin)
+    }
+
     /// Forward kinematics: pose of the tool frame in the base frame.
     pub fn fk(&self, q_rad: &Joints) -> Pose {
         self.frames(q_rad).tool

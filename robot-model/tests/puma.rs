@@ -478,3 +478,35 @@ fn link_capsules_move_rigidly_with_their_joints() {
         assert!(((x.b_m - x.a_m).norm() - (y.b_m - y.a_m).norm()).abs() < 1e-12);
     }
 }
+
+#[test]
+fn follow_tracks_a_joint_path_through_its_tool_poses() {
+    // Tool poses made by FK along a joint path: following them from its start gives
+    // back the path's smallest limit margin; asked to move less per pose than the path
+    // does, the branch is lost.
+    let arm = Puma560::standard();
+    let q_at = |s: f64| {
+        [
+            0.3 + 0.4 * s,
+            -0.5 + 0.2 * s,
+            0.4 - 0.3 * s,
+            0.2,
+            0.6 - 0.2 * s,
+            -0.3 + s,
+        ]
+    };
+    let n = 40;
+    let path: Vec<Pose> = (1..=n)
+        .map(|k| arm.fk(&q_at(k as f64 / n as f64)))
+        .collect();
+    let want = (0..=n)
+        .map(|k| arm.limit_margin_rad(&q_at(k as f64 / n as f64)))
+        .fold(f64::INFINITY, f64::min);
+    let got = arm.follow(&q_at(0.0), &path, 0.1).expect("followed");
+    assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    assert_eq!(arm.follow(&q_at(0.0), &path, 0.01), None);
+    // The margin is the distance to the nearest limit.
+    let mut q = [0.0; 6];
+    q[1] = arm.q_min_rad[1] + 0.2;
+    assert!((arm.limit_margin_rad(&q) - 0.2).abs() < 1e-12);
+}

@@ -59,7 +59,8 @@ impl Scene {
         let arm_base_world = validate::arm_base(&src, &raw.arm)?;
         let (hand, palm_world) = validate::hand(&src, &raw.hand)?;
         let arm = Puma560::standard();
-        let arm_q_rad = validate::arm_reach(&src, &raw.hand, &arm, &arm_base_world, &palm_world)?;
+        let arm_q_rad =
+            validate::arm_reach(&src, &raw.hand, &arm, &arm_base_world, &palm_world, &object)?;
         let frame = validate::GraspFrame {
             object: &object,
             hand: &hand,
