@@ -527,14 +527,7 @@ impl SceneSpace<'_> {
         self.model
             .check(self.scene, object_world, &hand)
             .first()
-            .map(|c| {
-                format!(
-                    "{:?} collides with {:?} ({:.1} mm deep)",
-                    c.a,
-                    c.b,
-                    c.depth_m * 1e3
-                )
-            })
+            .map(ToString::to_string)
     }
 }
 

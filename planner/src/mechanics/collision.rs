@@ -69,6 +69,19 @@ pub struct Collision {
     pub depth_m: f64,
 }
 
+impl std::fmt::Display for Collision {
+    /// `A collides with B (d mm deep)`, for refusals.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:?} collides with {:?} ({:.1} mm deep)",
+            self.a,
+            self.b,
+            self.depth_m * 1e3
+        )
+    }
+}
+
 struct Placed {
     body: Body,
     shape: SharedShape,

@@ -214,15 +214,7 @@ impl IntervalResult {
             return Some((*t, e.to_string()));
         }
         if let Some((t, c)) = self.collisions.first() {
-            return Some((
-                *t,
-                format!(
-                    "{:?} collides with {:?} ({:.1} mm deep)",
-                    c.a,
-                    c.b,
-                    c.depth_m * 1e3
-                ),
-            ));
+            return Some((*t, c.to_string()));
         }
         if let Some((i, ContactEvent::SharpEdge { t_s })) = self.edge_events.first() {
             let finger = self.end.contacts.get(*i).map_or(*i, |c| c.finger);
