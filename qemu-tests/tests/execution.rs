@@ -11,7 +11,8 @@ use std::time::Duration;
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
 use host_ops::run::planned_tip_m;
 use protocol::messages::{
-    BulkTarget, DriveState, ExecCommand, ExecState, NackReason, NmtCommand, NodeState, Telemetry,
+    BulkTarget, DriveState, ExecCommand, ExecState, Faults, NackReason, NmtCommand, NodeState,
+    Telemetry,
 };
 use protocol::plan::Plan;
 use protocol::{Message, MessageClass, NodeId, Sync};
@@ -92,6 +93,18 @@ impl SyncedHost {
     /// when the emulated bus lost one (only then: no heartbeat shows the state within
     /// 200 ms of board time).
     fn operational_with_drives(&mut self, node: NodeId) {
+        if let Err(faults) = self.try_operational_with_drives(node) {
+            panic!(
+                "node {:#04x} never reported operational with drives enabled (faults {:#06x})",
+                node.raw(),
+                faults.0
+            );
+        }
+    }
+
+    /// [`SyncedHost::operational_with_drives`], or the node's latched faults (its last
+    /// heartbeat's) when it never gets there.
+    fn try_operational_with_drives(&mut self, node: NodeId) -> Result<(), Faults> {
         for _ in 0..4 {
             self.send(node, &Message::Nmt(NmtCommand::EnterOperational));
             self.send(node, &Message::Nmt(NmtCommand::EnableDrives));
@@ -103,13 +116,19 @@ impl SyncedHost {
                         if h.state == NodeState::Operational && h.drive == DriveState::Enabled)
             });
             if enabled {
-                return;
+                return Ok(());
             }
         }
-        panic!(
-            "node {:#04x} never reported operational with drives enabled",
-            node.raw()
-        );
+        Err(self
+            .received
+            .iter()
+            .rev()
+            .filter(|r| r.node == node)
+            .find_map(|r| match r.message() {
+                Ok(Message::Heartbeat(h)) => Some(h.faults),
+                _ => None,
+            })
+            .unwrap_or(Faults::NONE))
     }
 
     /// Upload `content` (encoded) to `node` as a plan, sealed with the development key
@@ -296,9 +315,66 @@ fn tendon_board_executes_an_uploaded_plan() {
 /// cost about 160,000 instructions per board millisecond natively.
 const ARC_TIME_SCALE: u64 = 40;
 
+/// One run of the ARC scenario: what the host measured, and how many axis-loop samples
+/// the board reported skipped during the plan (`Telemetry::Timing`, task 0).
+struct ArcRun {
+    cluster: Cluster,
+    ran: bool,
+    samples: usize,
+    rms_rad: f64,
+    max_rad: f64,
+    skipped: u32,
+}
+
+/// Runs of the ARC scenario at most: a run whose board skipped loop samples (its
+/// emulator did not get the CPU) measures the host machine, not the controller, and is
+/// run again; a run without skipped samples is judged at once.
+const ARC_ATTEMPTS: usize = 3;
+
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn arc_board_executes_an_uploaded_joint_trajectory() {
+    for attempt in 1..=ARC_ATTEMPTS {
+        let r = match arc_run() {
+            Ok(r) => r,
+            Err(why) if attempt < ARC_ATTEMPTS => {
+                println!("attempt {attempt}: {why}; running again");
+                continue;
+            }
+            Err(why) => panic!("{why}"),
+        };
+        println!(
+            "attempt {attempt}: {} axis samples during the plan, tracking error RMS {:.2e} rad, max {:.2e} rad, {} loop samples skipped",
+            r.samples, r.rms_rad, r.max_rad, r.skipped
+        );
+        // Documented bound: the host-side node test holds 1e-4 rad RMS and 5e-4 max.
+        // Here every sample is judged at the time the host received it, so a report the
+        // nested emulators deliver late looks like a late position (speed times delay).
+        // Measured: RMS 4.9e-5, max 1.3e-4 on an earlier build host; on the 2-core host
+        // of December 2026 RMS 7.6e-5 to 1.9e-4, max 1.7e-4 to 1.2e-3 idle and 3.6e-4,
+        // 2.1e-3 beside a package install. Five and six times the node test's bounds.
+        let good = r.ran && r.samples >= 4 * 60 && r.rms_rad <= 5e-4 && r.max_rad <= 3e-3;
+        if good {
+            println!(
+                "FIGURE|ARC board under QEMU: tracking error RMS|{:.2e}|rad",
+                r.rms_rad
+            );
+            return;
+        }
+        if r.skipped == 0 || attempt == ARC_ATTEMPTS {
+            r.cluster.dump_logs();
+            panic!(
+                "ran {}, {} samples, rms {:.2e}, max {:.2e}, {} loop samples skipped",
+                r.ran, r.samples, r.rms_rad, r.max_rad, r.skipped
+            );
+        }
+        println!("attempt {attempt}: the board's emulator stalled; running again");
+    }
+}
+
+/// One run of the ARC scenario, or why it could not run for want of CPU: the board
+/// latched a loop overrun before its drives were enabled.
+fn arc_run() -> Result<ArcRun, String> {
     use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
     use qemu_tests::plans::{arm_plan, arm_plan_q};
     let n = NodeId::new(0x11).expect("node id");
@@ -315,7 +391,19 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     let (t_move, t_total) = (0.8, 1.0);
     let plan = arm_plan(q0, amp, t_move, t_total);
     sh.upload_part(n, &plan);
-    sh.operational_with_drives(n);
+    match sh.try_operational_with_drives(n) {
+        Ok(()) => {}
+        Err(f) if f.contains(Faults::LOOP_OVERRUN) => {
+            return Err("the board's emulator stalled: a loop overrun latched before the drives were enabled".into());
+        }
+        Err(f) => {
+            cluster.dump_logs();
+            panic!(
+                "node 0x11 never reported operational with drives enabled (faults {:#06x})",
+                f.0
+            );
+        }
+    }
     // Index homing (search and return) takes about 1.2 s of board time.
     sh.run_us(1_400_000);
     let start_tick = sh.tick + 5;
@@ -368,24 +456,29 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     let stats = serial.lines().rev().find(|l| l.starts_with("stats"));
     println!("board: {}", stats.unwrap_or("no stats line"));
     println!("clock offset host/board {:.1} ms", offset_s * 1e3);
-    println!(
-        "{} axis samples during the plan, tracking error RMS {rms:.2e} rad, max {max:.2e} rad",
-        errs.len()
-    );
-    println!("FIGURE|ARC board under QEMU: tracking error RMS|{rms:.2e}|rad");
+    // The board's count of skipped axis-loop samples, before the plan and at its end.
+    let skipped_by = |until_us: u64| {
+        sh.received
+            .iter()
+            .filter(|r| r.node == n && r.at_us <= until_us)
+            .filter_map(|r| match r.message() {
+                Ok(Message::Telemetry(Telemetry::Timing {
+                    task: 0, overruns, ..
+                })) => Some(overruns),
+                _ => None,
+            })
+            .next_back()
+            .unwrap_or(0)
+    };
+    let t_end_us = t0_us + (t_total * 1e6) as u64 * scale + 200_000 * scale;
+    let skipped = skipped_by(t_end_us).saturating_sub(skipped_by(t0_us));
     let ran = statuses.contains(&ExecState::Running) && statuses.contains(&ExecState::Done);
-    // Documented bound: the host-side node test holds 1e-4 rad RMS and 5e-4 max. Here
-    // every sample is judged at the time the host received it, so a report the nested
-    // emulators deliver late looks like a late position (speed times delay), and a
-    // board that misses loop samples while its emulator stalls falls behind. Measured:
-    // RMS 4.9e-5, max 1.3e-4 on an earlier build host; on the 2-core host of December
-    // 2026 RMS 1.9e-4, max 1.2e-3 idle and 3.6e-4, 2.1e-3 beside a package install.
-    // Five and six times the node test's bounds.
-    if !ran || errs.len() < 4 * 60 || rms > 5e-4 || max > 3e-3 {
-        cluster.dump_logs();
-        panic!(
-            "ran {ran}, {} samples, rms {rms:.2e}, max {max:.2e}",
-            errs.len()
-        );
-    }
+    Ok(ArcRun {
+        cluster,
+        ran,
+        samples: errs.len(),
+        rms_rad: rms,
+        max_rad: max,
+        skipped,
+    })
 }
