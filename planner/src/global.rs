@@ -43,7 +43,7 @@ use nalgebra::UnitQuaternion;
 
 use crate::geometry::pose::{from_quaternion, quaternion};
 use crate::geometry::{Pose, Vec3};
-use crate::mechanics::collision::{self, CollisionModel, HandConfig};
+use crate::mechanics::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
 use crate::scene::Scene;
 
 /// A lattice node's pose: the object in the world frame with its orientation as a unit
@@ -514,35 +514,29 @@ impl SceneSpace<'_> {
     /// Why the object at `object_world` is not free, for a person (`None` if free): out
     /// of the arm's reach, or the first colliding pair.
     pub fn blocked(&self, object_world: &Pose) -> Option<String> {
+        match self.collisions(object_world) {
+            Ok(c) => c.first().map(ToString::to_string),
+            Err(e) => Some(e.to_string()),
+        }
+    }
+
+    /// The colliding pairs with the object at `object_world`, carried hand and arm on
+    /// the IK solution nearest the initial arm joints; the reach failure if none.
+    fn collisions(&self, object_world: &Pose) -> Result<Vec<Collision>, WorkspaceError> {
         let palm = self.palm_at(object_world);
-        let arm_q_rad = match collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad) {
-            Ok(q) => q,
-            Err(e) => return Some(e.to_string()),
-        };
+        let arm_q_rad = collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad)?;
         let hand = HandConfig {
             palm_world: palm,
             arm_q_rad: Some(arm_q_rad),
             ..self.hand
         };
-        self.model
-            .check(self.scene, object_world, &hand)
-            .first()
-            .map(ToString::to_string)
+        Ok(self.model.check(self.scene, object_world, &hand))
     }
 }
 
 impl FreeSpace for SceneSpace<'_> {
     fn is_free(&self, object_world: &Pose) -> bool {
-        let palm = self.palm_at(object_world);
-        let Ok(arm_q_rad) = collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad) else {
-            return false;
-        };
-        let hand = HandConfig {
-            palm_world: palm,
-            arm_q_rad: Some(arm_q_rad),
-            ..self.hand
-        };
-        self.model.check(self.scene, object_world, &hand).is_empty()
+        self.collisions(object_world).is_ok_and(|c| c.is_empty())
     }
 }
 

@@ -24,8 +24,10 @@ use crate::local::{self, LocalError, LocalOptions};
 use crate::mechanics::collision;
 use crate::mechanics::contact::MotionKind;
 use crate::mechanics::finger_load::FingerLoad;
-use crate::mechanics::forces::{self, ForceLimit, ForceOutcome, Friction, Solver};
-use crate::mechanics::interval::{FingerContact, GraspState, IntervalResult, Mechanics, Sample};
+use crate::mechanics::forces::{ForceLimit, ForceOutcome};
+use crate::mechanics::interval::{
+    FingerContact, GraspState, IntervalOptions, IntervalResult, Mechanics, Sample,
+};
 use crate::scene::Scene;
 use crate::slip;
 
@@ -119,7 +121,12 @@ pub fn plan_scene(
     let t0 = Instant::now();
     let mech = Mechanics::new(scene);
     let start_state = mech.initial_state();
-    check_initial_grasp(&mech, &start_state, &options.local.finger_load)?;
+    check_initial_grasp(
+        &mech,
+        &start_state,
+        &options.local.finger_load,
+        &options.local.interval_options(scene),
+    )?;
     let tg = Instant::now();
     let gplan = global::global_plan(scene, options.global).map_err(|e| global_failure(scene, e))?;
     let global_stats = GlobalStats {
@@ -186,16 +193,14 @@ pub fn plan_scene(
     Ok(PlanOutput { plan, diagnostics })
 }
 
-/// The initial grasp must hold the object: the LP of the start state, with the
-/// fingers' load limits `load`, has a solution.
+/// The initial grasp must hold the object: the LP of the start state (the intervals'
+/// problem `opts`), with the fingers' load limits `load`, has a solution.
 fn check_initial_grasp(
     mech: &Mechanics,
     start: &GraspState,
     load: &FingerLoad,
+    opts: &IntervalOptions,
 ) -> Result<(), PlanError> {
-    let fc = mech
-        .force_contacts(&start.contacts, &[])
-        .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))?;
     let none = vec![None; start.contacts.len()];
     let limits = mech.force_limits(
         load,
@@ -206,15 +211,9 @@ fn check_initial_grasp(
         &start.object_world,
     );
     let held = |limits: &[ForceLimit]| {
-        forces::solve_limited(
-            &fc,
-            limits,
-            &mech.load_wrench(&start.object_world, &[0.0; 6]),
-            Friction::Inscribed(8),
-            Solver::Simplex,
-        )
-        .map(|o| matches!(o, ForceOutcome::Optimal(_)))
-        .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))
+        mech.solve_forces(&start.contacts, &none, limits, &start.object_world, opts)
+            .map(|o| matches!(o, ForceOutcome::Optimal(_)))
+            .map_err(|e| PlanError::InfeasibleTask(format!("initial grasp: {e}")))
     };
     if !held(&[])? {
         return Err(PlanError::InfeasibleTask(

@@ -446,16 +446,7 @@ impl<'a> Mechanics<'a> {
         let end = &r.end;
         let sliding = r.sliding_velocity_end_obj_m_s();
         let held = |limits: &[ForceLimit]| {
-            self.force_contacts(&end.contacts, sliding)
-                .and_then(|fc| {
-                    forces::solve_limited(
-                        &fc,
-                        limits,
-                        &self.load_wrench(&end.object_world, &opts.external_wrench),
-                        opts.friction,
-                        opts.solver,
-                    )
-                })
+            self.solve_forces(&end.contacts, sliding, limits, &end.object_world, opts)
                 .is_ok_and(|o| matches!(o, ForceOutcome::Optimal(_)))
         };
         if !held(&[]) {
@@ -520,10 +511,22 @@ impl<'a> Mechanics<'a> {
                 object_world,
             )
         });
+        self.solve_forces(contacts, sliding, &limits, object_world, opts)
+    }
+
+    /// The force LP of [`Mechanics::contact_forces`] with the given limit rows `limits`.
+    pub fn solve_forces(
+        &self,
+        contacts: &[FingerContact],
+        sliding: &[Option<Vec3>],
+        limits: &[ForceLimit],
+        object_world: &Pose,
+        opts: &IntervalOptions,
+    ) -> Result<ForceOutcome, ForceError> {
         self.force_contacts(contacts, sliding).and_then(|fc| {
             forces::solve_limited(
                 &fc,
-                &limits,
+                limits,
                 &self.load_wrench(object_world, &opts.external_wrench),
                 opts.friction,
                 opts.solver,
