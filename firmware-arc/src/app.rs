@@ -34,7 +34,7 @@ use protocol::messages::{
     ParamId, ParamValue, Setpoint, Telemetry,
 };
 use protocol::trajectory::BoardPart;
-use robot_model::{DriveTerms, Puma560};
+use robot_model::{ARM_JOINT_LIMITS, DriveTerms, JointLimit, Puma560};
 use topology::ArmJoints;
 
 /// How the board computes its axis torques.
@@ -256,10 +256,15 @@ impl<H: BoardIo> ArcApp<H> {
         }
     }
 
+    /// A plan sample the axis refused. Outside the axis's position range it latches
+    /// [`Faults::POSITION_LIMIT`], so the shell takes the board to its safe state and
+    /// the run ends aborted: a plan step is never held in silence.
     fn note_error(&mut self, e: AxisError) {
         self.rejected_setpoints += 1;
-        if e == AxisError::NotHomed {
-            self.pending.insert(Faults::NOT_HOMED);
+        match e {
+            AxisError::NotHomed => self.pending.insert(Faults::NOT_HOMED),
+            AxisError::OutOfLimits => self.pending.insert(Faults::POSITION_LIMIT),
+            _ => {}
         }
     }
 
@@ -671,7 +676,9 @@ impl<H: BoardIo> Application for ArcApp<H> {
         }
     }
 
-    /// Only the arm trajectory of this board's joints ([`ArmJoints::part`]).
+    /// Only the arm trajectory of this board's joints ([`ArmJoints::part`]), within
+    /// the arm's joint limits ([`topology::limits::check_arm`]) and the axes'
+    /// configured position ranges where those are narrower.
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         let BoardPart::Arm {
             first_joint,
@@ -680,8 +687,18 @@ impl<H: BoardIo> Application for ArcApp<H> {
         else {
             return Err(NackReason::WrongContent);
         };
-        protocol::trajectory::check_arm(payload, first_joint, joint_count)
-            .map_err(protocol::trajectory::nack_reason)
+        let limits: [JointLimit; CHANNELS] = core::array::from_fn(|c| {
+            let joint = self.config.joints.joint_of_axis(c).unwrap_or(0);
+            let drive = &self.axes[c].drive;
+            let l = ARM_JOINT_LIMITS[joint];
+            // The configured range can narrow the arm's, never widen it.
+            l.with_range(
+                drive.q_min_rad.max(l.min_rad),
+                drive.q_max_rad.min(l.max_rad),
+            )
+        });
+        topology::limits::check_arm(payload, first_joint, joint_count, &limits)
+            .map_err(|e| e.nack())
     }
 
     fn faults(&self) -> Faults {

@@ -622,8 +622,8 @@ impl Axis {
     }
 
     /// Direct torque command (computed torque, force control), N m, bypassing the
-    /// cascade; the torque limit, state rules and monitors apply (the following error
-    /// is checked against `q_ref_rad`). Only in `Enabled`: in any other state call
+    /// cascade; the torque limit, state rules, position range and monitors apply (the
+    /// following error is checked against `q_ref_rad`). Only in `Enabled`: in any other state call
     /// [`Axis::control`] for the state's own reaction (quick stop, fault hold).
     pub fn set_torque(
         &mut self,
@@ -639,6 +639,9 @@ impl Axis {
         }
         if self.state != AxisState::Enabled {
             return Err(AxisError::NotEnabled);
+        }
+        if q_ref_rad < self.drive.q_min_rad || q_ref_rad > self.drive.q_max_rad {
+            return Err(AxisError::OutOfLimits);
         }
         let lim = self.drive.torque_limit_nm();
         let tau = torque_nm.clamp(-lim, lim);

@@ -2,9 +2,9 @@
 //! board's joints only) in place and interpolates its joint angles at the trajectory
 //! rate (1 kHz).
 //!
-//! Interpolation is a cubic Hermite spline through the trajectory steps (Catmull-Rom
-//! knot rates `(q_{i+1} - q_{i-1}) / (t_{i+1} - t_{i-1})`, zero at the first and last
-//! step: a plan starts and ends at rest), so angle and rate are continuous and the
+//! Interpolation is the arm trajectory's cubic Hermite spline
+//! ([`protocol::interpolation`]: Catmull-Rom knot rates, zero at the first and last
+//! step, so a plan starts and ends at rest): angle and rate are continuous and the
 //! acceleration feed-forward is piecewise linear. Before the first step it holds the
 //! first step, after the last it holds the last. Plan time starts at the sync tick of
 //! `StartAtTick`, extrapolated with the local clock from the latest sync
@@ -18,6 +18,7 @@
 //! whole-arm [`JointReference`] and leaves the others as the application set them.
 
 use crate::ctc::JointReference;
+use protocol::interpolation::{hermite, knot_rate};
 use protocol::messages::ExecState;
 use protocol::trajectory::{ARM_AXES_MAX, Arm, ArmReader, ArmStep, step_at};
 
@@ -51,26 +52,6 @@ struct Knot {
     t_s: f64,
     /// Angles of the trajectory's joints, by position in the step.
     q_rad: [f64; ARM_AXES_MAX],
-}
-
-/// Cubic Hermite segment of length `h` (s) at `s` in [0, 1]: angle, rate, acceleration.
-fn hermite(qa: f64, va: f64, qb: f64, vb: f64, h: f64, s: f64) -> (f64, f64, f64) {
-    let (s2, s3) = (s * s, s * s * s);
-    let q = (2.0 * s3 - 3.0 * s2 + 1.0) * qa
-        + (s3 - 2.0 * s2 + s) * h * va
-        + (-2.0 * s3 + 3.0 * s2) * qb
-        + (s3 - s2) * h * vb;
-    let qd = ((6.0 * s2 - 6.0 * s) * qa
-        + (3.0 * s2 - 4.0 * s + 1.0) * h * va
-        + (-6.0 * s2 + 6.0 * s) * qb
-        + (3.0 * s2 - 2.0 * s) * h * vb)
-        / h;
-    let qdd = ((12.0 * s - 6.0) * qa
-        + (6.0 * s - 4.0) * h * va
-        + (-12.0 * s + 6.0) * qb
-        + (6.0 * s - 2.0) * h * vb)
-        / (h * h);
-    (q, qd, qdd)
 }
 
 impl From<&ArmStep> for Knot {
@@ -371,12 +352,12 @@ impl PlanPlayer {
                 let va = if first {
                     0.0
                 } else {
-                    (self.b.q_rad[i] - self.p.q_rad[i]) / (self.b.t_s - self.p.t_s)
+                    knot_rate(self.p.t_s, self.p.q_rad[i], self.b.t_s, self.b.q_rad[i])
                 };
                 let vb = if last {
                     0.0
                 } else {
-                    (self.n.q_rad[i] - self.a.q_rad[i]) / (self.n.t_s - self.a.t_s)
+                    knot_rate(self.a.t_s, self.a.q_rad[i], self.n.t_s, self.n.q_rad[i])
                 };
                 hermite(
                     self.a.q_rad[i],

@@ -154,7 +154,7 @@ fn motion_before_homing_latches_not_homed() {
     let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
     let mut node = arc_node(PUMA_NOMINAL_Q_RAD, &mut a, &mut b);
     rig.run(&mut node, 10_000);
-    let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.1; 4], 0.2, 0.3);
+    let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.1; 4], 0.3, 0.4);
     rig.upload(&mut node, &board1_part(&plan));
     rig.send(&Message::Nmt(NmtCommand::EnterOperational));
     rig.send(&Message::Nmt(NmtCommand::EnableDrives));

@@ -181,7 +181,7 @@ fn a_board_refuses_content_that_is_not_its_trajectory() {
     let mut node = arc_node(q0, &mut a, &mut b);
     let mut rig = NodeRig::new();
     rig.run(&mut node, 20_000);
-    let plan = arm_plan(q0, [0.1; 4], 0.2, 0.3);
+    let plan = arm_plan(q0, [0.1; 4], 0.3, 0.4);
     let own = board1_part(&plan);
     rig.upload(&mut node, &own);
     let other = plan.split(topology::ARC_2_JOINTS.part()).unwrap();

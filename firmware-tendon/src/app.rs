@@ -14,6 +14,7 @@ use crate::control::{ControlParams, DriveMode, HandController};
 use crate::hw::{AnalogInput, AnalogOutput, Clock, MOTORS};
 use crate::player::PlanPlayer;
 use crate::sched::{Executive, TASKS, TaskId};
+use robot_model::limits::{FINGER_JOINT_LIMITS, JointLimit};
 
 /// Configuration of the application.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -523,9 +524,20 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
         }
     }
 
-    /// Only hand trajectories ([`protocol::trajectory`]).
+    /// Only hand trajectories ([`protocol::trajectory`]) within the fingers' joint
+    /// limits ([`topology::limits::check_hand`]) and the configured finger joint
+    /// ranges where those are narrower.
     fn check_plan(&self, payload: &[u8]) -> Result<(), protocol::messages::NackReason> {
-        protocol::trajectory::check_hand(payload).map_err(protocol::trajectory::nack_reason)
+        let finger = &self.ctrl.params().hand.finger;
+        let limits: [JointLimit; 3] = core::array::from_fn(|j| {
+            let l = FINGER_JOINT_LIMITS[j];
+            // The configured range can narrow the finger's, never widen it.
+            l.with_range(
+                finger.q_min_rad[j].max(l.min_rad),
+                finger.q_max_rad[j].min(l.max_rad),
+            )
+        });
+        topology::limits::check_hand(payload, &limits).map_err(|e| e.nack())
     }
 
     fn faults(&self) -> Faults {

@@ -82,6 +82,15 @@ pub enum UploadError {
         /// Why.
         source: PlanError,
     },
+    /// A board's part breaks a joint limit as the board would play it; nothing was
+    /// sent (every board would refuse it at commit).
+    #[error("board {node:#04x}: its part is outside the joint limits, nothing was sent: {source}")]
+    OutOfLimits {
+        /// Board node id.
+        node: u8,
+        /// The first step and joint, and which limit.
+        source: topology::limits::TrajectoryError,
+    },
     /// The interface could not be opened.
     #[error("cannot open CAN interface {iface}: {source}")]
     Open {
@@ -247,18 +256,25 @@ pub fn next_counter<C: embedded_can::nb::Can>(
 }
 
 /// Each roster board ([`BOARDS`]) with its part of `plan`, encoded: what it is
-/// uploaded.
+/// uploaded. Every part is checked against the joint limits first
+/// ([`topology::limits::check_part`], the boards' own commit check), so a plan a
+/// board would refuse is never sent.
 pub fn split_plan(plan: &Plan) -> Result<Vec<Part>, UploadError> {
     BOARDS
         .iter()
         .map(|b| (b.node, b.part()))
         .map(|(node, part)| {
-            plan.split(part)
-                .map(|bytes| Part { node, bytes })
-                .map_err(|source| UploadError::Split {
+            let bytes = plan.split(part).map_err(|source| UploadError::Split {
+                node: node.raw(),
+                source,
+            })?;
+            topology::limits::check_part(&bytes, part).map_err(|source| {
+                UploadError::OutOfLimits {
                     node: node.raw(),
                     source,
-                })
+                }
+            })?;
+            Ok(Part { node, bytes })
         })
         .collect()
 }
@@ -455,6 +471,48 @@ mod tests {
         let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
         assert!(
             e.to_string().contains("0x20") && e.to_string().contains("WrongContent"),
+            "{e}"
+        );
+    }
+
+    /// A plan outside the joint limits is refused before anything is sent, naming the
+    /// board, step and joint; the simulated boards refuse the same part at commit with
+    /// the typed nack when it is sent anyway.
+    #[test]
+    fn a_plan_outside_the_joint_limits_is_refused_before_sending_and_by_the_boards() {
+        let mut plan = demo_plan(20);
+        for s in &mut plan.steps[12..] {
+            s.arm_joints_rad[2] = 1e30;
+        }
+        let e = split_plan(&plan).unwrap_err();
+        assert!(
+            matches!(e, UploadError::OutOfLimits { node: 0x11, .. }),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .contains("board 0x11: its part is outside the joint limits, nothing was sent: step 12: arm joint 3: position"),
+            "{e}"
+        );
+        let good = split_plan(&demo_plan(20)).unwrap();
+        let mut parts = good.clone();
+        parts[0].bytes = plan.split(topology::ARC_1.part()).unwrap();
+        let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                UploadError::Link {
+                    node: 0x11,
+                    source: LinkError::Upload {
+                        error: BulkError::Rejected(NackReason::OutOfLimits {
+                            step: 12,
+                            joint: 2,
+                            kind: protocol::messages::LimitKind::Position,
+                        }),
+                        ..
+                    }
+                }
+            ),
             "{e}"
         );
     }

@@ -156,6 +156,37 @@ fn upload_refuses_a_file_that_is_not_a_plan() {
     );
 }
 
+/// A plan file outside the joint limits (1e30 rad from step 12 on) is refused by
+/// `upload` and `run` before anything is sent, naming board, step and joint.
+#[test]
+fn upload_and_run_refuse_a_plan_outside_the_joint_limits() {
+    let dir = temp_dir("limits");
+    let demo = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/plans/sphere-rotate.plan"
+    ))
+    .unwrap();
+    let mut plan = protocol::plan::Plan::decode(&demo).unwrap();
+    for s in &mut plan.steps[12..] {
+        s.arm_joints_rad[2] = 1e30;
+    }
+    let bad = dir.join("bad.plan");
+    std::fs::write(&bad, plan.encode().unwrap()).unwrap();
+    for command in ["upload", "run"] {
+        let out = host_planner(&[command, bad.to_str().unwrap()], "");
+        assert_eq!(out.status.code(), Some(1), "{command}");
+        let err = stderr(&out);
+        assert!(
+            err.contains("board 0x11: its part is outside the joint limits, nothing was sent: step 12: arm joint 3: position 1.000e30 rad is above"),
+            "{command}: {err}"
+        );
+    }
+    assert!(
+        !dir.join("bad.plan.run").exists(),
+        "no report for a refused run"
+    );
+}
+
 #[test]
 fn plan_with_the_palm_realised_writes_a_plan_that_differs_from_following_the_object() {
     let dir = temp_dir("palm");

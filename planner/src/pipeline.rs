@@ -75,6 +75,18 @@ pub enum PlanError {
     /// Bad options.
     #[error("{0}")]
     BadOptions(#[from] LocalError),
+    /// The plan breaks a joint limit as a board would play it (position, velocity or
+    /// acceleration; `topology::limits`). Time scales velocities by `1/k` and
+    /// accelerations by `1/k^2`, so longer segments bring a plan within limits.
+    #[error(
+        "the plan is outside the joint limits: {error}; a longer segment duration (now {segment_duration_s} s) slows the motion"
+    )]
+    OutOfLimits {
+        /// The first board part and step that breaks a limit.
+        error: topology::limits::PlanLimitError,
+        /// The segment duration the plan was made with, s.
+        segment_duration_s: f64,
+    },
 }
 
 /// Progress events.
@@ -164,6 +176,10 @@ pub fn plan_scene(
         state = record.add_segment(&mech, &lopts, si, &segment)?;
     }
     let plan = Plan::new(record.steps);
+    topology::limits::check_plan(&plan).map_err(|error| PlanError::OutOfLimits {
+        error,
+        segment_duration_s: lopts.segment_duration_s,
+    })?;
     // A plan of one step (nothing to do) has no slip to measure.
     let slip = slip::measure(scene, &plan, &slip::SlipOptions::default()).unwrap_or_default();
     let sliding = slip::slide_agreement(

@@ -325,6 +325,35 @@ fn a_finger_too_weak_for_the_task_is_named_in_the_refusal() {
     );
 }
 
+/// The demo's 30 deg turn in 1 s instead of 2: the wrist (joint 6) starts from rest
+/// with four times the acceleration, above its 60 rad/s^2, so the plan is refused with
+/// the board, step and joint, and 1.2 s is enough (measured: 1 s refused, 1.2 s plans).
+#[test]
+fn a_plan_too_fast_for_the_joint_limits_is_refused_naming_board_step_and_joint() {
+    let scene = Scene::demo();
+    let mut options = PlanOptions::default();
+    options.local.segment_duration_s = 1.0;
+    let err = plan_scene(&scene, &options, &mut |_| {}).unwrap_err();
+    let PlanError::OutOfLimits { error, .. } = &err else {
+        panic!("{err}")
+    };
+    assert_eq!(error.board.node.raw(), 0x12, "{err}");
+    let topology::limits::TrajectoryError::Limit(v) = error.error else {
+        panic!("{err}")
+    };
+    assert_eq!(v.joint, topology::limits::JointId::Arm(5), "{err}");
+    assert_eq!(v.kind, protocol::messages::LimitKind::Acceleration, "{err}");
+    assert!(v.value.abs() > 60.0 && v.limit == 60.0, "{err}");
+    assert!(
+        err.to_string()
+            .contains("a longer segment duration (now 1 s)"),
+        "{err}"
+    );
+    options.local.segment_duration_s = 1.2;
+    let out = plan_scene(&scene, &options, &mut |_| {}).unwrap();
+    assert_eq!(topology::limits::check_plan(&out.plan), Ok(()));
+}
+
 #[test]
 fn a_goal_the_fingers_cannot_reach_without_the_arm_is_refused_naming_finger_and_reason() {
     // Lifted 4 cm with the palm fixed: the fingers alone would have to carry the ball

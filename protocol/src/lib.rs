@@ -18,6 +18,8 @@
 //!    [`content`] (content kinds and magics, schema hash, the shared in-place reader
 //!    and encoder); `plan` depends on `content` alone, `trajectory` on `content` and
 //!    `plan` (it derives the parts from a whole plan: `Plan::split`).
+//!    [`interpolation`] says how boards move between the steps (the spline of the arm
+//!    trajectories, linear steps of the hand), which the limit checks evaluate.
 //! 6. [`endpoint`]: which message answers which request (parameter access, bulk
 //!    sessions, NMT confirmed by the heartbeat).
 //! 7. [`auth`]: signed uploads (Ed25519 trailer over domain tag, target, node,
@@ -92,6 +94,7 @@ pub mod endpoint;
 #[cfg(feature = "can")]
 pub mod frame;
 pub mod id;
+pub mod interpolation;
 pub mod messages;
 pub mod plan;
 pub mod trajectory;

@@ -483,6 +483,39 @@ pub enum NackReason {
     /// Valid content of a kind this node does not execute (a whole plan or another
     /// board's trajectory, see [`crate::trajectory`]).
     WrongContent,
+    /// A trajectory step leaves a joint's limits (position, or the velocity or
+    /// acceleration of the board's interpolation): the first such step and joint.
+    OutOfLimits {
+        /// Index of the step (0-based) in the trajectory.
+        step: u32,
+        /// The joint: the PUMA joint index (0..6) on an ARC board, `3 * finger +
+        /// finger joint` (0..9) on the tendon controller.
+        joint: u8,
+        /// Which limit.
+        kind: LimitKind,
+    },
+}
+
+/// Which limit of a joint a trajectory breaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LimitKind {
+    /// The angle is outside the joint's range (or not finite).
+    Position,
+    /// The interpolated velocity exceeds the joint's maximum.
+    Velocity,
+    /// The interpolated acceleration exceeds the joint's maximum.
+    Acceleration,
+}
+
+impl LimitKind {
+    /// Lower-case name, for messages.
+    pub const fn name(self) -> &'static str {
+        match self {
+            LimitKind::Position => "position",
+            LimitKind::Velocity => "velocity",
+            LimitKind::Acceleration => "acceleration",
+        }
+    }
 }
 
 /// Bulk response (class `BulkFromNode`).

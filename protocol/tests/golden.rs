@@ -249,6 +249,18 @@ fn bulk() {
             &[1, code, 0x82, 0x01],
         );
     }
+    // OutOfLimits was appended (13): step varint, joint, limit kind.
+    check(
+        Message::BulkResponse(BulkResponse::Nack {
+            reason: NackReason::OutOfLimits {
+                step: 300,
+                joint: 5,
+                kind: LimitKind::Velocity,
+            },
+            next_offset: 130,
+        }),
+        &[1, 13, 0xac, 0x02, 5, 1, 0x82, 0x01],
+    );
 }
 
 #[test]

@@ -17,6 +17,7 @@
 //! p = ( s - l2 sin q2 - l3 sin(q2+q3),  -sin q1 * h,  cos q1 * h )
 //! ```
 
+use crate::limits::FINGER_JOINT_LIMITS;
 use crate::pose::{Mat3, Pose, Vec3, wrap_pi};
 use crate::tendon::{TendonError, TendonParams, Tendons};
 use core::f64::consts::PI;
@@ -47,17 +48,13 @@ pub struct FingerParams {
 
 impl Default for FingerParams {
     /// Human-hand scale: 45/35/25 mm links, 8 mm tip, abduction +-30 deg,
-    /// flexion -10..90 deg and -30..110 deg, slide 0..20 mm.
+    /// flexion -10..90 deg and -30..110 deg ([`FINGER_JOINT_LIMITS`]), slide 0..20 mm.
     fn default() -> Self {
         Self {
             link_m: [0.045, 0.035, 0.025],
             tip_radius_m: 0.008,
-            q_min_rad: [
-                -30f64.to_radians(),
-                -10f64.to_radians(),
-                -30f64.to_radians(),
-            ],
-            q_max_rad: [30f64.to_radians(), 90f64.to_radians(), 110f64.to_radians()],
+            q_min_rad: FINGER_JOINT_LIMITS.map(|l| l.min_rad),
+            q_max_rad: FINGER_JOINT_LIMITS.map(|l| l.max_rad),
             slide_min_m: 0.0,
             slide_max_m: 0.02,
         }

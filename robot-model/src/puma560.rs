@@ -8,6 +8,7 @@
 //! the name says otherwise. Joint vectors are `[f64; 6]` in radians (`q_rad`), rad/s,
 //! rad/s^2; torques in N m.
 
+use crate::limits::ARM_JOINT_LIMITS;
 use crate::pose::{Mat3, Pose, Vec3, wrap_pi};
 use core::f64::consts::PI;
 use nalgebra::{SMatrix, SVector};
@@ -339,8 +340,6 @@ fn dh_transform(l: &DhLink, q_rad: f64) -> Pose {
 impl Puma560 {
     /// The parameters of `puma560.md` (Corke's `DH.Puma560`), identity base and tool,
     /// gravity (0, 0, -9.81) m/s^2.
-    // Joint limits are kept exactly as tabulated (0.785398, not FRAC_PI_4).
-    #[allow(clippy::approx_constant)]
     pub fn standard() -> Self {
         let h = PI / 2.0;
         let dh = |d_m, a_m, alpha_rad| DhLink {
@@ -386,10 +385,8 @@ impl Puma560 {
                 drive(3.3e-5, 71.923, 8.26e-5, 0.00926, -0.0145),
                 drive(3.3e-5, 76.686, 3.67e-5, 0.00396, -0.0105),
             ],
-            q_min_rad: [
-                -2.792527, -0.785398, -3.926991, -1.919862, -1.745329, -4.642576,
-            ],
-            q_max_rad: [2.792527, 3.926991, 0.785398, 2.967060, 1.745329, 4.642576],
+            q_min_rad: ARM_JOINT_LIMITS.map(|l| l.min_rad),
+            q_max_rad: ARM_JOINT_LIMITS.map(|l| l.max_rad),
             base: Pose::IDENTITY,
             tool: Pose::IDENTITY,
             gravity_base_mps2: Vec3::new(0.0, 0.0, -9.81),

@@ -31,10 +31,11 @@ impl Layer for SimShell {
     }
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         match self.part {
-            Some(part) => protocol::trajectory::check_part(payload, part),
-            None => protocol::trajectory::validate_any(payload).map(|_| ()),
+            Some(part) => topology::limits::check_part(payload, part).map_err(|e| e.nack()),
+            None => protocol::trajectory::validate_any(payload)
+                .map(|_| ())
+                .map_err(protocol::trajectory::nack_reason),
         }
-        .map_err(protocol::trajectory::nack_reason)
     }
 }
 /// A simulated board: its node, its bus port and its plan storage.

@@ -27,8 +27,9 @@ fn sampled_every_10ms(steps: usize, step: impl Fn(usize, f32) -> PlanStep) -> Pl
     Plan::new((0..steps).map(|i| step(i, i as f32 * 0.01)).collect())
 }
 
-/// A valid plan of `steps` steps 10 ms apart; `seed` changes the content (object
-/// position, wrist joint), every field moves with time and the sliding finger cycles.
+/// A valid plan of `steps` steps 10 ms apart, within every joint limit for any length
+/// (`seed` within arm joint 6's range); `seed` changes the content (object position,
+/// wrist joint), every field moves with time and the sliding finger cycles.
 pub fn test_plan(steps: usize, seed: f32) -> Plan {
     sampled_every_10ms(steps, |i, t| PlanStep {
         t_s: t,
@@ -38,14 +39,14 @@ pub fn test_plan(steps: usize, seed: f32) -> Plan {
         },
         sliding_finger: (i % 3) as u8,
         fingertip_palm_m: [[0.03, 0.01 * t, 0.09]; 3],
-        finger_joints_rad: [[0.1, 0.5 + t, 0.4]; 3],
-        arm_joints_rad: [0.0, -0.6, 0.9, 0.0, 0.8 + t, seed],
+        finger_joints_rad: [[0.1, 0.5 + 0.1 * t.sin(), 0.4]; 3],
+        arm_joints_rad: [0.0, -0.6, 0.5, 0.0, 0.8 + 0.1 * t.sin(), seed],
     })
 }
 
-/// A valid plan of `steps` steps 10 ms apart whose object rises slowly, fingertips
-/// and finger joints move with time and the sliding finger cycles: host-link's upload
-/// content.
+/// A valid plan of `steps` steps 10 ms apart, within every joint limit, whose object
+/// rises slowly, fingertips and finger joints move with time and the sliding finger
+/// cycles: host-link's upload content.
 pub fn upload_plan(steps: usize) -> Plan {
     sampled_every_10ms(steps, |i, t| PlanStep {
         t_s: t,
@@ -55,8 +56,8 @@ pub fn upload_plan(steps: usize) -> Plan {
         },
         sliding_finger: (i % 3) as u8,
         fingertip_palm_m: [[0.01 * t, 0.02, 0.1]; 3],
-        finger_joints_rad: [[0.1, 0.2 + t, 0.3]; 3],
-        arm_joints_rad: [0.0, 0.5, -0.5, 0.0, t, 0.0],
+        finger_joints_rad: [[0.1, 0.2 + 0.1 * t.sin(), 0.3]; 3],
+        arm_joints_rad: [0.0, 0.5, -0.5, 0.0, 0.1 * t.sin(), 0.0],
     })
 }
 
@@ -144,11 +145,18 @@ mod tests {
         assert_eq!(last.t_s, 1.0);
         assert_eq!(last.arm_joints_rad[1], (-0.5f64 + 0.2) as f32);
         assert_eq!(last.arm_joints_rad[4], 0.3);
-        let fingers = finger_plan(0.2, 0.01, |t| [[0.1 + t, 0.5, 0.4]; 3]);
+        let fingers = finger_plan(0.2, 0.01, |t| [[0.1 + 0.2 * t, 0.5, 0.4]; 3]);
         assert_eq!(fingers.steps.len(), 21);
-        for plan in [test_plan(50, 0.5), upload_plan(50), arm, fingers] {
+        for plan in [
+            test_plan(50, 0.5),
+            test_plan(2000, -0.5),
+            upload_plan(300),
+            arm,
+            fingers,
+        ] {
             let bytes = plan.encode().unwrap();
             assert_eq!(protocol::plan::validate(&bytes), Ok(()));
+            assert_eq!(topology::limits::check_plan(&plan), Ok(()));
             assert_eq!(Plan::decode(&bytes).unwrap(), plan);
         }
         let node = NodeId::new(5).unwrap();

@@ -11,9 +11,15 @@
 //! node 0x20  tendon controller  the hand                    hand trajectory VHND
 //! ```
 //!
+//! [`limits`] checks a board's part of a plan against the joint limits (robot-model's)
+//! as that board will play it: the planner, the host's upload and every board's commit
+//! check use it, so they refuse the same plans.
+//!
 //! `#![no_std]`, no allocation: the roster is `const` data and lookups are linear
 //! scans over three entries.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
+
+pub mod limits;
 
 use protocol::NodeId;
 use protocol::messages::NodeKind;

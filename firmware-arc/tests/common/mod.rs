@@ -188,6 +188,15 @@ impl NodeRig {
 
     /// Upload a plan (host_link's flow-controlled upload).
     pub fn upload(&mut self, node: &mut ArcNode<'_>, bytes: &[u8]) {
+        self.try_upload(node, bytes).unwrap();
+    }
+
+    /// Upload a plan; the board's refusal as an error.
+    pub fn try_upload(
+        &mut self,
+        node: &mut ArcNode<'_>,
+        bytes: &[u8],
+    ) -> Result<(), host_link::LinkError> {
         let port = &mut self.port;
         let mut idle = |now| node.poll(port, now);
         self.host
@@ -202,7 +211,7 @@ impl NodeRig {
                 &mut idle,
                 |_| {},
             )
-            .unwrap();
+            .map(|_| ())
     }
 }
 

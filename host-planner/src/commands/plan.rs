@@ -30,6 +30,21 @@ pub struct PlanArgs {
     /// scene file's `[plan] palm`, else coordinated.
     #[arg(long, value_enum)]
     palm: Option<planner::PalmMode>,
+    /// Duration of each segment between two subgoals, seconds (default 2). Longer
+    /// segments move slower: a plan refused for a joint's velocity or acceleration
+    /// limit fits with a longer duration.
+    #[arg(long, value_name = "SECONDS", value_parser = positive_seconds)]
+    segment_duration: Option<f64>,
+}
+
+/// A finite duration above zero, in seconds.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err("must be a finite number of seconds above 0".into())
+    }
 }
 
 /// Plan the scene, write `PLAN`, `PLAN.json` and `PLAN.diag.json`, print a summary.
@@ -40,6 +55,9 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, CliError> {
     options.local.palm = args.palm.map(Into::into);
     if let Some(seed) = args.seed {
         options.local.seed = seed;
+    }
+    if let Some(d) = args.segment_duration {
+        options.local.segment_duration_s = d;
     }
     let output = args.output.unwrap_or_else(|| default_output(&args.scene));
     let bar = progress::styled(

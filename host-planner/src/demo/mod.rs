@@ -212,6 +212,16 @@ mod tests {
         assert_eq!(Plan::decode(&bytes).unwrap(), plan);
     }
 
+    /// Any length, down to two steps, is a plan the boards accept.
+    #[test]
+    fn synthetic_plans_of_any_length_are_within_the_joint_limits() {
+        for steps in [2, 3, 10, 200, 201, 500, 5000] {
+            let plan = demo_plan(steps);
+            assert_eq!(topology::limits::check_plan(&plan), Ok(()), "{steps} steps");
+            assert!(plan.header.duration_s >= 2.0 - 1e-4, "{steps} steps");
+        }
+    }
+
     #[test]
     fn bad_options_are_refused() {
         let o = DemoOptions {

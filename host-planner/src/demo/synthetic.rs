@@ -3,9 +3,16 @@
 
 use protocol::plan::{Plan, PlanStep, Pose};
 
-/// The synthetic demo plan: `steps` steps 10 ms apart.
+/// Shortest duration of the synthetic motion, s: its smooth profile then stays within
+/// the joint limits (the wrist's turn of pi/2 peaks at 1.5 (pi/2) / T = 1.18 rad/s and
+/// 6 (pi/2) / T^2 = 2.4 rad/s^2).
+const MIN_DURATION_S: f32 = 2.0;
+
+/// The synthetic demo plan: `steps` steps 10 ms apart (further apart for fewer than
+/// 201 steps, so the motion lasts at least [`MIN_DURATION_S`]).
 pub fn demo_plan(steps: usize) -> Plan {
     let n = steps.max(2);
+    let dt_s = 0.01f32.max(MIN_DURATION_S / (n - 1) as f32);
     let plan_steps = (0..n)
         .map(|i| {
             let s = i as f32 / (n - 1) as f32;
@@ -19,7 +26,7 @@ pub fn demo_plan(steps: usize) -> Plan {
                 *tip = [0.035 * a.cos(), 0.035 * a.sin(), 0.09];
             }
             PlanStep {
-                t_s: i as f32 * 0.01,
+                t_s: i as f32 * dt_s,
                 object_pose_world: Pose {
                     pos_m: [0.55, 0.0, 0.35 + 0.05 * u],
                     quat_wxyz: [cy, 0.0, 0.0, sy],
@@ -27,7 +34,7 @@ pub fn demo_plan(steps: usize) -> Plan {
                 sliding_finger: (i * 3 / n) as u8,
                 fingertip_palm_m: tips,
                 finger_joints_rad: [[0.2 * u, 0.6 + 0.2 * u, 0.4 - 0.1 * u]; 3],
-                arm_joints_rad: [0.1 * u, -0.6, 0.9 + 0.05 * u, 0.0, 0.8, yaw],
+                arm_joints_rad: [0.1 * u, -0.6, 0.5 + 0.05 * u, 0.0, 0.8, yaw],
             }
         })
         .collect();
