@@ -11,10 +11,11 @@ use std::time::Duration;
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
 use host_ops::run::planned_tip_m;
 use protocol::messages::{
-    BulkTarget, DriveState, ExecCommand, ExecState, Faults, NackReason, NmtCommand, NodeState,
-    Telemetry,
+    BulkTarget, DriveState, ExecCommand, ExecState, Faults, LimitKind, NackReason, NmtCommand,
+    NodeState, Telemetry,
 };
 use protocol::plan::Plan;
+use protocol::trajectory::BoardPart;
 use protocol::{Message, MessageClass, NodeId, Sync};
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::plans::finger_plan;
@@ -156,7 +157,8 @@ impl SyncedHost {
     }
 
     /// Upload `node` its part of `plan` (from the roster, [`topology::BOARDS`]),
-    /// after checking that the board refuses the whole plan at commit.
+    /// after checking that the board refuses the whole plan and its part with the last
+    /// step out of range at commit.
     fn upload_part(&mut self, node: NodeId, plan: &Plan) {
         let whole = plan.encode().expect("encode");
         let refused = self.try_upload(node, &whole);
@@ -171,6 +173,34 @@ impl SyncedHost {
             "a whole plan: {refused:?}"
         );
         let board = topology::board(node).expect("a roster board");
+        // Its part with the last step out of range: refused, naming step and joint.
+        let mut beyond = plan.clone();
+        let last = beyond.steps.len() - 1;
+        let joint = match board.part() {
+            BoardPart::Arm { first_joint, .. } => {
+                beyond.steps[last].arm_joints_rad[first_joint as usize] = 1e30;
+                first_joint
+            }
+            BoardPart::Hand => {
+                beyond.steps[last].finger_joints_rad[0][0] = 1e30;
+                0
+            }
+        };
+        let refused = self.try_upload(node, &beyond.split(board.part()).expect("split"));
+        assert!(
+            matches!(
+                refused,
+                Err(host_link::LinkError::Upload {
+                    error: protocol::bulk::BulkError::Rejected(NackReason::OutOfLimits {
+                        step,
+                        joint: j,
+                        kind: LimitKind::Position,
+                    }),
+                    ..
+                }) if step as usize == last && j == joint
+            ),
+            "a step out of range: {refused:?}"
+        );
         let part = plan.split(board.part()).expect("split");
         self.try_upload(node, &part).expect("upload");
     }

@@ -2,7 +2,7 @@
 //!
 //! The limits are robot-model's ([`ARM_JOINT_LIMITS`], [`FINGER_JOINT_LIMITS`]); the
 //! motion between steps is the trajectory's interpolation
-//! ([`protocol::interpolation`]). The planner checks its plan with [`check_plan`]
+//! ([`protocol::interpolation`]). The planner checks its plan with `check_plan` (feature `std`)
 //! before writing it, the host's `upload` and `run` before sending, and every board at
 //! commit ([`check_arm`] and [`check_hand`] with the board's configured ranges), so all
 //! of them refuse the same plans. A refusal names the first step (in step order) and
