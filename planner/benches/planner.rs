@@ -1,5 +1,6 @@
 //! Planner benches: one local-planner segment (n = 10, k = 3, accelerated SA, one
-//! restart, one thread) and the demo scene end to end.
+//! restart, one thread), the demo scene end to end, and the checks of a finished plan
+//! (the joint limits of every board's part, the dense collision check).
 //!
 //! `cargo bench -p planner --bench planner -- --quick`
 
@@ -40,6 +41,16 @@ fn segment(c: &mut Criterion) {
         b.iter(|| {
             plan_scene(black_box(&scene), &PlanOptions::default(), &mut |_| {}).expect("demo plans")
         })
+    });
+    let plan = plan_scene(&scene, &PlanOptions::default(), &mut |_| {})
+        .expect("demo plans")
+        .plan;
+    group.bench_function("demo_plan_joint_limits", |b| {
+        b.iter(|| topology::limits::check_plan(black_box(&plan)).expect("within limits"))
+    });
+    let sweep = planner::sweep::Sweep::new(&scene);
+    group.bench_function("demo_plan_sweep", |b| {
+        b.iter(|| sweep.check(black_box(&plan)).expect("no collision"))
     });
     group.finish();
 }

@@ -340,6 +340,9 @@ pub struct Diagnostics {
     /// Per plan step (index-aligned with the plan's steps): what a validator needs.
     #[serde(default)]
     pub steps: Vec<StepRecord>,
+    /// The dense collision check of the motion between the steps.
+    #[serde(default)]
+    pub sweep: crate::sweep::SweepReport,
 }
 
 /// The slides the intervals plan: per interval with a sliding contact, its finger, the

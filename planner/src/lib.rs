@@ -50,9 +50,11 @@ pub mod global;
 pub mod local;
 pub mod mechanics;
 pub mod pipeline;
+pub mod playback;
 pub mod report;
 pub mod scene;
 pub mod slip;
+pub mod sweep;
 
 pub use mechanics::forces;
 

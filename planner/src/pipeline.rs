@@ -75,6 +75,10 @@ pub enum PlanError {
     /// Bad options.
     #[error("{0}")]
     BadOptions(#[from] LocalError),
+    /// The motion between the plan's steps, as the boards play it, collides
+    /// ([`crate::sweep`]).
+    #[error("the plan's motion between its steps collides {0}")]
+    SweptCollision(crate::sweep::SweepCollision),
     /// The plan breaks a joint limit as a board would play it (position, velocity or
     /// acceleration; `topology::limits`). Time scales velocities by `1/k` and
     /// accelerations by `1/k^2`, so longer segments bring a plan within limits.
@@ -180,6 +184,9 @@ pub fn plan_scene(
         error,
         segment_duration_s: lopts.segment_duration_s,
     })?;
+    let sweep = crate::sweep::Sweep::new(scene)
+        .check(&plan)
+        .map_err(PlanError::SweptCollision)?;
     // A plan of one step (nothing to do) has no slip to measure.
     let slip = slip::measure(scene, &plan, &slip::SlipOptions::default()).unwrap_or_default();
     let sliding = slip::slide_agreement(
@@ -205,6 +212,7 @@ pub fn plan_scene(
         slip,
         sliding,
         steps: record.step_records,
+        sweep,
     };
     Ok(PlanOutput { plan, diagnostics })
 }

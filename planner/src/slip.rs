@@ -3,8 +3,10 @@
 //! Rolling without slip (the paper's section 2) means that at a contact the material
 //! point of the fingertip has the velocity of the material point of the object it
 //! touches. This module checks a plan against that from what the boards execute: the
-//! arm and finger joint angles of every step, interpolated linearly between steps as
-//! the boards interpolate, and the object poses of the plan. At every sample:
+//! arm and finger joint angles of every step, interpolated linearly between steps
+//! ([`crate::playback::Playback::linear`]: the plan's own motion; the boards play the
+//! arm on a spline, whose difference from the fingers' linear steps adds slip between
+//! steps, see PLANNER.md), and the object poses of the plan. At every sample:
 //!
 //! - palm pose = arm base pose x PUMA forward kinematics; fingertip sphere centre `c`
 //!   and orientation `R_tip` (the distal link's frame) from the finger's forward
@@ -25,8 +27,9 @@
 use robot_model::hand::FINGERS;
 
 use crate::geometry::{Mat3, Pose, Vec3};
+use crate::playback::Playback;
 use crate::scene::Scene;
-use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep};
+use protocol::plan::{NO_SLIDING_FINGER, Plan};
 
 /// How densely a plan is sampled.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -274,52 +277,11 @@ fn angular_velocity(a: &Mat3, b: &Mat3, dt: f64) -> Vec3 {
     axis / s * angle / dt
 }
 
-/// Interpolate two plan steps at `s` in 0..1, as the boards interpolate (joints
-/// linearly; the object pose linearly in position, normalised-linearly in
-/// orientation).
-fn lerp_step(a: &PlanStep, b: &PlanStep, s: f64) -> ([f64; 6], [[f64; 3]; 3], Pose) {
-    let lerp = |x: f32, y: f32| f64::from(x) + (f64::from(y) - f64::from(x)) * s;
-    let arm = core::array::from_fn(|j| lerp(a.arm_joints_rad[j], b.arm_joints_rad[j]));
-    let fingers = core::array::from_fn(|f| {
-        core::array::from_fn(|j| lerp(a.finger_joints_rad[f][j], b.finger_joints_rad[f][j]))
-    });
-    let (qa, qb) = (a.object_pose_world.quat_wxyz, b.object_pose_world.quat_wxyz);
-    let sign = if (0..4).map(|i| qa[i] * qb[i]).sum::<f32>() < 0.0 {
-        -1.0
-    } else {
-        1.0
-    };
-    let q = nalgebra::Quaternion::new(
-        lerp(qa[0], sign * qb[0]),
-        lerp(qa[1], sign * qb[1]),
-        lerp(qa[2], sign * qb[2]),
-        lerp(qa[3], sign * qb[3]),
-    );
-    let pos = Vec3::from(core::array::from_fn(|i| {
-        lerp(a.object_pose_world.pos_m[i], b.object_pose_world.pos_m[i])
-    }));
-    let object =
-        crate::geometry::pose::from_quaternion(&nalgebra::UnitQuaternion::from_quaternion(q), pos);
-    (arm, fingers, object)
-}
-
 /// The object and every fingertip at plan time `t_s` (clamped to the plan).
 fn snapshots(scene: &Scene, plan: &Plan, t_s: f64) -> [Snapshot; FINGERS] {
-    let steps = &plan.steps;
-    let k = steps
-        .iter()
-        .position(|st| f64::from(st.t_s) > t_s)
-        .unwrap_or(steps.len() - 1)
-        .max(1);
-    let (a, b) = (&steps[k - 1], &steps[k]);
-    let span = f64::from(b.t_s - a.t_s);
-    let s = if span > 0.0 {
-        ((t_s - f64::from(a.t_s)) / span).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (arm, fingers, object_world) = lerp_step(a, b, s);
-    let palm_world = scene.arm_base_world.compose(&scene.arm.fk(&arm));
+    let played = Playback::linear(plan).at_time(t_s);
+    let (fingers, object_world) = (played.finger_q_rad, played.object_world);
+    let palm_world = played.palm_world(scene);
     core::array::from_fn(|f| {
         let distal = scene
             .hand

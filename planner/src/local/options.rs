@@ -192,9 +192,10 @@ pub struct LocalOptions {
     pub samples: usize,
     /// Plan steps per interval: the chosen V is simulated once more with this many
     /// samples (when more than `samples`), and those are the plan's steps and the
-    /// checks it must pass. The boards interpolate linearly between steps while the
-    /// realised joint paths are not linear: four steps per interval cut the rolling
-    /// contacts' slip between steps about fourfold (PLANNER.md, "Hand-arm realisation").
+    /// checks it must pass. The boards interpolate between steps ([`crate::playback`])
+    /// while the realised joint paths are not those curves: four steps per interval cut
+    /// the rolling contacts' slip between steps about fourfold (PLANNER.md, "Hand-arm
+    /// realisation").
     pub plan_samples: usize,
     /// RK4 steps per interval.
     pub rk4_steps: usize,

@@ -70,8 +70,18 @@ pub struct Collision {
 }
 
 impl std::fmt::Display for Collision {
-    /// `A collides with B (d mm deep)`, for refusals.
+    /// `A collides with B (d mm deep)`, or `A comes within d mm of B` inside the
+    /// clearance, for refusals.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.depth_m < 0.0 {
+            return write!(
+                f,
+                "{:?} comes within {:.1} mm of {:?}, inside the required clearance",
+                self.a,
+                -self.depth_m * 1e3,
+                self.b
+            );
+        }
         write!(
             f,
             "{:?} collides with {:?} ({:.1} mm deep)",

@@ -19,7 +19,9 @@ use robot_model::Puma560;
 
 use crate::geometry::Vec3;
 
-pub use model::{FrictionPairs, GraspContact, ObjectModel, Obstacle, PalmMode, Scene, Table};
+pub use model::{
+    CheckSpacing, FrictionPairs, GraspContact, ObjectModel, Obstacle, PalmMode, Scene, Table,
+};
 pub use source::SceneError;
 pub use spec::{PoseSpec, ShapeSpec, VerticesSpec};
 pub use validate::{ON_SURFACE_TOL_M, nearest_finger_solution};
@@ -86,6 +88,7 @@ impl Scene {
             arm_q_rad,
             finger_q_rad: grasp.finger_q_rad,
             palm_mode: raw.plan.palm.unwrap_or_default(),
+            check_spacing: validate::check_spacing(&src, &raw.plan)?,
         })
     }
 

@@ -136,4 +136,26 @@ pub struct Scene {
     /// How the palm moves while planning this scene (`[plan] palm`; coordinated when
     /// absent).
     pub palm_mode: PalmMode,
+    /// How far apart the plan's motion is checked for collisions (`[plan]
+    /// check_spacing_m`, `check_spacing_deg`; [`crate::sweep`]).
+    pub check_spacing: CheckSpacing,
+}
+
+/// The largest motion between two collision checks of a plan: no point of any body
+/// moves farther than `distance_m`, no body turns by more than `angle_rad`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckSpacing {
+    /// Distance, m (default 5 mm).
+    pub distance_m: f64,
+    /// Angle, rad (default 3 deg).
+    pub angle_rad: f64,
+}
+
+impl Default for CheckSpacing {
+    fn default() -> Self {
+        CheckSpacing {
+            distance_m: 0.005,
+            angle_rad: 3f64.to_radians(),
+        }
+    }
 }

@@ -175,6 +175,12 @@ pub(super) struct GraspToml {
 pub(super) struct PlanToml {
     #[serde(default)]
     pub(super) palm: Option<super::PalmMode>,
+    /// Largest distance any body point moves between two collision checks, m.
+    #[serde(default)]
+    pub(super) check_spacing_m: Option<Spanned<f64>>,
+    /// Largest rotation of any body between two collision checks, deg.
+    #[serde(default)]
+    pub(super) check_spacing_deg: Option<Spanned<f64>>,
 }
 
 /// A whole scene file.

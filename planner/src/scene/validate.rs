@@ -5,7 +5,7 @@
 use robot_model::hand::{FINGERS, FingerIkSolution, HandError};
 use robot_model::{Hand, HandParams, Puma560};
 
-use super::model::{FrictionPairs, GraspContact, ObjectModel, Obstacle, Table};
+use super::model::{CheckSpacing, FrictionPairs, GraspContact, ObjectModel, Obstacle, Table};
 use super::source::{SceneError, Src};
 use super::spec::{
     ArmToml, ContactToml, FrictionToml, GraspToml, HandToml, ObjectToml, PoseSpec, ShapeSpec,
@@ -480,4 +480,36 @@ pub fn nearest_finger_solution(sols: &[FingerIkSolution], q_ref: &[f64; 3]) -> O
 
 fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+}
+
+/// `[plan] check_spacing_m` (0.1 mm to 5 cm) and `check_spacing_deg` (0.1 to 10 deg),
+/// defaults 5 mm and 3 deg.
+pub(super) fn check_spacing(
+    src: &Src,
+    p: &super::spec::PlanToml,
+) -> Result<CheckSpacing, SceneError> {
+    let mut out = CheckSpacing::default();
+    if let Some(d) = &p.check_spacing_m {
+        let v = *d.get_ref();
+        if !(1e-4..=0.05).contains(&v) {
+            return Err(src.err(
+                Some(d.span()),
+                "plan.check_spacing_m",
+                "must be in 0.0001 .. 0.05 m",
+            ));
+        }
+        out.distance_m = v;
+    }
+    if let Some(a) = &p.check_spacing_deg {
+        let v = *a.get_ref();
+        if !(0.1..=10.0).contains(&v) {
+            return Err(src.err(
+                Some(a.span()),
+                "plan.check_spacing_deg",
+                "must be in 0.1 .. 10 deg",
+            ));
+        }
+        out.angle_rad = v.to_radians();
+    }
+    Ok(out)
 }
