@@ -424,6 +424,34 @@ fn the_scene_file_chooses_the_palm_mode_and_names_a_bad_one() {
     );
 }
 
+#[test]
+fn the_scene_file_sets_the_check_spacing_and_names_a_bad_one() {
+    let demo = Scene::demo().check_spacing;
+    assert_eq!(demo.distance_m, 0.005);
+    assert!((demo.angle_rad - 3f64.to_radians()).abs() < 1e-15);
+    let with = |extra: &str| format!("{}\n[plan]\n{extra}\n", planner::scene::DEMO_SCENE);
+    let s = Scene::parse(
+        "s.toml",
+        &with("check_spacing_m = 0.002\ncheck_spacing_deg = 1.5"),
+    )
+    .unwrap();
+    assert_eq!(s.check_spacing.distance_m, 0.002);
+    assert!((s.check_spacing.angle_rad - 1.5f64.to_radians()).abs() < 1e-15);
+    for (extra, field) in [
+        ("check_spacing_m = 0.0", "plan.check_spacing_m"),
+        ("check_spacing_m = nan", "plan.check_spacing_m"),
+        ("check_spacing_deg = 45.0", "plan.check_spacing_deg"),
+    ] {
+        let err = Scene::parse("bad.toml", &with(extra))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("bad.toml:") && err.contains(field),
+            "{extra}: {err}"
+        );
+    }
+}
+
 /// x-y extent `(min x, max x, min y, max y)` of a polygon.
 fn extent(poly: &[(f64, f64)]) -> [f64; 4] {
     poly.iter().fold(
