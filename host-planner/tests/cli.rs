@@ -187,6 +187,30 @@ fn upload_and_run_refuse_a_plan_outside_the_joint_limits() {
     );
 }
 
+/// A scene whose straight path a wall blocks is planned over the wall and executed in
+/// process by the simulated boards to the end, without a fault.
+#[test]
+fn the_wall_scene_plans_and_runs_to_the_end() {
+    let dir = temp_dir("wall");
+    let plan = dir.join("wall.plan");
+    let scene = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/scenes/sphere-over-wall.toml"
+    );
+    let out = host_planner(&["plan", scene, "-o", plan.to_str().unwrap()], "");
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let out = host_planner(&["run", plan.to_str().unwrap()], "");
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let summary = std::fs::read_to_string(dir.join("wall.plan.run/summary.md")).unwrap();
+    assert!(summary.contains("Outcome: **completed**"), "{summary}");
+    assert_eq!(
+        summary.matches("| Armed > Running > Done | ").count(),
+        3,
+        "{summary}"
+    );
+    assert_eq!(summary.matches(" | none | no | ").count(), 3, "{summary}");
+}
+
 #[test]
 fn plan_with_the_palm_realised_writes_a_plan_that_differs_from_following_the_object() {
     let dir = temp_dir("palm");

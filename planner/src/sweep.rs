@@ -92,11 +92,10 @@ impl<'a> Sweep<'a> {
     /// The check for plans of `scene`, at the scene's spacing.
     pub fn new(scene: &'a Scene) -> Self {
         let spacing = scene.check_spacing;
-        let mut model = CollisionModel::new(scene);
-        model.obstacle_clearance_m = spacing.distance_m / 2.0;
         Sweep {
             scene,
-            model,
+            // Its obstacle clearance is half the spacing.
+            model: CollisionModel::new(scene),
             spacing,
             fingers: scene.contacts.iter().map(|c| c.finger).collect(),
             object_radius_m: parry_shape(&scene.object.shape).1,

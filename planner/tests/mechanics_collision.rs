@@ -139,11 +139,13 @@ fn an_obstacle_through_the_forearm_is_caught_only_with_the_arm() {
         ..hand_cfg(&s)
     };
     assert!(m.check(&s, &s.object.pose_world, &no_arm).is_empty());
-    // Moved off the axis by the sum of the radii plus 1 mm: free.
+    // Moved off the axis by the sum of the radii, the default clearance (half the
+    // check spacing) and 1 mm: free.
     let [_, upper, _] = s.arm.link_capsules(&s.arm_q_rad);
     let axis = (fore.b_m - fore.a_m).normalize();
     let side = axis.cross(&(upper.b_m - upper.a_m)).normalize();
-    let s = demo_with_ball(&(mid + s.arm_base_world.rot * side * (depth + 1e-3)), 0.02);
+    let off = depth + m.obstacle_clearance_m + 1e-3;
+    let s = demo_with_ball(&(mid + s.arm_base_world.rot * side * off), 0.02);
     let m = CollisionModel::new(&s);
     assert!(m.check(&s, &s.object.pose_world, &hand_cfg(&s)).is_empty());
 }
@@ -154,8 +156,9 @@ fn planner_arm_radius(link: usize) -> f64 {
 
 #[test]
 fn an_obstacle_clearance_keeps_bodies_that_far_away() {
-    // A 2 cm ball 3 mm off the forearm's surface: free when touching is allowed, 3 mm
-    // too close with a 5 mm clearance (the global planner's).
+    // A 2 cm ball 3 mm off the forearm's surface: free at the default clearance (half
+    // the 5 mm check spacing), reported 3 mm away inside a 5 mm clearance (the global
+    // planner's).
     let s = Scene::demo();
     let [_, upper, fore] = s.arm.link_capsules(&s.arm_q_rad);
     let mid = (fore.a_m + fore.b_m) / 2.0;
@@ -168,6 +171,7 @@ fn an_obstacle_clearance_keeps_bodies_that_far_away() {
         .transform_point(&(mid + side * (planner_arm_radius(3) + 0.02 + gap)));
     let s = demo_with_ball(&at, 0.02);
     let mut m = CollisionModel::new(&s);
+    assert_eq!(m.obstacle_clearance_m, 0.0025);
     assert!(m.check(&s, &s.object.pose_world, &hand_cfg(&s)).is_empty());
     m.obstacle_clearance_m = planner::global::OBSTACLE_CLEARANCE_M;
     assert_eq!(m.obstacle_clearance_m, 0.005);

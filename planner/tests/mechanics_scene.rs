@@ -42,6 +42,8 @@ fn example_scenes_load() {
         "sphere-turn-120",
         "sphere-tilt",
         "cylinder-tilt",
+        "sphere-over-wall",
+        "sphere-around-post",
     ] {
         assert!(names.iter().any(|x| x == n), "missing example {n}");
     }

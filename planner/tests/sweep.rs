@@ -57,8 +57,11 @@ fn an_obstacle_between_two_steps_is_found_between_them() {
     let plate = Body::Obstacle(scene.obstacles.len() - 1);
 
     // Checking the two steps alone (with the same clearance) finds nothing.
-    let mut model = CollisionModel::new(&scene);
-    model.obstacle_clearance_m = scene.check_spacing.distance_m / 2.0;
+    let model = CollisionModel::new(&scene);
+    assert_eq!(
+        model.obstacle_clearance_m,
+        scene.check_spacing.distance_m / 2.0
+    );
     let playback = Playback::new(&plan);
     for u in [0.0, 1.0] {
         let p = playback.at(0, u);

@@ -113,6 +113,8 @@ pub struct CollisionModel {
     pub tolerance_m: f64,
     /// Clearance every body must keep from the obstacles, m (0: touching is allowed up
     /// to `tolerance_m`); a pair closer than this is reported with a negative depth.
+    /// Default: half the scene's check spacing, the margin the dense check of a plan
+    /// needs ([`crate::sweep`]), so the local planner's samples keep it too.
     pub obstacle_clearance_m: f64,
 }
 
@@ -230,7 +232,8 @@ pub struct HandConfig {
 }
 
 impl CollisionModel {
-    /// Builds the static bodies (table, obstacles) and the shapes of object and palm.
+    /// Builds the static bodies (table, obstacles) and the shapes of object and palm;
+    /// the obstacle clearance is half the scene's check spacing.
     pub fn new(scene: &Scene) -> Self {
         let mut statics = Vec::new();
         if let Some(t) = &scene.table {
@@ -284,7 +287,7 @@ impl CollisionModel {
             tip_radius_m: scene.tip_radius_m(),
             palm_thickness_m: scene.palm_thickness_m,
             tolerance_m: 5e-4,
-            obstacle_clearance_m: 0.0,
+            obstacle_clearance_m: scene.check_spacing.distance_m / 2.0,
         }
     }
 
