@@ -43,8 +43,11 @@ use nalgebra::UnitQuaternion;
 
 use crate::geometry::pose::{from_quaternion, quaternion};
 use crate::geometry::{Pose, Vec3};
-use crate::mechanics::collision::{self, Collision, CollisionModel, HandConfig, WorkspaceError};
+use crate::mechanics::collision::{
+    Collision, CollisionModel, HandConfig, SINGULARITY_MARGIN_RAD, WorkspaceError,
+};
 use crate::scene::Scene;
+use robot_model::puma560::Branch;
 
 /// A lattice node's pose: the object in the world frame with its orientation as a unit
 /// quaternion. The lattice's orientations are quaternion products and its edges
@@ -471,13 +474,19 @@ pub const OBSTACLE_CLEARANCE_M: f64 = 0.005;
 /// Free space of the object for the global planner: the object, carried with the hand
 /// (palm following the object, fingers at the initial grasp joints), must not collide
 /// with the table or come within [`OBSTACLE_CLEARANCE_M`] of an obstacle (nor may the
-/// hand or the arm's links), and the
-/// palm pose must have a PUMA IK solution (the one nearest the initial arm joints,
-/// whose links are checked).
+/// hand or the arm's links), and the palm pose must have a PUMA IK solution on the
+/// branch the arm starts on (shoulder, elbow, wrist), at least
+/// [`SINGULARITY_MARGIN_RAD`] from the singularities (the one nearest the
+/// initial arm joints, whose links are checked): a global path never asks the arm to
+/// change branch or pass through a singularity.
 pub struct SceneSpace<'a> {
     scene: &'a Scene,
     model: CollisionModel,
     hand: HandConfig,
+    /// The IK branch of the initial arm joints, and whether the start keeps the
+    /// singularity margin (if it does not, the margin is not asked for elsewhere).
+    branch: Option<Branch>,
+    keep_singularity_margin: bool,
 }
 
 impl<'a> SceneSpace<'a> {
@@ -491,6 +500,21 @@ impl<'a> SceneSpace<'a> {
         }
         let mut model = CollisionModel::new(scene);
         model.obstacle_clearance_m = OBSTACLE_CLEARANCE_M;
+        let tool = scene.arm_base_world.inverse().compose(&scene.palm_world);
+        let d = |q: &[f64; 6]| {
+            (0..6)
+                .map(|i| (q[i] - scene.arm_q_rad[i]).abs())
+                .fold(0.0, f64::max)
+        };
+        let branch = scene
+            .arm
+            .ik(&tool, scene.arm_q_rad[3])
+            .ok()
+            .and_then(|sols| {
+                sols.iter()
+                    .min_by(|a, b| d(&a.q_rad).total_cmp(&d(&b.q_rad)))
+                    .map(|s| s.branch)
+            });
         Self {
             scene,
             model,
@@ -499,7 +523,46 @@ impl<'a> SceneSpace<'a> {
                 finger_q_rad: fq,
                 arm_q_rad: None,
             },
+            branch,
+            keep_singularity_margin: scene.arm.singularity_margin_rad(&scene.arm_q_rad)
+                >= SINGULARITY_MARGIN_RAD,
         }
+    }
+
+    /// The arm joints for the palm at `palm_world`: of the IK solutions on the start
+    /// branch, the one nearest the initial arm joints; it must keep
+    /// [`SINGULARITY_MARGIN_RAD`] from the singularities (if the start does).
+    fn arm_on_branch(&self, palm_world: &Pose) -> Result<[f64; 6], WorkspaceError> {
+        let scene = self.scene;
+        let tool = scene.arm_base_world.inverse().compose(palm_world);
+        let sols = scene
+            .arm
+            .ik(&tool, scene.arm_q_rad[3])
+            .map_err(WorkspaceError::Arm)?;
+        let d = |q: &[f64; 6]| {
+            (0..6)
+                .map(|i| (q[i] - scene.arm_q_rad[i]).abs())
+                .fold(0.0, f64::max)
+        };
+        let on_branch = |s: &&robot_model::puma560::IkSolution| {
+            // At the wrist singularity the wrist flags are not defined.
+            self.branch.is_none_or(|b| {
+                s.branch.shoulder == b.shoulder
+                    && s.branch.elbow == b.elbow
+                    && (s.wrist_singular || s.branch.wrist == b.wrist)
+            })
+        };
+        let q = sols
+            .iter()
+            .filter(on_branch)
+            .map(|s| s.q_rad)
+            .min_by(|a, b| d(a).total_cmp(&d(b)))
+            .ok_or_else(|| WorkspaceError::OffBranch(self.branch.expect("filtered by it")))?;
+        let margin_rad = scene.arm.singularity_margin_rad(&q);
+        if self.keep_singularity_margin && margin_rad < SINGULARITY_MARGIN_RAD {
+            return Err(WorkspaceError::NearSingular { margin_rad });
+        }
+        Ok(q)
     }
 
     /// Palm pose carried with the object at `object_world`.
@@ -524,7 +587,7 @@ impl SceneSpace<'_> {
     /// the IK solution nearest the initial arm joints; the reach failure if none.
     fn collisions(&self, object_world: &Pose) -> Result<Vec<Collision>, WorkspaceError> {
         let palm = self.palm_at(object_world);
-        let arm_q_rad = collision::arm_ik(self.scene, &palm, &self.scene.arm_q_rad)?;
+        let arm_q_rad = self.arm_on_branch(&palm)?;
         let hand = HandConfig {
             palm_world: palm,
             arm_q_rad: Some(arm_q_rad),

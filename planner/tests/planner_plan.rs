@@ -262,6 +262,68 @@ fn the_arm_starts_on_a_branch_that_follows_the_task() {
     assert!(margin > 0.1, "{margin}");
 }
 
+/// The global free space keeps the arm on its start branch and 5 deg from its
+/// singularities: tilting the demo ball (and the palm carried with it) until the
+/// wrist's q5 nears 0 leaves the free space, with the reason (the same pose's IK,
+/// computed here with robot-model alone, is that close to singular), and so do tilts
+/// that only another branch reaches.
+#[test]
+fn the_free_space_keeps_the_arm_away_from_its_singularities() {
+    let scene = Scene::demo();
+    let space = SceneSpace::new(&scene);
+    let start_margin = scene.arm.singularity_margin_rad(&scene.arm_q_rad);
+    assert!(start_margin > 0.25, "{start_margin}");
+    let tilted = |ax_deg: f64, ay_deg: f64| {
+        let r =
+            nalgebra::Rotation3::from_euler_angles(ax_deg.to_radians(), ay_deg.to_radians(), 0.0);
+        let mut pose = scene.object.pose_world;
+        pose.rot = *r.matrix() * pose.rot;
+        pose
+    };
+    let mut found = None;
+    let mut off_branch = None;
+    for ax in -20..=20 {
+        for ay in -30..=0 {
+            let pose = tilted(ax as f64, ay as f64);
+            match space.blocked(&pose) {
+                Some(why) if why.contains("from a singular configuration") => {
+                    found.get_or_insert((pose, why));
+                }
+                Some(why) if why.contains("not reachable on its start branch") => {
+                    off_branch.get_or_insert(why);
+                }
+                _ => {}
+            }
+        }
+    }
+    // Farther on, the start branch (its wrist flipped) leaves joint 4's or 6's range:
+    // the free space ends there rather than letting the arm change branch.
+    let off_branch = off_branch.expect("the start branch ends");
+    println!("{off_branch}");
+    let (pose, why) = found.expect("a tilt that brings the wrist near q5 = 0");
+    println!("{why}");
+    let palm = space.palm_at(&pose);
+    let tool = scene.arm_base_world.inverse().compose(&palm);
+    let sols = scene.arm.ik(&tool, scene.arm_q_rad[3]).expect("reachable");
+    let nearest = sols
+        .iter()
+        .map(|s| s.q_rad)
+        .min_by(|a, b| {
+            let d = |q: &[f64; 6]| {
+                (0..6)
+                    .map(|i| (q[i] - scene.arm_q_rad[i]).abs())
+                    .fold(0.0, f64::max)
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    assert!(
+        nearest[4].abs() < 5f64.to_radians() + 1e-9,
+        "q5 = {}",
+        nearest[4]
+    );
+}
+
 #[test]
 fn a_table_through_the_arms_column_is_refused_naming_the_link() {
     // The demo's table stretched back over the arm's base: the column (radius 8 cm

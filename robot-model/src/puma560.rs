@@ -453,14 +453,35 @@ impl Puma560 {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// How far `q_rad` is from the arm's singular configurations, rad: the smaller of
+    /// the wrist's distance from `q5 = 0` (mod pi: joint 4 and 6 axes aligned) and the
+    /// elbow's from stretched or folded (`tan q3 = -d4 / a3`: the wrist centre at its
+    /// farthest or nearest from the shoulder).
+    pub fn singularity_margin_rad(&self, q_rad: &Joints) -> f64 {
+        let from_line = |angle_rad: f64| {
+            let a = libm::fabs(wrap_pi(angle_rad));
+            a.min(PI - a)
+        };
+        let stretched = libm::atan2(-self.dh[3].d_m, self.dh[2].a_m);
+        from_line(q_rad[4]).min(from_line(q_rad[2] - stretched))
+    }
+
+    /// The smaller of [`Puma560::limit_margin_rad`] and
+    /// [`Puma560::singularity_margin_rad`]: how much room a branch has, rad.
+    pub fn margin_rad(&self, q_rad: &Joints) -> f64 {
+        self.limit_margin_rad(q_rad)
+            .min(self.singularity_margin_rad(q_rad))
+    }
+
     /// Follows the tool poses `tool_path` (base frame) from the joints `q_start`, taking
     /// at every pose the IK solution nearest the previous joints (largest joint change
-    /// smallest), and returns the smallest [`Puma560::limit_margin_rad`] along the way;
-    /// `None` if the branch is lost: a pose without an IK solution, or one whose nearest
-    /// solution moves a joint by more than `max_step_rad`.
+    /// smallest), and returns the smallest [`Puma560::margin_rad`] (to the joint limits
+    /// and the singularities) along the way; `None` if the branch is lost: a pose
+    /// without an IK solution, or one whose nearest solution moves a joint by more than
+    /// `max_step_rad`.
     pub fn follow(&self, q_start: &Joints, tool_path: &[Pose], max_step_rad: f64) -> Option<f64> {
         let mut q = *q_start;
-        let mut margin = self.limit_margin_rad(&q);
+        let mut margin = self.margin_rad(&q);
         for pose in tool_path {
             let sols = self.ik(pose, q[3]).ok()?;
             let step = |s: &Joints| (0..N).map(|i| (s[i] - q[i]).abs()).fold(0.0, f64::max);
@@ -472,7 +493,7 @@ impl Puma560 {
                 return None;
             }
             q = next;
-            margin = margin.min(self.limit_margin_rad(&q));
+            margin = margin.min(self.margin_rad(&q));
         }
         Some(margin)
     }

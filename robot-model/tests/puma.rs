@@ -191,6 +191,44 @@ fn joint_limits_from_table() {
     assert!(!a.within_limits(&[0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0]));
 }
 
+/// The singularity margin vanishes exactly where the Jacobian loses rank (its smallest
+/// singular value, an independent measure, goes to zero) and grows with the distance.
+#[test]
+fn singularity_margin_is_zero_where_the_jacobian_loses_rank() {
+    let a = arm();
+    let sigma_min = |q: &Joints| {
+        a.jacobian(q)
+            .singular_values()
+            .iter()
+            .fold(f64::INFINITY, |m, &s| m.min(s))
+    };
+    let generic = [0.3, 0.8, -2.9, 0.4, 0.7, 0.2];
+    assert!(sigma_min(&generic) > 1e-2, "{}", sigma_min(&generic));
+    assert!((a.singularity_margin_rad(&generic) - 0.7).abs() < 1e-12);
+    // Wrist: q5 = 0 and q5 = pi.
+    for q5 in [0.0, std::f64::consts::PI] {
+        let mut q = generic;
+        q[4] = q5;
+        assert!(a.singularity_margin_rad(&q) < 1e-12);
+        assert!(sigma_min(&q) < 1e-9, "q5 = {q5}: {}", sigma_min(&q));
+    }
+    // Elbow: stretched (tan q3 = -d4 / a3) and folded (pi further).
+    let stretched = (-a.dh[3].d_m).atan2(a.dh[2].a_m);
+    for q3 in [stretched, stretched + std::f64::consts::PI] {
+        let mut q = generic;
+        q[2] = q3;
+        assert!(a.singularity_margin_rad(&q) < 1e-12);
+        assert!(sigma_min(&q) < 1e-9, "q3 = {q3}: {}", sigma_min(&q));
+        q[2] = q3 + 0.1;
+        assert!((a.singularity_margin_rad(&q) - 0.1).abs() < 1e-12);
+        assert!(sigma_min(&q) > 1e-3, "q3 = {q3} + 0.1: {}", sigma_min(&q));
+    }
+    // The margin of a branch is the smaller of the two kinds.
+    let mut q = generic;
+    q[0] = a.q_max_rad[0] - 0.05;
+    assert!((a.margin_rad(&q) - 0.05).abs() < 1e-9);
+}
+
 // ---------------------------------------------------------------- dynamics
 
 /// Kinetic and potential energy computed from link COM velocities (not via RNE).

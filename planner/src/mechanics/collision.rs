@@ -462,6 +462,21 @@ pub enum WorkspaceError {
         /// Finger 0..3.
         finger: usize,
     },
+    /// The palm pose has PUMA IK solutions, but none on the branch the arm starts on
+    /// (shoulder, elbow and wrist configuration).
+    #[error("arm: not reachable on its start branch ({0:?})")]
+    OffBranch(robot_model::puma560::Branch),
+    /// The arm would come within [`SINGULARITY_MARGIN_RAD`] of a singular
+    /// configuration.
+    #[error(
+        "arm: {:.1} deg from a singular configuration (wrist or elbow; at least {:.0} deg kept)",
+        margin_rad.to_degrees(),
+        SINGULARITY_MARGIN_RAD.to_degrees()
+    )]
+    NearSingular {
+        /// Distance from the singularity, rad.
+        margin_rad: f64,
+    },
     /// The arm's nearest IK solution leaves the previous sample's branch: joint `joint`
     /// would move by more than [`ARM_BRANCH_JUMP_RAD`] between two samples (a change of
     /// IK branch, or a turn by 2 pi where the joint reaches its limit).
@@ -478,6 +493,11 @@ pub enum WorkspaceError {
         to_rad: f64,
     },
 }
+
+/// Smallest distance from an arm singularity ([`robot_model::Puma560::singularity_margin_rad`])
+/// the global planner's free space keeps, rad (5 deg): near a singularity small palm
+/// motions need large joint motions, and the IK branches meet there.
+pub const SINGULARITY_MARGIN_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 
 /// Largest change of an arm joint between two samples of an interval that is still a
 /// motion on one IK branch, rad. The plans' samples are a few hundredths of a second
