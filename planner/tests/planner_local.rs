@@ -348,3 +348,49 @@ fn optimisers_are_reproducible_from_a_seed() {
         );
     }
 }
+
+/// Every interval's contact forces balance the load, also where the dense simplex ends
+/// on a basis that does not (the demo's segment in 0.5 s, re-evaluated at four samples
+/// per interval: interval 8 had a residual of 0.44 N before the interior point method
+/// was asked to decide such cases).
+#[test]
+fn every_interval_of_a_fast_demo_segment_balances_its_load() {
+    use planner::mechanics::forces::{ForceOutcome, equilibrium_residual};
+    let scene = Scene::demo();
+    let mech = Mechanics::new(&scene);
+    let g = global::global_plan(&scene, None).expect("global path");
+    let opts = planner::local::LocalOptions {
+        segment_duration_s: 0.5,
+        ..Default::default()
+    };
+    let start = mech.initial_state();
+    let found = planner::local::plan_segment(
+        opts.algorithm.planner(),
+        &mech,
+        &start,
+        &g.subgoals[0],
+        &scene.reference_points(),
+        &opts,
+    )
+    .expect("valid options");
+    let mut problem = planner::local::SegmentProblem::new(
+        &mech,
+        start,
+        &g.subgoals[0],
+        scene.reference_points(),
+        &opts,
+    )
+    .expect("valid options");
+    let dense = problem.evaluate_resampled(&found.best.best.v, 4);
+    for (j, iv) in dense.intervals.iter().enumerate() {
+        let r = &iv.result;
+        let Ok(ForceOutcome::Optimal(sol)) = &r.forces else {
+            panic!("interval {j}: {:?}", r.forces)
+        };
+        let load = mech.load_wrench(&r.end.object_world, &[0.0; 6]);
+        let contacts = mech.force_contacts(&r.end.contacts, &[]).expect("contacts");
+        let residual = equilibrium_residual(&contacts, &sol.f_n, &load);
+        assert!(residual < 1e-6, "interval {j}: residual {residual} N");
+        assert!(iv.cost.admissible(), "interval {j}: {:?}", iv.cost);
+    }
+}

@@ -58,13 +58,26 @@ pub fn solve_limited(
     check_inputs(contacts, wrench)?;
     check_limits(contacts, limits)?;
     match solver {
-        Solver::Simplex => solve_simplex_rows_on_demand(contacts, limits, wrench, friction),
+        Solver::Simplex => {
+            let out = solve_simplex_rows_on_demand(contacts, limits, wrench, friction)?;
+            // The dense simplex can end on a basis that does not balance the load
+            // (rounding in a degenerate pivot sequence); such an answer is not a
+            // solution: the interior point method decides instead.
+            match &out {
+                ForceOutcome::Optimal(sol)
+                    if equilibrium_residual(contacts, &sol.f_n, wrench) > balance_tol(wrench) =>
+                {
+                    solve_limited(contacts, limits, wrench, friction, Solver::Clarabel)
+                }
+                _ => Ok(out),
+            }
+        }
         Solver::Clarabel => match conic::solve(contacts, limits, wrench, friction, false) {
             Ok(r) => Ok(r.0),
             // clarabel sometimes stalls on infeasible problems without a certificate:
             // decide with the (always feasible) elastic problem.
             Err(ForceError::Solver(msg)) => {
-                let tol = 1e-6 * (1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs())));
+                let tol = balance_tol(wrench);
                 match equilibrium_gap_limited(contacts, limits, wrench, friction) {
                     Ok(gap) if gap > tol => Ok(ForceOutcome::Infeasible),
                     _ => Err(ForceError::Solver(msg)),
@@ -73,6 +86,11 @@ pub fn solve_limited(
             Err(e) => Err(e),
         },
     }
+}
+
+/// The largest equilibrium residual a solution of `wrench` may have, N or N m.
+fn balance_tol(wrench: &[f64; 6]) -> f64 {
+    1e-6 * (1.0 + wrench.iter().fold(0.0f64, |m, x| m.max(x.abs())))
 }
 
 /// The checks [`solve`] makes before any solver runs: a finite wrench and every friction
