@@ -690,12 +690,7 @@ impl<H: BoardIo> Application for ArcApp<H> {
         let limits: [JointLimit; CHANNELS] = core::array::from_fn(|c| {
             let joint = self.config.joints.joint_of_axis(c).unwrap_or(0);
             let drive = &self.axes[c].drive;
-            let l = ARM_JOINT_LIMITS[joint];
-            // The configured range can narrow the arm's, never widen it.
-            l.with_range(
-                drive.q_min_rad.max(l.min_rad),
-                drive.q_max_rad.min(l.max_rad),
-            )
+            ARM_JOINT_LIMITS[joint].narrowed_to(drive.q_min_rad, drive.q_max_rad)
         });
         topology::limits::check_arm(payload, first_joint, joint_count, &limits)
             .map_err(|e| e.nack())

@@ -530,12 +530,7 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
     fn check_plan(&self, payload: &[u8]) -> Result<(), protocol::messages::NackReason> {
         let finger = &self.ctrl.params().hand.finger;
         let limits: [JointLimit; 3] = core::array::from_fn(|j| {
-            let l = FINGER_JOINT_LIMITS[j];
-            // The configured range can narrow the finger's, never widen it.
-            l.with_range(
-                finger.q_min_rad[j].max(l.min_rad),
-                finger.q_max_rad[j].min(l.max_rad),
-            )
+            FINGER_JOINT_LIMITS[j].narrowed_to(finger.q_min_rad[j], finger.q_max_rad[j])
         });
         topology::limits::check_hand(payload, &limits).map_err(|e| e.nack())
     }

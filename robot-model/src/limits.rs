@@ -33,11 +33,12 @@ impl JointLimit {
         angle_rad >= self.min_rad && angle_rad <= self.max_rad
     }
 
-    /// The same limit with another position range (a board's configured range).
-    pub const fn with_range(self, min_rad: f64, max_rad: f64) -> JointLimit {
+    /// The same limit with its position range narrowed to a board's configured
+    /// `min_rad ..= max_rad`: a configured range can narrow the joint's, never widen it.
+    pub fn narrowed_to(self, min_rad: f64, max_rad: f64) -> JointLimit {
         JointLimit {
-            min_rad,
-            max_rad,
+            min_rad: self.min_rad.max(min_rad),
+            max_rad: self.max_rad.min(max_rad),
             ..self
         }
     }
