@@ -10,7 +10,6 @@ use firmware_arc::app::ArcConfig;
 use firmware_arc::axis::{AxisLimits, HomingMethod};
 use firmware_arc::drive::{AxisDrive, PUMA_NOMINAL_Q_RAD};
 use protocol::Message;
-use protocol::bulk::BulkError;
 use protocol::messages::{
     DriveState, ExecCommand, ExecState, Faults, LimitKind, NackReason, NmtCommand, ParamId,
     ParamRequest, ParamValue,
@@ -18,13 +17,9 @@ use protocol::messages::{
 use robot_model::{ARM_JOINT_LIMITS, Puma560};
 
 fn refusal(r: Result<(), host_link::LinkError>) -> NackReason {
-    match r {
-        Err(host_link::LinkError::Upload {
-            error: BulkError::Rejected(reason),
-            ..
-        }) => reason,
-        other => panic!("expected a refusal, got {other:?}"),
-    }
+    let e = r.expect_err("expected a refusal");
+    e.refusal()
+        .unwrap_or_else(|| panic!("refused for another cause: {e}"))
 }
 
 #[test]

@@ -7,20 +7,15 @@ mod common;
 
 use common::*;
 use protocol::Message;
-use protocol::bulk::BulkError;
 use protocol::messages::{
     DriveState, ExecCommand, ExecState, Faults, LimitKind, NackReason, NmtCommand,
 };
 use robot_model::FINGER_JOINT_LIMITS;
 
 fn refusal(r: Result<(), host_link::LinkError>) -> NackReason {
-    match r {
-        Err(host_link::LinkError::Upload {
-            error: BulkError::Rejected(reason),
-            ..
-        }) => reason,
-        other => panic!("expected a refusal, got {other:?}"),
-    }
+    let e = r.expect_err("expected a refusal");
+    e.refusal()
+        .unwrap_or_else(|| panic!("refused for another cause: {e}"))
 }
 
 /// A slow, feasible finger motion (rates at most 0.2 rad/s).

@@ -25,7 +25,7 @@ use std::time::Instant;
 use embedded_can::Frame;
 use protocol::bittiming::frame_bits_exact;
 use protocol::bulk::{BulkError, BulkSender, BulkStats};
-use protocol::messages::{BulkResponse, BulkTarget, CodecError};
+use protocol::messages::{BulkResponse, BulkTarget, CodecError, NackReason};
 use protocol::transport::{
     FrameData, FrameKind, Mode, Reassembler, Segmenter, TxError, frame_kind,
 };
@@ -100,6 +100,19 @@ pub enum LinkError {
         /// What was awaited.
         what: &'static str,
     },
+}
+
+impl LinkError {
+    /// Why the node refused an upload (its nack), if that is what failed.
+    pub fn refusal(&self) -> Option<NackReason> {
+        match self {
+            LinkError::Upload {
+                error: BulkError::Rejected(reason),
+                ..
+            } => Some(*reason),
+            _ => None,
+        }
+    }
 }
 
 /// A message received from a node, as bytes (decode with [`Received::message`]).

@@ -9,9 +9,8 @@
 
 use std::time::{Duration, Instant};
 
-use host_link::{Clock, HostLink, LinkError, Received, SystemClock, Upload};
+use host_link::{Clock, HostLink, Received, SystemClock, Upload};
 use protocol::auth::{SigningKey, seal};
-use protocol::bulk::BulkError;
 use protocol::messages::{
     BulkResponse, BulkStage, BulkTarget, DriveState, Faults, NackReason, NmtCommand, NodeKind,
     NodeState, ParamError, ParamId, ParamRequest, ParamValue,
@@ -315,13 +314,8 @@ fn refused(r: &mut Rig, n: NodeId, content: &[u8]) -> NackReason {
             |_| {},
         )
         .expect_err("the upload must be refused");
-    match err {
-        LinkError::Upload {
-            error: BulkError::Rejected(reason),
-            ..
-        } => reason,
-        other => panic!("refused for another cause: {other}"),
-    }
+    err.refusal()
+        .unwrap_or_else(|| panic!("refused for another cause: {err}"))
 }
 
 #[test]
