@@ -45,9 +45,10 @@ use crate::geometry::pose::{from_quaternion, quaternion};
 use crate::geometry::{Pose, Vec3};
 use crate::mechanics::collision::{
     Collision, CollisionModel, HandConfig, SINGULARITY_MARGIN_RAD, WorkspaceError,
+    nearest_arm_solution,
 };
 use crate::scene::Scene;
-use robot_model::puma560::Branch;
+use robot_model::puma560::{Branch, IkError};
 
 /// A lattice node's pose: the object in the world frame with its orientation as a unit
 /// quaternion. The lattice's orientations are quaternion products and its edges
@@ -501,20 +502,11 @@ impl<'a> SceneSpace<'a> {
         let mut model = CollisionModel::new(scene);
         model.obstacle_clearance_m = OBSTACLE_CLEARANCE_M;
         let tool = scene.arm_base_world.inverse().compose(&scene.palm_world);
-        let d = |q: &[f64; 6]| {
-            (0..6)
-                .map(|i| (q[i] - scene.arm_q_rad[i]).abs())
-                .fold(0.0, f64::max)
-        };
         let branch = scene
             .arm
             .ik(&tool, scene.arm_q_rad[3])
             .ok()
-            .and_then(|sols| {
-                sols.iter()
-                    .min_by(|a, b| d(&a.q_rad).total_cmp(&d(&b.q_rad)))
-                    .map(|s| s.branch)
-            });
+            .and_then(|sols| nearest_arm_solution(sols.iter(), &scene.arm_q_rad).map(|s| s.branch));
         Self {
             scene,
             model,
@@ -539,25 +531,24 @@ impl<'a> SceneSpace<'a> {
             .arm
             .ik(&tool, scene.arm_q_rad[3])
             .map_err(WorkspaceError::Arm)?;
-        let d = |q: &[f64; 6]| {
-            (0..6)
-                .map(|i| (q[i] - scene.arm_q_rad[i]).abs())
-                .fold(0.0, f64::max)
-        };
         let on_branch = |s: &&robot_model::puma560::IkSolution| {
             // At the wrist singularity the wrist flags are not defined.
-            self.branch.is_none_or(|b| {
-                s.branch.shoulder == b.shoulder
-                    && s.branch.elbow == b.elbow
-                    && (s.wrist_singular || s.branch.wrist == b.wrist)
+            self.branch.is_none_or(|start| {
+                s.branch.shoulder == start.shoulder
+                    && s.branch.elbow == start.elbow
+                    && (s.wrist_singular || s.branch.wrist == start.wrist)
             })
         };
-        let q = sols
-            .iter()
-            .filter(on_branch)
-            .map(|s| s.q_rad)
-            .min_by(|a, b| d(a).total_cmp(&d(b)))
-            .ok_or_else(|| WorkspaceError::OffBranch(self.branch.expect("filtered by it")))?;
+        let q = match nearest_arm_solution(sols.iter().filter(on_branch), &scene.arm_q_rad) {
+            Some(s) => s.q_rad,
+            // `ik` answers at least one solution, so only a start branch leaves none.
+            None => {
+                return Err(self.branch.map_or(
+                    WorkspaceError::Arm(IkError::JointLimits { branches: 0 }),
+                    WorkspaceError::OffBranch,
+                ));
+            }
+        };
         let margin_rad = scene.arm.singularity_margin_rad(&q);
         if self.keep_singularity_margin && margin_rad < SINGULARITY_MARGIN_RAD {
             return Err(WorkspaceError::NearSingular { margin_rad });

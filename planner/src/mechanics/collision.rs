@@ -547,10 +547,15 @@ pub fn arm_ik(
         .arm
         .ik(&tool, q_prev[3])
         .map_err(WorkspaceError::Arm)?;
-    let d = |q: &[f64; 6]| (0..6).map(|i| (q[i] - q_prev[i]).abs()).fold(0.0, f64::max);
-    Ok(sols
-        .iter()
-        .map(|s| s.q_rad)
-        .min_by(|a, b| d(a).total_cmp(&d(b)))
-        .unwrap_or(*q_prev))
+    Ok(nearest_arm_solution(sols.iter(), q_prev).map_or(*q_prev, |s| s.q_rad))
+}
+
+/// Of the PUMA IK solutions `sols`, the one nearest `q_ref` (max-norm over the joints).
+pub fn nearest_arm_solution<'s>(
+    sols: impl IntoIterator<Item = &'s robot_model::puma560::IkSolution>,
+    q_ref: &[f64; 6],
+) -> Option<&'s robot_model::puma560::IkSolution> {
+    let d = |q: &[f64; 6]| (0..6).map(|i| (q[i] - q_ref[i]).abs()).fold(0.0, f64::max);
+    sols.into_iter()
+        .min_by(|a, b| d(&a.q_rad).total_cmp(&d(&b.q_rad)))
 }
