@@ -78,6 +78,13 @@ struct Markers {
     rigid: [(Pose, f64); 2],
 }
 
+/// One check: where on its segment, the system there and its markers.
+struct Sample {
+    u: f64,
+    played: Played,
+    markers: Markers,
+}
+
 /// The dense check of a scene's plans.
 pub struct Sweep<'a> {
     scene: &'a Scene,
@@ -179,6 +186,13 @@ impl<'a> Sweep<'a> {
             .collect()
     }
 
+    /// The system at `u` on segment `k`, with its markers.
+    fn sample(&self, playback: &Playback, k: usize, u: f64) -> Sample {
+        let played = playback.at(k, u);
+        let markers = self.markers(&played);
+        Sample { u, played, markers }
+    }
+
     /// Check `plan` (of this scene): the first collision in time, or what was checked.
     pub fn check(&self, plan: &Plan) -> Result<SweepReport, SweepCollision> {
         let playback = Playback::new(plan);
@@ -189,9 +203,9 @@ impl<'a> Sweep<'a> {
         if plan.steps.is_empty() {
             return Ok(report);
         }
-        let start = playback.at(0, 0.0);
+        let mut start = self.sample(&playback, 0, 0.0);
         report.checks += 1;
-        if let Some(&collision) = self.collisions(&start).first() {
+        if let Some(&collision) = self.collisions(&start.played).first() {
             return Err(SweepCollision {
                 step: 0,
                 t_s: playback.t_s(0),
@@ -202,49 +216,47 @@ impl<'a> Sweep<'a> {
             let (t0, t1) = (playback.t_s(k), playback.t_s(k + 1));
             // Bisect until neighbouring checks are within the spacing, then check
             // every sample after the segment's start (checked as the previous end).
-            let mut samples = vec![(0.0, self.markers(&playback.at(k, 0.0)))];
-            let end = playback.at(k, 1.0);
-            self.refine(&playback, k, 0.0, 1.0, &end, 0, &mut samples, &mut report);
-            for (u, _) in samples.iter().skip(1) {
-                let p = playback.at(k, *u);
+            let end = self.sample(&playback, k, 1.0);
+            let mut samples = vec![start];
+            self.refine(&playback, k, end, 0, &mut samples, &mut report);
+            for s in samples.iter().skip(1) {
                 report.checks += 1;
-                if let Some(&collision) = self.collisions(&p).first() {
+                if let Some(&collision) = self.collisions(&s.played).first() {
                     return Err(SweepCollision {
                         step: k,
-                        t_s: t0 + u * (t1 - t0),
+                        t_s: t0 + s.u * (t1 - t0),
                         collision,
                     });
                 }
             }
+            // The segment's end starts the next one.
+            start = samples.pop().expect("the segment's end");
+            start.u = 0.0;
         }
         Ok(report)
     }
 
-    /// Append the samples of `(ua, ub]` (the last of `samples` is at `ua`), bisected
-    /// until neighbours are within the spacing.
-    #[allow(clippy::too_many_arguments)]
+    /// Append the samples up to `b` (after the last of `samples`), bisected until
+    /// neighbours are within the spacing.
     fn refine(
         &self,
         playback: &Playback,
         k: usize,
-        ua: f64,
-        ub: f64,
-        at_b: &Played,
+        b: Sample,
         depth: u32,
-        samples: &mut Vec<(f64, Markers)>,
+        samples: &mut Vec<Sample>,
         report: &mut SweepReport,
     ) {
-        let mb = self.markers(at_b);
-        let (dist, angle) = Self::spacing(&samples.last().expect("segment start").1, &mb);
+        let a = samples.last().expect("segment start");
+        let (dist, angle) = Self::spacing(&a.markers, &b.markers);
         if depth < MAX_DEPTH && (dist > self.spacing.distance_m || angle > self.spacing.angle_rad) {
-            let um = 0.5 * (ua + ub);
-            let at_m = playback.at(k, um);
-            self.refine(playback, k, ua, um, &at_m, depth + 1, samples, report);
-            self.refine(playback, k, um, ub, at_b, depth + 1, samples, report);
+            let mid = self.sample(playback, k, 0.5 * (a.u + b.u));
+            self.refine(playback, k, mid, depth + 1, samples, report);
+            self.refine(playback, k, b, depth + 1, samples, report);
             return;
         }
         report.max_spacing_m = report.max_spacing_m.max(dist);
         report.max_spacing_rad = report.max_spacing_rad.max(angle);
-        samples.push((ub, mb));
+        samples.push(b);
     }
 }
