@@ -71,7 +71,8 @@ pub enum DemoError {
     /// The upload failed.
     #[error(transparent)]
     Link(#[from] LinkError),
-    /// Reading a board's upload counter or sealing the plan failed.
+    /// Splitting the plan (a part outside the joint limits), reading a board's upload
+    /// counter or sealing the plan failed.
     #[error(transparent)]
     Seal(#[from] host_ops::upload::UploadError),
     /// A board stored something else than what was sent.

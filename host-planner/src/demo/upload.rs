@@ -20,10 +20,11 @@ pub fn upload_plan(
     progress: &mut dyn FnMut(&'static str, usize, usize),
 ) -> Result<DemoReport, DemoError> {
     let bytes = plan.encode()?;
-    let parts = topology::BOARDS
-        .iter()
-        .map(|b| plan.split(b.part()))
-        .collect::<Result<Vec<_>, _>>()?;
+    // The parts in roster order, each checked against the joint limits before any is sent.
+    let parts: Vec<Vec<u8>> = host_ops::upload::split_plan(plan)?
+        .into_iter()
+        .map(|p| p.bytes)
+        .collect();
     let bus = VirtualBus::new(FaultConfig::uniform(options.seed, options.fault_rate));
     bus.record();
     let mut rig = Rig {
