@@ -18,10 +18,18 @@
 //!
 //! ## Goal
 //! The goal is reached at a lattice node within half a step of the goal pose in both
-//! position and angle; the exact goal is then appended (its segment is checked too).
-//! Subgoals are the path's corners: consecutive moves of the same kind are merged, up to
-//! `max_subgoal_moves` per subgoal, so the local planner gets segments of bounded length.
+//! position and angle, if the motion from there to the goal is free; the exact goal
+//! then takes that node's place.
 //!
+//! ## Shortcut and subgoals
+//! A lattice path is a staircase of axis moves. It is shortcut greedily: from each
+//! corner the object moves in a straight line (linear position, slerp) to the farthest
+//! following node reachable free of collisions, checked at least as densely as a
+//! lattice edge. By the triangle inequality the shortcut path is never longer in the
+//! metric. Subgoals cut each straight leg every `max_subgoal_moves` lattice moves
+//! (a straight lattice run keeps its nodes; a shortcut leg is cut into equal pieces),
+//! so the local planner gets segments of bounded length.
+
 //! ## Poses
 //! Start, goal, the free-space queries ([`FreeSpace`]) and the plan are [`Pose`]s
 //! (rotation matrices), as everywhere in the crate. Inside, a lattice node keeps its
@@ -143,6 +151,8 @@ pub struct GlobalOptions {
     pub max_expansions: usize,
     /// Longest run of equal moves merged into one subgoal.
     pub max_subgoal_moves: usize,
+    /// Shortcut the lattice path where the free space allows (see [`GlobalPlan`]).
+    pub shortcut: bool,
 }
 
 impl Default for GlobalOptions {
@@ -156,6 +166,7 @@ impl Default for GlobalOptions {
             edge_samples: 4,
             max_expansions: 200_000,
             max_subgoal_moves: 4,
+            shortcut: true,
         }
     }
 }
@@ -186,11 +197,12 @@ pub enum GlobalError {
     BadOptions(&'static str),
 }
 
-/// A global plan: the lattice path and the subgoals taken from it, object poses in the
-/// world frame.
+/// A global plan, object poses in the world frame: the lattice path found by the
+/// search, shortcut where the free space allows ([`GlobalOptions::shortcut`]) and cut
+/// into subgoals at most [`GlobalOptions::max_subgoal_moves`] lattice moves apart.
 #[derive(Clone, Debug)]
 pub struct GlobalPlan {
-    /// Every pose of the path, start and goal included.
+    /// The start followed by the subgoals: the straight legs the object moves along.
     pub path: Vec<Pose>,
     /// Subgoals for the local planner (start excluded, goal included).
     pub subgoals: Vec<Pose>,
@@ -262,15 +274,7 @@ pub fn plan(
             continue; // stale entry
         }
         if lattice.reached(&here, goal) && motion_free(space, &here, goal, options.edge_samples) {
-            return Ok(finish(
-                node,
-                goal,
-                &tree.poses,
-                &tree.parents,
-                g + here.distance(goal, w),
-                expanded,
-                options,
-            ));
+            return Ok(finish(node, goal, &tree, expanded, space, options));
         }
         expanded += 1;
         if expanded > options.max_expansions {
@@ -411,60 +415,150 @@ impl Tree {
     }
 }
 
+/// The path to the lattice node `last` (reached within half a step of `goal`) made into
+/// the plan: the exact goal takes the last node's place, the path is shortcut
+/// ([`shortcut`]) and cut into subgoals ([`cut`]).
 fn finish(
     last: usize,
     goal: &LatticePose,
-    poses: &[LatticePose],
-    parents: &[Option<(usize, usize)>],
-    cost: f64,
+    tree: &Tree,
     expanded: usize,
+    space: &impl FreeSpace,
     options: &GlobalOptions,
 ) -> GlobalPlan {
     // Node chain from the start to the last lattice node, with the kind of move that
     // led to each node (`None` for the start).
     let mut chain = vec![last];
-    while let Some((parent, _)) = parents[*chain.last().expect("non-empty")] {
+    while let Some((parent, _)) = tree.parents[*chain.last().expect("non-empty")] {
         chain.push(parent);
     }
     chain.reverse();
-    let kinds: Vec<Option<usize>> = chain
+    let mut kinds: Vec<Option<usize>> = chain
         .iter()
-        .map(|&id| parents[id].map(|(_, k)| k))
+        .map(|&id| tree.parents[id].map(|(_, k)| k))
         .collect();
-    let mut path: Vec<LatticePose> = chain.iter().map(|&id| poses[id]).collect();
-    // Subgoals: the end of every run of equal moves, runs cut at max_subgoal_moves. The
-    // last lattice node always ends a run.
-    let mut subgoals = Vec::new();
-    let mut run = 0;
-    for i in 1..chain.len() {
-        run += 1;
-        let next_kind = kinds.get(i + 1).copied().flatten();
-        if next_kind != kinds[i] || run >= options.max_subgoal_moves.max(1) {
-            subgoals.push(path[i]);
-            run = 0;
-        }
-    }
-    let at_goal = path
-        .last()
-        .is_some_and(|p| p.distance(goal, options.rot_weight_m) < 1e-9);
-    if at_goal {
-        // The lattice hit the goal up to rounding: use the exact goal pose.
-        *path.last_mut().expect("non-empty") = *goal;
+    let mut nodes: Vec<LatticePose> = chain.iter().map(|&id| tree.poses[id]).collect();
+    // The last lattice node lies within half a step of the goal and the motion between
+    // both is free: the exact goal takes its place, or follows the start if that is
+    // the last node.
+    if nodes.len() > 1 {
+        *nodes.last_mut().expect("non-empty") = *goal;
     } else {
-        // The last lattice node lies within half a step of the goal: the exact goal
-        // follows it on the path and takes its place as the final subgoal.
-        path.push(*goal);
+        nodes.push(*goal);
+        kinds.push(None);
     }
-    match subgoals.last_mut() {
-        Some(last) => *last = *goal,
-        None => subgoals.push(*goal),
+    let corners = if options.shortcut {
+        shortcut(&nodes, &kinds, space, options)
+    } else {
+        run_ends(&kinds)
+    };
+    let mut path = vec![nodes[0]];
+    let mut from = 0;
+    for &to in &corners {
+        path.extend(cut(&nodes, &kinds, from, to, options));
+        from = to;
     }
+    let w = options.rot_weight_m;
+    let cost = path.windows(2).map(|p| p[0].distance(&p[1], w)).sum();
+    let subgoals = path[1..].iter().map(LatticePose::pose).collect();
     GlobalPlan {
         path: path.iter().map(LatticePose::pose).collect(),
-        subgoals: subgoals.iter().map(LatticePose::pose).collect(),
+        subgoals,
         cost,
         expanded,
     }
+}
+
+/// Whether the path's nodes `from..=to` are one straight lattice run (every move of the
+/// same kind).
+fn one_run(kinds: &[Option<usize>], from: usize, to: usize) -> bool {
+    kinds[from + 1..=to].windows(2).all(|k| k[0] == k[1])
+}
+
+/// The ends of the path's straight lattice runs, indices into the nodes (the start
+/// excluded, the last node included).
+fn run_ends(kinds: &[Option<usize>]) -> Vec<usize> {
+    (1..kinds.len())
+        .filter(|&i| kinds.get(i + 1).is_none_or(|next| *next != kinds[i]))
+        .collect()
+}
+
+/// The corners of the shortcut path, indices into `nodes` (the start excluded, the last
+/// node included): from each corner, the object moves in a straight line (linear
+/// position, slerp) to the farthest following node it can reach free of collisions,
+/// checked at least as densely as the lattice edges. A lattice path is a staircase of
+/// axis moves; the shortcut path cuts its corners where the free space allows, so it is
+/// never longer in the planner's metric (triangle inequality) and has fewer, straighter
+/// segments.
+fn shortcut(
+    nodes: &[LatticePose],
+    kinds: &[Option<usize>],
+    space: &impl FreeSpace,
+    options: &GlobalOptions,
+) -> Vec<usize> {
+    let mut corners = Vec::new();
+    let mut from = 0;
+    while from + 1 < nodes.len() {
+        let mut to = from + 1;
+        // A straight lattice run was checked edge by edge by the search.
+        while to + 1 < nodes.len()
+            && (one_run(kinds, from, to + 1)
+                || motion_free(
+                    space,
+                    &nodes[from],
+                    &nodes[to + 1],
+                    leg_samples(&nodes[from], &nodes[to + 1], options),
+                ))
+        {
+            to += 1;
+        }
+        corners.push(to);
+        from = to;
+    }
+    corners
+}
+
+/// Lattice moves the straight motion from `a` to `b` spans: its translation in
+/// position steps plus its rotation in rotation steps.
+fn leg_moves(a: &LatticePose, b: &LatticePose, options: &GlobalOptions) -> f64 {
+    (a.pos_m - b.pos_m).norm() / options.step_m + a.angle_to(b) / options.step_rad
+}
+
+/// Poses checked along the straight motion from `a` to `b`: as many per lattice move as
+/// on an edge.
+fn leg_samples(a: &LatticePose, b: &LatticePose, options: &GlobalOptions) -> usize {
+    let per_move = options.edge_samples.max(2) - 1;
+    (leg_moves(a, b, options).ceil() as usize).max(1) * per_move + 1
+}
+
+/// The subgoals of the leg from node `from` to node `to` (`from` excluded, `to`
+/// included), each at most `max_subgoal_moves` lattice moves from the previous: a
+/// straight lattice run keeps its nodes (runs of `max_subgoal_moves`, the rest last), a
+/// shortcut leg is cut into equal pieces.
+fn cut(
+    nodes: &[LatticePose],
+    kinds: &[Option<usize>],
+    from: usize,
+    to: usize,
+    options: &GlobalOptions,
+) -> Vec<LatticePose> {
+    let max_moves = options.max_subgoal_moves.max(1);
+    if one_run(kinds, from, to) {
+        let mut out: Vec<LatticePose> = (from + max_moves..to)
+            .step_by(max_moves)
+            .map(|i| nodes[i])
+            .collect();
+        out.push(nodes[to]);
+        return out;
+    }
+    let (a, b) = (&nodes[from], &nodes[to]);
+    let pieces = (leg_moves(a, b, options) / max_moves as f64 - 1e-9)
+        .ceil()
+        .max(1.0) as usize;
+    (1..pieces)
+        .map(|k| a.interpolate(b, k as f64 / pieces as f64))
+        .chain(std::iter::once(*b))
+        .collect()
 }
 
 /// The clearance the global path keeps from the obstacles, m: the local planner's hand
@@ -666,18 +760,36 @@ mod tests {
         let o = GlobalOptions::default();
         let p = plan(&at(0.0, 0.0, 0.3), &at(0.1, 0.0, 0.3), &open_world(), &o).unwrap();
         assert!((p.cost - 0.1).abs() < 1e-9, "{}", p.cost);
-        assert_eq!(p.path.len(), 11);
-        // Ten equal moves, merged in runs of four: 4 + 4 + 2.
-        assert_eq!(p.subgoals.len(), 3);
-        assert_eq!(p.subgoals.last().unwrap(), &at(0.1, 0.0, 0.3));
+        // Ten equal moves, merged in runs of four: 4 + 4 + 2, on the lattice nodes.
+        assert_eq!(
+            p.subgoals,
+            [at(0.04, 0.0, 0.3), at(0.08, 0.0, 0.3), at(0.1, 0.0, 0.3)]
+        );
+        assert_eq!(p.path.len(), 4);
     }
 
     #[test]
-    fn manhattan_cost_for_diagonal_goal() {
+    fn lattice_path_has_the_manhattan_length_the_shortcut_the_straight_one() {
         // Lattice moves are axis aligned: the shortest lattice path has the L1 length.
-        let o = GlobalOptions::default();
-        let p = plan(&at(0.0, 0.0, 0.3), &at(0.05, 0.03, 0.32), &open_world(), &o).unwrap();
+        let lattice = GlobalOptions {
+            shortcut: false,
+            ..GlobalOptions::default()
+        };
+        let (start, goal) = (at(0.0, 0.0, 0.3), at(0.05, 0.03, 0.32));
+        let p = plan(&start, &goal, &open_world(), &lattice).unwrap();
         assert!((p.cost - 0.10).abs() < 1e-9, "{}", p.cost);
+        for w in p.path.windows(2) {
+            let d = w[1].pos_m - w[0].pos_m;
+            assert_eq!(d.iter().filter(|x| x.abs() > 1e-12).count(), 1, "{d:?}");
+        }
+        // In free space the shortcut is the straight line, cut into equal pieces of at
+        // most four moves: |(5, 3, 2)| = 6.2 moves, two pieces.
+        let p = plan(&start, &goal, &open_world(), &GlobalOptions::default()).unwrap();
+        let straight = (goal.pos_m - start.pos_m).norm();
+        assert!((p.cost - straight).abs() < 1e-12, "{}", p.cost);
+        assert_eq!(p.subgoals.len(), 2);
+        assert!((p.subgoals[0].pos_m - (start.pos_m + goal.pos_m) / 2.0).norm() < 1e-12);
+        assert_eq!(p.subgoals[1], goal);
     }
 
     #[test]
@@ -688,8 +800,10 @@ mod tests {
             Vec3::new(0.0, 0.0, 0.3),
         );
         let p = plan(&at(0.0, 0.0, 0.3), &goal, &open_world(), &o).unwrap();
-        // Six 15-degree steps about z.
-        assert_eq!(p.path.len(), 7);
+        // Six 15-degree steps about z, merged 4 + 2.
+        assert_eq!(p.subgoals.len(), 2);
+        let first = rotation_angle(&at(0.0, 0.0, 0.3), &p.subgoals[0]);
+        assert!((first - 60f64.to_radians()).abs() < 1e-9, "{first}");
         assert!((p.cost - o.rot_weight_m * std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         assert!(rotation_angle(p.path.last().unwrap(), &goal) < 1e-9);
     }
@@ -698,16 +812,23 @@ mod tests {
     fn path_goes_around_an_obstacle_and_stays_free() {
         let mut world = open_world();
         world.obstacles.push((Vec3::new(0.1, 0.0, 0.3), 0.04));
-        let o = GlobalOptions::default();
         let start = at(0.0, 0.0, 0.3);
         let goal = at(0.2, 0.0, 0.3);
-        let p = plan(&start, &goal, &world, &o).unwrap();
-        assert!(p.cost > 0.2 + 0.05, "must detour: {}", p.cost);
+        let lattice = GlobalOptions {
+            shortcut: false,
+            ..GlobalOptions::default()
+        };
+        let stairs = plan(&start, &goal, &world, &lattice).unwrap();
+        let p = plan(&start, &goal, &world, &GlobalOptions::default()).unwrap();
+        // The sphere of 0.03 m must pass the obstacle of 0.04 m at 0.07 m from its
+        // centre: the shortest way in the plane is two tangents and an arc, at least
+        // the two straight lines to (0.1, 0.07), 2 * |(0.1, 0.07)| = 0.244 m.
+        let bound = 2.0 * (0.1f64.hypot(0.07));
+        assert!(p.cost >= bound, "{} < {bound}", p.cost);
+        assert!(p.cost < stairs.cost - 0.05, "{} vs {}", p.cost, stairs.cost);
         for w in p.path.windows(2) {
-            assert!(motion_is_free(&world, &w[0], &w[1], 10));
+            assert!(motion_is_free(&world, &w[0], &w[1], 100));
         }
-        // Admissibility: never shorter than the straight distance.
-        assert!(p.cost >= distance(&start, &goal, o.rot_weight_m));
     }
 
     #[test]

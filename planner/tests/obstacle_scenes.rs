@@ -60,10 +60,16 @@ fn the_ball_is_lifted_over_the_wall() {
     let lift = pts.iter().map(|p| p[2] - z0).fold(0.0, f64::max);
     let len = length(&pts);
     println!("lift {:.3} m, path {:.3} m for 0.18 m", lift, len);
-    // The wall's top is 10 mm above the ball's bottom and the fingertips hang below
-    // the equator: measured, the lattice path rises 30 mm and is 0.24 m long.
-    assert!((0.02..=0.05).contains(&lift), "lift {lift}");
-    assert!(len > 0.2 && len < 0.3, "path {len}");
+    // The wall's top is 10 mm above the ball's bottom, with 5 mm of clearance: the
+    // ball rises at least 15 mm (more, since the fingertips hang below the equator;
+    // measured 30 mm), so the path, up to the wall's middle and down again, is at
+    // least 2 |(0.09, 0.015)| m. Measured 0.19 m (the lattice staircase: 0.24 m).
+    assert!((0.015..=0.05).contains(&lift), "lift {lift}");
+    let shortest = 2.0 * 0.09f64.hypot(0.015);
+    assert!(
+        len > shortest && len < 0.21,
+        "path {len}, at least {shortest}"
+    );
     let end = pts.last().unwrap();
     assert!(
         (end[1] - 0.18).abs() < 1e-4 && (end[2] - z0).abs() < 1e-4,
@@ -91,7 +97,7 @@ fn the_ball_is_carried_around_the_post() {
         aside, rise, len
     );
     // Around, not over (the post reaches up to the palm): measured 60 mm aside, a
-    // path of 0.28 m.
+    // path of 0.26 m (the lattice staircase: 0.28 m).
     assert!((0.045..=0.09).contains(&aside), "aside {aside}");
     assert!(rise < 1e-6, "rise {rise}");
     assert!(len > 0.2 && len < 0.35, "path {len}");
