@@ -182,7 +182,7 @@ pub fn plan_scene(
     let plan = Plan::new(record.steps);
     topology::limits::check_plan(&plan).map_err(|error| PlanError::OutOfLimits {
         error,
-        segment_duration_s: lopts.segment_duration_s,
+        segment_duration_s: lopts.segment_duration_s(scene),
     })?;
     let sweep = crate::sweep::Sweep::new(scene)
         .check(&plan)
@@ -329,8 +329,9 @@ impl Record {
         let (problem, res) = (&segment.problem, &segment.result);
         let best = &res.best.best;
         let n = lopts.intervals;
-        let dt = lopts.segment_duration_s / n.max(1) as f64;
-        let t_seg = si as f64 * lopts.segment_duration_s;
+        let duration_s = lopts.segment_duration_s(mech.scene);
+        let dt = duration_s / n.max(1) as f64;
+        let t_seg = si as f64 * duration_s;
         if !best.admissible() {
             let (interval, (t, reason)) = best
                 .intervals

@@ -44,6 +44,7 @@ fn example_scenes_load() {
         "cylinder-tilt",
         "sphere-over-wall",
         "sphere-around-post",
+        "sphere-up-a-step",
     ] {
         assert!(names.iter().any(|x| x == n), "missing example {n}");
     }

@@ -1,5 +1,5 @@
 //! The example scenes with an obstacle on the straight path (`sphere-over-wall`,
-//! `sphere-around-post`): the straight path is not in the scene free space, the
+//! `sphere-around-post`, `sphere-up-a-step`): the straight path is not in the scene free space, the
 //! whole pipeline plans a detour of the stated size through it, and the plan passes
 //! the joint-limit and dense collision checks.
 
@@ -101,6 +101,41 @@ fn the_ball_is_carried_around_the_post() {
     assert!((0.045..=0.09).contains(&aside), "aside {aside}");
     assert!(rise < 1e-6, "rise {rise}");
     assert!(len > 0.2 && len < 0.35, "path {len}");
+    assert_eq!(out.diagnostics.sweep.checks, out.plan.steps.len());
+    assert_eq!(topology::limits::check_plan(&out.plan), Ok(()));
+}
+
+#[test]
+fn the_ball_is_lifted_before_it_passes_the_step() {
+    let s = scene("sphere-up-a-step");
+    let why = straight_path_blocked(&s).expect("the step's edge blocks the straight path");
+    assert!(why.contains("Obstacle(0)"), "{why}");
+    let (pts, out) = path(&s);
+    let (a, b) = (s.object.pose_world.pos_m, s.object.goal_world.pos_m);
+    // Where the straight line is at height z, the plan is higher: the ball rises
+    // first, then moves up and across. Measured: 10 mm above the line at mid-way.
+    let above = |p: &[f64; 3]| {
+        let along = (p[1] - a.y) / (b.y - a.y);
+        p[2] - (a.z + along * (b.z - a.z))
+    };
+    let mid = pts
+        .iter()
+        .find(|p| p[1] >= (a.y + b.y) / 2.0)
+        .expect("the plan passes mid-way");
+    println!("mid-way {:.4} m above the straight line", above(mid));
+    assert!(above(mid) > 0.005, "{mid:?}");
+    assert!(
+        pts.iter().all(|p| above(p) > -1e-6),
+        "below the straight line"
+    );
+    let end = pts.last().unwrap();
+    assert!(
+        (end[1] - b.y).abs() < 1e-4 && (end[2] - b.z).abs() < 1e-4,
+        "{end:?}"
+    );
+    // Three segments of the scene's 1 s: the plan the QEMU run suite executes.
+    assert_eq!(out.diagnostics.segments.len(), 3);
+    assert!((f64::from(out.plan.header.duration_s) - 3.0).abs() < 1e-6);
     assert_eq!(out.diagnostics.sweep.checks, out.plan.steps.len());
     assert_eq!(topology::limits::check_plan(&out.plan), Ok(()));
 }

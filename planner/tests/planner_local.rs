@@ -360,7 +360,7 @@ fn every_interval_of_a_fast_demo_segment_balances_its_load() {
     let mech = Mechanics::new(&scene);
     let g = global::global_plan(&scene, None).expect("global path");
     let opts = planner::local::LocalOptions {
-        segment_duration_s: 0.5,
+        segment_duration_s: Some(0.5),
         ..Default::default()
     };
     let start = mech.initial_state();

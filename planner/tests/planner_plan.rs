@@ -394,7 +394,7 @@ fn a_finger_too_weak_for_the_task_is_named_in_the_refusal() {
 fn a_plan_too_fast_for_the_joint_limits_is_refused_naming_board_step_and_joint() {
     let scene = Scene::demo();
     let mut options = PlanOptions::default();
-    options.local.segment_duration_s = 1.0;
+    options.local.segment_duration_s = Some(1.0);
     let err = plan_scene(&scene, &options, &mut |_| {}).unwrap_err();
     let PlanError::OutOfLimits { error, .. } = &err else {
         panic!("{err}")
@@ -411,7 +411,7 @@ fn a_plan_too_fast_for_the_joint_limits_is_refused_naming_board_step_and_joint()
             .contains("a longer segment duration (now 1 s)"),
         "{err}"
     );
-    options.local.segment_duration_s = 1.2;
+    options.local.segment_duration_s = Some(1.2);
     let out = plan_scene(&scene, &options, &mut |_| {}).unwrap();
     assert_eq!(topology::limits::check_plan(&out.plan), Ok(()));
 }
@@ -509,6 +509,42 @@ fn the_scene_file_sets_the_check_spacing_and_names_a_bad_one() {
             .to_string();
         assert!(
             err.starts_with("bad.toml:") && err.contains(field),
+            "{extra}: {err}"
+        );
+    }
+}
+
+/// `[plan] segment_duration_s` paces the plan unless the options set a duration; bad
+/// values are named.
+#[test]
+fn the_scene_file_sets_the_segment_duration_the_options_override_it() {
+    let with = |extra: &str| format!("{}\n[plan]\n{extra}\n", planner::scene::DEMO_SCENE);
+    assert_eq!(Scene::demo().segment_duration_s, None);
+    let scene = Scene::parse("s.toml", &with("segment_duration_s = 1.2")).unwrap();
+    assert_eq!(scene.segment_duration_s, Some(1.2));
+    let options = PlanOptions::default();
+    let out = plan_scene(&scene, &options, &mut |_| {}).unwrap();
+    let segments = out.diagnostics.segments.len() as f64;
+    let last = out.plan.steps.last().unwrap().t_s;
+    assert!((f64::from(last) - 1.2 * segments).abs() < 1e-5, "{last}");
+    // Planned in 1 s by the options, the demo's wrist is too fast (see above).
+    let mut faster = options.clone();
+    faster.local.segment_duration_s = Some(1.0);
+    let err = plan_scene(&scene, &faster, &mut |_| {}).unwrap_err();
+    assert!(
+        matches!(err, PlanError::OutOfLimits { segment_duration_s, .. } if segment_duration_s == 1.0),
+        "{err}"
+    );
+    for extra in [
+        "segment_duration_s = 0.0",
+        "segment_duration_s = 100.0",
+        "segment_duration_s = nan",
+    ] {
+        let err = Scene::parse("bad.toml", &with(extra))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("bad.toml:") && err.contains("plan.segment_duration_s"),
             "{extra}: {err}"
         );
     }

@@ -30,9 +30,9 @@ pub struct PlanArgs {
     /// scene file's `[plan] palm`, else coordinated.
     #[arg(long, value_enum)]
     palm: Option<planner::PalmMode>,
-    /// Duration of each segment between two subgoals, seconds (default 2). Longer
-    /// segments move slower: a plan refused for a joint's velocity or acceleration
-    /// limit fits with a longer duration.
+    /// Duration of each segment between two subgoals, seconds. Default: the scene
+    /// file's `[plan] segment_duration_s`, else 2. Longer segments move slower: a plan
+    /// refused for a joint's velocity or acceleration limit fits with a longer duration.
     #[arg(long, value_name = "SECONDS", value_parser = positive_seconds)]
     segment_duration: Option<f64>,
 }
@@ -56,9 +56,7 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode, CliError> {
     if let Some(seed) = args.seed {
         options.local.seed = seed;
     }
-    if let Some(d) = args.segment_duration {
-        options.local.segment_duration_s = d;
-    }
+    options.local.segment_duration_s = args.segment_duration;
     let output = args.output.unwrap_or_else(|| default_output(&args.scene));
     let bar = progress::styled(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} segments")

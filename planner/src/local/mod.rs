@@ -48,8 +48,8 @@ pub use annealing::{
     Reheat,
 };
 pub use options::{
-    Algorithm, AsaParams, LocalError, LocalOptions, SaParams, UnknownAlgorithm, Weights,
-    parse_algorithm,
+    Algorithm, AsaParams, DEFAULT_SEGMENT_DURATION_S, LocalError, LocalOptions, SaParams,
+    UnknownAlgorithm, Weights, parse_algorithm,
 };
 pub use planner::{LocalPlanner, RunLimits, RunResult, Strategy, restart_rng};
 pub use problem::{

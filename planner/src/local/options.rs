@@ -176,8 +176,9 @@ impl Default for SaParams {
 pub struct LocalOptions {
     /// Intervals per segment (`n`).
     pub intervals: usize,
-    /// Duration of one segment, s (`t_s`; an interval lasts `t_s / n`).
-    pub segment_duration_s: f64,
+    /// Duration of one segment, s (`t_s`; an interval lasts `t_s / n`; `None`: the
+    /// scene's `[plan] segment_duration_s`, else [`DEFAULT_SEGMENT_DURATION_S`]).
+    pub segment_duration_s: Option<f64>,
     /// `v_max` of the quantized set, m/s.
     pub v_max_m_s: f64,
     /// `w_max` of the quantized set, rad/s.
@@ -234,7 +235,7 @@ impl Default for LocalOptions {
     fn default() -> Self {
         Self {
             intervals: 10,
-            segment_duration_s: 2.0,
+            segment_duration_s: None,
             v_max_m_s: 0.005,
             w_max_rad_s: 0.2,
             values: (0..9).collect(),
@@ -260,14 +261,25 @@ impl Default for LocalOptions {
     }
 }
 
+/// Duration of a segment when neither the options nor the scene give one, s.
+pub const DEFAULT_SEGMENT_DURATION_S: f64 = 2.0;
+
 impl LocalOptions {
+    /// The duration of each segment of `scene`, s: these options', else the scene's,
+    /// else [`DEFAULT_SEGMENT_DURATION_S`].
+    pub fn segment_duration_s(&self, scene: &Scene) -> f64 {
+        self.segment_duration_s
+            .or(scene.segment_duration_s)
+            .unwrap_or(DEFAULT_SEGMENT_DURATION_S)
+    }
+
     /// The mechanics options of one interval of a segment planned in `scene`: its
     /// duration, `samples` sample times, the conservative inscribed 8-sided friction
     /// pyramid with the simplex, the palm motion (these options' or the scene's) and
     /// the finger load limits.
     pub fn interval_options(&self, scene: &Scene) -> IntervalOptions {
         IntervalOptions {
-            duration_s: self.segment_duration_s / self.intervals.max(1) as f64,
+            duration_s: self.segment_duration_s(scene) / self.intervals.max(1) as f64,
             rk4_steps: self.rk4_steps.max(1),
             samples: self.samples.max(1),
             friction: Friction::Inscribed(8),

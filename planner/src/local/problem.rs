@@ -123,7 +123,7 @@ impl<'a> SegmentProblem<'a> {
         opts: &LocalOptions,
     ) -> Result<Self, LocalError> {
         let n = opts.intervals;
-        if n == 0 || opts.segment_duration_s <= 0.0 || opts.values.is_empty() {
+        if n == 0 || opts.segment_duration_s(mech.scene) <= 0.0 || opts.values.is_empty() {
             return Err(LocalError::BadOptions(
                 "intervals, duration and value set must be non-empty/positive".into(),
             ));

@@ -89,6 +89,7 @@ impl Scene {
             finger_q_rad: grasp.finger_q_rad,
             palm_mode: raw.plan.palm.unwrap_or_default(),
             check_spacing: validate::check_spacing(&src, &raw.plan)?,
+            segment_duration_s: validate::segment_duration(&src, &raw.plan)?,
         })
     }
 

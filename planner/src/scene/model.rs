@@ -139,6 +139,9 @@ pub struct Scene {
     /// How far apart the plan's motion is checked for collisions (`[plan]
     /// check_spacing_m`, `check_spacing_deg`; [`crate::sweep`]).
     pub check_spacing: CheckSpacing,
+    /// Duration of each segment between two subgoals, s (`[plan] segment_duration_s`;
+    /// [`crate::local::LocalOptions::segment_duration_s`] when absent).
+    pub segment_duration_s: Option<f64>,
 }
 
 /// The largest motion between two collision checks of a plan: no point of any body

@@ -181,6 +181,9 @@ pub(super) struct PlanToml {
     /// Largest rotation of any body between two collision checks, deg.
     #[serde(default)]
     pub(super) check_spacing_deg: Option<Spanned<f64>>,
+    /// Duration of each segment between two subgoals, s.
+    #[serde(default)]
+    pub(super) segment_duration_s: Option<Spanned<f64>>,
 }
 
 /// A whole scene file.

@@ -482,6 +482,28 @@ fn dist3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
 }
 
+/// `[plan] segment_duration_s` (0.1 to 60 s), if given.
+pub(super) fn segment_duration(
+    src: &Src,
+    p: &super::spec::PlanToml,
+) -> Result<Option<f64>, SceneError> {
+    p.segment_duration_s
+        .as_ref()
+        .map(|d| {
+            let v = *d.get_ref();
+            if (0.1..=60.0).contains(&v) {
+                Ok(v)
+            } else {
+                Err(src.err(
+                    Some(d.span()),
+                    "plan.segment_duration_s",
+                    "must be in 0.1 .. 60 s",
+                ))
+            }
+        })
+        .transpose()
+}
+
 /// `[plan] check_spacing_m` (0.1 mm to 5 cm) and `check_spacing_deg` (0.1 to 10 deg),
 /// defaults 5 mm and 3 deg.
 pub(super) fn check_spacing(
