@@ -16,7 +16,7 @@ use planner::scene::Scene;
 fn segment(c: &mut Criterion) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = global::global_plan(&scene, None).expect("demo scene has a global path");
+    let (g, _) = global::global_plan(&scene, None).expect("demo scene has a global path");
     let goal = g.subgoals[0];
     let reference = scene.reference_points();
     let start = mech.initial_state();

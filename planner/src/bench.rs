@@ -247,7 +247,7 @@ pub fn run_planners(
 ) -> Option<Vec<RunResult>> {
     let mech = Mechanics::new(scene);
     let state = mech.initial_state();
-    let g = global::global_plan(scene, options.plan.global).ok()?;
+    let (g, _) = global::global_plan(scene, options.plan.global).ok()?;
     let goal = *g.subgoals.first()?;
     let reference = scene.reference_points();
     let mut opts = options.plan.local.clone();

@@ -55,14 +55,21 @@ impl PoseRecord {
 /// Global planner statistics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GlobalStats {
-    /// Lattice path length (poses).
+    /// Poses of the path: the start and the subgoals.
     pub path_len: usize,
     /// Path cost in the planner metric.
     pub cost: f64,
-    /// Nodes expanded.
+    /// Nodes expanded by the search on the chosen arm branch.
     pub expanded: usize,
-    /// Wall time, s.
+    /// Wall time, s (the searches on every candidate arm branch).
     pub time_s: f64,
+    /// The arm's joints at the start, rad: the branch the path was planned on.
+    #[serde(default)]
+    pub arm_start_q_rad: [f64; 6],
+    /// The room (joint-limit and singularity margin) the arm keeps along the path on
+    /// that branch, rad.
+    #[serde(default)]
+    pub arm_room_rad: Option<f64>,
 }
 
 /// One segment's statistics.

@@ -51,6 +51,7 @@ use nalgebra::UnitQuaternion;
 
 use crate::geometry::pose::{from_quaternion, quaternion};
 use crate::geometry::{Pose, Vec3};
+use crate::mechanics::arm_branch;
 use crate::mechanics::collision::{
     Collision, CollisionModel, HandConfig, SINGULARITY_MARGIN_RAD, WorkspaceError,
     nearest_arm_solution,
@@ -578,6 +579,8 @@ pub struct SceneSpace<'a> {
     scene: &'a Scene,
     model: CollisionModel,
     hand: HandConfig,
+    /// The arm's joints at the start.
+    arm_start_q_rad: [f64; 6],
     /// The IK branch of the initial arm joints, and whether the start keeps the
     /// singularity margin (if it does not, the margin is not asked for elsewhere).
     branch: Option<Branch>,
@@ -585,8 +588,16 @@ pub struct SceneSpace<'a> {
 }
 
 impl<'a> SceneSpace<'a> {
-    /// Free space of `scene` with the hand in the initial grasp.
+    /// Free space of `scene` with the hand in the initial grasp and the arm starting at
+    /// the scene's arm joints.
     pub fn new(scene: &'a Scene) -> Self {
+        Self::with_arm_start(scene, scene.arm_q_rad)
+    }
+
+    /// Free space of `scene` with the hand in the initial grasp and the arm starting at
+    /// `arm_start_q_rad` (an IK solution of the initial palm pose): its branch is the
+    /// one the arm must keep.
+    pub fn with_arm_start(scene: &'a Scene, arm_start_q_rad: [f64; 6]) -> Self {
         let mut fq = [None; robot_model::hand::FINGERS];
         for (c, q) in scene.contacts.iter().zip(&scene.finger_q_rad) {
             if c.finger < fq.len() {
@@ -598,9 +609,9 @@ impl<'a> SceneSpace<'a> {
         let tool = scene.arm_base_world.inverse().compose(&scene.palm_world);
         let branch = scene
             .arm
-            .ik(&tool, scene.arm_q_rad[3])
+            .ik(&tool, arm_start_q_rad[3])
             .ok()
-            .and_then(|sols| nearest_arm_solution(sols.iter(), &scene.arm_q_rad).map(|s| s.branch));
+            .and_then(|sols| nearest_arm_solution(sols.iter(), &arm_start_q_rad).map(|s| s.branch));
         Self {
             scene,
             model,
@@ -609,8 +620,9 @@ impl<'a> SceneSpace<'a> {
                 finger_q_rad: fq,
                 arm_q_rad: None,
             },
+            arm_start_q_rad,
             branch,
-            keep_singularity_margin: scene.arm.singularity_margin_rad(&scene.arm_q_rad)
+            keep_singularity_margin: scene.arm.singularity_margin_rad(&arm_start_q_rad)
                 >= SINGULARITY_MARGIN_RAD,
         }
     }
@@ -623,7 +635,7 @@ impl<'a> SceneSpace<'a> {
         let tool = scene.arm_base_world.inverse().compose(palm_world);
         let sols = scene
             .arm
-            .ik(&tool, scene.arm_q_rad[3])
+            .ik(&tool, self.arm_start_q_rad[3])
             .map_err(WorkspaceError::Arm)?;
         let on_branch = |s: &&robot_model::puma560::IkSolution| {
             // At the wrist singularity the wrist flags are not defined.
@@ -633,7 +645,7 @@ impl<'a> SceneSpace<'a> {
                     && (s.wrist_singular || s.branch.wrist == start.wrist)
             })
         };
-        let q = match nearest_arm_solution(sols.iter().filter(on_branch), &scene.arm_q_rad) {
+        let q = match nearest_arm_solution(sols.iter().filter(on_branch), &self.arm_start_q_rad) {
             Some(s) => s.q_rad,
             // `ik` answers at least one solution, so only a start branch leaves none.
             None => {
@@ -688,18 +700,101 @@ impl FreeSpace for SceneSpace<'_> {
     }
 }
 
+/// Where the arm starts for a scene's global plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmStart {
+    /// The arm's joints at the start, rad: an IK solution of the initial palm pose,
+    /// whose branch the path was planned on.
+    pub q_rad: [f64; 6],
+    /// The room the arm keeps following the path on that branch, rad
+    /// ([`arm_branch::room_along`]; `None` if it loses the branch between two checks of
+    /// the free space, which the local planner then refuses).
+    pub room_rad: Option<f64>,
+}
+
 /// The scene's global plan: A* from the object's start to its goal pose in the scene's
-/// free space ([`SceneSpace`]), with `options` or else [`global_options`].
+/// free space ([`SceneSpace`]), with `options` or else [`global_options`], on the arm
+/// branch with the most room along its path.
+///
+/// Every IK solution of the initial palm pose is a candidate start; each gets its own
+/// search on its branch, and the room it keeps along its path decides
+/// ([`arm_branch::most_room`]). A candidate whose room at the start is already below
+/// the best found is skipped: the room along a path is never more than at its start.
+/// If no candidate has a path, the error is that of the scene's own start.
 pub fn global_plan(
     scene: &Scene,
     options: Option<GlobalOptions>,
-) -> Result<GlobalPlan, GlobalError> {
-    plan(
-        &scene.object.pose_world,
-        &scene.object.goal_world,
-        &SceneSpace::new(scene),
-        &options.unwrap_or_else(|| global_options(scene)),
-    )
+) -> Result<(GlobalPlan, ArmStart), GlobalError> {
+    let options = options.unwrap_or_else(|| global_options(scene));
+    let search = |q: [f64; 6]| {
+        plan(
+            &scene.object.pose_world,
+            &scene.object.goal_world,
+            &SceneSpace::with_arm_start(scene, q),
+            &options,
+        )
+    };
+    let room = |q: &[f64; 6], p: &GlobalPlan| {
+        let tools =
+            arm_branch::carried_tool_path(&scene.arm_base_world, &scene.palm_world, &p.path);
+        arm_branch::room_along(&scene.arm, q, &tools)
+    };
+    let mut found = Vec::new();
+    let own_error = match search(scene.arm_q_rad) {
+        Ok(p) => {
+            let r = room(&scene.arm_q_rad, &p);
+            found.push((p, scene.arm_q_rad, r));
+            None
+        }
+        Err(e) => Some(e),
+    };
+    let tool = scene.arm_base_world.inverse().compose(&scene.palm_world);
+    let mut others: Vec<[f64; 6]> = scene
+        .arm
+        .ik(&tool, scene.arm_q_rad[3])
+        .map(|sols| sols.iter().map(|s| s.q_rad).collect())
+        .unwrap_or_default();
+    others.retain(|q| q != &scene.arm_q_rad);
+    others.sort_by(|a, b| scene.arm.margin_rad(b).total_cmp(&scene.arm.margin_rad(a)));
+    for q in others {
+        let best = found
+            .iter()
+            .filter_map(|f| f.2)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if scene.arm.margin_rad(&q) < best - arm_branch::ROOM_TIE_RAD {
+            break;
+        }
+        // A path already found that is free on this branch too (the wrist-flipped
+        // twin of a branch usually shares its free space) is a path on it: no new
+        // search.
+        let space = SceneSpace::with_arm_start(scene, q);
+        let shared = found
+            .iter()
+            .find(|f| path_is_free(&space, &f.0.path, &options))
+            .map(|f| f.0.clone());
+        if let Some(p) = shared.or_else(|| search(q).ok()) {
+            let r = room(&q, &p);
+            found.push((p, q, r));
+        }
+    }
+    let rooms: Vec<([f64; 6], f64)> = found.iter().filter_map(|f| Some((f.1, f.2?))).collect();
+    let chosen = arm_branch::most_room(&rooms)
+        .and_then(|i| found.iter().position(|f| f.1 == rooms[i].0))
+        .unwrap_or(0);
+    if found.is_empty() {
+        return Err(own_error.unwrap_or(GlobalError::NoPath { expanded: 0 }));
+    }
+    let (plan, q_rad, room_rad) = found.swap_remove(chosen);
+    Ok((plan, ArmStart { q_rad, room_rad }))
+}
+
+/// Whether the object can move along the polyline `path` in `space`, every leg
+/// checked as densely as the planner checks a shortcut.
+fn path_is_free(space: &impl FreeSpace, path: &[Pose], options: &GlobalOptions) -> bool {
+    path.windows(2).all(|leg| {
+        let (a, b) = (LatticePose::of(&leg[0]), LatticePose::of(&leg[1]));
+        motion_free(space, &a, &b, leg_samples(&a, &b, options))
+    })
 }
 
 /// Default global options for a scene: bounds 0.15 m around start and goal.

@@ -135,22 +135,39 @@ pub fn plan_scene(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<PlanOutput, PlanError> {
     let t0 = Instant::now();
-    let mech = Mechanics::new(scene);
-    let start_state = mech.initial_state();
-    check_initial_grasp(
-        &mech,
-        &start_state,
-        &options.local.finger_load,
-        &options.local.interval_options(scene),
-    )?;
+    {
+        let mech = Mechanics::new(scene);
+        check_initial_grasp(
+            &mech,
+            &mech.initial_state(),
+            &options.local.finger_load,
+            &options.local.interval_options(scene),
+        )?;
+    }
     let tg = Instant::now();
-    let gplan = global::global_plan(scene, options.global).map_err(|e| global_failure(scene, e))?;
+    let (gplan, arm_start) =
+        global::global_plan(scene, options.global).map_err(|e| global_failure(scene, e))?;
     let global_stats = GlobalStats {
         path_len: gplan.path.len(),
         cost: gplan.cost,
         expanded: gplan.expanded,
         time_s: tg.elapsed().as_secs_f64(),
+        arm_start_q_rad: arm_start.q_rad,
+        arm_room_rad: arm_start.room_rad,
     };
+    // The arm starts on the branch the global path was planned on.
+    let on_branch;
+    let scene = if arm_start.q_rad == scene.arm_q_rad {
+        scene
+    } else {
+        on_branch = Scene {
+            arm_q_rad: arm_start.q_rad,
+            ..scene.clone()
+        };
+        &on_branch
+    };
+    let mech = Mechanics::new(scene);
+    let start_state = mech.initial_state();
     progress(Progress::Global {
         subgoals: gplan.subgoals.len(),
         expanded: gplan.expanded,

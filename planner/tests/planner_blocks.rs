@@ -85,7 +85,7 @@ fn neighbours_are_the_distinct_one_parameter_changes() {
 fn demo_problem(n: usize, f: impl FnOnce(&mut SegmentProblem)) {
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = global::global_plan(&scene, None).unwrap();
+    let (g, _) = global::global_plan(&scene, None).unwrap();
     let goal = g.subgoals[0];
     let reference = scene.reference_points();
     let opts = LocalOptions {

@@ -11,7 +11,7 @@ use proptest::prelude::*;
 use robot_model::Pose;
 
 fn first_subgoal(scene: &Scene) -> Pose {
-    let g = global::global_plan(scene, None).unwrap();
+    let (g, _) = global::global_plan(scene, None).unwrap();
     g.subgoals[0]
 }
 
@@ -358,7 +358,7 @@ fn every_interval_of_a_fast_demo_segment_balances_its_load() {
     use planner::mechanics::forces::{ForceOutcome, equilibrium_residual};
     let scene = Scene::demo();
     let mech = Mechanics::new(&scene);
-    let g = global::global_plan(&scene, None).expect("global path");
+    let (g, _) = global::global_plan(&scene, None).expect("global path");
     let opts = planner::local::LocalOptions {
         segment_duration_s: Some(0.5),
         ..Default::default()

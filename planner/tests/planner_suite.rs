@@ -118,7 +118,7 @@ fn fair_baseline_shares_the_coarse_start() {
 
     // The coarse phase alone, as the runs set it up.
     let mech = Mechanics::new(scene);
-    let g = global::global_plan(scene, opts.plan.global).unwrap();
+    let (g, _) = global::global_plan(scene, opts.plan.global).unwrap();
     let mut lo = opts.plan.local.clone();
     lo.seed = 5;
     lo.stall = 0;

@@ -6,6 +6,8 @@
 //!   cone);
 //! - [`finger_load`]: the forces a finger's joints and tendons can exert, as limit rows
 //!   of that LP (the paper's step 3);
+//! - [`arm_branch`]: which PUMA IK branch the arm starts on, for the room it keeps along
+//!   the object's path;
 //! - [`collision`]: the collision model of hand, object, table and obstacles (parry3d)
 //!   and the workspace condition (finger and arm IK);
 //! - [`coordinated`]: the hand-arm realisation of section 5: palm and finger joints
@@ -13,6 +15,7 @@
 //! - [`interval`]: one interval of the relative-velocity matrix V simulated: contact
 //!   motion, object and palm poses, IK, collisions, forces at the end pose.
 
+pub mod arm_branch;
 pub mod collision;
 pub mod contact;
 pub mod coordinated;

@@ -11,9 +11,8 @@ use super::spec::{
     ArmToml, ContactToml, FrictionToml, GraspToml, HandToml, ObjectToml, PoseSpec, ShapeSpec,
     VerticesSpec, WorldToml,
 };
-use crate::geometry::pose::{interpolate_pose, rotation_angle};
 use crate::geometry::{Polyhedron, Pose, Shape, Vec3};
-use crate::mechanics::collision::ARM_BRANCH_JUMP_RAD;
+use crate::mechanics::arm_branch;
 
 /// Tolerance for "contact point on the surface", m.
 pub const ON_SURFACE_TOL_M: f64 = 1e-4;
@@ -261,20 +260,12 @@ pub(super) fn hand(src: &Src, h: &HandToml) -> Result<(Hand, Pose), SceneError> 
     Ok((hand, Pose::from(h.palm.get_ref())))
 }
 
-/// How finely [`arm_reach`] follows the task's carried palm path: a pose every 5 mm and
-/// 2 deg of the object's motion.
-const BRANCH_PATH_STEP_M: f64 = 0.005;
-const BRANCH_PATH_STEP_RAD: f64 = 2.0 * core::f64::consts::PI / 180.0;
-/// Limit margins closer than this count as equal in [`arm_reach`], rad.
-const BRANCH_MARGIN_TIE_RAD: f64 = 1e-3;
-
 /// The PUMA joint angles placing the palm at `palm_world`: the arm must reach the
-/// initial grasp. Of its IK solutions, the one that follows the palm carried with the
-/// object from its start to its goal pose (`object`) on one branch (no joint moving by
-/// more than `ARM_BRANCH_JUMP_RAD` between poses 5 mm / 2 deg apart) with the largest
-/// margin to the joint limits along the way (of equal margins, the one nearest zero);
-/// if none can, the one nearest zero (the planner then refuses the jump, naming the
-/// joint and the time).
+/// initial grasp. Of its IK solutions, the one with the most room along the palm
+/// carried with the object straight from its start to its goal pose (`object`), on one
+/// branch ([`arm_branch`]; the global planner picks again along its path); if none
+/// keeps its branch, the one nearest zero (the planner then refuses the jump, naming
+/// the joint and the time).
 pub(super) fn arm_reach(
     src: &Src,
     h: &HandToml,
@@ -291,40 +282,22 @@ pub(super) fn arm_reach(
             format!("palm pose not reachable by the PUMA 560: {e}"),
         )
     })?;
-    let (a, b) = (&object.pose_world, &object.goal_world);
-    let steps = ((b.pos_m - a.pos_m).norm() / BRANCH_PATH_STEP_M)
-        .max(rotation_angle(a, b) / BRANCH_PATH_STEP_RAD)
-        .ceil()
-        .max(1.0) as usize;
-    let grasp = a.inverse().compose(palm_world);
-    let path: Vec<Pose> = (1..=steps)
-        .map(|k| {
-            let obj = interpolate_pose(a, b, k as f64 / steps as f64);
-            arm_base_world.inverse().compose(&obj.compose(&grasp))
-        })
-        .collect();
-    let nearest_zero = |qs: &mut dyn Iterator<Item = [f64; 6]>| {
-        let norm = |q: &[f64; 6]| q.iter().map(|x| x * x).sum::<f64>();
-        qs.min_by(|x, y| norm(x).total_cmp(&norm(y)))
-    };
+    let path = arm_branch::carried_tool_path(
+        arm_base_world,
+        palm_world,
+        &[object.pose_world, object.goal_world],
+    );
     let followed: Vec<([f64; 6], f64)> = sols
         .iter()
-        .filter_map(|s| Some((s.q_rad, arm.follow(&s.q_rad, &path, ARM_BRANCH_JUMP_RAD)?)))
+        .filter_map(|s| Some((s.q_rad, arm_branch::room_along(arm, &s.q_rad, &path)?)))
         .collect();
-    // Margins within a milliradian are equal (often the same joint limits them all):
-    // of those, the solution nearest zero.
-    let best = followed
-        .iter()
-        .map(|f| f.1)
-        .fold(f64::NEG_INFINITY, f64::max);
-    nearest_zero(
-        &mut followed
-            .iter()
-            .filter(|f| f.1 >= best - BRANCH_MARGIN_TIE_RAD)
-            .map(|f| f.0),
-    )
-    .or_else(|| nearest_zero(&mut sols.iter().map(|s| s.q_rad)))
-    .ok_or_else(|| src.err(Some(h.palm.span()), "hand.palm", "no arm IK solution"))
+    arm_branch::most_room(&followed)
+        .map(|i| followed[i].0)
+        .or_else(|| {
+            let all: Vec<[f64; 6]> = sols.iter().map(|s| s.q_rad).collect();
+            arm_branch::nearest_zero(all.iter().enumerate()).map(|i| all[i])
+        })
+        .ok_or_else(|| src.err(Some(h.palm.span()), "hand.palm", "no arm IK solution"))
 }
 
 /// The grasp: contacts and the finger joint angles reaching them.
