@@ -81,6 +81,9 @@ pub fn parse_candump_line(line: &str, number: usize) -> Result<LoggedFrame, LogE
         });
     }
     let hex: String = rest.chars().filter(|c| *c != '.').collect();
+    if !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(err("data is not hexadecimal"));
+    }
     if !hex.len().is_multiple_of(2) || hex.len() > 16 {
         return Err(err("data must be 0..8 bytes of two hex digits each"));
     }
@@ -207,12 +210,19 @@ pub fn describe(m: &Message<'_>) -> String {
 pub fn decode_log(input: impl BufRead, mut out: impl Write) -> std::io::Result<(usize, usize)> {
     let mut decoder = Decoder::default();
     let (mut frames, mut bad) = (0, 0);
-    for (i, line) in input.lines().enumerate() {
-        let line = line?;
+    for (i, bytes) in input.split(b'\n').enumerate() {
+        let bytes = bytes?;
+        // A line that is not text is skipped like any other malformed line.
+        let Ok(line) = std::str::from_utf8(&bytes) else {
+            bad += 1;
+            writeln!(out, "# skipped line {}: not UTF-8 text", i + 1)?;
+            continue;
+        };
+        let line = line.strip_suffix('\r').unwrap_or(line);
         if line.trim().is_empty() {
             continue;
         }
-        match parse_candump_line(&line, i + 1) {
+        match parse_candump_line(line, i + 1) {
             Ok(f) => {
                 frames += 1;
                 if let Some(text) = decoder.decode(&f) {
@@ -330,6 +340,8 @@ mod tests {
             ("(1.0) can0 123##100", "CAN FD"),
             ("(1.0) can0 800#00", "above 0x7FF"),
             ("(1.0) can0 123#R9", "DLC"),
+            ("(1.0) can0 123#DEéF", "not hexadecimal"),
+            ("(1.0) can0 123#éé", "not hexadecimal"),
         ] {
             let e = parse_candump_line(bad, 7).unwrap_err();
             assert_eq!(e.line, 7);
@@ -375,10 +387,15 @@ mod tests {
             1.1,
         );
         log.push_str("garbage line\n(1.2) vcan0 611#DEADBEEF\n");
+        let mut bytes = log.into_bytes();
+        // A line that is not UTF-8 is skipped, and the lines after it are decoded.
+        bytes.extend_from_slice(b"(1.3) vcan0 \xff\xfe#00\r\n(1.4) vcan0 612#BEEF\r\n");
         let mut out = Vec::new();
-        let (frames, bad) = decode_log(log.as_bytes(), &mut out).unwrap();
+        let (frames, bad) = decode_log(bytes.as_slice(), &mut out).unwrap();
         let text = String::from_utf8(out).unwrap();
-        assert_eq!(bad, 1);
+        assert_eq!(bad, 2, "{text}");
+        assert!(text.contains("# skipped line 7: not UTF-8 text"), "{text}");
+        assert!(text.contains("raw [2] BE EF"), "{text}");
         assert!(frames >= 4, "{frames}");
         assert!(
             text.contains("Heartbeat: Operational, drives Fault, up 12 s, faults heartbeat-loss"),

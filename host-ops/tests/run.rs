@@ -326,6 +326,12 @@ fn a_resumed_plan_starts_at_the_planned_state_of_the_stop_time() {
     for bad in [-0.1, f64::from(plan.header.duration_s), f64::NAN] {
         assert!(run::resume_plan(plan, bad).is_err(), "{bad}");
     }
+    // A plan of one step, at 1 s: nothing to resume, and no step past the end read.
+    let mut one = plan.steps[0];
+    one.t_s = 1.0;
+    let single = Plan::new(vec![one]);
+    let err = run::resume_plan(&single, 0.5).unwrap_err();
+    assert!(err.to_string().contains("one step"), "{err}");
 }
 
 #[test]

@@ -124,6 +124,15 @@ fn run_refuses_bad_fault_injection_before_anything_runs() {
         (vec!["--host-stall", "1.0"], "expected AT,SECONDS"),
         (vec!["--fault-rate", "0.7"], "must be in [0, 0.5)"),
         (vec!["--time-scale", "0"], "at least 1"),
+        (
+            vec!["--time-scale", "18446744073709551615"],
+            "at most 10000",
+        ),
+        (
+            vec!["--stop-at", "NaN"],
+            "--stop-at NaN: must be a plan time",
+        ),
+        (vec!["--stop-at=-1"], "--stop-at -1: must be a plan time"),
         (vec!["--from", "9"], "--from 9: "),
     ] {
         let mut all = vec!["run", plan.to_str().unwrap()];

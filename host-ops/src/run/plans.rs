@@ -33,6 +33,11 @@ pub fn resume_plan(plan: &Plan, at_s: f64) -> Result<Plan, RunError> {
             "resume time {at_s} s is outside the plan (0 to {duration_s} s, end excluded)"
         )));
     }
+    if plan.steps.len() < 2 {
+        return Err(RunError::Option(
+            "a plan of one step has no motion to resume".into(),
+        ));
+    }
     let next = plan
         .steps
         .iter()

@@ -11,6 +11,9 @@ use crate::commands::upload::signing_key;
 use crate::error::CliError;
 use crate::progress;
 
+/// The longest `--health-window-ms` and `--boot-timeout-ms`: ten minutes.
+const MAX_WAIT_MS: u64 = 600_000;
+
 /// `host-planner flash`.
 #[derive(clap::Args, Debug)]
 pub struct FlashArgs {
@@ -28,11 +31,13 @@ pub struct FlashArgs {
     /// IMAGE is a raw binary: put an image info with this version (X.Y.Z) in front.
     #[arg(long)]
     wrap: Option<String>,
-    /// How long to watch for a rollback after the new image booted, ms.
-    #[arg(long, default_value_t = 3000)]
+    /// How long to watch for a rollback after the new image booted, ms (at most ten
+    /// minutes).
+    #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(0..=MAX_WAIT_MS))]
     health_window_ms: u64,
-    /// How long to wait for the board's `Boot` message after `Activate`, ms.
-    #[arg(long, default_value_t = 5000)]
+    /// How long to wait for the board's `Boot` message after `Activate`, ms (at most ten
+    /// minutes).
+    #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..=MAX_WAIT_MS))]
     boot_timeout_ms: u64,
     /// The firmware image (starting with its VFW1 image info, unless --wrap).
     image: PathBuf,

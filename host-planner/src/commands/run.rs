@@ -55,7 +55,11 @@ pub struct RunArgs {
     fault_rate: f64,
 }
 
-/// The injected faults of `args`, checked.
+/// The largest `--time-scale`: the slowest emulated boards run about 100 times slower
+/// than real time; beyond this the host's timeouts (scaled by it) would overflow.
+const MAX_TIME_SCALE: u64 = 10_000;
+
+/// The injected faults and the options of `args`, checked.
 fn injection(args: &RunArgs) -> Result<Injection, CliError> {
     let kill = args.kill.as_deref().map(parse_kill).transpose()?;
     if !(0.0..0.5).contains(&args.fault_rate) {
@@ -70,8 +74,18 @@ fn injection(args: &RunArgs) -> Result<Injection, CliError> {
             "--kill and --host-stall inject faults into the simulated system; they cannot be used with --iface".into(),
         ));
     }
-    if args.time_scale == 0 {
-        return Err(CliError::Option("--time-scale must be at least 1".into()));
+    if !(1..=MAX_TIME_SCALE).contains(&args.time_scale) {
+        return Err(CliError::Option(format!(
+            "--time-scale {}: must be at least 1 and at most {MAX_TIME_SCALE}",
+            args.time_scale
+        )));
+    }
+    if let Some(t) = args.stop_at
+        && !(t.is_finite() && t >= 0.0)
+    {
+        return Err(CliError::Option(format!(
+            "--stop-at {t}: must be a plan time of at least 0 s"
+        )));
     }
     Ok(Injection {
         kill,
