@@ -90,6 +90,31 @@ impl SyncedHost {
         }
     }
 
+    /// [`SyncedHost::try_operational_with_drives`] for a scenario run: `Err` when a loop
+    /// overrun latched first (the run measured a starved emulator and is run again);
+    /// any other failure panics with the boards' logs.
+    fn operational_unless_stalled(
+        &mut self,
+        node: NodeId,
+        cluster: &Cluster,
+    ) -> Result<(), String> {
+        match self.try_operational_with_drives(node) {
+            Ok(()) => Ok(()),
+            Err(f) if f.contains(Faults::LOOP_OVERRUN) => Err(
+                "the board's emulator stalled: a loop overrun latched before the drives were enabled"
+                    .into(),
+            ),
+            Err(f) => {
+                cluster.dump_logs();
+                panic!(
+                    "node {:#04x} never reported operational with drives enabled (faults {:#06x})",
+                    node.raw(),
+                    f.0
+                );
+            }
+        }
+    }
+
     /// Operational with drives enabled, seen in a heartbeat; the commands are sent again
     /// when the emulated bus lost one (only then: no heartbeat shows the state within
     /// 200 ms of board time). Else the node's latched faults (its last heartbeat's).
@@ -224,17 +249,13 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// at a time (frames missed, telemetry late), so the bound is twice that.
 const QEMU_TIP_ERR_M: f64 = 3.0e-3;
 
-/// Runs of the tendon scenario at most: a run whose board latched a loop overrun
-/// before its drives were enabled measured a starved emulator and is run again.
-const TENDON_ATTEMPTS: usize = 3;
-
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn tendon_board_executes_an_uploaded_plan() {
-    for attempt in 1..=TENDON_ATTEMPTS {
+    for attempt in 1..=STALL_ATTEMPTS {
         match tendon_run() {
             Ok(()) => return,
-            Err(why) if attempt < TENDON_ATTEMPTS => {
+            Err(why) if attempt < STALL_ATTEMPTS => {
                 println!("attempt {attempt}: {why}; running again");
             }
             Err(why) => panic!("{why}"),
@@ -270,19 +291,7 @@ fn tendon_run() -> Result<(), String> {
     };
     let plan = finger_plan(1.0, 0.01, q);
     sh.upload_part(n, &plan);
-    match sh.try_operational_with_drives(n) {
-        Ok(()) => {}
-        Err(f) if f.contains(Faults::LOOP_OVERRUN) => {
-            return Err("the board's emulator stalled: a loop overrun latched before the drives were enabled".into());
-        }
-        Err(f) => {
-            cluster.dump_logs();
-            panic!(
-                "node 0x20 never reported operational with drives enabled (faults {:#06x})",
-                f.0
-            );
-        }
-    }
+    sh.operational_unless_stalled(n, &cluster)?;
     sh.run_us(300_000);
     let start_tick = sh.tick + 20;
     sh.send(
@@ -376,10 +385,10 @@ struct ArcRun {
     skipped: u32,
 }
 
-/// Runs of the ARC scenario at most: a run whose board skipped loop samples (its
-/// emulator did not get the CPU) measures the host machine, not the controller, and is
-/// run again; a run without skipped samples is judged at once.
-const ARC_ATTEMPTS: usize = 3;
+/// Runs of a scenario at most: a run whose board skipped loop samples or latched a
+/// loop overrun (its emulator did not get the CPU) measures the host machine, not the
+/// controller, and is run again; a run without skipped samples is judged at once.
+const STALL_ATTEMPTS: usize = 3;
 
 /// Axis reports a run must have judged: two telemetry windows (20 of the plan's 100
 /// periods) of four axes, the rest taken in stalled windows (see `arc_run`).
@@ -388,10 +397,10 @@ const ARC_MIN_JUDGED: usize = 4 * 20;
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn arc_board_executes_an_uploaded_joint_trajectory() {
-    for attempt in 1..=ARC_ATTEMPTS {
+    for attempt in 1..=STALL_ATTEMPTS {
         let r = match arc_run() {
             Ok(r) => r,
-            Err(why) if attempt < ARC_ATTEMPTS => {
+            Err(why) if attempt < STALL_ATTEMPTS => {
                 println!("attempt {attempt}: {why}; running again");
                 continue;
             }
@@ -415,7 +424,7 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
             );
             return;
         }
-        if r.skipped == 0 || attempt == ARC_ATTEMPTS {
+        if r.skipped == 0 || attempt == STALL_ATTEMPTS {
             r.cluster.dump_logs();
             panic!(
                 "ran {}, {} samples, rms {:.2e}, max {:.2e}, {} loop samples skipped",
@@ -445,19 +454,7 @@ fn arc_run() -> Result<ArcRun, String> {
     let (t_move, t_total) = (0.8, 1.0);
     let plan = arm_plan(q0, amp, t_move, t_total);
     sh.upload_part(n, &plan);
-    match sh.try_operational_with_drives(n) {
-        Ok(()) => {}
-        Err(f) if f.contains(Faults::LOOP_OVERRUN) => {
-            return Err("the board's emulator stalled: a loop overrun latched before the drives were enabled".into());
-        }
-        Err(f) => {
-            cluster.dump_logs();
-            panic!(
-                "node 0x11 never reported operational with drives enabled (faults {:#06x})",
-                f.0
-            );
-        }
-    }
+    sh.operational_unless_stalled(n, &cluster)?;
     // Index homing (search and return) takes about 1.2 s of board time.
     sh.run_us(1_400_000);
     let start_tick = sh.tick + 5;
