@@ -14,9 +14,10 @@
 //! the handoff word: it keeps both in `board_qemu_handoff` (after zeroing `.bss`),
 //! builds this image's own page tables and GDT and continues like the PVH path.
 //!
-//! Interrupts stay disabled for the whole life of the image (see the crate docs,
-//! "Interrupt policy"): no IDT is installed, so any CPU exception triple-faults and QEMU
-//! (`-no-reboot`) exits with status 0, which the harness treats as "no result".
+//! Interrupts stay disabled for the whole life of the image except in the idle halt
+//! (see the crate docs, "Interrupt policy"): the IDT has no exception gates, so any CPU
+//! exception triple-faults and QEMU (`-no-reboot`) exits with status 0, which the
+//! harness treats as "no result".
 
 core::arch::global_asm!(
     r#"

@@ -4,12 +4,14 @@
 //! images are built and run.
 //!
 //! # Interrupt policy
-//! Interrupts are **never enabled**: the boot stub runs `cli`, both 8259 PICs are masked,
-//! no IDT is loaded, the UART and the SJA1000 have their interrupt enables cleared, and all
-//! devices are polled. This is deliberate: the host target's precompiled `core` and
-//! `libm` use the red zone, which an interrupt on the same stack would corrupt. A CPU
-//! exception therefore triple-faults and QEMU (`-no-reboot`) exits with status 0, which
-//! the harness treats as "no result".
+//! Interrupts are **never enabled** except inside the idle halt ([`idle`]): the boot
+//! stub runs `cli`, both 8259 PICs are masked, the UART and the SJA1000 have their
+//! interrupt enables cleared, and all devices are polled. This is deliberate: the host
+//! target's precompiled `core` and `libm` use the red zone, which an interrupt on the
+//! same stack would corrupt. The idle halt keeps that rule (it is a leaf entered through
+//! a call, so no red zone is live), and its IDT holds only the local APIC's timer and
+//! spurious vectors. A CPU exception therefore triple-faults and QEMU (`-no-reboot`)
+//! exits with status 0, which the harness treats as "no result".
 //!
 //! # Exit codes
 //! [`exit`]`(code)` writes to isa-debug-exit (port 0xf4); QEMU exits with `2 * code + 1`.
@@ -25,6 +27,7 @@ pub mod board;
 pub mod flash;
 pub mod fw_cfg;
 pub mod handoff;
+pub mod idle;
 pub mod loader;
 pub mod node_runtime;
 pub mod pci;

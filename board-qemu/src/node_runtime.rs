@@ -33,6 +33,13 @@ pub const ECHO_REPLY_BASE: u16 = 0x680;
 pub const UPLOAD_WINDOW: u8 = 4;
 /// Stats line period on serial.
 pub const STATS_PERIOD_US: u64 = 1_000_000;
+/// Longest halt between two polls, board time, us, when the application has no work
+/// scheduled (the node shell alone, whose deadlines are milliseconds apart).
+pub const IDLE_UNSCHEDULED_US: u64 = 1_000;
+/// Longest halt between two polls, real time, us: the SJA1000 model's receive FIFO
+/// holds four full frames, half a millisecond of a saturated 1 Mbit/s bus, and a board
+/// slowed down (`opt/time_scale`) still drains it in time.
+pub const IDLE_WALL_US: u64 = 200;
 
 /// No frame received for this long (board time): the CAN controller is reset once the
 /// transmitter is idle. QEMU 7.2's SJA1000 model can wedge its receiver for good after
@@ -449,11 +456,14 @@ fn run_node<A: Application>(
     let mut overruns_seen = 0;
     let mut can = EchoDiag::new(&mut board.can, node_id);
     let mut loops: u32 = 0;
+    let idle = crate::idle::Idle::init();
+    let time_scale = crate::time::time_scale();
     // (frames received, when that count last changed, resets in this silence)
     let mut rx_seen = (0u32, clock.now_us(), 0u32);
     loop {
         loops = loops.wrapping_add(1);
         let now = clock.now_us();
+        let rx_before = can.can.counters().rx_frames;
         node.poll(&mut can, now);
         let rx = can.can.counters().rx_frames;
         if rx != rx_seen.0 {
@@ -511,6 +521,19 @@ fn run_node<A: Application>(
                 stats.tx_dropped,
             );
             loops = 0;
+        }
+        // Halt only in a quiet moment and never past the application's next work: a
+        // frame received or one waiting to go out means more may follow at once (an
+        // upload window, a burst of replies), and an application behind its schedule
+        // needs every cycle.
+        let quiet = rx == rx_before && node.tx_queued() == 0;
+        if quiet && let Some(idle) = &idle {
+            let board_us = match Application::next_work_us(node.app()) {
+                Some(at) => at.saturating_sub(clock.now_us()),
+                None => IDLE_UNSCHEDULED_US,
+            };
+            let wall_us = board_us.saturating_mul(time_scale).min(IDLE_WALL_US);
+            idle.pause_ns(wall_us as u32 * 1_000);
         }
     }
 }

@@ -700,6 +700,11 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.pending
     }
 
+    /// The next axis-loop sample.
+    fn next_work_us(&self) -> Option<u64> {
+        self.next_tick_us
+    }
+
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         self.sync = ctx.sync.map(|s| (s.tick, s.at_us));
         self.drive = ctx.drive;

@@ -539,6 +539,11 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
         self.pending_faults
     }
 
+    /// The next control frame.
+    fn next_work_us(&self) -> Option<u64> {
+        self.exec.next_frame_us()
+    }
+
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         self.now_us = now_us;
         if ctx.sync.is_some() {

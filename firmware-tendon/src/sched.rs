@@ -197,6 +197,11 @@ impl Executive {
         self.injected_ns[task.index()] = ns;
     }
 
+    /// When the next frame is due, us (`None` before the first [`Self::begin_frame`]).
+    pub fn next_frame_us(&self) -> Option<u64> {
+        self.next_frame_us
+    }
+
     /// Start a frame if one is due at `now_us`; returns its number. Frames that
     /// passed unseen are counted as missed (the schedule is not replayed).
     pub fn begin_frame(&mut self, now_us: u64) -> Option<u64> {
@@ -276,11 +281,16 @@ mod tests {
     #[test]
     fn frames_and_misses() {
         let mut e = Executive::new(20);
+        assert_eq!(e.next_frame_us(), None);
         assert_eq!(e.begin_frame(5), Some(0));
+        assert_eq!(e.next_frame_us(), Some(1005));
         assert_eq!(e.begin_frame(500), None);
         assert_eq!(e.begin_frame(1005), Some(1));
         assert_eq!(e.begin_frame(4100), Some(2));
         assert_eq!(e.missed_frames(), 2);
+        // The frames passed unseen are not replayed: the next is the first one due
+        // after now on the frame grid.
+        assert_eq!(e.next_frame_us(), Some(5005));
         assert!(e.due(TaskId::ControlLaw, 7));
         assert!(e.due(TaskId::InfoExchange, 40));
         assert!(!e.due(TaskId::InfoExchange, 41));

@@ -55,6 +55,12 @@ pub trait Application {
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         let _ = (now_us, ctx);
     }
+    /// Board time of the application's next scheduled work (its next control sample),
+    /// us; `None`, the default, when nothing is scheduled. A board may sleep until then
+    /// if no frame is waiting: a poll earlier than this has no control work to do.
+    fn next_work_us(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// Largest encoded message an application can queue in one [`Outbox`] entry.

@@ -71,6 +71,10 @@ pub trait Layer {
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         self.inner_mut().poll(now_us, ctx)
     }
+    /// [`Application::next_work_us`].
+    fn next_work_us(&self) -> Option<u64> {
+        self.inner().next_work_us()
+    }
 }
 
 impl<L: Layer> Application for L {
@@ -111,5 +115,8 @@ impl<L: Layer> Application for L {
     }
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         Layer::poll(self, now_us, ctx)
+    }
+    fn next_work_us(&self) -> Option<u64> {
+        Layer::next_work_us(self)
     }
 }

@@ -195,6 +195,12 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         self.stats
     }
 
+    /// Frames queued for the controller that it has not taken yet (its transmit
+    /// buffer was busy).
+    pub fn tx_queued(&self) -> usize {
+        self.tx.len()
+    }
+
     /// The application.
     pub fn app(&self) -> &A {
         &self.app
