@@ -9,7 +9,8 @@
 //! Run it with N and 2N and divide the difference of the totals by N (removes the
 //! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc` (6 joints); `board`
 //! (N = milliseconds of the whole board application on the simulated arm, plant
-//! included); `sizes` prints the memory footprint of the board application and the
+//! included; `board N M B` with the plant's mass matrix every M and its bias torques
+//! every B steps: the QEMU image's `plant::EMULATION_*_UPDATE_EVERY` are 20 and 4); `sizes` prints the memory footprint of the board application and the
 //! plant.
 
 #[path = "../benches/support/fixtures.rs"]
@@ -50,10 +51,16 @@ fn main() {
             use protocol::messages::{DriveState, NodeState};
             let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
             config.homing = HomingMethod::Potentiometer;
-            let hw = SimBoard::new(
+            let mut hw = SimBoard::new(
                 topology::ARC_1_JOINTS,
                 firmware_arc::drive::PUMA_NOMINAL_Q_RAD,
             );
+            if let Some(m) = args.next().and_then(|s| s.parse().ok()) {
+                hw.plant.mass_update_every = m;
+            }
+            if let Some(b) = args.next().and_then(|s| s.parse().ok()) {
+                hw.plant.bias_update_every = b;
+            }
             let mut app = ArcApp::new(hw, config);
             let _ = app.enable_drives();
             let mut outbox = Outbox::default();

@@ -6,7 +6,8 @@
 //!
 //! Integration: semi-implicit (symplectic) Euler at a fixed step
 //! (`v += a dt; q += v dt`), [`PLANT_DT_S`] by default; the PUMA's bias torques
-//! `C qd + g` every step, its mass matrix every [`DEFAULT_MASS_UPDATE_EVERY`] steps. Coulomb friction is smoothed
+//! `C qd + g` every step (or every [`PumaPlant::bias_update_every`]), its mass matrix
+//! every [`DEFAULT_MASS_UPDATE_EVERY`] steps. Coulomb friction is smoothed
 //! linearly below [`COULOMB_SMOOTHING_RAD_S`] to keep the fixed-step integration free
 //! of chatter. The current loops are ideal (the DAC reference is the motor current),
 //! saturated at each drive's current limit.
@@ -21,6 +22,14 @@ use topology::ArmJoints;
 pub const PLANT_DT_S: f64 = 1.0e-4;
 /// Default steps between mass-matrix updates of [`PumaPlant`] (0.4 ms at 10 kHz).
 pub const DEFAULT_MASS_UPDATE_EVERY: u32 = 4;
+/// Mass-matrix update period of a plant simulated on an emulated board, steps (2 ms at
+/// 10 kHz): with [`EMULATION_BIAS_UPDATE_EVERY`] the plant costs about a third of the
+/// instructions of the defaults (`instructions board` in firmware-arc/README.md).
+pub const EMULATION_MASS_UPDATE_EVERY: u32 = 20;
+/// Bias-torque update period of a plant simulated on an emulated board, steps (0.4 ms
+/// at 10 kHz; at the plans' joint rates of at most 0.5 rad/s the arm turns 0.2 mrad in
+/// that time).
+pub const EMULATION_BIAS_UPDATE_EVERY: u32 = 4;
 /// Coulomb friction is `Tc * clamp(qd / v, -1, 1)` with this `v`, rad/s.
 pub const COULOMB_SMOOTHING_RAD_S: f64 = 0.01;
 /// Width of the simulated index pulse, encoder counts (centred on the index angle;
@@ -255,12 +264,17 @@ pub struct PumaPlant {
     pub brake: [bool; 6],
     /// Added to the encoder counts (fault injection: a non-zero step is a jump).
     pub encoder_glitch_counts: [i32; 6],
-    /// Steps between mass-matrix updates (1 = every step). The bias torques
-    /// `C qd + g` are evaluated every step; M changes slowly with q.
+    /// Steps between mass-matrix updates (1 = every step); M changes slowly with q.
     pub mass_update_every: u32,
+    /// Steps between updates of the bias torques `C(q, qd) qd + g(q)` (1 = every
+    /// step, the default); an emulated board that cannot afford the dynamics every
+    /// step trades accuracy for speed here.
+    pub bias_update_every: u32,
     /// Last bias torque `C(q, qd) qd + g(q)`, N m.
     pub bias_nm: [f64; 6],
     mass: robot_model::puma560::Mat6,
+    /// Lower Cholesky factor of `mass`, or `None` if it is not positive definite.
+    mass_factor: Option<robot_model::puma560::Mat6>,
     steps: u64,
     q_power_on_rad: [f64; 6],
     latched: [i32; 6],
@@ -290,8 +304,10 @@ impl PumaPlant {
             brake: [false; 6],
             encoder_glitch_counts: [0; 6],
             mass_update_every: DEFAULT_MASS_UPDATE_EVERY,
+            bias_update_every: 1,
             bias_nm: [0.0; 6],
             mass: robot_model::puma560::Mat6::identity(),
+            mass_factor: None,
             steps: 0,
             q_power_on_rad: q_rad,
             latched: [0; 6],
@@ -389,22 +405,29 @@ impl PumaPlant {
         {
             return;
         }
-        // M qdd = tau - (C qd + g), M with the rotor inertia, by Cholesky.
-        self.bias_nm =
-            self.arm
-                .inverse_dynamics(&self.q_rad, &self.qd_rad_s, &[0.0; 6], DriveTerms::RIGID);
-        if self
-            .steps
-            .is_multiple_of(self.mass_update_every.max(1) as u64)
-        {
+        // M qdd = tau - (C qd + g), M with the rotor inertia, by Cholesky (factored
+        // when M is updated).
+        let due = |every: u32| self.steps.is_multiple_of(every.max(1) as u64);
+        if due(self.bias_update_every) {
+            self.bias_nm = self.arm.inverse_dynamics(
+                &self.q_rad,
+                &self.qd_rad_s,
+                &[0.0; 6],
+                DriveTerms::RIGID,
+            );
+        }
+        if due(self.mass_update_every) || self.mass_factor.is_none() {
             self.mass = self.arm.mass_matrix(&self.q_rad, true);
+            self.mass_factor = self.mass.cholesky().map(|c| c.l());
         }
         self.steps += 1;
         let rhs = SVector::<f64, 6>::from_fn(|i, _| tau[i] - self.bias_nm[i]);
-        let Some(chol) = self.mass.cholesky() else {
+        let Some(qdd) = self.mass_factor.as_ref().and_then(|l| {
+            let y = l.solve_lower_triangular(&rhs)?;
+            l.tr_solve_lower_triangular(&y)
+        }) else {
             return;
         };
-        let qdd = chol.solve(&rhs);
         let q_before = self.q_rad;
         for i in 0..6 {
             if self.brake[i] {

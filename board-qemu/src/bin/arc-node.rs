@@ -39,6 +39,8 @@ fn main() -> ! {
     // The simulated arm rests where the test puts it (fw_cfg `opt/start_pose`).
     let q0_rad = board_qemu::fw_cfg::read_start_pose().map_or(PUMA_NOMINAL_Q_RAD, |(arm, _)| arm);
     let mut hw = SimBoard::new(joints, q0_rad);
+    hw.plant.mass_update_every = firmware_arc::plant::EMULATION_MASS_UPDATE_EVERY;
+    hw.plant.bias_update_every = firmware_arc::plant::EMULATION_BIAS_UPDATE_EVERY;
     hw.set_time_us(board.clock.now_us());
     let mut config = ArcConfig::new(joints);
     config.foreign_q_rad = q0_rad;
