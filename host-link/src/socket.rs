@@ -11,9 +11,23 @@ pub fn open(iface: &str) -> std::io::Result<socketcan::CanSocket> {
     Ok(sock)
 }
 
-/// The host's idle step on a real bus: a 100 us sleep.
+/// The host's idle step on a real bus, us: short against the boards' 10 ms sync
+/// period and their answers.
+pub const NAP_US: u64 = 100;
+/// The longest idle step, us, for boards whose clocks run slow.
+pub const NAP_MAX_US: u64 = 2_000;
+
+/// The host's idle step on a real bus: a [`NAP_US`] sleep.
 pub fn nap(_now_us: u64) {
-    std::thread::sleep(std::time::Duration::from_micros(100));
+    std::thread::sleep(nap_for(1));
+}
+
+/// The idle step for boards whose clocks run `time_scale` times slow: [`NAP_US`]
+/// stretched by the same factor, at most [`NAP_MAX_US`]. The host's timing needs
+/// scale with the boards' clocks, and on a machine that emulates the boards a host
+/// waking every 100 us takes CPU time they need.
+pub fn nap_for(time_scale: u64) -> std::time::Duration {
+    std::time::Duration::from_micros(NAP_US.saturating_mul(time_scale.max(1)).min(NAP_MAX_US))
 }
 
 /// Run `f` with a host on `can` in real time: wall-clock time from now, [`nap`] as the

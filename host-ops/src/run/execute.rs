@@ -151,7 +151,8 @@ fn conclude<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)>(
 
 /// Run `plan` on the boards on SocketCAN interface `iface`; `host_faults` drops and
 /// duplicates frames at the host side (both directions; [`FaultConfig::NONE`] for a
-/// plain run).
+/// plain run). Between steps the host sleeps [`host_link::socket::nap_for`] the run's
+/// time scale.
 pub fn run_socketcan(
     iface: &str,
     plan: &Plan,
@@ -166,7 +167,9 @@ pub fn run_socketcan(
             source,
         })
     })?;
-    host_link::socket::in_real_time(FaultyCan::new(sock, host_faults), |host, clock, idle| {
-        execute(host, clock, idle, plan, key, opts, on_event)
-    })
+    let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
+    let mut clock = host_link::SystemClock::default();
+    let nap = host_link::socket::nap_for(opts.time_scale);
+    let mut idle = |_now_us: u64| std::thread::sleep(nap);
+    execute(&mut host, &mut clock, &mut idle, plan, key, opts, on_event)
 }
