@@ -43,7 +43,50 @@ struct Step {
     name: String,
     outcome: Outcome,
     wall: Duration,
+    /// Wall time the step is expected to stay under; past it the summary warns.
+    budget: Option<Duration>,
 }
+
+/// One QEMU test binary and its wall-time budget.
+struct QemuSuite {
+    name: &'static str,
+    budget_s: u64,
+}
+
+/// The QEMU test binaries in the order the test command runs them, each with a budget
+/// of about 1.5 times its wall time on a clean clone of the 2-core CI machine; a suite
+/// past its budget is a warning in the summary, not a failure (a loaded host is slow,
+/// a suite that grew is worth a look).
+const QEMU_SUITES: [QemuSuite; 7] = [
+    QemuSuite {
+        name: "selftest",
+        budget_s: 30,
+    },
+    QemuSuite {
+        name: "can",
+        budget_s: 60,
+    },
+    QemuSuite {
+        name: "node",
+        budget_s: 90,
+    },
+    QemuSuite {
+        name: "flash",
+        budget_s: 200,
+    },
+    QemuSuite {
+        name: "execution",
+        budget_s: 500,
+    },
+    QemuSuite {
+        name: "run",
+        budget_s: 1500,
+    },
+    QemuSuite {
+        name: "figures",
+        budget_s: 30,
+    },
+];
 
 #[derive(Default)]
 struct Summary {
@@ -66,6 +109,7 @@ impl Summary {
             name: name.to_string(),
             outcome,
             wall: start.elapsed(),
+            budget: None,
         });
     }
 }
@@ -226,20 +270,28 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     if bless {
         envs.push(("QEMU_TESTS_BLESS", "1"));
     }
-    cargo_step(
-        &mut s,
-        "qemu tests",
-        &[
-            "test",
-            "-p",
-            "qemu-tests",
-            "--",
-            "--test-threads=1",
-            "--nocapture",
-        ],
-        &envs,
-        true,
-    );
+    for suite in QEMU_SUITES {
+        let name = format!("qemu {}", suite.name);
+        cargo_step(
+            &mut s,
+            &name,
+            &[
+                "test",
+                "-p",
+                "qemu-tests",
+                "--test",
+                suite.name,
+                "--",
+                "--test-threads=1",
+                "--nocapture",
+            ],
+            &envs,
+            true,
+        );
+        if let Some(step) = s.steps.last_mut() {
+            step.budget = Some(Duration::from_secs(suite.budget_s));
+        }
+    }
     finish(&s, t0)
 }
 
@@ -304,6 +356,7 @@ fn finish(s: &Summary, t0: Instant) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     let mut failed_steps = 0;
+    let mut over_budget = Vec::new();
     for st in &s.steps {
         let (tag, note) = match &st.outcome {
             Outcome::Pass => ("ok  ", String::new()),
@@ -313,11 +366,27 @@ fn finish(s: &Summary, t0: Instant) -> Result<()> {
             }
             Outcome::Skip(w) => ("skip", format!(" - {w}")),
         };
+        let budget = match st.budget {
+            Some(b) if st.wall > b => {
+                over_budget.push(format!(
+                    "{} took {:.0} s, over its budget of {} s",
+                    st.name,
+                    st.wall.as_secs_f64(),
+                    b.as_secs()
+                ));
+                format!("  (budget {} s: OVER)", b.as_secs())
+            }
+            Some(b) => format!("  (budget {} s)", b.as_secs()),
+            None => String::new(),
+        };
         println!(
-            "  [{tag}] {:<48} {:>6.1} s{note}",
+            "  [{tag}] {:<48} {:>6.1} s{note}{budget}",
             st.name,
             st.wall.as_secs_f64()
         );
+    }
+    for w in &over_budget {
+        println!("xtask test: warning: {w}");
     }
     println!(
         "xtask test: {} passed, {} failed ({} steps, {} failed)",
