@@ -26,9 +26,8 @@ use socketcan::{CanSocket, Socket};
 const SYNC_PERIOD_US: u64 = 10_000;
 /// The tendon board runs this many times slower than real time: inside the test VM
 /// its emulation is two levels of TCG deep and cannot hold a 1 kHz control loop in
-/// real time (measured: about 140 main-loop iterations per second). Host timing
-/// below is in board time and scaled by this factor.
-const TIME_SCALE: u64 = 40;
+/// real time. Host timing below is in board time and scaled by this factor.
+const TIME_SCALE: u64 = 20;
 
 #[test]
 fn vm_suite() {
@@ -369,10 +368,9 @@ fn tendon_run() -> Result<(), String> {
 }
 
 /// The ARC board's slow-down: its 10 kHz axis loops and the simulated arm's dynamics
-/// cost about 160,000 instructions per board millisecond natively. At 40x a slow day
-/// of the current host stalled the emulator in nearly every telemetry window (2,200
-/// to 2,500 of 10,000 samples skipped per attempt); 80x halves the load.
-const ARC_TIME_SCALE: u64 = 80;
+/// cost about 64,000 instructions per board millisecond natively (the image's plant
+/// settings, firmware-arc/README.md), two levels of TCG deep.
+const ARC_TIME_SCALE: u64 = 40;
 
 /// One run of the ARC scenario: what the host measured, and how many axis-loop samples
 /// the board reported skipped during the plan (`Telemetry::Timing`, task 0).

@@ -1,7 +1,8 @@
 //! `host-planner run` against the firmware images: the planned demo scene executed by
 //! two ARC images and one tendon image on one SocketCAN bus, started on one sync tick,
-//! and so is the step scene's detour around an obstacle; then the demo's way back in
-//! three parts: stopped by the operator (e-stop), refused while
+//! and so is the step scene's detour around an obstacle; then the demo's way back on
+//! the same boards, right after the completed run, in three parts: stopped by the
+//! operator (e-stop), refused while
 //! the boards hold the stop, resumed with the faults cleared and stopped by the boards'
 //! watchdogs when the host stalls (heartbeat loss), resumed again with frames dropped
 //! and duplicated at the host side and a board killed mid-run.
@@ -19,10 +20,12 @@ use qemu_tests::suite::{self, VCAN};
 use virtual_can::FaultConfig;
 
 /// Board clocks run this many times slower than real time: three images with their
-/// control loops share the test VM's two emulated CPUs, two levels of TCG deep. At 60x
-/// one clean-clone run in five saw a following-error fault on ARC board 2 (its wrist)
-/// while its loops were skipping samples; 90x shortens each emulator stall in board time.
-const TIME_SCALE: u64 = 90;
+/// control loops share the test VM's two emulated CPUs, two levels of TCG deep.
+/// Measured on the 2-core host (boards halting when idle, the image's lighter plant):
+/// at 90x 370 to 450 of the ARC boards' 10 kHz samples skipped in the step plan's run,
+/// worst joint error 9.9e-5 rad; at 45x 1,000 to 1,230 skipped, 1.7e-3 rad. 60x keeps
+/// a margin for a slower or busier host.
+const TIME_SCALE: u64 = 60;
 
 /// Documented bounds of a run on the emulated boards. A joint's bound is twice the
 /// in-process bound (host-ops/tests/run.rs) plus what an emulator stall costs at the
@@ -33,12 +36,10 @@ const TIME_SCALE: u64 = 90;
 /// plant holds joints 5-6 at the start pose, board 2's joints 1-4, while the real arm
 /// moves them.
 ///
-/// Measured (errors over peak rates, the stall they imply): the demo plan's wrist,
-/// joint 4 1.67e-2 rad at 0.225 rad/s (74 ms), joint 5 4.8e-3 at 0.075 (64 ms), joint 6
-/// 1.5e-2 at 0.474 (32 ms), with 22,000 to 28,000 of the ARC boards' 10 kHz samples
-/// skipped by stalled emulators; the step plan's joint 1 2.0e-3 rad at 0.06 rad/s
-/// (34 ms, 12,000 skipped). Earlier hosts skipped 700 to 7,200 samples, with the
-/// demo's wrist within 1.1e-2 rad.
+/// Measured at 45x: the demo plan's worst joint 5.6e-4 rad (joint 1), 1,000 to 1,060
+/// ARC samples skipped; the step plan's joint 2 1.7e-3 rad, 1,170 to 1,230 skipped. A
+/// host that starved the emulators (22,000 to 28,000 samples skipped) once gave the
+/// demo's wrist 1.67e-2 rad (joint 4 at 0.225 rad/s: a 74 ms stall).
 const QEMU_JOINT_BOUND_RAD: f64 = 2e-3;
 /// The longest emulator stall the joint bounds allow for, board time, s.
 const QEMU_STALL_S: f64 = 0.1;
@@ -238,14 +239,10 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     check_completed(&report, &cluster, "demo plan");
     check_tracking(&plan, &report, &cluster, "demo plan");
 
-    // The way back on freshly booted boards resting at the plan's end pose (a second
-    // run on the same emulated boards right after a completed one can latch a
-    // following error on board 0x12 while arming, not understood: these scenarios do
-    // not depend on it), stopped by the operator early on: every board safe at once.
+    // The way back on the same boards, right after the completed run, stopped by the
+    // operator early on: every board safe at once.
     let back = run::reversed_plan(&plan);
-    drop(cluster);
-    let mut cluster = Cluster::start(&boards(pose_of(&back.steps[0])), VCAN, "run-back")
-        .expect("start the boards for the way back");
+    let mut cluster = cluster;
     let stop = RunOptions {
         operator_stop_at_s: Some(0.3),
         ..opts()
