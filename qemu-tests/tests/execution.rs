@@ -27,7 +27,7 @@ const SYNC_PERIOD_US: u64 = 10_000;
 /// The tendon board runs this many times slower than real time: inside the test VM
 /// its emulation is two levels of TCG deep and cannot hold a 1 kHz control loop in
 /// real time. Host timing below is in board time and scaled by this factor.
-const TIME_SCALE: u64 = 20;
+const TIME_SCALE: u64 = 40;
 
 #[test]
 fn vm_suite() {

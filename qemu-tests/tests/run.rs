@@ -21,10 +21,10 @@ use virtual_can::FaultConfig;
 
 /// Board clocks run this many times slower than real time: three images with their
 /// control loops share the test VM's two emulated CPUs, two levels of TCG deep.
-/// Measured on the 2-core host (boards halting when idle, the image's lighter plant):
-/// at 90x 370 to 450 of the ARC boards' 10 kHz samples skipped in the step plan's run,
-/// worst joint error 9.9e-5 rad; at 45x 1,000 to 1,230 skipped, 1.7e-3 rad. 60x keeps
-/// a margin for a slower or busier host.
+/// Measured on the 2-core host (boards halting when idle, the image's lighter plant),
+/// step plan: at 90x 370 to 450 of the ARC boards' 10 kHz samples skipped, worst joint
+/// error 9.9e-5 rad; at 60x 460 to 560 skipped, 9.9e-5 rad; at 45x 1,000 to 1,230
+/// skipped, 1.7e-3 rad. 60x keeps a margin for a slower or busier host.
 const TIME_SCALE: u64 = 60;
 
 /// Documented bounds of a run on the emulated boards. A joint's bound is twice the
@@ -36,10 +36,11 @@ const TIME_SCALE: u64 = 60;
 /// plant holds joints 5-6 at the start pose, board 2's joints 1-4, while the real arm
 /// moves them.
 ///
-/// Measured at 45x: the demo plan's worst joint 5.6e-4 rad (joint 1), 1,000 to 1,060
-/// ARC samples skipped; the step plan's joint 2 1.7e-3 rad, 1,170 to 1,230 skipped. A
-/// host that starved the emulators (22,000 to 28,000 samples skipped) once gave the
-/// demo's wrist 1.67e-2 rad (joint 4 at 0.225 rad/s: a 74 ms stall).
+/// Measured at 60x in a clean-clone run: the demo plan's worst joint 5.6e-4 rad, 295 to
+/// 310 ARC samples skipped; the step plan's 9.9e-5 rad, 460 to 560 skipped (at 45x:
+/// 1.7e-3 rad, 1,230 skipped). A host that starved the emulators (22,000 to 28,000
+/// samples skipped) once gave the demo's wrist 1.67e-2 rad (joint 4 at 0.225 rad/s: a
+/// 74 ms stall).
 const QEMU_JOINT_BOUND_RAD: f64 = 2e-3;
 /// The longest emulator stall the joint bounds allow for, board time, s.
 const QEMU_STALL_S: f64 = 0.1;

@@ -76,11 +76,11 @@ const QEMU_SUITES: [QemuSuite; 7] = [
     },
     QemuSuite {
         name: "execution",
-        budget_s: 500,
+        budget_s: 400,
     },
     QemuSuite {
         name: "run",
-        budget_s: 1500,
+        budget_s: 1100,
     },
     QemuSuite {
         name: "figures",
