@@ -654,7 +654,7 @@ impl<H: BoardIo> Application for ArcApp<H> {
                         let _ = a.enable();
                     }
                 }
-                if self.player.arm(plan, tick).is_err() {
+                if self.player.arm(plan, tick, self.sync).is_err() {
                     self.pending.insert(Faults::PLAN_INVALID);
                 }
             }

@@ -9,7 +9,10 @@
 //! first step, after the last it holds the last. Plan time starts at the sync tick of
 //! `StartAtTick`, extrapolated with the local clock from the latest sync
 //! (`start_us = sync.at_us - (sync.tick - start_tick) * sync_period_us`), then advances
-//! with the local clock at a time-scale rate of 1. Pause ramps the rate to 0 over
+//! with the local clock at a time-scale rate of 1. Only a sync received after the
+//! `StartAtTick` can start the plan: the host numbers its ticks from 1 in every
+//! session, so a sync kept from an earlier session can carry a tick past the new
+//! start and would jump the reference into the plan. Pause ramps the rate to 0 over
 //! [`TIME_SCALE_RAMP_S`] (the arm decelerates along the path instead of stopping
 //! dead), Resume ramps it back; the rate and its change scale the rate and
 //! acceleration feed-forward (`qd = r q'`, `qdd = r^2 q'' + r' q'`).
@@ -107,6 +110,9 @@ pub struct PlanPlayer {
     state: ExecState,
     info: Option<PlanInfo>,
     start_tick: u32,
+    /// Reception time of the latest sync when the plan was armed: only later ones
+    /// start it.
+    armed_after_us: Option<u64>,
     start_us: Option<u64>,
     last_us: u64,
     rate: f64,
@@ -137,6 +143,7 @@ impl PlanPlayer {
             state: ExecState::Idle,
             info: None,
             start_tick: 0,
+            armed_after_us: None,
             start_us: None,
             last_us: 0,
             rate: 0.0,
@@ -200,8 +207,14 @@ impl PlanPlayer {
         Ok(info)
     }
 
-    /// Arm: start when the sync tick reaches `start_tick`.
-    pub fn arm(&mut self, plan: &[u8], start_tick: u32) -> Result<(), PlayerError> {
+    /// Arm: start when the sync tick reaches `start_tick`, counting only syncs received
+    /// after `latest_sync` (the sync point the board holds now: `(tick, at_us)`).
+    pub fn arm(
+        &mut self,
+        plan: &[u8],
+        start_tick: u32,
+        latest_sync: Option<(u32, u64)>,
+    ) -> Result<(), PlayerError> {
         let info = self.checked_info(plan)?;
         let (s0, mut off) = decode_step(plan, info.steps_offset)?;
         self.a = Knot::from(&s0);
@@ -222,6 +235,7 @@ impl PlanPlayer {
         self.next_offset = off;
         self.index = 0;
         self.start_tick = start_tick;
+        self.armed_after_us = latest_sync.map(|(_, at_us)| at_us);
         self.start_us = None;
         self.rate = 0.0;
         self.rate_change_1_s2 = 0.0;
@@ -268,6 +282,7 @@ impl PlanPlayer {
     ) -> bool {
         if self.state == ExecState::Armed
             && let Some((tick, at_us)) = sync
+            && self.armed_after_us.is_none_or(|armed| at_us > armed)
         {
             let ahead = tick.wrapping_sub(self.start_tick) as i32;
             if ahead >= 0 {

@@ -499,7 +499,12 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
     fn on_exec(&mut self, command: &ExecCommand, plan: Option<&[u8]>) -> ExecStatus {
         match *command {
             ExecCommand::StartAtTick { tick } => {
-                if !self.safe && self.player.start_at_tick(tick, plan).is_ok() {
+                if !self.safe
+                    && self
+                        .player
+                        .start_at_tick(tick, plan, self.last_sync)
+                        .is_ok()
+                {
                     self.hold_requested = false;
                 }
             }

@@ -7,6 +7,9 @@
 //! (`sync.at_us + (start_tick - sync.tick) * sync_period`, re-evaluated from every new
 //! sync point while armed) and `lost` integrates `(1 - s) dt` of the time scale
 //! `s in [0, 1]`; while `s = 1` the plan stays locked to the shared sync time base.
+//! Only syncs received after the `StartAtTick` count: the host numbers its ticks from 1
+//! in every session, so a sync kept from an earlier session can carry a tick past the
+//! new start and would jump the plan ahead.
 
 use node_shell::SyncPoint;
 use protocol::messages::{ExecState, ExecStatus};
@@ -53,6 +56,9 @@ pub struct PlanPlayer {
     steps_offset: usize,
     cursor: Option<Cursor>,
     start_tick: u32,
+    /// Reception time of the latest sync when the plan was armed: only later ones
+    /// place the start.
+    armed_after_us: Option<u64>,
     t0_us: Option<u64>,
     last_us: Option<u64>,
     lost_s: f64,
@@ -112,6 +118,7 @@ impl PlanPlayer {
             steps_offset: 0,
             cursor: None,
             start_tick: 0,
+            armed_after_us: None,
             t0_us: None,
             last_us: None,
             lost_s: 0.0,
@@ -198,8 +205,14 @@ impl PlanPlayer {
         Ok(())
     }
 
-    /// `StartAtTick`: arm the plan to start when the sync tick reaches `tick`.
-    pub fn start_at_tick(&mut self, tick: u32, plan: Option<&[u8]>) -> Result<(), ExecError> {
+    /// `StartAtTick`: arm the plan to start when the sync tick reaches `tick`, counting
+    /// only syncs received after `latest_sync` (the sync point the board holds now).
+    pub fn start_at_tick(
+        &mut self,
+        tick: u32,
+        plan: Option<&[u8]>,
+        latest_sync: Option<SyncPoint>,
+    ) -> Result<(), ExecError> {
         let plan = plan.ok_or(ExecError::NoPlan)?;
         if matches!(self.state, ExecState::Running | ExecState::Paused) {
             return Err(ExecError::WrongState);
@@ -209,6 +222,7 @@ impl PlanPlayer {
         }
         self.rewind(plan).map_err(ExecError::Plan)?;
         self.start_tick = tick;
+        self.armed_after_us = latest_sync.map(|s| s.at_us);
         self.t0_us = None;
         self.last_us = None;
         self.lost_s = 0.0;
@@ -303,7 +317,9 @@ impl PlanPlayer {
         match self.state {
             ExecState::Idle | ExecState::Done | ExecState::Aborted => return Ok(None),
             ExecState::Armed => {
-                if let Some(s) = sync {
+                if let Some(s) = sync
+                    && self.armed_after_us.is_none_or(|armed| s.at_us > armed)
+                {
                     let dt_ticks = self.start_tick as i64 - s.tick as i64;
                     let t0 = s.at_us as i64 + dt_ticks * self.sync_period_us as i64;
                     self.t0_us = Some(t0.max(0) as u64);

@@ -17,9 +17,9 @@ fn start_time_follows_the_sync_points() {
     let plan = demo_plan();
     let bytes = plan.hand_trajectory().encode().unwrap();
     let mut p = PlanPlayer::new(10_000);
-    assert_eq!(p.start_at_tick(5, None), Err(ExecError::NoPlan));
+    assert_eq!(p.start_at_tick(5, None, None), Err(ExecError::NoPlan));
     p.load(&bytes).unwrap();
-    p.start_at_tick(105, Some(&bytes)).unwrap();
+    p.start_at_tick(105, Some(&bytes), None).unwrap();
     // Tick 100 arrived at local 1_000_300 us: tick 105 is at 1_050_300 us.
     let sync = Some(SyncPoint {
         tick: 100,
@@ -51,6 +51,35 @@ fn start_time_follows_the_sync_points() {
     // Wrong states.
     assert_eq!(p.resume(), Err(ExecError::WrongState));
     assert_eq!(p.pause(), Err(ExecError::WrongState));
+}
+
+#[test]
+fn a_sync_kept_from_an_earlier_session_does_not_start_the_plan() {
+    let plan = demo_plan();
+    let bytes = plan.hand_trajectory().encode().unwrap();
+    let mut p = PlanPlayer::new(10_000);
+    p.load(&bytes).unwrap();
+    // The last sync of the host's previous session, tick 900, is what the board holds
+    // when the new session (ticks from 1 again) arms the plan for tick 21.
+    let stale = SyncPoint {
+        tick: 900,
+        at_us: 5_000_000,
+    };
+    p.start_at_tick(21, Some(&bytes), Some(stale)).unwrap();
+    for now in [5_000_100, 6_000_000, 9_000_000] {
+        p.update(now, Some(stale), Some(&bytes)).unwrap();
+        assert_eq!(p.state(), ExecState::Armed, "at {now} us on the stale sync");
+    }
+    // The new session's ticks place the start: tick 20 at 9.1 s, so tick 21 at 9.11 s.
+    let fresh = Some(SyncPoint {
+        tick: 20,
+        at_us: 9_100_000,
+    });
+    p.update(9_100_000, fresh, Some(&bytes)).unwrap();
+    assert_eq!(p.state(), ExecState::Armed);
+    p.update(9_110_000 + 50_000, fresh, Some(&bytes)).unwrap();
+    assert_eq!(p.state(), ExecState::Running);
+    assert!((p.plan_time_s() - 0.05).abs() < 1e-9, "{}", p.plan_time_s());
 }
 
 #[test]

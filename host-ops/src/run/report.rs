@@ -264,7 +264,7 @@ fn arm_reference(plan: &Plan) -> Vec<[f64; 6]> {
             return Vec::new();
         };
         let mut player = PlanPlayer::default();
-        if player.load(&bytes).is_err() || player.arm(&bytes, 0).is_err() {
+        if player.load(&bytes).is_err() || player.arm(&bytes, 0, None).is_err() {
             return Vec::new();
         }
         let mut r = JointReference::default();
