@@ -447,3 +447,32 @@ pub fn figures() -> Result<()> {
     println!("\n(measured with `cargo xtask figures`, QEMU TCG, Linux VM on this host)");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::QEMU_SUITES;
+
+    /// Every test binary of qemu-tests runs in the test command, and only those: a new
+    /// suite left out of `QEMU_SUITES` would silently never run.
+    #[test]
+    fn the_qemu_suites_are_the_test_binaries_of_qemu_tests() {
+        let manifest = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../qemu-tests/Cargo.toml"),
+        )
+        .expect("qemu-tests/Cargo.toml");
+        let mut declared: Vec<&str> = manifest
+            .split("[[test]]")
+            .skip(1)
+            .filter_map(|section| {
+                let line = section
+                    .lines()
+                    .find(|l| l.trim_start().starts_with("name"))?;
+                line.split('"').nth(1)
+            })
+            .collect();
+        let mut run: Vec<&str> = QEMU_SUITES.iter().map(|s| s.name).collect();
+        declared.sort_unstable();
+        run.sort_unstable();
+        assert_eq!(declared, run);
+    }
+}
