@@ -129,8 +129,8 @@ fn abort_stops_and_holds() {
 fn late_poll_counts_overruns_and_latches_loop_overrun() {
     use firmware_arc::app::ArcApp;
     use firmware_arc::plant::SimBoard;
-    use node_shell::{AppContext, Application, Outbox};
-    use protocol::messages::{DriveState, Faults, NodeState};
+    use node_shell::Application;
+    use protocol::messages::Faults;
     for (threshold, fault) in [(10, true), (0, false)] {
         let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
         config.overrun_fault_samples = threshold;
@@ -138,18 +138,36 @@ fn late_poll_counts_overruns_and_latches_loop_overrun() {
             SimBoard::new(topology::ARC_1_JOINTS, PUMA_NOMINAL_Q_RAD),
             config,
         );
-        let mut outbox = Outbox::default();
         for now_us in [100, 200, 10_200] {
-            let mut ctx = AppContext {
-                plan: None,
-                sync: None,
-                state: NodeState::PreOperational,
-                drive: DriveState::Disabled,
-                outbox: &mut outbox,
-            };
-            app.poll(now_us, &mut ctx);
+            poll_alone(&mut app, now_us);
         }
         assert!(app.overruns() >= 80, "{}", app.overruns());
         assert_eq!(app.faults().contains(Faults::LOOP_OVERRUN), fault);
+    }
+}
+
+/// The application names its next axis sample, so a board may sleep until then.
+#[test]
+fn the_application_names_its_next_axis_sample() {
+    use firmware_arc::app::ArcApp;
+    use firmware_arc::plant::SimBoard;
+    use node_shell::Application;
+    let config = ArcConfig::new(topology::ARC_1_JOINTS);
+    let period = u64::from(config.loop_period_us);
+    let mut app = ArcApp::new(
+        SimBoard::new(topology::ARC_1_JOINTS, PUMA_NOMINAL_Q_RAD),
+        config,
+    );
+    assert_eq!(
+        app.next_work_us(),
+        None,
+        "nothing scheduled before the first poll"
+    );
+    // Polled at arbitrary instants, late or early: every sample due has run (or was
+    // skipped), and the next one is the first point of the loop's grid after now.
+    for now_us in [1_234, 1_299, 1_300, 1_301, 5_050, 5_060] {
+        poll_alone(&mut app, now_us);
+        let next = app.next_work_us().expect("scheduled");
+        assert_eq!(next, (now_us / period + 1) * period, "polled at {now_us}");
     }
 }

@@ -213,36 +213,3 @@ fn a_board_refuses_content_that_is_not_its_trajectory() {
     }
     assert!(node.faults().is_empty(), "{:?}", node.faults());
 }
-
-#[test]
-fn the_application_names_its_next_axis_sample_so_a_board_may_sleep_until_then() {
-    use firmware_arc::{ArcApp, ArcConfig, SimBoard};
-    use node_shell::{AppContext, Application, Outbox};
-    use protocol::messages::{DriveState, NodeState};
-    let config = ArcConfig::new(topology::ARC_1_JOINTS);
-    let period = u64::from(config.loop_period_us);
-    let mut app = ArcApp::new(
-        SimBoard::new(topology::ARC_1_JOINTS, PUMA_NOMINAL_Q_RAD),
-        config,
-    );
-    assert_eq!(
-        app.next_work_us(),
-        None,
-        "nothing scheduled before the first poll"
-    );
-    // Polled at arbitrary instants, late or early: every sample due has run, and the
-    // next one is the first point of the loop's grid after now.
-    for now_us in [1_234, 1_299, 1_300, 1_301, 5_050, 5_060] {
-        let mut outbox = Outbox::default();
-        let mut ctx = AppContext {
-            plan: None,
-            sync: None,
-            state: NodeState::PreOperational,
-            drive: DriveState::Disabled,
-            outbox: &mut outbox,
-        };
-        app.poll(now_us, &mut ctx);
-        let next = app.next_work_us().expect("scheduled");
-        assert_eq!(next, (now_us / period + 1) * period, "polled at {now_us}");
-    }
-}

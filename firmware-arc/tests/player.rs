@@ -10,12 +10,18 @@ use protocol::messages::ExecState;
 
 const SYNC_PERIOD_US: u32 = 10_000;
 
-#[test]
-fn a_sync_kept_from_an_earlier_session_does_not_start_the_plan() {
+/// Board 1's part of a 1 s plan, loaded into a player.
+fn loaded() -> (Vec<u8>, PlanPlayer) {
     let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0);
     let bytes = board1_part(&plan);
     let mut p = PlanPlayer::new();
     p.load(&bytes).unwrap();
+    (bytes, p)
+}
+
+#[test]
+fn a_sync_kept_from_an_earlier_session_does_not_start_the_plan() {
+    let (bytes, mut p) = loaded();
     let mut r = JointReference::default();
     // The last sync of the host's previous session, tick 900, is what the board holds
     // when the new session (ticks from 1 again) arms the plan for tick 21.
@@ -38,10 +44,7 @@ fn a_sync_kept_from_an_earlier_session_does_not_start_the_plan() {
 
 #[test]
 fn without_an_earlier_sync_the_first_one_past_the_start_tick_starts_it() {
-    let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0);
-    let bytes = board1_part(&plan);
-    let mut p = PlanPlayer::new();
-    p.load(&bytes).unwrap();
+    let (bytes, mut p) = loaded();
     let mut r = JointReference::default();
     p.arm(&bytes, 5, None).unwrap();
     // Tick 7 at 1.0 s: tick 5 was at 0.98 s, so the plan is 20.2 ms in at 1.0002 s.

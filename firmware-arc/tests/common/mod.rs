@@ -242,3 +242,20 @@ pub fn plan_interp(plan: &Plan, j: usize, t: f64) -> f64 {
 pub fn board1_part(plan: &Plan) -> Vec<u8> {
     plan.split(topology::ARC_1_JOINTS.part()).unwrap()
 }
+
+/// Polls `app` at `now_us` on its own, as its node would in PreOperational with the
+/// drives disabled, no plan and no sync.
+#[allow(dead_code)]
+pub fn poll_alone(app: &mut ArcApp<SimBoard>, now_us: u64) {
+    use node_shell::{AppContext, Application, Outbox};
+    use protocol::messages::{DriveState, NodeState};
+    let mut outbox = Outbox::default();
+    let mut ctx = AppContext {
+        plan: None,
+        sync: None,
+        state: NodeState::PreOperational,
+        drive: DriveState::Disabled,
+        outbox: &mut outbox,
+    };
+    app.poll(now_us, &mut ctx);
+}
