@@ -272,8 +272,8 @@ pub struct PumaPlant {
     pub bias_update_every: u32,
     /// Last bias torque `C(q, qd) qd + g(q)`, N m.
     pub bias_nm: [f64; 6],
-    mass: robot_model::puma560::Mat6,
-    /// Lower Cholesky factor of `mass`, or `None` if it is not positive definite.
+    /// Lower Cholesky factor of the mass matrix M (rotor inertia included) at its last
+    /// update, or `None` if M was not positive definite.
     mass_factor: Option<robot_model::puma560::Mat6>,
     steps: u64,
     q_power_on_rad: [f64; 6],
@@ -306,7 +306,6 @@ impl PumaPlant {
             mass_update_every: DEFAULT_MASS_UPDATE_EVERY,
             bias_update_every: 1,
             bias_nm: [0.0; 6],
-            mass: robot_model::puma560::Mat6::identity(),
             mass_factor: None,
             steps: 0,
             q_power_on_rad: q_rad,
@@ -417,8 +416,8 @@ impl PumaPlant {
             );
         }
         if due(self.mass_update_every) || self.mass_factor.is_none() {
-            self.mass = self.arm.mass_matrix(&self.q_rad, true);
-            self.mass_factor = self.mass.cholesky().map(|c| c.l());
+            let mass = self.arm.mass_matrix(&self.q_rad, true);
+            self.mass_factor = mass.cholesky().map(|c| c.l());
         }
         self.steps += 1;
         let rhs = SVector::<f64, 6>::from_fn(|i, _| tau[i] - self.bias_nm[i]);

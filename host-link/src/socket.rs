@@ -34,10 +34,21 @@ pub fn nap_for(time_scale: u64) -> std::time::Duration {
 /// idle step.
 pub fn in_real_time<C: embedded_can::nb::Can, T>(
     can: C,
-    f: impl FnOnce(&mut HostLink<C>, &mut SystemClock, &mut fn(u64)) -> T,
+    f: impl FnOnce(&mut HostLink<C>, &mut SystemClock, &mut dyn FnMut(u64)) -> T,
+) -> T {
+    in_scaled_time(can, 1, f)
+}
+
+/// Like [`in_real_time`], for boards whose clocks run `time_scale` times slow: the
+/// idle step is [`nap_for`] `time_scale`.
+pub fn in_scaled_time<C: embedded_can::nb::Can, T>(
+    can: C,
+    time_scale: u64,
+    f: impl FnOnce(&mut HostLink<C>, &mut SystemClock, &mut dyn FnMut(u64)) -> T,
 ) -> T {
     let mut host = HostLink::new(can);
     let mut clock = SystemClock::default();
-    let mut idle: fn(u64) = nap;
+    let nap = nap_for(time_scale);
+    let mut idle = move |_now_us: u64| std::thread::sleep(nap);
     f(&mut host, &mut clock, &mut idle)
 }

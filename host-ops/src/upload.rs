@@ -375,8 +375,8 @@ pub fn upload_socketcan(
         iface: iface.to_string(),
         source,
     })?;
-    host_link::socket::in_real_time(sock, |host, clock, idle| {
-        upload_to_with_key(host, parts, key, clock, idle, progress)
+    host_link::socket::in_real_time(sock, |host, clock, mut idle| {
+        upload_to_with_key(host, parts, key, clock, &mut idle, progress)
     })
 }
 

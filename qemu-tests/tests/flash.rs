@@ -15,6 +15,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use bootloader::{RECORD_LEN, Slot};
+use host_link::socket::nap;
 use host_link::{HostLink, SystemClock};
 use host_ops::flash::{FlashError, FlashJob, SealedImage, flash_sealed_to, flash_to};
 use protocol::auth::{SigningKey, seal};
@@ -53,10 +54,6 @@ fn vm_suite() {
 
 fn node() -> NodeId {
     NodeId::new(NODE).expect("7-bit node id")
-}
-
-fn nap(_: u64) {
-    std::thread::sleep(Duration::from_micros(100));
 }
 
 struct Bench {

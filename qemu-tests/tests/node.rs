@@ -9,6 +9,7 @@
 
 use std::time::{Duration, Instant};
 
+use host_link::socket::nap;
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
 use protocol::auth::{SigningKey, seal};
 use protocol::messages::{
@@ -49,10 +50,6 @@ fn rig(specs: &[NodeSpec], name: &str) -> Rig {
         host: HostLink::new(sock),
         clock: SystemClock::default(),
     }
-}
-
-fn nap(_: u64) {
-    std::thread::sleep(Duration::from_micros(100));
 }
 
 impl Rig {

@@ -463,7 +463,7 @@ pub fn flash_socketcan(
         iface: iface.to_string(),
         source,
     })?;
-    host_link::socket::in_real_time(sock, |host, clock, idle| {
-        flash_to(host, job, clock, idle, progress)
+    host_link::socket::in_real_time(sock, |host, clock, mut idle| {
+        flash_to(host, job, clock, &mut idle, progress)
     })
 }

@@ -152,7 +152,7 @@ fn conclude<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)>(
 /// Run `plan` on the boards on SocketCAN interface `iface`; `host_faults` drops and
 /// duplicates frames at the host side (both directions; [`FaultConfig::NONE`] for a
 /// plain run). Between steps the host sleeps [`host_link::socket::nap_for`] the run's
-/// time scale.
+/// time scale ([`host_link::socket::in_scaled_time`]).
 pub fn run_socketcan(
     iface: &str,
     plan: &Plan,
@@ -167,9 +167,8 @@ pub fn run_socketcan(
             source,
         })
     })?;
-    let mut host = HostLink::new(FaultyCan::new(sock, host_faults));
-    let mut clock = host_link::SystemClock::default();
-    let nap = host_link::socket::nap_for(opts.time_scale);
-    let mut idle = |_now_us: u64| std::thread::sleep(nap);
-    execute(&mut host, &mut clock, &mut idle, plan, key, opts, on_event)
+    let can = FaultyCan::new(sock, host_faults);
+    host_link::socket::in_scaled_time(can, opts.time_scale, |host, clock, mut idle| {
+        execute(host, clock, &mut idle, plan, key, opts, on_event)
+    })
 }
