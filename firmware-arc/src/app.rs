@@ -77,7 +77,9 @@ pub struct ArcConfig {
     /// the cascade modes: the velocity-loop gains follow the identified inertia.
     pub adaptive: bool,
     /// Axis samples skipped in one poll (beyond [`MAX_CATCH_UP`] late ones) that
-    /// latch `Faults::LOOP_OVERRUN`; 0 = never (e.g. under a slow emulator).
+    /// latch `Faults::LOOP_OVERRUN` while an axis is under closed-loop control;
+    /// 0 = never. Skips with every axis unpowered are only counted: no loop is
+    /// at stake, and the fault would block the next enable for nothing.
     pub overrun_fault_samples: u32,
 }
 
@@ -233,6 +235,14 @@ impl<H: BoardIo> ArcApp<H> {
     /// Loop samples skipped because the poll came too late.
     pub fn overruns(&self) -> u32 {
         self.overruns
+    }
+    /// Whether any axis is under closed-loop control (homing, tracking, stopping
+    /// or holding in its fault reaction): the state in which skipped samples are a
+    /// loop fault.
+    pub fn closed_loop(&self) -> bool {
+        self.axes
+            .iter()
+            .any(|a| !matches!(a.state(), AxisState::Disabled | AxisState::Ready))
     }
     /// Setpoints refused (not enabled, out of limits, plan running).
     pub fn rejected_setpoints(&self) -> u32 {
@@ -724,7 +734,7 @@ impl<H: BoardIo> Application for ArcApp<H> {
                     a.samples_skipped(skipped.min(u64::from(u32::MAX)) as u32);
                 }
                 let limit = self.config.overrun_fault_samples as u64;
-                if limit > 0 && skipped >= limit {
+                if limit > 0 && skipped >= limit && self.closed_loop() {
                     self.pending.insert(Faults::LOOP_OVERRUN);
                 }
                 next += skipped * period;

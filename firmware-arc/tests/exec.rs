@@ -124,25 +124,38 @@ fn abort_stops_and_holds() {
 }
 
 /// A poll that comes 10 ms late skips samples: counted, and `LOOP_OVERRUN` latched
-/// (threshold `overrun_fault_samples` = 10 by default); 0 disables the fault.
+/// (threshold `overrun_fault_samples` = 10 by default) while the axes are under
+/// control; 0 disables the fault, and with the drives disabled it is only counted.
 #[test]
-fn late_poll_counts_overruns_and_latches_loop_overrun() {
+fn late_poll_counts_overruns_and_latches_loop_overrun_under_control() {
     use firmware_arc::app::ArcApp;
     use firmware_arc::plant::SimBoard;
     use node_shell::Application;
-    use protocol::messages::Faults;
-    for (threshold, fault) in [(10, true), (0, false)] {
+    use protocol::messages::{DriveState, Faults};
+    for (threshold, enabled, fault) in [(10, true, true), (0, true, false), (10, false, false)] {
         let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
         config.overrun_fault_samples = threshold;
+        config.homing = HomingMethod::Potentiometer;
         let mut app = ArcApp::new(
             SimBoard::new(topology::ARC_1_JOINTS, PUMA_NOMINAL_Q_RAD),
             config,
         );
-        for now_us in [100, 200, 10_200] {
-            poll_alone(&mut app, now_us);
-        }
+        let drive = if enabled {
+            app.enable_drives().expect("enable");
+            DriveState::Enabled
+        } else {
+            DriveState::Disabled
+        };
+        poll_alone(&mut app, 100, drive);
+        poll_alone(&mut app, 200, drive);
+        assert_eq!(app.closed_loop(), enabled, "threshold {threshold}");
+        poll_alone(&mut app, 10_200, drive);
         assert!(app.overruns() >= 80, "{}", app.overruns());
-        assert_eq!(app.faults().contains(Faults::LOOP_OVERRUN), fault);
+        assert_eq!(
+            app.faults().contains(Faults::LOOP_OVERRUN),
+            fault,
+            "threshold {threshold}, enabled {enabled}"
+        );
     }
 }
 
@@ -166,7 +179,7 @@ fn the_application_names_its_next_axis_sample() {
     // Polled at arbitrary instants, late or early: every sample due has run (or was
     // skipped), and the next one is the first point of the loop's grid after now.
     for now_us in [1_234, 1_299, 1_300, 1_301, 5_050, 5_060] {
-        poll_alone(&mut app, now_us);
+        poll_alone(&mut app, now_us, protocol::messages::DriveState::Disabled);
         let next = app.next_work_us().expect("scheduled");
         assert_eq!(next, (now_us / period + 1) * period, "polled at {now_us}");
     }

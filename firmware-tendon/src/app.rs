@@ -276,7 +276,9 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
             if flags.overcurrent {
                 self.pending_faults.insert(Faults::OVERCURRENT);
             }
-            if self.exec.loop_overrun() {
+            // Missed frames are a loop fault only while the motors are under
+            // control; with them off they are counted and nothing is at stake.
+            if self.exec.loop_overrun() && self.ctrl.mode() != DriveMode::Off {
                 self.pending_faults.insert(Faults::LOOP_OVERRUN);
             }
             self.exec.note_control(now_us);

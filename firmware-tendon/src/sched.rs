@@ -8,7 +8,8 @@
 //! control law runs in every frame in which the executive gets the processor; frames
 //! the executive never saw (the main loop came late) are counted as missed, and a run
 //! of [`Executive::missed_frames_fault`] consecutive misses (default
-//! [`Executive::MISSED_FRAMES_FAULT`]) raises `LOOP_OVERRUN`.
+//! [`Executive::MISSED_FRAMES_FAULT`]) is an overrun ([`Executive::loop_overrun`]);
+//! the application latches `LOOP_OVERRUN` for it while the motors are under control.
 
 use crate::hw::Clock;
 

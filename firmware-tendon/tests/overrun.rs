@@ -97,3 +97,24 @@ fn control_law_that_misses_its_frames_raises_loop_overrun() {
             .any(|(_, h)| h.faults.contains(Faults::LOOP_OVERRUN))
     );
 }
+
+#[test]
+fn missed_frames_with_the_drives_disabled_are_counted_and_do_not_block_the_enable() {
+    let mut rig = NodeRig::new(Q0, 200);
+    rig.run_us(20_000);
+    // Before EnableDrives, the same 2.5-frame control law as above.
+    rig.node
+        .app_mut()
+        .executive_mut()
+        .inject_load(TaskId::ControlLaw, 2_500_000);
+    rig.run_us(50_000);
+    assert!(rig.node.app().executive().missed_frames() >= 3);
+    assert!(rig.node.faults().is_empty(), "{:?}", rig.node.faults());
+    rig.node
+        .app_mut()
+        .executive_mut()
+        .inject_load(TaskId::ControlLaw, 0);
+    operational(&mut rig);
+    assert!(rig.node.faults().is_empty(), "{:?}", rig.node.faults());
+    assert_eq!(rig.node.drive(), DriveState::Enabled);
+}

@@ -63,7 +63,8 @@ impl Faults {
     pub const CAN_BUS_ERROR: Faults = Faults(1 << 8);
     /// Uploaded plan rejected or inconsistent.
     pub const PLAN_INVALID: Faults = Faults(1 << 9);
-    /// A control task overran its budget.
+    /// The control loop missed its samples or frames while the actuators were under
+    /// control (the boards only count misses with the drives disabled).
     pub const LOOP_OVERRUN: Faults = Faults(1 << 10);
     /// Motion requested before homing.
     pub const NOT_HOMED: Faults = Faults(1 << 11);

@@ -243,18 +243,23 @@ pub fn board1_part(plan: &Plan) -> Vec<u8> {
     plan.split(topology::ARC_1_JOINTS.part()).unwrap()
 }
 
-/// Polls `app` at `now_us` on its own, as its node would in PreOperational with the
-/// drives disabled, no plan and no sync.
+/// Polls `app` at `now_us` on its own, as its node would with the drives in
+/// `drive` (PreOperational when disabled, else Operational), no plan and no sync.
 #[allow(dead_code)]
-pub fn poll_alone(app: &mut ArcApp<SimBoard>, now_us: u64) {
+pub fn poll_alone(app: &mut ArcApp<SimBoard>, now_us: u64, drive: protocol::messages::DriveState) {
     use node_shell::{AppContext, Application, Outbox};
     use protocol::messages::{DriveState, NodeState};
     let mut outbox = Outbox::default();
+    let state = if drive == DriveState::Disabled {
+        NodeState::PreOperational
+    } else {
+        NodeState::Operational
+    };
     let mut ctx = AppContext {
         plan: None,
         sync: None,
-        state: NodeState::PreOperational,
-        drive: DriveState::Disabled,
+        state,
+        drive,
         outbox: &mut outbox,
     };
     app.poll(now_us, &mut ctx);
