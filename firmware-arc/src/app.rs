@@ -453,6 +453,9 @@ impl<H: BoardIo> ArcApp<H> {
     }
 }
 
+/// Rounding of an angle of a few rad to f32 (the wire type), with margin, rad.
+const F32_ROUNDING_RAD: f64 = 1e-6;
+
 fn f32_of(value: ParamValue) -> Result<f64, ParamError> {
     match value {
         ParamValue::F32(v) if v.is_finite() => Ok(v as f64),
@@ -528,7 +531,13 @@ impl<H: BoardIo> Application for ArcApp<H> {
         };
         self.tunable()?;
         let max_i = self.max_current_a[c];
+        let hard = ARM_JOINT_LIMITS[self.config.joints.joint_of_axis(c).unwrap_or(0)];
         let ax = &mut self.axes[c];
+        let under_control = !matches!(ax.state(), AxisState::Disabled | AxisState::Ready);
+        if under_control && matches!(id, ParamId::PositionMinRad(_) | ParamId::PositionMaxRad(_)) {
+            // The range the loop enforces does not move under it.
+            return Err(ParamError::WrongState);
+        }
         // A s/rad and A/rad on the wire; N m s/rad and N m/rad inside.
         let a_to_nm = libm::fabs(ax.drive.gear_ratio) * ax.drive.kt_nm_per_a;
         let range = |ok: bool| {
@@ -555,13 +564,15 @@ impl<H: BoardIo> Application for ArcApp<H> {
                 range(v > 0.0 && v <= max_i)?;
                 ax.drive.current_limit_a = v;
             }
+            // Narrower than the joint's hard range is fine; wider never is.
+            // (A hard limit read back as f32 and written again is within rounding.)
             ParamId::PositionMinRad(_) => {
-                range(v < ax.drive.q_max_rad)?;
-                ax.drive.q_min_rad = v;
+                range(v >= hard.min_rad - F32_ROUNDING_RAD && v < ax.drive.q_max_rad)?;
+                ax.drive.q_min_rad = v.max(hard.min_rad);
             }
             ParamId::PositionMaxRad(_) => {
-                range(v > ax.drive.q_min_rad)?;
-                ax.drive.q_max_rad = v;
+                range(v <= hard.max_rad + F32_ROUNDING_RAD && v > ax.drive.q_min_rad)?;
+                ax.drive.q_max_rad = v.min(hard.max_rad);
             }
             ParamId::FollowingErrorMaxRad(_) => {
                 range(v > 0.0 && v <= 1.0)?;
@@ -615,8 +626,11 @@ impl<H: BoardIo> Application for ArcApp<H> {
             return;
         }
         let a = &mut self.axes[c];
-        if a.state() == AxisState::QuickStop && a.is_homed() {
-            let _ = a.enable();
+        // A stopped axis moves again only after an explicit enable (EnableDrives,
+        // or a plan start that checked its start pose), never by a setpoint.
+        if a.state() != AxisState::Enabled {
+            self.rejected_setpoints += 1;
+            return;
         }
         let r = a.set_target(
             position_urad as f64 * 1e-6,

@@ -428,8 +428,23 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
                 ParamValue::U32(_) => return Err(ParamError::OutOfRange),
                 ParamValue::F32(_) => return Err(ParamError::WrongType),
             },
-            ParamId::TensionMinN => p.hand.tendon.t_min_n = Self::f32_param(value)?,
-            ParamId::TensionMaxN => p.hand.tendon.t_max_n = Self::f32_param(value)?,
+            ParamId::TensionMinN | ParamId::TensionMaxN => {
+                // Not while the motors pull against them; never wider than the hand's
+                // specified range.
+                if self.ctrl.mode() != DriveMode::Off {
+                    return Err(ParamError::WrongState);
+                }
+                let v = Self::f32_param(value)?;
+                let (lowest, highest) = robot_model::TENDON_TENSION_RANGE_N;
+                if !(lowest..=highest).contains(&v) {
+                    return Err(ParamError::OutOfRange);
+                }
+                if id == ParamId::TensionMinN {
+                    p.hand.tendon.t_min_n = v;
+                } else {
+                    p.hand.tendon.t_max_n = v;
+                }
+            }
             ParamId::PositionGain(m) if (m as usize) < MOTORS => {
                 if gains_locked {
                     return Err(ParamError::WrongState);

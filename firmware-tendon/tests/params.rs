@@ -87,3 +87,38 @@ fn tension_bounds_gains_and_periods() {
         Err(ParamError::ReadOnly)
     );
 }
+
+#[test]
+fn tension_limits_never_widen_and_stay_put_while_the_motors_pull() {
+    use node_shell::Application;
+    let mut h = Harness::new(Q0);
+    let app = &mut h.app;
+    let pre = NodeState::PreOperational;
+    let (lowest, highest) = robot_model::TENDON_TENSION_RANGE_N;
+    for (id, v) in [
+        (ParamId::TensionMaxN, 1.0e6),
+        (ParamId::TensionMaxN, highest as f32 + 1.0),
+        (ParamId::TensionMinN, lowest as f32 - 0.5),
+        (ParamId::TensionMinN, -5.0),
+    ] {
+        assert_eq!(
+            app.write_param(id, ParamValue::F32(v), pre),
+            Err(ParamError::OutOfRange),
+            "{id:?} {v}"
+        );
+    }
+    let t = app.controller().params().hand.tendon;
+    assert_eq!((t.t_min_n, t.t_max_n), (lowest, highest));
+    app.write_param(ParamId::TensionMaxN, ParamValue::F32(80.0), pre)
+        .unwrap();
+    // With the motors under control, not even a narrower range.
+    app.enable_drives().unwrap();
+    for (id, v) in [(ParamId::TensionMaxN, 70.0), (ParamId::TensionMinN, 3.0)] {
+        assert_eq!(
+            app.write_param(id, ParamValue::F32(v), NodeState::Operational),
+            Err(ParamError::WrongState),
+            "{id:?}"
+        );
+    }
+    assert_eq!(app.controller().params().hand.tendon.t_max_n, 80.0);
+}

@@ -75,10 +75,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             };
         }
         let to_firmware = match req {
-            BulkRequest::Begin { target, .. } => {
-                self.firmware_transfer = *target == BulkTarget::Firmware;
-                self.firmware_transfer
-            }
+            BulkRequest::Begin { target, .. } => *target == BulkTarget::Firmware,
             BulkRequest::Activate => true,
             _ => self.firmware_transfer,
         };
@@ -90,8 +87,18 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                     reason: NackReason::BadTarget,
                     next_offset: 0,
                 });
+            // Only an accepted Begin opens a firmware transfer: a refused one leaves
+            // an open plan upload routed to the plan store.
+            if matches!(req, BulkRequest::Begin { .. })
+                && matches!(response, BulkResponse::Ack { .. })
+            {
+                self.firmware_transfer = true;
+            }
             self.count_refusal(&response);
             return response;
+        }
+        if matches!(req, BulkRequest::Begin { .. }) {
+            self.firmware_transfer = false;
         }
         let key = self.config.upload_key;
         let node = self.config.node_id;

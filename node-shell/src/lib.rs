@@ -71,7 +71,7 @@ mod watchdog;
 pub use app::{
     AppContext, Application, OUTBOX_DEPTH, OUTBOX_MESSAGE_MAX, Outbox, ShellOnly, SyncPoint,
 };
-pub use config::NodeConfig;
+pub use config::{HOST_TIMEOUT_RANGE_MS, NodeConfig};
 pub use layer::Layer;
 
 /// Receive buffer for bulk requests: a chunk of [`CHUNK_MAX`] bytes plus overhead.
@@ -323,7 +323,6 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             self.stats.rx_ignored += 1;
             return;
         }
-        self.host_seen(now_us);
         let data = frame.data();
         let rx: &mut dyn Reassemble = match fid.class {
             MessageClass::BulkToNode => &mut self.bulk_rx,
@@ -347,7 +346,11 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 let bytes = rx.message_dyn();
                 copy[..len].copy_from_slice(&bytes[..len]);
                 match Message::decode(fid.class, &copy[..len]) {
-                    Ok(message) => self.on_message(&message, now_us),
+                    Ok(message) => {
+                        // Only a whole, decoded host message is a sign of the host.
+                        self.host_seen(now_us);
+                        self.on_message(&message, now_us);
+                    }
                     Err(_) => self.stats.decode_errors += 1,
                 }
             }

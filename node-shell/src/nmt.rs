@@ -29,8 +29,9 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     pub(crate) fn on_nmt(&mut self, cmd: NmtCommand, now_us: u64) {
         match cmd {
             NmtCommand::Reset => {
+                // A restart is not a clear: latched faults (an emergency stop above
+                // all) stay until an explicit ClearFaults.
                 self.disable(Faults::NONE);
-                self.faults = Faults::NONE;
                 self.boot_us = None;
                 self.state = NodeState::Initialising;
             }

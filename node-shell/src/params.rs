@@ -7,7 +7,7 @@ use protocol::messages::{
     BulkTarget, ParamError, ParamId, ParamRequest, ParamResponse, ParamValue,
 };
 
-use crate::{Application, Node, NodeConfig};
+use crate::{Application, HOST_TIMEOUT_RANGE_MS, Node, NodeConfig};
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     pub(crate) fn on_param(&mut self, req: &ParamRequest) -> ParamResponse {
@@ -47,11 +47,14 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                             }
                         }
                         (ParamId::HostTimeoutMs, ParamValue::U32(v)) => {
-                            if (20..=60_000).contains(&v) {
+                            if !HOST_TIMEOUT_RANGE_MS.contains(&v) {
+                                Err(ParamError::OutOfRange)
+                            } else if self.watchdog_armed() {
+                                // Supervision is not loosened while it is in force.
+                                Err(ParamError::WrongState)
+                            } else {
                                 self.config.host_timeout_ms = v;
                                 Ok(value)
-                            } else {
-                                Err(ParamError::OutOfRange)
                             }
                         }
                         _ => self

@@ -532,3 +532,40 @@ fn a_layer_forwards_every_call_it_does_not_change() {
     assert_eq!((got.0, got.1, got.3), (want.0, want.1, want.3));
     assert_eq!(got.2, Faults::FOLLOWING_ERROR.union(Faults::HEARTBEAT_LOSS));
 }
+
+#[test]
+fn a_refused_firmware_begin_leaves_an_open_plan_upload_alone() {
+    let mut node = node(None);
+    let plan = plan_bytes(5, 1.0);
+    let (head, tail) = plan.split_at(plan.len() / 2);
+    let begin = BulkRequest::Begin {
+        target: BulkTarget::Plan,
+        total_len: plan.len() as u32,
+        crc32: protocol::crc::crc32(&plan),
+    };
+    assert_eq!(nack_reason(node.on_bulk(&begin)), None);
+    let chunk = |offset: usize, data| BulkRequest::Chunk {
+        offset: offset as u32,
+        data,
+    };
+    assert_eq!(nack_reason(node.on_bulk(&chunk(0, head))), None);
+    // A Begin{Firmware} the node refuses (a shell-only node takes no firmware).
+    let hijack = BulkRequest::Begin {
+        target: BulkTarget::Firmware,
+        total_len: 64,
+        crc32: 0,
+    };
+    assert_eq!(
+        nack_reason(node.on_bulk(&hijack)),
+        Some(NackReason::BadTarget)
+    );
+    assert_eq!(nack_reason(node.on_bulk(&chunk(head.len(), tail))), None);
+    assert!(matches!(
+        node.on_bulk(&BulkRequest::Commit),
+        BulkResponse::Ack {
+            stage: BulkStage::Committed,
+            ..
+        }
+    ));
+    assert_eq!(node.plan(), Some(&plan[..]));
+}

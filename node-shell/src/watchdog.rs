@@ -1,6 +1,11 @@
-//! Host liveness: while the node is operational or its drives are enabled, no frame
-//! from the host for `host_timeout_ms` latches `Faults::HEARTBEAT_LOSS` and drops the
-//! node to pre-operational (the drives go to their safe state).
+//! Host liveness: while the node is operational or its drives are enabled, no host
+//! message for `host_timeout_ms` latches `Faults::HEARTBEAT_LOSS` and drops the node
+//! to pre-operational (the drives go to their safe state).
+//!
+//! Only a host message that reassembled and decoded feeds the watchdog: frames of
+//! other nodes, garbage, broken transfers and undecodable payloads do not, so noise
+//! on the bus cannot keep a board "supervised" after its host died. A second sender
+//! of well-formed messages still can; the bus is trusted for that (see SECURITY.md).
 
 use embedded_can::Frame;
 use protocol::messages::{DriveState, Faults, NodeState};
@@ -8,11 +13,11 @@ use protocol::messages::{DriveState, Faults, NodeState};
 use crate::{Application, Node};
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
-    fn watchdog_armed(&self) -> bool {
+    pub(crate) fn watchdog_armed(&self) -> bool {
         self.state == NodeState::Operational || self.drive == DriveState::Enabled
     }
 
-    /// A frame from the host arrived at `now_us`.
+    /// A decoded host message arrived at `now_us`.
     pub(crate) fn host_seen(&mut self, now_us: u64) {
         self.last_host_us = now_us;
     }

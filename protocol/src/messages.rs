@@ -148,7 +148,8 @@ pub struct Sync {
 /// NMT-like command (class `Nmt`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NmtCommand {
-    /// Reboot the node (it announces itself with a `Boot` message).
+    /// Restart the node (it announces itself with a `Boot` message); the drives go
+    /// off and latched faults stay latched (only `ClearFaults` clears them).
     Reset,
     /// Go to pre-operational (configuration) state.
     EnterPreOperational,
@@ -271,7 +272,8 @@ pub enum Telemetry {
 pub enum ParamId {
     /// Heartbeat period, milliseconds (u32).
     HeartbeatPeriodMs,
-    /// Host heartbeat/sync loss timeout, milliseconds (u32).
+    /// Host heartbeat/sync loss timeout, milliseconds (u32; 20..=2000, written only
+    /// while the node is pre-operational with its drives off).
     HostTimeoutMs,
     /// Sync period, microseconds (u32).
     SyncPeriodUs,

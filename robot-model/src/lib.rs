@@ -11,7 +11,7 @@ pub mod puma560;
 pub mod tendon;
 
 pub use hand::{Finger, FingerParams, Hand, HandParams};
-pub use limits::{ARM_JOINT_LIMITS, FINGER_JOINT_LIMITS, JointLimit};
+pub use limits::{ARM_JOINT_LIMITS, FINGER_JOINT_LIMITS, JointLimit, TENDON_TENSION_RANGE_N};
 pub use pose::{Mat3, Pose, Vec3};
 pub use puma560::{DriveTerms, Puma560};
 pub use tendon::{TendonParams, Tendons};

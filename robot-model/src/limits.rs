@@ -70,6 +70,12 @@ pub const ARM_JOINT_LIMITS: [JointLimit; 6] = [
     limit(-4.642576, 4.642576, 1.5, 60.0),
 ];
 
+/// The tendon tension range the hand is specified for, N (lowest, highest): the
+/// lowest keeps every tendon taut on its pulleys, the highest is the most a tendon
+/// drive is asked to pull. A board may be told to keep a narrower range, never a
+/// wider one.
+pub const TENDON_TENSION_RANGE_N: (f64, f64) = (2.0, 100.0);
+
 /// The three joints of every finger (abduction, proximal and distal flexion).
 pub const FINGER_JOINT_LIMITS: [JointLimit; 3] = [
     limit(-30.0f64.to_radians(), 30.0f64.to_radians(), 2.0, 40.0),

@@ -49,14 +49,16 @@ impl TendonParams {
 }
 
 impl Default for TendonParams {
-    /// Pulley radii 8/6/5 mm, drum radius 5 mm, gear ratio 64, tensions in [2, 100] N.
+    /// Pulley radii 8/6/5 mm, drum radius 5 mm, gear ratio 64, tensions in
+    /// [`TENDON_TENSION_RANGE_N`] ([2, 100] N).
     fn default() -> Self {
+        let (t_min_n, t_max_n) = crate::limits::TENDON_TENSION_RANGE_N;
         Self {
             structure_m: Self::n_plus_1([0.008, 0.006, 0.005]),
             drum_radius_m: [0.005; TENDONS],
             gear_ratio: [64.0; TENDONS],
-            t_min_n: 2.0,
-            t_max_n: 100.0,
+            t_min_n,
+            t_max_n,
         }
     }
 }
