@@ -21,10 +21,10 @@ pub struct DemoArgs {
     /// Flow control window of the boards, frames (0 = unlimited).
     #[arg(long, default_value_t = DemoOptions::default().window)]
     window: u8,
-    /// Upload a synthetic plan of this many steps instead of planning the scene
-    /// (500 steps make about 64 KiB).
-    #[arg(long)]
-    synthetic: Option<usize>,
+    /// Upload a synthetic plan of this many steps (2..=10000) instead of planning the
+    /// scene (500 steps make about 64 KiB).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(2..=10_000))]
+    synthetic: Option<u64>,
 }
 
 /// Run the demo and print its report.
@@ -34,7 +34,7 @@ pub fn run(args: DemoArgs) -> Result<ExitCode, CliError> {
         fault_rate: args.fault_rate,
         chunk_len: args.chunk,
         window: args.window,
-        synthetic_steps: args.synthetic,
+        synthetic_steps: args.synthetic.map(|n| n as usize),
     };
     let bar = progress::bytes_bar();
     let result = demo::run(options, |name, done, total| {

@@ -118,15 +118,29 @@ pub struct ReportArgs {
 /// Write the plan's report and print what was written.
 pub fn report(args: ReportArgs) -> Result<ExitCode, CliError> {
     let files = planner::report_plan_file(&args.plan, args.output.as_deref())?;
-    println!("{files:#?}");
+    let dir = files
+        .summary_md
+        .parent()
+        .unwrap_or(std::path::Path::new("."));
+    println!(
+        "report of {} written to {}/:",
+        args.plan.display(),
+        dir.display()
+    );
+    for f in files.all() {
+        let name = f
+            .file_name()
+            .map_or_else(|| f.display().to_string(), |n| n.to_string_lossy().into());
+        println!("  {name}");
+    }
     Ok(ExitCode::SUCCESS)
 }
 
 /// `host-planner bench`.
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
-    /// Seeds 1..=N.
-    #[arg(long, default_value_t = 5)]
+    /// Seeds 1..=N (N at most 1000).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
     seeds: u64,
     /// Also write the report as JSON to this file.
     #[arg(long)]
@@ -135,7 +149,7 @@ pub struct BenchArgs {
 
 /// Plan the suite, print its tables (and write JSON); fails unless every scene planned.
 pub fn bench(args: BenchArgs) -> Result<ExitCode, CliError> {
-    let seeds: Vec<u64> = (1..=args.seeds.max(1)).collect();
+    let seeds: Vec<u64> = (1..=args.seeds).collect();
     let report = planner::run_suite(&seeds, &planner::SuiteOptions::default());
     println!("{report}");
     if let Some(path) = args.json {

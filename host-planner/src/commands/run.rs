@@ -189,6 +189,17 @@ fn parse_kill(text: &str) -> Result<(NodeId, f64), CliError> {
     let node = NodeId::new(raw)
         .filter(|n| !n.is_broadcast())
         .ok_or_else(|| CliError::Option(format!("--kill {text:?}: node id must be 1..=127")))?;
+    if topology::board(node).is_none() {
+        let boards: Vec<String> = topology::BOARDS
+            .iter()
+            .map(|b| format!("{:#04x}", b.node.raw()))
+            .collect();
+        return Err(CliError::Option(format!(
+            "--kill {text:?}: no board {:#04x} in the system (its boards: {})",
+            node.raw(),
+            boards.join(", ")
+        )));
+    }
     let t: f64 = t.parse().map_err(|_| bad())?;
     if !(t.is_finite() && t >= 0.0) {
         return Err(bad());

@@ -61,6 +61,17 @@ pub struct ReportFiles {
 }
 
 impl ReportFiles {
+    /// The report's files in `dir`.
+    pub fn in_dir(dir: &Path) -> Self {
+        ReportFiles {
+            energy_svg: dir.join("energy.svg"),
+            forces_svg: dir.join("forces.svg"),
+            trajectories_svg: dir.join("trajectories.svg"),
+            motion_svg: dir.join("motion.svg"),
+            summary_md: dir.join("summary.md"),
+        }
+    }
+
     /// All paths.
     pub fn all(&self) -> [&Path; 5] {
         [
@@ -80,27 +91,31 @@ fn plot_err(file: &Path) -> impl Fn(PlotError) -> ReportError + '_ {
     }
 }
 
-/// Writes the report files into `out_dir` (created if missing).
+/// Writes the report files into `out_dir` (its parents created if missing). The
+/// directory is replaced as a whole: on an error it is as it was before.
 pub fn write_report(
     plan: &Plan,
     diagnostics: &Diagnostics,
     out_dir: &Path,
 ) -> Result<ReportFiles, ReportError> {
-    std::fs::create_dir_all(out_dir)?;
-    let files = ReportFiles {
-        energy_svg: out_dir.join("energy.svg"),
-        forces_svg: out_dir.join("forces.svg"),
-        trajectories_svg: out_dir.join("trajectories.svg"),
-        motion_svg: out_dir.join("motion.svg"),
-        summary_md: out_dir.join("summary.md"),
-    };
+    crate::files::replace_dir(out_dir, |dir| write_report_into(plan, diagnostics, dir))?;
+    Ok(ReportFiles::in_dir(out_dir))
+}
+
+/// The report's files, written into the existing directory `dir`.
+fn write_report_into(
+    plan: &Plan,
+    diagnostics: &Diagnostics,
+    dir: &Path,
+) -> Result<(), ReportError> {
+    let files = ReportFiles::in_dir(dir);
     plots::energy_svg(diagnostics, &files.energy_svg).map_err(plot_err(&files.energy_svg))?;
     plots::forces_svg(diagnostics, &files.forces_svg).map_err(plot_err(&files.forces_svg))?;
     plots::trajectories_svg(plan, diagnostics, &files.trajectories_svg)
         .map_err(plot_err(&files.trajectories_svg))?;
     motion::motion_svg(diagnostics, &files.motion_svg).map_err(plot_err(&files.motion_svg))?;
     std::fs::write(&files.summary_md, summary_markdown(plan, diagnostics))?;
-    Ok(files)
+    Ok(())
 }
 
 /// `host-planner report PLAN`: reads the postcard plan at `plan_path` and its diagnostics
@@ -113,7 +128,7 @@ pub fn report_plan_file(
     let bytes = std::fs::read(plan_path)
         .map_err(|e| ReportError::Input(format!("{}: {e}", plan_path.display())))?;
     let plan = Plan::decode(&bytes).map_err(|e| {
-        ReportError::Input(format!("{}: not a valid plan: {e:?}", plan_path.display()))
+        ReportError::Input(format!("{}: not a valid plan: {e}", plan_path.display()))
     })?;
     let diag_path = diagnostics::diagnostics_path(plan_path);
     let diagnostics = diagnostics::read_diagnostics(&diag_path)

@@ -60,22 +60,30 @@ type Panel<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64
 /// with its x axis as a radial line, fingertips as circles (thick: the sliding finger),
 /// contact force arrows.
 pub fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), PlotError> {
-    let n = d.intervals.len().clamp(1, 12);
+    let shown = d.intervals.len().min(12);
+    let n = shown.max(1);
     let cols = n.min(4);
     let rows = n.div_ceil(cols);
     let root = SVGBackend::new(path, (260 * cols as u32, 280 * rows as u32)).into_drawing_area();
     root.fill(&WHITE)?;
     let panels = root.split_evenly((rows, cols));
     // Evenly chosen intervals if there are more than 12.
-    let picks: Vec<usize> = (0..n)
+    let picks: Vec<usize> = (0..shown)
         .map(|p| {
             if d.intervals.len() <= 12 {
                 p
             } else {
-                p * (d.intervals.len() - 1) / (n - 1)
+                p * (d.intervals.len() - 1) / (shown - 1)
             }
         })
         .collect();
+    if picks.is_empty() {
+        root.draw(&Text::new(
+            "no intervals in the diagnostics",
+            (20, 20),
+            ("sans-serif", 14),
+        ))?;
+    }
     let half = (d.object_radius_m + 3.0 * d.tip_radius_m).max(1e-3) * 1.3;
     let fmax = d
         .intervals

@@ -4,13 +4,14 @@
 
 use std::ops::Range;
 
-/// A scene error with its location.
+/// A scene error with its location: `FILE:LINE:COLUMN: FIELD: MESSAGE`, or
+/// `FILE: MESSAGE` for the file as a whole (it cannot be read).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}:{column}: {field}: {message}")]
+#[error("{}", self.located())]
 pub struct SceneError {
     /// File name as given to [`super::Scene::parse`].
     pub file: String,
-    /// 1-based line.
+    /// 1-based line; 0 for the file as a whole.
     pub line: usize,
     /// 1-based column.
     pub column: usize,
@@ -18,6 +19,19 @@ pub struct SceneError {
     pub field: String,
     /// What is wrong.
     pub message: String,
+}
+
+impl SceneError {
+    fn located(&self) -> String {
+        if self.line == 0 {
+            format!("{}: {}", self.file, self.message)
+        } else {
+            format!(
+                "{}:{}:{}: {}: {}",
+                self.file, self.line, self.column, self.field, self.message
+            )
+        }
+    }
 }
 
 /// A scene text with its file name: turns byte offsets into [`SceneError`] locations.
@@ -108,13 +122,22 @@ impl Src<'_> {
             .split_once('=')
             .map(|(k, _)| k.trim().to_string())
             .unwrap_or_default();
-        let header = self.text[..end]
+        let before = &self.text[..end];
+        let header = before
             .lines()
             .rev()
             .find_map(|l| {
                 let t = l.trim();
-                t.starts_with('[')
-                    .then(|| t.trim_matches(|c| c == '[' || c == ']').to_string())
+                t.starts_with('[').then(|| {
+                    let name = t.trim_matches(|c| c == '[' || c == ']').to_string();
+                    // An array of tables: the index of this entry.
+                    if t.starts_with("[[") {
+                        let index = before.lines().filter(|x| x.trim() == t).count() - 1;
+                        format!("{name}[{index}]")
+                    } else {
+                        name
+                    }
+                })
             })
             .unwrap_or_default();
         match (header.is_empty(), key.is_empty()) {

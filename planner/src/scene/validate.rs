@@ -1,6 +1,8 @@
 //! The checks of a scene file, in the order they run (the first failing one is the
 //! error): object, friction, world (gravity, table, obstacles), arm base, hand, the
 //! arm's reach of the palm pose, the grasp contacts. Each names its field and span.
+//! Every number is finite and within the scene's bounds ([`SCENE_EXTENT_M`] and the
+//! constants next to it) before anything computes with it.
 
 use robot_model::hand::{FINGERS, FingerIkSolution, HandError};
 use robot_model::{Hand, HandParams, Puma560};
@@ -17,27 +19,56 @@ use crate::mechanics::arm_branch;
 /// Tolerance for "contact point on the surface", m.
 pub const ON_SURFACE_TOL_M: f64 = 1e-4;
 
+/// The scene's extent: every coordinate and size is within this, m. The PUMA 560
+/// reaches under 1 m from its base; 10 m leaves room for any cell while keeping the
+/// arithmetic (path lengths, sampling counts) finite and meaningful.
+pub const SCENE_EXTENT_M: f64 = 10.0;
+/// Largest angle of an `rpy_deg` entry, deg (two turns; beyond that a typo).
+pub const ANGLE_MAX_DEG: f64 = 720.0;
+/// Heaviest object, kg (the PUMA 560's payload is 2.5 kg; the hand holds less).
+pub const MASS_MAX_KG: f64 = 2.5;
+/// Largest friction coefficient, far above any real pair (rubber on rough surfaces
+/// reaches about 1 to 2).
+pub const FRICTION_MAX: f64 = 10.0;
+/// Largest gravity vector, m/s^2 (ten times the Earth's).
+pub const GRAVITY_MAX_M_S2: f64 = 100.0;
+
+/// What the bounds say, for messages.
+fn bounds_text() -> String {
+    format!("|coordinate| <= {SCENE_EXTENT_M} m, |angle| <= {ANGLE_MAX_DEG} deg")
+}
+
+fn within(x: f64, bound: f64) -> bool {
+    x.is_finite() && x.abs() <= bound
+}
+
 fn finite3(v: &[f64; 3]) -> bool {
-    v.iter().all(|x| x.is_finite())
+    v.iter().all(|x| within(*x, SCENE_EXTENT_M))
 }
 
 fn pose_ok(p: &PoseSpec) -> bool {
-    finite3(&p.position_m) && finite3(&p.rpy_deg)
+    finite3(&p.position_m) && p.rpy_deg.iter().all(|a| within(*a, ANGLE_MAX_DEG))
+}
+
+/// The message of a pose that is not finite or out of the scene's bounds.
+fn pose_err() -> String {
+    format!("pose not finite or out of bounds ({})", bounds_text())
 }
 
 fn mu_ok(m: f64) -> bool {
-    m.is_finite() && m >= 0.0
+    m.is_finite() && (0.0..=FRICTION_MAX).contains(&m)
 }
 
 /// The shape of a spec: sizes positive and finite; a box's edge radius in `(0, min half
 /// extent]` for the object (its contact charts need round edges), `[0, ..]` for
 /// obstacles. The message is the error's text.
 pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> {
-    let pos = |x: f64| x.is_finite() && x > 0.0;
+    let pos = |x: f64| within(x, SCENE_EXTENT_M) && x > 0.0;
+    let max = SCENE_EXTENT_M;
     Ok(match spec {
         ShapeSpec::Sphere { radius_m } => {
             if !pos(*radius_m) {
-                return Err("radius_m must be > 0".into());
+                return Err(format!("radius_m must be > 0 and <= {max} m"));
             }
             Shape::Sphere {
                 radius_m: *radius_m,
@@ -45,7 +76,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
         }
         ShapeSpec::Ellipsoid { semi_axes_m } => {
             if !semi_axes_m.iter().all(|x| pos(*x)) {
-                return Err("semi_axes_m must all be > 0".into());
+                return Err(format!("semi_axes_m must all be > 0 and <= {max} m"));
             }
             Shape::Ellipsoid {
                 semi_axes_m: *semi_axes_m,
@@ -56,7 +87,9 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
             half_height_m,
         } => {
             if !pos(*radius_m) || !pos(*half_height_m) {
-                return Err("radius_m and half_height_m must be > 0".into());
+                return Err(format!(
+                    "radius_m and half_height_m must be > 0 and <= {max} m"
+                ));
             }
             Shape::Cylinder {
                 radius_m: *radius_m,
@@ -68,7 +101,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
             edge_radius_m,
         } => {
             if !half_extents_m.iter().all(|x| pos(*x)) {
-                return Err("half_extents_m must all be > 0".into());
+                return Err(format!("half_extents_m must all be > 0 and <= {max} m"));
             }
             let min = half_extents_m.iter().cloned().fold(f64::INFINITY, f64::min);
             let r_ok = if object {
@@ -94,7 +127,9 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
         }
         ShapeSpec::Polyhedron(VerticesSpec { vertices_m }) => {
             if !vertices_m.iter().all(finite3) {
-                return Err("vertices_m must be finite".into());
+                return Err(format!(
+                    "vertices_m must be finite, |coordinate| <= {max} m"
+                ));
             }
             let p = Polyhedron::from_vertices(vertices_m.iter().map(|v| Vec3::from(*v)).collect())
                 .ok_or("vertices_m must hold 4..200 points spanning a volume")?;
@@ -109,15 +144,23 @@ pub(super) fn object(src: &Src, o: &ObjectToml) -> Result<ObjectModel, SceneErro
     let shape = shape_from_spec(o.shape.get_ref(), true)
         .map_err(|m| src.err(Some(o.shape.span()), "object.shape", m))?;
     let mass = *o.mass_kg.get_ref();
-    if !(mass.is_finite() && mass > 0.0) {
-        return Err(src.err(Some(o.mass_kg.span()), "object.mass_kg", "mass must be > 0"));
+    if !(mass.is_finite() && mass > 0.0 && mass <= MASS_MAX_KG) {
+        return Err(src.err(
+            Some(o.mass_kg.span()),
+            "object.mass_kg",
+            format!("mass must be > 0 and <= {MASS_MAX_KG} kg (the arm's payload)"),
+        ));
     }
     if !finite3(&o.com_m) {
-        return Err(src.err(None, "object.com_m", "not finite"));
+        return Err(src.err(
+            None,
+            "object.com_m",
+            format!("not finite or out of bounds ({})", bounds_text()),
+        ));
     }
     for (p, name) in [(&o.pose, "object.pose"), (&o.goal, "object.goal")] {
         if !pose_ok(p.get_ref()) {
-            return Err(src.err(Some(p.span()), name, "pose not finite"));
+            return Err(src.err(Some(p.span()), name, pose_err()));
         }
     }
     let object = ObjectModel {
@@ -140,7 +183,7 @@ pub(super) fn friction(src: &Src, f: &FrictionToml) -> Result<FrictionPairs, Sce
         return Err(src.err(
             Some(f.finger_object.span()),
             "friction",
-            "friction coefficients must be finite and >= 0",
+            format!("friction coefficients must be in [0, {FRICTION_MAX}]"),
         ));
     }
     Ok(FrictionPairs {
@@ -155,22 +198,26 @@ pub(super) fn world(
     src: &Src,
     w: &WorldToml,
 ) -> Result<(Vec3, Option<Table>, Vec<Obstacle>), SceneError> {
-    if !finite3(&w.gravity_m_s2) {
-        return Err(src.err(None, "world.gravity_m_s2", "not finite"));
+    if !w.gravity_m_s2.iter().all(|g| within(*g, GRAVITY_MAX_M_S2)) {
+        return Err(src.err(
+            None,
+            "world.gravity_m_s2",
+            format!("not finite or beyond {GRAVITY_MAX_M_S2} m/s^2"),
+        ));
     }
     let table = match &w.table {
         None => None,
         Some(t) => {
             let he = t.half_extents_m.get_ref();
-            if !he.iter().all(|x| x.is_finite() && *x > 0.0)
-                || !t.thickness_m.is_finite()
-                || t.thickness_m <= 0.0
-                || !pose_ok(&t.pose)
-            {
+            let size_ok = |x: f64| within(x, SCENE_EXTENT_M) && x > 0.0;
+            if !he.iter().all(|x| size_ok(*x)) || !size_ok(t.thickness_m) || !pose_ok(&t.pose) {
                 return Err(src.err(
                     Some(t.half_extents_m.span()),
                     "world.table",
-                    "half_extents_m and thickness_m must be > 0, pose finite",
+                    format!(
+                        "half_extents_m and thickness_m must be > 0, pose finite ({})",
+                        bounds_text()
+                    ),
                 ));
             }
             Some(Table {
@@ -189,7 +236,7 @@ pub(super) fn world(
             return Err(src.err(
                 Some(ob.shape.span()),
                 &format!("world.obstacles[{i}].pose"),
-                "pose not finite",
+                pose_err(),
             ));
         }
         obstacles.push(Obstacle {
@@ -208,7 +255,7 @@ pub(super) fn world(
 /// The arm base pose in world.
 pub(super) fn arm_base(src: &Src, arm: &ArmToml) -> Result<Pose, SceneError> {
     if !pose_ok(&arm.base) {
-        return Err(src.err(None, "arm.base", "pose not finite"));
+        return Err(src.err(None, "arm.base", pose_err()));
     }
     Ok(Pose::from(&arm.base))
 }
@@ -255,7 +302,7 @@ pub(super) fn hand(src: &Src, h: &HandToml) -> Result<(Hand, Pose), SceneError> 
         return Err(src.err(None, "hand.palm_thickness_m", "must be > 0"));
     }
     if !pose_ok(h.palm.get_ref()) {
-        return Err(src.err(Some(h.palm.span()), "hand.palm", "pose not finite"));
+        return Err(src.err(Some(h.palm.span()), "hand.palm", pose_err()));
     }
     Ok((hand, Pose::from(h.palm.get_ref())))
 }
@@ -402,7 +449,11 @@ fn grasp_contact(
     used[f] = true;
     let p = *c_ref.point_m.get_ref();
     if !finite3(&p) {
-        return Err(src.err(Some(c_ref.point_m.span()), &field("point_m"), "not finite"));
+        return Err(src.err(
+            Some(c_ref.point_m.span()),
+            &field("point_m"),
+            format!("not finite or out of bounds ({})", bounds_text()),
+        ));
     }
     let p = Vec3::from(p);
     let d = object.shape.signed_distance(&p);
@@ -419,7 +470,11 @@ fn grasp_contact(
     }
     let mu_c = c_ref.mu.unwrap_or(frame.mu);
     if !mu_ok(mu_c) {
-        return Err(src.err(Some(c.span()), &field("mu"), "must be finite and >= 0"));
+        return Err(src.err(
+            Some(c.span()),
+            &field("mu"),
+            format!("must be in [0, {FRICTION_MAX}]"),
+        ));
     }
     let (q, n) = object.shape.project(&p);
     let tip_r = frame.hand.params().finger.tip_radius_m;
