@@ -317,7 +317,10 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             self.stats.rx_ignored += 1;
             return;
         };
-        let for_us = fid.node == self.config.node_id || fid.node.is_broadcast();
+        // Host traffic carries this node's id or the broadcast id; an emergency stop
+        // raised by another node (its own id) concerns every node too.
+        let from_host_to_us = fid.node == self.config.node_id || fid.node.is_broadcast();
+        let for_us = from_host_to_us || fid.class == MessageClass::EmergencyStop;
         let from_host = fid.class.direction() != protocol::id::Direction::NodeToHost;
         if !for_us || !from_host || frame.is_remote_frame() {
             self.stats.rx_ignored += 1;
@@ -348,7 +351,9 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 match Message::decode(fid.class, &copy[..len]) {
                     Ok(message) => {
                         // Only a whole, decoded host message is a sign of the host.
-                        self.host_seen(now_us);
+                        if from_host_to_us {
+                            self.host_seen(now_us);
+                        }
                         self.on_message(&message, now_us);
                     }
                     Err(_) => self.stats.decode_errors += 1,

@@ -569,3 +569,33 @@ fn a_refused_firmware_begin_leaves_an_open_plan_upload_alone() {
     ));
     assert_eq!(node.plan(), Some(&plan[..]));
 }
+
+#[test]
+fn an_emergency_stop_raised_by_a_node_stops_the_other_nodes() {
+    let bus = virtual_can::VirtualBus::new(virtual_can::FaultConfig::NONE);
+    let (mut port_a, mut port_b) = (bus.attach(), bus.attach());
+    let mut a = node(None);
+    let b_slots: [&'static mut [u8]; 2] = [
+        Box::leak(vec![0u8; 4096].into_boxed_slice()),
+        Box::leak(vec![0u8; 4096].into_boxed_slice()),
+    ];
+    let [b_a, b_b] = b_slots;
+    let mut b: TestNode = Node::new(
+        NodeConfig::new(NodeId::new(0x12).unwrap(), NodeKind::ArcAxes),
+        ShellOnly::default(),
+        b_a,
+        b_b,
+    );
+    for t in [0, 1_000] {
+        a.poll(&mut port_a, t);
+        b.poll(&mut port_b, t);
+    }
+    assert_eq!(a.faults(), Faults::NONE);
+    b.emergency_stop(Faults::OVERCURRENT);
+    for t in [2_000, 3_000] {
+        b.poll(&mut port_b, t);
+        a.poll(&mut port_a, t);
+    }
+    assert!(a.faults().contains(Faults::EMERGENCY_STOP), "{:?}", a.faults());
+    assert_eq!(a.drive(), DriveState::Fault);
+}
