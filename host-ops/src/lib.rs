@@ -13,6 +13,7 @@
 //!
 //! The command line (`host-planner`) is a thin layer over these.
 
+pub mod counter;
 pub mod flash;
 pub mod run;
 pub mod trace;

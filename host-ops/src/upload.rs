@@ -134,11 +134,13 @@ pub enum UploadError {
         /// Board node id.
         node: u8,
     },
-    /// The board's upload counter is at its maximum: it accepts no further upload.
-    #[error("board {node:#04x}: upload counter exhausted")]
-    CounterExhausted {
+    /// The board reports an upload counter the host will not sign past.
+    #[error("board {node:#04x}: {source}")]
+    Counter {
         /// Board node id.
         node: u8,
+        /// The counter it reported.
+        source: crate::counter::ImplausibleCounter,
     },
     /// The signing key file could not be read or is malformed.
     #[error("signing key {path}: {reason}")]
@@ -241,7 +243,8 @@ pub fn seal_for(
 }
 
 /// The counter to seal the next plan upload to `node` with: its last accepted
-/// counter (read from the board) + 1.
+/// counter (read from the board) + 1, unless that is implausible
+/// ([`crate::counter`]).
 pub fn next_counter<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     node: NodeId,
@@ -251,8 +254,10 @@ pub fn next_counter<C: embedded_can::nb::Can>(
     let id = ParamId::UploadCounter(BulkTarget::Plan);
     let last = read_u32_param(host, node, id, clock, idle)
         .map_err(|_| UploadError::NoCounter { node: node.raw() })?;
-    last.checked_add(1)
-        .ok_or(UploadError::CounterExhausted { node: node.raw() })
+    crate::counter::next_after(last).map_err(|source| UploadError::Counter {
+        node: node.raw(),
+        source,
+    })
 }
 
 /// Each roster board ([`BOARDS`]) with its part of `plan`, encoded: what it is
@@ -589,6 +594,38 @@ mod tests {
         );
         assert_eq!(boards[0].node.plan(), Some(&first[..]));
         assert_eq!(boards[0].node.upload_counter(), 3);
+    }
+
+    #[test]
+    fn a_board_reporting_a_counter_near_the_end_gets_nothing_signed() {
+        // What a spoofed answer of u32::MAX - 1 looks like: the board reports it.
+        let key = SigningKey::dev();
+        let (mut host, mut boards) = two_boards(key.public_key());
+        boards[0].node.restore_upload_counter(u32::MAX - 1);
+        let plan = demo_plan(20).encode().unwrap();
+        let mut clock = SimClock {
+            now_us: 0,
+            step_us: 20,
+        };
+        let mut idle = |now: u64| boards.iter_mut().for_each(|b| b.poll(now));
+        let e = upload_to_with_key(
+            &mut host,
+            &[Part {
+                node: NodeId::new(0x11).unwrap(),
+                bytes: plan,
+            }],
+            &key,
+            &mut clock,
+            &mut idle,
+            |_, _, _| {},
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, UploadError::Counter { node: 0x11, source } if source.reported == u32::MAX - 1),
+            "{e}"
+        );
+        assert_eq!(boards[0].node.plan(), None, "nothing uploaded");
+        assert_eq!(boards[0].node.upload_counter(), u32::MAX - 1);
     }
 
     #[test]

@@ -596,6 +596,10 @@ fn an_emergency_stop_raised_by_a_node_stops_the_other_nodes() {
         b.poll(&mut port_b, t);
         a.poll(&mut port_a, t);
     }
-    assert!(a.faults().contains(Faults::EMERGENCY_STOP), "{:?}", a.faults());
+    assert!(
+        a.faults().contains(Faults::EMERGENCY_STOP),
+        "{:?}",
+        a.faults()
+    );
     assert_eq!(a.drive(), DriveState::Fault);
 }

@@ -77,11 +77,13 @@ pub enum FlashError {
         /// Board node id.
         node: u8,
     },
-    /// The counter is at its maximum.
-    #[error("board {node:#04x}: firmware upload counter exhausted")]
-    CounterExhausted {
+    /// The board reports a firmware counter the host will not sign past.
+    #[error("board {node:#04x}: firmware {source}")]
+    Counter {
         /// Board node id.
         node: u8,
+        /// The counter it reported.
+        source: crate::counter::ImplausibleCounter,
     },
     /// The image could not be sealed.
     #[error("board {node:#04x}: cannot seal the image: {source}")]
@@ -285,9 +287,8 @@ pub fn flash_to<C: embedded_can::nb::Can>(
         idle,
     )
     .map_err(|_| FlashError::NoCounter { node: raw })?;
-    let counter = last
-        .checked_add(1)
-        .ok_or(FlashError::CounterExhausted { node: raw })?;
+    let counter = crate::counter::next_after(last)
+        .map_err(|source| FlashError::Counter { node: raw, source })?;
     let sealed = protocol::auth::seal(key, BulkTarget::Firmware, node, counter, image)
         .map_err(|source| FlashError::Seal { node: raw, source })?;
     let sealed = SealedImage {
