@@ -729,6 +729,14 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.next_tick_us
     }
 
+    /// A plan armed, running or paused.
+    fn runs_on_sync(&self) -> bool {
+        matches!(
+            self.player.state(),
+            ExecState::Armed | ExecState::Running | ExecState::Paused
+        )
+    }
+
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         self.sync = ctx.sync.map(|s| (s.tick, s.at_us));
         self.drive = ctx.drive;

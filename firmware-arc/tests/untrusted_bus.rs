@@ -229,3 +229,47 @@ fn a_restart_does_not_clear_a_latched_emergency_stop() {
     assert!(node.faults().is_empty());
     assert_eq!(node.drive(), DriveState::Disabled);
 }
+
+#[test]
+fn a_second_senders_sync_neither_starts_an_armed_plan_early_nor_turns_time_back() {
+    use protocol::messages::{ExecState, Sync};
+    let mut rig = NodeRig::new();
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
+    config.homing = HomingMethod::Potentiometer;
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let mut node = arc_node_with(q0, config, &mut a, &mut b);
+    rig.run(&mut node, 10_000);
+    rig.upload(
+        &mut node,
+        &board1_part(&arm_plan(q0, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0)),
+    );
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 50_000);
+    let start = rig.tick + 1_000;
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick {
+        tick: start,
+    }));
+    rig.run(&mut node, 20_000);
+    assert_eq!(node.app().player().state(), ExecState::Armed);
+    let mut intruder = host_link::HostLink::new(rig.bus.attach());
+    let mut spoof = |rig: &mut NodeRig, node: &mut ArcNode<'_>, tick: u32| {
+        intruder
+            .send(NodeId::BROADCAST, &Message::Sync(Sync { tick }))
+            .unwrap();
+        intruder.pump(rig.clock.now_us);
+        rig.run(node, 3_000);
+    };
+    // The start tick at once, 1,000 ticks early: not followed.
+    spoof(&mut rig, &mut node, start);
+    rig.run(&mut node, 20_000);
+    assert_eq!(node.app().player().state(), ExecState::Armed);
+    // Time turned back: not followed either.
+    let now = node.sync().unwrap().tick;
+    assert!(now > 5, "{now}");
+    spoof(&mut rig, &mut node, now - 5);
+    assert!(node.sync().unwrap().tick >= now, "{:?}", node.sync());
+    assert_eq!(node.stats().sync_ignored, 2);
+    assert_eq!(node.app().player().state(), ExecState::Armed);
+}

@@ -566,6 +566,14 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
         self.exec.next_frame_us()
     }
 
+    /// A plan armed, running or paused.
+    fn runs_on_sync(&self) -> bool {
+        matches!(
+            self.player.state(),
+            ExecState::Armed | ExecState::Running | ExecState::Paused
+        )
+    }
+
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         self.now_us = now_us;
         if ctx.sync.is_some() {

@@ -61,6 +61,12 @@ pub trait Application {
     fn next_work_us(&self) -> Option<u64> {
         None
     }
+    /// Whether the application runs on the sync time base now (a plan armed, running
+    /// or paused); `false`, the default, otherwise. The shell then follows only sync
+    /// ticks in sequence ([`crate::MAX_SYNC_STEP`]).
+    fn runs_on_sync(&self) -> bool {
+        false
+    }
 }
 
 /// Largest encoded message an application can queue in one [`Outbox`] entry.

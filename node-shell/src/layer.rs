@@ -75,6 +75,10 @@ pub trait Layer {
     fn next_work_us(&self) -> Option<u64> {
         self.inner().next_work_us()
     }
+    /// [`Application::runs_on_sync`].
+    fn runs_on_sync(&self) -> bool {
+        self.inner().runs_on_sync()
+    }
 }
 
 impl<L: Layer> Application for L {
@@ -118,5 +122,8 @@ impl<L: Layer> Application for L {
     }
     fn next_work_us(&self) -> Option<u64> {
         Layer::next_work_us(self)
+    }
+    fn runs_on_sync(&self) -> bool {
+        Layer::runs_on_sync(self)
     }
 }

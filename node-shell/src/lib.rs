@@ -92,6 +92,9 @@ pub struct NodeStats {
     pub rx_errors: u32,
     /// Frames ignored (not for this node, unknown class, wrong direction).
     pub rx_ignored: u32,
+    /// Sync ticks ignored while the application runs on the sync time base: not
+    /// after the last one, or more than [`MAX_SYNC_STEP`] after it.
+    pub sync_ignored: u32,
     /// Transport errors while reassembling.
     pub transport_errors: u32,
     /// Messages that failed to decode.
@@ -370,10 +373,14 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 self.raise_fault(Faults::EMERGENCY_STOP);
             }
             Message::Sync(sync) => {
-                self.sync = Some(SyncPoint {
-                    tick: sync.tick,
-                    at_us: now_us,
-                })
+                if self.sync_in_sequence(sync.tick) {
+                    self.sync = Some(SyncPoint {
+                        tick: sync.tick,
+                        at_us: now_us,
+                    });
+                } else {
+                    self.stats.sync_ignored += 1;
+                }
             }
             Message::Nmt(cmd) => self.on_nmt(*cmd, now_us),
             Message::ParamRequest(req) => {
@@ -406,6 +413,27 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             }
             // Node-to-host classes never reach here (filtered by direction).
             _ => self.stats.rx_ignored += 1,
+        }
+    }
+}
+
+/// The largest step between two sync ticks a node follows while a plan is armed or
+/// running: 100 ticks (1 s at the default 10 ms period) covers any run of lost frames
+/// the host watchdog lets pass, not a jump to another time base.
+pub const MAX_SYNC_STEP: u32 = 100;
+
+impl<A: Application, F: Frame> Node<'_, A, F> {
+    /// Whether a sync `tick` continues the time base. While the application runs on
+    /// it ([`Application::runs_on_sync`]) the ticks must advance, by at most
+    /// [`MAX_SYNC_STEP`]: a duplicate, a reordered or corrupted frame, or a second
+    /// sender's clock must not move an armed or running plan's time. Otherwise (no
+    /// plan under way, a new host session numbering from 1) any tick is taken.
+    fn sync_in_sequence(&self, tick: u32) -> bool {
+        match self.sync {
+            Some(last) if self.app.runs_on_sync() => {
+                (1..=MAX_SYNC_STEP).contains(&tick.wrapping_sub(last.tick))
+            }
+            _ => true,
         }
     }
 }
