@@ -729,12 +729,13 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.next_tick_us
     }
 
-    /// A plan armed, running or paused.
-    fn runs_on_sync(&self) -> bool {
-        matches!(
-            self.player.state(),
-            ExecState::Armed | ExecState::Running | ExecState::Paused
-        )
+    /// The player's state: armed, or running or paused.
+    fn time_base(&self) -> node_shell::TimeBase {
+        match self.player.state() {
+            ExecState::Armed => node_shell::TimeBase::Armed,
+            ExecState::Running | ExecState::Paused => node_shell::TimeBase::Running,
+            _ => node_shell::TimeBase::Free,
+        }
     }
 
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {

@@ -265,11 +265,55 @@ fn a_second_senders_sync_neither_starts_an_armed_plan_early_nor_turns_time_back(
     spoof(&mut rig, &mut node, start);
     rig.run(&mut node, 20_000);
     assert_eq!(node.app().player().state(), ExecState::Armed);
-    // Time turned back: not followed either.
+    assert_eq!(node.stats().sync_ignored, 1);
+    // Armed again on a near tick, the plan starts on the host's own ticks; then time
+    // turned back under the running plan is not followed either.
+    rig.send(&Message::ExecCommand(ExecCommand::Abort));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 20_000);
+    let start = rig.tick + 3;
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick {
+        tick: start,
+    }));
+    rig.run(&mut node, 60_000);
+    assert_eq!(node.app().player().state(), ExecState::Running);
     let now = node.sync().unwrap().tick;
-    assert!(now > 5, "{now}");
     spoof(&mut rig, &mut node, now - 5);
     assert!(node.sync().unwrap().tick >= now, "{:?}", node.sync());
     assert_eq!(node.stats().sync_ignored, 2);
+    assert_eq!(node.app().player().state(), ExecState::Running);
+}
+
+/// The host's own session change is still followed: a board armed while it still holds
+/// the previous session's last tick (it missed the new session's first ticks) takes
+/// the new, lower ticks and starts on them.
+#[test]
+fn an_armed_board_follows_a_new_host_session_numbering_from_one() {
+    use protocol::messages::ExecState;
+    let mut rig = NodeRig::new();
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
+    config.homing = HomingMethod::Potentiometer;
+    let q0 = PUMA_NOMINAL_Q_RAD;
+    let mut node = arc_node_with(q0, config, &mut a, &mut b);
+    rig.tick = 5_000;
+    rig.run(&mut node, 10_000);
+    rig.upload(
+        &mut node,
+        &board1_part(&arm_plan(q0, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0)),
+    );
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 50_000);
+    assert!(node.sync().unwrap().tick > 5_000);
+    // A new host session: ticks from 1, armed before the board saw any of them.
+    rig.syncing = false;
+    rig.tick = 1;
+    rig.send(&Message::ExecCommand(ExecCommand::StartAtTick { tick: 10 }));
+    rig.run(&mut node, 5_000);
     assert_eq!(node.app().player().state(), ExecState::Armed);
+    rig.syncing = true;
+    rig.run(&mut node, 150_000);
+    assert_eq!(node.app().player().state(), ExecState::Running);
+    assert_eq!(node.stats().sync_ignored, 0);
 }

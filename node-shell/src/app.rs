@@ -61,12 +61,25 @@ pub trait Application {
     fn next_work_us(&self) -> Option<u64> {
         None
     }
-    /// Whether the application runs on the sync time base now (a plan armed, running
-    /// or paused); `false`, the default, otherwise. The shell then follows only sync
-    /// ticks in sequence ([`crate::MAX_SYNC_STEP`]).
-    fn runs_on_sync(&self) -> bool {
-        false
+    /// How the application uses the sync time base now; [`TimeBase::Free`], the
+    /// default, when no plan is under way. The shell follows sync ticks by it
+    /// ([`crate::MAX_SYNC_STEP`]).
+    fn time_base(&self) -> TimeBase {
+        TimeBase::Free
     }
+}
+
+/// How an application uses the sync time base, which decides the ticks the shell
+/// follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimeBase {
+    /// No plan under way: any tick (a new host session numbers from 1).
+    Free,
+    /// A plan waits for its start tick: no tick more than `MAX_SYNC_STEP` ahead of
+    /// the last (it could reach the start at once); a tick back only delays the start.
+    Armed,
+    /// A plan runs or is paused: only ticks 1 to `MAX_SYNC_STEP` ahead of the last.
+    Running,
 }
 
 /// Largest encoded message an application can queue in one [`Outbox`] entry.

@@ -10,7 +10,7 @@ use protocol::messages::{
     ParamValue, Setpoint,
 };
 
-use crate::{AppContext, Application};
+use crate::{AppContext, Application, TimeBase};
 
 /// An application that wraps [`Layer::Inner`]: override the calls the layer changes;
 /// the defaults forward to the inner application.
@@ -75,9 +75,9 @@ pub trait Layer {
     fn next_work_us(&self) -> Option<u64> {
         self.inner().next_work_us()
     }
-    /// [`Application::runs_on_sync`].
-    fn runs_on_sync(&self) -> bool {
-        self.inner().runs_on_sync()
+    /// [`Application::time_base`].
+    fn time_base(&self) -> TimeBase {
+        self.inner().time_base()
     }
 }
 
@@ -123,7 +123,7 @@ impl<L: Layer> Application for L {
     fn next_work_us(&self) -> Option<u64> {
         Layer::next_work_us(self)
     }
-    fn runs_on_sync(&self) -> bool {
-        Layer::runs_on_sync(self)
+    fn time_base(&self) -> TimeBase {
+        Layer::time_base(self)
     }
 }

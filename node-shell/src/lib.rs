@@ -70,6 +70,7 @@ mod watchdog;
 
 pub use app::{
     AppContext, Application, OUTBOX_DEPTH, OUTBOX_MESSAGE_MAX, Outbox, ShellOnly, SyncPoint,
+    TimeBase,
 };
 pub use config::{HOST_TIMEOUT_RANGE_MS, NodeConfig};
 pub use layer::Layer;
@@ -92,8 +93,8 @@ pub struct NodeStats {
     pub rx_errors: u32,
     /// Frames ignored (not for this node, unknown class, wrong direction).
     pub rx_ignored: u32,
-    /// Sync ticks ignored while the application runs on the sync time base: not
-    /// after the last one, or more than [`MAX_SYNC_STEP`] after it.
+    /// Sync ticks ignored because they broke the time base of an armed or running
+    /// plan ([`TimeBase`]).
     pub sync_ignored: u32,
     /// Transport errors while reassembling.
     pub transport_errors: u32,
@@ -423,17 +424,18 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
 pub const MAX_SYNC_STEP: u32 = 100;
 
 impl<A: Application, F: Frame> Node<'_, A, F> {
-    /// Whether a sync `tick` continues the time base. While the application runs on
-    /// it ([`Application::runs_on_sync`]) the ticks must advance, by at most
-    /// [`MAX_SYNC_STEP`]: a duplicate, a reordered or corrupted frame, or a second
-    /// sender's clock must not move an armed or running plan's time. Otherwise (no
-    /// plan under way, a new host session numbering from 1) any tick is taken.
+    /// Whether a sync `tick` continues the time base ([`Application::time_base`]): a
+    /// duplicate, a reordered or corrupted frame, or a second sender's clock must
+    /// not start an armed plan early or move a running plan's time.
     fn sync_in_sequence(&self, tick: u32) -> bool {
-        match self.sync {
-            Some(last) if self.app.runs_on_sync() => {
-                (1..=MAX_SYNC_STEP).contains(&tick.wrapping_sub(last.tick))
-            }
-            _ => true,
+        let Some(last) = self.sync else {
+            return true;
+        };
+        let ahead = i64::from(tick) - i64::from(last.tick);
+        match self.app.time_base() {
+            TimeBase::Free => true,
+            TimeBase::Armed => ahead <= i64::from(MAX_SYNC_STEP),
+            TimeBase::Running => (1..=i64::from(MAX_SYNC_STEP)).contains(&ahead),
         }
     }
 }
