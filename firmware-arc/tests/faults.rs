@@ -11,8 +11,6 @@
 
 mod common;
 use common::*;
-use firmware_arc::app::ArcConfig;
-use firmware_arc::axis::HomingMethod;
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
 use protocol::Message;
 use protocol::messages::{DriveState, ExecCommand, Faults, NmtCommand, Setpoint};
@@ -20,20 +18,6 @@ use protocol::messages::{DriveState, ExecCommand, Faults, NmtCommand, Setpoint};
 fn braked_and_still(node: &ArcNode<'_>) -> bool {
     let p = &node.app().hw().plant;
     (0..4).all(|c| p.brake[c] && p.qd_rad_s[c] == 0.0)
-}
-
-/// A node homed by potentiometer (fast), operational with drives enabled.
-fn enabled_node<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> ArcNode<'s> {
-    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
-    config.homing = HomingMethod::Potentiometer;
-    let mut node = arc_node_with(PUMA_NOMINAL_Q_RAD, config, a, b);
-    rig.run(&mut node, 10_000);
-    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
-    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
-    rig.run(&mut node, 50_000);
-    assert!(node.app().ready_for_motion());
-    assert_eq!(node.drive(), DriveState::Enabled);
-    node
 }
 
 fn setpoint(axis: u8, q: f64) -> Message<'static> {
@@ -65,7 +49,7 @@ fn time_until(
 fn heartbeat_loss_stops_and_brakes_then_refuses_setpoints_until_cleared() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     // Moving when the host goes silent: axis 0 on its way to +0.3 rad.
     let q_target = node.app().axis(0).unwrap().q_rad() + 0.3;
     node.app_mut()
@@ -114,7 +98,7 @@ fn heartbeat_loss_stops_and_brakes_then_refuses_setpoints_until_cleared() {
 fn encoder_jump_brakes_within_deadline_and_needs_rehoming() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     node.app_mut().hw_mut().plant.encoder_glitch_counts[2] = 3_000;
     let t = time_until(&mut rig, &mut node, 500_000, braked_and_still).expect("safe state");
     println!("encoder jump: braked and still after {t} us");
@@ -137,7 +121,7 @@ fn encoder_jump_brakes_within_deadline_and_needs_rehoming() {
 fn following_error_brakes_within_deadline() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     let q_before = node.app().hw().plant.q_rad[0];
     // A setpoint jump larger than the 0.1 rad following-error limit.
     rig.send(&setpoint(0, q_before + 0.15));

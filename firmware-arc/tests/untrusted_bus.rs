@@ -8,8 +8,7 @@ mod common;
 use common::*;
 use embedded_can::Frame;
 use embedded_can::nb::Can;
-use firmware_arc::app::ArcConfig;
-use firmware_arc::axis::{AxisState, HomingMethod};
+use firmware_arc::axis::AxisState;
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
 use protocol::id::{FrameId, MessageClass};
 use protocol::messages::{
@@ -21,17 +20,14 @@ use protocol::{Message, NodeId};
 use robot_model::ARM_JOINT_LIMITS;
 use virtual_can::{VirtualCan, VirtualFrame};
 
-/// A node homed by potentiometer (fast), operational with drives enabled.
-fn enabled_node<'s>(rig: &mut NodeRig, a: &'s mut [u8], b: &'s mut [u8]) -> ArcNode<'s> {
-    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
-    config.homing = HomingMethod::Potentiometer;
-    let mut node = arc_node_with(PUMA_NOMINAL_Q_RAD, config, a, b);
-    rig.run(&mut node, 10_000);
-    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
-    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
-    rig.run(&mut node, 50_000);
-    assert_eq!(node.drive(), DriveState::Enabled);
-    node
+/// Board 1's part of a plan moving joints 1-4 from the nominal pose.
+fn moving_plan() -> Vec<u8> {
+    board1_part(&arm_plan(
+        PUMA_NOMINAL_Q_RAD,
+        [0.3, -0.2, 0.25, 0.4],
+        0.8,
+        1.0,
+    ))
 }
 
 /// The node's answer to a parameter request from the host.
@@ -66,7 +62,7 @@ fn framed(class: MessageClass, payload: &[u8]) -> VirtualFrame {
 fn garbage_from_a_second_sender_does_not_feed_the_watchdog() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     let mut intruder: VirtualCan = rig.bus.attach();
     // Frames on host-to-node ids: broken framing, and well framed payloads that do
     // not decode (an NMT command that does not exist, a truncated parameter request).
@@ -104,7 +100,7 @@ fn garbage_from_a_second_sender_does_not_feed_the_watchdog() {
 fn joint_limits_never_widen_and_do_not_move_under_the_loop() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     let write = |v: f32| ParamRequest::Write(ParamId::PositionMaxRad(0), ParamValue::F32(v));
     // Enabled: not even a narrower range.
     for v in [1.0e6, 1.0] {
@@ -145,7 +141,7 @@ fn joint_limits_never_widen_and_do_not_move_under_the_loop() {
 fn the_host_timeout_has_a_ceiling_and_is_not_loosened_while_supervised() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     let write = |v: u32| ParamRequest::Write(ParamId::HostTimeoutMs, ParamValue::U32(v));
     assert_eq!(
         param(&mut rig, &mut node, write(60_000)),
@@ -173,7 +169,7 @@ fn the_host_timeout_has_a_ceiling_and_is_not_loosened_while_supervised() {
 fn a_setpoint_does_not_restart_a_quick_stopped_axis() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     rig.send(&Message::ExecCommand(ExecCommand::Abort));
     rig.run(&mut node, 200_000);
     assert_eq!(node.app().axis(0).unwrap().state(), AxisState::QuickStop);
@@ -206,7 +202,7 @@ fn a_setpoint_does_not_restart_a_quick_stopped_axis() {
 fn a_restart_does_not_clear_a_latched_emergency_stop() {
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
-    let mut node = enabled_node(&mut rig, &mut a, &mut b);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, None);
     rig.send(&Message::EmergencyStop(EmergencyStop {
         reason: StopReason::Operator,
     }));
@@ -235,18 +231,7 @@ fn a_second_senders_sync_neither_starts_an_armed_plan_early_nor_turns_time_back(
     use protocol::messages::{ExecState, Sync};
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
-    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
-    config.homing = HomingMethod::Potentiometer;
-    let q0 = PUMA_NOMINAL_Q_RAD;
-    let mut node = arc_node_with(q0, config, &mut a, &mut b);
-    rig.run(&mut node, 10_000);
-    rig.upload(
-        &mut node,
-        &board1_part(&arm_plan(q0, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0)),
-    );
-    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
-    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
-    rig.run(&mut node, 50_000);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, Some(&moving_plan()));
     let start = rig.tick + 1_000;
     rig.send(&Message::ExecCommand(ExecCommand::StartAtTick {
         tick: start,
@@ -292,19 +277,8 @@ fn an_armed_board_follows_a_new_host_session_numbering_from_one() {
     use protocol::messages::ExecState;
     let mut rig = NodeRig::new();
     let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
-    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
-    config.homing = HomingMethod::Potentiometer;
-    let q0 = PUMA_NOMINAL_Q_RAD;
-    let mut node = arc_node_with(q0, config, &mut a, &mut b);
     rig.tick = 5_000;
-    rig.run(&mut node, 10_000);
-    rig.upload(
-        &mut node,
-        &board1_part(&arm_plan(q0, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0)),
-    );
-    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
-    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
-    rig.run(&mut node, 50_000);
+    let mut node = enabled_node(&mut rig, &mut a, &mut b, Some(&moving_plan()));
     assert!(node.sync().unwrap().tick > 5_000);
     // A new host session: ticks from 1, armed before the board saw any of them.
     rig.syncing = false;

@@ -243,6 +243,31 @@ pub fn board1_part(plan: &Plan) -> Vec<u8> {
     plan.split(topology::ARC_1_JOINTS.part()).unwrap()
 }
 
+/// A node homed by potentiometer (fast), operational with drives enabled at
+/// `PUMA_NOMINAL_Q_RAD`, with `plan` (board 1's part) committed first when given.
+pub fn enabled_node<'s>(
+    rig: &mut NodeRig,
+    a: &'s mut [u8],
+    b: &'s mut [u8],
+    plan: Option<&[u8]>,
+) -> ArcNode<'s> {
+    use protocol::messages::{DriveState, NmtCommand};
+    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
+    config.homing = firmware_arc::axis::HomingMethod::Potentiometer;
+    let q0 = firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+    let mut node = arc_node_with(q0, config, a, b);
+    rig.run(&mut node, 10_000);
+    if let Some(plan) = plan {
+        rig.upload(&mut node, plan);
+    }
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 50_000);
+    assert!(node.app().ready_for_motion());
+    assert_eq!(node.drive(), DriveState::Enabled);
+    node
+}
+
 /// Polls `app` at `now_us` on its own, as its node would with the drives in
 /// `drive` (PreOperational when disabled, else Operational), no plan and no sync.
 #[allow(dead_code)]
