@@ -154,6 +154,10 @@ pub struct LinkStats {
     pub rx_transport_errors: u64,
     /// Frames that are not protocol frames.
     pub rx_foreign: u64,
+    /// Messages dropped, oldest first, because the inbox held [`INBOX_CAPACITY`]
+    /// unread ones (a flood), and flow-control frames dropped beyond
+    /// [`FLOW_QUEUE_CAPACITY`] per node.
+    pub rx_dropped: u64,
 }
 
 /// Result of an upload.
@@ -186,6 +190,13 @@ pub struct Upload<'a> {
 
 /// Flow-controlled transfer receive capacity per node message (responses are small).
 const RX_CAPACITY: usize = 4096;
+
+/// Most unread messages the host keeps: at the bus's 1 Mbit/s about a second of
+/// single-frame traffic. A flood beyond it pushes out the oldest (counted in
+/// [`LinkStats::rx_dropped`]) instead of growing the host's memory without bound.
+pub const INBOX_CAPACITY: usize = 8192;
+/// Most unread flow-control frames kept per node (an upload needs one at a time).
+pub const FLOW_QUEUE_CAPACITY: usize = 64;
 
 /// The host end of the bus.
 pub struct HostLink<C: embedded_can::nb::Can> {
@@ -296,7 +307,12 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
                 && frame_kind(frame.data()) == FrameKind::FlowControl
             {
                 if let Some(fc) = FrameData::from_slice(frame.data()) {
-                    self.flow.entry(fid.node).or_default().push_back(fc);
+                    let queue = self.flow.entry(fid.node).or_default();
+                    if queue.len() >= FLOW_QUEUE_CAPACITY {
+                        queue.pop_front();
+                        self.stats.rx_dropped += 1;
+                    }
+                    queue.push_back(fc);
                 }
                 continue;
             }
@@ -305,12 +321,18 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
                 .entry((fid.class, fid.node))
                 .or_insert_with(|| Box::new(Reassembler::new()));
             match rx.push(frame.data(), now_us) {
-                Ok(Some(len)) => self.inbox.push_back(Received {
-                    node: fid.node,
-                    class: fid.class,
-                    bytes: rx.message()[..len].to_vec(),
-                    at_us: now_us,
-                }),
+                Ok(Some(len)) => {
+                    if self.inbox.len() >= INBOX_CAPACITY {
+                        self.inbox.pop_front();
+                        self.stats.rx_dropped += 1;
+                    }
+                    self.inbox.push_back(Received {
+                        node: fid.node,
+                        class: fid.class,
+                        bytes: rx.message()[..len].to_vec(),
+                        at_us: now_us,
+                    });
+                }
                 Ok(None) => {}
                 Err(_) => self.stats.rx_transport_errors += 1,
             }
