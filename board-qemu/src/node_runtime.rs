@@ -212,7 +212,7 @@ impl Updater {
             self.reset_at_us = Some(now_us + ACTIVATE_RESET_DELAY_US);
         }
         if let Some(deadline) = self.trial {
-            let healthy = faults.0 == 0 && self.confirm_at_us.is_some_and(|t| now_us >= t);
+            let healthy = trial_healthy(faults) && self.confirm_at_us.is_some_and(|t| now_us >= t);
             if healthy {
                 match self.rx.manager_mut().confirm_healthy() {
                     Ok(()) => println!("trial image confirmed healthy"),
@@ -229,6 +229,14 @@ impl Updater {
             _ => UpdaterAction::Run,
         }
     }
+}
+
+/// Whether a trial image with `faults` latched is healthy: none of its own. An
+/// emergency stop comes from the bus (anyone can send one) and says nothing about the
+/// image, so it neither confirms nor condemns it; a spoofed stop during the trial
+/// window must not force a rollback.
+fn trial_healthy(faults: Faults) -> bool {
+    faults.without(Faults::EMERGENCY_STOP).is_empty()
 }
 
 /// An application with the board's firmware updates added: every call goes to
@@ -556,6 +564,20 @@ mod tests {
         }
         fn check_plan(&self, _: &[u8]) -> Result<(), NackReason> {
             Err(self.0)
+        }
+    }
+
+    #[test]
+    fn an_emergency_stop_alone_does_not_fail_a_trial_image() {
+        assert!(trial_healthy(Faults::NONE));
+        assert!(trial_healthy(Faults::EMERGENCY_STOP));
+        for own in [
+            Faults::FOLLOWING_ERROR,
+            Faults::LOOP_OVERRUN,
+            Faults::ENCODER_JUMP,
+        ] {
+            assert!(!trial_healthy(own), "{own:?}");
+            assert!(!trial_healthy(own.union(Faults::EMERGENCY_STOP)), "{own:?}");
         }
     }
 

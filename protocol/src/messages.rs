@@ -86,6 +86,11 @@ impl Faults {
         Faults(self.0 | other.0)
     }
 
+    /// The set without the bits of `other`.
+    pub const fn without(self, other: Faults) -> Faults {
+        Faults(self.0 & !other.0)
+    }
+
     /// Set the bits of `other`.
     pub fn insert(&mut self, other: Faults) {
         self.0 |= other.0;
