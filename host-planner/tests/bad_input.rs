@@ -96,7 +96,7 @@ fn check(cases: &[Case]) -> Vec<String> {
         // The development key notice is a warning line of its own.
         let lines: Vec<&str> = lines
             .into_iter()
-            .filter(|l| !l.contains("signing with the development key"))
+            .filter(|l| !l.contains("the development key"))
             .collect();
         let mut wrong = Vec::new();
         if out.status.code() != Some(case.code) {
@@ -412,6 +412,40 @@ fn key_and_option_cases() -> Vec<Case> {
             &["upload", "p.plan", "--key", "none.hex"],
             1,
             "none.hex",
+        )
+        .file("p.plan", PLAN),
+    );
+    for cmd in ["upload", "run"] {
+        let no_key: &[&str] = &[cmd, "p.plan", "--iface", "vcan0"];
+        cases.push(
+            Case::new(
+                format!("{cmd} --iface without a key"),
+                no_key,
+                1,
+                "--key FILE, or --dev-key",
+            )
+            .file("p.plan", PLAN),
+        );
+        let both: &[&str] = &[cmd, "p.plan", "--key", "k", "--dev-key"];
+        cases.push(
+            Case::new(
+                format!("{cmd} --key with --dev-key"),
+                both,
+                2,
+                "cannot be used with",
+            )
+            .file("p.plan", PLAN),
+        );
+    }
+    let flash_no_key: &[&str] = &[
+        "flash", "--node", "0x11", "--wrap", "1.0.0", "p.plan", "--iface", "vcan0",
+    ];
+    cases.push(
+        Case::new(
+            "flash --iface without a key",
+            flash_no_key,
+            1,
+            "--key FILE, or --dev-key",
         )
         .file("p.plan", PLAN),
     );

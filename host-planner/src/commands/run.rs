@@ -24,10 +24,14 @@ pub struct RunArgs {
     /// Report directory (default: PLAN.run/).
     #[arg(short, long)]
     out: Option<PathBuf>,
-    /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Without it the
-    /// public development key (never for production) signs.
-    #[arg(long)]
+    /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Required with
+    /// --iface unless --dev-key; the simulated boards take the development key.
+    #[arg(long, conflicts_with = "dev_key")]
     key: Option<PathBuf>,
+    /// Sign with the public development key (never for production), for boards that
+    /// trust it (the QEMU images, development builds).
+    #[arg(long)]
+    dev_key: bool,
     /// Board clocks run this many times slower than real time (emulated boards).
     #[arg(long, default_value_t = 1)]
     time_scale: u64,
@@ -103,8 +107,13 @@ pub fn run(args: RunArgs) -> Result<ExitCode, CliError> {
             run::resume_plan(&plan, at_s).map_err(|source| CliError::Resume { at_s, source })?
         }
     };
-    let key = signing_key("run", args.key.as_deref(), args.iface.is_some())?;
     let inject = injection(&args)?;
+    let key = signing_key(
+        "run",
+        args.key.as_deref(),
+        args.dev_key,
+        args.iface.as_deref(),
+    )?;
     let opts = RunOptions {
         time_scale: args.time_scale,
         operator_stop_at_s: args.stop_at,
