@@ -54,6 +54,9 @@ pub const TRIAL_DEADLINE_US: u64 = 3_000_000;
 /// A healthy trial image confirms itself once its node has run this long (boot
 /// message sent, bus serviced, no fault), us.
 pub const CONFIRM_AFTER_US: u64 = 500_000;
+/// How often the node takes the controller's error counters and bus state (board
+/// time, us): three register reads, and a bus-off is latched within this.
+pub const BUS_CHECK_PERIOD_US: u64 = 10_000;
 /// After an acknowledged `Activate` the board resets this much later, so the ack
 /// leaves the controller first, us.
 pub const ACTIVATE_RESET_DELAY_US: u64 = 250_000;
@@ -460,6 +463,7 @@ fn run_node<A: Application>(
     );
     let clock = board.clock;
     let mut next_stats = clock.now_us() + STATS_PERIOD_US;
+    let mut next_bus_check = clock.now_us();
     let mut plans_seen = 0;
     let mut overruns_seen = 0;
     let mut can = EchoDiag::new(&mut board.can, node_id);
@@ -485,6 +489,16 @@ fn run_node<A: Application>(
                     println!("rx silent for 1 s after {rx} frames: controller reset");
                 }
             }
+        }
+        if now >= next_bus_check {
+            next_bus_check = now + BUS_CHECK_PERIOD_US;
+            let s = can.can.status();
+            node.note_bus_health(node_shell::BusHealth {
+                tx_error_counter: s.tx_error_counter,
+                rx_error_counter: s.rx_error_counter,
+                error_warning: s.error_warning,
+                bus_off: s.bus_off,
+            });
         }
         after_poll(node.app_mut(), now);
         let faults = node.faults();

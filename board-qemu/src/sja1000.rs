@@ -201,6 +201,8 @@ pub struct Status {
     pub error_warning: bool,
     /// Bus-off.
     pub bus_off: bool,
+    /// Bus-off events the driver started a recovery from.
+    pub bus_off_recoveries: u32,
 }
 
 /// SJA1000 PeliCAN driver, polled.
@@ -230,6 +232,7 @@ impl<R: Registers> Sja1000<R> {
     }
 
     /// Reads the error counters and status register, returns a snapshot of the counters.
+    /// A bus-off found here starts the recovery ([`Self::recover_from_bus_off`]).
     pub fn status(&mut self) -> Status {
         let sr = self.regs.read(reg::SR);
         self.status.status_register = sr;
@@ -237,7 +240,19 @@ impl<R: Registers> Sja1000<R> {
         self.status.bus_off = sr & SR_BS != 0;
         self.status.rx_error_counter = self.regs.read(reg::RXERR);
         self.status.tx_error_counter = self.regs.read(reg::TXERR);
+        if self.status.bus_off {
+            self.recover_from_bus_off();
+        }
         self.status
+    }
+
+    /// Bus-off puts the controller in reset mode; leaving it starts the recovery the
+    /// CAN standard prescribes (128 times 11 recessive bits, then the error counters
+    /// restart at 0 and the controller sends again). The node above has latched the
+    /// bus fault; a recovered bus carries its heartbeat again.
+    pub fn recover_from_bus_off(&mut self) {
+        self.status.bus_off_recoveries = self.status.bus_off_recoveries.wrapping_add(1);
+        self.regs.write(reg::MOD, 0x00);
     }
 
     /// Counters without touching the hardware.
@@ -359,6 +374,7 @@ impl<R: Registers> embedded_can::nb::Can for Sja1000<R> {
     fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, Error> {
         let sr = self.regs.read(reg::SR);
         if sr & SR_BS != 0 {
+            self.recover_from_bus_off();
             return Err(nb::Error::Other(Error::BusOff));
         }
         if sr & SR_TBS == 0 {
@@ -467,6 +483,35 @@ mod tests {
             .expect("AMR3");
         assert!(amr3 < last_mod);
         assert!(w.contains(&(reg::CDR, CDR_PELICAN | CDR_CBP)));
+    }
+
+    #[test]
+    fn bus_off_is_reported_and_the_recovery_started() {
+        let mut d = driver();
+        // The controller went bus-off: status bit, reset mode, TX error counter 255.
+        d.regs.regs[usize::from(reg::SR)] |= SR_BS | SR_ES;
+        d.regs.regs[usize::from(reg::MOD)] = MOD_RM;
+        d.regs.regs[usize::from(reg::TXERR)] = 255;
+        d.regs.writes.clear();
+        let f = CanFrame::new_standard(0x191, &[0]).unwrap();
+        assert!(matches!(
+            d.transmit(&f),
+            Err(nb::Error::Other(Error::BusOff))
+        ));
+        assert_eq!(
+            d.regs.writes,
+            [(reg::MOD, 0x00)],
+            "recovery: leave reset mode"
+        );
+        let s = d.status();
+        assert!(s.bus_off && s.error_warning);
+        assert_eq!(s.tx_error_counter, 255);
+        assert_eq!(s.bus_off_recoveries, 2);
+        // Recovered: the controller sends again.
+        d.regs.regs[usize::from(reg::SR)] &= !(SR_BS | SR_ES);
+        d.regs.regs[usize::from(reg::TXERR)] = 0;
+        assert!(d.transmit(&f).is_ok());
+        assert!(!d.status().bus_off);
     }
 
     #[test]

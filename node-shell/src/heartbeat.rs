@@ -32,14 +32,16 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             || self.drive != self.announced_drive
         {
             self.send_heartbeat(now_us);
-            if self.stats.rx_overruns != self.reported_overruns {
-                // Overruns are reported, not latched as a fault: the protocol's
-                // transfers recover from lost frames on their own.
-                self.reported_overruns = self.stats.rx_overruns;
+            let now = (self.stats.rx_overruns, self.bus);
+            if now != self.reported_bus {
+                // Overruns and error counts are reported, not latched as a fault: the
+                // protocol's transfers recover from lost frames on their own (bus-off
+                // is latched, see `Node::note_bus_health`).
+                self.reported_bus = now;
                 self.send(&Message::Telemetry(protocol::Telemetry::Bus {
                     rx_overruns: self.stats.rx_overruns,
-                    tx_errors: 0,
-                    rx_errors: self.stats.rx_errors.min(255) as u8,
+                    tx_errors: self.bus.tx_error_counter,
+                    rx_errors: self.bus.rx_error_counter,
                 }));
             }
         }

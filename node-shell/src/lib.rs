@@ -110,6 +110,20 @@ pub struct NodeStats {
     pub uploads_unauthenticated: u32,
 }
 
+/// What the board's CAN controller reports of its health, passed to the node with
+/// [`Node::note_bus_health`] (boards without such a report pass none: all zero).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BusHealth {
+    /// Transmit error counter (TEC).
+    pub tx_error_counter: u8,
+    /// Receive error counter (REC).
+    pub rx_error_counter: u8,
+    /// An error counter reached the warning limit (96).
+    pub error_warning: bool,
+    /// The controller is bus-off (TEC above 255): it sends nothing until it recovered.
+    pub bus_off: bool,
+}
+
 /// One board's bus node.
 pub struct Node<'s, A: Application, F: Frame> {
     config: NodeConfig,
@@ -136,7 +150,9 @@ pub struct Node<'s, A: Application, F: Frame> {
     stats: NodeStats,
     sync: Option<SyncPoint>,
     outbox: Outbox,
-    reported_overruns: u32,
+    /// Overruns and controller health in the last `Telemetry::Bus` sent.
+    reported_bus: (u32, BusHealth),
+    bus: BusHealth,
 }
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
@@ -175,7 +191,8 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             stats: NodeStats::default(),
             sync: None,
             outbox: Outbox::default(),
-            reported_overruns: 0,
+            reported_bus: (0, BusHealth::default()),
+            bus: BusHealth::default(),
         }
     }
 
@@ -213,6 +230,19 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     /// The application, mutably.
     pub fn app_mut(&mut self) -> &mut A {
         &mut self.app
+    }
+
+    /// Take the CAN controller's health. Bus-off latches `Faults::CAN_BUS_ERROR`: a
+    /// node that cannot send cannot report its faults, answer the host or pass on a
+    /// stop, so its drives go to the safe state. The controller recovers on its own
+    /// (the board's driver restarts it); the fault stays until `ClearFaults`. The
+    /// error counters and the warning state are reported in `Telemetry::Bus` when
+    /// they change.
+    pub fn note_bus_health(&mut self, health: BusHealth) {
+        self.bus = health;
+        if health.bus_off && !self.faults.contains(Faults::CAN_BUS_ERROR) {
+            self.raise_fault(Faults::CAN_BUS_ERROR);
+        }
     }
 
     /// The last sync tick received.

@@ -603,3 +603,63 @@ fn an_emergency_stop_raised_by_a_node_stops_the_other_nodes() {
     );
     assert_eq!(a.drive(), DriveState::Fault);
 }
+
+/// Every message `port` received, decoded (single-frame ones: the node's telemetry
+/// and heartbeats), as (class, message) in arrival order.
+fn received_messages(port: &mut virtual_can::VirtualCan) -> Vec<Message<'static>> {
+    use embedded_can::nb::Can;
+    let mut out = Vec::new();
+    while let Ok(frame) = port.receive() {
+        let Some(fid) = FrameId::parse(embedded_can::Frame::id(&frame)) else {
+            continue;
+        };
+        let mut rx: protocol::transport::Reassembler<64> = protocol::transport::Reassembler::new();
+        if let Ok(Some(len)) = rx.push(embedded_can::Frame::data(&frame), 0) {
+            let bytes: &'static [u8] = Box::leak(rx.message()[..len].to_vec().into_boxed_slice());
+            if let Ok(m) = Message::decode(fid.class, bytes) {
+                out.push(m);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn bus_off_latches_the_bus_fault_and_the_counters_are_reported() {
+    let bus = virtual_can::VirtualBus::new(virtual_can::FaultConfig::NONE);
+    let (mut port, mut host) = (bus.attach(), bus.attach());
+    let mut node = node(None);
+    node.poll(&mut port, 0);
+    // Counters at the warning limit: reported with the next heartbeat, no fault.
+    node.note_bus_health(BusHealth {
+        tx_error_counter: 120,
+        rx_error_counter: 7,
+        error_warning: true,
+        bus_off: false,
+    });
+    node.poll(&mut port, 200_000);
+    let bus_reports: Vec<_> = received_messages(&mut host)
+        .into_iter()
+        .filter(|m| matches!(m, Message::Telemetry(protocol::Telemetry::Bus { .. })))
+        .collect();
+    assert_eq!(
+        bus_reports,
+        [Message::Telemetry(protocol::Telemetry::Bus {
+            rx_overruns: 0,
+            tx_errors: 120,
+            rx_errors: 7
+        })]
+    );
+    assert_eq!(node.faults(), Faults::NONE);
+    // Bus-off: latched, the drives go safe, and it stays after the recovery.
+    node.note_bus_health(BusHealth {
+        tx_error_counter: 255,
+        bus_off: true,
+        ..BusHealth::default()
+    });
+    assert!(node.faults().contains(Faults::CAN_BUS_ERROR));
+    assert_eq!(node.drive(), DriveState::Fault);
+    node.note_bus_health(BusHealth::default());
+    node.poll(&mut port, 400_000);
+    assert!(node.faults().contains(Faults::CAN_BUS_ERROR));
+}

@@ -59,7 +59,8 @@ impl Faults {
     pub const TENDON_SLACK: Faults = Faults(1 << 6);
     /// CAN receive overrun (frames lost in the controller).
     pub const CAN_OVERRUN: Faults = Faults(1 << 7);
-    /// CAN controller error-passive or bus-off.
+    /// The CAN controller went bus-off (latched; the controller recovers on its own,
+    /// the fault stays until `ClearFaults`).
     pub const CAN_BUS_ERROR: Faults = Faults(1 << 8);
     /// Uploaded plan rejected or inconsistent.
     pub const PLAN_INVALID: Faults = Faults(1 << 9);
