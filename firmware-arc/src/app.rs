@@ -240,9 +240,7 @@ impl<H: BoardIo> ArcApp<H> {
     /// or holding in its fault reaction): the state in which skipped samples are a
     /// loop fault.
     pub fn closed_loop(&self) -> bool {
-        self.axes
-            .iter()
-            .any(|a| !matches!(a.state(), AxisState::Disabled | AxisState::Ready))
+        self.axes.iter().any(|a| a.state().under_control())
     }
     /// Setpoints refused (not enabled, out of limits, plan running).
     pub fn rejected_setpoints(&self) -> u32 {
@@ -533,8 +531,8 @@ impl<H: BoardIo> Application for ArcApp<H> {
         let max_i = self.max_current_a[c];
         let hard = ARM_JOINT_LIMITS[self.config.joints.joint_of_axis(c).unwrap_or(0)];
         let ax = &mut self.axes[c];
-        let under_control = !matches!(ax.state(), AxisState::Disabled | AxisState::Ready);
-        if under_control && matches!(id, ParamId::PositionMinRad(_) | ParamId::PositionMaxRad(_)) {
+        let range_param = matches!(id, ParamId::PositionMinRad(_) | ParamId::PositionMaxRad(_));
+        if range_param && ax.state().under_control() {
             // The range the loop enforces does not move under it.
             return Err(ParamError::WrongState);
         }
@@ -729,13 +727,9 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.next_tick_us
     }
 
-    /// The player's state: armed, or running or paused.
+    /// The player's.
     fn time_base(&self) -> node_shell::TimeBase {
-        match self.player.state() {
-            ExecState::Armed => node_shell::TimeBase::Armed,
-            ExecState::Running | ExecState::Paused => node_shell::TimeBase::Running,
-            _ => node_shell::TimeBase::Free,
-        }
+        node_shell::TimeBase::of(self.player.state())
     }
 
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {

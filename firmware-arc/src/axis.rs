@@ -130,6 +130,14 @@ pub enum AxisState {
     Fault,
 }
 
+impl AxisState {
+    /// Whether the axis is under closed-loop control: homing, tracking, stopping or
+    /// in its fault reaction (everything but unpowered).
+    pub const fn under_control(self) -> bool {
+        !matches!(self, AxisState::Disabled | AxisState::Ready)
+    }
+}
+
 /// Homing methods (the paper's calibration step).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum HomingMethod {

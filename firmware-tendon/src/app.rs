@@ -566,13 +566,9 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
         self.exec.next_frame_us()
     }
 
-    /// The player's state: armed, or running or paused.
+    /// The player's.
     fn time_base(&self) -> node_shell::TimeBase {
-        match self.player.state() {
-            ExecState::Armed => node_shell::TimeBase::Armed,
-            ExecState::Running | ExecState::Paused => node_shell::TimeBase::Running,
-            _ => node_shell::TimeBase::Free,
-        }
+        node_shell::TimeBase::of(self.player.state())
     }
 
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {

@@ -82,6 +82,18 @@ pub enum TimeBase {
     Running,
 }
 
+impl TimeBase {
+    /// The time base of a plan player in `state`.
+    pub const fn of(state: protocol::messages::ExecState) -> TimeBase {
+        use protocol::messages::ExecState;
+        match state {
+            ExecState::Armed => TimeBase::Armed,
+            ExecState::Running | ExecState::Paused => TimeBase::Running,
+            ExecState::Idle | ExecState::Done | ExecState::Aborted => TimeBase::Free,
+        }
+    }
+}
+
 /// Largest encoded message an application can queue in one [`Outbox`] entry.
 pub const OUTBOX_MESSAGE_MAX: usize = 32;
 /// Messages an application can queue per poll.
