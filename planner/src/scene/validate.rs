@@ -42,12 +42,13 @@ fn within(x: f64, bound: f64) -> bool {
     x.is_finite() && x.abs() <= bound
 }
 
-fn finite3(v: &[f64; 3]) -> bool {
+/// Every coordinate finite and within [`SCENE_EXTENT_M`].
+fn bounded3(v: &[f64; 3]) -> bool {
     v.iter().all(|x| within(*x, SCENE_EXTENT_M))
 }
 
 fn pose_ok(p: &PoseSpec) -> bool {
-    finite3(&p.position_m) && p.rpy_deg.iter().all(|a| within(*a, ANGLE_MAX_DEG))
+    bounded3(&p.position_m) && p.rpy_deg.iter().all(|a| within(*a, ANGLE_MAX_DEG))
 }
 
 /// The message of a pose that is not finite or out of the scene's bounds.
@@ -59,7 +60,7 @@ fn mu_ok(m: f64) -> bool {
     m.is_finite() && (0.0..=FRICTION_MAX).contains(&m)
 }
 
-/// The shape of a spec: sizes positive and finite; a box's edge radius in `(0, min half
+/// The shape of a spec: sizes positive and within [`SCENE_EXTENT_M`]; a box's edge radius in `(0, min half
 /// extent]` for the object (its contact charts need round edges), `[0, ..]` for
 /// obstacles. The message is the error's text.
 pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> {
@@ -126,7 +127,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
             }
         }
         ShapeSpec::Polyhedron(VerticesSpec { vertices_m }) => {
-            if !vertices_m.iter().all(finite3) {
+            if !vertices_m.iter().all(bounded3) {
                 return Err(format!(
                     "vertices_m must be finite, |coordinate| <= {max} m"
                 ));
@@ -151,7 +152,7 @@ pub(super) fn object(src: &Src, o: &ObjectToml) -> Result<ObjectModel, SceneErro
             format!("mass must be > 0 and <= {MASS_MAX_KG} kg (the arm's payload)"),
         ));
     }
-    if !finite3(&o.com_m) {
+    if !bounded3(&o.com_m) {
         return Err(src.err(
             None,
             "object.com_m",
@@ -448,7 +449,7 @@ fn grasp_contact(
     }
     used[f] = true;
     let p = *c_ref.point_m.get_ref();
-    if !finite3(&p) {
+    if !bounded3(&p) {
         return Err(src.err(
             Some(c_ref.point_m.span()),
             &field("point_m"),
