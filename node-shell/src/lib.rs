@@ -36,9 +36,21 @@
 //!
 //! ## Host liveness
 //! The host sends `Sync` periodically. While the node is operational or its drives
-//! are enabled, no frame from the host for `host_timeout_ms` latches
+//! are enabled, no decoded host message for `host_timeout_ms` latches
 //! `Faults::HEARTBEAT_LOSS`, puts the drives into `DriveState::Fault` and calls
-//! [`Application::enter_safe_state`] within one poll after the deadline.
+//! [`Application::enter_safe_state`] within one poll after the deadline. Garbage and
+//! broken transfers do not count as the host.
+//!
+//! ## Sync time base
+//! Every `Sync` sets the node's sync point, except while a plan is armed or running
+//! ([`Application::time_base`], [`TimeBase`]): then a tick more than
+//! [`MAX_SYNC_STEP`] ahead, or (running) one that does not advance, is ignored and
+//! counted, so no stray or second clock starts a plan early or moves its time.
+//!
+//! ## Bus health
+//! The board passes its controller's error counters and state with
+//! [`Node::note_bus_health`]: bus-off latches `Faults::CAN_BUS_ERROR`, and the
+//! counters go out in `Telemetry::Bus` when they change.
 //!
 //! ## Modules
 //! The [`Node`] (frame reception, reassembly, dispatch, the transmit queue) is here;
