@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use host_ops::flash::{self, FlashJob, FlashReport};
 use protocol::NodeId;
 
-use crate::commands::upload::signing_key;
+use crate::commands::upload::SigningArgs;
 use crate::error::CliError;
 use crate::progress;
 
@@ -24,14 +24,9 @@ pub struct FlashArgs {
     /// The board's node id (decimal or 0x hex).
     #[arg(long, value_parser = parse_node)]
     node: NodeId,
-    /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Required with
-    /// --iface unless --dev-key; the simulated boards take the development key.
-    #[arg(long, conflicts_with = "dev_key")]
-    key: Option<PathBuf>,
-    /// Sign with the public development key (never for production), for boards that
-    /// trust it (the QEMU images, development builds).
-    #[arg(long)]
-    dev_key: bool,
+    /// How uploads are signed.
+    #[command(flatten)]
+    signing: SigningArgs,
     /// IMAGE is a raw binary: put an image info with this version (X.Y.Z) in front.
     #[arg(long)]
     wrap: Option<String>,
@@ -77,12 +72,7 @@ fn update(args: FlashArgs) -> Result<FlashReport, CliError> {
         None => None,
     };
     let image = flash::read_image(&args.image, wrap)?;
-    let key = signing_key(
-        "flash",
-        args.key.as_deref(),
-        args.dev_key,
-        args.iface.as_deref(),
-    )?;
+    let key = args.signing.signing_key("flash", args.iface.as_deref())?;
     let node = args.node;
     let bar = progress::bytes_bar();
     let progress = |done: usize, total: usize| {

@@ -9,7 +9,7 @@ use indicatif::ProgressBar;
 use protocol::NodeId;
 use virtual_can::FaultConfig;
 
-use crate::commands::upload::signing_key;
+use crate::commands::upload::SigningArgs;
 use crate::error::CliError;
 use crate::progress;
 
@@ -24,14 +24,9 @@ pub struct RunArgs {
     /// Report directory (default: PLAN.run/).
     #[arg(short, long)]
     out: Option<PathBuf>,
-    /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Required with
-    /// --iface unless --dev-key; the simulated boards take the development key.
-    #[arg(long, conflicts_with = "dev_key")]
-    key: Option<PathBuf>,
-    /// Sign with the public development key (never for production), for boards that
-    /// trust it (the QEMU images, development builds).
-    #[arg(long)]
-    dev_key: bool,
+    /// How uploads are signed.
+    #[command(flatten)]
+    signing: SigningArgs,
     /// Board clocks run this many times slower than real time (emulated boards).
     #[arg(long, default_value_t = 1)]
     time_scale: u64,
@@ -108,12 +103,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, CliError> {
         }
     };
     let inject = injection(&args)?;
-    let key = signing_key(
-        "run",
-        args.key.as_deref(),
-        args.dev_key,
-        args.iface.as_deref(),
-    )?;
+    let key = args.signing.signing_key("run", args.iface.as_deref())?;
     let opts = RunOptions {
         time_scale: args.time_scale,
         operator_stop_at_s: args.stop_at,

@@ -1,6 +1,6 @@
 //! `host-planner upload`: a plan file's parts to the boards, one progress bar each.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use host_ops::upload::{self, Part};
@@ -17,6 +17,16 @@ pub struct UploadArgs {
     /// SocketCAN interface; without it, simulated boards on the in-process bus.
     #[arg(long)]
     iface: Option<String>,
+    /// How uploads are signed.
+    #[command(flatten)]
+    signing: SigningArgs,
+    /// The plan (postcard form, as written by `plan`).
+    plan: PathBuf,
+}
+
+/// The signing options of `upload`, `run` and `flash`.
+#[derive(clap::Args, Debug)]
+pub struct SigningArgs {
     /// Signing key file: the 32-byte Ed25519 seed as 64 hex digits. Required with
     /// --iface unless --dev-key; the simulated boards take the development key.
     #[arg(long, conflicts_with = "dev_key")]
@@ -25,38 +35,33 @@ pub struct UploadArgs {
     /// trust it (the QEMU images, development builds).
     #[arg(long)]
     dev_key: bool,
-    /// The plan (postcard form, as written by `plan`).
-    plan: PathBuf,
 }
 
-/// The key a command signs with: `--key`'s, or the public development key when asked
-/// for (`--dev-key`) or when the boards are the simulated ones (no `iface`), saying so
-/// on one line of stderr. Real boards (`iface`) are never signed for with the
-/// development key unless asked.
-pub fn signing_key(
-    command: &str,
-    key: Option<&Path>,
-    dev_key: bool,
-    iface: Option<&str>,
-) -> Result<SigningKey, CliError> {
-    if let Some(path) = key {
-        return Ok(upload::load_signing_key(path)?);
-    }
-    match (dev_key, iface) {
-        (false, Some(iface)) => Err(CliError::Option(format!(
-            "no signing key for the boards on {iface}: pass --key FILE, or --dev-key for boards that trust the public development key"
-        ))),
-        (true, _) => {
-            eprintln!(
-                "host-planner {command}: signing with the development key (public, never for production)"
-            );
-            Ok(upload::dev_signing_key())
+impl SigningArgs {
+    /// The key `command` signs with: `--key`'s, or the public development key when
+    /// asked for (`--dev-key`) or when the boards are the simulated ones (no `iface`),
+    /// saying so on one line of stderr. Real boards (`iface`) are never signed for
+    /// with the development key unless asked.
+    pub fn signing_key(&self, command: &str, iface: Option<&str>) -> Result<SigningKey, CliError> {
+        if let Some(path) = &self.key {
+            return Ok(upload::load_signing_key(path)?);
         }
-        (false, None) => {
-            eprintln!(
-                "host-planner {command}: the simulated boards trust the development key; signing with it"
-            );
-            Ok(upload::dev_signing_key())
+        match (self.dev_key, iface) {
+            (false, Some(iface)) => Err(CliError::Option(format!(
+                "no signing key for the boards on {iface}: pass --key FILE, or --dev-key for boards that trust the public development key"
+            ))),
+            (true, _) => {
+                eprintln!(
+                    "host-planner {command}: signing with the development key (public, never for production)"
+                );
+                Ok(upload::dev_signing_key())
+            }
+            (false, None) => {
+                eprintln!(
+                    "host-planner {command}: the simulated boards trust the development key; signing with it"
+                );
+                Ok(upload::dev_signing_key())
+            }
         }
     }
 }
@@ -65,12 +70,7 @@ pub fn signing_key(
 pub fn run(args: UploadArgs) -> Result<ExitCode, CliError> {
     let (plan, _) = upload::read_plan(&args.plan)?;
     let parts = upload::split_plan(&plan)?;
-    let key = signing_key(
-        "upload",
-        args.key.as_deref(),
-        args.dev_key,
-        args.iface.as_deref(),
-    )?;
+    let key = args.signing.signing_key("upload", args.iface.as_deref())?;
     let bars = board_bars(&parts);
     let progress = |node: NodeId, done: usize, total: usize| {
         if let Some((_, bars)) = &bars
