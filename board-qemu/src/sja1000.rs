@@ -201,7 +201,8 @@ pub struct Status {
     pub error_warning: bool,
     /// Bus-off.
     pub bus_off: bool,
-    /// Bus-off events the driver started a recovery from.
+    /// Times a `status()` or `transmit` found the controller bus-off and told it to
+    /// recover (each poll while the recovery runs counts once more).
     pub bus_off_recoveries: u32,
 }
 

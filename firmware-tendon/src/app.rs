@@ -278,7 +278,7 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
             }
             // Missed frames are a loop fault only while the motors are under
             // control; with them off they are counted and nothing is at stake.
-            if self.exec.loop_overrun() && self.ctrl.mode() != DriveMode::Off {
+            if self.exec.loop_overrun() && self.motors_under_control() {
                 self.pending_faults.insert(Faults::LOOP_OVERRUN);
             }
             self.exec.note_control(now_us);
@@ -351,6 +351,11 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
                 overruns: s.overruns,
             }),
         );
+    }
+
+    /// Whether the motors are under control (any drive mode but `Off`).
+    fn motors_under_control(&self) -> bool {
+        self.ctrl.mode() != DriveMode::Off
     }
 
     fn f32_param(v: ParamValue) -> Result<f64, ParamError> {
@@ -431,7 +436,7 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> 
             ParamId::TensionMinN | ParamId::TensionMaxN => {
                 // Not while the motors pull against them; never wider than the hand's
                 // specified range.
-                if self.ctrl.mode() != DriveMode::Off {
+                if self.motors_under_control() {
                     return Err(ParamError::WrongState);
                 }
                 let v = Self::f32_param(value)?;

@@ -198,6 +198,16 @@ pub const INBOX_CAPACITY: usize = 8192;
 /// Most unread flow-control frames kept per node (an upload needs one at a time).
 pub const FLOW_QUEUE_CAPACITY: usize = 64;
 
+/// Appends `item` to `queue`, dropping the oldest entry (counted in
+/// [`LinkStats::rx_dropped`]) when it already holds `capacity`.
+fn push_bounded<T>(queue: &mut VecDeque<T>, capacity: usize, item: T, stats: &mut LinkStats) {
+    if queue.len() >= capacity {
+        queue.pop_front();
+        stats.rx_dropped += 1;
+    }
+    queue.push_back(item);
+}
+
 /// The host end of the bus.
 pub struct HostLink<C: embedded_can::nb::Can> {
     can: C,
@@ -308,11 +318,7 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
             {
                 if let Some(fc) = FrameData::from_slice(frame.data()) {
                     let queue = self.flow.entry(fid.node).or_default();
-                    if queue.len() >= FLOW_QUEUE_CAPACITY {
-                        queue.pop_front();
-                        self.stats.rx_dropped += 1;
-                    }
-                    queue.push_back(fc);
+                    push_bounded(queue, FLOW_QUEUE_CAPACITY, fc, &mut self.stats);
                 }
                 continue;
             }
@@ -322,16 +328,13 @@ impl<C: embedded_can::nb::Can> HostLink<C> {
                 .or_insert_with(|| Box::new(Reassembler::new()));
             match rx.push(frame.data(), now_us) {
                 Ok(Some(len)) => {
-                    if self.inbox.len() >= INBOX_CAPACITY {
-                        self.inbox.pop_front();
-                        self.stats.rx_dropped += 1;
-                    }
-                    self.inbox.push_back(Received {
+                    let message = Received {
                         node: fid.node,
                         class: fid.class,
                         bytes: rx.message()[..len].to_vec(),
                         at_us: now_us,
-                    });
+                    };
+                    push_bounded(&mut self.inbox, INBOX_CAPACITY, message, &mut self.stats);
                 }
                 Ok(None) => {}
                 Err(_) => self.stats.rx_transport_errors += 1,

@@ -32,12 +32,12 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             || self.drive != self.announced_drive
         {
             self.send_heartbeat(now_us);
-            let now = (self.stats.rx_overruns, self.bus);
-            if now != self.reported_bus {
+            let bus = (self.stats.rx_overruns, self.bus);
+            if bus != self.reported_bus {
                 // Overruns and error counts are reported, not latched as a fault: the
                 // protocol's transfers recover from lost frames on their own (bus-off
                 // is latched, see `Node::note_bus_health`).
-                self.reported_bus = now;
+                self.reported_bus = bus;
                 self.send(&Message::Telemetry(protocol::Telemetry::Bus {
                     rx_overruns: self.stats.rx_overruns,
                     tx_errors: self.bus.tx_error_counter,

@@ -252,7 +252,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     /// they change.
     pub fn note_bus_health(&mut self, health: BusHealth) {
         self.bus = health;
-        if health.bus_off && !self.faults.contains(Faults::CAN_BUS_ERROR) {
+        if health.bus_off {
             self.raise_fault(Faults::CAN_BUS_ERROR);
         }
     }

@@ -38,8 +38,18 @@ fn bounds_text() -> String {
     format!("|coordinate| <= {SCENE_EXTENT_M} m, |angle| <= {ANGLE_MAX_DEG} deg")
 }
 
+/// The message of a value that is not finite or out of the scene's bounds.
+fn out_of_bounds() -> String {
+    format!("not finite or out of bounds ({})", bounds_text())
+}
+
 fn within(x: f64, bound: f64) -> bool {
     x.is_finite() && x.abs() <= bound
+}
+
+/// A size: positive and within [`SCENE_EXTENT_M`].
+fn size_ok(x: f64) -> bool {
+    within(x, SCENE_EXTENT_M) && x > 0.0
 }
 
 /// Every coordinate finite and within [`SCENE_EXTENT_M`].
@@ -53,7 +63,7 @@ fn pose_ok(p: &PoseSpec) -> bool {
 
 /// The message of a pose that is not finite or out of the scene's bounds.
 fn pose_err() -> String {
-    format!("pose not finite or out of bounds ({})", bounds_text())
+    format!("pose {}", out_of_bounds())
 }
 
 fn mu_ok(m: f64) -> bool {
@@ -64,11 +74,10 @@ fn mu_ok(m: f64) -> bool {
 /// extent]` for the object (its contact charts need round edges), `[0, ..]` for
 /// obstacles. The message is the error's text.
 pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> {
-    let pos = |x: f64| within(x, SCENE_EXTENT_M) && x > 0.0;
     let max = SCENE_EXTENT_M;
     Ok(match spec {
         ShapeSpec::Sphere { radius_m } => {
-            if !pos(*radius_m) {
+            if !size_ok(*radius_m) {
                 return Err(format!("radius_m must be > 0 and <= {max} m"));
             }
             Shape::Sphere {
@@ -76,7 +85,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
             }
         }
         ShapeSpec::Ellipsoid { semi_axes_m } => {
-            if !semi_axes_m.iter().all(|x| pos(*x)) {
+            if !semi_axes_m.iter().all(|x| size_ok(*x)) {
                 return Err(format!("semi_axes_m must all be > 0 and <= {max} m"));
             }
             Shape::Ellipsoid {
@@ -87,7 +96,7 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
             radius_m,
             half_height_m,
         } => {
-            if !pos(*radius_m) || !pos(*half_height_m) {
+            if !size_ok(*radius_m) || !size_ok(*half_height_m) {
                 return Err(format!(
                     "radius_m and half_height_m must be > 0 and <= {max} m"
                 ));
@@ -101,12 +110,12 @@ pub fn shape_from_spec(spec: &ShapeSpec, object: bool) -> Result<Shape, String> 
             half_extents_m,
             edge_radius_m,
         } => {
-            if !half_extents_m.iter().all(|x| pos(*x)) {
+            if !half_extents_m.iter().all(|x| size_ok(*x)) {
                 return Err(format!("half_extents_m must all be > 0 and <= {max} m"));
             }
             let min = half_extents_m.iter().cloned().fold(f64::INFINITY, f64::min);
             let r_ok = if object {
-                pos(*edge_radius_m)
+                size_ok(*edge_radius_m)
             } else {
                 edge_radius_m.is_finite() && *edge_radius_m >= 0.0
             };
@@ -153,11 +162,7 @@ pub(super) fn object(src: &Src, o: &ObjectToml) -> Result<ObjectModel, SceneErro
         ));
     }
     if !bounded3(&o.com_m) {
-        return Err(src.err(
-            None,
-            "object.com_m",
-            format!("not finite or out of bounds ({})", bounds_text()),
-        ));
+        return Err(src.err(None, "object.com_m", out_of_bounds()));
     }
     for (p, name) in [(&o.pose, "object.pose"), (&o.goal, "object.goal")] {
         if !pose_ok(p.get_ref()) {
@@ -210,7 +215,6 @@ pub(super) fn world(
         None => None,
         Some(t) => {
             let he = t.half_extents_m.get_ref();
-            let size_ok = |x: f64| within(x, SCENE_EXTENT_M) && x > 0.0;
             if !he.iter().all(|x| size_ok(*x)) || !size_ok(t.thickness_m) || !pose_ok(&t.pose) {
                 return Err(src.err(
                     Some(t.half_extents_m.span()),
@@ -453,7 +457,7 @@ fn grasp_contact(
         return Err(src.err(
             Some(c_ref.point_m.span()),
             &field("point_m"),
-            format!("not finite or out of bounds ({})", bounds_text()),
+            out_of_bounds(),
         ));
     }
     let p = Vec3::from(p);
