@@ -30,22 +30,30 @@ fn moving_plan() -> Vec<u8> {
     ))
 }
 
-/// The node's answer to a parameter request from the host.
+/// The node's answer to a parameter request from the host (host-link's client, one
+/// try: a lost answer is a test failure here).
 fn param(
     rig: &mut NodeRig,
     node: &mut ArcNode<'_>,
     req: ParamRequest,
 ) -> Result<ParamValue, ParamError> {
-    rig.received.clear();
-    rig.send(&Message::ParamRequest(req));
-    rig.run(node, 5_000);
-    rig.received
-        .iter()
-        .find_map(|r| match r.message() {
-            Ok(Message::ParamResponse(p)) => Some(p.result),
-            _ => None,
-        })
-        .expect("a parameter response")
+    use host_link::client::{self, Polled, Retry};
+    let port = &mut rig.port;
+    let mut idle = |now| node.poll(port, now);
+    let mut x = Polled {
+        host: &mut rig.host,
+        clock: &mut rig.clock,
+        idle: &mut idle,
+    };
+    let retry = Retry {
+        tries: 1,
+        timeout_us: 5_000,
+    };
+    let answer = match req {
+        ParamRequest::Read(id) => client::read_param(&mut x, NODE, id, retry),
+        ParamRequest::Write(id, value) => client::write_param(&mut x, NODE, id, value, retry),
+    };
+    answer.expect("the link").expect("a parameter response")
 }
 
 /// One frame to `NODE` on `class` carrying `payload` in the transport's framing.
