@@ -9,12 +9,13 @@
 //! - [`run`]: execute a plan on every board from one sync schedule, stop everything on
 //!   the first fault, and report planned against achieved motion;
 //! - [`flash`]: firmware updates with trial boot and rollback detection;
+//! - [`sealer`]: the signing key and the record of the counters sealed with it;
 //! - [`trace`]: decode `candump` logs and live traffic into protocol messages.
 //!
 //! The command line (`host-planner`) is a thin layer over these.
 
-pub mod counter;
 pub mod flash;
 pub mod run;
+pub mod sealer;
 pub mod trace;
 pub mod upload;

@@ -29,6 +29,7 @@ use protocol::messages::{BulkTarget, NackReason, ParamId};
 use protocol::plan::{Plan, PlanError};
 use protocol::{Message, NodeId};
 
+use crate::sealer::{SealFailure, Sealer};
 use system_sim::SimBoard;
 use topology::BOARDS;
 
@@ -134,13 +135,14 @@ pub enum UploadError {
         /// Board node id.
         node: u8,
     },
-    /// The board reports an upload counter the host will not sign past.
+    /// The host will not seal with the counter the board reports, or could not
+    /// record the counter it sealed with ([`crate::sealer`]).
     #[error("board {node:#04x}: {source}")]
     Counter {
         /// Board node id.
         node: u8,
-        /// The counter it reported.
-        source: crate::counter::ImplausibleCounter,
+        /// Why.
+        source: crate::sealer::CounterError,
     },
     /// The signing key file could not be read or is malformed.
     #[error("signing key {path}: {reason}")]
@@ -227,37 +229,27 @@ pub fn dev_signing_key() -> SigningKey {
     SigningKey::dev()
 }
 
-/// Seal `plan` (encoded) for `node` with upload `counter`: `plan || trailer`.
-pub fn seal_for(
-    key: &SigningKey,
-    node: NodeId,
-    counter: u32,
-    plan: &[u8],
-) -> Result<Vec<u8>, UploadError> {
-    protocol::auth::seal(key, BulkTarget::Plan, node, counter, plan).map_err(|source| {
-        UploadError::Seal {
-            node: node.raw(),
-            source,
-        }
-    })
-}
-
-/// The counter to seal the next plan upload to `node` with: its last accepted
-/// counter (read from the board) + 1, unless that is implausible
-/// ([`crate::counter`]).
-pub fn next_counter<C: embedded_can::nb::Can>(
+/// Seal `part` (encoded) for `node`'s next plan upload: read the board's last
+/// accepted counter and seal with `sealer`'s next one ([`Sealer::seal`], which
+/// records it first). The counter and `part || trailer`.
+pub fn seal_next<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     node: NodeId,
+    sealer: &mut Sealer,
+    part: &[u8],
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
-) -> Result<u32, UploadError> {
+) -> Result<(u32, Vec<u8>), UploadError> {
     let id = ParamId::UploadCounter(BulkTarget::Plan);
-    let last = read_u32_param(host, node, id, clock, idle)
+    let reported = read_u32_param(host, node, id, clock, idle)
         .map_err(|_| UploadError::NoCounter { node: node.raw() })?;
-    crate::counter::next_after(last).map_err(|source| UploadError::Counter {
-        node: node.raw(),
-        source,
-    })
+    let raw = node.raw();
+    sealer
+        .seal(BulkTarget::Plan, node, reported, part)
+        .map_err(|e| match e {
+            SealFailure::Counter(source) => UploadError::Counter { node: raw, source },
+            SealFailure::Sign(source) => UploadError::Seal { node: raw, source },
+        })
 }
 
 /// Each roster board ([`BOARDS`]) with its part of `plan`, encoded: what it is
@@ -286,7 +278,7 @@ pub fn split_plan(plan: &Plan) -> Result<Vec<Part>, UploadError> {
 
 /// Upload each of `parts` (node, encoded content) over `host`, sealed with the
 /// development key ([`DEV_SIGNING_KEY`]), verifying each board. Boards configured with
-/// another key refuse it ([`NackReason::BadSignature`]); use [`upload_to_with_key`]
+/// another key refuse it ([`NackReason::BadSignature`]); use [`upload_sealed`]
 /// to sign with a configured key.
 pub fn upload_to<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
@@ -295,17 +287,19 @@ pub fn upload_to<C: embedded_can::nb::Can>(
     idle: &mut impl FnMut(u64),
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
-    upload_to_with_key(host, parts, &dev_signing_key(), clock, idle, progress)
+    let mut sealer = Sealer::new(dev_signing_key());
+    upload_sealed(host, parts, &mut sealer, clock, idle, progress)
 }
 
 /// Upload each of `parts` (node, encoded content) over `host`: per board, read its
-/// upload counter, seal with `key` for that board and counter + 1, upload (lost
+/// upload counter, seal with `sealer` for that board and its next counter
+/// ([`seal_next`]), upload (lost
 /// frames retried, a refusal aborts cleanly: the board keeps what it had), and read
 /// CRC and length back.
-pub fn upload_to_with_key<C: embedded_can::nb::Can>(
+pub fn upload_sealed<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     parts: &[Part],
-    key: &SigningKey,
+    sealer: &mut Sealer,
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     mut progress: impl FnMut(NodeId, usize, usize),
@@ -317,8 +311,7 @@ pub fn upload_to_with_key<C: embedded_can::nb::Can>(
             source,
         };
         let t0 = clock.now_us();
-        let counter = next_counter(host, node, clock, idle)?;
-        let sealed = seal_for(key, node, counter, bytes)?;
+        let (counter, sealed) = seal_next(host, node, sealer, bytes, clock, idle)?;
         let expected = protocol::crc::crc32(&sealed);
         let upload = Upload {
             node,
@@ -369,11 +362,11 @@ pub fn upload_to_with_key<C: embedded_can::nb::Can>(
     Ok(results)
 }
 
-/// Upload `parts` over a SocketCAN interface, sealed with `key`.
+/// Upload `parts` over a SocketCAN interface, sealed by `sealer`.
 pub fn upload_socketcan(
     iface: &str,
     parts: &[Part],
-    key: &SigningKey,
+    sealer: &mut Sealer,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     let sock = host_link::socket::open(iface).map_err(|source| UploadError::Open {
@@ -381,16 +374,16 @@ pub fn upload_socketcan(
         source,
     })?;
     host_link::socket::in_real_time(sock, |host, clock, mut idle| {
-        upload_to_with_key(host, parts, key, clock, &mut idle, progress)
+        upload_sealed(host, parts, sealer, clock, &mut idle, progress)
     })
 }
 
 /// Upload `parts` to the roster's simulated boards on the in-process bus (no faults),
-/// sealed with `key`; the boards accept the development key and only their own part
+/// sealed by `sealer`; the boards accept the development key and only their own part
 /// ([`system_sim::SimBoard::for_board`]).
 pub fn upload_in_process(
     parts: &[Part],
-    key: &SigningKey,
+    sealer: &mut Sealer,
     progress: impl FnMut(NodeId, usize, usize),
 ) -> Result<Vec<BoardResult>, UploadError> {
     let bus = virtual_can::VirtualBus::default();
@@ -414,12 +407,13 @@ pub fn upload_in_process(
             b.poll(now);
         }
     };
-    upload_to_with_key(&mut host, parts, key, &mut clock, &mut idle, progress)
+    upload_sealed(&mut host, parts, sealer, &mut clock, &mut idle, progress)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sealer::CounterError;
 
     /// A valid plan of `steps` steps for every board.
     fn demo_plan(steps: usize) -> Plan {
@@ -438,9 +432,13 @@ mod tests {
             .collect();
         assert_eq!(lens, [(0x11, 2117), (0x12, 1317), (0x20, 7715)]);
         let mut seen = std::collections::BTreeMap::new();
-        let results = upload_in_process(&parts, &dev_signing_key(), |n, done, total| {
-            seen.insert(n.raw(), (done, total));
-        })
+        let results = upload_in_process(
+            &parts,
+            &mut Sealer::new(dev_signing_key()),
+            |n, done, total| {
+                seen.insert(n.raw(), (done, total));
+            },
+        )
         .unwrap();
         assert_eq!(results.len(), 3);
         for (Part { node, bytes }, r) in parts.iter().zip(&results) {
@@ -457,7 +455,8 @@ mod tests {
         let mut parts = split_plan(&plan).unwrap();
         // Board 2's part to board 1, whole plan to the hand.
         parts[0].bytes = parts[1].bytes.clone();
-        let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
+        let e = upload_in_process(&parts, &mut Sealer::new(dev_signing_key()), |_, _, _| {})
+            .unwrap_err();
         assert!(
             matches!(
                 e,
@@ -473,7 +472,8 @@ mod tests {
         );
         let mut parts = split_plan(&plan).unwrap();
         parts[2].bytes = plan.encode().unwrap();
-        let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
+        let e = upload_in_process(&parts, &mut Sealer::new(dev_signing_key()), |_, _, _| {})
+            .unwrap_err();
         assert!(
             e.to_string().contains("0x20") && e.to_string().contains("WrongContent"),
             "{e}"
@@ -502,7 +502,8 @@ mod tests {
         let good = split_plan(&demo_plan(20)).unwrap();
         let mut parts = good.clone();
         parts[0].bytes = plan.split(topology::ARC_1.part()).unwrap();
-        let e = upload_in_process(&parts, &dev_signing_key(), |_, _, _| {}).unwrap_err();
+        let e = upload_in_process(&parts, &mut Sealer::new(dev_signing_key()), |_, _, _| {})
+            .unwrap_err();
         assert!(
             matches!(
                 e,
@@ -551,22 +552,23 @@ mod tests {
             now_us: 0,
             step_us: 20,
         };
-        let mut idle = |now: u64| boards.iter_mut().for_each(|b| b.poll(now));
+        let mut sealer = Sealer::new(mine);
         for (round, plan) in [&first, &second, &first].into_iter().enumerate() {
-            let r = upload_to_with_key(
+            let r = upload_sealed(
                 &mut host,
                 &[Part {
                     node: n1,
                     bytes: plan.clone(),
                 }],
-                &mine,
+                &mut sealer,
                 &mut clock,
-                &mut idle,
+                &mut |now| boards.iter_mut().for_each(|b| b.poll(now)),
                 |_, _, _| {},
             )
             .unwrap();
             assert_eq!(r[0].counter, round as u32 + 1);
         }
+        let mut idle = |now: u64| boards.iter_mut().for_each(|b| b.poll(now));
         // The development key (upload_to) is refused by this board: nothing changes.
         let e = upload_to(
             &mut host,
@@ -594,6 +596,22 @@ mod tests {
         );
         assert_eq!(boards[0].node.plan(), Some(&first[..]));
         assert_eq!(boards[0].node.upload_counter(), 3);
+        // The board restarts with its counter at 0 (RAM): the host still seals past
+        // what it sealed before, never counter 1 again.
+        boards[0].node.restore_upload_counter(0);
+        let r = upload_sealed(
+            &mut host,
+            &[Part {
+                node: n1,
+                bytes: second.clone(),
+            }],
+            &mut sealer,
+            &mut clock,
+            &mut |now| boards.iter_mut().for_each(|b| b.poll(now)),
+            |_, _, _| {},
+        )
+        .unwrap();
+        assert_eq!(r[0].counter, 4);
     }
 
     #[test]
@@ -602,26 +620,33 @@ mod tests {
         let key = SigningKey::dev();
         let (mut host, mut boards) = two_boards(key.public_key());
         boards[0].node.restore_upload_counter(u32::MAX - 1);
+        let mut sealer = Sealer::new(key);
         let plan = demo_plan(20).encode().unwrap();
         let mut clock = SimClock {
             now_us: 0,
             step_us: 20,
         };
         let mut idle = |now: u64| boards.iter_mut().for_each(|b| b.poll(now));
-        let e = upload_to_with_key(
+        let e = upload_sealed(
             &mut host,
             &[Part {
                 node: NodeId::new(0x11).unwrap(),
                 bytes: plan,
             }],
-            &key,
+            &mut sealer,
             &mut clock,
             &mut idle,
             |_, _, _| {},
         )
         .unwrap_err();
         assert!(
-            matches!(e, UploadError::Counter { node: 0x11, source } if source.reported == u32::MAX - 1),
+            matches!(
+                e,
+                UploadError::Counter {
+                    node: 0x11,
+                    source: CounterError::Implausible { reported }
+                } if reported == u32::MAX - 1
+            ),
             "{e}"
         );
         assert_eq!(boards[0].node.plan(), None, "nothing uploaded");
@@ -636,7 +661,8 @@ mod tests {
         let (mut host, mut boards) = two_boards(protocol::auth::DEV_PUBLIC_KEY);
         let node = NodeId::new(0x12).unwrap();
         let plan = demo_plan(10).encode().unwrap();
-        let sealed = seal_for(&dev_signing_key(), node, 1, &plan).unwrap();
+        let sealed =
+            protocol::auth::seal(&dev_signing_key(), BulkTarget::Plan, node, 1, &plan).unwrap();
         let mut clock = SimClock {
             now_us: 0,
             step_us: 20,

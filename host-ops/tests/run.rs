@@ -37,8 +37,8 @@ fn demo_plan() -> &'static Plan {
 
 fn run_with(opts: &RunOptions, inject: &Injection) -> (RunReport, Vec<RunEvent>) {
     let mut events = Vec::new();
-    let key = host_ops::upload::dev_signing_key();
-    let report = run::run_in_process(demo_plan(), &key, opts, inject, &mut |e| {
+    let mut sealer = host_ops::sealer::Sealer::new(host_ops::upload::dev_signing_key());
+    let report = run::run_in_process(demo_plan(), &mut sealer, opts, inject, &mut |e| {
         events.push(e.clone())
     })
     .expect("the run starts");
@@ -193,14 +193,14 @@ fn an_operator_stop_puts_every_board_in_its_safe_state_at_once() {
 #[test]
 fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_the_end() {
     let plan = demo_plan();
-    let key = host_ops::upload::dev_signing_key();
+    let mut sealer = host_ops::sealer::Sealer::new(host_ops::upload::dev_signing_key());
     let mut system = run::InProcessSystem::new(plan).expect("system");
     let stop = RunOptions {
         operator_stop_at_s: Some(0.7),
         ..RunOptions::default()
     };
     let r = system
-        .run(plan, &key, &stop, &Injection::default(), &mut |_| {})
+        .run(plan, &mut sealer, &stop, &Injection::default(), &mut |_| {})
         .expect("first run");
     let (fault, at_s, all_safe) = stopped(&r);
     assert_eq!(fault, &RunFault::OperatorStop);
@@ -211,7 +211,7 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
     let err = system
         .run(
             &rest,
-            &key,
+            &mut sealer,
             &RunOptions::default(),
             &Injection::default(),
             &mut |_| {},
@@ -234,9 +234,13 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
     };
     let mut events = Vec::new();
     let r = system
-        .run(&rest, &key, &resume, &Injection::default(), &mut |e| {
-            events.push(e.clone())
-        })
+        .run(
+            &rest,
+            &mut sealer,
+            &resume,
+            &Injection::default(),
+            &mut |e| events.push(e.clone()),
+        )
         .expect("resumed run");
     assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
     assert!(events.contains(&RunEvent::Phase(run::Phase::ClearingFaults)));
@@ -265,11 +269,11 @@ fn a_stopped_system_refuses_to_run_until_its_faults_are_cleared_then_resumes_to_
 #[test]
 fn a_completed_run_is_followed_by_the_way_back_on_the_same_boards() {
     let plan = demo_plan();
-    let key = host_ops::upload::dev_signing_key();
+    let mut sealer = host_ops::sealer::Sealer::new(host_ops::upload::dev_signing_key());
     let mut system = run::InProcessSystem::new(plan).expect("system");
     let opts = RunOptions::default();
     let r = system
-        .run(plan, &key, &opts, &Injection::default(), &mut |_| {})
+        .run(plan, &mut sealer, &opts, &Injection::default(), &mut |_| {})
         .expect("first run");
     assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
     // The boards rest at the plan's end pose: the reversed plan starts there.
@@ -283,7 +287,13 @@ fn a_completed_run_is_followed_by_the_way_back_on_the_same_boards() {
         plan.steps.last().unwrap().t_s
     );
     let r = system
-        .run(&back, &key, &opts, &Injection::default(), &mut |_| {})
+        .run(
+            &back,
+            &mut sealer,
+            &opts,
+            &Injection::default(),
+            &mut |_| {},
+        )
         .expect("the way back starts");
     println!("{}", r.to_markdown());
     assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
@@ -378,7 +388,7 @@ fn a_lossy_bus_still_uploads_verified_plans_and_runs_them() {
 fn bad_options_are_refused_before_anything_starts() {
     let err = run::run_in_process(
         demo_plan(),
-        &host_ops::upload::dev_signing_key(),
+        &mut host_ops::sealer::Sealer::new(host_ops::upload::dev_signing_key()),
         &RunOptions {
             time_scale: 0,
             ..RunOptions::default()
@@ -415,7 +425,7 @@ fn a_missing_board_is_named_before_anything_is_sent() {
         &mut clock,
         &mut |_| {},
         &plan,
-        &host_ops::upload::dev_signing_key(),
+        &mut host_ops::sealer::Sealer::new(host_ops::upload::dev_signing_key()),
         &RunOptions::default(),
         &mut |_| {},
     )

@@ -43,6 +43,9 @@ pub enum CliError {
     /// Reading the plan or key, splitting or uploading failed.
     #[error(transparent)]
     Upload(#[from] host_ops::upload::UploadError),
+    /// The record of sealed counters could not be read.
+    #[error(transparent)]
+    Counters(#[from] host_ops::sealer::CounterError),
     /// A run could not start or go on.
     #[error(transparent)]
     Run(#[from] host_ops::run::RunError),

@@ -449,6 +449,37 @@ fn key_and_option_cases() -> Vec<Case> {
         )
         .file("p.plan", PLAN),
     );
+    // A damaged record of sealed counters is named and left as it was.
+    for (cmd, extra) in [
+        ("upload", &["p.plan"][..]),
+        ("run", &["p.plan"][..]),
+        (
+            "flash",
+            &["--node", "0x11", "--wrap", "1.0.0", "p.plan"][..],
+        ),
+    ] {
+        for (what, text) in [
+            ("truncated", &b"{\"counters\": ["[..]),
+            (
+                "a bad target",
+                &br#"{"counters":[{"key":"d75a9801","node":17,"target":"x","counter":1}]}"#[..],
+            ),
+        ] {
+            let mut args = vec![cmd];
+            args.extend_from_slice(extra);
+            args.extend_from_slice(&["--iface", "vcan0", "--dev-key", "--counters", "c.json"]);
+            cases.push(
+                Case::new(
+                    format!("{cmd} --counters {what}"),
+                    &args,
+                    1,
+                    "counter record c.json",
+                )
+                .file("p.plan", PLAN)
+                .file("c.json", text),
+            );
+        }
+    }
     let run_options: [(&[&str], i32, &str); 18] = [
         (&["--time-scale", "0"], 1, "--time-scale"),
         (&["--time-scale", "18446744073709551615"], 1, "--time-scale"),

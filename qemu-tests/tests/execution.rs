@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use host_link::{Clock, HostLink, Received, SystemClock, Upload};
 use host_ops::run::planned_tip_m;
+use host_ops::sealer::Sealer;
 use protocol::messages::{
     BulkTarget, DriveState, ExecCommand, ExecState, Faults, LimitKind, NackReason, NmtCommand,
     NodeState, Telemetry,
@@ -147,10 +148,16 @@ impl SyncedHost {
     /// Upload `content` (encoded) to `node` as a plan, sealed with the development key
     /// and the board's next upload counter.
     fn try_upload(&mut self, node: NodeId, content: &[u8]) -> Result<(), host_link::LinkError> {
-        let counter =
-            host_ops::upload::next_counter(&mut self.host, node, &mut self.clock, &mut nap)
-                .expect("upload counter");
-        let content = qemu_tests::plans::sealed(node, counter, content);
+        let mut sealer = Sealer::new(host_ops::upload::dev_signing_key());
+        let (_, content) = host_ops::upload::seal_next(
+            &mut self.host,
+            node,
+            &mut sealer,
+            content,
+            &mut self.clock,
+            &mut nap,
+        )
+        .expect("upload counter");
         let upload = Upload {
             node,
             target: BulkTarget::Plan,

@@ -18,6 +18,7 @@ use bootloader::{RECORD_LEN, Slot};
 use host_link::socket::nap;
 use host_link::{HostLink, SystemClock};
 use host_ops::flash::{FlashError, FlashJob, SealedImage, flash_sealed_to, flash_to};
+use host_ops::sealer::Sealer;
 use protocol::auth::{SigningKey, seal};
 use protocol::messages::{BulkTarget, NackReason, ParamId, ParamRequest, ParamValue};
 use protocol::{Message, MessageClass, NodeId};
@@ -161,15 +162,21 @@ impl Bench {
         image: &[u8],
         health_window_us: u64,
     ) -> Result<host_ops::flash::FlashReport, FlashError> {
-        let key = SigningKey::dev();
         let job = FlashJob {
             node: node(),
             image,
-            key: &key,
             health_window_us,
             boot_timeout_us: ACTIVATE_BOOT_TIMEOUT_US,
         };
-        flash_to(&mut self.host, job, &mut self.clock, &mut nap, |_, _| {})
+        let mut sealer = Sealer::new(SigningKey::dev());
+        flash_to(
+            &mut self.host,
+            job,
+            &mut sealer,
+            &mut self.clock,
+            &mut nap,
+            |_, _| {},
+        )
     }
 
     fn flash_sealed(&mut self, content: &[u8], version: [u8; 3]) -> Result<(), FlashError> {

@@ -578,9 +578,9 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     // The `upload` command's engine: every board gets its part of the plan (from the
     // roster) sealed for it, stores it and reports the sealed content's CRC.
     let parts = upload::split_plan(&test_plan(120, 0.75)).expect("split");
-    let key = upload::dev_signing_key();
+    let mut sealer = host_ops::sealer::Sealer::new(upload::dev_signing_key());
     let mut progress = std::collections::BTreeMap::new();
-    let results = upload::upload_socketcan(VCAN, &parts, &key, |n, done, total| {
+    let results = upload::upload_socketcan(VCAN, &parts, &mut sealer, |n, done, total| {
         progress.insert(n.raw(), (done, total));
     })
     .expect("upload");

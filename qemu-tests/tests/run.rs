@@ -13,6 +13,7 @@
 use std::time::Duration;
 
 use host_ops::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
+use host_ops::sealer::Sealer;
 use protocol::messages::{ExecState, Faults};
 use protocol::plan::{Plan, PlanStep};
 use qemu_tests::node::{Cluster, NodeSpec};
@@ -110,13 +111,13 @@ fn cleared() -> RunOptions {
 /// A run on the QEMU boards; the boards' logs are printed when it cannot start.
 fn run_or_dump(
     cluster: &Cluster,
+    sealer: &mut Sealer,
     plan: &Plan,
     opts: &RunOptions,
     host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> RunReport {
-    let key = host_ops::upload::dev_signing_key();
-    match run::run_socketcan(VCAN, plan, &key, opts, host_faults, on_event) {
+    match run::run_socketcan(VCAN, plan, sealer, opts, host_faults, on_event) {
         Ok(r) => {
             println!("{}", r.to_markdown());
             r
@@ -234,8 +235,17 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     let cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-demo")
         .expect("start the boards");
     let t = std::time::Instant::now();
-    let key = host_ops::upload::dev_signing_key();
-    let report = run_or_dump(&cluster, &plan, &opts(), FaultConfig::NONE, &mut show);
+    // One sealer for every run on these boards: each upload is sealed past the
+    // counters of the runs before, whatever a restarted board reports.
+    let mut sealer = Sealer::new(host_ops::upload::dev_signing_key());
+    let report = run_or_dump(
+        &cluster,
+        &mut sealer,
+        &plan,
+        &opts(),
+        FaultConfig::NONE,
+        &mut show,
+    );
     println!("run took {:.1} s", t.elapsed().as_secs_f64());
     check_completed(&report, &cluster, "demo plan");
     check_tracking(&plan, &report, &cluster, "demo plan");
@@ -248,7 +258,14 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
         operator_stop_at_s: Some(0.3),
         ..opts()
     };
-    let report = run_or_dump(&cluster, &back, &stop, FaultConfig::NONE, &mut show);
+    let report = run_or_dump(
+        &cluster,
+        &mut sealer,
+        &back,
+        &stop,
+        FaultConfig::NONE,
+        &mut show,
+    );
     let (fault, stopped_at_s) = stopped_safe(&report, &cluster);
     assert_eq!(fault, &RunFault::OperatorStop);
     for b in &report.boards {
@@ -262,7 +279,14 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
 
     // The boards hold the stop: a new run is refused before anything is sent.
     let rest = run::resume_plan(&back, stopped_at_s).expect("resume the way back");
-    match run::run_socketcan(VCAN, &rest, &key, &opts(), FaultConfig::NONE, &mut show) {
+    match run::run_socketcan(
+        VCAN,
+        &rest,
+        &mut sealer,
+        &opts(),
+        FaultConfig::NONE,
+        &mut show,
+    ) {
         Err(run::RunError::LatchedFaults(latched)) => {
             let nodes: Vec<u8> = latched.iter().map(|l| l.node).collect();
             assert_eq!(nodes, [0x11, 0x12, 0x20], "{latched:?}");
@@ -278,17 +302,24 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     // puts it in its safe state, and the host reports it when it is back.
     let stall = Duration::from_secs_f64(0.65 * TIME_SCALE as f64);
     let mut stalled_at_s = None;
-    let report = run_or_dump(&cluster, &rest, &cleared(), FaultConfig::NONE, &mut |e| {
-        show(e);
-        if let RunEvent::Progress { t_s, .. } = e
-            && *t_s >= 0.2
-            && stalled_at_s.is_none()
-        {
-            stalled_at_s = Some(*t_s);
-            println!("run: host stalls for {:.0} s", stall.as_secs_f64());
-            std::thread::sleep(stall);
-        }
-    });
+    let report = run_or_dump(
+        &cluster,
+        &mut sealer,
+        &rest,
+        &cleared(),
+        FaultConfig::NONE,
+        &mut |e| {
+            show(e);
+            if let RunEvent::Progress { t_s, .. } = e
+                && *t_s >= 0.2
+                && stalled_at_s.is_none()
+            {
+                stalled_at_s = Some(*t_s);
+                println!("run: host stalls for {:.0} s", stall.as_secs_f64());
+                std::thread::sleep(stall);
+            }
+        },
+    );
     let (fault, _) = stopped_safe(&report, &cluster);
     // The host's socket buffer overflows during the stall: whether a board's fault
     // heartbeat or its aborted status (the watchdog's consequence) is read first when
@@ -323,15 +354,22 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
         duplicate: 0.002,
         ..FaultConfig::uniform(11, 0.0)
     };
-    let report = run::run_socketcan(VCAN, &rest, &key, &cleared(), host_faults, &mut |e| {
-        show(e);
-        if let RunEvent::Progress { t_s, .. } = e
-            && *t_s >= kill_at_s
-            && let Some(mut node) = victim.take()
-        {
-            node.stop();
-        }
-    })
+    let report = run::run_socketcan(
+        VCAN,
+        &rest,
+        &mut sealer,
+        &cleared(),
+        host_faults,
+        &mut |e| {
+            show(e);
+            if let RunEvent::Progress { t_s, .. } = e
+                && *t_s >= kill_at_s
+                && let Some(mut node) = victim.take()
+            {
+                node.stop();
+            }
+        },
+    )
     .expect("second run");
     println!("{}", report.to_markdown());
     let Outcome::Stopped {
@@ -367,7 +405,15 @@ fn the_step_scenes_detour_runs_in_lockstep_to_the_end() {
     let cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-step")
         .expect("start the boards");
     let t = std::time::Instant::now();
-    let report = run_or_dump(&cluster, &plan, &opts(), FaultConfig::NONE, &mut show);
+    let mut sealer = Sealer::new(host_ops::upload::dev_signing_key());
+    let report = run_or_dump(
+        &cluster,
+        &mut sealer,
+        &plan,
+        &opts(),
+        FaultConfig::NONE,
+        &mut show,
+    );
     println!("run took {:.1} s", t.elapsed().as_secs_f64());
     check_completed(&report, &cluster, "step plan");
     check_tracking(&plan, &report, &cluster, "step plan");

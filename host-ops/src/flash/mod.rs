@@ -22,11 +22,12 @@ use std::path::Path;
 
 use bootloader::{IMAGE_INFO_LEN, ImageInfo};
 use host_link::{Clock, HostLink, LinkError, Upload};
-use protocol::auth::{SealError, SigningKey};
+use protocol::auth::SealError;
 use protocol::bulk::BulkError;
 use protocol::messages::{BulkResponse, BulkStage, BulkTarget, NackReason, ParamId};
 use protocol::{BulkRequest, Message, MessageClass, NodeId};
 
+use crate::sealer::{SealFailure, Sealer};
 use crate::upload::read_u32_param;
 
 /// Chunk size of firmware uploads, bytes.
@@ -77,13 +78,14 @@ pub enum FlashError {
         /// Board node id.
         node: u8,
     },
-    /// The board reports a firmware counter the host will not sign past.
+    /// The host will not seal with the firmware counter the board reports, or could
+    /// not record the one it sealed with ([`crate::sealer`]).
     #[error("board {node:#04x}: firmware {source}")]
     Counter {
         /// Board node id.
         node: u8,
-        /// The counter it reported.
-        source: crate::counter::ImplausibleCounter,
+        /// Why.
+        source: crate::sealer::CounterError,
     },
     /// The image could not be sealed.
     #[error("board {node:#04x}: cannot seal the image: {source}")]
@@ -232,8 +234,6 @@ pub struct FlashJob<'a> {
     pub node: NodeId,
     /// The image (starting with its image info).
     pub image: &'a [u8],
-    /// The signing key.
-    pub key: &'a SigningKey,
     /// How long to watch for a rollback after the new image booted, microseconds.
     pub health_window_us: u64,
     /// How long to wait for the `Boot` message after `Activate`, microseconds.
@@ -257,11 +257,12 @@ pub struct SealedImage<'a> {
     pub boot_timeout_us: u64,
 }
 
-/// Update a board over `host` (see the module docs): read its counter, seal, then
-/// [`flash_sealed_to`].
+/// Update a board over `host` (see the module docs): read its counter, seal with
+/// `sealer`, then [`flash_sealed_to`].
 pub fn flash_to<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     job: FlashJob<'_>,
+    sealer: &mut Sealer,
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     progress: impl FnMut(usize, usize),
@@ -269,7 +270,6 @@ pub fn flash_to<C: embedded_can::nb::Can>(
     let FlashJob {
         node,
         image,
-        key,
         health_window_us,
         boot_timeout_us,
     } = job;
@@ -287,10 +287,12 @@ pub fn flash_to<C: embedded_can::nb::Can>(
         idle,
     )
     .map_err(|_| FlashError::NoCounter { node: raw })?;
-    let counter = crate::counter::next_after(last)
-        .map_err(|source| FlashError::Counter { node: raw, source })?;
-    let sealed = protocol::auth::seal(key, BulkTarget::Firmware, node, counter, image)
-        .map_err(|source| FlashError::Seal { node: raw, source })?;
+    let (counter, sealed) = sealer
+        .seal(BulkTarget::Firmware, node, last, image)
+        .map_err(|e| match e {
+            SealFailure::Counter(source) => FlashError::Counter { node: raw, source },
+            SealFailure::Sign(source) => FlashError::Seal { node: raw, source },
+        })?;
     let sealed = SealedImage {
         node,
         content: &sealed,
@@ -458,6 +460,7 @@ fn await_healthy_boot<C: embedded_can::nb::Can>(
 pub fn flash_socketcan(
     iface: &str,
     job: FlashJob<'_>,
+    sealer: &mut Sealer,
     progress: impl FnMut(usize, usize),
 ) -> Result<FlashReport, FlashError> {
     let sock = host_link::socket::open(iface).map_err(|source| FlashError::Open {
@@ -465,6 +468,6 @@ pub fn flash_socketcan(
         source,
     })?;
     host_link::socket::in_real_time(sock, |host, clock, mut idle| {
-        flash_to(host, job, clock, &mut idle, progress)
+        flash_to(host, job, sealer, clock, &mut idle, progress)
     })
 }

@@ -7,6 +7,8 @@ use host_link::{Clock, HostLink, SimClock};
 use protocol::NodeId;
 use protocol::auth::SigningKey;
 use system_sim::SimFlashNode;
+
+use crate::sealer::Sealer;
 use virtual_can::VirtualCan;
 
 use super::{
@@ -57,11 +59,11 @@ impl SimBench {
         })
     }
 
-    /// Update the board with `image` sealed with `key`.
+    /// Update the board with `image` sealed by `sealer`.
     pub fn flash(
         &mut self,
         image: &[u8],
-        key: &SigningKey,
+        sealer: &mut Sealer,
         progress: impl FnMut(usize, usize),
     ) -> Result<FlashReport, FlashError> {
         let SimBench {
@@ -73,12 +75,11 @@ impl SimBench {
         let job = FlashJob {
             node: board.node_id(),
             image,
-            key,
             health_window_us: *health_window_us,
             boot_timeout_us: BOOT_TIMEOUT_US,
         };
         let mut idle = |now: u64| board.poll(now);
-        let result = flash_to(host, job, clock, &mut idle, progress);
+        let result = flash_to(host, job, sealer, clock, &mut idle, progress);
         match board.error.take() {
             Some(e) => Err(FlashError::Sim(e)),
             None => result,
@@ -113,11 +114,11 @@ impl SimBench {
 pub fn flash_in_process(
     node: NodeId,
     image: &[u8],
-    key: &SigningKey,
+    sealer: &mut Sealer,
     dir: &Path,
     progress: impl FnMut(usize, usize),
 ) -> Result<FlashReport, FlashError> {
-    SimBench::new(node, dir, image.len().max(4096))?.flash(image, key, progress)
+    SimBench::new(node, dir, image.len().max(4096))?.flash(image, sealer, progress)
 }
 
 #[cfg(test)]
@@ -133,6 +134,11 @@ mod tests {
 
     fn node() -> NodeId {
         NodeId::new(N).unwrap()
+    }
+
+    /// The development key, counters in memory.
+    fn dev() -> Sealer {
+        Sealer::new(SigningKey::dev())
     }
 
     fn temp_dir(name: &str) -> PathBuf {
@@ -169,9 +175,7 @@ mod tests {
         let mut b = bench(&dir);
         assert_eq!(b.board.boots, [FACTORY]);
         let v = [1, 2, 0];
-        let r = b
-            .flash(&image(v, true), &SigningKey::dev(), |_, _| {})
-            .unwrap();
+        let r = b.flash(&image(v, true), &mut dev(), |_, _| {}).unwrap();
         assert_eq!((r.node, r.version, r.counter), (N, v, 2));
         assert_eq!(r.bytes, image(v, true).len() + protocol::auth::TRAILER_LEN);
         assert_eq!(
@@ -197,7 +201,7 @@ mod tests {
             }]
         );
         let r = b
-            .flash(&image([1, 3, 0], true), &SigningKey::dev(), |_, _| {})
+            .flash(&image([1, 3, 0], true), &mut dev(), |_, _| {})
             .unwrap();
         assert_eq!((r.version, r.counter), ([1, 3, 0], 3));
         std::fs::remove_dir_all(&dir).unwrap();
@@ -261,7 +265,7 @@ mod tests {
         let v = [2, 0, 0];
         // Signed with a key the board does not trust.
         let other = SigningKey::from_seed([0x77; 32]).unwrap();
-        let r = b.flash(&image(v, true), &other, |_, _| {});
+        let r = b.flash(&image(v, true), &mut Sealer::new(other), |_, _| {});
         assert_refused(&mut b, r, NackReason::BadSignature);
         // Correctly sealed, then damaged (one bit) before the upload.
         let good = image(v, true);
@@ -326,9 +330,7 @@ mod tests {
         // A damaged image file is refused by the host before anything is sent.
         let mut bad_info = good.clone();
         bad_info.pop();
-        let e = b
-            .flash(&bad_info, &SigningKey::dev(), |_, _| {})
-            .unwrap_err();
+        let e = b.flash(&bad_info, &mut dev(), |_, _| {}).unwrap_err();
         assert!(matches!(e, FlashError::Image { .. }), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -339,7 +341,7 @@ mod tests {
         let mut b = bench(&dir);
         let v = [3, 0, 0];
         let e = b
-            .flash(&image(v, false), &SigningKey::dev(), |_, _| {})
+            .flash(&image(v, false), &mut dev(), |_, _| {})
             .unwrap_err();
         assert!(
             matches!(e, FlashError::RolledBack { node: N, booted, now } if booted == v && now == SIM_FACTORY_VERSION),
@@ -370,7 +372,7 @@ mod tests {
         b.run_for(2 * SIM_TRIAL_DEADLINE_US);
         assert_eq!(b.board.boots.len(), 3);
         let r = b
-            .flash(&image([3, 0, 1], true), &SigningKey::dev(), |_, _| {})
+            .flash(&image([3, 0, 1], true), &mut dev(), |_, _| {})
             .unwrap();
         assert_eq!((r.version, r.counter), ([3, 0, 1], 3));
         std::fs::remove_dir_all(&dir).unwrap();

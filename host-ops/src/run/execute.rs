@@ -2,7 +2,6 @@
 //! over SocketCAN.
 
 use host_link::{Clock, HostLink};
-use protocol::auth::SigningKey;
 use protocol::plan::Plan;
 use virtual_can::{FaultConfig, FaultyCan};
 
@@ -13,16 +12,17 @@ use super::options::RunOptions;
 use super::phases;
 use super::report::{self, RunReport};
 use super::session::Session;
-use crate::upload::{UploadError, upload_to_with_key};
+use crate::sealer::Sealer;
+use crate::upload::{UploadError, upload_sealed};
 
 /// Run `plan` on the boards of [`topology::BOARDS`] over `host`: each board is
-/// uploaded its part, signed with `key`, then driven through every [`Phase`].
+/// uploaded its part, sealed by `sealer`, then driven through every [`Phase`].
 pub fn execute<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     plan: &Plan,
-    key: &SigningKey,
+    sealer: &mut Sealer,
     opts: &RunOptions,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
@@ -41,7 +41,7 @@ pub fn execute<C: embedded_can::nb::Can>(
     // timeouts, so a dead board is still given up on within minutes); the run itself
     // keeps the link's own timeouts.
     let timeouts = host.stretch_timeouts(opts.time_scale);
-    let uploads = upload_to_with_key(host, &parts, key, clock, idle, |n, done, total| {
+    let uploads = upload_sealed(host, &parts, sealer, clock, idle, |n, done, total| {
         on_event(&RunEvent::UploadProgress {
             node: n.raw(),
             done,
@@ -156,7 +156,7 @@ fn conclude<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)>(
 pub fn run_socketcan(
     iface: &str,
     plan: &Plan,
-    key: &SigningKey,
+    sealer: &mut Sealer,
     opts: &RunOptions,
     host_faults: FaultConfig,
     on_event: &mut dyn FnMut(&RunEvent),
@@ -169,6 +169,6 @@ pub fn run_socketcan(
     })?;
     let can = FaultyCan::new(sock, host_faults);
     host_link::socket::in_scaled_time(can, opts.time_scale, |host, clock, mut idle| {
-        execute(host, clock, &mut idle, plan, key, opts, on_event)
+        execute(host, clock, &mut idle, plan, sealer, opts, on_event)
     })
 }

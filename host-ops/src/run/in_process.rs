@@ -5,7 +5,6 @@
 use std::cell::Cell;
 
 use host_link::HostLink;
-use protocol::auth::SigningKey;
 use protocol::plan::Plan;
 use system_sim::{Injection, SimWorld};
 use virtual_can::FaultConfig;
@@ -15,18 +14,19 @@ use super::event::RunEvent;
 use super::execute::execute;
 use super::options::RunOptions;
 use super::report::RunReport;
+use crate::sealer::Sealer;
 
 /// Run `plan` on the simulated system ([`system_sim::SystemSim`]) on the in-process
 /// bus, with `inject`ed faults. Simulated time advances [`system_sim::SIM_STEP_US`]
 /// per host step.
 pub fn run_in_process(
     plan: &Plan,
-    key: &SigningKey,
+    sealer: &mut Sealer,
     opts: &RunOptions,
     inject: &Injection,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunReport, RunError> {
-    InProcessSystem::new(plan)?.run(plan, key, opts, inject, on_event)
+    InProcessSystem::new(plan)?.run(plan, sealer, opts, inject, on_event)
 }
 
 /// The in-process system of [`run_in_process`] and the host's port on its bus, kept
@@ -58,7 +58,7 @@ impl InProcessSystem {
     pub fn run(
         &mut self,
         plan: &Plan,
-        key: &SigningKey,
+        sealer: &mut Sealer,
         opts: &RunOptions,
         inject: &Injection,
         on_event: &mut dyn FnMut(&RunEvent),
@@ -83,7 +83,7 @@ impl InProcessSystem {
                 &mut clock,
                 &mut idle,
                 plan,
-                key,
+                sealer,
                 &opts,
                 &mut events,
             )

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use host_ops::flash::{self, FlashJob, FlashReport};
+use host_ops::sealer::Sealer;
 use protocol::NodeId;
 
 use crate::commands::upload::SigningArgs;
@@ -72,7 +73,7 @@ fn update(args: FlashArgs) -> Result<FlashReport, CliError> {
         None => None,
     };
     let image = flash::read_image(&args.image, wrap)?;
-    let key = args.signing.signing_key("flash", args.iface.as_deref())?;
+    let mut sealer = args.signing.sealer("flash", args.iface.as_deref())?;
     let node = args.node;
     let bar = progress::bytes_bar();
     let progress = |done: usize, total: usize| {
@@ -81,13 +82,14 @@ fn update(args: FlashArgs) -> Result<FlashReport, CliError> {
     let job = FlashJob {
         node,
         image: &image,
-        key: &key,
         health_window_us: args.health_window_ms * 1000,
         boot_timeout_us: args.boot_timeout_ms * 1000,
     };
     let result = match &args.iface {
-        Some(iface) => flash::flash_socketcan(iface, job, progress).map_err(CliError::from),
-        None => flash_simulated(job, progress),
+        Some(iface) => {
+            flash::flash_socketcan(iface, job, &mut sealer, progress).map_err(CliError::from)
+        }
+        None => flash_simulated(job, &mut sealer, progress),
     };
     progress::finish(bar);
     result
@@ -96,6 +98,7 @@ fn update(args: FlashArgs) -> Result<FlashReport, CliError> {
 /// `job` on a simulated board whose flash file lives in a temporary directory.
 fn flash_simulated(
     job: FlashJob<'_>,
+    sealer: &mut Sealer,
     progress: impl FnMut(usize, usize),
 ) -> Result<FlashReport, CliError> {
     let dir = std::env::temp_dir().join(format!("host-planner-flash-{}", std::process::id()));
@@ -114,7 +117,7 @@ fn flash_simulated(
     );
     let r = flash::SimBench::new(job.node, &dir, job.image.len().max(4096)).and_then(|mut b| {
         b.health_window_us = job.health_window_us;
-        b.flash(job.image, job.key, progress)
+        b.flash(job.image, sealer, progress)
     });
     let _ = std::fs::remove_dir_all(&dir);
     Ok(r?)

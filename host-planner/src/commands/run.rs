@@ -103,7 +103,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode, CliError> {
         }
     };
     let inject = injection(&args)?;
-    let key = args.signing.signing_key("run", args.iface.as_deref())?;
+    let mut sealer = args.signing.sealer("run", args.iface.as_deref())?;
     let opts = RunOptions {
         time_scale: args.time_scale,
         operator_stop_at_s: args.stop_at,
@@ -119,9 +119,9 @@ pub fn run(args: RunArgs) -> Result<ExitCode, CliError> {
                 duplicate: args.fault_rate,
                 ..FaultConfig::uniform(1, 0.0)
             };
-            run::run_socketcan(iface, &plan, &key, &opts, host_faults, &mut on_event)
+            run::run_socketcan(iface, &plan, &mut sealer, &opts, host_faults, &mut on_event)
         }
-        None => run::run_in_process(&plan, &key, &opts, &inject, &mut on_event),
+        None => run::run_in_process(&plan, &mut sealer, &opts, &inject, &mut on_event),
     };
     if let Some(bar) = &bar {
         bar.finish_and_clear();

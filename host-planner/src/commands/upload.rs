@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use host_ops::sealer::{CounterRecord, Sealer};
 use host_ops::upload::{self, Part};
 use indicatif::{MultiProgress, ProgressBar};
 use protocol::NodeId;
@@ -35,14 +36,33 @@ pub struct SigningArgs {
     /// trust it (the QEMU images, development builds).
     #[arg(long)]
     dev_key: bool,
+    /// The record of the counters this host sealed, per key, board and target (JSON,
+    /// written before each upload). With --iface; default
+    /// $XDG_STATE_HOME/host-planner/counters.json, else
+    /// $HOME/.local/state/host-planner/counters.json.
+    #[arg(long, value_name = "FILE")]
+    counters: Option<PathBuf>,
 }
 
 impl SigningArgs {
+    /// What `command` seals with: the key ([`SigningArgs::signing_key`]) and, for real
+    /// boards (`iface`), the counter record in `--counters` or its default place; the
+    /// simulated boards start afresh every time, so their counters are kept in memory.
+    pub fn sealer(&self, command: &str, iface: Option<&str>) -> Result<Sealer, CliError> {
+        let key = self.signing_key(command, iface)?;
+        let record = match (iface, &self.counters) {
+            (_, Some(path)) => CounterRecord::open(path)?,
+            (Some(_), None) => CounterRecord::open(&default_counter_record()?)?,
+            (None, None) => CounterRecord::in_memory(),
+        };
+        Ok(Sealer::with_record(key, record))
+    }
+
     /// The key `command` signs with: `--key`'s, or the public development key when
     /// asked for (`--dev-key`) or when the boards are the simulated ones (no `iface`),
     /// saying so on one line of stderr. Real boards (`iface`) are never signed for
     /// with the development key unless asked.
-    pub fn signing_key(&self, command: &str, iface: Option<&str>) -> Result<SigningKey, CliError> {
+    fn signing_key(&self, command: &str, iface: Option<&str>) -> Result<SigningKey, CliError> {
         if let Some(path) = &self.key {
             return Ok(upload::load_signing_key(path)?);
         }
@@ -66,11 +86,29 @@ impl SigningArgs {
     }
 }
 
+/// Where the counter record lives without `--counters`: `$XDG_STATE_HOME` or
+/// `$HOME/.local/state`, under `host-planner/counters.json`.
+fn default_counter_record() -> Result<PathBuf, CliError> {
+    let var = |name| {
+        std::env::var_os(name)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    var("XDG_STATE_HOME")
+        .or_else(|| var("HOME").map(|h| h.join(".local").join("state")))
+        .map(|dir| dir.join("host-planner").join("counters.json"))
+        .ok_or_else(|| {
+            CliError::Option(
+                "neither XDG_STATE_HOME nor HOME is set: pass --counters FILE for the record of sealed counters".into(),
+            )
+        })
+}
+
 /// Split, upload and verify; one line per board.
 pub fn run(args: UploadArgs) -> Result<ExitCode, CliError> {
     let (plan, _) = upload::read_plan(&args.plan)?;
     let parts = upload::split_plan(&plan)?;
-    let key = args.signing.signing_key("upload", args.iface.as_deref())?;
+    let mut sealer = args.signing.sealer("upload", args.iface.as_deref())?;
     let bars = board_bars(&parts);
     let progress = |node: NodeId, done: usize, total: usize| {
         if let Some((_, bars)) = &bars
@@ -81,8 +119,8 @@ pub fn run(args: UploadArgs) -> Result<ExitCode, CliError> {
         }
     };
     let result = match &args.iface {
-        Some(iface) => upload::upload_socketcan(iface, &parts, &key, progress),
-        None => upload::upload_in_process(&parts, &key, progress),
+        Some(iface) => upload::upload_socketcan(iface, &parts, &mut sealer, progress),
+        None => upload::upload_in_process(&parts, &mut sealer, progress),
     };
     if let Some((multi, bars)) = &bars {
         for (_, bar) in bars {

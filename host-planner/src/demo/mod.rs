@@ -160,7 +160,7 @@ pub fn run(
         };
         let run = host_ops::run::run_in_process(
             &plan,
-            &host_ops::upload::dev_signing_key(),
+            &mut host_ops::sealer::Sealer::new(host_ops::upload::dev_signing_key()),
             &host_ops::run::RunOptions::default(),
             &inject,
             &mut on_event,

@@ -3,6 +3,7 @@
 
 use embedded_can::Frame;
 use host_link::{HostLink, SimClock, Upload};
+use host_ops::sealer::Sealer;
 use protocol::messages::BulkTarget;
 use protocol::plan::Plan;
 use protocol::{FrameId, MessageClass};
@@ -104,10 +105,15 @@ impl Rig {
                 b.poll(now);
             }
         };
-        let counter =
-            host_ops::upload::next_counter(&mut self.host, node, &mut self.clock, &mut idle)?;
-        let key = host_ops::upload::dev_signing_key();
-        let sealed = host_ops::upload::seal_for(&key, node, counter, part)?;
+        let mut sealer = Sealer::new(host_ops::upload::dev_signing_key());
+        let (_, sealed) = host_ops::upload::seal_next(
+            &mut self.host,
+            node,
+            &mut sealer,
+            part,
+            &mut self.clock,
+            &mut idle,
+        )?;
         let upload = Upload {
             node,
             target: BulkTarget::Plan,
