@@ -28,6 +28,7 @@ pub mod flash;
 pub mod fw_cfg;
 pub mod handoff;
 pub mod idle;
+pub mod keys;
 pub mod loader;
 pub mod node_runtime;
 pub mod pci;

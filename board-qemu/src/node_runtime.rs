@@ -14,10 +14,10 @@ use embedded_can::nb::Can;
 use embedded_can::{Frame, Id, StandardId};
 use heapless::Deque;
 use node_shell::{Application, Layer, Node, NodeConfig};
-use protocol::auth::PublicKey;
+use protocol::auth::KeyRing;
 use protocol::frame::CanFrame;
 use protocol::messages::{
-    BulkResponse, BulkTarget, Faults, NodeKind, ParamError, ParamId, ParamValue,
+    BulkResponse, BulkTarget, Faults, NackReason, NodeKind, ParamError, ParamId, ParamValue,
 };
 use protocol::{BulkRequest, NodeId};
 
@@ -134,10 +134,6 @@ impl Can for EchoDiag<'_> {
     }
 }
 
-/// fw_cfg `opt/upload_key` is present but not a valid Ed25519 public key.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BadUploadKey;
-
 /// Why the board's flash could not be opened as slots.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SlotsError {
@@ -153,26 +149,6 @@ pub enum SlotsError {
 /// to hold the loops' rates in real time (two levels of TCG in the test VM).
 pub fn application_enabled() -> bool {
     crate::fw_cfg::read_u32("opt/application") != Some(0)
-}
-
-/// The key plan uploads must be signed with: fw_cfg `opt/upload_key` (the Ed25519
-/// public key as 64 hex digits) if given, else the development key compiled in
-/// ([`protocol::auth::DEV_PUBLIC_KEY`]). `Err` when the option is present but not a
-/// valid key: the image then refuses to run rather than fall back to another key.
-pub fn upload_key() -> Result<PublicKey, BadUploadKey> {
-    let mut buf = [0u8; 80];
-    match crate::fw_cfg::read_file("opt/upload_key", &mut buf) {
-        Ok(n) if n <= buf.len() => {
-            // fw_cfg strings may carry a trailing NUL.
-            let text = &buf[..n];
-            let text = text.strip_suffix(&[0]).unwrap_or(text);
-            PublicKey::from_hex(text)
-                .filter(PublicKey::is_valid)
-                .ok_or(BadUploadKey)
-        }
-        Ok(_) => Err(BadUploadKey),
-        Err(_) => Ok(protocol::auth::DEV_PUBLIC_KEY),
-    }
 }
 
 /// The flash side of a node started from a flash slot (or of the boot stage waiting
@@ -243,8 +219,8 @@ fn trial_healthy(faults: Faults) -> bool {
 }
 
 /// An application with the board's firmware updates added: every call goes to
-/// `app`, except firmware requests and `UploadCounter(Firmware)`, which the
-/// [`Updater`] answers when there is one (without one they reach `app` too, whose
+/// `app`, except firmware requests, `UploadCounter(Firmware)` and the plan counter's
+/// record, which the [`Updater`] answers when there is one (without one they reach `app` too, whose
 /// default refuses firmware requests with `BadTarget`).
 pub struct WithFirmware<A> {
     /// The firmware's application.
@@ -275,18 +251,33 @@ impl<A: Application> Layer for WithFirmware<A> {
             None => self.app.on_firmware_request(request),
         }
     }
+    /// With flash, the plan counter goes into the boot state (restored at the next
+    /// start); a flash that fails refuses the upload.
+    fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
+        match &mut self.updater {
+            Some(u) => {
+                u.rx.manager_mut()
+                    .record_plan_counter(counter)
+                    .map_err(|e| {
+                        println!("flash: plan counter: {}", e);
+                        NackReason::Storage
+                    })
+            }
+            None => self.app.record_plan_counter(counter),
+        }
+    }
 }
 
-/// Opens the board's flash as A/B slots for `node`, trusting `key` (errors are
+/// Opens the board's flash as A/B slots for `node`, trusting `keys` (errors are
 /// printed too).
-pub fn open_slots(node: NodeId, key: PublicKey) -> Result<SlotManager<MemFlash>, SlotsError> {
+pub fn open_slots(node: NodeId, keys: KeyRing) -> Result<SlotManager<MemFlash>, SlotsError> {
     let flash = crate::flash::open().map_err(|e| {
         println!("flash: {:?}", e);
         SlotsError::Device(e)
     })?;
     println!("flash: ivshmem, {} KiB", flash.len() / 1024);
     let config = Config {
-        key,
+        keys,
         node,
         max_trial_boots: MAX_TRIAL_BOOTS,
     };
@@ -360,12 +351,15 @@ pub fn checked_node_id(raw: u8) -> NodeId {
     }
 }
 
-/// The upload key of this board ([`upload_key`]), or exit(3).
-pub fn upload_key_or_exit() -> PublicKey {
-    match upload_key() {
+/// The upload keys of this board ([`crate::keys::upload_keys`]), or exit(3).
+pub fn upload_keys_or_exit() -> KeyRing {
+    match crate::keys::upload_keys() {
         Ok(k) => k,
-        Err(BadUploadKey) => {
-            println!("invalid fw_cfg opt/upload_key (64 hex digits of an Ed25519 public key)");
+        Err(e) => {
+            println!(
+                "invalid upload key in {} (64 hex digits of an Ed25519 public key)",
+                e.source
+            );
             crate::exit(3)
         }
     }
@@ -391,7 +385,7 @@ pub fn run_with_options<A: Application>(
             h.slot, h.trial
         );
         let node = node_id_or_exit(&board);
-        let opened = open_slots(node, upload_key_or_exit()).and_then(|mut slots| {
+        let opened = open_slots(node, upload_keys_or_exit()).and_then(|mut slots| {
             let header = slots.resume(h.slot).map_err(|e| {
                 println!("flash: resume: {}", e);
                 SlotsError::Slots(e)
@@ -431,24 +425,32 @@ fn run_node<A: Application>(
     // SAFETY: `run_node` never returns and is called once per image, so these are
     // the only references to the plan slots for the rest of the program.
     let [slot_a, slot_b] = unsafe { &mut *core::ptr::addr_of_mut!(PLAN_SLOTS) };
-    let key = upload_key_or_exit();
-    let mut config = NodeConfig::new(node_id, kind).with_upload_key(key);
+    let keys = upload_keys_or_exit();
+    let mut config = NodeConfig::new(node_id, kind).with_upload_keys(keys);
     config.upload_window = UPLOAD_WINDOW;
     config.version = version;
+    let plan_counter = app.updater.as_ref().map(|u| u.rx.manager().plan_counter());
     let mut node: Node<'_, WithFirmware<A>, CanFrame> = Node::new(config, app, slot_a, slot_b);
-    let id = key.key_id();
-    println!(
-        "upload key id {:02x}{:02x}{:02x}{:02x}{}",
-        id[0],
-        id[1],
-        id[2],
-        id[3],
-        if key == protocol::auth::DEV_PUBLIC_KEY {
-            " (development key)"
-        } else {
-            ""
-        }
-    );
+    if let Some(counter) = plan_counter {
+        node.restore_upload_counter(counter);
+        println!("plan upload counter {} (from flash)", counter);
+    }
+    for key in keys.keys() {
+        let id = key.key_id();
+        println!(
+            "upload key id {:02x}{:02x}{:02x}{:02x}{}",
+            id[0],
+            id[1],
+            id[2],
+            id[3],
+            if *key == protocol::auth::DEV_PUBLIC_KEY {
+                " (development key)"
+            } else {
+                ""
+            }
+        );
+    }
+    println!("uploads {}", keys.trust().name());
     println!(
         "{} node 0x{:02x} up: boot 0x{:03x}, heartbeat 0x{:03x}, echo 0x{:03x} -> 0x{:03x}, version {}.{}.{}",
         board.info.name,

@@ -80,7 +80,8 @@ fn u32_at(r: &[u8], at: usize) -> u32 {
 /// | 10     | 1     | trial boots of the pending slot so far              |
 /// | 11     | 1     | flags: bit 0 = the last pending image was rolled back |
 /// | 12     | 4     | last accepted firmware upload counter               |
-/// | 16     | 12    | zero                                                |
+/// | 16     | 4     | last accepted plan upload counter                   |
+/// | 20     | 8     | zero                                                |
 /// | 28     | 4     | CRC-32 of bytes 0..28                               |
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BootState {
@@ -96,6 +97,9 @@ pub struct BootState {
     pub rolled_back: bool,
     /// Last firmware upload counter accepted (signed uploads need a higher one).
     pub firmware_counter: u32,
+    /// Last plan upload counter accepted, kept here so that a reset does not reopen
+    /// the board to plans sealed before (0 in records written before it existed).
+    pub plan_counter: u32,
 }
 
 impl BootState {
@@ -109,6 +113,7 @@ impl BootState {
         r[10] = self.trial_boots;
         r[11] = u8::from(self.rolled_back);
         r[12..16].copy_from_slice(&self.firmware_counter.to_le_bytes());
+        r[16..20].copy_from_slice(&self.plan_counter.to_le_bytes());
         seal_record(r)
     }
 
@@ -125,6 +130,7 @@ impl BootState {
             trial_boots: r[10],
             rolled_back: r[11] == 1,
             firmware_counter: u32_at(r, 12),
+            plan_counter: u32_at(r, 16),
         })
     }
 }
@@ -237,11 +243,16 @@ mod tests {
             trial_boots: 1,
             rolled_back: false,
             firmware_counter: 42,
+            plan_counter: 0x0102_0304,
         };
         let bytes = s.encode();
         assert_eq!(BootState::decode(&bytes), Some(s));
-        // Hand-checked layout: magic, sequence 7 LE, slots, trials, counter 42 LE.
-        assert_eq!(&bytes[..16], b"VBS1\x07\0\0\0\x01\x00\x01\x00\x2a\0\0\0");
+        // Hand-checked layout: magic, sequence 7 LE, slots, trials, firmware counter
+        // 42 LE, plan counter LE, zeros.
+        assert_eq!(
+            &bytes[..28],
+            b"VBS1\x07\0\0\0\x01\x00\x01\x00\x2a\0\0\0\x04\x03\x02\x01\0\0\0\0\0\0\0\0"
+        );
         for i in 0..RECORD_LEN {
             let mut d = bytes;
             d[i] ^= 0x10;

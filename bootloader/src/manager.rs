@@ -2,7 +2,7 @@
 
 use embedded_storage::nor_flash::NorFlash;
 use protocol::NodeId;
-use protocol::auth::{PublicKey, StreamVerifier, TRAILER_LEN};
+use protocol::auth::{KeyRing, StreamVerifier, TRAILER_LEN};
 use protocol::crc::CRC32;
 use protocol::messages::{BulkTarget, NackReason};
 
@@ -21,8 +21,9 @@ fn newer(a: u32, b: u32) -> bool {
 /// What the manager checks images against.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Config {
-    /// The key firmware must be signed with.
-    pub key: PublicKey,
+    /// The keys firmware may be signed with (a trailer names its key by id; an empty
+    /// ring accepts no image: `NackReason::NoKey`).
+    pub keys: KeyRing,
     /// This board's node id (the signature names it).
     pub node: NodeId,
     /// Trial boots a pending image gets before it is rolled back (at least 1).
@@ -230,6 +231,25 @@ impl<F: NorFlash> SlotManager<F> {
         self.state.firmware_counter
     }
 
+    /// Last accepted plan upload counter, as recorded with [`Self::record_plan_counter`].
+    pub fn plan_counter(&self) -> u32 {
+        self.state.plan_counter
+    }
+
+    /// Record `counter` as the last accepted plan upload counter (one boot-state write;
+    /// a counter not above the recorded one changes nothing). The node records it
+    /// before it makes the plan current, so no reset reopens the board to a plan
+    /// sealed before.
+    pub fn record_plan_counter(&mut self, counter: u32) -> Result<(), Error<F::Error>> {
+        if counter <= self.state.plan_counter {
+            return Ok(());
+        }
+        self.write_state(BootState {
+            plan_counter: counter,
+            ..self.state
+        })
+    }
+
     /// The flash (for tests and for a board that shares it).
     pub fn flash_mut(&mut self) -> &mut F {
         &mut self.flash
@@ -302,7 +322,13 @@ impl<F: NorFlash> SlotManager<F> {
             let mut t = [0u8; TRAILER_LEN];
             self.read(base + payload_len as u32, &mut t)?;
             if let Some(trailer) = protocol::auth::parse_trailer(&t) {
-                verifier = StreamVerifier::new(&self.config.key, trailer);
+                verifier = self
+                    .config
+                    .keys
+                    .verifier_key(&trailer)
+                    .and_then(|key| StreamVerifier::new(key, trailer));
+            } else if self.config.keys.is_empty() {
+                verifier = Err(NackReason::NoKey);
             }
         }
         let mut info = [0u8; IMAGE_INFO_LEN];
@@ -655,7 +681,7 @@ mod tests {
                 flash.write(0, &a.encode()).unwrap();
                 flash.write(4096, &b.encode()).unwrap();
                 let config = Config {
-                    key: protocol::auth::DEV_PUBLIC_KEY,
+                    keys: protocol::auth::KeyRing::one(protocol::auth::DEV_PUBLIC_KEY),
                     node: NodeId::new(1).unwrap(),
                     max_trial_boots: 1,
                 };

@@ -9,7 +9,7 @@ use bootloader::{
 };
 use embedded_storage::nor_flash::NorFlash;
 use protocol::NodeId;
-use protocol::auth::{DEV_PUBLIC_KEY, SigningKey, seal};
+use protocol::auth::{DEV_PUBLIC_KEY, KeyRing, SigningKey, seal};
 use protocol::bulk::{BulkError, BulkSender, run_in_process};
 use protocol::crc::crc32;
 use protocol::messages::{BulkRequest, BulkResponse, BulkStage, BulkTarget, NackReason};
@@ -24,7 +24,7 @@ fn node() -> NodeId {
 
 fn config(max_trial_boots: u8) -> Config {
     Config {
-        key: DEV_PUBLIC_KEY,
+        keys: KeyRing::one(DEV_PUBLIC_KEY),
         node: node(),
         max_trial_boots,
     }
@@ -112,6 +112,27 @@ fn a_new_image_is_stored_verbatim_boots_on_trial_and_stays_once_confirmed() {
     assert_eq!(booted(&mut m), (Slot::B, V2, BootMode::Confirmed));
     // The next image goes to A again: the confirmed slot is never the staging one.
     assert_eq!(flash(&mut m, &sealed([3, 0, 0], 3), 1000).unwrap(), Slot::A);
+}
+
+#[test]
+fn the_plan_counter_survives_reopening_and_every_firmware_update() {
+    let mut m = SlotManager::open(provisioned(), config(1)).unwrap();
+    assert_eq!(m.plan_counter(), 0, "a board that never took a plan");
+    m.record_plan_counter(5).unwrap();
+    // Never lowered: a stale or replayed counter changes nothing in flash.
+    let before = m.state();
+    m.record_plan_counter(5).unwrap();
+    m.record_plan_counter(2).unwrap();
+    assert_eq!(m.state(), before);
+    // Reopened (a reset), updated, booted, confirmed: the counter stays.
+    let mut m = SlotManager::open(m.release(), config(1)).unwrap();
+    assert_eq!(m.plan_counter(), 5);
+    flash(&mut m, &sealed(V2, 2), 1000).unwrap();
+    let mut m = SlotManager::open(m.release(), config(1)).unwrap();
+    assert_eq!(booted(&mut m).1, V2);
+    m.confirm_healthy().unwrap();
+    let m = SlotManager::open(m.release(), config(1)).unwrap();
+    assert_eq!((m.plan_counter(), m.firmware_counter()), (5, 2));
 }
 
 #[test]

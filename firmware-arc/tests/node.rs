@@ -186,19 +186,7 @@ fn a_board_refuses_content_that_is_not_its_trajectory() {
     rig.upload(&mut node, &own);
     let other = plan.split(topology::ARC_2_JOINTS.part()).unwrap();
     for (what, content) in [("whole plan", plan.encode().unwrap()), ("board 2", other)] {
-        let port = &mut rig.port;
-        let mut idle = |now| node.poll(port, now);
-        let r = rig.host.upload(
-            host_link::Upload {
-                node: NODE,
-                target: protocol::messages::BulkTarget::Plan,
-                content: &content,
-                chunk_len: 1024,
-            },
-            &mut rig.clock,
-            &mut idle,
-            |_| {},
-        );
+        let r = rig.try_upload(&mut node, &content);
         assert!(
             matches!(
                 r,

@@ -11,6 +11,7 @@ use firmware_arc::app::{ArcApp, ArcConfig, ControlMode};
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
 use firmware_arc::plant::{PumaPlant, SharedArmPort};
 use node_shell::{Node, NodeConfig};
+use protocol::auth::DEV_PUBLIC_KEY;
 use protocol::messages::{ExecCommand, NmtCommand, NodeKind, Sync, Telemetry};
 use protocol::{Message, NodeId};
 use virtual_can::VirtualFrame;
@@ -61,13 +62,13 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
         vec![0u8; 16384],
     );
     let mut n1: Node<'_, _, VirtualFrame> = Node::new(
-        NodeConfig::new(N1, NodeKind::ArcAxes),
+        NodeConfig::new(N1, NodeKind::ArcAxes).with_upload_key(DEV_PUBLIC_KEY),
         app1,
         &mut a1,
         &mut b1,
     );
     let mut n2: Node<'_, _, VirtualFrame> = Node::new(
-        NodeConfig::new(N2, NodeKind::ArcAxes),
+        NodeConfig::new(N2, NodeKind::ArcAxes).with_upload_key(DEV_PUBLIC_KEY),
         app2,
         &mut a2,
         &mut b2,
@@ -75,10 +76,13 @@ fn two_boards_track_all_six_joints_with_split_computed_torque() {
     let mut rig = NodeRig::new();
     let mut port2 = rig.bus.attach();
     let plan = arm_path_plan(T_TOTAL, q_of);
-    // Each board is uploaded its own joints' trajectory.
+    // Each board is uploaded its own joints' trajectory, sealed for it.
+    let part = |node, joints: topology::ArmJoints| {
+        test_fixtures::sealed(node, 1, &plan.split(joints.part()).unwrap())
+    };
     let parts = [
-        (N1, plan.split(topology::ARC_1_JOINTS.part()).unwrap()),
-        (N2, plan.split(topology::ARC_2_JOINTS.part()).unwrap()),
+        (N1, part(N1, topology::ARC_1_JOINTS)),
+        (N2, part(N2, topology::ARC_2_JOINTS)),
     ];
     // Both nodes polled in one loop; the host's own loop below.
     let step = |rig: &mut NodeRig,

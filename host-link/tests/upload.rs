@@ -92,11 +92,12 @@ const N5: NodeId = match NodeId::new(5) {
 fn plan_upload_survives_a_faulty_bus_and_arrives_bit_exact() {
     let plan = test_fixtures::upload_plan(300);
     let bytes = plan.encode().unwrap();
+    let sealed = test_fixtures::sealed(N5, 1, &bytes);
     for seed in 0..4 {
         let mut r = rig(FaultConfig::uniform(seed, 0.002));
         let (mut a, mut b) = (vec![0u8; 65536], vec![0u8; 65536]);
         let mut node: Node<'_, TestApp, VirtualFrame> = Node::new(
-            NodeConfig::new(N5, NodeKind::ArcAxes),
+            NodeConfig::new(N5, NodeKind::ArcAxes).with_upload_key(protocol::auth::DEV_PUBLIC_KEY),
             TestApp::default(),
             &mut a,
             &mut b,
@@ -109,7 +110,7 @@ fn plan_upload_survives_a_faulty_bus_and_arrives_bit_exact() {
                 Upload {
                     node: N5,
                     target: BulkTarget::Plan,
-                    content: &bytes,
+                    content: &sealed,
                     chunk_len: 1024,
                 },
                 &mut r.clock,

@@ -172,7 +172,7 @@ pub fn describe(m: &Message<'_>) -> String {
         Message::Heartbeat(h) => {
             let faults: Vec<&str> = h.faults.names().collect();
             format!(
-                "{:?}, drives {:?}, up {} s, faults {}",
+                "{:?}, drives {:?}, up {} s, faults {}, uploads {}",
                 h.state,
                 h.drive,
                 h.uptime_s,
@@ -180,9 +180,18 @@ pub fn describe(m: &Message<'_>) -> String {
                     "none".to_string()
                 } else {
                     faults.join(",")
-                }
+                },
+                h.trust.name()
             )
         }
+        Message::Boot(b) => format!(
+            "{:?} firmware {}.{}.{}, uploads {}",
+            b.kind,
+            b.version[0],
+            b.version[1],
+            b.version[2],
+            b.trust.name()
+        ),
         Message::BulkRequest(protocol::BulkRequest::Chunk { offset, data }) => {
             format!("chunk at {offset}, {} bytes", data.len())
         }
@@ -373,6 +382,7 @@ mod tests {
                 drive: protocol::messages::DriveState::Fault,
                 uptime_s: 12,
                 faults: protocol::messages::Faults::HEARTBEAT_LOSS,
+                trust: protocol::messages::UploadTrust::Development,
             }),
             1.0,
         );
@@ -398,7 +408,10 @@ mod tests {
         assert!(text.contains("raw [2] BE EF"), "{text}");
         assert!(frames >= 4, "{frames}");
         assert!(
-            text.contains("Heartbeat: Operational, drives Fault, up 12 s, faults heartbeat-loss"),
+            text.contains(
+                "Heartbeat: Operational, drives Fault, up 12 s, faults heartbeat-loss, \
+                 uploads signed with the DEVELOPMENT KEY (anyone can sign)"
+            ),
             "{text}"
         );
         assert!(

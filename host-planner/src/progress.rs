@@ -25,6 +25,20 @@ pub fn styled(style: ProgressStyle) -> Option<ProgressBar> {
     })
 }
 
+/// A warning line on stderr, in bold red on a terminal; above `bar` when there is
+/// one, so the bar stays whole.
+pub fn warn(bar: &Option<ProgressBar>, text: &str) {
+    let line = if io::stderr().is_terminal() {
+        format!("\x1b[1;31m{text}\x1b[0m")
+    } else {
+        text.to_string()
+    };
+    match bar {
+        Some(bar) => bar.println(line),
+        None => eprintln!("{line}"),
+    }
+}
+
 /// Set `bar` (if any) to `done` of `total` with `message`.
 pub fn show(
     bar: &Option<ProgressBar>,

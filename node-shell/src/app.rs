@@ -39,6 +39,16 @@ pub trait Application {
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         plan_validator(payload)
     }
+    /// Keep `counter`, the counter of a plan upload about to be accepted, in
+    /// non-volatile storage (a board with flash; the node restores it at boot with
+    /// `Node::restore_upload_counter`). Called at commit after the signature and
+    /// content checks, before the plan becomes current; an error refuses the commit
+    /// and the committed plan stays. The default keeps nothing: the counter lives in
+    /// RAM and starts at 0 after a reset.
+    fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
+        let _ = counter;
+        Ok(())
+    }
     /// Faults the application detects on its own (latched by the shell).
     fn faults(&self) -> Faults;
     /// A firmware upload request: `Begin` with target `Firmware`, `Activate`, and

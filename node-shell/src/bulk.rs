@@ -1,40 +1,31 @@
 //! Plan uploads into the node's double-buffered plan store, through protocol's upload
 //! session ([`protocol::bulk::BulkReceiver`]), and the routing of firmware transfers
-//! to the application. No upload while executing with drives on or while stopped; a
-//! commit checks the signature (with a key configured), then the application's content
-//! check, and only then makes the staging slot current.
+//! to the application. No upload while executing with drives on or while stopped, and
+//! none without an upload key; a commit checks the signature, then the application's
+//! content check, has the application record the counter, and only then makes the
+//! staging slot current.
 
 use embedded_can::Frame;
 use protocol::BulkRequest;
 use protocol::NodeId;
-use protocol::auth::PublicKey;
+use protocol::auth::KeyRing;
 use protocol::messages::{BulkResponse, BulkTarget, DriveState, NackReason, NodeState};
 
 use crate::{Application, Node};
 
-/// The commit check of plan uploads: the signature (when a key is configured), then
-/// the content inside (`check`, the application's). Returns the payload length and
-/// the counter to record.
+/// The commit check of plan uploads: the signature with the key the trailer names,
+/// then the content inside (`check`, the application's). Returns the payload length
+/// and the counter to record.
 fn check_plan_upload(
-    key: Option<&PublicKey>,
+    keys: &KeyRing,
     node: NodeId,
     last_counter: u32,
     content: &[u8],
     check: impl FnOnce(&[u8]) -> Result<(), NackReason>,
-) -> Result<(usize, Option<u32>), NackReason> {
-    let (payload, counter) = match key {
-        Some(key) => {
-            let opened = protocol::auth::open(key, BulkTarget::Plan, node, last_counter, content)?;
-            (opened.payload, Some(opened.counter))
-        }
-        // Development mode: strip a trailer unverified, record no counter.
-        None => match protocol::auth::split(content) {
-            Some((payload, _)) => (payload, None),
-            None => (content, None),
-        },
-    };
-    check(payload)?;
-    Ok((payload.len(), counter))
+) -> Result<(usize, u32), NackReason> {
+    let opened = keys.open(BulkTarget::Plan, node, last_counter, content)?;
+    check(opened.payload)?;
+    Ok((opened.payload.len(), opened.counter))
 }
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
@@ -99,16 +90,28 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         }
         if matches!(req, BulkRequest::Begin { .. }) {
             self.firmware_transfer = false;
+            // Without a key nothing could ever commit: refuse before any transfer.
+            if self.config.upload_keys.is_empty() {
+                let response = BulkResponse::Nack {
+                    reason: NackReason::NoKey,
+                    next_offset: 0,
+                };
+                self.count_refusal(&response);
+                return response;
+            }
         }
-        let key = self.config.upload_key;
+        let keys = self.config.upload_keys;
         let node = self.config.node_id;
         let last = self.plan_upload_counter;
         let mut accepted_counter = None;
-        let app = &self.app;
+        let app = &mut self.app;
         let response = self.plan.handle_with(req, |content| {
             let (payload_len, counter) =
-                check_plan_upload(key.as_ref(), node, last, content, |p| app.check_plan(p))?;
-            accepted_counter = counter;
+                check_plan_upload(&keys, node, last, content, |p| app.check_plan(p))?;
+            // Recorded before the plan becomes current: no reset reopens the board to
+            // an upload sealed before this one.
+            app.record_plan_counter(counter)?;
+            accepted_counter = Some(counter);
             Ok(payload_len)
         });
         match response {
@@ -135,7 +138,10 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             self.stats.uploads_refused += 1;
             if matches!(
                 reason,
-                NackReason::Unsigned | NackReason::BadSignature | NackReason::Replayed
+                NackReason::Unsigned
+                    | NackReason::BadSignature
+                    | NackReason::Replayed
+                    | NackReason::NoKey
             ) {
                 self.stats.uploads_unauthenticated += 1;
             }

@@ -1,7 +1,7 @@
 //! The static configuration of a node.
 
 use protocol::NodeId;
-use protocol::auth::PublicKey;
+use protocol::auth::{KeyRing, PublicKey};
 use protocol::messages::NodeKind;
 
 /// The host timeouts a node accepts, ms: from 20 ms (two of the host's default
@@ -25,14 +25,14 @@ pub struct NodeConfig {
     pub host_timeout_ms: u32,
     /// Flow control window announced for uploads (frames).
     pub upload_window: u8,
-    /// Key that plan uploads must be signed with; `None` is the development mode
-    /// (nothing verified, see the crate docs).
-    pub upload_key: Option<PublicKey>,
+    /// The keys plan uploads must be signed with; empty (the default): every upload
+    /// is refused with `NackReason::NoKey`.
+    pub upload_keys: KeyRing,
 }
 
 impl NodeConfig {
     /// Defaults: heartbeat 100 ms, host timeout 500 ms, upload window 8 frames, no
-    /// upload key (development mode).
+    /// upload key (no upload accepted).
     pub const fn new(node_id: NodeId, kind: NodeKind) -> Self {
         NodeConfig {
             node_id,
@@ -41,13 +41,18 @@ impl NodeConfig {
             heartbeat_period_ms: 100,
             host_timeout_ms: 500,
             upload_window: 8,
-            upload_key: None,
+            upload_keys: KeyRing::EMPTY,
         }
     }
 
     /// The same configuration requiring uploads signed with `key`.
-    pub const fn with_upload_key(mut self, key: PublicKey) -> Self {
-        self.upload_key = Some(key);
+    pub const fn with_upload_key(self, key: PublicKey) -> Self {
+        self.with_upload_keys(KeyRing::one(key))
+    }
+
+    /// The same configuration requiring uploads signed with a key of `keys`.
+    pub const fn with_upload_keys(mut self, keys: KeyRing) -> Self {
+        self.upload_keys = keys;
         self
     }
 }

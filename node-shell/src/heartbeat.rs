@@ -1,4 +1,4 @@
-//! The heartbeat: state, drive state, uptime and faults, every
+//! The heartbeat: state, drive state, uptime, faults and upload trust, every
 //! `heartbeat_period_ms` and at once when the drive state changes (with a bus
 //! telemetry line when the controller reported new receive overruns).
 
@@ -9,13 +9,14 @@ use protocol::messages::Heartbeat;
 use crate::{Application, Node};
 
 impl<'s, A: Application, F: Frame> Node<'s, A, F> {
-    fn heartbeat(&self, now_us: u64) -> Heartbeat {
+    pub(crate) fn heartbeat(&self, now_us: u64) -> Heartbeat {
         let uptime_us = now_us.saturating_sub(self.boot_us.unwrap_or(now_us));
         Heartbeat {
             state: self.state,
             drive: self.drive,
             uptime_s: (uptime_us / 1_000_000) as u32,
             faults: self.faults,
+            trust: self.config.upload_keys.trust(),
         }
     }
 

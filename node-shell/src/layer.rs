@@ -59,6 +59,10 @@ pub trait Layer {
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         self.inner().check_plan(payload)
     }
+    /// [`Application::record_plan_counter`].
+    fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
+        self.inner_mut().record_plan_counter(counter)
+    }
     /// [`Application::faults`].
     fn faults(&self) -> Faults {
         self.inner().faults()
@@ -110,6 +114,9 @@ impl<L: Layer> Application for L {
     }
     fn check_plan(&self, payload: &[u8]) -> Result<(), NackReason> {
         Layer::check_plan(self, payload)
+    }
+    fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
+        Layer::record_plan_counter(self, counter)
     }
     fn faults(&self) -> Faults {
         Layer::faults(self)

@@ -11,21 +11,24 @@
 //! `virtual-can` bus in host tests. Time comes from the caller (`now_us`).
 //!
 //! ## Signed uploads
-//! With [`NodeConfig::upload_key`] set, a plan upload is accepted only when it is
-//! sealed with that key for this node and carries an upload counter above the last
-//! accepted one ([`protocol::auth`]): the commit checks the signature first, then
-//! the plan inside; an unsigned, wrongly signed or replayed upload is refused with
-//! `Unsigned`, `BadSignature` or `Replayed` ([`protocol::messages::NackReason`])
-//! and the committed plan stays as it was, byte for byte (the staging slot took the
-//! upload). The last accepted counter is the read-only parameter
-//! `ParamId::UploadCounter(BulkTarget::Plan)`. It lives in RAM: a board without
-//! non-volatile storage starts again at 0 after power-up (and without a plan), so
-//! an upload recorded before could be accepted once more then; a board with storage
-//! restores it with [`Node::restore_upload_counter`].
+//! A plan upload is accepted only when it is sealed for this node with a key of
+//! [`NodeConfig::upload_keys`] (a provisioned key and, during a rotation, its
+//! successor; [`protocol::auth::KeyRing`]) and carries an upload counter above the
+//! last accepted one: the commit checks the signature first, then the plan inside;
+//! an unsigned, wrongly signed or replayed upload is refused with `Unsigned`,
+//! `BadSignature` or `Replayed` ([`protocol::messages::NackReason`]) and the
+//! committed plan stays as it was, byte for byte (the staging slot took the upload).
+//! A node without a key (the default of [`NodeConfig::new`]) refuses every upload
+//! at `Begin` with `NoKey`. What the keys mean (provisioned, the public development
+//! key, none) goes out in the `Boot` frame and every heartbeat
+//! ([`protocol::messages::UploadTrust`]).
 //!
-//! With `upload_key: None` (development mode, the default of [`NodeConfig::new`])
-//! nothing is verified: a plain plan is accepted, and a sealed one has its
-//! trailer stripped unchecked (so the same host can talk to both kinds of boards).
+//! The last accepted counter is the read-only parameter
+//! `ParamId::UploadCounter(BulkTarget::Plan)`. The application records each new one
+//! before the plan becomes current ([`Application::record_plan_counter`]); a board
+//! with non-volatile storage keeps it there and restores it at boot with
+//! [`Node::restore_upload_counter`], one without starts again at 0 after power-up
+//! (and without a plan), so an upload recorded before could be accepted once more.
 //!
 //! ## Firmware uploads
 //! Bulk requests for target `Firmware` (a `Begin` naming it, `Activate`, and the
@@ -295,6 +298,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             self.send(&Message::Boot(Boot {
                 kind: self.config.kind,
                 version: self.config.version,
+                trust: self.config.upload_keys.trust(),
             }));
             self.state = NodeState::PreOperational;
             self.send_heartbeat(now_us);

@@ -7,7 +7,7 @@ use protocol::auth::{DEV_PUBLIC_KEY, SigningKey, seal};
 use protocol::messages::BulkStage;
 use protocol::messages::{
     BulkResponse, BulkTarget, DriveState, ExecCommand, ExecStatus, Faults, NackReason, NodeKind,
-    NodeState, ParamError, ParamId, ParamRequest, ParamValue, Setpoint,
+    NodeState, ParamError, ParamId, ParamRequest, ParamValue, Setpoint, UploadTrust,
 };
 use protocol::plan::{NO_SLIDING_FINGER, Plan, PlanStep, Pose};
 use protocol::{BulkRequest, NodeId};
@@ -38,7 +38,9 @@ fn node(key: Option<protocol::auth::PublicKey>) -> TestNode {
     let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
     let b: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
     let mut config = NodeConfig::new(N, NodeKind::ArcAxes);
-    config.upload_key = key;
+    if let Some(key) = key {
+        config = config.with_upload_key(key);
+    }
     Node::new(config, ShellOnly::default(), a, b)
 }
 
@@ -187,27 +189,114 @@ fn unsigned_wrong_key_tampered_and_replayed_uploads_change_nothing() {
 }
 
 #[test]
-fn development_mode_accepts_plain_and_sealed_plans_unverified() {
+fn a_node_without_a_key_refuses_every_upload_at_begin_and_says_so() {
     let mut node = node(None);
     let plan = plan_bytes(3, 1.0);
-    assert_eq!(nack_reason(upload(&mut node, &plan)), None);
-    assert_eq!(node.plan(), Some(&plan[..]));
-    let other = plan_bytes(4, 3.0);
-    let foreign = seal(
-        &SigningKey::from_seed([7; 32]).unwrap(),
-        BulkTarget::Plan,
-        N,
-        9,
-        &other,
-    )
-    .unwrap();
-    assert_eq!(nack_reason(upload(&mut node, &foreign)), None);
-    assert_eq!(node.plan(), Some(&other[..]));
+    let sealed = seal(&SigningKey::dev(), BulkTarget::Plan, N, 1, &plan).unwrap();
+    for content in [&plan[..], &sealed[..]] {
+        let begin = BulkRequest::Begin {
+            target: BulkTarget::Plan,
+            total_len: content.len() as u32,
+            crc32: protocol::crc::crc32(content),
+        };
+        assert_eq!(nack_reason(node.on_bulk(&begin)), Some(NackReason::NoKey));
+        // Nothing was opened: a chunk finds no transfer.
+        let chunk = BulkRequest::Chunk {
+            offset: 0,
+            data: content,
+        };
+        assert_eq!(
+            nack_reason(node.on_bulk(&chunk)),
+            Some(NackReason::NoTransfer)
+        );
+    }
+    assert_eq!(node.plan(), None);
     assert_eq!(read_u32(&mut node, COUNTER), 0);
-    assert_eq!(
-        nack_reason(upload(&mut node, b"junk")),
-        Some(NackReason::Invalid)
-    );
+    assert_eq!(node.stats().uploads_unauthenticated, 2);
+    assert_eq!(node.heartbeat(0).trust, UploadTrust::NoKey);
+}
+
+#[test]
+fn the_heartbeat_and_boot_frame_say_who_can_upload() {
+    let other = SigningKey::from_seed([7; 32]).unwrap().public_key();
+    for (key, trust) in [
+        (None, UploadTrust::NoKey),
+        (Some(DEV_PUBLIC_KEY), UploadTrust::Development),
+        (Some(other), UploadTrust::Provisioned),
+    ] {
+        let bus = virtual_can::VirtualBus::new(virtual_can::FaultConfig::NONE);
+        let mut port = bus.attach();
+        let mut listener = bus.attach();
+        let mut node = node(key);
+        node.poll(&mut port, 0);
+        let mut seen = (None, None);
+        for m in received_messages(&mut listener) {
+            match m {
+                Message::Boot(b) => seen.0 = Some(b.trust),
+                Message::Heartbeat(h) => seen.1 = Some(h.trust),
+                _ => {}
+            }
+        }
+        assert_eq!(seen, (Some(trust), Some(trust)), "{key:?}");
+    }
+}
+
+/// A shell whose plan counter goes to a store that can fail.
+#[derive(Default)]
+struct CountingStore {
+    shell: ShellOnly,
+    recorded: Option<u32>,
+    broken: bool,
+}
+
+impl Layer for CountingStore {
+    type Inner = ShellOnly;
+    fn inner(&self) -> &ShellOnly {
+        &self.shell
+    }
+    fn inner_mut(&mut self) -> &mut ShellOnly {
+        &mut self.shell
+    }
+    fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
+        if self.broken {
+            return Err(NackReason::Storage);
+        }
+        self.recorded = Some(counter);
+        Ok(())
+    }
+}
+
+#[test]
+fn the_counter_is_recorded_before_the_plan_becomes_current_and_a_failed_record_refuses_it() {
+    let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let b: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
+    let config = NodeConfig::new(N, NodeKind::ArcAxes).with_upload_key(DEV_PUBLIC_KEY);
+    let mut node = Node::<_, VirtualFrame>::new(config, CountingStore::default(), a, b);
+    let dev = SigningKey::dev();
+    let first = plan_bytes(3, 1.0);
+    let begin = |c: &[u8]| BulkRequest::Begin {
+        target: BulkTarget::Plan,
+        total_len: c.len() as u32,
+        crc32: protocol::crc::crc32(c),
+    };
+    let upload = |node: &mut Node<'static, CountingStore, VirtualFrame>, c: &[u8]| {
+        assert_eq!(nack_reason(node.on_bulk(&begin(c))), None);
+        let chunk = BulkRequest::Chunk { offset: 0, data: c };
+        assert_eq!(nack_reason(node.on_bulk(&chunk)), None);
+        nack_reason(node.on_bulk(&BulkRequest::Commit))
+    };
+    let sealed = seal(&dev, BulkTarget::Plan, N, 7, &first).unwrap();
+    assert_eq!(upload(&mut node, &sealed), None);
+    assert_eq!(node.app().recorded, Some(7));
+    // A refused upload records nothing.
+    let replay = seal(&dev, BulkTarget::Plan, N, 7, &plan_bytes(4, 2.0)).unwrap();
+    assert_eq!(upload(&mut node, &replay), Some(NackReason::Replayed));
+    assert_eq!(node.app().recorded, Some(7));
+    // The store fails: the upload is refused, plan and counter stay.
+    node.app_mut().broken = true;
+    let second = seal(&dev, BulkTarget::Plan, N, 8, &plan_bytes(4, 2.0)).unwrap();
+    assert_eq!(upload(&mut node, &second), Some(NackReason::Storage));
+    assert_eq!((node.plan(), node.upload_counter()), (Some(&first[..]), 7));
 }
 
 proptest! {
@@ -299,7 +388,7 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
     );
     let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
     let b: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
-    let config = NodeConfig::new(N, NodeKind::ArcAxes);
+    let config = NodeConfig::new(N, NodeKind::ArcAxes).with_upload_key(DEV_PUBLIC_KEY);
     let mut n: Node<'static, FirmwareApp, VirtualFrame> =
         Node::new(config, FirmwareApp::default(), a, b);
     let chunk = BulkRequest::Chunk {
@@ -311,7 +400,8 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
     }
     assert_eq!(n.app().seen, ["Begin", "Chunk", "Commi", "Activ"]);
     // A plan transfer afterwards is the shell's: the application sees none of it.
-    let plan = plan_bytes(3, 0.5);
+    let payload = plan_bytes(3, 0.5);
+    let plan = seal(&SigningKey::dev(), BulkTarget::Plan, N, 1, &payload).unwrap();
     let begin_plan = BulkRequest::Begin {
         target: BulkTarget::Plan,
         total_len: plan.len() as u32,
@@ -324,7 +414,7 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
     };
     assert_eq!(nack_reason(n.on_bulk(&chunk)), None);
     assert_eq!(nack_reason(n.on_bulk(&BulkRequest::Commit)), None);
-    assert_eq!(n.plan(), Some(&plan[..]));
+    assert_eq!(n.plan(), Some(&payload[..]));
     assert_eq!(n.app().seen.len(), 4);
 }
 
@@ -535,8 +625,9 @@ fn a_layer_forwards_every_call_it_does_not_change() {
 
 #[test]
 fn a_refused_firmware_begin_leaves_an_open_plan_upload_alone() {
-    let mut node = node(None);
-    let plan = plan_bytes(5, 1.0);
+    let mut node = node(Some(DEV_PUBLIC_KEY));
+    let payload = plan_bytes(5, 1.0);
+    let plan = seal(&SigningKey::dev(), BulkTarget::Plan, N, 1, &payload).unwrap();
     let (head, tail) = plan.split_at(plan.len() / 2);
     let begin = BulkRequest::Begin {
         target: BulkTarget::Plan,
@@ -567,7 +658,7 @@ fn a_refused_firmware_begin_leaves_an_open_plan_upload_alone() {
             ..
         }
     ));
-    assert_eq!(node.plan(), Some(&plan[..]));
+    assert_eq!(node.plan(), Some(&payload[..]));
 }
 
 #[test]

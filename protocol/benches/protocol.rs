@@ -27,6 +27,7 @@ fn samples() -> Vec<(&'static str, Message<'static>)> {
                 drive: DriveState::Enabled,
                 uptime_s: 3600,
                 faults: Faults::NONE,
+                trust: UploadTrust::Provisioned,
             }),
         ),
         (
@@ -99,6 +100,7 @@ fn samples() -> Vec<(&'static str, Message<'static>)> {
             Message::Boot(Boot {
                 kind: NodeKind::ArcAxes,
                 version: [0, 1, 0],
+                trust: UploadTrust::Provisioned,
             }),
         ),
     ]

@@ -34,7 +34,7 @@
 //! ([`seal`], [`SigningKey`]) needs the `std` feature.
 
 use crate::NodeId;
-use crate::messages::{BulkTarget, NackReason};
+use crate::messages::{BulkTarget, NackReason, UploadTrust};
 
 /// First bytes of the trailer; the trailing digit is the trailer format version.
 pub const TRAILER_MAGIC: [u8; 4] = *b"VSG1";
@@ -85,6 +85,96 @@ impl PublicKey {
     /// Parse 64 hexadecimal digits (surrounding ASCII whitespace allowed).
     pub fn from_hex(text: &[u8]) -> Option<Self> {
         parse_hex32(text).map(PublicKey)
+    }
+}
+
+/// How many keys a board trusts at once: its key and, while keys are rotated, the
+/// successor.
+pub const KEY_SLOTS: usize = 2;
+
+/// The public keys a board accepts uploads signed with ([`KEY_SLOTS`] slots). A
+/// trailer names its key by id and is verified with that key alone. An empty ring
+/// accepts nothing ([`NackReason::NoKey`]).
+///
+/// Rotation: a board trusting `[old, new]` accepts both; a firmware image sealed with
+/// `new` and trusting only `[new]` revokes `old` once it runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct KeyRing {
+    keys: [Option<PublicKey>; KEY_SLOTS],
+}
+
+impl KeyRing {
+    /// No key: every upload refused.
+    pub const EMPTY: KeyRing = KeyRing {
+        keys: [None; KEY_SLOTS],
+    };
+
+    /// Trusting `key` alone.
+    pub const fn one(key: PublicKey) -> Self {
+        KeyRing {
+            keys: [Some(key), None],
+        }
+    }
+
+    /// Trusting `key` and `successor` (a rotation in progress). The same key twice
+    /// is one key.
+    pub fn two(key: PublicKey, successor: PublicKey) -> Self {
+        KeyRing {
+            keys: [Some(key), (successor != key).then_some(successor)],
+        }
+    }
+
+    /// The keys, first slot first.
+    pub fn keys(&self) -> impl Iterator<Item = &PublicKey> {
+        self.keys.iter().flatten()
+    }
+
+    /// Whether no key is trusted.
+    pub fn is_empty(&self) -> bool {
+        self.keys().next().is_none()
+    }
+
+    /// The key whose id is `key_id`.
+    pub fn for_id(&self, key_id: [u8; 4]) -> Option<&PublicKey> {
+        self.keys().find(|k| k.key_id() == key_id)
+    }
+
+    /// What the ring means for uploads: [`UploadTrust::Development`] as soon as it
+    /// holds the public development key (anyone can sign for such a board).
+    pub fn trust(&self) -> UploadTrust {
+        if self.is_empty() {
+            UploadTrust::NoKey
+        } else if self.keys().any(|k| *k == DEV_PUBLIC_KEY) {
+            UploadTrust::Development
+        } else {
+            UploadTrust::Provisioned
+        }
+    }
+
+    /// [`open`] with the key the trailer names: [`NackReason::NoKey`] for an empty
+    /// ring, [`NackReason::BadSignature`] when no trusted key has that id.
+    pub fn open<'a>(
+        &self,
+        target: BulkTarget,
+        node: NodeId,
+        last_counter: u32,
+        content: &'a [u8],
+    ) -> Result<Opened<'a>, NackReason> {
+        let (_, trailer) = split(content).ok_or(if self.is_empty() {
+            NackReason::NoKey
+        } else {
+            NackReason::Unsigned
+        })?;
+        let key = self.verifier_key(&trailer)?;
+        open(key, target, node, last_counter, content)
+    }
+
+    /// The key to verify content carrying `trailer` with (see [`KeyRing::open`]).
+    pub fn verifier_key(&self, trailer: &Trailer) -> Result<&PublicKey, NackReason> {
+        if self.is_empty() {
+            return Err(NackReason::NoKey);
+        }
+        self.for_id(trailer.key_id).ok_or(NackReason::BadSignature)
     }
 }
 

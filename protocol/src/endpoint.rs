@@ -114,6 +114,7 @@ mod tests {
                 drive,
                 uptime_s: 1,
                 faults: Faults::NONE,
+                trust: crate::messages::UploadTrust::Provisioned,
             })
         };
         assert!(up.confirmed_by(&hb(NodeState::Operational, DriveState::Enabled)));

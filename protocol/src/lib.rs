@@ -60,7 +60,7 @@
 //! ## Example
 //! ```
 //! use protocol::{FrameId, Message, MessageClass, NodeId, messages::Heartbeat};
-//! use protocol::messages::{DriveState, Faults, NodeState};
+//! use protocol::messages::{DriveState, Faults, NodeState, UploadTrust};
 //! use protocol::transport::{Mode, Reassembler, Segmenter};
 //!
 //! let hb = Message::Heartbeat(Heartbeat {
@@ -68,6 +68,7 @@
 //!     drive: DriveState::Enabled,
 //!     uptime_s: 42,
 //!     faults: Faults::NONE,
+//!     trust: UploadTrust::Provisioned,
 //! });
 //! let mut buf = [0u8; 32];
 //! let bytes = hb.encode(&mut buf).unwrap();

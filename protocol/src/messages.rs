@@ -182,6 +182,8 @@ pub struct Heartbeat {
     pub uptime_s: u32,
     /// Active (latched) faults.
     pub faults: Faults,
+    /// Who can upload to the node (as in its [`Boot`] frame).
+    pub trust: UploadTrust,
 }
 
 /// What kind of firmware a node runs.
@@ -195,6 +197,30 @@ pub enum NodeKind {
     Bootloader,
 }
 
+/// Who can upload to a node: what its trusted keys mean, announced in its [`Boot`]
+/// frame and every [`Heartbeat`] ([`crate::auth::KeyRing::trust`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum UploadTrust {
+    /// Uploads signed with a provisioned key only.
+    Provisioned,
+    /// The node trusts the public development key: anyone can sign for it. Only
+    /// development builds; the host warns about it.
+    Development,
+    /// No key provisioned: the node accepts no upload.
+    NoKey,
+}
+
+impl UploadTrust {
+    /// What the node accepts, to follow "uploads" in messages.
+    pub const fn name(self) -> &'static str {
+        match self {
+            UploadTrust::Provisioned => "signed with a provisioned key",
+            UploadTrust::Development => "signed with the DEVELOPMENT KEY (anyone can sign)",
+            UploadTrust::NoKey => "refused (no key provisioned)",
+        }
+    }
+}
+
 /// Boot announcement (class `Boot`), sent once after reset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Boot {
@@ -202,6 +228,8 @@ pub struct Boot {
     pub kind: NodeKind,
     /// Firmware version (major, minor, patch).
     pub version: [u8; 3],
+    /// Who can upload to the node.
+    pub trust: UploadTrust,
 }
 
 /// A setpoint (class `Setpoint`), compact fixed point.
@@ -503,6 +531,12 @@ pub enum NackReason {
         /// Which limit.
         kind: LimitKind,
     },
+    /// The board could not record the upload in its non-volatile storage (the
+    /// upload counter, before the plan becomes current); the committed plan stays.
+    Storage,
+    /// The board has no upload key provisioned, so it accepts no upload (see
+    /// SECURITY.md, "Keys").
+    NoKey,
 }
 
 /// Which limit of a joint a trajectory breaks.

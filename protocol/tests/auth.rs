@@ -275,3 +275,87 @@ proptest! {
         prop_assert_eq!(v.finish(BulkTarget::Firmware, n, 4), Ok(5));
     }
 }
+
+#[test]
+fn a_key_ring_verifies_with_the_key_the_trailer_names_and_an_empty_one_accepts_nothing() {
+    use protocol::auth::KeyRing;
+    use protocol::messages::UploadTrust;
+    let n = node(0x11);
+    let old = SigningKey::from_seed([0x31; 32]).unwrap();
+    let new = SigningKey::from_seed([0x32; 32]).unwrap();
+    let content = b"plan bytes";
+    let by_old = seal(&old, BulkTarget::Plan, n, 1, content).unwrap();
+    let by_new = seal(&new, BulkTarget::Plan, n, 2, content).unwrap();
+    // During the rotation both keys are trusted.
+    let rotating = KeyRing::two(old.public_key(), new.public_key());
+    assert_eq!(
+        rotating
+            .open(BulkTarget::Plan, n, 0, &by_old)
+            .unwrap()
+            .counter,
+        1
+    );
+    assert_eq!(
+        rotating
+            .open(BulkTarget::Plan, n, 1, &by_new)
+            .unwrap()
+            .counter,
+        2
+    );
+    assert_eq!(rotating.trust(), UploadTrust::Provisioned);
+    // After it the old key is revoked: its seal is refused, the new one still opens.
+    let rotated = KeyRing::one(new.public_key());
+    assert_eq!(
+        rotated
+            .open(BulkTarget::Plan, n, 0, &by_old)
+            .map(|o| o.counter),
+        Err(NackReason::BadSignature)
+    );
+    assert_eq!(
+        rotated
+            .open(BulkTarget::Plan, n, 0, &by_new)
+            .unwrap()
+            .counter,
+        2
+    );
+    // A trailer naming the new key's id but signed by the old key is refused.
+    let mut forged = by_old.clone();
+    let at = forged.len() - protocol::auth::TRAILER_LEN + 6;
+    forged[at..at + 4].copy_from_slice(&new.public_key().key_id());
+    assert_eq!(
+        rotating
+            .open(BulkTarget::Plan, n, 0, &forged)
+            .map(|o| o.counter),
+        Err(NackReason::BadSignature)
+    );
+    // No key: nothing is accepted, signed or not.
+    assert_eq!(KeyRing::EMPTY.trust(), UploadTrust::NoKey);
+    for c in [&by_old[..], &content[..]] {
+        assert_eq!(
+            KeyRing::EMPTY
+                .open(BulkTarget::Plan, n, 0, c)
+                .map(|o| o.counter),
+            Err(NackReason::NoKey)
+        );
+    }
+    // Unsigned content on a board with a key.
+    assert_eq!(
+        rotated
+            .open(BulkTarget::Plan, n, 0, content)
+            .map(|o| o.counter),
+        Err(NackReason::Unsigned)
+    );
+    // The development key makes the ring a development one.
+    assert_eq!(
+        KeyRing::one(DEV_PUBLIC_KEY).trust(),
+        UploadTrust::Development
+    );
+    assert_eq!(
+        KeyRing::two(new.public_key(), DEV_PUBLIC_KEY).trust(),
+        UploadTrust::Development
+    );
+    assert_eq!(
+        KeyRing::two(DEV_PUBLIC_KEY, DEV_PUBLIC_KEY).keys().count(),
+        1
+    );
+}

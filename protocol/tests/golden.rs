@@ -47,15 +47,25 @@ fn nmt_heartbeat_boot() {
             drive: DriveState::Fault,
             uptime_s: 128,
             faults: Faults::HEARTBEAT_LOSS.union(Faults::FOLLOWING_ERROR),
+            trust: UploadTrust::Provisioned,
         }),
-        &[2, 3, 0x80, 0x01, 0x03],
+        &[2, 3, 0x80, 0x01, 0x03, 0],
     );
     check(
         Message::Boot(Boot {
             kind: NodeKind::TendonHand,
             version: [1, 2, 3],
+            trust: UploadTrust::Development,
         }),
-        &[1, 1, 2, 3],
+        &[1, 1, 2, 3, 1],
+    );
+    check(
+        Message::Boot(Boot {
+            kind: NodeKind::Bootloader,
+            version: [0, 0, 0],
+            trust: UploadTrust::NoKey,
+        }),
+        &[2, 0, 0, 0, 2],
     );
 }
 
@@ -261,6 +271,16 @@ fn bulk() {
         }),
         &[1, 13, 0xac, 0x02, 5, 1, 0x82, 0x01],
     );
+    // Storage and NoKey were appended after OutOfLimits.
+    for (reason, code) in [(NackReason::Storage, 14), (NackReason::NoKey, 15)] {
+        check(
+            Message::BulkResponse(BulkResponse::Nack {
+                reason,
+                next_offset: 130,
+            }),
+            &[1, code, 0x82, 0x01],
+        );
+    }
 }
 
 #[test]

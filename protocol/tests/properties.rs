@@ -55,6 +55,14 @@ fn node_state() -> impl Strategy<Value = NodeState> {
     ]
 }
 
+fn upload_trust() -> impl Strategy<Value = UploadTrust> {
+    prop_oneof![
+        Just(UploadTrust::Provisioned),
+        Just(UploadTrust::Development),
+        Just(UploadTrust::NoKey)
+    ]
+}
+
 fn drive_state() -> impl Strategy<Value = DriveState> {
     prop_oneof![
         Just(DriveState::Disabled),
@@ -85,14 +93,22 @@ fn message() -> impl Strategy<Value = Message<'static>> {
                 NmtCommand::ClearFaults
             ][i as usize]
         )),
-        (node_state(), drive_state(), any::<u32>(), faults()).prop_map(
-            |(state, drive, uptime_s, faults)| Message::Heartbeat(Heartbeat {
-                state,
-                drive,
-                uptime_s,
-                faults
-            })
-        ),
+        (
+            node_state(),
+            drive_state(),
+            any::<u32>(),
+            faults(),
+            upload_trust()
+        )
+            .prop_map(
+                |(state, drive, uptime_s, faults, trust)| Message::Heartbeat(Heartbeat {
+                    state,
+                    drive,
+                    uptime_s,
+                    faults,
+                    trust
+                })
+            ),
         (any::<u8>(), any::<i32>(), any::<i32>()).prop_map(
             |(axis, position_urad, velocity_urad_s)| Message::Setpoint(Setpoint::Axis {
                 axis,
@@ -157,14 +173,17 @@ fn message() -> impl Strategy<Value = Message<'static>> {
             stage: BulkStage::Receiving,
             next_offset
         })),
-        (any::<u8>(), any::<[u8; 3]>()).prop_map(|(k, version)| Message::Boot(Boot {
-            kind: if k % 2 == 0 {
-                NodeKind::ArcAxes
-            } else {
-                NodeKind::TendonHand
-            },
-            version
-        })),
+        (any::<u8>(), any::<[u8; 3]>(), upload_trust()).prop_map(|(k, version, trust)| {
+            Message::Boot(Boot {
+                kind: if k % 2 == 0 {
+                    NodeKind::ArcAxes
+                } else {
+                    NodeKind::TendonHand
+                },
+                version,
+                trust,
+            })
+        }),
     ]
 }
 

@@ -59,7 +59,7 @@ pub fn provision(path: &Path, node: NodeId, image: &[u8], key: &SigningKey) -> c
     let flash = FileFlash::open(path, FLASH_SECTORS)
         .map_err(crate::Error::io(format!("create {}", path.display())))?;
     let config = Config {
-        key: key.public_key(),
+        keys: protocol::auth::KeyRing::one(key.public_key()),
         node,
         max_trial_boots: 1,
     };
@@ -81,7 +81,7 @@ pub fn read_flash(path: &Path) -> crate::Result<(bootloader::BootState, Vec<u8>)
     let flash = FileFlash::open(path, FLASH_SECTORS)
         .map_err(crate::Error::io(format!("open {}", path.display())))?;
     let config = Config {
-        key: protocol::auth::DEV_PUBLIC_KEY,
+        keys: protocol::auth::KeyRing::EMPTY,
         node: NodeId::new(1).ok_or_else(|| crate::Error::Failed("node id".into()))?,
         max_trial_boots: 1,
     };

@@ -122,6 +122,19 @@ impl Bench {
         }
     }
 
+    /// Upload `content` (sealed) to the board as a plan.
+    fn upload_plan(&mut self, content: &[u8]) -> Result<(), host_link::LinkError> {
+        let upload = host_link::Upload {
+            node: node(),
+            target: BulkTarget::Plan,
+            content,
+            chunk_len: 1024,
+        };
+        self.host
+            .upload(upload, &mut self.clock, &mut nap, |_| {})
+            .map(|_| ())
+    }
+
     fn state(&self) -> (bootloader::BootState, Vec<u8>) {
         firmware::read_flash(&self.flash).expect("read flash file")
     }
@@ -203,6 +216,13 @@ fn rejected(r: Result<(), FlashError>) -> NackReason {
 #[ignore = "run inside the VM by vm_suite"]
 fn a_new_image_flashed_over_can_boots_on_trial_and_is_confirmed() {
     let mut b = bench("new");
+    // A plan upload before the update: its counter goes to the flash, so the same
+    // sealed upload is a replay after the reset (below).
+    let plan = qemu_tests::plans::test_plan(4, 0.5)
+        .encode()
+        .expect("encode");
+    let recorded = qemu_tests::plans::sealed(node(), 1, &plan);
+    b.upload_plan(&recorded).expect("plan upload");
     let image = firmware::slot_image("flash-node", [0, 2, 0]).expect("image");
     let t0 = Instant::now();
     let report = b.flash(&image, HEALTH_WINDOW_US).unwrap_or_else(|e| {
@@ -249,6 +269,23 @@ fn a_new_image_flashed_over_can_boots_on_trial_and_is_confirmed() {
         "{serial}"
     );
     assert!(serial.contains("trial image confirmed healthy"), "{serial}");
+    // The plan counter came back from the flash: the recorded upload is refused.
+    assert_eq!(state.plan_counter, 1);
+    assert!(
+        serial.contains("plan upload counter 1 (from flash)"),
+        "{serial}"
+    );
+    let replay = b.upload_plan(&recorded);
+    assert!(
+        matches!(
+            replay,
+            Err(host_link::LinkError::Upload {
+                error: protocol::bulk::BulkError::Rejected(NackReason::Replayed),
+                ..
+            })
+        ),
+        "{replay:?}"
+    );
 }
 
 #[test]

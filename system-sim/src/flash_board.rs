@@ -13,7 +13,7 @@ use embedded_storage::nor_flash::ReadNorFlash;
 use node_shell::{Application, Layer, Node, NodeConfig, ShellOnly};
 use protocol::auth::{PublicKey, SealError, SigningKey};
 use protocol::messages::{
-    BulkResponse, BulkTarget, NodeKind, NodeState, ParamError, ParamId, ParamValue,
+    BulkResponse, BulkTarget, NackReason, NodeKind, NodeState, ParamError, ParamId, ParamValue,
 };
 use protocol::{BulkRequest, NodeId};
 use virtual_can::{VirtualCan, VirtualFrame};
@@ -25,6 +25,8 @@ pub const SIM_CONFIRM_AFTER_US: u64 = 200_000;
 /// A simulated image whose body starts with this never confirms itself (the
 /// simulated CPU's stand-in for a firmware that hangs or fails its self-test).
 pub const SIM_UNHEALTHY_MARKER: &[u8] = b"sim:unhealthy";
+/// Bytes of each of the simulated board's two plan slots.
+pub const PLAN_SLOT_LEN: usize = 4096;
 /// Version of the simulated board's factory image.
 pub const SIM_FACTORY_VERSION: [u8; 3] = [0, 1, 0];
 
@@ -82,6 +84,12 @@ impl Layer for BootApp {
     fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
         Some(self.rx.handle(request))
     }
+    fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
+        self.rx
+            .manager_mut()
+            .record_plan_counter(counter)
+            .map_err(|_| NackReason::Storage)
+    }
 }
 
 /// What the simulated board's last reset booted.
@@ -108,8 +116,10 @@ struct Trial {
 /// that image's version. A trial image confirms itself after
 /// [`SIM_CONFIRM_AFTER_US`] unless its body starts with [`SIM_UNHEALTHY_MARKER`];
 /// one that has not confirmed by [`SIM_TRIAL_DEADLINE_US`] resets the board.
-/// Each reset leaks the new node's two 256-byte plan slots (the node borrows them
-/// for `'static`): fine for a simulation of a few hundred resets.
+/// The last accepted plan upload counter is kept in the boot state and restored at
+/// every reset. Each reset leaks the new node's two plan slots ([`PLAN_SLOT_LEN`]
+/// bytes; the node borrows them for `'static`): fine for a simulation of a few
+/// hundred resets.
 pub struct SimFlashNode {
     path: PathBuf,
     sectors: usize,
@@ -159,12 +169,8 @@ impl SimFlashNode {
                 path: self.path.clone(),
                 source,
             })?;
-        let key = self
-            .config
-            .upload_key
-            .unwrap_or(protocol::auth::DEV_PUBLIC_KEY);
         let config = Config {
-            key,
+            keys: self.config.upload_keys,
             node: self.config.node_id,
             max_trial_boots: 1,
         };
@@ -224,14 +230,17 @@ impl SimFlashNode {
         }
         self.boots.push(boot);
         let (a, b) = (
-            Box::leak(vec![0u8; 256].into_boxed_slice()),
-            Box::leak(vec![0u8; 256].into_boxed_slice()),
+            Box::leak(vec![0u8; PLAN_SLOT_LEN].into_boxed_slice()),
+            Box::leak(vec![0u8; PLAN_SLOT_LEN].into_boxed_slice()),
         );
+        let plan_counter = m.plan_counter();
         let app = BootApp {
             shell: ShellOnly::default(),
             rx: FirmwareReceiver::new(m),
         };
-        self.node = Some(Node::new(config, app, a, b));
+        let mut node = Node::new(config, app, a, b);
+        node.restore_upload_counter(plan_counter);
+        self.node = Some(node);
         Ok(())
     }
 

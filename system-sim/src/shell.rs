@@ -56,9 +56,9 @@ impl SimBoard {
         upload_window: u8,
         port: VirtualCan,
     ) -> Self {
-        let mut config = NodeConfig::new(node_id, kind);
+        let mut config =
+            NodeConfig::new(node_id, kind).with_upload_key(protocol::auth::DEV_PUBLIC_KEY);
         config.upload_window = upload_window;
-        config.upload_key = Some(protocol::auth::DEV_PUBLIC_KEY);
         Self::with_config(config, plan_capacity, port)
     }
 
@@ -75,7 +75,7 @@ impl SimBoard {
         b
     }
 
-    /// A board of any configuration (another upload key, or none: development mode).
+    /// A board of any configuration (another upload key, or none: no upload accepted).
     pub fn with_config(config: NodeConfig, plan_capacity: usize, port: VirtualCan) -> Self {
         let (slot_a, slot_b) = leaked_slots(plan_capacity);
         SimBoard {

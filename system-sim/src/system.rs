@@ -75,8 +75,8 @@ impl SystemSim {
         let time = SimNanos::default();
         let mut boards = Vec::new();
         for b in &BOARDS {
-            let mut config = NodeConfig::new(b.node, b.kind());
-            config.upload_key = Some(protocol::auth::DEV_PUBLIC_KEY);
+            let config =
+                NodeConfig::new(b.node, b.kind()).with_upload_key(protocol::auth::DEV_PUBLIC_KEY);
             let (slot_a, slot_b) = leaked_slots(plan_capacity);
             let app = match b.role {
                 Role::Hand => {

@@ -16,8 +16,30 @@ pub fn cargo() -> Command {
     c
 }
 
-/// Builds `which` (an image name or `all`) and returns the ELF paths.
-pub fn build(which: &str) -> Result<Vec<PathBuf>> {
+/// Which keys the images trust for uploads (board-qemu `keys`): compiled-in public
+/// keys, the development key, or neither (then only a key provisioned on the board,
+/// fw_cfg `opt/upload_key`, lets anything be uploaded).
+#[derive(Clone, Debug, Default)]
+pub struct Trust {
+    /// Up to two Ed25519 public keys, 64 hex digits each, comma separated
+    /// (`BOARD_UPLOAD_KEYS` at build time).
+    pub keys: Option<String>,
+    /// Build with the `dev-key` feature: trust the public development key when no key
+    /// is provisioned (announced by the boards; never for production).
+    pub development: bool,
+}
+
+impl Trust {
+    /// What the QEMU tests need: the development key, which they sign with.
+    pub const DEVELOPMENT: Trust = Trust {
+        keys: None,
+        development: true,
+    };
+}
+
+/// Builds `which` (an image name or `all`) trusting `trust`, and returns the ELF
+/// paths.
+pub fn build(which: &str, trust: &Trust) -> Result<Vec<PathBuf>> {
     let names: Vec<&str> = if which == "all" {
         IMAGES.to_vec()
     } else if IMAGES.contains(&which) {
@@ -31,6 +53,27 @@ pub fn build(which: &str) -> Result<Vec<PathBuf>> {
         cmd.arg("--bins");
     } else {
         cmd.args(["--bin", which]);
+    }
+    if trust.development {
+        cmd.args(["--features", "dev-key"]);
+    }
+    match &trust.keys {
+        Some(keys) => {
+            for (i, key) in keys.split(',').enumerate() {
+                let ok = protocol::auth::PublicKey::from_hex(key.as_bytes())
+                    .is_some_and(|k| k.is_valid());
+                if !ok || i >= protocol::auth::KEY_SLOTS {
+                    bail!(
+                        "--key {keys:?}: expected up to {} Ed25519 public keys, 64 hex digits each, comma separated",
+                        protocol::auth::KEY_SLOTS
+                    );
+                }
+            }
+            cmd.env("BOARD_UPLOAD_KEYS", keys);
+        }
+        None => {
+            cmd.env_remove("BOARD_UPLOAD_KEYS");
+        }
     }
     let st = cmd.status().context("run cargo build")?;
     if !st.success() {

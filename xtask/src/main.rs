@@ -20,11 +20,21 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Build firmware images (`--profile firmware`) and print their sizes.
+    /// Build firmware images (`--profile firmware`) and print their sizes. Without
+    /// --key or --dev-key the images accept uploads only with a key provisioned on the
+    /// board (fw_cfg opt/upload_key).
     Image {
         /// arc-node, tendon-node, selftest or all.
         #[arg(default_value = "all")]
         which: String,
+        /// Public keys compiled into the images: up to two (a rotation), 64 hex
+        /// digits each, comma separated.
+        #[arg(long, value_name = "HEX[,HEX]")]
+        key: Option<String>,
+        /// Trust the public development key when no key is provisioned (the QEMU
+        /// tests' images; never for production).
+        #[arg(long)]
+        dev_key: bool,
     },
     /// Prepare the Linux VM assets (vmlinux, initramfs) in <target>/vm.
     VmAssets,
@@ -71,8 +81,16 @@ enum Cmd {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Image { which } => {
-            let images = image::build(&which)?;
+        Cmd::Image {
+            which,
+            key,
+            dev_key,
+        } => {
+            let trust = image::Trust {
+                keys: key,
+                development: dev_key,
+            };
+            let images = image::build(&which, &trust)?;
             image::print_sizes(&images)?;
         }
         Cmd::VmAssets => {

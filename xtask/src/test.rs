@@ -248,7 +248,8 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
 
     let start = Instant::now();
     println!("\nxtask: == firmware images");
-    match image::build("all").and_then(|imgs| image::print_sizes(&imgs)) {
+    match image::build("all", &image::Trust::DEVELOPMENT).and_then(|imgs| image::print_sizes(&imgs))
+    {
         Ok(_) => s.record("firmware images", start, Outcome::Pass),
         Err(e) => {
             s.record("firmware images", start, Outcome::Fail(format!("{e:#}")));
@@ -403,7 +404,7 @@ fn finish(s: &Summary, t0: Instant) -> Result<()> {
 
 /// `cargo xtask figures`.
 pub fn figures() -> Result<()> {
-    let imgs = image::build("all")?;
+    let imgs = image::build("all", &image::Trust::DEVELOPMENT)?;
     let sizes = image::print_sizes(&imgs)?;
     let mut cmd = cargo();
     cmd.args([

@@ -32,8 +32,8 @@ fn main() -> ! {
     let clock = board_qemu::Clock;
     let node = node_runtime::checked_node_id(board_qemu::board::node_id_or(INFO.default_node_id));
     println!("boot-stage node_id=0x{:02x}", node.raw());
-    let key = node_runtime::upload_key_or_exit();
-    let Ok(mut slots) = node_runtime::open_slots(node, key) else {
+    let keys = node_runtime::upload_keys_or_exit();
+    let Ok(mut slots) = node_runtime::open_slots(node, keys) else {
         println!("boot-stage: no usable flash");
         board_qemu::exit(3)
     };

@@ -132,7 +132,7 @@ pub fn arc_node_with<'s>(
     let hw = SimBoard::new(topology::ARC_1_JOINTS, q0);
     let app = ArcApp::new(hw, config);
     Node::new(
-        NodeConfig::new(NODE, NodeKind::ArcAxes),
+        NodeConfig::new(NODE, NodeKind::ArcAxes).with_upload_key(protocol::auth::DEV_PUBLIC_KEY),
         app,
         slot_a,
         slot_b,
@@ -186,17 +186,20 @@ impl NodeRig {
         self.host.send(NODE, message).unwrap();
     }
 
-    /// Upload a plan (host_link's flow-controlled upload).
+    /// Upload a plan (host_link's flow-controlled upload, sealed with the
+    /// development key and the board's next counter).
     pub fn upload(&mut self, node: &mut ArcNode<'_>, bytes: &[u8]) {
         self.try_upload(node, bytes).unwrap();
     }
 
-    /// Upload a plan; the board's refusal as an error.
+    /// Upload a plan (sealed as [`NodeRig::upload`]); the board's refusal as an error.
     pub fn try_upload(
         &mut self,
         node: &mut ArcNode<'_>,
         bytes: &[u8],
     ) -> Result<(), host_link::LinkError> {
+        let sealed = test_fixtures::sealed(NODE, node.upload_counter() + 1, bytes);
+        let bytes = &sealed[..];
         let port = &mut self.port;
         let mut idle = |now| node.poll(port, now);
         self.host

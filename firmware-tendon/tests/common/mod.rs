@@ -260,7 +260,8 @@ impl NodeRig {
         let a: &'static mut [u8] = Box::leak(vec![0u8; 65536].into_boxed_slice());
         let b: &'static mut [u8] = Box::leak(vec![0u8; 65536].into_boxed_slice());
         let node = Node::new(
-            NodeConfig::new(HAND_NODE, NodeKind::TendonHand),
+            NodeConfig::new(HAND_NODE, NodeKind::TendonHand)
+                .with_upload_key(protocol::auth::DEV_PUBLIC_KEY),
             app_at(q0, time.clone()),
             a,
             b,
@@ -315,13 +316,17 @@ impl NodeRig {
         self.host.send(HAND_NODE, m).unwrap();
     }
 
-    /// Upload `bytes` as the plan.
+    /// Upload `bytes` as the plan, sealed with the development key and the board's
+    /// next counter.
     pub fn upload(&mut self, bytes: &[u8]) {
         self.try_upload(bytes).unwrap();
     }
 
-    /// Upload `bytes` as the plan; the node's refusal as the error.
+    /// Upload `bytes` as the plan (sealed as [`NodeRig::upload`]); the node's refusal
+    /// as the error.
     pub fn try_upload(&mut self, bytes: &[u8]) -> Result<(), host_link::LinkError> {
+        let sealed = test_fixtures::sealed(HAND_NODE, self.node.upload_counter() + 1, bytes);
+        let bytes = &sealed[..];
         let (node, port) = (&mut self.node, &mut self.port);
         let mut idle = |now| Self::idle(node, port, now);
         let r = self

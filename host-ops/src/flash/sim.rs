@@ -169,6 +169,50 @@ mod tests {
         mode: Some(BootMode::Confirmed),
     };
 
+    /// Upload `content` to the bench's board as a plan; the board's refusal, if any.
+    fn upload_plan(b: &mut SimBench, content: &[u8]) -> Option<NackReason> {
+        let SimBench {
+            host, board, clock, ..
+        } = b;
+        let upload = host_link::Upload {
+            node: node(),
+            target: BulkTarget::Plan,
+            content,
+            chunk_len: 1024,
+        };
+        match host.upload(upload, clock, &mut |now| board.poll(now), |_| {}) {
+            Ok(_) => None,
+            Err(host_link::LinkError::Upload {
+                error: protocol::bulk::BulkError::Rejected(reason),
+                ..
+            }) => Some(reason),
+            Err(e) => panic!("upload: {e}"),
+        }
+    }
+
+    #[test]
+    fn the_plan_counter_survives_a_reset_so_a_recorded_upload_is_not_accepted_again() {
+        let dir = temp_dir("plan-counter");
+        let mut b = bench(&dir);
+        let plan = test_fixtures::test_plan(4, 0.5).encode().unwrap();
+        let recorded = test_fixtures::sealed(node(), 1, &plan);
+        assert_eq!(upload_plan(&mut b, &recorded), None);
+        assert_eq!(b.board.boot_state().unwrap().plan_counter, 1);
+        // A power cycle (new process, same flash file): the board restores the
+        // counter, and the recorded upload is a replay.
+        drop(b);
+        let mut b = bench(&dir);
+        assert_eq!(b.board.boots.len(), 1, "booted once, from its flash");
+        assert_eq!(upload_plan(&mut b, &recorded), Some(NackReason::Replayed));
+        let next = test_fixtures::sealed(node(), 2, &plan);
+        assert_eq!(upload_plan(&mut b, &next), None);
+        // A firmware update keeps it too.
+        b.flash(&image([1, 1, 0], true), &mut dev(), |_, _| {})
+            .unwrap();
+        assert_eq!(b.board.boot_state().unwrap().plan_counter, 2);
+        assert_eq!(upload_plan(&mut b, &next), Some(NackReason::Replayed));
+    }
+
     #[test]
     fn a_new_image_is_flashed_booted_confirmed_and_survives_a_restart() {
         let dir = temp_dir("new");

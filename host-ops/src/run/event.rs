@@ -1,5 +1,7 @@
 //! What a run tells a live display: its phases and progress ([`RunEvent`]).
 
+use protocol::messages::UploadTrust;
+
 use super::fault::RunFault;
 
 /// The phases of a run, in order.
@@ -45,6 +47,14 @@ impl std::fmt::Display for Phase {
 /// Progress of a run, for a live display.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RunEvent {
+    /// Who can upload to a board, from its heartbeat at discovery
+    /// ([`UploadTrust::Development`]: anyone, the public development key).
+    Trust {
+        /// Board node id.
+        node: u8,
+        /// What its keys mean.
+        trust: UploadTrust,
+    },
     /// The plan was uploaded to and verified by a board.
     Uploaded {
         /// Board node id.

@@ -34,7 +34,9 @@ pub fn execute<C: embedded_can::nb::Can>(
     let parts = crate::upload::split_plan(plan)?;
     let nodes = topology::nodes().collect::<Vec<_>>();
     on_event(&RunEvent::Phase(Phase::Discovery));
-    phases::discover(host, clock, idle, &nodes, opts)?;
+    for (node, trust) in phases::discover(host, clock, idle, &nodes, opts)? {
+        on_event(&RunEvent::Trust { node, trust });
+    }
     on_event(&RunEvent::Phase(Phase::Upload));
     // Boards whose clocks run `time_scale` times slow answer flow control and chunks
     // that much later: the host waits longer before it resends (at most ten times its

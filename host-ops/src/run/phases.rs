@@ -4,7 +4,9 @@
 use host_link::client::{self, Retry};
 use host_link::{Clock, HostLink, LinkError, Received};
 use protocol::endpoint::NmtConfirm;
-use protocol::messages::{DriveState, ExecCommand, ExecState, NmtCommand, NodeState, ParamId};
+use protocol::messages::{
+    DriveState, ExecCommand, ExecState, NmtCommand, NodeState, ParamId, UploadTrust,
+};
 use protocol::{Message, MessageClass, NodeId};
 
 use super::error::{LatchedBoard, RunError};
@@ -45,16 +47,18 @@ const ARM_RETRY: Retry = Retry {
 const READY_POLL_US: u64 = 100_000;
 
 /// [`Phase::Discovery`]: a heartbeat from every board (which shows its latched
-/// faults) before anything is sent to any of them.
+/// faults and who can upload to it) before anything is sent to any of them. Each
+/// board's upload trust, in `nodes` order.
 pub(super) fn discover<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
     clock: &mut impl Clock,
     idle: &mut impl FnMut(u64),
     nodes: &[NodeId],
     opts: &RunOptions,
-) -> Result<(), RunError> {
+) -> Result<Vec<(u8, UploadTrust)>, RunError> {
     let mut missing = Vec::new();
     let mut latched = Vec::new();
+    let mut trust = Vec::new();
     let start = clock.now_us();
     let limit = opts.discovery_timeout_us * opts.time_scale;
     for &n in nodes {
@@ -64,13 +68,14 @@ pub(super) fn discover<C: embedded_can::nb::Can>(
         });
         match heartbeat.as_ref().map(Received::message) {
             None => missing.push(n.raw()),
-            Some(Ok(Message::Heartbeat(h)))
-                if !opts.clear_faults && (!h.faults.is_empty() || h.drive == DriveState::Fault) =>
-            {
-                latched.push(LatchedBoard {
-                    node: n.raw(),
-                    faults: h.faults,
-                });
+            Some(Ok(Message::Heartbeat(h))) => {
+                trust.push((n.raw(), h.trust));
+                if !opts.clear_faults && (!h.faults.is_empty() || h.drive == DriveState::Fault) {
+                    latched.push(LatchedBoard {
+                        node: n.raw(),
+                        faults: h.faults,
+                    });
+                }
             }
             Some(_) => {}
         }
@@ -81,7 +86,7 @@ pub(super) fn discover<C: embedded_can::nb::Can>(
     if !latched.is_empty() {
         return Err(RunError::LatchedFaults(latched));
     }
-    Ok(())
+    Ok(trust)
 }
 
 impl<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'_, C, K, I> {

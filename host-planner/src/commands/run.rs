@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use host_ops::run::{self, Injection, Outcome, RunEvent, RunOptions};
 use indicatif::ProgressBar;
 use protocol::NodeId;
+use protocol::messages::UploadTrust;
 use virtual_can::FaultConfig;
 
 use crate::commands::upload::SigningArgs;
@@ -111,7 +112,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode, CliError> {
         ..RunOptions::default()
     };
     let bar = progress::bytes_bar();
-    let mut on_event = |e: &RunEvent| show_event(&bar, e);
+    let real_bus = args.iface.is_some();
+    let mut on_event = |e: &RunEvent| show_event(&bar, real_bus, e);
     let result = match &args.iface {
         Some(iface) => {
             let host_faults = FaultConfig {
@@ -148,9 +150,25 @@ fn default_report_dir(plan: &Path) -> PathBuf {
 }
 
 /// A run's progress on the bar.
-fn show_event(bar: &Option<ProgressBar>, e: &RunEvent) {
+/// Show `e`: on the progress bar, or above it; a board on a real bus that does not
+/// require a provisioned key is a red warning line (the simulated boards' trust in
+/// the development key was said when the key was chosen).
+fn show_event(bar: &Option<ProgressBar>, real_bus: bool, e: &RunEvent) {
+    if let RunEvent::Trust { node, trust } = e {
+        if real_bus && *trust != UploadTrust::Provisioned {
+            progress::warn(
+                bar,
+                &format!(
+                    "host-planner run: board {node:#04x}: uploads {}",
+                    trust.name()
+                ),
+            );
+        }
+        return;
+    }
     let Some(bar) = bar else { return };
     match e {
+        RunEvent::Trust { .. } => {}
         RunEvent::UploadProgress { node, done, total } => {
             bar.set_length(*total as u64);
             bar.set_position(*done as u64);
