@@ -251,6 +251,12 @@ impl<A: Application> Layer for WithFirmware<A> {
             None => self.app.on_firmware_request(request),
         }
     }
+    fn firmware_upload_open(&self) -> bool {
+        match &self.updater {
+            Some(u) => u.rx.in_progress(),
+            None => self.app.firmware_upload_open(),
+        }
+    }
     /// With flash, the plan counter goes into the boot state (restored at the next
     /// start); a flash that fails refuses the upload.
     fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {

@@ -201,8 +201,8 @@ pub struct Status {
     pub error_warning: bool,
     /// Bus-off.
     pub bus_off: bool,
-    /// Times a `status()` or `transmit` found the controller bus-off and told it to
-    /// recover (each poll while the recovery runs counts once more).
+    /// Bus-off events: times a `status()` or `transmit` found the controller
+    /// bus-off and still in reset mode, and started its recovery.
     pub bus_off_recoveries: u32,
 }
 
@@ -250,8 +250,13 @@ impl<R: Registers> Sja1000<R> {
     /// Bus-off puts the controller in reset mode; leaving it starts the recovery the
     /// CAN standard prescribes (128 times 11 recessive bits, then the error counters
     /// restart at 0 and the controller sends again). The node above has latched the
-    /// bus fault; a recovered bus carries its heartbeat again.
+    /// bus fault; a recovered bus carries its heartbeat again. Acts (and counts) only
+    /// while the controller is still in reset mode: once the recovery runs, polls
+    /// until it ends leave it alone.
     pub fn recover_from_bus_off(&mut self) {
+        if self.regs.read(reg::MOD) & MOD_RM == 0 {
+            return;
+        }
         self.status.bus_off_recoveries = self.status.bus_off_recoveries.wrapping_add(1);
         self.regs.write(reg::MOD, 0x00);
     }
@@ -504,10 +509,16 @@ mod tests {
             [(reg::MOD, 0x00)],
             "recovery: leave reset mode"
         );
+        // Polled while the recovery runs (still bus-off, out of reset mode): one
+        // event, no second write.
         let s = d.status();
         assert!(s.bus_off && s.error_warning);
         assert_eq!(s.tx_error_counter, 255);
-        assert_eq!(s.bus_off_recoveries, 2);
+        assert_eq!(s.bus_off_recoveries, 1);
+        assert_eq!(d.regs.writes, [(reg::MOD, 0x00)]);
+        // A second bus-off is a second event.
+        d.regs.regs[usize::from(reg::MOD)] = MOD_RM;
+        assert_eq!(d.status().bus_off_recoveries, 2);
         // Recovered: the controller sends again.
         d.regs.regs[usize::from(reg::SR)] &= !(SR_BS | SR_ES);
         d.regs.regs[usize::from(reg::TXERR)] = 0;

@@ -502,8 +502,11 @@ impl<F: NorFlash> SlotManager<F> {
     }
 
     /// Start receiving an image of `total_len` bytes (payload and trailer): picks
-    /// the staging slot, drops a pending image that lives there and has not booted
-    /// yet, and erases the slot's first sector (its header).
+    /// the staging slot and erases its first sector (its header). A verified image
+    /// waiting for `Activate` there is never dropped ([`NackReason::Busy`]): a `Begin`
+    /// is not authenticated, so dropping it would let anyone on the bus cancel an
+    /// update (and wear a sector each time). Activate it first: it boots on trial
+    /// and is rolled back if it does not confirm itself.
     pub fn begin_image(&mut self, total_len: u32) -> Result<Slot, Error<F::Error>> {
         self.staging = None;
         let slot = self.staging_slot()?;
@@ -511,11 +514,7 @@ impl<F: NorFlash> SlotManager<F> {
             return Err(NackReason::TooLarge.into());
         }
         if self.state.pending == Some(slot) {
-            self.write_state(BootState {
-                pending: None,
-                trial_boots: 0,
-                ..self.state
-            })?;
+            return Err(NackReason::Busy.into());
         }
         let base = self.layout.slot_offset(slot);
         self.flash

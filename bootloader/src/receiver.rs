@@ -105,6 +105,11 @@ impl<F: NorFlash> FirmwareReceiver<F> {
         }
     }
 
+    /// Whether an image upload is open (begun, neither committed nor aborted).
+    pub fn in_progress(&self) -> bool {
+        self.session.in_progress()
+    }
+
     /// The slot manager.
     pub fn manager(&self) -> &SlotManager<F> {
         &self.slot.manager

@@ -115,6 +115,24 @@ fn a_new_image_is_stored_verbatim_boots_on_trial_and_stays_once_confirmed() {
 }
 
 #[test]
+fn a_begin_never_drops_a_verified_image_waiting_for_activation() {
+    let mut m = SlotManager::open(provisioned(), config(1)).unwrap();
+    flash(&mut m, &sealed(V2, 2), 1000).unwrap();
+    let before = m.state();
+    let raw = m.release();
+    let mut m = SlotManager::open(raw.clone(), config(1)).unwrap();
+    // Anyone on the bus can send a Begin: it must not cancel the update.
+    assert_eq!(m.begin_image(9000), Err(Error::Refused(NackReason::Busy)));
+    assert_eq!(m.state(), before);
+    assert_eq!(m.release().data(), raw.data(), "flash untouched");
+    let mut m = SlotManager::open(raw, config(1)).unwrap();
+    assert_eq!(
+        booted(&mut m),
+        (Slot::B, V2, BootMode::Trial { attempt: 1 })
+    );
+}
+
+#[test]
 fn the_plan_counter_survives_reopening_and_every_firmware_update() {
     let mut m = SlotManager::open(provisioned(), config(1)).unwrap();
     assert_eq!(m.plan_counter(), 0, "a board that never took a plan");

@@ -60,6 +60,13 @@ pub trait Application {
         let _ = request;
         None
     }
+    /// Whether a firmware upload is open in the application (a `Begin` was acked and
+    /// neither committed nor aborted): the shell then refuses a plan `Begin` that
+    /// would take the bus's chunks over ([`protocol::messages::NackReason::Busy`]).
+    /// The default takes no firmware, so none is ever open.
+    fn firmware_upload_open(&self) -> bool {
+        false
+    }
     /// Called on every [`Node::poll`](crate::Node::poll) after the received frames were handled: run
     /// what is due (control, plan player) and queue telemetry in `ctx`.
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {

@@ -13,6 +13,11 @@ use protocol::messages::{BulkResponse, BulkTarget, DriveState, NackReason, NodeS
 
 use crate::{Application, Node};
 
+/// An open upload with no progress (no acked `Begin` or chunk) for this long, board
+/// time, is dropped when another `Begin` comes: its host is gone. Well above a host's
+/// retry timeouts, so a live upload is never taken over.
+pub const UPLOAD_IDLE_TIMEOUT_US: u64 = 5_000_000;
+
 /// The commit check of plan uploads: the signature with the key the trailer names,
 /// then the content inside (`check`, the application's). Returns the payload length
 /// and the counter to record.
@@ -55,7 +60,48 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         self.plan_upload_counter = self.plan_upload_counter.max(counter);
     }
 
-    pub(crate) fn on_bulk(&mut self, req: &BulkRequest<'_>) -> BulkResponse {
+    /// Whether a plan or firmware upload is open.
+    fn upload_open(&self) -> bool {
+        self.plan.in_progress() || self.firmware_transfer && self.app.firmware_upload_open()
+    }
+
+    /// The rule for a `Begin` while an upload is open (a `Begin` is not
+    /// authenticated): an upload idle for [`UPLOAD_IDLE_TIMEOUT_US`] is dropped (its
+    /// host is gone); otherwise one of the other target is not interrupted (`Busy`),
+    /// and one of the same target only by itself again (the session's rule).
+    fn admit_begin(&mut self, target: BulkTarget, now_us: u64) -> Result<(), NackReason> {
+        if !self.upload_open() {
+            return Ok(());
+        }
+        if now_us.saturating_sub(self.upload_progress_us) > UPLOAD_IDLE_TIMEOUT_US {
+            let _ = self.plan.handle(&BulkRequest::Abort);
+            if self.firmware_transfer {
+                let _ = self.app.on_firmware_request(&BulkRequest::Abort);
+            }
+            return Ok(());
+        }
+        let open_target = if self.firmware_transfer && self.app.firmware_upload_open() {
+            BulkTarget::Firmware
+        } else {
+            BulkTarget::Plan
+        };
+        if open_target != target {
+            return Err(NackReason::Busy);
+        }
+        Ok(())
+    }
+
+    pub(crate) fn on_bulk(&mut self, req: &BulkRequest<'_>, now_us: u64) -> BulkResponse {
+        let response = self.bulk_request(req, now_us);
+        if matches!(req, BulkRequest::Begin { .. } | BulkRequest::Chunk { .. })
+            && matches!(response, BulkResponse::Ack { .. })
+        {
+            self.upload_progress_us = now_us;
+        }
+        response
+    }
+
+    fn bulk_request(&mut self, req: &BulkRequest<'_>, now_us: u64) -> BulkResponse {
         // No uploads while executing with drives on: the plan being run must not change.
         let busy = self.state == NodeState::Operational && self.drive == DriveState::Enabled;
         if busy && !matches!(req, BulkRequest::Abort) || self.state == NodeState::Stopped {
@@ -64,6 +110,16 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 reason: NackReason::WrongState,
                 next_offset: 0,
             };
+        }
+        if let BulkRequest::Begin { target, .. } = req
+            && let Err(reason) = self.admit_begin(*target, now_us)
+        {
+            let response = BulkResponse::Nack {
+                reason,
+                next_offset: 0,
+            };
+            self.count_refusal(&response);
+            return response;
         }
         let to_firmware = match req {
             BulkRequest::Begin { target, .. } => *target == BulkTarget::Firmware,

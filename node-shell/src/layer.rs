@@ -67,6 +67,10 @@ pub trait Layer {
     fn faults(&self) -> Faults {
         self.inner().faults()
     }
+    /// [`Application::firmware_upload_open`].
+    fn firmware_upload_open(&self) -> bool {
+        self.inner().firmware_upload_open()
+    }
     /// [`Application::on_firmware_request`].
     fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
         self.inner_mut().on_firmware_request(request)
@@ -123,6 +127,9 @@ impl<L: Layer> Application for L {
     }
     fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
         Layer::on_firmware_request(self, request)
+    }
+    fn firmware_upload_open(&self) -> bool {
+        Layer::firmware_upload_open(self)
     }
     fn poll(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
         Layer::poll(self, now_us, ctx)

@@ -87,6 +87,7 @@ pub use app::{
     AppContext, Application, OUTBOX_DEPTH, OUTBOX_MESSAGE_MAX, Outbox, ShellOnly, SyncPoint,
     TimeBase,
 };
+pub use bulk::UPLOAD_IDLE_TIMEOUT_US;
 pub use config::{HOST_TIMEOUT_RANGE_MS, NodeConfig};
 pub use layer::Layer;
 
@@ -139,6 +140,15 @@ pub struct BusHealth {
     pub bus_off: bool,
 }
 
+impl BusHealth {
+    /// Error-passive (ISO 11898-1): an error counter above 127. The node's error
+    /// frames no longer destroy faulty frames, so its own traffic is no longer
+    /// protected, and it is one step from bus-off.
+    pub fn error_passive(&self) -> bool {
+        self.tx_error_counter > 127 || self.rx_error_counter > 127
+    }
+}
+
 /// One board's bus node.
 pub struct Node<'s, A: Application, F: Frame> {
     config: NodeConfig,
@@ -157,6 +167,8 @@ pub struct Node<'s, A: Application, F: Frame> {
     plan_upload_counter: u32,
     /// The open bulk transfer is a firmware one (routed to the application).
     firmware_transfer: bool,
+    /// When an upload last made progress (an acked `Begin` or chunk), us.
+    upload_progress_us: u64,
     bulk_rx: Reassembler<BULK_RX_BUF>,
     param_rx: Reassembler<64>,
     setpoint_rx: Reassembler<64>,
@@ -198,6 +210,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             ),
             plan_upload_counter: 0,
             firmware_transfer: false,
+            upload_progress_us: 0,
             bulk_rx,
             param_rx: Reassembler::new(),
             setpoint_rx: Reassembler::new(),
@@ -247,15 +260,18 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         &mut self.app
     }
 
-    /// Take the CAN controller's health. Bus-off latches `Faults::CAN_BUS_ERROR`: a
-    /// node that cannot send cannot report its faults, answer the host or pass on a
-    /// stop, so its drives go to the safe state. The controller recovers on its own
-    /// (the board's driver restarts it); the fault stays until `ClearFaults`. The
-    /// error counters and the warning state are reported in `Telemetry::Bus` when
-    /// they change.
+    /// Take the CAN controller's health. Bus-off and error-passive latch
+    /// `Faults::CAN_BUS_ERROR`: a node that cannot send (bus-off), or whose traffic
+    /// the bus no longer protects (error-passive, [`BusHealth::error_passive`]),
+    /// cannot be relied on to report its faults, answer the host or pass on a stop,
+    /// so its drives go to the safe state. The controller recovers on its own (the
+    /// counters count down as frames get through; the board's driver restarts a
+    /// bus-off controller); the fault stays until `ClearFaults`. The error-warning
+    /// level (96) is reported only. The error counters and the warning state go out in
+    /// `Telemetry::Bus` when they change.
     pub fn note_bus_health(&mut self, health: BusHealth) {
         self.bus = health;
-        if health.bus_off {
+        if health.bus_off || health.error_passive() {
             self.raise_fault(Faults::CAN_BUS_ERROR);
         }
     }
@@ -435,7 +451,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
                 self.send(&Message::ParamResponse(response));
             }
             Message::BulkRequest(req) => {
-                let response = self.on_bulk(req);
+                let response = self.on_bulk(req, now_us);
                 self.send(&Message::BulkResponse(response));
             }
             Message::Setpoint(sp) => {

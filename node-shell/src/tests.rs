@@ -51,13 +51,13 @@ fn upload(node: &mut TestNode, content: &[u8]) -> BulkResponse {
         total_len: content.len() as u32,
         crc32: protocol::crc::crc32(content),
     };
-    assert!(matches!(node.on_bulk(&begin), BulkResponse::Ack { .. }));
+    assert!(matches!(node.on_bulk(&begin, 0), BulkResponse::Ack { .. }));
     let chunk = BulkRequest::Chunk {
         offset: 0,
         data: content,
     };
-    assert!(matches!(node.on_bulk(&chunk), BulkResponse::Ack { .. }));
-    node.on_bulk(&BulkRequest::Commit)
+    assert!(matches!(node.on_bulk(&chunk, 0), BulkResponse::Ack { .. }));
+    node.on_bulk(&BulkRequest::Commit, 0)
 }
 
 fn read_u32(node: &mut TestNode, id: ParamId) -> u32 {
@@ -199,14 +199,17 @@ fn a_node_without_a_key_refuses_every_upload_at_begin_and_says_so() {
             total_len: content.len() as u32,
             crc32: protocol::crc::crc32(content),
         };
-        assert_eq!(nack_reason(node.on_bulk(&begin)), Some(NackReason::NoKey));
+        assert_eq!(
+            nack_reason(node.on_bulk(&begin, 0)),
+            Some(NackReason::NoKey)
+        );
         // Nothing was opened: a chunk finds no transfer.
         let chunk = BulkRequest::Chunk {
             offset: 0,
             data: content,
         };
         assert_eq!(
-            nack_reason(node.on_bulk(&chunk)),
+            nack_reason(node.on_bulk(&chunk, 0)),
             Some(NackReason::NoTransfer)
         );
     }
@@ -280,10 +283,10 @@ fn the_counter_is_recorded_before_the_plan_becomes_current_and_a_failed_record_r
         crc32: protocol::crc::crc32(c),
     };
     let upload = |node: &mut Node<'static, CountingStore, VirtualFrame>, c: &[u8]| {
-        assert_eq!(nack_reason(node.on_bulk(&begin(c))), None);
+        assert_eq!(nack_reason(node.on_bulk(&begin(c), 0)), None);
         let chunk = BulkRequest::Chunk { offset: 0, data: c };
-        assert_eq!(nack_reason(node.on_bulk(&chunk)), None);
-        nack_reason(node.on_bulk(&BulkRequest::Commit))
+        assert_eq!(nack_reason(node.on_bulk(&chunk, 0)), None);
+        nack_reason(node.on_bulk(&BulkRequest::Commit, 0))
     };
     let sealed = seal(&dev, BulkTarget::Plan, N, 7, &first).unwrap();
     assert_eq!(upload(&mut node, &sealed), None);
@@ -379,11 +382,11 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
         crc32: 0,
     };
     assert_eq!(
-        nack_reason(plain.on_bulk(&begin_fw)),
+        nack_reason(plain.on_bulk(&begin_fw, 0)),
         Some(NackReason::BadTarget)
     );
     assert_eq!(
-        nack_reason(plain.on_bulk(&BulkRequest::Activate)),
+        nack_reason(plain.on_bulk(&BulkRequest::Activate, 0)),
         Some(NackReason::BadTarget)
     );
     let a: &'static mut [u8] = Box::leak(vec![0u8; 4096].into_boxed_slice());
@@ -396,7 +399,7 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
         data: &[1, 2, 3, 4],
     };
     for req in [begin_fw, chunk, BulkRequest::Commit, BulkRequest::Activate] {
-        assert_eq!(nack_reason(n.on_bulk(&req)), None);
+        assert_eq!(nack_reason(n.on_bulk(&req, 0)), None);
     }
     assert_eq!(n.app().seen, ["Begin", "Chunk", "Commi", "Activ"]);
     // A plan transfer afterwards is the shell's: the application sees none of it.
@@ -407,13 +410,13 @@ fn firmware_transfers_go_to_the_application_and_plans_stay_with_the_shell() {
         total_len: plan.len() as u32,
         crc32: protocol::crc::crc32(&plan),
     };
-    assert_eq!(nack_reason(n.on_bulk(&begin_plan)), None);
+    assert_eq!(nack_reason(n.on_bulk(&begin_plan, 0)), None);
     let chunk = BulkRequest::Chunk {
         offset: 0,
         data: &plan,
     };
-    assert_eq!(nack_reason(n.on_bulk(&chunk)), None);
-    assert_eq!(nack_reason(n.on_bulk(&BulkRequest::Commit)), None);
+    assert_eq!(nack_reason(n.on_bulk(&chunk, 0)), None);
+    assert_eq!(nack_reason(n.on_bulk(&BulkRequest::Commit, 0)), None);
     assert_eq!(n.plan(), Some(&payload[..]));
     assert_eq!(n.app().seen.len(), 4);
 }
@@ -475,13 +478,13 @@ fn the_application_refuses_content_of_another_kind_at_commit() {
             total_len: content.len() as u32,
             crc32: protocol::crc::crc32(content),
         };
-        assert!(matches!(node.on_bulk(&begin), BulkResponse::Ack { .. }));
+        assert!(matches!(node.on_bulk(&begin, 0), BulkResponse::Ack { .. }));
         let chunk = BulkRequest::Chunk {
             offset: 0,
             data: content,
         };
-        assert!(matches!(node.on_bulk(&chunk), BulkResponse::Ack { .. }));
-        nack_reason(node.on_bulk(&BulkRequest::Commit))
+        assert!(matches!(node.on_bulk(&chunk, 0), BulkResponse::Ack { .. }));
+        nack_reason(node.on_bulk(&BulkRequest::Commit, 0))
     };
     let first = seal(&dev, BulkTarget::Plan, N, 1, &hand).unwrap();
     assert_eq!(commit(&mut node, &first), None);
@@ -624,41 +627,81 @@ fn a_layer_forwards_every_call_it_does_not_change() {
 }
 
 #[test]
-fn a_refused_firmware_begin_leaves_an_open_plan_upload_alone() {
+fn a_begin_never_takes_over_an_open_upload_until_it_is_left_idle() {
     let mut node = node(Some(DEV_PUBLIC_KEY));
-    let payload = plan_bytes(5, 1.0);
-    let plan = seal(&SigningKey::dev(), BulkTarget::Plan, N, 1, &payload).unwrap();
-    let (head, tail) = plan.split_at(plan.len() / 2);
-    let begin = BulkRequest::Begin {
-        target: BulkTarget::Plan,
-        total_len: plan.len() as u32,
-        crc32: protocol::crc::crc32(&plan),
+    let sealed = |counter, seed| {
+        seal(
+            &SigningKey::dev(),
+            BulkTarget::Plan,
+            N,
+            counter,
+            &plan_bytes(5, seed),
+        )
+        .unwrap()
     };
-    assert_eq!(nack_reason(node.on_bulk(&begin)), None);
+    let begin = |c: &[u8]| BulkRequest::Begin {
+        target: BulkTarget::Plan,
+        total_len: c.len() as u32,
+        crc32: protocol::crc::crc32(c),
+    };
     let chunk = |offset: usize, data| BulkRequest::Chunk {
         offset: offset as u32,
         data,
     };
-    assert_eq!(nack_reason(node.on_bulk(&chunk(0, head))), None);
-    // A Begin{Firmware} the node refuses (a shell-only node takes no firmware).
-    let hijack = BulkRequest::Begin {
+    let plan = sealed(1, 1.0);
+    let (head, tail) = plan.split_at(plan.len() / 2);
+    assert_eq!(nack_reason(node.on_bulk(&begin(&plan), 0)), None);
+    assert_eq!(nack_reason(node.on_bulk(&chunk(0, head), 1_000)), None);
+    // A second sender's Begin, of a firmware image or of another plan: refused.
+    let firmware = BulkRequest::Begin {
         target: BulkTarget::Firmware,
         total_len: 64,
         crc32: 0,
     };
+    let other = sealed(2, 2.0);
+    for (what, hijack) in [("firmware", firmware), ("other plan", begin(&other))] {
+        assert_eq!(
+            nack_reason(node.on_bulk(&hijack, 2_000)),
+            Some(NackReason::Busy),
+            "{what}"
+        );
+    }
+    // The same upload's Begin again (its ack was lost) starts it over.
+    assert_eq!(nack_reason(node.on_bulk(&begin(&plan), 3_000)), None);
+    assert_eq!(nack_reason(node.on_bulk(&chunk(0, head), 4_000)), None);
     assert_eq!(
-        nack_reason(node.on_bulk(&hijack)),
-        Some(NackReason::BadTarget)
+        nack_reason(node.on_bulk(&chunk(head.len(), tail), 5_000)),
+        None
     );
-    assert_eq!(nack_reason(node.on_bulk(&chunk(head.len(), tail))), None);
     assert!(matches!(
-        node.on_bulk(&BulkRequest::Commit),
+        node.on_bulk(&BulkRequest::Commit, 6_000),
         BulkResponse::Ack {
             stage: BulkStage::Committed,
             ..
         }
     ));
-    assert_eq!(node.plan(), Some(&payload[..]));
+    assert_eq!(node.plan(), Some(&plan_bytes(5, 1.0)[..]));
+    // An upload whose host went silent is dropped at the next Begin once idle.
+    assert_eq!(nack_reason(node.on_bulk(&begin(&other), 10_000)), None);
+    let idle_until = 10_000 + UPLOAD_IDLE_TIMEOUT_US;
+    let third = sealed(3, 3.0);
+    assert_eq!(
+        nack_reason(node.on_bulk(&begin(&third), idle_until)),
+        Some(NackReason::Busy)
+    );
+    assert_eq!(
+        nack_reason(node.on_bulk(&begin(&third), idle_until + 1)),
+        None
+    );
+    assert_eq!(
+        nack_reason(node.on_bulk(&chunk(0, &third), idle_until + 2)),
+        None
+    );
+    assert_eq!(
+        nack_reason(node.on_bulk(&BulkRequest::Commit, idle_until + 3)),
+        None
+    );
+    assert_eq!(node.plan(), Some(&plan_bytes(5, 3.0)[..]));
 }
 
 #[test]
@@ -716,7 +759,7 @@ fn received_messages(port: &mut virtual_can::VirtualCan) -> Vec<Message<'static>
 }
 
 #[test]
-fn bus_off_latches_the_bus_fault_and_the_counters_are_reported() {
+fn bus_off_and_error_passive_latch_the_bus_fault_and_the_counters_are_reported() {
     let bus = virtual_can::VirtualBus::new(virtual_can::FaultConfig::NONE);
     let (mut port, mut host) = (bus.attach(), bus.attach());
     let mut node = node(None);
@@ -753,4 +796,20 @@ fn bus_off_latches_the_bus_fault_and_the_counters_are_reported() {
     node.note_bus_health(BusHealth::default());
     node.poll(&mut port, 400_000);
     assert!(node.faults().contains(Faults::CAN_BUS_ERROR));
+    // Error-passive (a receive counter past 127) latches it too, from a clean node.
+    for (tec, rec, latched) in [(127, 127, false), (0, 128, true), (128, 0, true)] {
+        let mut fresh = self::node(None);
+        fresh.poll(&mut port, 0);
+        fresh.note_bus_health(BusHealth {
+            tx_error_counter: tec,
+            rx_error_counter: rec,
+            error_warning: true,
+            bus_off: false,
+        });
+        assert_eq!(
+            fresh.faults().contains(Faults::CAN_BUS_ERROR),
+            latched,
+            "TEC {tec}, REC {rec}"
+        );
+    }
 }

@@ -537,6 +537,11 @@ pub enum NackReason {
     /// The board has no upload key provisioned, so it accepts no upload (see
     /// SECURITY.md, "Keys").
     NoKey,
+    /// Another upload is open (a second host?) or a verified firmware image waits
+    /// for `Activate`: a `Begin` does not replace either, since anyone on the bus can
+    /// send one. Finish, abort or activate first; an open upload left idle is dropped
+    /// after a while.
+    Busy,
 }
 
 /// Which limit of a joint a trajectory breaks.

@@ -271,8 +271,12 @@ fn bulk() {
         }),
         &[1, 13, 0xac, 0x02, 5, 1, 0x82, 0x01],
     );
-    // Storage and NoKey were appended after OutOfLimits.
-    for (reason, code) in [(NackReason::Storage, 14), (NackReason::NoKey, 15)] {
+    // Storage, NoKey and Busy were appended after OutOfLimits.
+    for (reason, code) in [
+        (NackReason::Storage, 14),
+        (NackReason::NoKey, 15),
+        (NackReason::Busy, 16),
+    ] {
         check(
             Message::BulkResponse(BulkResponse::Nack {
                 reason,

@@ -84,6 +84,9 @@ impl Layer for BootApp {
     fn on_firmware_request(&mut self, request: &BulkRequest<'_>) -> Option<BulkResponse> {
         Some(self.rx.handle(request))
     }
+    fn firmware_upload_open(&self) -> bool {
+        self.rx.in_progress()
+    }
     fn record_plan_counter(&mut self, counter: u32) -> Result<(), NackReason> {
         self.rx
             .manager_mut()

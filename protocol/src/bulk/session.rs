@@ -134,6 +134,13 @@ impl BulkSession {
                 if target != self.target {
                     return self.nack(NackReason::BadTarget);
                 }
+                // Only the same upload may start again (its Begin's ack was lost): a
+                // Begin is not authenticated, so another one must not take over.
+                if let Some(open) = self.transfer
+                    && (open.total_len, open.crc32) != (total_len, crc32)
+                {
+                    return self.nack(NackReason::Busy);
+                }
                 self.transfer = None;
                 if let Err(reason) = sink.begin(total_len) {
                     return self.fail(reason);

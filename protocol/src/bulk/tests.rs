@@ -141,6 +141,21 @@ fn corrupted_upload_keeps_previous_content() {
         }
     );
     assert_eq!(rx.current(), Some(&first[..]));
+    // The incomplete transfer stays open (the sender may continue from 2): another
+    // Begin is refused until it is aborted.
+    let r = rx.handle(&BulkRequest::Begin {
+        target: BulkTarget::Plan,
+        total_len: 3,
+        crc32: 0,
+    });
+    assert!(matches!(
+        r,
+        BulkResponse::Nack {
+            reason: NackReason::Busy,
+            ..
+        }
+    ));
+    rx.handle(&BulkRequest::Abort);
     // Too large, wrong target, chunk past the end.
     let r = rx.handle(&BulkRequest::Begin {
         target: BulkTarget::Plan,
