@@ -1,8 +1,8 @@
 //! The node runtime of the images: `node_shell::Node` on this board's SJA1000, plus the
 //! board-level echo diagnostic and a stats line on serial once a second.
 //!
-//! Echo diagnostic: a data frame on `0x600 + node` (the id range the protocol leaves
-//! to tools) is sent back unchanged on `0x680 + node`; remote frames likewise as remote
+//! Echo diagnostic: a data frame on `0x600 + node` (the protocol's diagnostic ids,
+//! `protocol::id::DIAGNOSTIC_IDS`) is sent back unchanged on `0x680 + node`; remote frames likewise as remote
 //! frames of the same DLC. It measures round trips and lets can-utils talk to a node
 //! without knowing the protocol; everything else goes to the node shell.
 
@@ -24,7 +24,7 @@ use protocol::{BulkRequest, NodeId};
 /// Plan storage per slot (two slots: current and staging).
 pub const PLAN_CAPACITY: usize = 64 * 1024;
 /// First id of the echo diagnostic requests (`+ node`).
-pub const ECHO_REQUEST_BASE: u16 = 0x600;
+pub const ECHO_REQUEST_BASE: u16 = *protocol::id::DIAGNOSTIC_IDS.start();
 /// First id of the echo diagnostic replies (`+ node`).
 pub const ECHO_REPLY_BASE: u16 = 0x680;
 /// Flow control window announced to uploaders. QEMU's SJA1000 model has a 64-byte

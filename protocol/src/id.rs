@@ -11,6 +11,14 @@
 use embedded_can::{Id, StandardId};
 use serde::{Deserialize, Serialize};
 
+/// Identifiers the protocol leaves to board diagnostics (classes 0xC and 0xD): no
+/// message uses them. The QEMU board's echo diagnostic answers a frame on
+/// `0x600 + node` with the same data on `0x680 + node`.
+pub const DIAGNOSTIC_IDS: core::ops::RangeInclusive<u16> = 0x600..=0x6FF;
+
+/// Identifiers left to tools and tests (class 0xF): no message and no board uses them.
+pub const TOOL_IDS: core::ops::RangeInclusive<u16> = 0x780..=0x7FF;
+
 /// Number of bits of the node id inside an identifier.
 pub const NODE_BITS: u16 = 7;
 

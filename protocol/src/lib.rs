@@ -52,10 +52,12 @@
 //! | `0x580 + n`    | `BulkFromNode`   | node -> host  | [`BulkResponse`], flow control | single    |
 //! | `0x700 + n`    | `Boot`           | node -> host  | [`Boot`]                       | single    |
 //!
-//! `0x600..=0x6FF` and `0x780..=0x7FF` are unassigned (free for tools and tests).
+//! `0x600..=0x6FF` ([`id::DIAGNOSTIC_IDS`]) belongs to board diagnostics (the QEMU
+//! board's echo, `0x600 + n` answered on `0x680 + n`); `0x780..=0x7FF`
+//! ([`id::TOOL_IDS`]) is left to tools and tests: no board sends or answers it.
 //! "single" messages always fit one frame; "single*" fit one frame in normal operation
-//! (a heartbeat with many faults set after weeks of uptime takes two); "stream" messages
-//! take one to three frames without flow control.
+//! (a heartbeat takes two with a fault code of bit 7 or above set, or after 4.5 hours
+//! of uptime); "stream" messages take one to three frames without flow control.
 //!
 //! ## Example
 //! ```

@@ -14,6 +14,12 @@
 //! | `0x30`        | sender abort       | -                                                  |
 //! | `0x80 \| seq` | consecutive (CF)   | up to 7 payload bytes                              |
 //!
+//! **Padding**: a receiver takes the lengths from the PCI (and the first frame's
+//! length field) and ignores any bytes after them, so a single frame, a flow control
+//! frame or the last consecutive frame padded to 8 bytes (common CAN and ISO-TP
+//! practice, any pad value) reads the same as the exact one. This crate's senders never
+//! pad. A first frame is always 8 bytes.
+//!
 //! The *payload* of a multi-frame transfer is the message followed by its CRC-32
 //! (ISO-HDLC, little endian), so a transfer of `L` message bytes takes
 //! `1 + ceil((L + 4 - 5) / 7)` frames. Sequence numbers count consecutive frames
@@ -154,7 +160,7 @@ impl FlowStatus {
 
     /// Decode a flow control frame.
     pub fn from_frame_data(data: &[u8]) -> Option<Self> {
-        if data.len() != 3 || data[0] & 0xF0 != PCI_FC {
+        if data.len() < 3 || data[0] & 0xF0 != PCI_FC {
             return None;
         }
         Some(match data[0] & 0x0F {
@@ -597,7 +603,8 @@ impl<const N: usize> Reassembler<N> {
             self.fail(true);
         }
         self.discarding = false;
-        if data.len() != len + 2 {
+        // Bytes after the CRC-8 are padding (a frame padded to 8 bytes).
+        if data.len() < len + 2 {
             return Err(RxError::Malformed);
         }
         if crc8(&data[..=len]) != data[len + 1] {
@@ -686,17 +693,14 @@ impl<const N: usize> Reassembler<N> {
         }
         let total = len + CRC_LEN;
         let remaining = total - self.received;
-        let n = data.len() - 1;
-        // Every CF but the last is full; the last carries exactly what remains.
+        // Every CF but the last is full; the last carries what remains, and any bytes
+        // after that are padding.
         let expected_n = remaining.min(CF_DATA);
-        if n != expected_n {
-            return Err(if n < expected_n {
-                RxError::Truncated
-            } else {
-                RxError::Malformed
-            });
+        if data.len() - 1 < expected_n {
+            return Err(RxError::Truncated);
         }
-        self.buf[self.received..self.received + n].copy_from_slice(&data[1..]);
+        let n = expected_n;
+        self.buf[self.received..self.received + n].copy_from_slice(&data[1..=n]);
         self.received += n;
         self.next_seq = (self.next_seq + 1) & 0x7F;
         self.last_frame_us = now_us;

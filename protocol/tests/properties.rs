@@ -5,7 +5,7 @@
 use proptest::prelude::*;
 use protocol::messages::*;
 use protocol::plan::{Plan, PlanStep, Pose};
-use protocol::transport::{Mode, Reassembler, Segmenter};
+use protocol::transport::{FlowStatus, Mode, Reassembler, Segmenter};
 use protocol::{Message, MessageClass};
 
 fn faults() -> impl Strategy<Value = Faults> {
@@ -240,6 +240,35 @@ proptest! {
         }
         prop_assert_eq!(last, Ok(Some(100)));
         prop_assert_eq!(rx.message(), &msg[..]);
+    }
+
+    /// Frames padded to 8 bytes with any pad value (ISO-TP practice) read as the exact
+    /// ones: a single frame, the last consecutive frame and flow control.
+    #[test]
+    fn padded_frames_read_as_the_exact_ones(
+        msg in proptest::collection::vec(any::<u8>(), 1..120),
+        pad in any::<u8>(),
+    ) {
+        let padded = |f: &[u8]| {
+            let mut v = f.to_vec();
+            v.resize(8, pad);
+            v
+        };
+        let mut exact = Reassembler::<256>::new();
+        let mut rx = Reassembler::<256>::new();
+        let mut seg = Segmenter::new(&msg, Mode::Stream).unwrap();
+        let (mut a, mut b) = (Ok(None), Ok(None));
+        while let Some(f) = seg.poll_frame(0).unwrap() {
+            a = exact.push(f.as_slice(), 0);
+            b = rx.push(&padded(f.as_slice()), 0);
+        }
+        prop_assert_eq!(a, Ok(Some(msg.len())));
+        prop_assert_eq!(b, Ok(Some(msg.len())));
+        prop_assert_eq!(rx.message(), &msg[..]);
+        for status in [FlowStatus::Continue { window: 8 }, FlowStatus::Wait, FlowStatus::Abort] {
+            let f = status.to_frame_data(1);
+            prop_assert_eq!(FlowStatus::from_frame_data(&padded(f.as_slice())), Some(status));
+        }
     }
 
     #[test]

@@ -12,7 +12,7 @@ pub mod ids {
     pub const BOOT_BASE: u16 = 0x700;
     /// Heartbeat (`protocol::Heartbeat`): `0x180 + node`.
     pub const HEARTBEAT_BASE: u16 = 0x180;
-    /// Echo request (board diagnostic, a free id range of the protocol): `0x600 + node`.
+    /// Echo request (board diagnostic, `protocol::id::DIAGNOSTIC_IDS`): `0x600 + node`.
     pub const REQUEST_BASE: u16 = 0x600;
     /// Echo reply: `0x680 + node`.
     pub const REPLY_BASE: u16 = 0x680;
