@@ -28,7 +28,7 @@ const EMULATION_OVERRUN_FAULT_SAMPLES: u32 = 500;
 fn main() -> ! {
     let board = Board::init_or_exit(ImageInfo {
         name: "arc-node",
-        default_node_id: 0x10,
+        default_node_id: topology::ARC_1.node.raw(),
     });
     if !node_runtime::application_enabled() {
         node_runtime::run(board, NodeKind::ArcAxes, node_shell::ShellOnly::default())

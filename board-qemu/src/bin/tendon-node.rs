@@ -36,7 +36,7 @@ const Q0_RAD: [[f64; 3]; 3] = [[0.0, 0.5, 0.6]; 3];
 fn main() -> ! {
     let board = Board::init_or_exit(ImageInfo {
         name: "tendon-node",
-        default_node_id: 0x20,
+        default_node_id: topology::HAND.node.raw(),
     });
     if !node_runtime::application_enabled() {
         node_runtime::run(
