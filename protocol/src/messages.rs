@@ -57,10 +57,13 @@ impl Faults {
     pub const TENSION_LIMIT: Faults = Faults(1 << 5);
     /// A tendon went slack.
     pub const TENDON_SLACK: Faults = Faults(1 << 6);
-    /// CAN receive overrun (frames lost in the controller).
+    /// Reserved, never latched: CAN receive overruns (frames lost in the controller)
+    /// are counted and reported in `Telemetry::Bus`, since a lost frame is recovered by
+    /// the protocol's retries and must not stop the robot. The bit stays assigned so
+    /// that no later fault reuses it.
     pub const CAN_OVERRUN: Faults = Faults(1 << 7);
-    /// The CAN controller went bus-off (latched; the controller recovers on its own,
-    /// the fault stays until `ClearFaults`).
+    /// The CAN controller went bus-off or error-passive (latched; the controller
+    /// recovers on its own, the fault stays until `ClearFaults`).
     pub const CAN_BUS_ERROR: Faults = Faults(1 << 8);
     /// Uploaded plan rejected or inconsistent.
     pub const PLAN_INVALID: Faults = Faults(1 << 9);
@@ -151,23 +154,32 @@ pub struct Sync {
     pub tick: u32,
 }
 
-/// NMT-like command (class `Nmt`).
+/// NMT-like command (class `Nmt`). There is no acknowledgement message: the node
+/// answers every command with a heartbeat at once, and a command it refuses leaves
+/// state and drive as they were, the heartbeat's faults and state telling why (see
+/// each command, and PROTOCOL.md "Node behaviour").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NmtCommand {
-    /// Restart the node (it announces itself with a `Boot` message); the drives go
-    /// off and latched faults stay latched (only `ClearFaults` clears them).
+    /// Restart the node shell, not the board: drives off, a new `Boot` message, then
+    /// pre-operational; latched faults stay latched (only `ClearFaults` clears them).
+    /// A firmware update's reset is `Activate`.
     Reset,
-    /// Go to pre-operational (configuration) state.
+    /// Go to pre-operational (configuration) state, from any state.
     EnterPreOperational,
-    /// Go to operational state.
+    /// Go to operational state; refused while faults are latched (the answering
+    /// heartbeat shows them).
     EnterOperational,
-    /// Stop: no application traffic.
+    /// Stop: drives off, no uploads, no plan start (only operational nodes with
+    /// their drives enabled start one); parameters are still answered.
     Stop,
-    /// Power the drives (needs homing for motion).
+    /// Power the drives (motion also needs homing); refused while faults are
+    /// latched or the node is stopped. An application that cannot enable its
+    /// drives latches the fault that says why.
     EnableDrives,
     /// Unpower the drives.
     DisableDrives,
-    /// Clear latched faults (drives stay disabled).
+    /// Clear latched faults; drives in fault go to disabled (never straight to
+    /// enabled).
     ClearFaults,
 }
 

@@ -604,3 +604,44 @@ fn host_planner_upload_and_monitor_on_three_boards() {
         .expect("board reports the plan");
     }
 }
+
+/// `cargo xtask boards` on this VM's vcan0 with the integration example next to it:
+/// the three roster boards come up, the example discovers them, reads board 0x12's
+/// firmware version, brings it to Operational (sending Sync) and back.
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn xtask_boards_runs_the_system_next_to_the_integration_example() {
+    let target = qemu_tests::paths::target_dir();
+    let xtask = target.join("debug/xtask");
+    let example = target.join("debug/examples/bring_up");
+    for p in [&xtask, &example] {
+        assert!(
+            p.exists(),
+            "{} missing: cargo build -p xtask -p host-link --example bring_up",
+            p.display()
+        );
+    }
+    let out = std::process::Command::new(&xtask)
+        .args(["boards", "--iface", VCAN, "--"])
+        .arg(&example)
+        .args([VCAN, "0x12"])
+        .output()
+        .expect("run xtask boards");
+    let text = String::from_utf8_lossy(&out.stdout);
+    println!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{:?}", out.status);
+    for board in topology::BOARDS {
+        let line = format!("board {:#04x}: PreOperational", board.node.raw());
+        assert!(text.contains(&line), "{line} not in the output");
+    }
+    assert!(text.contains("board 0x12: firmware 0.1.0"), "{text}");
+    assert!(
+        text.contains("board 0x12: Operational, drives Disabled"),
+        "{text}"
+    );
+    assert!(
+        text.contains("board 0x12: 3 heartbeats while operational, back to pre-operational"),
+        "{text}"
+    );
+    assert!(text.contains("stopping the boards"), "{text}");
+}

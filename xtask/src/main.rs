@@ -1,8 +1,9 @@
 //! `cargo xtask`: build automation for the images, the Linux test VM and the test suite.
 //!
-//! Commands: `image`, `vm-assets`, `vm-run`, `test`, `figures`, `slot-image`. Respects
+//! Commands: `image`, `boards`, `vm-assets`, `vm-run`, `test`, `figures`, `slot-image`. Respects
 //! `CARGO_TARGET_DIR` (else the workspace `target/`).
 
+mod boards;
 mod elf;
 mod image;
 mod test;
@@ -35,6 +36,24 @@ enum Cmd {
         /// tests' images; never for production).
         #[arg(long)]
         dev_key: bool,
+    },
+    /// Start the system's emulated boards (both ARC boards, the hand controller) on a
+    /// SocketCAN interface until Ctrl-C or until COMMAND ends; without SocketCAN (or
+    /// without --iface), inside the test VM on its vcan0, next to COMMAND.
+    Boards {
+        /// The interface (e.g. vcan0, can0); omitted: the test VM's vcan0.
+        #[arg(long)]
+        iface: Option<String>,
+        /// Board clocks this many times slower than real time (nested emulation
+        /// cannot hold the control rates in real time).
+        #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        time_scale: u32,
+        /// How long the test VM may run, seconds (VM mode).
+        #[arg(long, default_value_t = 1800)]
+        timeout_s: u64,
+        /// Run next to the boards (after `--`), then stop them.
+        #[arg(last = true)]
+        command: Vec<String>,
     },
     /// Prepare the Linux VM assets (vmlinux, initramfs) in <target>/vm.
     VmAssets,
@@ -92,6 +111,22 @@ fn main() -> Result<()> {
             };
             let images = image::build(&which, &trust)?;
             image::print_sizes(&images)?;
+        }
+        Cmd::Boards {
+            iface,
+            time_scale,
+            timeout_s,
+            command,
+        } => {
+            let code = boards::run(&boards::Boards {
+                iface,
+                time_scale,
+                timeout_s,
+                command,
+            })?;
+            if code != 0 {
+                std::process::exit(code);
+            }
         }
         Cmd::VmAssets => {
             let a = qemu_tests::assets::prepare(&qemu_tests::paths::vm_dir())?;

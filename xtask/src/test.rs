@@ -267,6 +267,15 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
         Err(e) => s.record("vm assets", start, Outcome::Fail(e.to_string())),
     }
 
+    // The node suite runs `cargo xtask boards` (this binary) with the integration
+    // example next to it.
+    cargo_step(
+        &mut s,
+        "integration example",
+        &["build", "-p", "host-link", "--example", "bring_up"],
+        &[],
+        false,
+    );
     let mut envs = vec![("QEMU_TESTS", "1")];
     if bless {
         envs.push(("QEMU_TESTS_BLESS", "1"));
