@@ -6,8 +6,8 @@ use protocol::messages::NodeKind;
 
 /// The host timeouts a node accepts, ms: from 20 ms (two of the host's default
 /// 10 ms sync periods) to 2 s, the longest the drives may stay enabled with nobody
-/// watching. Writable only while the watchdog is not armed (pre-operational, drives
-/// off).
+/// watching. Writable only while the watchdog is not armed: the node not operational
+/// and its drives not enabled.
 pub const HOST_TIMEOUT_RANGE_MS: core::ops::RangeInclusive<u32> = 20..=2_000;
 
 /// Static configuration of a node.

@@ -52,7 +52,7 @@
 //!
 //! ## Bus health
 //! The board passes its controller's error counters and state with
-//! [`Node::note_bus_health`]: bus-off latches `Faults::CAN_BUS_ERROR`, and the
+//! [`Node::note_bus_health`]: bus-off or error-passive latches `Faults::CAN_BUS_ERROR`, and the
 //! counters go out in `Telemetry::Bus` when they change.
 //!
 //! ## Modules

@@ -8,8 +8,10 @@
 //! | `BulkRequest` (begin, chunk, commit, abort) | `BulkResponse` ([`crate::bulk`]) |
 //! | `NmtCommand`                  | none: the node's next `Heartbeat` shows the state it reached ([`NmtConfirm`]) |
 //!
-//! A request may be resent when its answer is lost: parameter reads and NMT commands
-//! are idempotent, parameter writes of the same value too.
+//! A request may be resent when its answer is lost: parameter reads are idempotent,
+//! parameter writes of the same value too, and so are the NMT commands a host resends
+//! until a heartbeat confirms them (a resent `EnableDrives` on an enabled ARC board
+//! enables its axes again, which aborts a plan in progress: send it before arming).
 
 use crate::MessageClass;
 use crate::messages::{Heartbeat, Message, NmtCommand, ParamId, ParamRequest, ParamResponse};

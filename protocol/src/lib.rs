@@ -49,15 +49,16 @@
 //! | `0x400 + n`    | `ParamRequest`   | host -> node  | [`ParamRequest`]               | stream    |
 //! | `0x480 + n`    | `ParamResponse`  | node -> host  | [`ParamResponse`]              | stream    |
 //! | `0x500 + n`    | `BulkToNode`     | host -> node  | [`BulkRequest`]                | flow-controlled |
-//! | `0x580 + n`    | `BulkFromNode`   | node -> host  | [`BulkResponse`], flow control | single    |
+//! | `0x580 + n`    | `BulkFromNode`   | node -> host  | [`BulkResponse`], flow control | single*   |
 //! | `0x700 + n`    | `Boot`           | node -> host  | [`Boot`]                       | single    |
 //!
 //! `0x600..=0x6FF` ([`id::DIAGNOSTIC_IDS`]) belongs to board diagnostics (the QEMU
 //! board's echo, `0x600 + n` answered on `0x680 + n`); `0x780..=0x7FF`
 //! ([`id::TOOL_IDS`]) is left to tools and tests: no board sends or answers it.
 //! "single" messages always fit one frame; "single*" fit one frame in normal operation
-//! (a heartbeat takes two with a fault code of bit 7 or above set, or after 4.5 hours
-//! of uptime); "stream" messages take one to three frames without flow control.
+//! (a heartbeat takes two once its encoding passes 6 bytes: uptime from 128 s with a
+//! fault code of bit 7 or above set, or from 4.5 hours; a nack with `OutOfLimits` takes
+//! two or three); "stream" messages take one to four frames without flow control.
 //!
 //! ## Example
 //! ```

@@ -19,7 +19,9 @@ pub enum NodeState {
     PreOperational,
     /// Running: setpoints and plan execution accepted.
     Operational,
-    /// Stopped: only NMT and heartbeat.
+    /// Stopped: drives off, uploads refused, no plan start; NMT, parameters, `Sync`,
+    /// emergency stops and `Pause`/`Abort` are still taken, heartbeat and telemetry
+    /// still sent.
     Stopped,
 }
 
@@ -319,7 +321,7 @@ pub enum ParamId {
     /// Heartbeat period, milliseconds (u32).
     HeartbeatPeriodMs,
     /// Host heartbeat/sync loss timeout, milliseconds (u32; 20..=2000, written only
-    /// while the node is pre-operational with its drives off).
+    /// while the watchdog is not armed: not operational, drives not enabled).
     HostTimeoutMs,
     /// Sync period, microseconds (u32).
     SyncPeriodUs,
@@ -352,8 +354,8 @@ pub enum ParamId {
     /// Last upload counter accepted for a target, 0 when none (u32, read only); a
     /// signed upload must carry a higher one (see [`crate::auth`]).
     UploadCounter(BulkTarget),
-    /// 1 when the board's application can start a plan now (ARC: drives enabled and
-    /// the axes homed; tendon: controller running), else 0 (u32, read only).
+    /// 1 when the board's application can start a plan now (ARC: drives enabled, the
+    /// axes homed and at rest; tendon: controller running), else 0 (u32, read only).
     ReadyForMotion,
 }
 

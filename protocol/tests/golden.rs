@@ -4,17 +4,34 @@
 //! (varint integers, zigzag for signed, enum = varint variant index, f32 little
 //! endian, `Option`/`Result` tags), not printed by this code. A failing test here
 //! means the wire format changed: bump `PLAN_FORMAT_VERSION` / the protocol version
-//! and update the table deliberately.
+//! and update the table deliberately. Every vector is also an example in
+//! PROTOCOL.md ("Messages"), as its bytes in lowercase hex: the specification's
+//! examples cannot drift from the code.
 
 use protocol::messages::*;
 use protocol::plan::{PLAN_SCHEMA_HASH, PlanHeader, PlanStep, Pose};
 use protocol::{Message, MessageClass};
+
+/// PROTOCOL.md, read once.
+fn spec() -> &'static str {
+    static SPEC: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    SPEC.get_or_init(|| {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../PROTOCOL.md");
+        std::fs::read_to_string(path).expect("PROTOCOL.md at the workspace root")
+    })
+}
 
 fn check(message: Message<'_>, expected: &[u8]) {
     let mut buf = [0u8; 128];
     let bytes = message.encode(&mut buf).unwrap().to_vec();
     assert_eq!(bytes, expected, "{message:?}");
     assert_eq!(Message::decode(message.class(), &bytes).unwrap(), message);
+    let hex: Vec<String> = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let example = format!("`{}`", hex.join(" "));
+    assert!(
+        spec().contains(&example),
+        "PROTOCOL.md has no example {example} for {message:?}"
+    );
 }
 
 #[test]
