@@ -30,8 +30,8 @@ use crate::player::{PlanPlayer, PlayerError};
 use node_shell::{AppContext, Application};
 use protocol::Message;
 use protocol::messages::{
-    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NackReason, NodeState, ParamError,
-    ParamId, ParamValue, Setpoint, Telemetry,
+    DriveState, EmergencyStop, ExecCommand, ExecState, ExecStatus, Faults, NackReason, NodeState,
+    ParamError, ParamId, ParamValue, Setpoint, StopReason, Telemetry,
 };
 use protocol::trajectory::BoardPart;
 use robot_model::{ARM_JOINT_LIMITS, DriveTerms, JointLimit, Puma560};
@@ -137,6 +137,10 @@ pub struct ArcApp<H: BoardIo> {
     /// When the execution status is repeated next (a lost report is not final).
     next_status_us: u64,
     playing: bool,
+    /// The emergency-stop chain was open at the last sample.
+    estop_open: bool,
+    /// The chain opened since the last poll: tell the other boards.
+    estop_to_announce: bool,
 }
 
 impl<H: BoardIo> ArcApp<H> {
@@ -190,6 +194,8 @@ impl<H: BoardIo> ArcApp<H> {
             last_exec_state: ExecState::Idle,
             next_status_us: 0,
             playing: false,
+            estop_open: false,
+            estop_to_announce: false,
         }
     }
 
@@ -276,9 +282,32 @@ impl<H: BoardIo> ArcApp<H> {
         }
     }
 
+    /// The safety lines, every sample: an open emergency-stop chain has cut the power
+    /// stages, so every axis brakes at once ([`Axis::cut_power`]) and
+    /// [`Faults::EMERGENCY_STOP`] latches; a tripped limit switch latches
+    /// [`Faults::POSITION_LIMIT`] on its axis (the joint overran its software limits).
+    fn safety_lines(&mut self) {
+        let n = self.n();
+        let open = self.hw.estop_open();
+        if open {
+            for a in &mut self.axes[..n] {
+                a.cut_power(Faults::EMERGENCY_STOP);
+            }
+            self.pending.insert(Faults::EMERGENCY_STOP);
+            self.estop_to_announce |= !self.estop_open;
+        }
+        self.estop_open = open;
+        for c in 0..n {
+            if self.hw.limit_tripped(c) && !self.axes[c].faults().contains(Faults::POSITION_LIMIT) {
+                self.axes[c].raise_fault(Faults::POSITION_LIMIT);
+            }
+        }
+    }
+
     /// Run one axis-loop sample scheduled at `t_us`.
     fn tick(&mut self, t_us: u64, plan: Option<&[u8]>) {
         self.hw.latch(t_us);
+        self.safety_lines();
         let n = self.n();
         for c in 0..n {
             // Index and potentiometer only matter while homing.
@@ -302,6 +331,7 @@ impl<H: BoardIo> ArcApp<H> {
         }
         for c in 0..CHANNELS {
             if c >= n {
+                self.hw.set_amplifier_enable(c, false);
                 self.hw.set_current_a(c, 0.0);
                 self.hw.set_brake(c, true);
                 continue;
@@ -320,8 +350,11 @@ impl<H: BoardIo> ArcApp<H> {
             }
             let brake = a.braked();
             let f = a.faults();
+            // The amplifier carries current only for an axis under control.
+            let powered = !brake && a.state().under_control();
             self.hw.set_brake(c, brake);
-            self.hw.set_current_a(c, if brake { 0.0 } else { i });
+            self.hw.set_amplifier_enable(c, powered);
+            self.hw.set_current_a(c, if powered { i } else { 0.0 });
             if !self.reported.contains(f) {
                 self.pending.insert(f);
                 self.reported.insert(f);
@@ -764,6 +797,12 @@ impl<H: BoardIo> Application for ArcApp<H> {
             ran += 1;
         }
         self.next_tick_us = Some(next);
+        if core::mem::take(&mut self.estop_to_announce) {
+            // The other boards stop too (they latch it from any node's stop).
+            ctx.outbox.push(&Message::EmergencyStop(EmergencyStop {
+                reason: StopReason::NodeFault(Faults::EMERGENCY_STOP),
+            }));
+        }
         if ctx.drive != DriveState::Enabled {
             // After the stop ramp: brake and remove the current.
             for a in &mut self.axes {

@@ -350,6 +350,9 @@ pub struct Axis {
     pub observer: VelocityObserver,
     state: AxisState,
     homed: bool,
+    /// The power stage lost its supply (the hardware emergency-stop chain): braked
+    /// at once, no stop ramp, until the fault is reset.
+    power_cut: bool,
     homing: Option<HomingRun>,
     offset_rad: f64,
     position_counts: i64,
@@ -377,6 +380,7 @@ impl Axis {
             observer: VelocityObserver::new(DEFAULT_OBSERVER_RAD_S, dt_s),
             state: AxisState::Disabled,
             homed: false,
+            power_cut: false,
             homing: None,
             offset_rad: 0.0,
             position_counts: 0,
@@ -572,6 +576,18 @@ impl Axis {
             self.current_a = 0.0;
         }
         self.faults = Faults::NONE;
+        self.power_cut = false;
+    }
+
+    /// The power stage lost its supply (the hardware emergency-stop chain opened):
+    /// latch `faults` and brake at once. Without current there is no stop ramp to
+    /// wait for (a stop category 0, where [`Axis::raise_fault`] ramps down first).
+    pub fn cut_power(&mut self, faults: Faults) {
+        self.raise_fault(faults);
+        self.power_cut = true;
+        self.qs_velocity_rad_s = 0.0;
+        self.current_a = 0.0;
+        self.cascade.reset();
     }
 
     /// New reference: angle (rad), rate feed-forward (rad/s), torque feed-forward
@@ -816,12 +832,14 @@ impl Axis {
     }
 
     /// Whether the holding brake should be engaged: no current (disabled, ready), an
-    /// encoder fault, or a fault whose stop ramp has finished.
+    /// encoder fault, lost power ([`Axis::cut_power`]), or a fault whose stop ramp has
+    /// finished.
     pub fn braked(&self) -> bool {
         match self.state {
             AxisState::Disabled | AxisState::Ready => true,
             AxisState::Fault => {
                 self.faults.contains(Faults::ENCODER_JUMP)
+                    || self.power_cut
                     || (self.qs_velocity_rad_s == 0.0
                         && libm::fabs(self.observer.qd_rad_s) < STOPPED_RATE_RAD_S)
             }

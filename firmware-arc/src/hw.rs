@@ -4,6 +4,13 @@
 //! DACs that set the references of the analog current (torque) loops. The controller
 //! code only sees these traits; [`crate::plant`] implements them for the simulated
 //! PUMA 560, a board driver implements them for hardware.
+//!
+//! The digital lines (amplifier enables, brakes, limit switches, the hardware
+//! emergency-stop chain) are embedded-hal 1.0 pins gathered in [`DigitalLines`], which
+//! keeps the fail-safe rules in one place: a board driver hands its pins to it and
+//! implements [`SafetyLines`] and the brake through it.
+
+use embedded_hal::digital::{InputPin, OutputPin, PinState};
 
 /// Number of axis channels on one ARC board.
 pub const CHANNELS: usize = 4;
@@ -46,7 +53,73 @@ pub trait ForceSensor {
     fn force_base_n(&self) -> [f64; 3];
 }
 
-/// Everything an ARC board needs from its hardware.
-pub trait BoardIo: EncoderInput + CurrentOutput + IndexSensor {}
+/// The board's safety lines. The defaults are a board without them (no enable line,
+/// no switches, no chain).
+pub trait SafetyLines {
+    /// Switch the power stage of channel `axis` on (it may carry current) or off.
+    fn set_amplifier_enable(&mut self, axis: usize, on: bool) {
+        let _ = (axis, on);
+    }
+    /// Whether a limit switch of channel `axis` (either end) is tripped.
+    fn limit_tripped(&mut self, axis: usize) -> bool {
+        let _ = axis;
+        false
+    }
+    /// Whether the hardware emergency-stop chain is open (the power stages have lost
+    /// their supply).
+    fn estop_open(&mut self) -> bool {
+        false
+    }
+}
 
-impl<T: EncoderInput + CurrentOutput + IndexSensor> BoardIo for T {}
+/// Everything an ARC board needs from its hardware.
+pub trait BoardIo: EncoderInput + CurrentOutput + IndexSensor + SafetyLines {}
+
+impl<T: EncoderInput + CurrentOutput + IndexSensor + SafetyLines> BoardIo for T {}
+
+/// An ARC board's digital lines as embedded-hal 1.0 pins, wired fail safe:
+/// - outputs are active high for "power": a board that is off or reset leaves every
+///   amplifier disabled and every brake engaged;
+/// - inputs are active high for "safe to run": the limit switches and the emergency
+///   stop chain are normally closed, so a broken wire reads as tripped, and so does a
+///   pin that cannot be read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DigitalLines<O, I> {
+    /// Amplifier enable per channel (high: the power stage may carry current).
+    pub amplifier_enable: [O; CHANNELS],
+    /// Brake release per channel (high: released).
+    pub brake_release: [O; CHANNELS],
+    /// Limit switches per channel, negative and positive end (high: not tripped).
+    pub limit_ok: [[I; 2]; CHANNELS],
+    /// The hardware emergency-stop chain (high: closed, the drives may run).
+    pub estop_chain_closed: I,
+}
+
+impl<O: OutputPin, I: InputPin> DigitalLines<O, I> {
+    /// Drive the amplifier enable of `axis` (a pin error leaves the line as it was:
+    /// the brake and the chain still hold the joint).
+    pub fn set_amplifier_enable(&mut self, axis: usize, on: bool) {
+        if let Some(pin) = self.amplifier_enable.get_mut(axis) {
+            let _ = pin.set_state(PinState::from(on));
+        }
+    }
+
+    /// Engage or release the brake of `axis`.
+    pub fn set_brake(&mut self, axis: usize, engaged: bool) {
+        if let Some(pin) = self.brake_release.get_mut(axis) {
+            let _ = pin.set_state(PinState::from(!engaged));
+        }
+    }
+
+    /// Whether a limit switch of `axis` is tripped (or cannot be read).
+    pub fn limit_tripped(&mut self, axis: usize) -> bool {
+        self.limit_ok
+            .get_mut(axis)
+            .is_some_and(|pins| pins.iter_mut().any(|p| !p.is_high().unwrap_or(false)))
+    }
+
+    /// Whether the emergency-stop chain is open (or cannot be read).
+    pub fn estop_open(&mut self) -> bool {
+        !self.estop_chain_closed.is_high().unwrap_or(false)
+    }
+}

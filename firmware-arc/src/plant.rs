@@ -13,7 +13,9 @@
 //! saturated at each drive's current limit.
 
 use crate::drive::AxisDrive;
-use crate::hw::{CHANNELS, CurrentOutput, EncoderInput, ForceSensor, IndexSensor};
+use crate::hw::{
+    CHANNELS, CurrentOutput, DigitalLines, EncoderInput, ForceSensor, IndexSensor, SafetyLines,
+};
 use nalgebra::{SVector, Vector3};
 use robot_model::{DriveTerms, Puma560};
 use topology::ArmJoints;
@@ -211,6 +213,8 @@ impl CurrentOutput for AxisBoardSim {
         }
     }
 }
+
+impl SafetyLines for AxisBoardSim {}
 
 impl IndexSensor for AxisBoardSim {
     fn index_pulse(&self, axis: usize) -> bool {
@@ -494,6 +498,13 @@ pub struct SimBoard {
     pub joints: ArmJoints,
     /// Hold targets of the foreign joints, rad.
     pub foreign_hold_rad: [f64; 6],
+    /// The board's digital lines: the amplifier enables and brake releases the
+    /// firmware drives (the plant applies current only through an enabled amplifier
+    /// and a released brake), the limit switches the plant drives (just past each
+    /// joint's range, [`LIMIT_SWITCH_MARGIN_RAD`]) and the emergency-stop chain a
+    /// test opens (`lines.estop_chain_closed.high = false`; it also cuts the
+    /// amplifiers' supply).
+    pub lines: DigitalLines<SimLine, SimLine>,
 }
 
 impl SimBoard {
@@ -503,6 +514,12 @@ impl SimBoard {
             plant: PumaPlant::new(q_rad),
             joints,
             foreign_hold_rad: q_rad,
+            lines: DigitalLines {
+                amplifier_enable: [SimLine::at(false); CHANNELS],
+                brake_release: [SimLine::at(false); CHANNELS],
+                limit_ok: [[SimLine::at(true); 2]; CHANNELS],
+                estop_chain_closed: SimLine::at(true),
+            },
         }
     }
 
@@ -555,6 +572,15 @@ impl EncoderInput for SimBoard {
     fn latch(&mut self, now_us: u64) {
         self.advance_to(now_us);
         self.plant.latch_all();
+        for c in 0..self.joints.axes() {
+            let j = self.joints.first_joint() + c;
+            let q = self.plant.q_rad[j];
+            let arm = &self.plant.arm;
+            self.lines.limit_ok[c] = [
+                SimLine::at(q >= arm.q_min_rad[j] - LIMIT_SWITCH_MARGIN_RAD),
+                SimLine::at(q <= arm.q_max_rad[j] + LIMIT_SWITCH_MARGIN_RAD),
+            ];
+        }
     }
     fn counts(&self, axis: usize) -> i32 {
         self.joint(axis).map_or(0, |j| self.plant.counts(j))
@@ -564,13 +590,30 @@ impl EncoderInput for SimBoard {
 impl CurrentOutput for SimBoard {
     fn set_current_a(&mut self, axis: usize, current_a: f64) {
         if let Some(j) = self.joint(axis) {
-            self.plant.set_current_a(j, current_a);
+            let powered = self.lines.amplifier_enable[axis].high
+                && self.lines.brake_release[axis].high
+                && self.lines.estop_chain_closed.high;
+            self.plant
+                .set_current_a(j, if powered { current_a } else { 0.0 });
         }
     }
     fn set_brake(&mut self, axis: usize, engaged: bool) {
         if let Some(j) = self.joint(axis) {
-            self.plant.brake[j] = engaged;
+            self.lines.set_brake(axis, engaged);
+            self.plant.brake[j] = !self.lines.brake_release[axis].high;
         }
+    }
+}
+
+impl SafetyLines for SimBoard {
+    fn set_amplifier_enable(&mut self, axis: usize, on: bool) {
+        self.lines.set_amplifier_enable(axis, on);
+    }
+    fn limit_tripped(&mut self, axis: usize) -> bool {
+        self.lines.limit_tripped(axis)
+    }
+    fn estop_open(&mut self) -> bool {
+        self.lines.estop_open()
     }
 }
 
@@ -589,6 +632,49 @@ impl ForceSensor for PumaPlant {
         self.contact_force_base_n
     }
 }
+
+/// A simulated digital line: an embedded-hal 1.0 output the firmware drives and the
+/// plant reads, or an input the plant (or a test) drives.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SimLine {
+    /// The level.
+    pub high: bool,
+}
+
+impl SimLine {
+    /// A line at `high`.
+    pub const fn at(high: bool) -> Self {
+        SimLine { high }
+    }
+}
+
+impl embedded_hal::digital::ErrorType for SimLine {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for SimLine {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        self.high = false;
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        self.high = true;
+        Ok(())
+    }
+}
+
+impl embedded_hal::digital::InputPin for SimLine {
+    fn is_high(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.high)
+    }
+    fn is_low(&mut self) -> Result<bool, Self::Error> {
+        Ok(!self.high)
+    }
+}
+
+/// How far past the joint's range its limit switches sit, rad: the software limits
+/// act first, the switches catch a joint that overran them.
+pub const LIMIT_SWITCH_MARGIN_RAD: f64 = 0.02;
 
 /// One board's port onto a simulated arm shared by both boards (no foreign-joint
 /// stand-in: the other board drives its own joints through its own port). The plant
@@ -629,6 +715,8 @@ impl CurrentOutput for SharedArmPort<'_> {
         }
     }
 }
+
+impl SafetyLines for SharedArmPort<'_> {}
 
 impl IndexSensor for SharedArmPort<'_> {
     fn index_pulse(&self, axis: usize) -> bool {
