@@ -10,7 +10,8 @@
 //! keeps the fail-safe rules in one place: a board driver hands its pins to it and
 //! implements [`SafetyLines`] and the brake through it.
 
-use embedded_hal::digital::{InputPin, OutputPin, PinState};
+use embedded_hal::digital::{InputPin, OutputPin};
+use node_shell::lines;
 
 /// Number of axis channels on one ARC board.
 pub const CHANNELS: usize = 4;
@@ -77,12 +78,9 @@ pub trait BoardIo: EncoderInput + CurrentOutput + IndexSensor + SafetyLines {}
 
 impl<T: EncoderInput + CurrentOutput + IndexSensor + SafetyLines> BoardIo for T {}
 
-/// An ARC board's digital lines as embedded-hal 1.0 pins, wired fail safe:
-/// - outputs are active high for "power": a board that is off or reset leaves every
-///   amplifier disabled and every brake engaged;
-/// - inputs are active high for "safe to run": the limit switches and the emergency
-///   stop chain are normally closed, so a broken wire reads as tripped, and so does a
-///   pin that cannot be read.
+/// An ARC board's digital lines as embedded-hal 1.0 pins, wired fail safe
+/// ([`node_shell::lines`]: outputs active high for power, normally closed inputs, an
+/// unreadable pin trips).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DigitalLines<O, I> {
     /// Amplifier enable per channel (high: the power stage may carry current).
@@ -96,18 +94,17 @@ pub struct DigitalLines<O, I> {
 }
 
 impl<O: OutputPin, I: InputPin> DigitalLines<O, I> {
-    /// Drive the amplifier enable of `axis` (a pin error leaves the line as it was:
-    /// the brake and the chain still hold the joint).
+    /// Drive the amplifier enable of `axis`.
     pub fn set_amplifier_enable(&mut self, axis: usize, on: bool) {
         if let Some(pin) = self.amplifier_enable.get_mut(axis) {
-            let _ = pin.set_state(PinState::from(on));
+            lines::set_power(pin, on);
         }
     }
 
     /// Engage or release the brake of `axis`.
     pub fn set_brake(&mut self, axis: usize, engaged: bool) {
         if let Some(pin) = self.brake_release.get_mut(axis) {
-            let _ = pin.set_state(PinState::from(!engaged));
+            lines::set_power(pin, !engaged);
         }
     }
 
@@ -115,11 +112,11 @@ impl<O: OutputPin, I: InputPin> DigitalLines<O, I> {
     pub fn limit_tripped(&mut self, axis: usize) -> bool {
         self.limit_ok
             .get_mut(axis)
-            .is_some_and(|pins| pins.iter_mut().any(|p| !p.is_high().unwrap_or(false)))
+            .is_some_and(|pins| pins.iter_mut().any(|p| !lines::closed(p)))
     }
 
     /// Whether the emergency-stop chain is open (or cannot be read).
     pub fn estop_open(&mut self) -> bool {
-        !self.estop_chain_closed.is_high().unwrap_or(false)
+        !lines::closed(&mut self.estop_chain_closed)
     }
 }

@@ -17,6 +17,7 @@ use crate::hw::{
     CHANNELS, CurrentOutput, DigitalLines, EncoderInput, ForceSensor, IndexSensor, SafetyLines,
 };
 use nalgebra::{SVector, Vector3};
+use node_shell::lines::SimLine;
 use robot_model::{DriveTerms, Puma560};
 use topology::ArmJoints;
 
@@ -630,45 +631,6 @@ impl IndexSensor for SimBoard {
 impl ForceSensor for PumaPlant {
     fn force_base_n(&self) -> [f64; 3] {
         self.contact_force_base_n
-    }
-}
-
-/// A simulated digital line: an embedded-hal 1.0 output the firmware drives and the
-/// plant reads, or an input the plant (or a test) drives.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SimLine {
-    /// The level.
-    pub high: bool,
-}
-
-impl SimLine {
-    /// A line at `high`.
-    pub const fn at(high: bool) -> Self {
-        SimLine { high }
-    }
-}
-
-impl embedded_hal::digital::ErrorType for SimLine {
-    type Error = core::convert::Infallible;
-}
-
-impl embedded_hal::digital::OutputPin for SimLine {
-    fn set_low(&mut self) -> Result<(), Self::Error> {
-        self.high = false;
-        Ok(())
-    }
-    fn set_high(&mut self) -> Result<(), Self::Error> {
-        self.high = true;
-        Ok(())
-    }
-}
-
-impl embedded_hal::digital::InputPin for SimLine {
-    fn is_high(&mut self) -> Result<bool, Self::Error> {
-        Ok(self.high)
-    }
-    fn is_low(&mut self) -> Result<bool, Self::Error> {
-        Ok(!self.high)
     }
 }
 

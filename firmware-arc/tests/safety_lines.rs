@@ -8,7 +8,8 @@ mod common;
 use common::*;
 use embedded_hal::digital::{ErrorType, InputPin};
 use firmware_arc::hw::DigitalLines;
-use firmware_arc::plant::{LIMIT_SWITCH_MARGIN_RAD, SimLine};
+use firmware_arc::plant::LIMIT_SWITCH_MARGIN_RAD;
+use node_shell::lines::SimLine;
 use protocol::Message;
 use protocol::messages::{DriveState, ExecCommand, ExecState, Faults, NmtCommand, StopReason};
 

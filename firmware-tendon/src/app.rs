@@ -5,13 +5,13 @@
 use node_shell::{AppContext, Application, SyncPoint};
 use protocol::Message;
 use protocol::messages::{
-    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NodeState, ParamError, ParamId,
-    ParamValue, Setpoint, Telemetry,
+    DriveState, EmergencyStop, ExecCommand, ExecState, ExecStatus, Faults, NodeState, ParamError,
+    ParamId, ParamValue, Setpoint, StopReason, Telemetry,
 };
 
 use crate::FINGERS;
 use crate::control::{ControlParams, DriveMode, HandController};
-use crate::hw::{AnalogInput, AnalogOutput, Clock, MOTORS};
+use crate::hw::{AnalogInput, AnalogOutput, Clock, MOTORS, SafetyLines};
 use crate::player::PlanPlayer;
 use crate::sched::{Executive, TASKS, TaskId};
 use robot_model::limits::{FINGER_JOINT_LIMITS, JointLimit};
@@ -78,9 +78,11 @@ pub struct TendonApp<IO, C> {
     pending_safe: bool,
     now_us: u64,
     stats: AppStats,
+    /// The emergency-stop chain was open at the last frame.
+    estop_open: bool,
 }
 
-impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
+impl<IO: AnalogInput + AnalogOutput + SafetyLines, C: Clock> TendonApp<IO, C> {
     /// The application on converters `io` (the board's ADC/DAC or a
     /// [`crate::plant::HandPlant`]) and execution-time clock `clock`.
     pub fn new(io: IO, clock: C, config: AppConfig) -> Result<Self, crate::FirmwareError> {
@@ -105,6 +107,7 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
             timing_rr: 0,
             safe_since_us: None,
             pending_safe: false,
+            estop_open: false,
             now_us: 0,
             stats: AppStats::default(),
         })
@@ -209,8 +212,31 @@ impl<IO: AnalogInput + AnalogOutput, C: Clock> TendonApp<IO, C> {
             // The shell latched what we reported; report only new conditions.
             self.pending_faults = Faults::NONE;
         }
-        let mode = self.desired_mode(ctx.drive);
+        // An open emergency-stop chain has cut the amplifiers' supply: the motors are
+        // off whatever the drive state, EMERGENCY_STOP latches and, at the opening, the
+        // other boards are told.
+        let estop = self.io.estop_open();
+        if estop {
+            self.pending_faults.insert(Faults::EMERGENCY_STOP);
+            if !self.estop_open {
+                self.push(
+                    ctx,
+                    &Message::EmergencyStop(EmergencyStop {
+                        reason: StopReason::NodeFault(Faults::EMERGENCY_STOP),
+                    }),
+                );
+            }
+        }
+        self.estop_open = estop;
+        let mode = if estop {
+            DriveMode::Off
+        } else {
+            self.desired_mode(ctx.drive)
+        };
         self.ctrl.set_mode(mode);
+        for f in 0..FINGERS {
+            self.io.set_amplifier_enable(f, mode != DriveMode::Off);
+        }
         if self.pending_safe {
             self.safe_since_us = Some(now_us);
             self.pending_safe = false;
@@ -383,7 +409,7 @@ impl<C: Clock> TendonApp<crate::plant::HandPlant, C> {
     }
 }
 
-impl<IO: AnalogInput + AnalogOutput, C: Clock> Application for TendonApp<IO, C> {
+impl<IO: AnalogInput + AnalogOutput + SafetyLines, C: Clock> Application for TendonApp<IO, C> {
     fn read_param(&self, id: ParamId) -> Result<ParamValue, ParamError> {
         let p = self.ctrl.params();
         let f = |v: f64| Ok(ParamValue::F32(v as f32));

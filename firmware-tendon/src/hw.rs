@@ -1,7 +1,14 @@
 //! Hardware seen by the controller: analog inputs (position pots), analog outputs
-//! (servo amplifier references) and a clock. embedded-hal 1.0 has no ADC/DAC trait, so
-//! these are small traits of their own; the QEMU board and the [`crate::plant`]
-//! simulation both implement them.
+//! (servo amplifier references), a clock, and the digital safety lines. embedded-hal
+//! 1.0 has no ADC/DAC trait, so the analog ones are small traits of their own; the
+//! digital lines are embedded-hal pins ([`HandLines`], read fail safe by
+//! [`node_shell::lines`]). The QEMU board and the [`crate::plant`] simulation
+//! implement them.
+
+use embedded_hal::digital::{InputPin, OutputPin};
+use node_shell::lines;
+
+use crate::FINGERS;
 
 /// Analog input channels of the hand controller (PCI-818 in the paper: 16 inputs).
 pub const ADC_CHANNELS: usize = 16;
@@ -26,6 +33,45 @@ pub trait AnalogInput {
 pub trait AnalogOutput {
     /// Write the references of all channels; counts in `0..=4095`, [`DAC_ZERO`] = 0 A.
     fn write_all(&mut self, counts: &[u16; DAC_CHANNELS]);
+}
+
+/// The hand's safety lines. The defaults are a board without them.
+pub trait SafetyLines {
+    /// Switch the amplifiers of finger `finger`'s motor group on (they may carry
+    /// current) or off.
+    fn set_amplifier_enable(&mut self, finger: usize, on: bool) {
+        let _ = (finger, on);
+    }
+    /// Whether the hardware emergency-stop chain is open (the amplifiers have lost
+    /// their supply).
+    fn estop_open(&mut self) -> bool {
+        false
+    }
+}
+
+/// The hand controller's digital lines as embedded-hal 1.0 pins, wired fail safe
+/// ([`node_shell::lines`]): an amplifier enable per finger's motor group (high: on)
+/// and the hardware emergency-stop chain (high: closed).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HandLines<O, I> {
+    /// Amplifier enable of each finger's four motors.
+    pub amplifier_enable: [O; FINGERS],
+    /// The hardware emergency-stop chain.
+    pub estop_chain_closed: I,
+}
+
+impl<O: OutputPin, I: InputPin> HandLines<O, I> {
+    /// Drive finger `finger`'s amplifier enable.
+    pub fn set_amplifier_enable(&mut self, finger: usize, on: bool) {
+        if let Some(pin) = self.amplifier_enable.get_mut(finger) {
+            lines::set_power(pin, on);
+        }
+    }
+
+    /// Whether the emergency-stop chain is open (or cannot be read).
+    pub fn estop_open(&mut self) -> bool {
+        !lines::closed(&mut self.estop_chain_closed)
+    }
 }
 
 /// Monotonic time source for execution-time measurement.
@@ -126,3 +172,5 @@ impl AnalogOutput for FixedIo {
         self.dac = *counts;
     }
 }
+
+impl SafetyLines for FixedIo {}

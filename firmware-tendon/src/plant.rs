@@ -19,11 +19,12 @@ use robot_model::tendon::{JOINTS, TENDONS};
 use robot_model::{Hand, HandParams};
 
 use crate::hw::{
-    ADC_CHANNELS, AnalogInput, AnalogOutput, COUNTS_MAX, DAC_CHANNELS, DacScaling, MOTORS,
-    PotCalibration,
+    ADC_CHANNELS, AnalogInput, AnalogOutput, COUNTS_MAX, DAC_CHANNELS, DacScaling, HandLines,
+    MOTORS, PotCalibration, SafetyLines,
 };
 use crate::prng::XorShift64;
 use crate::{FINGERS, FirmwareError};
+use node_shell::lines::SimLine;
 
 /// Physical parameters of the simulated hand.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -127,6 +128,12 @@ pub struct HandPlant {
     rng: XorShift64,
     time_s: f64,
     time_us: u64,
+    /// The controller's digital lines: the amplifier enables it drives (a motor
+    /// carries current only through an enabled amplifier and a closed chain; they
+    /// start enabled so that the hand controller alone drives the plant, and the
+    /// board application drives them every frame) and the emergency-stop chain a
+    /// test opens (`lines.estop_chain_closed.high = false`).
+    pub lines: HandLines<SimLine, SimLine>,
 }
 
 fn smooth_sign(v: f64, eps: f64) -> f64 {
@@ -160,6 +167,10 @@ impl HandPlant {
             rng: XorShift64::new(params.seed),
             time_s: 0.0,
             time_us: 0,
+            lines: HandLines {
+                amplifier_enable: [SimLine::at(true); FINGERS],
+                estop_chain_closed: SimLine::at(true),
+            },
         };
         for (f, q0) in q0_rad.iter().enumerate() {
             let x = plant.excursions_m(q0);
@@ -343,9 +354,20 @@ impl AnalogInput for HandPlant {
 
 impl AnalogOutput for HandPlant {
     fn write_all(&mut self, counts: &[u16; DAC_CHANNELS]) {
-        for (m, c) in counts.iter().enumerate() {
-            self.current_a[m] = self.params.dac.to_a(*c);
+        let supplied = self.lines.estop_chain_closed.high;
+        for (m, c) in counts.iter().enumerate().take(MOTORS) {
+            let on = supplied && self.lines.amplifier_enable[m / 4].high;
+            self.current_a[m] = if on { self.params.dac.to_a(*c) } else { 0.0 };
         }
+    }
+}
+
+impl SafetyLines for HandPlant {
+    fn set_amplifier_enable(&mut self, finger: usize, on: bool) {
+        self.lines.set_amplifier_enable(finger, on);
+    }
+    fn estop_open(&mut self) -> bool {
+        self.lines.estop_open()
     }
 }
 

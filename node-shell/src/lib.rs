@@ -63,7 +63,8 @@
 //! through protocol's upload session, firmware transfers to the application),
 //! `watchdog` (host loss), `heartbeat`. `config` holds [`NodeConfig`], `app` the
 //! [`Application`] trait with what the shell lends it and [`ShellOnly`], `layer` the
-//! [`Layer`] wrapper.
+//! [`Layer`] wrapper. [`lines`] is not about the bus: the fail-safe rules for a
+//! board's digital safety lines (embedded-hal pins) that every firmware shares.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![warn(missing_docs)]
 
@@ -79,6 +80,7 @@ mod bulk;
 mod config;
 mod heartbeat;
 mod layer;
+pub mod lines;
 mod nmt;
 mod params;
 mod watchdog;
