@@ -11,8 +11,9 @@
 //!
 //! Otherwise the ring is empty and the board accepts no upload at all. The node
 //! announces which of these it is in its `Boot` frame and every heartbeat
-//! (`protocol::messages::UploadTrust`). A key is revoked by an image, sealed with a
-//! key the board trusts, that no longer carries it.
+//! (`protocol::messages::UploadTrust`). A compiled-in key is revoked by an image,
+//! sealed with a key the board trusts, that no longer carries it; a provisioned key
+//! (it wins over the compiled ones) by rewriting the board's record.
 
 use protocol::auth::{KeyRing, PublicKey};
 

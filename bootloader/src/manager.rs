@@ -317,7 +317,11 @@ impl<F: NorFlash> SlotManager<F> {
     ) -> Result<(u32, ImageInfo), Error<F::Error>> {
         let len = len as usize;
         let payload_len = len.checked_sub(TRAILER_LEN);
-        let mut verifier = Err(NackReason::Unsigned);
+        let mut verifier = Err(if self.config.keys.is_empty() {
+            NackReason::NoKey
+        } else {
+            NackReason::Unsigned
+        });
         if let Some(payload_len) = payload_len {
             let mut t = [0u8; TRAILER_LEN];
             self.read(base + payload_len as u32, &mut t)?;
@@ -327,8 +331,6 @@ impl<F: NorFlash> SlotManager<F> {
                     .keys
                     .verifier_key(&trailer)
                     .and_then(|key| StreamVerifier::new(key, trailer));
-            } else if self.config.keys.is_empty() {
-                verifier = Err(NackReason::NoKey);
             }
         }
         let mut info = [0u8; IMAGE_INFO_LEN];
@@ -509,6 +511,10 @@ impl<F: NorFlash> SlotManager<F> {
     /// and is rolled back if it does not confirm itself.
     pub fn begin_image(&mut self, total_len: u32) -> Result<Slot, Error<F::Error>> {
         self.staging = None;
+        // Without a key nothing could ever commit: refuse before erasing anything.
+        if self.config.keys.is_empty() {
+            return Err(NackReason::NoKey.into());
+        }
         let slot = self.staging_slot()?;
         if total_len == 0 || total_len > self.layout.content_capacity() {
             return Err(NackReason::TooLarge.into());

@@ -133,6 +133,18 @@ fn a_begin_never_drops_a_verified_image_waiting_for_activation() {
 }
 
 #[test]
+fn a_board_without_a_key_refuses_an_image_before_erasing_anything() {
+    let raw = provisioned();
+    let empty = Config {
+        keys: KeyRing::EMPTY,
+        ..config(1)
+    };
+    let mut m = SlotManager::open(raw.clone(), empty).unwrap();
+    assert_eq!(m.begin_image(9000), Err(Error::Refused(NackReason::NoKey)));
+    assert_eq!(m.release().data(), raw.data(), "flash untouched");
+}
+
+#[test]
 fn the_plan_counter_survives_reopening_and_every_firmware_update() {
     let mut m = SlotManager::open(provisioned(), config(1)).unwrap();
     assert_eq!(m.plan_counter(), 0, "a board that never took a plan");

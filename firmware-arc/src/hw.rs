@@ -54,23 +54,16 @@ pub trait ForceSensor {
     fn force_base_n(&self) -> [f64; 3];
 }
 
-/// The board's safety lines. The defaults are a board without them (no enable line,
-/// no switches, no chain).
+/// The board's safety lines. No defaults: a board driver states what its lines
+/// are (through [`DigitalLines`]), so none is left "not fitted" by omission.
 pub trait SafetyLines {
     /// Switch the power stage of channel `axis` on (it may carry current) or off.
-    fn set_amplifier_enable(&mut self, axis: usize, on: bool) {
-        let _ = (axis, on);
-    }
+    fn set_amplifier_enable(&mut self, axis: usize, on: bool);
     /// Whether a limit switch of channel `axis` (either end) is tripped.
-    fn limit_tripped(&mut self, axis: usize) -> bool {
-        let _ = axis;
-        false
-    }
+    fn limit_tripped(&mut self, axis: usize) -> bool;
     /// Whether the hardware emergency-stop chain is open (the power stages have lost
     /// their supply).
-    fn estop_open(&mut self) -> bool {
-        false
-    }
+    fn estop_open(&mut self) -> bool;
 }
 
 /// Everything an ARC board needs from its hardware.

@@ -215,7 +215,16 @@ impl CurrentOutput for AxisBoardSim {
     }
 }
 
-impl SafetyLines for AxisBoardSim {}
+/// The axis simulation has no lines: no enable, no switches, the chain always closed.
+impl SafetyLines for AxisBoardSim {
+    fn set_amplifier_enable(&mut self, _: usize, _: bool) {}
+    fn limit_tripped(&mut self, _: usize) -> bool {
+        false
+    }
+    fn estop_open(&mut self) -> bool {
+        false
+    }
+}
 
 impl IndexSensor for AxisBoardSim {
     fn index_pulse(&self, axis: usize) -> bool {
@@ -506,6 +515,9 @@ pub struct SimBoard {
     /// test opens (`lines.estop_chain_closed.high = false`; it also cuts the
     /// amplifiers' supply).
     pub lines: DigitalLines<SimLine, SimLine>,
+    /// The current the firmware last commanded per channel, A (before the lines
+    /// decide whether it flows).
+    pub commanded_a: [f64; CHANNELS],
 }
 
 impl SimBoard {
@@ -521,6 +533,7 @@ impl SimBoard {
                 limit_ok: [[SimLine::at(true); 2]; CHANNELS],
                 estop_chain_closed: SimLine::at(true),
             },
+            commanded_a: [0.0; CHANNELS],
         }
     }
 
@@ -590,6 +603,9 @@ impl EncoderInput for SimBoard {
 
 impl CurrentOutput for SimBoard {
     fn set_current_a(&mut self, axis: usize, current_a: f64) {
+        if let Some(c) = self.commanded_a.get_mut(axis) {
+            *c = current_a;
+        }
         if let Some(j) = self.joint(axis) {
             let powered = self.lines.amplifier_enable[axis].high
                 && self.lines.brake_release[axis].high
@@ -678,7 +694,17 @@ impl CurrentOutput for SharedArmPort<'_> {
     }
 }
 
-impl SafetyLines for SharedArmPort<'_> {}
+/// The shared-arm port has no lines: no enable, no switches, the chain always closed
+/// (two boards on one simulated arm test the coordination, not the lines).
+impl SafetyLines for SharedArmPort<'_> {
+    fn set_amplifier_enable(&mut self, _: usize, _: bool) {}
+    fn limit_tripped(&mut self, _: usize) -> bool {
+        false
+    }
+    fn estop_open(&mut self) -> bool {
+        false
+    }
+}
 
 impl IndexSensor for SharedArmPort<'_> {
     fn index_pulse(&self, axis: usize) -> bool {

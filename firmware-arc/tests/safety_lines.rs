@@ -69,10 +69,13 @@ fn an_open_emergency_stop_chain_drops_every_drive_within_one_control_period() {
     rig.received.clear();
     node.app_mut().hw_mut().lines.estop_chain_closed.high = false;
     rig.run(&mut node, LOOP_US);
-    let p = &node.app().hw().plant;
+    let hw = node.app().hw();
     for c in 0..4 {
-        assert!(p.brake[c], "joint {c} braked within one control period");
-        assert_eq!(p.current_a[c], 0.0, "joint {c} without current");
+        assert!(
+            hw.plant.brake[c],
+            "joint {c} braked within one control period"
+        );
+        assert_eq!(hw.commanded_a[c], 0.0, "joint {c}: no current commanded");
     }
     assert_eq!(amplifiers(&node), [false; 4]);
     rig.run(&mut node, 5_000);

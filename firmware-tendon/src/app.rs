@@ -190,6 +190,16 @@ impl<IO: AnalogInput + AnalogOutput + SafetyLines, C: Clock> TendonApp<IO, C> {
         self.stats.safe_entries += 1;
     }
 
+    /// The drive mode for `drive`, unless the emergency-stop chain is open: then the
+    /// amplifiers have no supply and the motors are `Off`.
+    fn effective_mode(&self, drive: DriveState) -> DriveMode {
+        if self.estop_open {
+            DriveMode::Off
+        } else {
+            self.desired_mode(drive)
+        }
+    }
+
     fn desired_mode(&self, drive: DriveState) -> DriveMode {
         match drive {
             DriveState::Disabled => DriveMode::Off,
@@ -228,11 +238,7 @@ impl<IO: AnalogInput + AnalogOutput + SafetyLines, C: Clock> TendonApp<IO, C> {
             }
         }
         self.estop_open = estop;
-        let mode = if estop {
-            DriveMode::Off
-        } else {
-            self.desired_mode(ctx.drive)
-        };
+        let mode = self.effective_mode(ctx.drive);
         self.ctrl.set_mode(mode);
         for f in 0..FINGERS {
             self.io.set_amplifier_enable(f, mode != DriveMode::Off);
@@ -257,7 +263,7 @@ impl<IO: AnalogInput + AnalogOutput + SafetyLines, C: Clock> TendonApp<IO, C> {
             if self.player.take_aborted() {
                 self.hold_requested = true;
                 self.safe_since_us = Some(now_us);
-                self.ctrl.set_mode(self.desired_mode(ctx.drive));
+                self.ctrl.set_mode(self.effective_mode(ctx.drive));
             }
             self.exec.finish(TaskId::PlanReader, t0, &mut self.clock);
         }

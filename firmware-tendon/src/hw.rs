@@ -35,18 +35,15 @@ pub trait AnalogOutput {
     fn write_all(&mut self, counts: &[u16; DAC_CHANNELS]);
 }
 
-/// The hand's safety lines. The defaults are a board without them.
+/// The hand's safety lines. No defaults: a board driver states what its lines are
+/// (through [`HandLines`]), so none is left "not fitted" by omission.
 pub trait SafetyLines {
     /// Switch the amplifiers of finger `finger`'s motor group on (they may carry
     /// current) or off.
-    fn set_amplifier_enable(&mut self, finger: usize, on: bool) {
-        let _ = (finger, on);
-    }
+    fn set_amplifier_enable(&mut self, finger: usize, on: bool);
     /// Whether the hardware emergency-stop chain is open (the amplifiers have lost
     /// their supply).
-    fn estop_open(&mut self) -> bool {
-        false
-    }
+    fn estop_open(&mut self) -> bool;
 }
 
 /// The hand controller's digital lines as embedded-hal 1.0 pins, wired fail safe
@@ -173,4 +170,10 @@ impl AnalogOutput for FixedIo {
     }
 }
 
-impl SafetyLines for FixedIo {}
+/// Fixed converters have no lines: the chain always closed.
+impl SafetyLines for FixedIo {
+    fn set_amplifier_enable(&mut self, _: usize, _: bool) {}
+    fn estop_open(&mut self) -> bool {
+        false
+    }
+}

@@ -134,6 +134,9 @@ pub struct HandPlant {
     /// board application drives them every frame) and the emergency-stop chain a
     /// test opens (`lines.estop_chain_closed.high = false`).
     pub lines: HandLines<SimLine, SimLine>,
+    /// The motor currents the controller last commanded, A (before the lines decide
+    /// whether they flow).
+    pub commanded_a: [f64; MOTORS],
 }
 
 fn smooth_sign(v: f64, eps: f64) -> f64 {
@@ -171,6 +174,7 @@ impl HandPlant {
                 amplifier_enable: [SimLine::at(true); FINGERS],
                 estop_chain_closed: SimLine::at(true),
             },
+            commanded_a: [0.0; MOTORS],
         };
         for (f, q0) in q0_rad.iter().enumerate() {
             let x = plant.excursions_m(q0);
@@ -357,7 +361,8 @@ impl AnalogOutput for HandPlant {
         let supplied = self.lines.estop_chain_closed.high;
         for (m, c) in counts.iter().enumerate().take(MOTORS) {
             let on = supplied && self.lines.amplifier_enable[m / 4].high;
-            self.current_a[m] = if on { self.params.dac.to_a(*c) } else { 0.0 };
+            self.commanded_a[m] = self.params.dac.to_a(*c);
+            self.current_a[m] = if on { self.commanded_a[m] } else { 0.0 };
         }
     }
 }

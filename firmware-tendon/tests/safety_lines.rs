@@ -13,8 +13,9 @@ fn enables(rig: &NodeRig) -> [bool; 3] {
     core::array::from_fn(|f| rig.node.app().io().lines.amplifier_enable[f].high)
 }
 
-fn currents(rig: &NodeRig) -> Vec<f64> {
-    (0..12).map(|m| rig.node.app().io().current_a(m)).collect()
+/// What the controller commands (before the simulated lines decide).
+fn commanded(rig: &NodeRig) -> Vec<f64> {
+    rig.node.app().io().commanded_a.to_vec()
 }
 
 #[test]
@@ -32,7 +33,7 @@ fn the_amplifiers_follow_the_drives_and_an_open_chain_cuts_every_motor() {
     assert_eq!(rig.node.drive(), DriveState::Enabled);
     assert_eq!(enables(&rig), [true; 3]);
     assert!(
-        currents(&rig).iter().any(|i| *i != 0.0),
+        commanded(&rig).iter().any(|i| *i != 0.0),
         "pretension current"
     );
     // The chain opens between two frames: the next frame has every motor off.
@@ -41,9 +42,9 @@ fn the_amplifiers_follow_the_drives_and_an_open_chain_cuts_every_motor() {
     rig.run_us(1_000);
     assert_eq!(enables(&rig), [false; 3]);
     assert!(
-        currents(&rig).iter().all(|i| *i == 0.0),
+        commanded(&rig).iter().all(|i| i.abs() < 1e-3),
         "{:?}",
-        currents(&rig)
+        commanded(&rig)
     );
     rig.run_us(10_000);
     assert!(

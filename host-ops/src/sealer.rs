@@ -13,8 +13,11 @@
 //!   another host signing with the same key), and a report below it (a board whose
 //!   counter lives in RAM and was reset) is sealed past the record, so the host
 //!   never signs the same counter twice for a board and target;
-//! - the record is written, atomically, before the sealed content leaves the host: a
-//!   host that dies mid-upload has still used up that counter.
+//! - the record is written, atomically and synced, before the sealed content leaves
+//!   the host: a host that dies mid-upload has still used up that counter;
+//! - host processes sharing a record file take turns: each seal holds the file's lock
+//!   (`counters.json.lock` beside it) while it reads the record again, chooses the
+//!   counter and writes it, so two processes never sign the same counter.
 //!
 //! A board the record does not know yet is taken at its word (up to the ceiling):
 //! trust on first use, per key, board and target.
@@ -131,47 +134,41 @@ impl CounterRecord {
     /// The record kept in `path`: read now if the file exists, written on every seal.
     /// A file that does not parse is an error, never silently replaced.
     pub fn open(path: &Path) -> Result<Self, CounterError> {
+        Ok(CounterRecord {
+            path: Some(path.to_path_buf()),
+            last: read_entries(path)?,
+        })
+    }
+
+    /// Hold the record file's lock (released when the guard drops) and merge what
+    /// other processes wrote meanwhile (the higher counter wins). `None` for a record
+    /// in memory.
+    fn lock(&mut self) -> Result<Option<std::fs::File>, CounterError> {
+        let Some(path) = self.path.clone() else {
+            return Ok(None);
+        };
         let err = |reason: String| CounterError::Record {
             path: path.display().to_string(),
             reason,
         };
-        let mut record = CounterRecord {
-            path: Some(path.to_path_buf()),
-            last: BTreeMap::new(),
-        };
-        let text = match std::fs::read_to_string(path) {
-            Ok(text) => text,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(record),
-            Err(e) => return Err(err(e.to_string())),
-        };
-        let file: RecordFile = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
-        for (i, e) in file.counters.into_iter().enumerate() {
-            let target = match e.target.as_str() {
-                "plan" => "plan",
-                "firmware" => "firmware",
-                other => {
-                    return Err(err(format!(
-                        "counters[{i}].target: expected \"plan\" or \"firmware\", found \"{other}\""
-                    )));
-                }
-            };
-            if e.key.len() != 8 || !e.key.bytes().all(|b| b.is_ascii_hexdigit()) {
-                return Err(err(format!(
-                    "counters[{i}].key: expected a key id of 8 hex digits, found \"{}\"",
-                    e.key
-                )));
-            }
-            let key = (e.key.to_ascii_lowercase(), e.node, target);
-            if record.last.insert(key, e.counter).is_some() {
-                return Err(err(format!(
-                    "counters[{i}]: a second entry for key {}, node {:#04x}, {target}",
-                    e.key, e.node
-                )));
-            }
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
         }
-        Ok(record)
+        let mut lock_path = path.as_os_str().to_owned();
+        lock_path.push(".lock");
+        let guard = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(PathBuf::from(lock_path))
+            .map_err(|e| err(e.to_string()))?;
+        guard.lock().map_err(|e| err(e.to_string()))?;
+        for (key, counter) in read_entries(&path)? {
+            let c = self.last.entry(key).or_insert(counter);
+            *c = (*c).max(counter);
+        }
+        Ok(Some(guard))
     }
-
     /// The last counter sealed with the key `key_id` for `node` and `target`.
     pub fn last(&self, key_id: [u8; 4], node: NodeId, target: BulkTarget) -> Option<u32> {
         self.last
@@ -221,19 +218,67 @@ impl CounterRecord {
                 .collect(),
         };
         let text = serde_json::to_string_pretty(&file).map_err(|e| err(e.to_string()))?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
-        }
         let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp");
+        tmp.push(format!(".{}.tmp", std::process::id()));
         let tmp = PathBuf::from(tmp);
-        std::fs::write(&tmp, text + "\n")
-            .and_then(|()| std::fs::rename(&tmp, path))
-            .map_err(|e| {
-                let _ = std::fs::remove_file(&tmp);
-                err(e.to_string())
-            })
+        let written = (|| {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.write_all(b"\n")?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)?;
+            // The rename itself survives a power cut once the directory is synced.
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::File::open(dir)?.sync_all()?;
+            }
+            Ok::<(), std::io::Error>(())
+        })();
+        written.map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(e.to_string())
+        })
     }
+}
+
+/// The entries of the record file `path` (none when it does not exist).
+fn read_entries(path: &Path) -> Result<BTreeMap<EntryKey, u32>, CounterError> {
+    let err = |reason: String| CounterError::Record {
+        path: path.display().to_string(),
+        reason,
+    };
+    let mut last = BTreeMap::new();
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(last),
+        Err(e) => return Err(err(e.to_string())),
+    };
+    let file: RecordFile = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+    for (i, e) in file.counters.into_iter().enumerate() {
+        let target = match e.target.as_str() {
+            "plan" => "plan",
+            "firmware" => "firmware",
+            other => {
+                return Err(err(format!(
+                    "counters[{i}].target: expected \"plan\" or \"firmware\", found \"{other}\""
+                )));
+            }
+        };
+        if e.key.len() != 8 || !e.key.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(err(format!(
+                "counters[{i}].key: expected a key id of 8 hex digits, found \"{}\"",
+                e.key
+            )));
+        }
+        let key = (e.key.to_ascii_lowercase(), e.node, target);
+        if last.insert(key, e.counter).is_some() {
+            return Err(err(format!(
+                "counters[{i}]: a second entry for key {}, node {:#04x}, {target}",
+                e.key, e.node
+            )));
+        }
+    }
+    Ok(last)
 }
 
 /// A signing key and the record of the counters sealed with it.
@@ -295,6 +340,7 @@ impl Sealer {
         reported: u32,
         content: &[u8],
     ) -> Result<(u32, Vec<u8>), SealFailure> {
+        let _lock = self.record.lock()?;
         let counter = self.next_counter(node, target, reported)?;
         let sealed = protocol::auth::seal(&self.key, target, node, counter, content)?;
         self.record
@@ -393,7 +439,35 @@ mod tests {
             .unwrap()
             .map(|e| e.unwrap().file_name())
             .collect();
-        assert_eq!(names, ["counters.json"], "no temporary file left");
+        let mut names: Vec<_> = names
+            .into_iter()
+            .map(|n| n.into_string().unwrap())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            ["counters.json", "counters.json.lock"],
+            "no temporary file left"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn two_hosts_sharing_a_record_file_never_sign_the_same_counter() {
+        let dir = temp_dir("shared");
+        let path = dir.join("counters.json");
+        // Both open the record before either seals (two host processes).
+        let mut a = Sealer::with_record(SigningKey::dev(), CounterRecord::open(&path).unwrap());
+        let mut b = Sealer::with_record(SigningKey::dev(), CounterRecord::open(&path).unwrap());
+        let (ca, _) = a.seal(BulkTarget::Plan, node(), 6, b"plan").unwrap();
+        // B's board reports the stale 6 too (its counter lives in RAM): B still
+        // seals past what A sealed, and A's entry is not overwritten with a lower one.
+        let (cb, _) = b.seal(BulkTarget::Plan, node(), 6, b"plan").unwrap();
+        let (ca2, _) = a.seal(BulkTarget::Plan, node(), 6, b"plan").unwrap();
+        assert_eq!((ca, cb, ca2), (7, 8, 9));
+        let id = SigningKey::dev().public_key().key_id();
+        let reopened = CounterRecord::open(&path).unwrap();
+        assert_eq!(reopened.last(id, node(), BulkTarget::Plan), Some(9));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -191,6 +191,29 @@ pub fn read_plan(path: &Path) -> Result<(Plan, Vec<u8>), UploadError> {
     Ok((plan, bytes))
 }
 
+/// After a failed upload, drop what the board staged of it (its current plan or
+/// image stays), unless the board refused the `Begin` itself: then nothing of this
+/// host's is open, and an `Abort` would end another host's upload (`Busy`).
+pub(crate) fn leave_clean<C: embedded_can::nb::Can>(
+    host: &mut HostLink<C>,
+    node: NodeId,
+    error: &LinkError,
+) {
+    let refused_at_begin = matches!(
+        error.refusal(),
+        Some(
+            NackReason::Busy
+                | NackReason::NoKey
+                | NackReason::WrongState
+                | NackReason::BadTarget
+                | NackReason::TooLarge
+        )
+    );
+    if !refused_at_begin {
+        let _ = host.send(node, &Message::BulkRequest(protocol::BulkRequest::Abort));
+    }
+}
+
 /// Read the u32 parameter `id` of `node` ([`PARAM_READ`] tries).
 pub(crate) fn read_u32_param<C: embedded_can::nb::Can>(
     host: &mut HostLink<C>,
@@ -335,9 +358,7 @@ pub fn upload_sealed<C: embedded_can::nb::Can>(
                 0
             }
             Err(e) => {
-                // Leave the board clean: drop whatever it staged (the current plan stays).
-                let abort = Message::BulkRequest(protocol::BulkRequest::Abort);
-                let _ = host.send(node, &abort);
+                leave_clean(host, node, &e);
                 return Err(link(e));
             }
         };

@@ -14,9 +14,10 @@ use protocol::messages::{BulkResponse, BulkTarget, DriveState, NackReason, NodeS
 use crate::{Application, Node};
 
 /// An open upload with no progress (no acked `Begin` or chunk) for this long, board
-/// time, is dropped when another `Begin` comes: its host is gone. Well above a host's
-/// retry timeouts, so a live upload is never taken over.
-pub const UPLOAD_IDLE_TIMEOUT_US: u64 = 5_000_000;
+/// time, is dropped when another `Begin` comes: its host is gone. Three times a
+/// host's whole retry budget for one request (host-link: 20 tries of 500 ms), so a
+/// live upload is never taken over.
+pub const UPLOAD_IDLE_TIMEOUT_US: u64 = 30_000_000;
 
 /// The commit check of plan uploads: the signature with the key the trailer names,
 /// then the content inside (`check`, the application's). Returns the payload length

@@ -52,7 +52,8 @@
 //!
 //! ## Bus health
 //! The board passes its controller's error counters and state with
-//! [`Node::note_bus_health`]: bus-off or error-passive latches `Faults::CAN_BUS_ERROR`, and the
+//! [`Node::note_bus_health`]: bus-off (and error-passive with the drives enabled)
+//! latches `Faults::CAN_BUS_ERROR`, and the
 //! counters go out in `Telemetry::Bus` when they change.
 //!
 //! ## Modules
@@ -262,18 +263,21 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         &mut self.app
     }
 
-    /// Take the CAN controller's health. Bus-off and error-passive latch
-    /// `Faults::CAN_BUS_ERROR`: a node that cannot send (bus-off), or whose traffic
-    /// the bus no longer protects (error-passive, [`BusHealth::error_passive`]),
-    /// cannot be relied on to report its faults, answer the host or pass on a stop,
-    /// so its drives go to the safe state. The controller recovers on its own (the
+    /// Take the CAN controller's health. Bus-off latches `Faults::CAN_BUS_ERROR`: a
+    /// node that cannot send cannot report its faults, answer the host or pass on a
+    /// stop, so its drives go to the safe state. Error-passive
+    /// ([`BusHealth::error_passive`]: the node's traffic is no longer protected, one
+    /// step from bus-off) latches it only while the drives are enabled: a node
+    /// alone on the bus (booted before the others, or before the host) climbs to
+    /// error-passive on unacknowledged frames and stays there, and that must not
+    /// latch a fault on an idle board. The controller recovers on its own (the
     /// counters count down as frames get through; the board's driver restarts a
-    /// bus-off controller); the fault stays until `ClearFaults`. The error-warning
-    /// level (96) is reported only. The error counters and the warning state go out in
-    /// `Telemetry::Bus` when they change.
+    /// bus-off controller); the fault stays until `ClearFaults`. The error counters
+    /// and the warning state go out in `Telemetry::Bus` when they change.
     pub fn note_bus_health(&mut self, health: BusHealth) {
         self.bus = health;
-        if health.bus_off || health.error_passive() {
+        let moving = self.drive == DriveState::Enabled;
+        if health.bus_off || (health.error_passive() && moving) {
             self.raise_fault(Faults::CAN_BUS_ERROR);
         }
     }

@@ -796,10 +796,21 @@ fn bus_off_and_error_passive_latch_the_bus_fault_and_the_counters_are_reported()
     node.note_bus_health(BusHealth::default());
     node.poll(&mut port, 400_000);
     assert!(node.faults().contains(Faults::CAN_BUS_ERROR));
-    // Error-passive (a receive counter past 127) latches it too, from a clean node.
-    for (tec, rec, latched) in [(127, 127, false), (0, 128, true), (128, 0, true)] {
+    // Error-passive (a counter past 127) latches it too while the drives are
+    // enabled; on an idle node (alone on the bus: unacknowledged frames) it is
+    // reported only.
+    for (tec, rec, enabled, latched) in [
+        (127, 127, true, false),
+        (0, 128, true, true),
+        (128, 0, true, true),
+        (128, 0, false, false),
+    ] {
         let mut fresh = self::node(None);
         fresh.poll(&mut port, 0);
+        if enabled {
+            fresh.on_nmt(protocol::messages::NmtCommand::EnableDrives, 0);
+            assert_eq!(fresh.drive(), DriveState::Enabled);
+        }
         fresh.note_bus_health(BusHealth {
             tx_error_counter: tec,
             rx_error_counter: rec,
@@ -809,7 +820,7 @@ fn bus_off_and_error_passive_latch_the_bus_fault_and_the_counters_are_reported()
         assert_eq!(
             fresh.faults().contains(Faults::CAN_BUS_ERROR),
             latched,
-            "TEC {tec}, REC {rec}"
+            "TEC {tec}, REC {rec}, drives enabled {enabled}"
         );
     }
 }

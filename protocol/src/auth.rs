@@ -96,8 +96,9 @@ pub const KEY_SLOTS: usize = 2;
 /// trailer names its key by id and is verified with that key alone. An empty ring
 /// accepts nothing ([`NackReason::NoKey`]).
 ///
-/// Rotation: a board trusting `[old, new]` accepts both; a firmware image sealed with
-/// `new` and trusting only `[new]` revokes `old` once it runs.
+/// Rotation: a board trusting `[old, new]` accepts both; once its ring holds only
+/// `[new]` (a firmware image with that ring compiled in, sealed with `new`, or a
+/// rewritten provisioning record) seals by `old` are refused.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct KeyRing {
     keys: [Option<PublicKey>; KEY_SLOTS],

@@ -64,8 +64,9 @@ impl Faults {
     /// the protocol's retries and must not stop the robot. The bit stays assigned so
     /// that no later fault reuses it.
     pub const CAN_OVERRUN: Faults = Faults(1 << 7);
-    /// The CAN controller went bus-off or error-passive (latched; the controller
-    /// recovers on its own, the fault stays until `ClearFaults`).
+    /// The CAN controller went bus-off, or error-passive with the drives enabled
+    /// (latched; the controller recovers on its own, the fault stays until
+    /// `ClearFaults`).
     pub const CAN_BUS_ERROR: Faults = Faults(1 << 8);
     /// Uploaded plan rejected or inconsistent.
     pub const PLAN_INVALID: Faults = Faults(1 << 9);

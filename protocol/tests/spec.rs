@@ -394,10 +394,14 @@ fn every_fault_is_specified() {
         if let Some(name) = f.names().next() {
             named += 1;
             listed(&faults, "Faults", [name.to_string()]);
+            // The bit value on the line that names the fault.
             let hex = format!("0x{:04x}", 1u32 << bit);
+            let row = faults
+                .lines()
+                .any(|l| l.contains(&format!("`{name}`")) && l.to_lowercase().contains(&hex));
             assert!(
-                faults.to_lowercase().contains(&hex),
-                "PROTOCOL.md, section Faults: no bit value {hex} for `{name}`"
+                row,
+                "PROTOCOL.md, section Faults: no line with `{name}` and its bit value {hex}"
             );
         }
     }

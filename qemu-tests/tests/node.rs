@@ -622,7 +622,7 @@ fn xtask_boards_runs_the_system_next_to_the_integration_example() {
         );
     }
     let out = std::process::Command::new(&xtask)
-        .args(["boards", "--iface", VCAN, "--"])
+        .args(["boards", "--no-build", "--iface", VCAN, "--"])
         .arg(&example)
         .args([VCAN, "0x12"])
         .output()

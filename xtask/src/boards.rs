@@ -28,6 +28,8 @@ pub struct Boards {
     pub timeout_s: u64,
     /// Run next to the boards, then stop them.
     pub command: Vec<String>,
+    /// Use the images as built (the caller built them to trust the development key).
+    pub no_build: bool,
 }
 
 /// The interface the boards run on inside the VM.
@@ -35,8 +37,13 @@ const VM_IFACE: &str = "vcan0";
 /// Boot to the first `up:` line on serial, per board (nested emulation is slow).
 const BOOT_TIMEOUT: Duration = Duration::from_secs(60);
 
-/// Run (see the module docs); the exit status to leave with.
+/// Run (see the module docs); the exit status to leave with. The images are built
+/// first to trust the development key (`cargo xtask image --dev-key`), the key the
+/// printed `host-planner` commands sign with, unless `no_build`.
 pub fn run(b: &Boards) -> Result<i32> {
+    if !b.no_build {
+        crate::image::build("all", &crate::image::Trust::DEVELOPMENT)?;
+    }
     match &b.iface {
         Some(iface) if qemu_tests::af_can_available() => {
             if !qemu_tests::interface_exists(iface) {
@@ -139,7 +146,7 @@ fn in_vm(b: &Boards) -> Result<i32> {
     let script = format!(
         "#!/bin/sh\nexport PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root\n\
          export QEMU_TESTS_TARGET_DIR={} QEMU_TESTS_IMAGE_DIR={}\n\
-         cd {}\nexec {} boards --iface {VM_IFACE} --time-scale {} -- {}\n",
+         cd {}\nexec {} boards --no-build --iface {VM_IFACE} --time-scale {} -- {}\n",
         q(&qemu_tests::paths::target_dir().display().to_string()),
         q(&qemu_tests::paths::image_dir().display().to_string()),
         q(&qemu_tests::paths::workspace_root().display().to_string()),

@@ -30,7 +30,7 @@ enum Cmd {
         which: String,
         /// Public keys compiled into the images: up to two (a rotation), 64 hex
         /// digits each, comma separated.
-        #[arg(long, value_name = "HEX[,HEX]")]
+        #[arg(long, value_name = "HEX[,HEX]", conflicts_with = "dev_key")]
         key: Option<String>,
         /// Trust the public development key when no key is provisioned (the QEMU
         /// tests' images; never for production).
@@ -51,6 +51,10 @@ enum Cmd {
         /// How long the test VM may run, seconds (VM mode).
         #[arg(long, default_value_t = 1800)]
         timeout_s: u64,
+        /// Use the firmware images as built (by default they are built first to
+        /// trust the development key, as `image --dev-key`).
+        #[arg(long)]
+        no_build: bool,
         /// Run next to the boards (after `--`), then stop them.
         #[arg(last = true)]
         command: Vec<String>,
@@ -116,6 +120,7 @@ fn main() -> Result<()> {
             iface,
             time_scale,
             timeout_s,
+            no_build,
             command,
         } => {
             let code = boards::run(&boards::Boards {
@@ -123,6 +128,7 @@ fn main() -> Result<()> {
                 time_scale,
                 timeout_s,
                 command,
+                no_build,
             })?;
             if code != 0 {
                 std::process::exit(code);

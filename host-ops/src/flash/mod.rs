@@ -23,7 +23,6 @@ use std::path::Path;
 use bootloader::{IMAGE_INFO_LEN, ImageInfo};
 use host_link::{Clock, HostLink, LinkError, Upload};
 use protocol::auth::SealError;
-use protocol::bulk::BulkError;
 use protocol::messages::{BulkResponse, BulkStage, BulkTarget, NackReason, ParamId};
 use protocol::{BulkRequest, Message, MessageClass, NodeId};
 
@@ -96,7 +95,7 @@ pub enum FlashError {
         source: SealError,
     },
     /// The board refused the image; its firmware is unchanged.
-    #[error("board {node:#04x} refused the image: {reason:?}")]
+    #[error("board {node:#04x} refused the image: {}", refusal_text(*reason))]
     Rejected {
         /// Board node id.
         node: u8,
@@ -225,6 +224,17 @@ pub fn parse_version(text: &str) -> Option<[u8; 3]> {
     let mut parts = text.split('.').map(|p| p.parse::<u8>().ok());
     let v = [parts.next()??, parts.next()??, parts.next()??];
     parts.next().is_none().then_some(v)
+}
+
+/// A firmware refusal in words, with what to do where that is not obvious.
+fn refusal_text(reason: NackReason) -> String {
+    match reason {
+        NackReason::Busy => "Busy: another upload is open (another host?), or a verified image \
+             waits for Activate; activate that image, or wait for the other upload"
+            .into(),
+        NackReason::NoKey => "NoKey: the board has no upload key provisioned".into(),
+        other => format!("{other:?}"),
+    }
 }
 
 /// One firmware update: what goes where.
@@ -360,18 +370,17 @@ fn upload_image<C: embedded_can::nb::Can>(
     let total = sealed.content.len();
     match host.upload(upload, clock, idle, |done| progress(done, total)) {
         Ok(r) => Ok(r),
-        Err(LinkError::Upload {
-            error: BulkError::Rejected(reason),
-            ..
-        }) => Err(FlashError::Rejected {
-            node: node.raw(),
-            reason,
-        }),
         Err(e) => {
-            let _ = host.send(node, &Message::BulkRequest(BulkRequest::Abort));
-            Err(FlashError::Link {
-                node: node.raw(),
-                source: e,
+            crate::upload::leave_clean(host, node, &e);
+            Err(match e.refusal() {
+                Some(reason) => FlashError::Rejected {
+                    node: node.raw(),
+                    reason,
+                },
+                None => FlashError::Link {
+                    node: node.raw(),
+                    source: e,
+                },
             })
         }
     }

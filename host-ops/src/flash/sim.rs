@@ -276,6 +276,12 @@ mod tests {
 
     /// Send one bulk request over the bus and return the board's answer.
     fn raw_request(b: &mut SimBench, request: &BulkRequest<'_>) -> BulkResponse {
+        // Answers to what the host sent before (the Abort after a refused upload)
+        // are not this request's.
+        b.run_for(10_000);
+        let is_bulk =
+            |m: &host_link::Received| m.node == node() && m.class == MessageClass::BulkFromNode;
+        while b.host.take_matching(is_bulk).is_some() {}
         let mut buf = vec![0u8; 4096];
         let bytes = Message::BulkRequest(*request)
             .encode(&mut buf)

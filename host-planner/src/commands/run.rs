@@ -149,7 +149,6 @@ fn default_report_dir(plan: &Path) -> PathBuf {
     p.into()
 }
 
-/// A run's progress on the bar.
 /// Show `e`: on the progress bar, or above it; a board on a real bus that does not
 /// require a provisioned key is a red warning line (the simulated boards' trust in
 /// the development key was said when the key was chosen).
