@@ -10,9 +10,9 @@
 //! NODE (decimal or 0x hex) defaults to the first board heard. Discovery lasts one
 //! heartbeat period (every board sends one per period: it ends with the first board's
 //! second heartbeat), so it suits boards whose clocks run slow too (the emulated boards
-//! of `cargo xtask boards`). Retries as PROTOCOL.md
-//! ("Timing") gives them: parameter reads 3 tries of 1 s, NMT commands 3 tries of
-//! 300 ms, each NMT command confirmed by a heartbeat in the state it leads to.
+//! of `cargo xtask boards`). Retries: parameter reads 3 tries of 1 s (as the host's
+//! tools), NMT commands 5 tries of 1 s, each confirmed by a heartbeat in the state it
+//! leads to (PROTOCOL.md, "Node behaviour").
 
 use std::collections::BTreeMap;
 use std::process::ExitCode;
@@ -28,10 +28,11 @@ const PARAM_READ: Retry = Retry {
     tries: 3,
     timeout_us: 1_000_000,
 };
-/// NMT commands: resent after 300 ms (three heartbeat periods), three times.
+/// NMT commands: resent after 1 s, five times (a board answers each with a
+/// heartbeat at once; the margin is for emulated boards on a loaded host).
 const NMT: Retry = Retry {
-    tries: 3,
-    timeout_us: 300_000,
+    tries: 5,
+    timeout_us: 1_000_000,
 };
 /// The longest wait for a heartbeat, us: no board on the bus after this.
 const SILENCE_US: u64 = 60_000_000;
@@ -141,8 +142,20 @@ fn bring_up<C: embedded_can::nb::Can>(
         reached: |h| h.state == NodeState::Operational,
     };
     if !client::nmt_until(&mut x, node, operational, NMT).map_err(|e| e.to_string())? {
+        let last = x
+            .host
+            .take_matching(|m| m.node == node && m.class == MessageClass::Heartbeat);
+        let seen = match last.as_ref().map(|r| r.message()) {
+            Some(Ok(Message::Heartbeat(h))) => format!(
+                "last heartbeat {:?}, drives {:?}, faults [{}]",
+                h.state,
+                h.drive,
+                h.faults.names().collect::<Vec<_>>().join(", ")
+            ),
+            _ => "no heartbeat since".into(),
+        };
         return Err(format!(
-            "board {:#04x} did not become operational (latched faults refuse it: clear them with ClearFaults)",
+            "board {:#04x} did not become operational ({seen}; latched faults refuse it: clear them with ClearFaults)",
             node.raw()
         ));
     }
