@@ -31,9 +31,12 @@
 //! detected), a multi-frame transfer on the CRC-32; the receiver never delivers a
 //! message whose check fails. The CRC-8 is the weak point: a corrupted frame of
 //! another kind that reads as a single frame (a consecutive frame whose sequence bit 7
-//! flipped) passes it with probability 1/256, so corruption that CAN's own CRC-15
-//! missed can, that rarely, deliver a wrong single-frame message (measured in
-//! `tests/properties.rs`). Bulk content is covered by the CRC-32 of its transfer and
+//! flipped, or a flow-controlled first frame whose bit 4 flipped) passes it with
+//! probability 1/256, so corruption that CAN's own CRC-15 missed can, that rarely,
+//! deliver a wrong single-frame message (measured in `tests/properties.rs`). Accepting
+//! padding widens this a little: a frame longer than its single-frame length is no
+//! longer refused for its length, so every such corrupted frame with a PCI of 1..=6
+//! reaches the CRC-8 check, where before only the one of exactly the right length did. Bulk content is covered by the CRC-32 of its transfer and
 //! the upload's CRC-32 and signature.
 
 use crate::crc::{crc8, crc32};
