@@ -3,7 +3,8 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains};
+use common::six_axes;
+use firmware_arc::axis::AxisInput;
 use firmware_arc::ctc::{ComputedTorque, CtcGains, DecentralizedPd, JointReference, mix_state};
 use firmware_arc::drive::puma560_drives;
 use firmware_arc::plant::PumaPlant;
@@ -42,30 +43,7 @@ fn run(law: Law, t_end: f64) -> (f64, f64) {
     let mut plant = PumaPlant::new(r0.q_rad);
     // Start with the initial rates of the reference (the sine starts moving).
     plant.qd_rad_s = r0.qd_rad_s;
-    // PD errors are large by design: a generous following-error limit.
-    let limits = AxisLimits {
-        following_error_max_rad: 1.0,
-        ..AxisLimits::default()
-    };
-    let mut axes: [Axis; 6] = core::array::from_fn(|j| {
-        Axis::new(
-            drives[j],
-            CascadeGains::default_for(&drives[j]),
-            limits,
-            1e-4,
-        )
-    });
-    for (j, a) in axes.iter_mut().enumerate() {
-        a.sense(&AxisInput {
-            counts: plant.counts(j),
-            index: false,
-            potentiometer_rad: 0.0,
-        });
-        a.shutdown().unwrap();
-        a.set_absolute(r0.q_rad[j]);
-        a.observer.reset(r0.q_rad[j], r0.qd_rad_s[j]);
-        a.enable().unwrap();
-    }
+    let mut axes = six_axes(&plant, r0.q_rad, r0.qd_rad_s);
     let ctc = ComputedTorque::new(CtcGains::bandwidth(OMEGA, 1.0));
     let inertia: [f64; 6] = core::array::from_fn(|j| drives[j].inertia_nominal_kgm2);
     let pd = DecentralizedPd::bandwidth(&inertia, OMEGA, 1.0);

@@ -8,8 +8,9 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
+use common::six_axes;
 use firmware_arc::adaptive::{AdaptiveConfig, SelfTuning};
-use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains, DEFAULT_OMEGA_V_RAD_S};
+use firmware_arc::axis::{AxisInput, DEFAULT_OMEGA_V_RAD_S};
 use firmware_arc::ctc::{ComputedTorque, CtcGains, DecentralizedPd, JointReference};
 use firmware_arc::drive::puma560_drives;
 use firmware_arc::plant::PumaPlant;
@@ -86,29 +87,7 @@ fn run(law: Law, mismatch: bool) -> (f64, f64) {
     let mut plant = PumaPlant::new(r0.q_rad);
     plant.arm = plant_arm(mismatch);
     plant.qd_rad_s = r0.qd_rad_s;
-    let limits = AxisLimits {
-        following_error_max_rad: 1.0,
-        ..AxisLimits::default()
-    };
-    let mut axes: [Axis; 6] = core::array::from_fn(|j| {
-        Axis::new(
-            drives[j],
-            CascadeGains::default_for(&drives[j]),
-            limits,
-            1e-4,
-        )
-    });
-    for (j, a) in axes.iter_mut().enumerate() {
-        a.sense(&AxisInput {
-            counts: plant.counts(j),
-            index: false,
-            potentiometer_rad: 0.0,
-        });
-        a.shutdown().unwrap();
-        a.set_absolute(r0.q_rad[j]);
-        a.observer.reset(r0.q_rad[j], r0.qd_rad_s[j]);
-        a.enable().unwrap();
-    }
+    let mut axes = six_axes(&plant, r0.q_rad, r0.qd_rad_s);
     let mut tuners: Vec<SelfTuning> = axes
         .iter()
         .map(|a| {

@@ -106,21 +106,12 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         // No uploads while executing with drives on: the plan being run must not change.
         let busy = self.state == NodeState::Operational && self.drive == DriveState::Enabled;
         if busy && !matches!(req, BulkRequest::Abort) || self.state == NodeState::Stopped {
-            self.stats.uploads_refused += 1;
-            return BulkResponse::Nack {
-                reason: NackReason::WrongState,
-                next_offset: 0,
-            };
+            return self.refuse(NackReason::WrongState);
         }
         if let BulkRequest::Begin { target, .. } = req
             && let Err(reason) = self.admit_begin(*target, now_us)
         {
-            let response = BulkResponse::Nack {
-                reason,
-                next_offset: 0,
-            };
-            self.count_refusal(&response);
-            return response;
+            return self.refuse(reason);
         }
         let to_firmware = match req {
             BulkRequest::Begin { target, .. } => *target == BulkTarget::Firmware,
@@ -149,12 +140,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             self.firmware_transfer = false;
             // Without a key nothing could ever commit: refuse before any transfer.
             if self.config.upload_keys.is_empty() {
-                let response = BulkResponse::Nack {
-                    reason: NackReason::NoKey,
-                    next_offset: 0,
-                };
-                self.count_refusal(&response);
-                return response;
+                return self.refuse(NackReason::NoKey);
             }
         }
         let keys = self.config.upload_keys;
@@ -187,6 +173,16 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             BulkResponse::Nack { .. } => self.count_refusal(&response),
             _ => {}
         }
+        response
+    }
+
+    /// Refuse a request before it reaches a session (nothing of it is kept: offset 0).
+    fn refuse(&mut self, reason: NackReason) -> BulkResponse {
+        let response = BulkResponse::Nack {
+            reason,
+            next_offset: 0,
+        };
+        self.count_refusal(&response);
         response
     }
 

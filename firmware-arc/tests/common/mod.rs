@@ -9,6 +9,35 @@ use robot_model::Puma560;
 /// Axis loop period, microseconds (10 kHz).
 pub const LOOP_US: u64 = 100;
 
+/// The six axes of the whole PUMA on `plant` (its model's drives), enabled and homed
+/// at `q0` moving at `qd0` (observers started there), with a following-error limit of
+/// 1 rad: the laws compared on them may track badly by design.
+pub fn six_axes(plant: &firmware_arc::plant::PumaPlant, q0: [f64; 6], qd0: [f64; 6]) -> [Axis; 6] {
+    let drives = firmware_arc::drive::puma560_drives(&Puma560::standard());
+    let limits = AxisLimits {
+        following_error_max_rad: 1.0,
+        ..AxisLimits::default()
+    };
+    core::array::from_fn(|j| {
+        let mut a = Axis::new(
+            drives[j],
+            CascadeGains::default_for(&drives[j]),
+            limits,
+            LOOP_US as f64 * 1e-6,
+        );
+        a.sense(&AxisInput {
+            counts: plant.counts(j),
+            index: false,
+            potentiometer_rad: 0.0,
+        });
+        a.shutdown().unwrap();
+        a.set_absolute(q0[j]);
+        a.observer.reset(q0[j], qd0[j]);
+        a.enable().unwrap();
+        a
+    })
+}
+
 /// One PUMA joint on the single-axis plant plus its axis controller, homed at `q0`.
 pub struct AxisRig {
     pub sim: AxisBoardSim,
