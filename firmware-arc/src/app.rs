@@ -30,8 +30,8 @@ use crate::player::{PlanPlayer, PlayerError};
 use node_shell::{AppContext, Application};
 use protocol::Message;
 use protocol::messages::{
-    DriveState, EmergencyStop, ExecCommand, ExecState, ExecStatus, Faults, NackReason, NodeState,
-    ParamError, ParamId, ParamValue, Setpoint, StopReason, Telemetry,
+    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NackReason, NodeState, ParamError,
+    ParamId, ParamValue, Setpoint, Telemetry,
 };
 use protocol::trajectory::BoardPart;
 use robot_model::{ARM_JOINT_LIMITS, DriveTerms, JointLimit, Puma560};
@@ -799,9 +799,8 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.next_tick_us = Some(next);
         if core::mem::take(&mut self.estop_to_announce) {
             // The other boards stop too (they latch it from any node's stop).
-            ctx.outbox.push(&Message::EmergencyStop(EmergencyStop {
-                reason: StopReason::NodeFault(Faults::EMERGENCY_STOP),
-            }));
+            ctx.outbox
+                .push(&Message::EmergencyStop(node_shell::lines::CHAIN_OPEN));
         }
         if ctx.drive != DriveState::Enabled {
             // After the stop ramp: brake and remove the current.

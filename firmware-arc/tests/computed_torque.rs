@@ -3,8 +3,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use common::six_axes;
-use firmware_arc::axis::AxisInput;
+use common::{sense_six, six_axes};
 use firmware_arc::ctc::{ComputedTorque, CtcGains, DecentralizedPd, JointReference, mix_state};
 use firmware_arc::drive::puma560_drives;
 use firmware_arc::plant::PumaPlant;
@@ -53,14 +52,7 @@ fn run(law: Law, t_end: f64) -> (f64, f64) {
     let steps = (t_end / 1e-4) as usize;
     for k in 0..steps {
         let now_us = (k as u64 + 1) * 100;
-        plant.latch(now_us);
-        for (j, a) in axes.iter_mut().enumerate() {
-            a.sense(&AxisInput {
-                counts: plant.counts(j),
-                index: false,
-                potentiometer_rad: 0.0,
-            });
-        }
+        sense_six(&mut plant, &mut axes, now_us);
         let t = now_us as f64 * 1e-6;
         if k % 10 == 0 {
             let r = reference(t);

@@ -8,9 +8,9 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use common::six_axes;
+use common::{sense_six, six_axes};
 use firmware_arc::adaptive::{AdaptiveConfig, SelfTuning};
-use firmware_arc::axis::{AxisInput, DEFAULT_OMEGA_V_RAD_S};
+use firmware_arc::axis::DEFAULT_OMEGA_V_RAD_S;
 use firmware_arc::ctc::{ComputedTorque, CtcGains, DecentralizedPd, JointReference};
 use firmware_arc::drive::puma560_drives;
 use firmware_arc::plant::PumaPlant;
@@ -104,14 +104,7 @@ fn run(law: Law, mismatch: bool) -> (f64, f64) {
     let torque_mode = matches!(law, Law::ComputedTorque | Law::Pd);
     for k in 0..(T_END / 1e-4) as usize {
         let now_us = (k as u64 + 1) * 100;
-        plant.latch(now_us);
-        for (j, a) in axes.iter_mut().enumerate() {
-            a.sense(&AxisInput {
-                counts: plant.counts(j),
-                index: false,
-                potentiometer_rad: 0.0,
-            });
-        }
+        sense_six(&mut plant, &mut axes, now_us);
         let t = now_us as f64 * 1e-6;
         // The trajectory rate: 1 kHz.
         if k % 10 == 0 {

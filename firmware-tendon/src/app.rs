@@ -5,8 +5,8 @@
 use node_shell::{AppContext, Application, SyncPoint};
 use protocol::Message;
 use protocol::messages::{
-    DriveState, EmergencyStop, ExecCommand, ExecState, ExecStatus, Faults, NodeState, ParamError,
-    ParamId, ParamValue, Setpoint, StopReason, Telemetry,
+    DriveState, ExecCommand, ExecState, ExecStatus, Faults, NodeState, ParamError, ParamId,
+    ParamValue, Setpoint, Telemetry,
 };
 
 use crate::FINGERS;
@@ -229,12 +229,7 @@ impl<IO: AnalogInput + AnalogOutput + SafetyLines, C: Clock> TendonApp<IO, C> {
         if estop {
             self.pending_faults.insert(Faults::EMERGENCY_STOP);
             if !self.estop_open {
-                self.push(
-                    ctx,
-                    &Message::EmergencyStop(EmergencyStop {
-                        reason: StopReason::NodeFault(Faults::EMERGENCY_STOP),
-                    }),
-                );
+                self.push(ctx, &Message::EmergencyStop(node_shell::lines::CHAIN_OPEN));
             }
         }
         self.estop_open = estop;

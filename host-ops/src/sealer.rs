@@ -147,10 +147,7 @@ impl CounterRecord {
         let Some(path) = self.path.clone() else {
             return Ok(None);
         };
-        let err = |reason: String| CounterError::Record {
-            path: path.display().to_string(),
-            reason,
-        };
+        let err = |reason: String| record_error(&path, reason);
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
         }
@@ -169,6 +166,7 @@ impl CounterRecord {
         }
         Ok(Some(guard))
     }
+
     /// The last counter sealed with the key `key_id` for `node` and `target`.
     pub fn last(&self, key_id: [u8; 4], node: NodeId, target: BulkTarget) -> Option<u32> {
         self.last
@@ -201,10 +199,7 @@ impl CounterRecord {
         let Some(path) = &self.path else {
             return Ok(());
         };
-        let err = |reason: String| CounterError::Record {
-            path: path.display().to_string(),
-            reason,
-        };
+        let err = |reason: String| record_error(path, reason);
         let file = RecordFile {
             counters: self
                 .last
@@ -241,12 +236,17 @@ impl CounterRecord {
     }
 }
 
-/// The entries of the record file `path` (none when it does not exist).
-fn read_entries(path: &Path) -> Result<BTreeMap<EntryKey, u32>, CounterError> {
-    let err = |reason: String| CounterError::Record {
+/// The record file `path` could not be read, parsed or written, and why.
+fn record_error(path: &Path, reason: String) -> CounterError {
+    CounterError::Record {
         path: path.display().to_string(),
         reason,
-    };
+    }
+}
+
+/// The entries of the record file `path` (none when it does not exist).
+fn read_entries(path: &Path) -> Result<BTreeMap<EntryKey, u32>, CounterError> {
+    let err = |reason: String| record_error(path, reason);
     let mut last = BTreeMap::new();
     let text = match std::fs::read_to_string(path) {
         Ok(text) => text,

@@ -61,9 +61,16 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
         self.plan_upload_counter = self.plan_upload_counter.max(counter);
     }
 
-    /// Whether a plan or firmware upload is open.
-    fn upload_open(&self) -> bool {
-        self.plan.in_progress() || self.firmware_transfer && self.app.firmware_upload_open()
+    /// The target of the open upload, if any (a firmware one first: it is the one the
+    /// bus's chunks go to).
+    fn open_upload(&self) -> Option<BulkTarget> {
+        if self.firmware_transfer && self.app.firmware_upload_open() {
+            Some(BulkTarget::Firmware)
+        } else if self.plan.in_progress() {
+            Some(BulkTarget::Plan)
+        } else {
+            None
+        }
     }
 
     /// The rule for a `Begin` while an upload is open (a `Begin` is not
@@ -71,9 +78,9 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
     /// host is gone); otherwise one of the other target is not interrupted (`Busy`),
     /// and one of the same target only by itself again (the session's rule).
     fn admit_begin(&mut self, target: BulkTarget, now_us: u64) -> Result<(), NackReason> {
-        if !self.upload_open() {
+        let Some(open) = self.open_upload() else {
             return Ok(());
-        }
+        };
         if now_us.saturating_sub(self.upload_progress_us) > UPLOAD_IDLE_TIMEOUT_US {
             let _ = self.plan.handle(&BulkRequest::Abort);
             if self.firmware_transfer {
@@ -81,12 +88,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             }
             return Ok(());
         }
-        let open_target = if self.firmware_transfer && self.app.firmware_upload_open() {
-            BulkTarget::Firmware
-        } else {
-            BulkTarget::Plan
-        };
-        if open_target != target {
+        if open != target {
             return Err(NackReason::Busy);
         }
         Ok(())

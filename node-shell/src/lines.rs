@@ -6,6 +6,13 @@
 //! the simulated pin the plant models use.
 
 use embedded_hal::digital::{InputPin, OutputPin, PinState};
+use protocol::messages::{EmergencyStop, Faults, StopReason};
+
+/// What a board sends, once, when its hardware emergency-stop chain opens: the other
+/// boards latch it and go safe too.
+pub const CHAIN_OPEN: EmergencyStop = EmergencyStop {
+    reason: StopReason::NodeFault(Faults::EMERGENCY_STOP),
+};
 
 /// Whether the normally closed input `pin` reports "safe" (high); a read error is
 /// not safe.

@@ -38,6 +38,19 @@ pub fn six_axes(plant: &firmware_arc::plant::PumaPlant, q0: [f64; 6], qd0: [f64;
     })
 }
 
+/// One 10 kHz sample of the six axes on `plant`: latch the encoders at `now_us`
+/// (integrating the plant up to then) and feed every axis its count.
+pub fn sense_six(plant: &mut firmware_arc::plant::PumaPlant, axes: &mut [Axis; 6], now_us: u64) {
+    plant.latch(now_us);
+    for (j, a) in axes.iter_mut().enumerate() {
+        a.sense(&AxisInput {
+            counts: plant.counts(j),
+            index: false,
+            potentiometer_rad: 0.0,
+        });
+    }
+}
+
 /// One PUMA joint on the single-axis plant plus its axis controller, homed at `q0`.
 pub struct AxisRig {
     pub sim: AxisBoardSim,
