@@ -62,9 +62,17 @@ impl NodeSpec {
         self
     }
 
-    /// The simulated arm and hand start at rest at `pose_rad` (PUMA joints 1-6, then
-    /// fingers 1-3 joints 1-3).
-    pub fn with_start_pose(mut self, pose_rad: [f64; 15]) -> Self {
+    /// The simulated arm and hand start at rest where `step` puts them (a plan's first
+    /// step: the boards refuse a plan that starts away from where their axes are).
+    pub fn with_start_step(mut self, step: &protocol::plan::PlanStep) -> Self {
+        let mut pose_rad = [0.0; 15];
+        for (q, planned) in pose_rad.iter_mut().zip(
+            step.arm_joints_rad
+                .iter()
+                .chain(step.finger_joints_rad.iter().flatten()),
+        ) {
+            *q = f64::from(*planned);
+        }
         self.start_pose_rad = Some(pose_rad);
         self
     }

@@ -167,14 +167,23 @@ fn failure_lines(console: &str) -> String {
     picked.join("\n")
 }
 
-/// The standard body of an outer `#[test]`: skip unless enabled, run, panic on failure,
-/// print a one-line summary.
-pub fn outer_test(required_images: &[&str], timeout: Duration) {
+/// Whether a test that runs outside the VM (an outer test) runs here: the suites are
+/// enabled and this is not the test binary's run inside the VM. Says why when not.
+pub fn runs_outside_the_vm() -> bool {
     if std::env::var(INNER_ENV).is_ok() {
-        return;
+        return false;
     }
     if !enabled() {
         println!("qemu-tests: skipped (set {ENABLE_ENV}=1 or run `cargo xtask test`)");
+        return false;
+    }
+    true
+}
+
+/// The standard body of an outer `#[test]`: skip unless enabled, run, panic on failure,
+/// print a one-line summary.
+pub fn outer_test(required_images: &[&str], timeout: Duration) {
+    if !runs_outside_the_vm() {
         return;
     }
     match run_suite(required_images, timeout) {

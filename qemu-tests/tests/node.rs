@@ -605,12 +605,17 @@ fn host_planner_upload_and_monitor_on_three_boards() {
     }
 }
 
-/// `cargo xtask boards` on this VM's vcan0 with the integration example next to it:
-/// the three roster boards come up, the example discovers them, reads board 0x12's
-/// firmware version, brings it to Operational (sending Sync) and back.
+/// `cargo xtask boards` without an interface, as on a host without SocketCAN, with the
+/// integration example next to it: both ways the command works at once, since it
+/// boots the test VM and runs itself again there on the VM's vcan0 (directly, as on a
+/// host with vcan). The three roster boards come up, the example discovers them,
+/// reads board 0x12's firmware version, brings it to Operational (sending Sync) and
+/// back. Runs outside the VM, after `vm_suite` (`--test-threads=1`).
 #[test]
-#[ignore = "scenario: run by vm_suite inside the CAN VM"]
 fn xtask_boards_runs_the_system_next_to_the_integration_example() {
+    if !suite::runs_outside_the_vm() {
+        return;
+    }
     let target = qemu_tests::paths::target_dir();
     let xtask = target.join("debug/xtask");
     let example = target.join("debug/examples/bring_up");
@@ -622,7 +627,7 @@ fn xtask_boards_runs_the_system_next_to_the_integration_example() {
         );
     }
     let out = std::process::Command::new(&xtask)
-        .args(["boards", "--no-build", "--iface", VCAN, "--"])
+        .args(["boards", "--no-build", "--"])
         .arg(&example)
         .args([VCAN, "0x12"])
         .output()
@@ -641,6 +646,10 @@ fn xtask_boards_runs_the_system_next_to_the_integration_example() {
     );
     assert!(
         text.contains("board 0x12: 3 heartbeats while operational, back to pre-operational"),
+        "{text}"
+    );
+    assert!(
+        text.contains("boards: in the test VM on its vcan0"),
         "{text}"
     );
     assert!(text.contains("stopping the boards"), "{text}");

@@ -1,6 +1,8 @@
 //! `host-planner run` against the firmware images: the planned demo scene executed by
 //! two ARC images and one tendon image on one SocketCAN bus, started on one sync tick,
-//! and so is the step scene's detour around an obstacle; then the demo's way back on
+//! and so is the step scene's detour around an obstacle, the way a user runs it (the
+//! boards started by `cargo xtask boards`, the plan run by the `host-planner` command,
+//! its `run.json` checked); then the demo's way back on
 //! the same boards, right after the completed run, in three parts: stopped by the
 //! operator (e-stop), refused while
 //! the boards hold the stop, resumed with the faults cleared and stopped by the boards'
@@ -10,14 +12,16 @@
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
 
+use std::process::Command;
 use std::time::Duration;
 
 use host_ops::run::{self, Outcome, RunEvent, RunFault, RunOptions, RunReport};
 use host_ops::sealer::Sealer;
-use protocol::messages::{ExecState, Faults};
-use protocol::plan::{Plan, PlanStep};
+use protocol::messages::Faults;
+use protocol::plan::Plan;
 use qemu_tests::node::{Cluster, NodeSpec};
 use qemu_tests::suite::{self, VCAN};
+use serde::Deserialize;
 use virtual_can::FaultConfig;
 
 /// Board clocks run this many times slower than real time: three images with their
@@ -67,26 +71,13 @@ fn step_plan() -> Plan {
     Plan::decode(include_bytes!("../../examples/plans/sphere-up-a-step.plan")).expect("a plan")
 }
 
-/// PUMA joints then finger joints of a step, rad.
-fn pose_of(step: &PlanStep) -> [f64; 15] {
-    let mut pose = [0.0; 15];
-    for (j, q) in step.arm_joints_rad.iter().enumerate() {
-        pose[j] = f64::from(*q);
-    }
-    for (f, joints) in step.finger_joints_rad.iter().enumerate() {
-        for (j, q) in joints.iter().enumerate() {
-            pose[6 + 3 * f + j] = f64::from(*q);
-        }
-    }
-    pose
-}
-
-fn boards(pose: [f64; 15]) -> Vec<NodeSpec> {
+/// The system's boards at rest at `plan`'s first step.
+fn boards(plan: &Plan) -> Vec<NodeSpec> {
     NodeSpec::system()
         .into_iter()
         .map(|spec| {
             spec.with_application(TIME_SCALE as u32)
-                .with_start_pose(pose)
+                .with_start_step(&plan.steps[0])
         })
         .collect()
 }
@@ -154,20 +145,55 @@ fn show(e: &RunEvent) {
     }
 }
 
+/// The parts of a run report (`run.json`, as `host-planner run` writes it) the checks
+/// read, as a script reading the file would.
+#[derive(Debug, Deserialize)]
+struct RunJson {
+    outcome: serde_json::Value,
+    start_tick: u32,
+    boards: Vec<BoardJson>,
+    joints: Vec<TrackingJson>,
+    fingertips: Vec<TrackingJson>,
+    not_at_rest: Vec<u8>,
+}
+
+#[derive(Debug, Deserialize)]
+struct BoardJson {
+    node: u8,
+    exec_states: Vec<String>,
+    started_at_tick: Option<u32>,
+    loop_overruns: u32,
+}
+
+#[derive(Debug, Deserialize)]
+struct TrackingJson {
+    index: usize,
+    samples: usize,
+    max: f64,
+}
+
+impl RunJson {
+    /// `r` in its `run.json` form.
+    fn of(r: &RunReport) -> Self {
+        let json = serde_json::to_value(r).expect("a report serialises");
+        serde_json::from_value(json).expect("run.json has the fields the checks read")
+    }
+
+    fn worst(t: &[TrackingJson]) -> f64 {
+        t.iter().map(|t| t.max).fold(0.0, f64::max)
+    }
+}
+
 /// A completed run: every board went armed, running, done and ended at rest.
-fn check_completed(r: &RunReport, cluster: &Cluster, which: &str) {
-    if r.outcome != Outcome::Completed {
-        cluster.dump_logs();
-        panic!("the {which} did not complete: {:?}", r.outcome);
+fn check_completed(r: &RunJson, dump: &dyn Fn(), which: &str) {
+    let states_ok = r.boards.iter().all(|b| {
+        b.exec_states
+            .starts_with(&["Armed".into(), "Running".into(), "Done".into()])
+    });
+    if r.outcome["result"] != "completed" || !states_ok || !r.not_at_rest.is_empty() {
+        dump();
+        panic!("the {which} did not complete: {r:?}");
     }
-    for b in &r.boards {
-        assert_eq!(
-            &b.exec_states[..3],
-            [ExecState::Armed, ExecState::Running, ExecState::Done],
-            "{b:?}"
-        );
-    }
-    assert!(r.not_at_rest.is_empty(), "{:?}", r.not_at_rest);
 }
 
 /// The largest step-to-step rate of each arm joint in `plan`, rad/s.
@@ -185,14 +211,13 @@ fn peak_rates_rad_s(plan: &Plan) -> [f64; 6] {
 
 /// The run of `plan` tracked it in lockstep within the documented bounds; `which`
 /// names the plan in the figures.
-fn check_tracking(plan: &Plan, r: &RunReport, cluster: &Cluster, which: &str) {
-    println!(
-        "FIGURE|{which} on 3 QEMU boards: worst joint error|{:.2e}|rad",
-        r.max_joint_error_rad()
-    );
+fn check_tracking(plan: &Plan, r: &RunJson, dump: &dyn Fn(), which: &str) {
+    let worst_joint_rad = RunJson::worst(&r.joints);
+    let worst_tip_m = RunJson::worst(&r.fingertips);
+    println!("FIGURE|{which} on 3 QEMU boards: worst joint error|{worst_joint_rad:.2e}|rad");
     println!(
         "FIGURE|{which} on 3 QEMU boards: worst fingertip error|{:.3}|mm",
-        r.max_fingertip_error_m() * 1e3
+        worst_tip_m * 1e3
     );
     for b in &r.boards {
         println!(
@@ -213,14 +238,13 @@ fn check_tracking(plan: &Plan, r: &RunReport, cluster: &Cluster, which: &str) {
         .boards
         .iter()
         .all(|b| b.started_at_tick == Some(r.start_tick));
-    if !enough || !joints_ok || !lockstep || r.max_fingertip_error_m() >= QEMU_TIP_BOUND_M {
-        cluster.dump_logs();
+    if !enough || !joints_ok || !lockstep || worst_tip_m >= QEMU_TIP_BOUND_M {
+        dump();
         panic!(
-            "tracking: {} joints, {} tips, lockstep {lockstep}, worst {:.2e} rad, {:.3} mm: {:?}; joint bounds {:?} rad",
+            "tracking: {} joints, {} tips, lockstep {lockstep}, worst {worst_joint_rad:.2e} rad, {:.3} mm: {:?}; joint bounds {:?} rad",
             r.joints.len(),
             r.fingertips.len(),
-            r.max_joint_error_rad(),
-            r.max_fingertip_error_m() * 1e3,
+            worst_tip_m * 1e3,
             r.joints,
             (0..rates.len()).map(bound).collect::<Vec<_>>()
         );
@@ -232,8 +256,7 @@ fn check_tracking(plan: &Plan, r: &RunReport, cluster: &Cluster, which: &str) {
 fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host_stall_and_a_killed_board()
  {
     let plan = demo_plan();
-    let cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-demo")
-        .expect("start the boards");
+    let cluster = Cluster::start(&boards(&plan), VCAN, "run-demo").expect("start the boards");
     let t = std::time::Instant::now();
     // One sealer for every run on these boards: each upload is sealed past the
     // counters of the runs before, whatever a restarted board reports.
@@ -247,8 +270,9 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
         &mut show,
     );
     println!("run took {:.1} s", t.elapsed().as_secs_f64());
-    check_completed(&report, &cluster, "demo plan");
-    check_tracking(&plan, &report, &cluster, "demo plan");
+    let dump = || cluster.dump_logs();
+    check_completed(&RunJson::of(&report), &dump, "demo plan");
+    check_tracking(&plan, &RunJson::of(&report), &dump, "demo plan");
 
     // The way back on the same boards, right after the completed run, stopped by the
     // operator early on: every board safe at once.
@@ -400,21 +424,80 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
 
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]
-fn the_step_scenes_detour_runs_in_lockstep_to_the_end() {
-    let plan = step_plan();
-    let cluster = Cluster::start(&boards(pose_of(&plan.steps[0])), VCAN, "run-step")
-        .expect("start the boards");
-    let t = std::time::Instant::now();
-    let mut sealer = Sealer::new(host_ops::upload::dev_signing_key());
-    let report = run_or_dump(
-        &cluster,
-        &mut sealer,
-        &plan,
-        &opts(),
-        FaultConfig::NONE,
-        &mut show,
+fn the_step_scenes_detour_runs_in_lockstep_to_the_end_through_xtask_boards_and_host_planner() {
+    let root = qemu_tests::paths::workspace_root();
+    let target = qemu_tests::paths::target_dir();
+    let plan_file = root.join("examples/plans/sphere-up-a-step.plan");
+    let (xtask, host_planner) = (
+        target.join("debug/xtask"),
+        target.join("debug/host-planner"),
     );
+    for p in [&xtask, &host_planner] {
+        assert!(
+            p.exists(),
+            "{} missing: cargo build -p xtask -p host-planner",
+            p.display()
+        );
+    }
+    let work = std::env::temp_dir().join(format!("qemu-tests-{}-run-step", std::process::id()));
+    let report_dir = work.join("report");
+    let scale = TIME_SCALE.to_string();
+    let t = std::time::Instant::now();
+    let out = Command::new(&xtask)
+        .args([
+            "boards",
+            "--no-build",
+            "--iface",
+            VCAN,
+            "--time-scale",
+            &scale,
+        ])
+        .arg("--start-of")
+        .arg(&plan_file)
+        .arg("--")
+        .arg(&host_planner)
+        .args(["run", "--iface", VCAN, "--dev-key", "--time-scale", &scale])
+        .arg("--counters")
+        .arg(work.join("counters.json"))
+        .arg("--out")
+        .arg(&report_dir)
+        .arg(&plan_file)
+        .output()
+        .expect("run xtask boards");
+    let text = String::from_utf8_lossy(&out.stdout);
+    println!("{text}{}", String::from_utf8_lossy(&out.stderr));
     println!("run took {:.1} s", t.elapsed().as_secs_f64());
-    check_completed(&report, &cluster, "step plan");
-    check_tracking(&plan, &report, &cluster, "step plan");
+    // The boards' serial logs stay where `xtask boards` said it keeps them.
+    let dump = || {
+        let dir = text.lines().find_map(|l| {
+            l.split_once("serial logs in ")
+                .map(|(_, d)| d.trim_end_matches(':'))
+        });
+        let logs = dir
+            .and_then(|d| std::fs::read_dir(d).ok())
+            .into_iter()
+            .flatten();
+        for log in logs.flatten() {
+            let serial = std::fs::read_to_string(log.path()).unwrap_or_default();
+            println!("----- serial log {} -----\n{serial}", log.path().display());
+        }
+    };
+    let report = std::fs::read_to_string(report_dir.join("run.json"))
+        .ok()
+        .and_then(|json| serde_json::from_str::<RunJson>(&json).ok());
+    let Some(report) = report.filter(|_| out.status.success()) else {
+        dump();
+        panic!(
+            "host-planner run next to xtask boards: {:?}, no completed run.json",
+            out.status
+        );
+    };
+    let hint = format!("host-planner run --iface {VCAN} --dev-key --time-scale {scale}");
+    assert!(
+        text.contains(&hint),
+        "xtask boards suggests the run of the plan it started the boards for: {text}"
+    );
+    let plan = step_plan();
+    check_completed(&report, &dump, "step plan");
+    check_tracking(&plan, &report, &dump, "step plan");
 }

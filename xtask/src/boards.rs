@@ -8,13 +8,14 @@
 //! which then is required (the VM has no terminal). The boards' serial logs stay in
 //! the log directory printed at start.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
+use protocol::plan::{Plan, PlanStep};
 use qemu_tests::node::{Cluster, NodeSpec};
 
 /// What `cargo xtask boards` was asked for.
@@ -30,6 +31,9 @@ pub struct Boards {
     pub command: Vec<String>,
     /// Use the images as built (the caller built them to trust the development key).
     pub no_build: bool,
+    /// The plan whose first step the simulated robot rests at; `None`: the images'
+    /// own rest pose.
+    pub start_of: Option<PathBuf>,
 }
 
 /// The interface the boards run on inside the VM.
@@ -41,6 +45,8 @@ const BOOT_TIMEOUT: Duration = Duration::from_secs(60);
 /// first to trust the development key (`cargo xtask image --dev-key`), the key the
 /// printed `host-planner` commands sign with, unless `no_build`.
 pub fn run(b: &Boards) -> Result<i32> {
+    // Checked before anything is built or booted: a bad plan file is named at once.
+    let start = b.start_of.as_deref().map(first_step).transpose()?;
     if !b.no_build {
         crate::image::build("all", &crate::image::Trust::DEVELOPMENT)?;
     }
@@ -51,17 +57,35 @@ pub fn run(b: &Boards) -> Result<i32> {
                     "no interface {iface}: create it (ip link add dev {iface} type vcan && ip link set up {iface}) or omit --iface to run in the test VM"
                 );
             }
-            here(b, iface)
+            here(b, iface, start.as_ref())
         }
         _ => in_vm(b),
     }
 }
 
-/// The boards on `iface` in this process's care.
-fn here(b: &Boards, iface: &str) -> Result<i32> {
+/// The first step of the plan file `path`.
+fn first_step(path: &Path) -> Result<PlanStep> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("read --start-of {}", path.display()))?;
+    let plan = Plan::decode(&bytes)
+        .map_err(|e| anyhow!("--start-of {}: not a plan file: {e}", path.display()))?;
+    plan.steps
+        .first()
+        .cloned()
+        .ok_or_else(|| anyhow!("--start-of {}: the plan has no steps", path.display()))
+}
+
+/// The boards on `iface` in this process's care, at rest at `start` if given.
+fn here(b: &Boards, iface: &str, start: Option<&PlanStep>) -> Result<i32> {
     let specs: Vec<NodeSpec> = NodeSpec::system()
         .into_iter()
-        .map(|s| s.with_application(b.time_scale))
+        .map(|s| {
+            let s = s.with_application(b.time_scale);
+            match start {
+                Some(step) => s.with_start_step(step),
+                None => s,
+            }
+        })
         .collect();
     let mut cluster = Cluster::start(&specs, iface, "boards").context("start the boards")?;
     for node in &mut cluster.nodes {
@@ -87,10 +111,16 @@ fn here(b: &Boards, iface: &str) -> Result<i32> {
     println!("try:");
     println!("  candump {iface}");
     println!("  cargo run -p host-link --example bring_up -- {iface} 0x{node:02x}");
-    println!(
-        "  host-planner run --iface {iface} --dev-key --time-scale {} examples/plans/sphere-rotate.plan",
-        b.time_scale
-    );
+    match &b.start_of {
+        Some(plan) => println!(
+            "  host-planner run --iface {iface} --dev-key --time-scale {} {}",
+            b.time_scale,
+            plan.display()
+        ),
+        None => println!(
+            "  (a plan runs on boards started where it begins: cargo xtask boards --start-of examples/plans/sphere-rotate.plan ...)"
+        ),
+    }
     if !b.command.is_empty() {
         let status = Command::new(&b.command[0])
             .args(&b.command[1..])
@@ -143,10 +173,19 @@ fn in_vm(b: &Boards) -> Result<i32> {
     let exe: PathBuf = std::env::current_exe().context("current_exe")?;
     let q = |s: &str| qemu_tests::vm::sh_quote(s);
     let command: Vec<String> = b.command.iter().map(|a| q(a)).collect();
+    // The VM sees the host's files at the same paths; it starts in the workspace.
+    let start_of = match &b.start_of {
+        Some(plan) => {
+            let plan = std::fs::canonicalize(plan)
+                .with_context(|| format!("--start-of {}", plan.display()))?;
+            format!(" --start-of {}", q(&plan.display().to_string()))
+        }
+        None => String::new(),
+    };
     let script = format!(
         "#!/bin/sh\nexport PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root\n\
          export QEMU_TESTS_TARGET_DIR={} QEMU_TESTS_IMAGE_DIR={}\n\
-         cd {}\nexec {} boards --no-build --iface {VM_IFACE} --time-scale {} -- {}\n",
+         cd {}\nexec {} boards --no-build --iface {VM_IFACE} --time-scale {}{start_of} -- {}\n",
         q(&qemu_tests::paths::target_dir().display().to_string()),
         q(&qemu_tests::paths::image_dir().display().to_string()),
         q(&qemu_tests::paths::workspace_root().display().to_string()),

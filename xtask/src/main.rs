@@ -55,6 +55,11 @@ enum Cmd {
         /// trust the development key, as `image --dev-key`).
         #[arg(long)]
         no_build: bool,
+        /// The simulated arm and hand rest where this plan starts (a plan file as
+        /// `host-planner plan` writes it); without it, at the images' own rest pose,
+        /// where no example plan starts (the boards refuse such a plan).
+        #[arg(long, value_name = "PLAN")]
+        start_of: Option<std::path::PathBuf>,
         /// Run next to the boards (after `--`), then stop them.
         #[arg(last = true)]
         command: Vec<String>,
@@ -121,6 +126,7 @@ fn main() -> Result<()> {
             time_scale,
             timeout_s,
             no_build,
+            start_of,
             command,
         } => {
             let code = boards::run(&boards::Boards {
@@ -129,6 +135,7 @@ fn main() -> Result<()> {
                 timeout_s,
                 command,
                 no_build,
+                start_of,
             })?;
             if code != 0 {
                 std::process::exit(code);

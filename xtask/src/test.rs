@@ -68,7 +68,7 @@ const QEMU_SUITES: [QemuSuite; 7] = [
     },
     QemuSuite {
         name: "node",
-        budget_s: 90,
+        budget_s: 120,
     },
     QemuSuite {
         name: "flash",
@@ -267,12 +267,22 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
         Err(e) => s.record("vm assets", start, Outcome::Fail(e.to_string())),
     }
 
-    // The node suite runs `cargo xtask boards` (this binary) with the integration
-    // example next to it.
+    // The node and run suites run `cargo xtask boards` (this binary) with the
+    // integration example and with `host-planner run` next to it.
     cargo_step(
         &mut s,
-        "integration example",
-        &["build", "-p", "host-link", "--example", "bring_up"],
+        "host tools for the QEMU suites",
+        &[
+            "build",
+            "-p",
+            "host-link",
+            "--example",
+            "bring_up",
+            "-p",
+            "host-planner",
+            "--bin",
+            "host-planner",
+        ],
         &[],
         false,
     );
