@@ -1,11 +1,12 @@
 //! Cost of the control updates (criterion): one 4-axis cascade loop sample, one
-//! adaptive (RLS + redesign) update, one 6-joint computed-torque step.
+//! adaptive (RLS + redesign) update, one 6-joint computed-torque step, one hybrid
+//! position/force step.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 #[path = "support/fixtures.rs"]
 mod fixtures;
 
-use fixtures::{AdaptiveFixture, CascadeFixture, CtcFixture};
+use fixtures::{AdaptiveFixture, CascadeFixture, CtcFixture, HybridFixture};
 use std::hint::black_box;
 
 fn control(c: &mut Criterion) {
@@ -18,6 +19,10 @@ fn control(c: &mut Criterion) {
     let mut ctc = CtcFixture::new();
     c.bench_function("computed_torque_6_joints", |b| {
         b.iter(|| black_box(ctc.update()))
+    });
+    let mut hybrid = HybridFixture::new();
+    c.bench_function("hybrid_force_6_joints", |b| {
+        b.iter(|| black_box(hybrid.update()))
     });
 }
 

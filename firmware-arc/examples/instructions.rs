@@ -7,16 +7,18 @@
 //! ```
 //!
 //! Run it with N and 2N and divide the difference of the totals by N (removes the
-//! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc` (6 joints); `board`
-//! (N = milliseconds of the whole board application on the simulated arm, plant
-//! included; `board N M B` with the plant's mass matrix every M and its bias torques
-//! every B steps: the QEMU image's `plant::EMULATION_*_UPDATE_EVERY` are 20 and 4); `sizes` prints the memory footprint of the board application and the
-//! plant.
+//! start-up cost). Kinds: `cascade` (4 axes), `adaptive`, `ctc`, `hybrid` (6 joints);
+//! `board` (N = milliseconds of the whole board application on the simulated arm,
+//! plant included; `board N M B` with the plant's mass matrix every M and its bias
+//! torques every B steps: the QEMU image's `plant::EMULATION_*_UPDATE_EVERY` are 20
+//! and 4); `board-force` the same pressing 20 N on a wall under force control
+//! (`board-force N M B`); `sizes` prints the memory footprint of the board
+//! application and the plant.
 
 #[path = "../benches/support/fixtures.rs"]
 mod fixtures;
 
-use fixtures::{AdaptiveFixture, CascadeFixture, CtcFixture};
+use fixtures::{AdaptiveFixture, CascadeFixture, CtcFixture, HybridFixture};
 use std::hint::black_box;
 
 fn main() {
@@ -43,9 +45,16 @@ fn main() {
                 acc += black_box(f.update());
             }
         }
-        "board" => {
+        "hybrid" => {
+            let mut f = HybridFixture::new();
+            for _ in 0..n {
+                acc += black_box(f.update());
+            }
+        }
+        "board" | "board-force" => {
             // The board application on the simulated arm (board 1), drives enabled,
-            // holding; polled every 50 us for n ms of simulated time.
+            // holding (or pressing on a wall under force control); polled every 50 us
+            // for n ms of simulated time.
             use firmware_arc::{ArcApp, ArcConfig, SimBoard, axis::HomingMethod};
             use node_shell::{AppContext, Application, Outbox};
             use protocol::messages::{DriveState, NodeState};
@@ -61,10 +70,34 @@ fn main() {
             if let Some(b) = args.next().and_then(|s| s.parse().ok()) {
                 hw.plant.bias_update_every = b;
             }
+            let force = kind == "board-force";
+            if force {
+                let z = hw.plant.arm.fk(&hw.plant.q_rad).pos_m[2];
+                hw.plant.wall = Some(firmware_arc::plant::Wall {
+                    normal_base: [0.0, 0.0, 1.0],
+                    point_base_m: [0.0, 0.0, z - 0.001],
+                    stiffness_n_per_m: 50_000.0,
+                    damping_ns_per_m: 50.0,
+                });
+            }
             let mut app = ArcApp::new(hw, config);
             let _ = app.enable_drives();
             let mut outbox = Outbox::default();
             for k in 1..=n * 20 {
+                if force && k == 200 {
+                    // Homed and enabled after 10 ms: press 20 N down.
+                    use protocol::messages::{ParamId, ParamValue};
+                    let state = NodeState::Operational;
+                    let write = |app: &mut ArcApp<SimBoard>, id, v| {
+                        app.write_param(id, v, state).expect("a force parameter")
+                    };
+                    write(
+                        &mut app,
+                        ParamId::ForceReferenceN(2),
+                        ParamValue::F32(-20.0),
+                    );
+                    write(&mut app, ParamId::ForceAxes, ParamValue::U32(0b100));
+                }
                 let mut ctx = AppContext {
                     plan: None,
                     sync: None,
@@ -88,7 +121,9 @@ fn main() {
             );
         }
         other => {
-            eprintln!("unknown kind {other}: cascade | adaptive | ctc | board | sizes");
+            eprintln!(
+                "unknown kind {other}: cascade | adaptive | ctc | hybrid | board | board-force | sizes"
+            );
             std::process::exit(2);
         }
     }

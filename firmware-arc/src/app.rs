@@ -9,6 +9,11 @@
 //!   against its schedule in microseconds, and the number of skipped samples).
 //! * Homing on the first `EnableDrives` (potentiometer + index by default); plan
 //!   execution and setpoints before every axis is homed latch `Faults::NOT_HOMED`.
+//! * Force control of the tool (hybrid position/force, [`crate::hybrid`]) on the board
+//!   with the arm's first three joints and a force sensor: parameter `ForceAxes`
+//!   selects the force-controlled base directions, `ForceReferenceN(i)` the force; the
+//!   law runs at the trajectory rate on the plan's (or the holding) reference, the
+//!   other board's joints at their reference, and switches bumplessly both ways.
 //! * Safe state (shell: faults, e-stop, heartbeat loss, disable): the plan is aborted,
 //!   every axis ramps to zero velocity at `quick_stop_decel_rad_s2`, then (drives not
 //!   enabled) the brakes engage and the current is removed.
@@ -26,6 +31,7 @@ use crate::axis::{
 use crate::ctc::{ComputedTorque, CtcGains, JointReference, mix_state};
 use crate::drive::{AxisDrive, PUMA_NOMINAL_Q_RAD, puma560_drives};
 use crate::hw::{BoardIo, CHANNELS};
+use crate::hybrid::{HybridController, HybridGains, HybridTarget};
 use crate::player::{PlanPlayer, PlayerError};
 use node_shell::{AppContext, Application};
 use protocol::Message;
@@ -109,6 +115,13 @@ pub const MAX_CATCH_UP: u32 = 20;
 /// Period at which the execution status is repeated, us.
 pub const STATUS_PERIOD_US: u64 = 100_000;
 
+/// Largest force reference (`ForceReferenceN`), N: a tenth of what the PUMA's
+/// shoulder and elbow can push at the tool in its working poses.
+pub const FORCE_REFERENCE_MAX_N: f64 = 100.0;
+
+/// `ForceAxes` bits: base x, y, z.
+const FORCE_AXES_MASK: u32 = 0b111;
+
 /// The ARC board application.
 pub struct ArcApp<H: BoardIo> {
     hw: H,
@@ -141,11 +154,27 @@ pub struct ArcApp<H: BoardIo> {
     estop_open: bool,
     /// The chain opened since the last poll: tell the other boards.
     estop_to_announce: bool,
+    /// Hybrid position/force control of the tool (boards with joints 1-3 and a
+    /// force sensor only, [`ArcApp::force_capable`]).
+    hybrid: HybridController,
+    force_capable: bool,
+    /// Force-controlled base directions (`ForceAxes`).
+    force_axes: [bool; 3],
+    /// Force the tool applies in them, base frame, N (`ForceReferenceN`).
+    force_ref_n: [f64; 3],
+    /// The force sensor's last reading, base frame, N (`ContactForceN`).
+    contact_force_n: [f64; 3],
+    /// The hybrid law decided this trajectory sample's torques.
+    force_engaged: bool,
 }
 
 impl<H: BoardIo> ArcApp<H> {
     /// A board application on hardware `hw`. Axes start disabled and un-homed.
-    pub fn new(hw: H, config: ArcConfig) -> Self {
+    pub fn new(mut hw: H, config: ArcConfig) -> Self {
+        // The law needs the joints that place the tool: the shoulder and elbow.
+        let force_capable = config.joints.first_joint() == 0
+            && config.joints.axes() >= 3
+            && hw.force_base_n().is_some();
         let arm = Puma560::standard();
         let drives = puma560_drives(&arm);
         let dt = config.loop_period_us as f64 * 1e-6;
@@ -196,6 +225,12 @@ impl<H: BoardIo> ArcApp<H> {
             playing: false,
             estop_open: false,
             estop_to_announce: false,
+            hybrid: HybridController::new(HybridGains::default()),
+            force_capable,
+            force_axes: [false; 3],
+            force_ref_n: [0.0; 3],
+            contact_force_n: [0.0; 3],
+            force_engaged: false,
         }
     }
 
@@ -255,6 +290,36 @@ impl<H: BoardIo> ArcApp<H> {
     /// Current joint reference of the whole arm (own joints: the axis targets).
     pub fn reference(&self) -> &JointReference {
         &self.reference
+    }
+    /// Whether this board can control the tool's force: it drives joints 1-3 and
+    /// its hardware has a force sensor.
+    pub fn force_capable(&self) -> bool {
+        self.force_capable
+    }
+    /// Whether the hybrid position/force law decides the torques now (a direction
+    /// force controlled, or returning from it to its position reference).
+    pub fn force_engaged(&self) -> bool {
+        self.force_engaged
+    }
+    /// The hybrid position/force controller.
+    pub fn hybrid(&self) -> &HybridController {
+        &self.hybrid
+    }
+
+    /// Whether every axis is homed and enabled (not stopping, not in a fault
+    /// reaction): the state force control runs in.
+    fn axes_enabled(&self) -> bool {
+        self.axes[..self.n()]
+            .iter()
+            .all(|a| a.is_homed() && a.state() == AxisState::Enabled)
+    }
+
+    /// Back to position control everywhere at once, without the return (the axes
+    /// left closed-loop control or a new enable starts afresh).
+    fn drop_force_task(&mut self) {
+        self.force_axes = [false; 3];
+        self.force_engaged = false;
+        self.hybrid = HybridController::new(self.hybrid.gains);
     }
 
     fn n(&self) -> usize {
@@ -337,8 +402,8 @@ impl<H: BoardIo> ArcApp<H> {
                 continue;
             }
             let a = &mut self.axes[c];
-            let torque_mode = self.playing
-                && self.config.mode == ControlMode::ComputedTorque
+            let torque_mode = (self.force_engaged
+                || self.playing && self.config.mode == ControlMode::ComputedTorque)
                 && a.state() == AxisState::Enabled;
             let i = if torque_mode {
                 a.current_a()
@@ -383,6 +448,9 @@ impl<H: BoardIo> ArcApp<H> {
             }
         }
         self.playing = playing;
+        if self.force_control() {
+            return;
+        }
         match self.config.mode {
             ControlMode::ComputedTorque if playing => {
                 let q: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].q_rad());
@@ -403,25 +471,8 @@ impl<H: BoardIo> ArcApp<H> {
                     }
                 }
             }
-            mode => {
-                let tau = if mode != ControlMode::Cascade {
-                    let mut t = self.arm.inverse_dynamics(
-                        &self.reference.q_rad,
-                        &self.reference.qd_rad_s,
-                        &self.reference.qdd_rad_s2,
-                        DriveTerms {
-                            motor_inertia: true,
-                            friction: false,
-                        },
-                    );
-                    let f = self.arm.friction_torque(&self.reference.qd_rad_s);
-                    for j in 0..6 {
-                        t[j] += f[j];
-                    }
-                    t
-                } else {
-                    [0.0; 6]
-                };
+            _ => {
+                let tau = self.model_feedforward_nm();
                 for c in 0..n {
                     let j = first + c;
                     if self.axes[c].state() != AxisState::Enabled {
@@ -438,6 +489,101 @@ impl<H: BoardIo> ArcApp<H> {
                 }
             }
         }
+    }
+
+    /// Trajectory-rate hybrid position/force control while a direction is force
+    /// controlled or returning from it, with every axis enabled; whether it decided
+    /// the torques. The tool's reference pose and motion come from the joint
+    /// reference (the plan, or the axes' targets when holding); the law sees this
+    /// board's joints measured and the other board's at their reference, and the
+    /// axes' following error stays checked against the joint reference. When the
+    /// law hands back to the cascade its integrators take over the last torque.
+    fn force_control(&mut self) -> bool {
+        if !self.force_capable {
+            return false;
+        }
+        if let Some(f) = self.hw.force_base_n() {
+            self.contact_force_n = f;
+        }
+        let n = self.n();
+        let wanted = self.force_axes.iter().any(|&f| f) || self.hybrid.engaged();
+        if !wanted {
+            return false;
+        }
+        if !self.axes_enabled() {
+            // An axis left control (stop, fault): the task ends with it.
+            self.drop_force_task();
+            return false;
+        }
+        let first = self.config.joints.first_joint();
+        let q: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].q_rad());
+        let qd: [f64; CHANNELS] = core::array::from_fn(|c| self.axes[c].qd_rad_s());
+        let (qm, qdm) = mix_state(self.config.joints, &q[..n], &qd[..n], &self.reference);
+        let r = self.reference;
+        let pose = self.arm.fk(&r.q_rad);
+        let jac = self.arm.jacobian(&r.q_rad);
+        let twist = jac * nalgebra::SVector::<f64, 6>::from_column_slice(&r.qd_rad_s);
+        let accel = jac * nalgebra::SVector::<f64, 6>::from_column_slice(&r.qdd_rad_s2);
+        let target = HybridTarget {
+            pos_base_m: [pose.pos_m[0], pose.pos_m[1], pose.pos_m[2]],
+            vel_base_m_s: [twist[0], twist[1], twist[2]],
+            // J' qd neglected, as in the law's own feed-forward.
+            acc_base_m_s2: [accel[0], accel[1], accel[2]],
+            rot_base: pose.rot,
+            ang_vel_base_rad_s: [twist[3], twist[4], twist[5]],
+            ang_acc_base_rad_s2: [accel[3], accel[4], accel[5]],
+            force_base_n: self.force_ref_n,
+            force_axes: self.force_axes,
+        };
+        let dt_s = f64::from(self.config.loop_period_us)
+            * f64::from(self.config.trajectory_divider.max(1))
+            * 1e-6;
+        let tau = self
+            .hybrid
+            .torque_nm(&qm, &qdm, &target, &self.contact_force_n, dt_s, true);
+        for c in 0..n {
+            let j = first + c;
+            if let Err(e) = self.axes[c].set_torque(tau[j], r.q_rad[j], r.qd_rad_s[j]) {
+                self.note_error(e);
+            }
+        }
+        self.force_engaged = self.hybrid.engaged();
+        if !self.force_engaged {
+            // Handed back: the cascade's integrator carries the torque just
+            // commanded, less the feed-forward the cascade adds itself.
+            let ff = self.model_feedforward_nm();
+            for c in 0..n {
+                let j = first + c;
+                let a = &mut self.axes[c];
+                a.cascade.integral_nm -= ff[j];
+                if let Err(e) = a.set_target(r.q_rad[j], r.qd_rad_s[j], ff[j]) {
+                    self.note_error(e);
+                }
+            }
+        }
+        true
+    }
+
+    /// The model torque `M qdd + C qd + g + F(qd)` at the joint reference (zero in
+    /// `Cascade` mode), N m.
+    fn model_feedforward_nm(&self) -> [f64; 6] {
+        if self.config.mode == ControlMode::Cascade {
+            return [0.0; 6];
+        }
+        let mut t = self.arm.inverse_dynamics(
+            &self.reference.q_rad,
+            &self.reference.qd_rad_s,
+            &self.reference.qdd_rad_s2,
+            DriveTerms {
+                motor_inertia: true,
+                friction: false,
+            },
+        );
+        let f = self.arm.friction_torque(&self.reference.qd_rad_s);
+        for j in 0..6 {
+            t[j] += f[j];
+        }
+        t
     }
 
     fn telemetry(&mut self, now_us: u64, ctx: &mut AppContext<'_>) {
@@ -519,6 +665,17 @@ impl<H: BoardIo> Application for ArcApp<H> {
             ParamId::FollowingErrorMaxRad(a) => {
                 f(self.axes[self.channel(a)?].limits.following_error_max_rad)
             }
+            ParamId::ForceAxes if self.force_capable => Ok(ParamValue::U32(
+                (0..3).filter(|&i| self.force_axes[i]).map(|i| 1 << i).sum(),
+            )),
+            ParamId::ForceReferenceN(i) if self.force_capable => f(*self
+                .force_ref_n
+                .get(i as usize)
+                .ok_or(ParamError::Unknown)?),
+            ParamId::ContactForceN(i) if self.force_capable => f(*self
+                .contact_force_n
+                .get(i as usize)
+                .ok_or(ParamError::Unknown)?),
             _ => Err(ParamError::Unknown),
         }
     }
@@ -547,6 +704,33 @@ impl<H: BoardIo> Application for ArcApp<H> {
             }
             (ParamId::SyncPeriodUs | ParamId::TelemetryPeriodMs, _) => {
                 return Err(ParamError::WrongType);
+            }
+            // Force control: with every axis enabled, holding or playing a plan (the
+            // law switches bumplessly), from the next trajectory sample.
+            (ParamId::ForceAxes, _) if self.force_capable => {
+                let ParamValue::U32(bits) = value else {
+                    return Err(ParamError::WrongType);
+                };
+                if bits & !FORCE_AXES_MASK != 0 {
+                    return Err(ParamError::OutOfRange);
+                }
+                if bits != 0 && !self.axes_enabled() {
+                    return Err(ParamError::WrongState);
+                }
+                self.force_axes = core::array::from_fn(|i| bits & (1 << i) != 0);
+                return Ok(());
+            }
+            (ParamId::ForceReferenceN(i), _) if self.force_capable => {
+                let slot = self
+                    .force_ref_n
+                    .get_mut(i as usize)
+                    .ok_or(ParamError::Unknown)?;
+                let v = f32_of(value)?;
+                if libm::fabs(v) > FORCE_REFERENCE_MAX_N {
+                    return Err(ParamError::OutOfRange);
+                }
+                *slot = v;
+                return Ok(());
             }
             _ => {}
         }
@@ -619,6 +803,7 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.pending = Faults::NONE;
         let _ = faults;
         self.player.abort();
+        self.drop_force_task();
         for a in &mut self.axes {
             a.quick_stop();
         }
@@ -628,6 +813,8 @@ impl<H: BoardIo> Application for ArcApp<H> {
         self.pending = Faults::NONE;
         self.reported = Faults::NONE;
         self.player.abort();
+        // An enable starts in position control; force control is asked for again.
+        self.drop_force_task();
         let method = self.config.homing;
         for c in 0..self.n() {
             let a = &mut self.axes[c];

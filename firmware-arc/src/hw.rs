@@ -48,10 +48,12 @@ pub trait IndexSensor {
     fn potentiometer_rad(&self, axis: usize) -> f64;
 }
 
-/// Wrist force/torque sensor (for hybrid position/force control).
+/// Wrist force sensor (for hybrid position/force control). No default: a board
+/// driver states whether one is fitted.
 pub trait ForceSensor {
-    /// Contact force on the tool, newtons, in the arm's base frame.
-    fn force_base_n(&self) -> [f64; 3];
+    /// Contact force on the tool, newtons, in the arm's base frame, as the sensor
+    /// reads it now; `None`: no sensor on this board (force control unavailable).
+    fn force_base_n(&mut self) -> Option<[f64; 3]>;
 }
 
 /// The board's safety lines. No defaults: a board driver states what its lines
@@ -67,9 +69,9 @@ pub trait SafetyLines {
 }
 
 /// Everything an ARC board needs from its hardware.
-pub trait BoardIo: EncoderInput + CurrentOutput + IndexSensor + SafetyLines {}
+pub trait BoardIo: EncoderInput + CurrentOutput + IndexSensor + SafetyLines + ForceSensor {}
 
-impl<T: EncoderInput + CurrentOutput + IndexSensor + SafetyLines> BoardIo for T {}
+impl<T: EncoderInput + CurrentOutput + IndexSensor + SafetyLines + ForceSensor> BoardIo for T {}
 
 /// An ARC board's digital lines as embedded-hal 1.0 pins, wired fail safe
 /// ([`node_shell::lines`]: outputs active high for power, normally closed inputs, an

@@ -7,6 +7,7 @@ pub mod app;
 pub mod axis;
 pub mod ctc;
 pub mod drive;
+pub mod force_sensor;
 pub mod hw;
 pub mod hybrid;
 pub mod plant;

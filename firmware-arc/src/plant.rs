@@ -2,7 +2,8 @@
 //! against them unchanged: a single-axis drive model ([`AxisPlant`], cheap, for axis
 //! tests) and the full PUMA 560 ([`PumaPlant`], robot-model forward dynamics with the
 //! reflected rotor inertia, viscous and Coulomb friction, current limits, encoder
-//! quantisation, index pulses, potentiometers and an optional stiff wall).
+//! quantisation, index pulses, potentiometers and an optional compliant wall, read
+//! through a wrist force sensor model, [`crate::force_sensor`]).
 //!
 //! Integration: semi-implicit (symplectic) Euler at a fixed step
 //! (`v += a dt; q += v dt`), [`PLANT_DT_S`] by default; the PUMA's bias torques
@@ -13,6 +14,7 @@
 //! saturated at each drive's current limit.
 
 use crate::drive::AxisDrive;
+use crate::force_sensor::ForceSensorModel;
 use crate::hw::{
     CHANNELS, CurrentOutput, DigitalLines, EncoderInput, ForceSensor, IndexSensor, SafetyLines,
 };
@@ -194,6 +196,13 @@ impl AxisBoardSim {
             }
             self.now_us += self.step_us;
         }
+    }
+}
+
+/// Independent axes carry no tool: no force sensor.
+impl ForceSensor for AxisBoardSim {
+    fn force_base_n(&mut self) -> Option<[f64; 3]> {
+        None
     }
 }
 
@@ -518,6 +527,9 @@ pub struct SimBoard {
     /// The current the firmware last commanded per channel, A (before the lines
     /// decide whether it flows).
     pub commanded_a: [f64; CHANNELS],
+    /// The wrist force sensor, on the board that drives joint 1 (the board that
+    /// can run force control); `None` on the others.
+    pub force_sensor: Option<ForceSensorModel>,
 }
 
 impl SimBoard {
@@ -534,6 +546,7 @@ impl SimBoard {
                 estop_chain_closed: SimLine::at(true),
             },
             commanded_a: [0.0; CHANNELS],
+            force_sensor: (joints.first_joint() == 0).then(ForceSensorModel::default),
         }
     }
 
@@ -563,6 +576,9 @@ impl SimBoard {
             let dt = self.plant.step_us as f64 * 1e-6;
             self.plant.step(dt);
             self.plant.now_us += self.plant.step_us;
+            if let Some(sensor) = &mut self.force_sensor {
+                sensor.step(&self.plant.contact_force_base_n, dt);
+            }
         }
     }
 
@@ -644,9 +660,12 @@ impl IndexSensor for SimBoard {
     }
 }
 
-impl ForceSensor for PumaPlant {
-    fn force_base_n(&self) -> [f64; 3] {
-        self.contact_force_base_n
+/// The wrist force sensor is wired to the board that drives the arm's first joints
+/// ([`SimBoard::force_sensor`]); it reads the plant's contact force through the
+/// sensor model.
+impl ForceSensor for SimBoard {
+    fn force_base_n(&mut self) -> Option<[f64; 3]> {
+        self.force_sensor.as_mut().map(ForceSensorModel::read)
     }
 }
 
@@ -703,6 +722,13 @@ impl SafetyLines for SharedArmPort<'_> {
     }
     fn estop_open(&mut self) -> bool {
         false
+    }
+}
+
+/// Two boards on one simulated arm: the contact force as it is (no sensor model).
+impl ForceSensor for SharedArmPort<'_> {
+    fn force_base_n(&mut self) -> Option<[f64; 3]> {
+        Some(self.plant.borrow().contact_force_base_n)
     }
 }
 

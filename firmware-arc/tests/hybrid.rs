@@ -11,10 +11,10 @@ use std::f64::consts::PI;
 const K_WALL: f64 = 50_000.0;
 const F_PRESS: f64 = 20.0;
 const T_SWITCH: f64 = 0.2;
-const T_SLIDE: (f64, f64) = (0.7, 1.2);
+const T_SLIDE: (f64, f64) = (1.2, 1.7);
 const SLIDE_M: f64 = 0.03;
-const T_END: f64 = 1.6;
-const T_SETTLED: f64 = 0.6;
+const T_END: f64 = 2.1;
+const T_SETTLED: f64 = 1.1;
 
 struct Out {
     /// (t, normal force pressed on the wall N, x error m, y error m)
@@ -102,6 +102,8 @@ fn run(bumpless: bool) -> Out {
             vel_base_m_s: [vx, 0.0, 0.0],
             acc_base_m_s2: [ax, 0.0, 0.0],
             rot_base: tool0.rot,
+            ang_vel_base_rad_s: [0.0; 3],
+            ang_acc_base_rad_s2: [0.0; 3],
             force_base_n: [0.0, 0.0, -F_PRESS],
             force_axes: [false, false, t >= T_SWITCH],
         };
@@ -145,8 +147,9 @@ fn run(bumpless: bool) -> Out {
     out
 }
 
-/// Pressing 20 N down on a 50 kN/m wall (contact at about 0.33 s) while sliding 3 cm
-/// along x from 0.7 to 1.2 s: from 0.6 s on the normal force stays within 5 % (1 N) of
+/// Pressing 20 N down on a 50 kN/m wall 5 mm below (the approach capped at 10 mm/s:
+/// contact about half a second after the switch) while sliding 3 cm along x from 1.2
+/// to 1.7 s: from 1.1 s on the normal force stays within 5 % (1 N) of
 /// the command, including the slide, and the free directions track within 1 mm; the
 /// switch from position to force control at 0.2 s is bumpless: the 5 ms mean joint
 /// torques change by less than 4 N m across it (that is the force loop starting to

@@ -358,6 +358,16 @@ pub enum ParamId {
     /// 1 when the board's application can start a plan now (ARC: drives enabled, the
     /// axes homed and at rest; tendon: controller running), else 0 (u32, read only).
     ReadyForMotion,
+    /// The base-frame directions of the tool that are force controlled (u32 bit set:
+    /// bit 0 x, bit 1 y, bit 2 z; 0 = position control everywhere). ARC board with
+    /// the arm's first three joints and a force sensor only.
+    ForceAxes,
+    /// The force the tool applies to the environment along base axis `i` (0 x, 1 y,
+    /// 2 z) in force-controlled directions, newtons (f32).
+    ForceReferenceN(u8),
+    /// The contact force on the tool along base axis `i`, as the force sensor last
+    /// read it, newtons (f32, read only).
+    ContactForceN(u8),
 }
 
 /// The type of a parameter's value.
@@ -381,7 +391,8 @@ impl ParamId {
             | ParamId::PlanCrc32
             | ParamId::PlanLength
             | ParamId::UploadCounter(_)
-            | ParamId::ReadyForMotion => ValueType::U32,
+            | ParamId::ReadyForMotion
+            | ParamId::ForceAxes => ValueType::U32,
             _ => ValueType::F32,
         }
     }
@@ -395,6 +406,7 @@ impl ParamId {
                 | ParamId::PlanLength
                 | ParamId::UploadCounter(_)
                 | ParamId::ReadyForMotion
+                | ParamId::ContactForceN(_)
         )
     }
 }

@@ -33,6 +33,9 @@ fn param_id() -> impl Strategy<Value = ParamId> {
         Just(ParamId::UploadCounter(BulkTarget::Plan)),
         Just(ParamId::UploadCounter(BulkTarget::Firmware)),
         Just(ParamId::ReadyForMotion),
+        Just(ParamId::ForceAxes),
+        any::<u8>().prop_map(ParamId::ForceReferenceN),
+        any::<u8>().prop_map(ParamId::ContactForceN),
     ]
 }
 

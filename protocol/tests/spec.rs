@@ -370,6 +370,9 @@ fn every_parameter_and_parameter_error_is_specified() {
         ParamId::PlanLength,
         ParamId::UploadCounter(BulkTarget::Plan),
         ParamId::ReadyForMotion,
+        ParamId::ForceAxes,
+        ParamId::ForceReferenceN(0),
+        ParamId::ContactForceN(0),
     ];
     complete(&all);
     let errors = [

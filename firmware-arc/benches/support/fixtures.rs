@@ -1,11 +1,12 @@
 //! Fixtures shared by the criterion benchmarks and the instruction-count example:
-//! the three measured workloads, set up exactly as in operation.
+//! the measured workloads, set up exactly as in operation.
 
 use firmware_arc::adaptive::{AdaptiveConfig, SelfTuning};
 use firmware_arc::axis::{Axis, AxisInput, AxisLimits, CascadeGains, DEFAULT_OMEGA_V_RAD_S};
 use firmware_arc::ctc::{ComputedTorque, CtcGains, JointReference};
 use firmware_arc::drive::{PUMA_NOMINAL_Q_RAD, puma560_drives};
 use firmware_arc::hw::CHANNELS;
+use firmware_arc::hybrid::{HybridController, HybridGains, HybridTarget};
 use robot_model::Puma560;
 
 /// Four enabled, homed axes (PUMA joints 1-4) holding a reference.
@@ -148,6 +149,63 @@ impl CtcFixture {
     pub fn update(&mut self) -> f64 {
         self.q[0] += 1e-6;
         let tau = self.ctc.torque_nm(&self.q, &self.qd, &self.reference);
+        tau.iter().sum()
+    }
+}
+
+/// The hybrid position/force law, z force controlled while pressing, x and y and
+/// the orientation position controlled along a moving reference.
+pub struct HybridFixture {
+    /// The controller.
+    pub hybrid: HybridController,
+    target: HybridTarget,
+    q: [f64; 6],
+    qd: [f64; 6],
+}
+
+impl Default for HybridFixture {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl HybridFixture {
+    /// Set up (already in force control, so no switch is measured).
+    pub fn new() -> Self {
+        let arm = Puma560::standard();
+        let pose = arm.fk(&PUMA_NOMINAL_Q_RAD);
+        let target = HybridTarget {
+            pos_base_m: [pose.pos_m[0], pose.pos_m[1], pose.pos_m[2]],
+            vel_base_m_s: [0.05, 0.0, 0.0],
+            acc_base_m_s2: [0.1, 0.0, 0.0],
+            rot_base: pose.rot,
+            ang_vel_base_rad_s: [0.0, 0.0, 0.1],
+            ang_acc_base_rad_s2: [0.0; 3],
+            force_base_n: [0.0, 0.0, -20.0],
+            force_axes: [false, false, true],
+        };
+        let mut f = HybridFixture {
+            hybrid: HybridController::new(HybridGains::default()),
+            target,
+            q: PUMA_NOMINAL_Q_RAD,
+            qd: [0.01, -0.02, 0.01, 0.0, 0.0, 0.0],
+        };
+        f.update();
+        f
+    }
+
+    /// One evaluation of the law (forward kinematics, Jacobian and its LU, one RNE
+    /// pass, friction) for all six joints.
+    pub fn update(&mut self) -> f64 {
+        self.q[0] += 1e-6;
+        let tau = self.hybrid.torque_nm(
+            &self.q,
+            &self.qd,
+            &self.target,
+            &[0.0, 0.0, 19.5],
+            1e-3,
+            true,
+        );
         tau.iter().sum()
     }
 }
