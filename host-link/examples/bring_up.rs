@@ -159,8 +159,16 @@ fn bring_up<C: embedded_can::nb::Can>(
             node.raw()
         ));
     }
-    // The watchdog is armed now: keep sending Sync, and watch the heartbeat.
+    // The watchdog is armed now: keep sending Sync, and watch the heartbeat. The
+    // confirmation was taken out of the inbox, but heartbeats the board sent before
+    // it took the command may still wait there (the link keeps what a wait did not
+    // match): only heartbeats received from now on describe the new state.
     let (host, clock, idle) = (x.host, x.clock, x.idle);
+    let confirmed_us = clock.now_us();
+    while host
+        .take_matching(|r| r.node == node && r.at_us <= confirmed_us)
+        .is_some()
+    {}
     let end = clock.now_us() + SILENCE_US;
     let mut tick = 0u32;
     let mut next_sync = clock.now_us();
