@@ -24,6 +24,7 @@
 mod boot;
 
 pub mod board;
+pub mod estop;
 pub mod flash;
 pub mod fw_cfg;
 pub mod handoff;

@@ -31,6 +31,17 @@ pub fn outw(port: u16, value: u16) {
     }
 }
 
+/// Reads a 16-bit word from an I/O port.
+#[inline(always)]
+pub fn inw(port: u16) -> u16 {
+    let value: u16;
+    // SAFETY: see `outb`.
+    unsafe {
+        asm!("in ax, dx", out("ax") value, in("dx") port, options(nomem, nostack, preserves_flags))
+    }
+    value
+}
+
 /// Writes a 32-bit word to an I/O port.
 #[inline(always)]
 pub fn outl(port: u16, value: u32) {

@@ -183,10 +183,15 @@ pub fn now_us() -> u64 {
     (ticks as u128 * 1_000_000 / (hz as u128 * TIME_SCALE.load(Ordering::Relaxed) as u128)) as u64
 }
 
-/// Busy-waits for `us` microseconds.
-pub fn delay_us(us: u64) {
-    let end = now_us().saturating_add(us);
-    while now_us() < end {
+/// Busy-waits for `ns` nanoseconds of board time: on the TSC, slowed by the time
+/// scale like [`now_us`]; at least `ns`, never less.
+fn delay_ns(ns: u64) {
+    let hz = TSC_HZ.load(Ordering::Relaxed);
+    let scale = TIME_SCALE.load(Ordering::Relaxed).max(1);
+    // Before calibration there is no time base: the wait is empty.
+    let ticks = (u128::from(ns) * u128::from(hz) * u128::from(scale)).div_ceil(1_000_000_000);
+    let start = rdtsc();
+    while u128::from(rdtsc().wrapping_sub(start)) < ticks {
         core::hint::spin_loop();
     }
 }
@@ -199,5 +204,13 @@ impl Clock {
     /// Microseconds since board init.
     pub fn now_us(&self) -> u64 {
         now_us()
+    }
+}
+
+/// The board's waits go through embedded-hal's delay trait (a busy wait: the crate
+/// never sleeps outside the idle halt, see [`crate::idle`]).
+impl embedded_hal::delay::DelayNs for Clock {
+    fn delay_ns(&mut self, ns: u32) {
+        delay_ns(u64::from(ns));
     }
 }

@@ -91,7 +91,13 @@ impl NodeSpec {
 /// The nested QEMU of one board: TCG, 32 MiB, its serial log (appended across
 /// restarts when it has a flash), its flash file (ivshmem), a kvaser_pci on a private
 /// `can-bus` bridged to `iface`, and the node's fw_cfg settings.
-fn qemu_command(spec: &NodeSpec, iface: &str, image: &Path, log: &Path) -> Result<Command> {
+fn qemu_command(
+    spec: &NodeSpec,
+    iface: &str,
+    image: &Path,
+    log: &Path,
+    qmp: &Path,
+) -> Result<Command> {
     let mut cmd = Command::new("qemu-system-x86_64");
     cmd.args([
         "-accel",
@@ -104,6 +110,9 @@ fn qemu_command(spec: &NodeSpec, iface: &str, image: &Path, log: &Path) -> Resul
         "-monitor",
         "none",
     ])
+    // The machine's control socket: the emergency-stop button is its power button.
+    .arg("-qmp")
+    .arg(format!("unix:{},server=on,wait=off", qmp.display()))
     .args([
         "-no-reboot",
         "-device",
@@ -187,6 +196,8 @@ pub struct Node {
     pub spec: NodeSpec,
     /// Serial log file.
     pub log: PathBuf,
+    /// QEMU's QMP socket.
+    pub qmp: PathBuf,
     /// When QEMU was spawned.
     pub started: Instant,
     child: GroupChild,
@@ -212,7 +223,9 @@ impl Node {
         std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
         let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
         let _ = std::fs::remove_file(&log);
-        let mut cmd = qemu_command(spec, iface, &image, &log)?;
+        let qmp = log_dir.join(format!("{}-{:02x}.qmp", spec.image, spec.node_id));
+        let _ = std::fs::remove_file(&qmp);
+        let mut cmd = qemu_command(spec, iface, &image, &log, &qmp)?;
         if spec.flash.is_some() {
             cmd = restarting(&cmd);
         }
@@ -220,9 +233,44 @@ impl Node {
         Ok(Node {
             spec: spec.clone(),
             log,
+            qmp,
             started: Instant::now(),
             child,
         })
+    }
+
+    /// Press the board's emergency-stop button (the machine's ACPI power button,
+    /// `board_qemu::estop`, through QMP `system_powerdown`): the first press opens
+    /// the chain, the next closes it. Returns when QEMU has taken the command.
+    pub fn press_estop_button(&self) -> Result<()> {
+        use std::io::{BufRead, BufReader, Write};
+        let what = || format!("QMP of {}", self.child.name);
+        let stream =
+            std::os::unix::net::UnixStream::connect(&self.qmp).map_err(Error::io(what()))?;
+        stream
+            .set_read_timeout(Some(Duration::from_secs(10)))
+            .map_err(Error::io(what()))?;
+        let mut reader = BufReader::new(stream.try_clone().map_err(Error::io(what()))?);
+        let mut writer = stream;
+        let mut line = String::new();
+        // Greeting, then the capabilities handshake, then the command.
+        reader.read_line(&mut line).map_err(Error::io(what()))?;
+        for command in ["qmp_capabilities", "system_powerdown"] {
+            writeln!(writer, "{{\"execute\": \"{command}\"}}").map_err(Error::io(what()))?;
+            loop {
+                line.clear();
+                if reader.read_line(&mut line).map_err(Error::io(what()))? == 0 {
+                    return Err(Error::Failed(format!("{}: closed", what())));
+                }
+                if line.contains("\"return\"") {
+                    break;
+                }
+                if line.contains("\"error\"") {
+                    return Err(Error::Failed(format!("{}: {command}: {line}", what())));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The serial log so far.

@@ -1,7 +1,8 @@
 //! Plan execution on the firmware images: the board's part of a plan uploaded over CAN
 //! (after the board refused the whole plan), started on a sync tick, executed on the
 //! board's simulated plant, and the achieved path checked from the telemetry the
-//! board streams.
+//! board streams; and a running ARC board stopped by its emergency-stop button (the
+//! emulated machine's power button, the board's chain input).
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios inside it.
@@ -562,4 +563,126 @@ fn arc_run() -> Result<ArcRun, String> {
         max_rad: max,
         skipped,
     })
+}
+
+/// The emergency-stop button of the ARC image (the machine's ACPI power button,
+/// pressed through QMP; `board_qemu::estop`) pressed 0.3 s into a plan: the board
+/// takes the press (serial `estop: chain open`), latches `emergency-stop`, tells the
+/// other boards (an `EmergencyStop` frame), aborts the plan and stops its axes with
+/// the brakes on (its heartbeat leaves `Enabled`; its axis reports stop moving).
+/// The time from the press to the `EmergencyStop` frame is stated in board time (the
+/// firmware's own rule, all axes braked in the sample that reads the open chain, is
+/// held by firmware-arc's `safety_lines` test); bound 50 ms of board time, which
+/// covers QMP, the main loop's copy of the pin and the frame through the emulated
+/// bus. A second press closes the chain; `ClearFaults` then clears the fault.
+#[test]
+#[ignore = "scenario: run by vm_suite inside the CAN VM"]
+fn the_emergency_stop_button_stops_a_running_arc_board() {
+    use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+    use qemu_tests::plans::arm_plan;
+    let n = NodeId::new(0x11).expect("node id");
+    let scale = ARC_TIME_SCALE;
+    let mut sh = SyncedHost::new(scale);
+    let spec = NodeSpec::new("arc-node", 0x11).with_application(scale as u32);
+    let cluster = Cluster::start(&[spec], VCAN, "exec-estop").expect("start");
+    let boot = sh.host.wait_for(&mut sh.clock, 30_000_000, &mut nap, |m| {
+        m.node == n && m.class == MessageClass::Boot
+    });
+    assert!(boot.is_some(), "no boot message");
+    let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0);
+    let board = topology::board(n).expect("a roster board");
+    sh.try_upload(n, &plan.split(board.part()).expect("split"))
+        .expect("upload");
+    let mut ready = Err(String::new());
+    for _ in 0..STALL_ATTEMPTS {
+        ready = sh.operational_unless_stalled(n, &cluster);
+        if ready.is_ok() {
+            break;
+        }
+        sh.send(n, &Message::Nmt(NmtCommand::ClearFaults));
+    }
+    ready.expect("operational with drives enabled");
+    // Index homing (search and return) takes about 1.2 s of board time.
+    sh.run_us(1_400_000);
+    let start_tick = sh.tick + 5;
+    sh.send(
+        n,
+        &Message::ExecCommand(ExecCommand::StartAtTick { tick: start_tick }),
+    );
+    sh.run_us(5 * SYNC_PERIOD_US + 300_000);
+    assert!(
+        sh.exec_states(n).contains(&ExecState::Running),
+        "{:?}",
+        sh.exec_states(n)
+    );
+    let from = sh.received.len();
+    let pressed_at_us = sh.clock.now_us();
+    cluster.nodes[0]
+        .press_estop_button()
+        .expect("press the button");
+    sh.run_us(300_000);
+    let after = &sh.received[from..];
+    let stop_frame = after
+        .iter()
+        .find(|r| r.node == n && matches!(r.message(), Ok(Message::EmergencyStop(_))));
+    let Some(stop_frame) = stop_frame else {
+        cluster.dump_logs();
+        panic!("no EmergencyStop frame after the button press");
+    };
+    let latency_ms = stop_frame.at_us.saturating_sub(pressed_at_us) as f64 * 1e-3 / scale as f64;
+    println!(
+        "FIGURE|ARC board under QEMU: e-stop button to EmergencyStop frame (board time)|{latency_ms:.1}|ms"
+    );
+    let last_heartbeat = after
+        .iter()
+        .rev()
+        .filter(|r| r.node == n)
+        .find_map(|r| match r.message() {
+            Ok(Message::Heartbeat(h)) => Some(h),
+            _ => None,
+        })
+        .expect("a heartbeat after the press");
+    let states = sh.exec_states(n);
+    // The axes' last reports: at rest (braked), |velocity| below 1 mrad/s.
+    let mut last_velocity_urad_s = [i32::MAX; 4];
+    for r in after.iter().filter(|r| r.node == n) {
+        if let Ok(Message::Telemetry(Telemetry::Axis {
+            axis,
+            velocity_urad_s,
+            ..
+        })) = r.message()
+            && let Some(v) = last_velocity_urad_s.get_mut(usize::from(axis))
+        {
+            *v = velocity_urad_s;
+        }
+    }
+    let serial = cluster.nodes[0].serial();
+    let ok = latency_ms < 50.0
+        && last_heartbeat.faults.contains(Faults::EMERGENCY_STOP)
+        && last_heartbeat.drive != DriveState::Enabled
+        && states.last() == Some(&ExecState::Aborted)
+        && last_velocity_urad_s.iter().all(|v| v.abs() < 1_000)
+        && serial.contains("estop: chain open");
+    if !ok {
+        cluster.dump_logs();
+        panic!(
+            "after the press: {latency_ms:.1} ms, {last_heartbeat:?}, states {states:?}, velocities {last_velocity_urad_s:?} urad/s"
+        );
+    }
+    // Released (the second press), the fault clears.
+    cluster.nodes[0]
+        .press_estop_button()
+        .expect("release the button");
+    sh.run_us(100_000);
+    sh.send(n, &Message::Nmt(NmtCommand::ClearFaults));
+    let from = sh.received.len();
+    sh.run_us(300_000);
+    let cleared = sh.received[from..].iter().any(|r| {
+        r.node == n
+            && matches!(r.message(), Ok(Message::Heartbeat(h)) if !h.faults.contains(Faults::EMERGENCY_STOP))
+    });
+    if !cleared || !cluster.nodes[0].serial().contains("estop: chain closed") {
+        cluster.dump_logs();
+        panic!("the fault did not clear after the release and ClearFaults");
+    }
 }

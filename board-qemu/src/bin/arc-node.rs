@@ -3,6 +3,10 @@
 //! potentiometers, brakes and the current-loop references, and follows the board's
 //! time; the joints of the other ARC board are held by the plant's stand-in).
 //!
+//! The emergency-stop chain input is the machine's ACPI power button
+//! ([`board_qemu::estop`]): every main-loop iteration copies it into the simulated
+//! board's chain line, which the application reads every axis sample.
+//!
 //! The board drives the arm joints the system roster gives its node id
 //! ([`topology::board`]); a node id that is not an ARC board of the roster (the image's
 //! default, the protocol tests' ids) drives those of ARC board 1. Under single-level QEMU TCG the board keeps its 10 kHz axis rate;
@@ -10,6 +14,7 @@
 #![no_std]
 #![no_main]
 
+use board_qemu::estop::Chain;
 use board_qemu::{Board, ImageInfo, node_runtime};
 use firmware_arc::app::{ArcApp, ArcConfig};
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
@@ -46,10 +51,16 @@ fn main() -> ! {
     config.foreign_q_rad = q0_rad;
     config.overrun_fault_samples = EMULATION_OVERRUN_FAULT_SAMPLES;
     let app = ArcApp::new(hw, config);
-    node_runtime::run_with(board, NodeKind::ArcAxes, app, |app, now_us| {
+    let mut estop = board_qemu::estop::EstopButton::init();
+    let mut chain = Chain::default();
+    node_runtime::run_with(board, NodeKind::ArcAxes, app, move |app, now_us| {
         let hw = app.hw_mut();
         if now_us > hw.time_us() + MAX_CATCH_UP_US {
             hw.set_time_us(now_us - MAX_CATCH_UP_US);
+        }
+        if let Some(button) = &mut estop {
+            let closed = chain.read(button, now_us);
+            hw.lines.estop_chain_closed.high = closed;
         }
     })
 }

@@ -55,7 +55,7 @@ fn main() -> ! {
     // Virtual-time measurement: a 10 ms busy wait measured with the PM timer.
     let pm0 = board_qemu::port::inl(time::PM_TIMER_PORT) & 0x00FF_FFFF;
     let t0 = time::now_us();
-    time::delay_us(10_000);
+    embedded_hal::delay::DelayNs::delay_ms(&mut time::Clock, 10);
     let dt_us = time::now_us() - t0;
     let pm1 = board_qemu::port::inl(time::PM_TIMER_PORT) & 0x00FF_FFFF;
     let pm_us = u64::from(pm1.wrapping_sub(pm0) & 0x00FF_FFFF) * 1_000_000 / time::PM_TIMER_HZ;

@@ -9,6 +9,7 @@
 #![no_std]
 #![no_main]
 
+use board_qemu::estop::Chain;
 use board_qemu::{Board, ImageInfo, node_runtime, println};
 use firmware_tendon::app::TendonApp;
 use protocol::messages::NodeKind;
@@ -61,8 +62,13 @@ fn main() -> ! {
             board_qemu::exit(3)
         }
     };
-    node_runtime::run_with(board, NodeKind::TendonHand, app, |app, now_us| {
+    let mut estop = board_qemu::estop::EstopButton::init();
+    let mut chain = Chain::default();
+    node_runtime::run_with(board, NodeKind::TendonHand, app, move |app, now_us| {
         let plant = app.io_mut();
+        if let Some(button) = &mut estop {
+            plant.lines.estop_chain_closed.high = chain.read(button, now_us);
+        }
         // The simulated world pauses while the emulator is descheduled or too slow:
         // never simulate more than MAX_CATCH_UP_US of plant time per loop iteration,
         // or a slow host would spend ever longer catching up (and never poll the bus).
