@@ -375,7 +375,7 @@ impl<H: BoardIo> ArcApp<H> {
         self.safety_lines();
         let n = self.n();
         for c in 0..n {
-            // Index and potentiometer only matter while homing.
+            // Index, potentiometer and home switch only matter while homing.
             let homing = self.axes[c].state() == AxisState::Homing;
             let input = AxisInput {
                 counts: self.hw.counts(c),
@@ -385,6 +385,7 @@ impl<H: BoardIo> ArcApp<H> {
                 } else {
                     0.0
                 },
+                home_switch: homing && self.hw.home_switch(c),
             };
             self.axes[c].sense(&input);
         }

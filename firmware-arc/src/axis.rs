@@ -149,6 +149,16 @@ pub enum HomingMethod {
         /// Homing speed, rad/s (signed direction).
         speed_rad_s: f64,
     },
+    /// Move at `speed_rad_s` towards the home switch's edge
+    /// ([`AxisDrive::home_switch_rad`]; up when the switch is off, down when it is
+    /// on), then on to the first encoder index pulse past the edge: that pulse's angle
+    /// is known exactly (the edge sits half an index spacing from the pulses), so no
+    /// potentiometer is needed. Without an edge within the joint's range of travel,
+    /// or a pulse within 1.5 motor revolutions past it, the axis faults `NOT_HOMED`.
+    HomeSwitchAndIndex {
+        /// Homing speed, rad/s (magnitude; the switch gives the direction).
+        speed_rad_s: f64,
+    },
 }
 
 /// Why an axis command was refused.
@@ -204,6 +214,8 @@ pub struct AxisInput {
     pub index: bool,
     /// Potentiometer reading, rad.
     pub potentiometer_rad: f64,
+    /// Home switch level (true: at or above its edge).
+    pub home_switch: bool,
 }
 
 /// Third-order (alpha-beta-gamma) tracking observer: angle, rate and acceleration
@@ -335,6 +347,33 @@ struct HomingRun {
     start_rel_rad: f64,
     travelled_rad: f64,
     last_index: bool,
+    /// Home-switch method: the switch's level at the start (`None` before the first
+    /// sample), and whether the edge has been passed.
+    switch: Option<SwitchSeek>,
+}
+
+/// The home-switch search of [`HomingMethod::HomeSwitchAndIndex`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SwitchSeek {
+    started_on: Option<bool>,
+    edge_passed: bool,
+}
+
+/// The index `k` of the first pulse (joint angle `2 pi k / G`) past `edge_rad` moving
+/// up (`up`) or down.
+fn first_pulse_past(gear_ratio: f64, edge_rad: f64, up: bool) -> f64 {
+    let two_pi = 2.0 * core::f64::consts::PI;
+    let k0 = libm::round(gear_ratio * edge_rad / two_pi);
+    let past = |k: f64| {
+        let q = two_pi * k / gear_ratio;
+        if up { q > edge_rad } else { q < edge_rad }
+    };
+    let gap = |k: f64| libm::fabs(two_pi * k / gear_ratio - edge_rad);
+    [k0 - 1.0, k0, k0 + 1.0]
+        .into_iter()
+        .filter(|&k| past(k))
+        .min_by(|&a, &b| gap(a).total_cmp(&gap(b)))
+        .unwrap_or(k0)
 }
 
 /// One axis: drive, sensor processing, controller, state machine and monitors.
@@ -482,6 +521,23 @@ impl Axis {
                     start_rel_rad: self.observer.q_rad,
                     travelled_rad: 0.0,
                     last_index: true, // need a rising edge
+                    switch: None,
+                })
+            }
+            HomingMethod::HomeSwitchAndIndex { speed_rad_s } => {
+                if !speed_rad_s.is_finite() || speed_rad_s == 0.0 {
+                    return Err(AxisError::NotFinite);
+                }
+                self.homing = Some(HomingRun {
+                    // The direction is chosen at the first sample, before any motion.
+                    speed_rad_s: libm::fabs(speed_rad_s),
+                    start_rel_rad: self.observer.q_rad,
+                    travelled_rad: 0.0,
+                    last_index: true,
+                    switch: Some(SwitchSeek {
+                        started_on: None,
+                        edge_passed: false,
+                    }),
                 })
             }
         }
@@ -726,11 +782,44 @@ impl Axis {
             self.state = AxisState::Enabled;
             return;
         };
+        let g = self.drive.gear_ratio;
+        let two_pi = 2.0 * core::f64::consts::PI;
+        if let Some(seek) = run.switch.as_mut() {
+            let on = input.home_switch;
+            let started_on = *seek.started_on.get_or_insert_with(|| {
+                // On the switch: go down to its edge; off it: go up.
+                run.speed_rad_s = if on {
+                    -run.speed_rad_s
+                } else {
+                    run.speed_rad_s
+                };
+                on
+            });
+            if !seek.edge_passed {
+                run.last_index = input.index;
+                if on != started_on {
+                    seek.edge_passed = true;
+                    run.travelled_rad = 0.0;
+                } else {
+                    run.travelled_rad += libm::fabs(run.speed_rad_s) * self.dt_s;
+                    if run.travelled_rad > self.drive.q_max_rad - self.drive.q_min_rad {
+                        self.homing = None;
+                        self.raise_fault(Faults::NOT_HOMED);
+                        return;
+                    }
+                }
+                self.homing = Some(run);
+                return;
+            }
+        }
         if input.index && !run.last_index {
-            // Rising edge: the index sits at motor angle 2 pi k, joint angle 2 pi k / G.
-            let g = self.drive.gear_ratio;
-            let two_pi = 2.0 * core::f64::consts::PI;
-            let k = libm::round(g * input.potentiometer_rad / two_pi);
+            // Rising edge: the index sits at motor angle 2 pi k, joint angle 2 pi k / G;
+            // which k, the potentiometer tells, or (home switch) the travel direction:
+            // the first pulse past the switch's edge.
+            let k = match run.switch {
+                Some(_) => first_pulse_past(g, self.drive.home_switch_rad, run.speed_rad_s > 0.0),
+                None => libm::round(g * input.potentiometer_rad / two_pi),
+            };
             let old_offset = self.offset_rad;
             self.set_absolute(two_pi * k / g);
             // Return to where the homing started, at the homing speed.
@@ -743,7 +832,7 @@ impl Axis {
         }
         run.last_index = input.index;
         run.travelled_rad += libm::fabs(run.speed_rad_s) * self.dt_s;
-        let rev = 2.0 * core::f64::consts::PI / libm::fabs(self.drive.gear_ratio);
+        let rev = two_pi / libm::fabs(g);
         if run.travelled_rad > 1.5 * rev {
             self.homing = None;
             self.raise_fault(Faults::NOT_HOMED);

@@ -34,6 +34,10 @@ pub struct AxisDrive {
     pub inertia_nominal_kgm2: f64,
     /// Nominal link-side viscous friction `B G^2`, N m s / rad.
     pub viscous_nominal_nms_per_rad: f64,
+    /// Joint angle of the home switch's edge, rad: the switch is active at and above
+    /// it. Mounted half an index spacing from the index pulses, so the pulse that
+    /// follows the edge is known ([`crate::axis::HomingMethod::HomeSwitchAndIndex`]).
+    pub home_switch_rad: f64,
 }
 
 /// Chosen motor torque constants per joint, N m / A: the three large PUMA motors
@@ -41,6 +45,22 @@ pub struct AxisDrive {
 pub const PUMA_KT_NM_PER_A: [f64; 6] = [0.26, 0.26, 0.26, 0.09, 0.09, 0.09];
 /// Chosen current limits per joint, A (6 A large motors, 2.5 A wrist motors).
 pub const PUMA_CURRENT_LIMIT_A: [f64; 6] = [6.0, 6.0, 6.0, 2.5, 2.5, 2.5];
+/// Where the home switches sit, rad: near these angles (0.1 rad above the nominal
+/// pose, [`PUMA_NOMINAL_Q_RAD`]), at the midpoint between two index pulses.
+pub const PUMA_HOME_SWITCH_NEAR_RAD: [f64; 6] = [
+    0.1,
+    core::f64::consts::FRAC_PI_4 + 0.1,
+    -3.0 * core::f64::consts::FRAC_PI_4 + 0.1,
+    0.1,
+    core::f64::consts::FRAC_PI_4 + 0.1,
+    0.1,
+];
+
+/// The midpoint between two index pulses (joint angles `2 pi k / G`) nearest `q_rad`.
+pub fn between_index_pulses_rad(gear_ratio: f64, q_rad: f64) -> f64 {
+    let spacing = 2.0 * core::f64::consts::PI / gear_ratio;
+    (libm::floor(q_rad / spacing) + 0.5) * spacing
+}
 
 impl AxisDrive {
     /// Drive of PUMA joint `joint` (0..6) with the chosen torque constants and current
@@ -58,6 +78,10 @@ impl AxisDrive {
             q_max_rad: arm.q_max_rad[joint],
             inertia_nominal_kgm2: m[(joint, joint)],
             viscous_nominal_nms_per_rad: d.b_nms_per_rad * d.gear_ratio * d.gear_ratio,
+            home_switch_rad: between_index_pulses_rad(
+                d.gear_ratio,
+                PUMA_HOME_SWITCH_NEAR_RAD[joint],
+            ),
         }
     }
 

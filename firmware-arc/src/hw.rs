@@ -38,14 +38,18 @@ pub trait CurrentOutput {
     }
 }
 
-/// Absolute-position sensors used for homing (the PUMA's potentiometers and the
-/// encoders' index channel).
+/// Absolute-position sensors used for homing (the PUMA's potentiometers, the
+/// encoders' index channel, the home switches).
 pub trait IndexSensor {
     /// Level of the encoder index channel of `axis` (true once per motor revolution,
     /// over a window of a few counts).
     fn index_pulse(&self, axis: usize) -> bool;
     /// Coarse absolute joint angle from the potentiometer, radians (link side).
     fn potentiometer_rad(&self, axis: usize) -> f64;
+    /// Whether `axis` is on its home switch (at or above the switch's edge,
+    /// [`crate::drive::AxisDrive::home_switch_rad`]); a board with its switches as
+    /// pins reads them through [`DigitalLines::home_switch`].
+    fn home_switch(&mut self, axis: usize) -> bool;
 }
 
 /// Wrist force sensor (for hybrid position/force control). No default: a board
@@ -84,6 +88,8 @@ pub struct DigitalLines<O, I> {
     pub brake_release: [O; CHANNELS],
     /// Limit switches per channel, negative and positive end (high: not tripped).
     pub limit_ok: [[I; 2]; CHANNELS],
+    /// Home switches per channel (high: on the switch, at or above its edge).
+    pub home: [I; CHANNELS],
     /// The hardware emergency-stop chain (high: closed, the drives may run).
     pub estop_chain_closed: I,
 }
@@ -108,6 +114,14 @@ impl<O: OutputPin, I: InputPin> DigitalLines<O, I> {
         self.limit_ok
             .get_mut(axis)
             .is_some_and(|pins| pins.iter_mut().any(|p| !lines::closed(p)))
+    }
+
+    /// Whether `axis` is on its home switch (an unreadable pin reads off: the
+    /// homing then finds no edge and faults `NOT_HOMED`).
+    pub fn home_switch(&mut self, axis: usize) -> bool {
+        self.home
+            .get_mut(axis)
+            .is_some_and(|p| p.is_high().unwrap_or(false))
     }
 
     /// Whether the emergency-stop chain is open (or cannot be read).

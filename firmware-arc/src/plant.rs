@@ -246,6 +246,11 @@ impl IndexSensor for AxisBoardSim {
             .get(axis)
             .map_or(0.0, |a| pot_reading(a.q_rad, axis))
     }
+    fn home_switch(&mut self, axis: usize) -> bool {
+        self.axes
+            .get(axis)
+            .is_some_and(|a| a.q_rad >= a.params.drive.home_switch_rad)
+    }
 }
 
 /// A stiff planar wall: contact force `F = n (k p - d (v . n))` (clamped >= 0) for
@@ -495,6 +500,11 @@ impl PumaPlant {
             && (self.index_captured[joint] || index_level(&self.drives[joint], self.q_rad[joint]))
     }
 
+    /// Whether joint `joint` is on its home switch (at or above its edge).
+    pub fn home_switch(&self, joint: usize) -> bool {
+        joint < 6 && self.q_rad[joint] >= self.drives[joint].home_switch_rad
+    }
+
     /// Potentiometer reading of joint `joint`, rad.
     pub fn potentiometer_rad(&self, joint: usize) -> f64 {
         if joint < 6 {
@@ -543,6 +553,7 @@ impl SimBoard {
                 amplifier_enable: [SimLine::at(false); CHANNELS],
                 brake_release: [SimLine::at(false); CHANNELS],
                 limit_ok: [[SimLine::at(true); 2]; CHANNELS],
+                home: [SimLine::at(false); CHANNELS],
                 estop_chain_closed: SimLine::at(true),
             },
             commanded_a: [0.0; CHANNELS],
@@ -610,6 +621,7 @@ impl EncoderInput for SimBoard {
                 SimLine::at(q >= arm.q_min_rad[j] - LIMIT_SWITCH_MARGIN_RAD),
                 SimLine::at(q <= arm.q_max_rad[j] + LIMIT_SWITCH_MARGIN_RAD),
             ];
+            self.lines.home[c] = SimLine::at(self.plant.home_switch(j));
         }
     }
     fn counts(&self, axis: usize) -> i32 {
@@ -657,6 +669,9 @@ impl IndexSensor for SimBoard {
     fn potentiometer_rad(&self, axis: usize) -> f64 {
         self.joint(axis)
             .map_or(0.0, |j| self.plant.potentiometer_rad(j))
+    }
+    fn home_switch(&mut self, axis: usize) -> bool {
+        self.lines.home_switch(axis)
     }
 }
 
@@ -740,5 +755,9 @@ impl IndexSensor for SharedArmPort<'_> {
     fn potentiometer_rad(&self, axis: usize) -> f64 {
         self.joint(axis)
             .map_or(0.0, |j| self.plant.borrow().potentiometer_rad(j))
+    }
+    fn home_switch(&mut self, axis: usize) -> bool {
+        self.joint(axis)
+            .is_some_and(|j| self.plant.borrow().home_switch(j))
     }
 }

@@ -71,6 +71,7 @@ fn run(bumpless: bool) -> Out {
         counts: plant.counts(j),
         index: false,
         potentiometer_rad: 0.0,
+        home_switch: false,
     };
     for (j, a) in axes.iter_mut().enumerate() {
         a.sense(&input(&plant, j));

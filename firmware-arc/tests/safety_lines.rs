@@ -160,6 +160,7 @@ fn the_lines_fail_safe() {
         amplifier_enable: [SimLine::at(true); 4],
         brake_release: [SimLine::at(true); 4],
         limit_ok: [[SimLine::at(true); 2]; 4],
+        home: [SimLine::at(false); 4],
         estop_chain_closed: SimLine::at(true),
     };
     assert!(!lines.estop_open() && !lines.limit_tripped(1));
@@ -172,11 +173,16 @@ fn the_lines_fail_safe() {
     lines.set_amplifier_enable(3, false);
     assert!(!lines.brake_release[2].high && !lines.amplifier_enable[3].high);
     // An input that cannot be read is a tripped switch and an open chain.
+    lines.home[0].high = true;
+    assert!(lines.home_switch(0) && !lines.home_switch(1));
     let mut broken = DigitalLines {
         amplifier_enable: [SimLine::default(); 4],
         brake_release: [SimLine::default(); 4],
         limit_ok: core::array::from_fn(|_| [Unreadable, Unreadable]),
+        home: core::array::from_fn(|_| Unreadable),
         estop_chain_closed: Unreadable,
     };
     assert!(broken.limit_tripped(0) && broken.estop_open());
+    // An unreadable home switch reads off (the homing then finds no edge and faults).
+    assert!(!broken.home_switch(0));
 }

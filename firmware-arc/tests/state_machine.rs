@@ -135,6 +135,7 @@ fn encoder_jump_monitor_allows_for_skipped_samples() {
         counts: c,
         index: false,
         potentiometer_rad: 0.3,
+        home_switch: false,
     };
     for (skipped, jump) in [(9, false), (0, true)] {
         let mut axis = Axis::new(d, CascadeGains::default_for(&d), limits, dt_s);
@@ -184,4 +185,127 @@ fn an_index_passed_between_two_latches_is_captured() {
         !p.index_pulse(0),
         "cleared once the arm moved on without an index"
     );
+}
+
+/// Home-switch homing on the single-axis plant, from below the switch (it moves up
+/// to the edge) and from above it (down): the axis ends homed and enabled, its angle
+/// within two encoder counts of the plant's true angle (no potentiometer is used: the
+/// switch's edge tells which index pulse follows), back where it started.
+#[test]
+fn home_switch_homing_from_either_side_finds_the_true_angle() {
+    for joint in [0, 1, 2, 3] {
+        let rig = AxisRig::new(joint, 0.0, AntiWindup::BackCalculation);
+        let edge = rig.axis.drive.home_switch_rad;
+        for (side, q0) in [("below", edge - 0.15), ("above", edge + 0.15)] {
+            let mut rig = AxisRig::new(joint, q0, AntiWindup::BackCalculation);
+            let d = rig.axis.drive;
+            rig.axis = Axis::new(
+                d,
+                CascadeGains::default_for(&d),
+                AxisLimits::default(),
+                1e-4,
+            );
+            let input = rig.input();
+            rig.axis.sense(&input);
+            rig.axis
+                .home(HomingMethod::HomeSwitchAndIndex { speed_rad_s: 0.3 })
+                .unwrap();
+            let mut lowest = f64::MAX;
+            let mut highest = f64::MIN;
+            for _ in 0..40_000 {
+                rig.tick();
+                lowest = lowest.min(rig.q());
+                highest = highest.max(rig.q());
+                if rig.axis.is_homed() && !rig.axis.moving() {
+                    break;
+                }
+            }
+            let what = format!("joint {joint} from {side} the switch");
+            assert!(rig.axis.is_homed(), "{what}: {:?}", rig.axis.state());
+            assert_eq!(rig.axis.state(), AxisState::Enabled, "{what}");
+            let count = d.rad_per_count().abs();
+            let err = (rig.axis.q_rad() - rig.q()).abs();
+            assert!(
+                err < 2.0 * count,
+                "{what}: {err} rad off ({count} rad per count)"
+            );
+            // It went through the edge in the direction the switch gave, and back.
+            match side {
+                "below" => assert!(highest > edge && lowest > q0 - 0.01, "{what}"),
+                _ => assert!(lowest < edge && highest < q0 + 0.01, "{what}"),
+            }
+            assert!((rig.q() - q0).abs() < 2e-3, "{what}: ended at {}", rig.q());
+        }
+    }
+}
+
+/// A home switch that never changes (its wire cut: an unreadable pin reads off, the
+/// axis below an edge out of reach) faults `NOT_HOMED` after a travel of the joint's
+/// range, instead of running on.
+#[test]
+fn a_home_switch_that_never_changes_faults_not_homed() {
+    let mut rig = AxisRig::new(3, 0.0, AntiWindup::BackCalculation);
+    let d = rig.axis.drive;
+    // The plant's switch is out of reach; the axis still expects its edge at 0.1 rad.
+    rig.sim.axes[0].params.drive.home_switch_rad = 100.0;
+    rig.axis = Axis::new(
+        d,
+        CascadeGains::default_for(&d),
+        AxisLimits::default(),
+        1e-4,
+    );
+    let input = rig.input();
+    rig.axis.sense(&input);
+    let speed = 2.0;
+    rig.axis
+        .home(HomingMethod::HomeSwitchAndIndex { speed_rad_s: speed })
+        .unwrap();
+    let range = d.q_max_rad - d.q_min_rad;
+    let samples = (range / speed / 1e-4) as usize;
+    for _ in 0..samples + 2_000 {
+        rig.tick();
+        if rig.axis.state() == AxisState::Fault {
+            break;
+        }
+    }
+    assert_eq!(rig.axis.state(), AxisState::Fault);
+    assert!(rig.axis.faults().contains(Faults::NOT_HOMED));
+    assert!(!rig.axis.is_homed());
+}
+
+/// The board application homes all four axes of board 1 on their home switches
+/// (the simulated board's switch pins): ready for motion, every axis within three
+/// counts of the arm's true angle.
+#[test]
+fn the_board_homes_on_its_home_switches() {
+    use firmware_arc::app::{ArcApp, ArcConfig};
+    use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
+    use firmware_arc::plant::SimBoard;
+    use node_shell::Application;
+    use protocol::messages::DriveState;
+    let mut config = ArcConfig::new(topology::ARC_1_JOINTS);
+    config.homing = HomingMethod::HomeSwitchAndIndex { speed_rad_s: 0.2 };
+    let mut app = ArcApp::new(
+        SimBoard::new(topology::ARC_1_JOINTS, PUMA_NOMINAL_Q_RAD),
+        config,
+    );
+    let mut now_us = 0;
+    poll_alone(&mut app, now_us, DriveState::Disabled);
+    app.enable_drives().expect("enable");
+    while !app.ready_for_motion() && now_us < 5_000_000 {
+        now_us += 50;
+        poll_alone(&mut app, now_us, DriveState::Enabled);
+    }
+    assert!(app.ready_for_motion(), "not homed after {now_us} us");
+    for c in 0..4 {
+        let axis = app.axis(c).expect("axis");
+        let truth = app.hw().plant.q_rad[c];
+        let count = axis.drive.rad_per_count().abs();
+        assert!(
+            (axis.q_rad() - truth).abs() < 3.0 * count,
+            "axis {c}: {} vs {truth}",
+            axis.q_rad()
+        );
+    }
+    println!("homed on the switches in {:.2} s", now_us as f64 * 1e-6);
 }

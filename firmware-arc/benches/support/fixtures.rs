@@ -39,6 +39,7 @@ impl CascadeFixture {
                 counts: 0,
                 index: false,
                 potentiometer_rad: 0.0,
+                home_switch: false,
             });
             let _ = a.shutdown();
             a.set_absolute(PUMA_NOMINAL_Q_RAD[j]);
@@ -65,6 +66,7 @@ impl CascadeFixture {
                 counts: self.counts[c],
                 index: false,
                 potentiometer_rad: 0.0,
+                home_switch: false,
             });
             sum += a.control();
         }

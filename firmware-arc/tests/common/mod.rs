@@ -29,6 +29,7 @@ pub fn six_axes(plant: &firmware_arc::plant::PumaPlant, q0: [f64; 6], qd0: [f64;
             counts: plant.counts(j),
             index: false,
             potentiometer_rad: 0.0,
+            home_switch: false,
         });
         a.shutdown().unwrap();
         a.set_absolute(q0[j]);
@@ -47,6 +48,7 @@ pub fn sense_six(plant: &mut firmware_arc::plant::PumaPlant, axes: &mut [Axis; 6
             counts: plant.counts(j),
             index: false,
             potentiometer_rad: 0.0,
+            home_switch: false,
         });
     }
 }
@@ -84,11 +86,12 @@ impl AxisRig {
         rig
     }
 
-    pub fn input(&self) -> AxisInput {
+    pub fn input(&mut self) -> AxisInput {
         AxisInput {
             counts: self.sim.counts(0),
             index: self.sim.index_pulse(0),
             potentiometer_rad: self.sim.potentiometer_rad(0),
+            home_switch: self.sim.home_switch(0),
         }
     }
 
