@@ -197,16 +197,8 @@ fn home_switch_homing_from_either_side_finds_the_true_angle() {
         let rig = AxisRig::new(joint, 0.0, AntiWindup::BackCalculation);
         let edge = rig.axis.drive.home_switch_rad;
         for (side, q0) in [("below", edge - 0.15), ("above", edge + 0.15)] {
-            let mut rig = AxisRig::new(joint, q0, AntiWindup::BackCalculation);
+            let mut rig = AxisRig::unhomed(joint, q0);
             let d = rig.axis.drive;
-            rig.axis = Axis::new(
-                d,
-                CascadeGains::default_for(&d),
-                AxisLimits::default(),
-                1e-4,
-            );
-            let input = rig.input();
-            rig.axis.sense(&input);
             rig.axis
                 .home(HomingMethod::HomeSwitchAndIndex { speed_rad_s: 0.3 })
                 .unwrap();
@@ -244,18 +236,10 @@ fn home_switch_homing_from_either_side_finds_the_true_angle() {
 /// range, instead of running on.
 #[test]
 fn a_home_switch_that_never_changes_faults_not_homed() {
-    let mut rig = AxisRig::new(3, 0.0, AntiWindup::BackCalculation);
+    let mut rig = AxisRig::unhomed(3, 0.0);
     let d = rig.axis.drive;
     // The plant's switch is out of reach; the axis still expects its edge at 0.1 rad.
     rig.sim.axes[0].params.drive.home_switch_rad = 100.0;
-    rig.axis = Axis::new(
-        d,
-        CascadeGains::default_for(&d),
-        AxisLimits::default(),
-        1e-4,
-    );
-    let input = rig.input();
-    rig.axis.sense(&input);
     let speed = 2.0;
     rig.axis
         .home(HomingMethod::HomeSwitchAndIndex { speed_rad_s: speed })

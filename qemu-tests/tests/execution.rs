@@ -441,6 +441,19 @@ fn arc_board_executes_an_uploaded_joint_trajectory() {
     }
 }
 
+/// arc-node `n` with its application (clock [`ARC_TIME_SCALE`] slowed) booted, and
+/// the host that syncs it.
+fn arc_board(n: NodeId, name: &str) -> (SyncedHost, Cluster) {
+    let mut sh = SyncedHost::new(ARC_TIME_SCALE);
+    let spec = NodeSpec::new("arc-node", n.raw()).with_application(ARC_TIME_SCALE as u32);
+    let cluster = Cluster::start(&[spec], VCAN, name).expect("start");
+    let boot = sh.host.wait_for(&mut sh.clock, 30_000_000, &mut nap, |m| {
+        m.node == n && m.class == MessageClass::Boot
+    });
+    assert!(boot.is_some(), "no boot message");
+    (sh, cluster)
+}
+
 /// One run of the ARC scenario, or why it could not run for want of CPU: the board
 /// latched a loop overrun before its drives were enabled.
 fn arc_run() -> Result<ArcRun, String> {
@@ -448,13 +461,7 @@ fn arc_run() -> Result<ArcRun, String> {
     use qemu_tests::plans::{arm_plan, arm_plan_q};
     let n = NodeId::new(0x11).expect("node id");
     let scale = ARC_TIME_SCALE;
-    let mut sh = SyncedHost::new(scale);
-    let spec = NodeSpec::new("arc-node", 0x11).with_application(scale as u32);
-    let cluster = Cluster::start(&[spec], VCAN, "exec-arc").expect("start");
-    let boot = sh.host.wait_for(&mut sh.clock, 30_000_000, &mut nap, |m| {
-        m.node == n && m.class == MessageClass::Boot
-    });
-    assert!(boot.is_some(), "no boot message");
+    let (mut sh, cluster) = arc_board(n, "exec-arc");
     let q0 = PUMA_NOMINAL_Q_RAD;
     let amp = [0.3, -0.2, 0.25, 0.4];
     let (t_move, t_total) = (0.8, 1.0);
@@ -582,13 +589,7 @@ fn the_emergency_stop_button_stops_a_running_arc_board() {
     use qemu_tests::plans::arm_plan;
     let n = NodeId::new(0x11).expect("node id");
     let scale = ARC_TIME_SCALE;
-    let mut sh = SyncedHost::new(scale);
-    let spec = NodeSpec::new("arc-node", 0x11).with_application(scale as u32);
-    let cluster = Cluster::start(&[spec], VCAN, "exec-estop").expect("start");
-    let boot = sh.host.wait_for(&mut sh.clock, 30_000_000, &mut nap, |m| {
-        m.node == n && m.class == MessageClass::Boot
-    });
-    assert!(boot.is_some(), "no boot message");
+    let (mut sh, cluster) = arc_board(n, "exec-estop");
     let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0);
     let board = topology::board(n).expect("a roster board");
     sh.try_upload(n, &plan.split(board.part()).expect("split"))

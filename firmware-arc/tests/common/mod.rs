@@ -86,6 +86,23 @@ impl AxisRig {
         rig
     }
 
+    /// A rig whose axis is fresh (not homed, disabled) on the plant at `q0`, its
+    /// first sample sensed.
+    #[allow(dead_code)]
+    pub fn unhomed(joint: usize, q0: f64) -> Self {
+        let mut rig = AxisRig::new(joint, q0, AntiWindup::BackCalculation);
+        let d = rig.axis.drive;
+        rig.axis = Axis::new(
+            d,
+            CascadeGains::default_for(&d),
+            AxisLimits::default(),
+            LOOP_US as f64 * 1e-6,
+        );
+        let input = rig.input();
+        rig.axis.sense(&input);
+        rig
+    }
+
     pub fn input(&mut self) -> AxisInput {
         AxisInput {
             counts: self.sim.counts(0),
