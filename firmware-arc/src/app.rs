@@ -810,11 +810,21 @@ impl<H: BoardIo> Application for ArcApp<H> {
         }
     }
 
+    /// Every axis homing or enabled: the drives are on already (a resent or
+    /// duplicated command), and a running plan, a homing and force control carry on.
+    /// Otherwise stopped axes are enabled again and un-homed ones home.
     fn enable_drives(&mut self) -> Result<(), Faults> {
+        let on = self.axes[..self.n()]
+            .iter()
+            .all(|a| matches!(a.state(), AxisState::Enabled | AxisState::Homing));
+        if on {
+            return Ok(());
+        }
         self.pending = Faults::NONE;
         self.reported = Faults::NONE;
         self.player.abort();
-        // An enable starts in position control; force control is asked for again.
+        // Enabling stopped axes starts in position control; force control is asked
+        // for again.
         self.drop_force_task();
         let method = self.config.homing;
         for c in 0..self.n() {

@@ -184,3 +184,46 @@ fn the_application_names_its_next_axis_sample() {
         assert_eq!(next, (now_us / period + 1) * period, "polled at {now_us}");
     }
 }
+
+/// A resent or duplicated `EnableDrives` (the host retries NMT commands whose
+/// answering heartbeat it missed; a bus can duplicate a frame) finds the drives on
+/// and changes nothing: a running plan runs to its end.
+#[test]
+fn a_resent_enable_drives_does_not_abort_a_running_plan() {
+    let mut rig = NodeRig::new();
+    let (mut a, mut b) = (vec![0u8; 32 * 1024], vec![0u8; 32 * 1024]);
+    let (mut node, _) = started(&mut rig, &mut a, &mut b);
+    rig.run(&mut node, 200_000);
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 1_000_000);
+    assert_eq!(node.app().player().state(), ExecState::Done);
+    assert_eq!(node.faults(), protocol::messages::Faults::NONE);
+    assert!(
+        !statuses(&rig).contains(&ExecState::Aborted),
+        "{:?}",
+        statuses(&rig)
+    );
+}
+
+/// The same during index homing: the homing goes on and ends ready for motion,
+/// without a fault (homing again would be refused by the homing axes).
+#[test]
+fn a_resent_enable_drives_does_not_interrupt_homing() {
+    use protocol::messages::{DriveState, Faults};
+    let mut rig = NodeRig::new();
+    let (mut a, mut b) = (vec![0u8; 4096], vec![0u8; 4096]);
+    let mut node = arc_node(PUMA_NOMINAL_Q_RAD, &mut a, &mut b);
+    rig.run(&mut node, 10_000);
+    rig.send(&Message::Nmt(NmtCommand::EnterOperational));
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 100_000);
+    let homing = (0..4).any(|c| {
+        node.app().axis(c).map(|a| a.state()) == Some(firmware_arc::axis::AxisState::Homing)
+    });
+    assert!(homing, "still homing when the command comes again");
+    rig.send(&Message::Nmt(NmtCommand::EnableDrives));
+    rig.run(&mut node, 2_000_000);
+    assert_eq!(node.faults(), Faults::NONE);
+    assert_eq!(node.drive(), DriveState::Enabled);
+    assert!(node.app().ready_for_motion());
+}
