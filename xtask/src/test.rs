@@ -268,18 +268,20 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     }
 
     // The node and run suites run `cargo xtask boards` (this binary) with the
-    // integration example and with `host-planner run` next to it.
+    // integration example and with `host-planner run` next to it. Selected from the
+    // whole workspace, as the host tests are: the same feature resolution, so the
+    // host tests' build already holds them (per package, features differ and about a
+    // minute of dependencies is built again).
     cargo_step(
         &mut s,
         "host tools for the QEMU suites",
         &[
             "build",
-            "-p",
-            "host-link",
+            "--workspace",
+            "--exclude",
+            "board-qemu",
             "--example",
             "bring_up",
-            "-p",
-            "host-planner",
             "--bin",
             "host-planner",
         ],
