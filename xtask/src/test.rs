@@ -268,10 +268,11 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     }
 
     // The node and run suites run `cargo xtask boards` (this binary) with the
-    // integration example and with `host-planner run` next to it. Selected from the
-    // whole workspace, as the host tests are: the same feature resolution, so the
-    // host tests' build already holds them (per package, features differ and about a
-    // minute of dependencies is built again).
+    // integration example and with `host-planner run` next to it. Built as the host
+    // tests build (the whole workspace's bins, examples and tests: the same units
+    // with the same features, dev-dependencies included), so after the host tests
+    // nothing is built again; a narrower selection resolves other features and
+    // rebuilt clarabel, the planner and host-planner (53-72 s in clean-clone runs).
     cargo_step(
         &mut s,
         "host tools for the QEMU suites",
@@ -280,10 +281,9 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
             "--workspace",
             "--exclude",
             "board-qemu",
-            "--example",
-            "bring_up",
-            "--bin",
-            "host-planner",
+            "--bins",
+            "--examples",
+            "--tests",
         ],
         &[],
         false,
