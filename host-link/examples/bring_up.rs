@@ -7,10 +7,10 @@
 //! cargo run -p host-link --example bring_up -- vcan0 [NODE]
 //! ```
 //!
-//! NODE (decimal or 0x hex) defaults to the first board heard. Discovery lasts one
-//! heartbeat period (every board sends one per period: it ends with the first board's
-//! second heartbeat), so it suits boards whose clocks run slow too (the emulated boards
-//! of `cargo xtask boards`). Retries: parameter reads 3 tries of 1 s (as the host's
+//! NODE (decimal or 0x hex) defaults to the first board heard. Discovery lasts about
+//! two heartbeat periods (every board sends one per period: it ends with the first
+//! board's third heartbeat), so it suits boards whose clocks run slow too (the
+//! emulated boards of `cargo xtask boards`). Retries: parameter reads 3 tries of 1 s (as the host's
 //! tools), NMT commands 5 tries of 1 s, each confirmed by a heartbeat in the state it
 //! leads to (PROTOCOL.md, "Node behaviour").
 
@@ -90,16 +90,23 @@ fn bring_up<C: embedded_can::nb::Can>(
     wanted: Option<NodeId>,
 ) -> Result<(), String> {
     // Discovery: every board sends a heartbeat once per period, whatever its state, so
-    // one period after the first one heard every board has been heard.
+    // between the first board's second and third heartbeats (a whole period apart)
+    // every board is heard. One period from the first heartbeat is not enough: a
+    // board whose heartbeat falls just before the first board's next one can arrive
+    // after it when the boards' clocks jitter (emulated boards under load do).
     let mut boards: BTreeMap<u8, Heartbeat> = BTreeMap::new();
     let mut first = None;
+    let mut first_heard = 0;
     while let Some(r) = host.wait_for(clock, SILENCE_US, idle, |m| {
         m.class == MessageClass::Heartbeat
     }) {
-        if first == Some(r.node) {
-            break;
+        let first = *first.get_or_insert(r.node);
+        if r.node == first {
+            first_heard += 1;
+            if first_heard == 3 {
+                break;
+            }
         }
-        first = first.or(Some(r.node));
         if let Ok(Message::Heartbeat(h)) = r.message() {
             boards.insert(r.node.raw(), h);
         }
