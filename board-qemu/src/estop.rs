@@ -6,7 +6,8 @@
 //! the monitor's `system_powerdown`); QEMU then sets `PWRBTN_STS` in `PM1_STS` when
 //! `PWRBTN_EN` is set in `PM1_EN`. The button latches like a twist-to-release
 //! mushroom button: a press opens the chain, the next press closes it again. The board
-//! clears the status bit (write 1) at each press it takes.
+//! clears the status bit (write 1) at each press it takes and logs the chain's new
+//! level on serial (board time), so a test sees when the board took the press.
 //!
 //! The status bit also raises the SCI (ISA IRQ 9); the board never takes it: both
 //! 8259s are masked and the I/O APIC's redirection entries stay masked as at reset
@@ -69,6 +70,11 @@ impl EstopButton {
         if inw(self.base + PM1_STS) & PWRBTN != 0 {
             outw(self.base + PM1_STS, PWRBTN);
             self.open = !self.open;
+            crate::println!(
+                "estop: chain {} at {} us (power button)",
+                if self.open { "open" } else { "closed" },
+                crate::time::now_us()
+            );
         }
     }
 }
@@ -86,29 +92,6 @@ impl InputPin for EstopButton {
 
     fn is_low(&mut self) -> Result<bool, Infallible> {
         self.is_high().map(|closed| !closed)
-    }
-}
-
-/// The chain as the image's main loop reads it: the pin's level, with every change
-/// logged on serial (board time), so a test sees when the board took the press.
-#[derive(Debug, Default)]
-pub struct Chain {
-    open: bool,
-}
-
-impl Chain {
-    /// The chain's level now (true: closed); an unreadable pin reads open.
-    pub fn read(&mut self, pin: &mut impl InputPin, now_us: u64) -> bool {
-        let closed = pin.is_high().unwrap_or(false);
-        if closed == self.open {
-            self.open = !closed;
-            crate::println!(
-                "estop: chain {} at {} us (power button)",
-                if closed { "closed" } else { "open" },
-                now_us
-            );
-        }
-        closed
     }
 }
 

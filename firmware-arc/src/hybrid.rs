@@ -198,6 +198,9 @@ impl HybridController {
                 self.pos_integral_n[i] =
                     self.last_f_frc_n[i] - g.kd_ns_per_m * (target.vel_base_m_s[i] - v[i]);
             }
+            if target.force_axes[i] {
+                self.pos_hold_m[i] = None;
+            }
             if let Some(hold) = self.pos_hold_m[i].as_mut() {
                 // Towards the target at the return speed; there, follow it again.
                 let step = g.return_speed_m_s * dt_s;
@@ -207,9 +210,6 @@ impl HybridController {
                 } else {
                     *hold += step.copysign(gap);
                 }
-            }
-            if target.force_axes[i] {
-                self.pos_hold_m[i] = None;
             }
             let p_ref = self.pos_hold_m[i].unwrap_or(target.pos_base_m[i]);
             let e = p_ref - pose.pos_m[i];

@@ -65,6 +65,11 @@ fn index_level(drive: &AxisDrive, q_rad: f64) -> bool {
     m < 0.5 * INDEX_WIDTH_COUNTS || m > drive.counts_per_motor_rev as f64 - 0.5 * INDEX_WIDTH_COUNTS
 }
 
+/// The home switch: on at and above its edge.
+fn home_switch_level(drive: &AxisDrive, q_rad: f64) -> bool {
+    q_rad >= drive.home_switch_rad
+}
+
 fn pot_reading(q_rad: f64, axis: usize) -> f64 {
     // Deterministic "noise": a few milliradians of non-linearity.
     q_rad + 0.003 * libm::sin(7.0 * q_rad + axis as f64)
@@ -249,7 +254,7 @@ impl IndexSensor for AxisBoardSim {
     fn home_switch(&mut self, axis: usize) -> bool {
         self.axes
             .get(axis)
-            .is_some_and(|a| a.q_rad >= a.params.drive.home_switch_rad)
+            .is_some_and(|a| home_switch_level(&a.params.drive, a.q_rad))
     }
 }
 
@@ -502,7 +507,7 @@ impl PumaPlant {
 
     /// Whether joint `joint` is on its home switch (at or above its edge).
     pub fn home_switch(&self, joint: usize) -> bool {
-        joint < 6 && self.q_rad[joint] >= self.drives[joint].home_switch_rad
+        joint < 6 && home_switch_level(&self.drives[joint], self.q_rad[joint])
     }
 
     /// Potentiometer reading of joint `joint`, rad.

@@ -10,9 +10,9 @@
 //! NODE (decimal or 0x hex) defaults to the first board heard. Discovery lasts about
 //! two heartbeat periods (every board sends one per period: it ends with the first
 //! board's third heartbeat), so it suits boards whose clocks run slow too (the
-//! emulated boards of `cargo xtask boards`). Retries: parameter reads 3 tries of 1 s (as the host's
-//! tools), NMT commands 5 tries of 1 s, each confirmed by a heartbeat in the state it
-//! leads to (PROTOCOL.md, "Node behaviour").
+//! emulated boards of `cargo xtask boards`). Retries: parameter reads 3 tries of 1 s
+//! (as the host's tools), NMT commands 5 tries of 1 s, each confirmed by a heartbeat
+//! in the state it leads to (PROTOCOL.md, "Node behaviour").
 
 use std::collections::BTreeMap;
 use std::process::ExitCode;

@@ -14,7 +14,6 @@
 #![no_std]
 #![no_main]
 
-use board_qemu::estop::Chain;
 use board_qemu::{Board, ImageInfo, node_runtime};
 use firmware_arc::app::{ArcApp, ArcConfig};
 use firmware_arc::drive::PUMA_NOMINAL_Q_RAD;
@@ -52,15 +51,13 @@ fn main() -> ! {
     config.overrun_fault_samples = EMULATION_OVERRUN_FAULT_SAMPLES;
     let app = ArcApp::new(hw, config);
     let mut estop = board_qemu::estop::EstopButton::init();
-    let mut chain = Chain::default();
     node_runtime::run_with(board, NodeKind::ArcAxes, app, move |app, now_us| {
         let hw = app.hw_mut();
         if now_us > hw.time_us() + MAX_CATCH_UP_US {
             hw.set_time_us(now_us - MAX_CATCH_UP_US);
         }
         if let Some(button) = &mut estop {
-            let closed = chain.read(button, now_us);
-            hw.lines.estop_chain_closed.high = closed;
+            hw.lines.estop_chain_closed.high = node_shell::lines::closed(button);
         }
     })
 }

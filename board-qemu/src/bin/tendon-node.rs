@@ -9,7 +9,6 @@
 #![no_std]
 #![no_main]
 
-use board_qemu::estop::Chain;
 use board_qemu::{Board, ImageInfo, node_runtime, println};
 use firmware_tendon::app::TendonApp;
 use protocol::messages::NodeKind;
@@ -63,11 +62,10 @@ fn main() -> ! {
         }
     };
     let mut estop = board_qemu::estop::EstopButton::init();
-    let mut chain = Chain::default();
     node_runtime::run_with(board, NodeKind::TendonHand, app, move |app, now_us| {
         let plant = app.io_mut();
         if let Some(button) = &mut estop {
-            plant.lines.estop_chain_closed.high = chain.read(button, now_us);
+            plant.lines.estop_chain_closed.high = node_shell::lines::closed(button);
         }
         // The simulated world pauses while the emulator is descheduled or too slow:
         // never simulate more than MAX_CATCH_UP_US of plant time per loop iteration,
