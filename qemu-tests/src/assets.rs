@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 
 /// Kernel modules loaded by the VM's init, in load order (dependencies are resolved from
 /// `modules.dep` and loaded by busybox `modprobe`). Built-in ones are skipped.
-pub const MODULES: [&str; 18] = [
+pub const MODULES: [&str; 19] = [
     "virtio_ring",
     "virtio",
     "virtio_pci_legacy_dev",
@@ -22,6 +22,7 @@ pub const MODULES: [&str; 18] = [
     "9pnet_virtio",
     "9p",
     "overlay",
+    "virtio_net",
     "can",
     "can-raw",
     "can-bcm",
@@ -199,6 +200,20 @@ for c in can0 can1; do
         $IP link set $c type can bitrate 1000000 && $IP link set $c up || echo "init: $c setup failed"
     fi
 done
+# The host's loopback is 10.0.2.2 on the user-mode network: the boards' CAN hub and
+# their launcher are there. The bridge joins vcan0 to the hub for the VM's whole life.
+$IP link set lo up
+$IP link set eth0 up && $IP addr add 10.0.2.15/24 dev eth0 || result 125
+if [ -n "$qt_hub" ]; then
+    chroot /newroot "$qt_bridge" vcan0 "$qt_hub" > /bridge.log 2>&1 &
+    n=0
+    until grep -q "on the CAN hub" /bridge.log; do
+        n=$((n + 1))
+        [ $n -lt 200 ] || {{ cat /bridge.log; result 126; }}
+        usleep 50000
+    done
+fi
+export QEMU_TESTS_LAUNCHER="$qt_launcher"
 echo "init: ready"
 [ -n "$qt_run" ] || result 124
 chroot /newroot /bin/sh "$qt_run"

@@ -10,9 +10,12 @@
 #![warn(missing_docs)]
 
 pub mod assets;
+pub mod bridge;
 pub mod bus;
 pub mod cpio;
 pub mod firmware;
+pub mod hub;
+pub mod launcher;
 pub mod node;
 pub mod paths;
 pub mod plans;

@@ -1,14 +1,16 @@
-//! Firmware nodes: each image in its own (nested) QEMU, its kvaser_pci on a private
-//! `can-bus` bridged to a SocketCAN interface with `can-host-socketcan`.
+//! Firmware nodes: each image in its own QEMU, its kvaser_pci on a private `can-bus`
+//! bridged by `can-host-socketcan` to a SocketCAN interface (a host with `AF_CAN`) or to
+//! the CAN hub of the test VM's boards (a host without, see [`crate::launcher`]).
 
 use crate::proc::GroupChild;
 use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// What to start.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct NodeSpec {
     /// Image name (`arc-node`, `tendon-node`, ...).
     pub image: String,
@@ -78,9 +80,9 @@ impl NodeSpec {
     }
 
     /// Run the image's control application on its simulated plant, with the board's
-    /// clock `time_scale` times slower than real time: nested in the test VM the
-    /// emulation cannot hold the control rates in real time. Without this the node
-    /// shell runs alone (bus behaviour only), in real time.
+    /// clock `time_scale` times slower than real time: under TCG, several boards and
+    /// the test VM sharing a few cores cannot hold the control rates in real time.
+    /// Without this the node shell runs alone (bus behaviour only), in real time.
     pub fn with_application(mut self, time_scale: u32) -> Self {
         self.application = true;
         self.time_scale = time_scale.max(1);
@@ -88,12 +90,22 @@ impl NodeSpec {
     }
 }
 
-/// The nested QEMU of one board: TCG, 32 MiB, its serial log (appended across
-/// restarts when it has a flash), its flash file (ivshmem), a kvaser_pci on a private
-/// `can-bus` bridged to `iface`, and the node's fw_cfg settings.
+/// Where a board's CAN controller is connected.
+#[derive(Debug, Clone)]
+pub enum Bus {
+    /// A SocketCAN interface of this host (which has `AF_CAN`).
+    SocketCan(String),
+    /// A [`crate::hub`] socket, through the `can-preload` library (a host without
+    /// `AF_CAN`).
+    Hub(PathBuf),
+}
+
+/// The QEMU of one board: TCG, 32 MiB, its serial log (appended across restarts when
+/// it has a flash), its flash file (ivshmem), a kvaser_pci on a private `can-bus`
+/// bridged to `bus`, and the node's fw_cfg settings.
 fn qemu_command(
     spec: &NodeSpec,
-    iface: &str,
+    bus: &Bus,
     image: &Path,
     log: &Path,
     qmp: &Path,
@@ -137,6 +149,13 @@ fn qemu_command(
             ))
             .args(["-device", "ivshmem-plain,memdev=flash"]);
     }
+    let iface = match bus {
+        Bus::SocketCan(iface) => iface.as_str(),
+        Bus::Hub(path) => {
+            crate::hub::preload(&mut cmd, path)?;
+            crate::hub::PRELOAD_IFACE
+        }
+    };
     cmd.args(["-object", "can-bus,id=cbus"])
         .arg("-object")
         .arg(format!("can-host-socketcan,id=host,if={iface},canbus=cbus"))
@@ -178,6 +197,13 @@ fn fw_cfg(spec: &NodeSpec) -> Vec<String> {
 fn restarting(qemu: &Command) -> Command {
     let qemu_args: Vec<std::ffi::OsString> = qemu.get_args().map(|a| a.to_os_string()).collect();
     let mut cmd = Command::new("sh");
+    // The environment too (can-preload and its hub).
+    for (key, value) in qemu.get_envs() {
+        match value {
+            Some(v) => cmd.env(key, v),
+            None => cmd.env_remove(key),
+        };
+    }
     cmd.arg("-c")
         .arg(r#"while :; do "$@"; st=$?; [ "$st" -eq 0 ] || exit "$st"; done"#)
         .arg("sh")
@@ -196,22 +222,48 @@ pub struct Node {
     pub spec: NodeSpec,
     /// Serial log file.
     pub log: PathBuf,
-    /// QEMU's QMP socket.
-    pub qmp: PathBuf,
     /// When QEMU was spawned.
     pub started: Instant,
-    child: GroupChild,
+    /// Short name for messages (`<image>-<id>`).
+    name: String,
+    process: Process,
+}
+
+/// Where a node's QEMU runs.
+#[derive(Debug)]
+enum Process {
+    /// A child of this process, with its QMP socket.
+    Local { child: GroupChild, qmp: PathBuf },
+    /// A child of the test VM's board launcher on the host.
+    Remote(crate::launcher::RemoteNode),
 }
 
 impl Node {
-    /// Starts `spec` bridged to `iface` (which must exist and be up), logging serial output
-    /// to `log_dir/<image>-<id>.log`.
+    /// Starts `spec` with its CAN controller on `iface`, logging serial output to
+    /// `log_dir/<image>-<id>.log`. In the test VM of a host without `AF_CAN` the board
+    /// runs on the host, started by the VM's board launcher, on the bus the VM reaches
+    /// as [`crate::suite::VCAN`] ([`crate::launcher`]); elsewhere `iface` must exist and
+    /// be up.
     pub fn start(spec: &NodeSpec, iface: &str, log_dir: &Path) -> Result<Node> {
-        let image = crate::paths::image(&spec.image);
-        if !image.exists() {
-            return Err(Error::Missing {
-                what: image.display().to_string(),
-                hint: "cargo xtask image all".into(),
+        image_of(spec)?;
+        std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
+        let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
+        let _ = std::fs::remove_file(&log);
+        let name = format!("{}-{:02x}", spec.image, spec.node_id);
+        if let Some(launcher) = crate::launcher::address() {
+            if iface != crate::suite::VCAN {
+                return Err(Error::Failed(format!(
+                    "in the test VM the boards are on {}, not {iface}",
+                    crate::suite::VCAN
+                )));
+            }
+            let remote = crate::launcher::RemoteNode::start(&launcher, spec, &log)?;
+            return Ok(Node {
+                spec: spec.clone(),
+                log,
+                started: Instant::now(),
+                name,
+                process: Process::Remote(remote),
             });
         }
         if !crate::interface_exists(iface) {
@@ -220,57 +272,38 @@ impl Node {
                 hint: "ip link add dev vcan0 type vcan && ip link set vcan0 up".into(),
             });
         }
-        std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
-        let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
-        let _ = std::fs::remove_file(&log);
-        let qmp = log_dir.join(format!("{}-{:02x}.qmp", spec.image, spec.node_id));
+        Node::spawn(spec, &Bus::SocketCan(iface.to_string()), &log)
+    }
+
+    /// Spawns `spec`'s QEMU as a child of this process, on `bus`, its serial output
+    /// in `log` (whose directory exists) and its QMP socket beside it.
+    pub fn spawn(spec: &NodeSpec, bus: &Bus, log: &Path) -> Result<Node> {
+        let image = image_of(spec)?;
+        let qmp = log.with_extension("qmp");
         let _ = std::fs::remove_file(&qmp);
-        let mut cmd = qemu_command(spec, iface, &image, &log, &qmp)?;
+        let mut cmd = qemu_command(spec, bus, &image, log, &qmp)?;
         if spec.flash.is_some() {
             cmd = restarting(&cmd);
         }
-        let child = GroupChild::spawn(&format!("{}-{:02x}", spec.image, spec.node_id), &mut cmd)?;
+        let name = format!("{}-{:02x}", spec.image, spec.node_id);
+        let child = GroupChild::spawn(&name, &mut cmd)?;
         Ok(Node {
             spec: spec.clone(),
-            log,
-            qmp,
+            log: log.to_path_buf(),
             started: Instant::now(),
-            child,
+            name,
+            process: Process::Local { child, qmp },
         })
     }
 
     /// Press the board's emergency-stop button (the machine's ACPI power button,
     /// `board_qemu::estop`, through QMP `system_powerdown`): the first press opens
     /// the chain, the next closes it. Returns when QEMU has taken the command.
-    pub fn press_estop_button(&self) -> Result<()> {
-        use std::io::{BufRead, BufReader, Write};
-        let what = || format!("QMP of {}", self.child.name);
-        let stream =
-            std::os::unix::net::UnixStream::connect(&self.qmp).map_err(Error::io(what()))?;
-        stream
-            .set_read_timeout(Some(Duration::from_secs(10)))
-            .map_err(Error::io(what()))?;
-        let mut reader = BufReader::new(stream.try_clone().map_err(Error::io(what()))?);
-        let mut writer = stream;
-        let mut line = String::new();
-        // Greeting, then the capabilities handshake, then the command.
-        reader.read_line(&mut line).map_err(Error::io(what()))?;
-        for command in ["qmp_capabilities", "system_powerdown"] {
-            writeln!(writer, "{{\"execute\": \"{command}\"}}").map_err(Error::io(what()))?;
-            loop {
-                line.clear();
-                if reader.read_line(&mut line).map_err(Error::io(what()))? == 0 {
-                    return Err(Error::Failed(format!("{}: closed", what())));
-                }
-                if line.contains("\"return\"") {
-                    break;
-                }
-                if line.contains("\"error\"") {
-                    return Err(Error::Failed(format!("{}: {command}: {line}", what())));
-                }
-            }
+    pub fn press_estop_button(&mut self) -> Result<()> {
+        match &mut self.process {
+            Process::Local { qmp, .. } => press_power_button(qmp, &self.name),
+            Process::Remote(r) => r.press_estop_button(),
         }
-        Ok(())
     }
 
     /// The serial log so far.
@@ -280,7 +313,10 @@ impl Node {
 
     /// True while QEMU runs.
     pub fn is_running(&mut self) -> bool {
-        matches!(self.child.try_wait(), Ok(None))
+        match &mut self.process {
+            Process::Local { child, .. } => matches!(child.try_wait(), Ok(None)),
+            Process::Remote(r) => r.is_running(),
+        }
     }
 
     /// Waits until the serial log contains `needle`.
@@ -294,14 +330,11 @@ impl Node {
             if start.elapsed() > timeout {
                 return Err(Error::Timeout(
                     timeout,
-                    format!("{:?} not in serial log of {}", needle, self.child.name),
+                    format!("{:?} not in serial log of {}", needle, self.name),
                 ));
             }
             if !self.is_running() {
-                return Err(Error::Failed(format!(
-                    "{} exited; serial:\n{s}",
-                    self.child.name
-                )));
+                return Err(Error::Failed(format!("{} exited; serial:\n{s}", self.name)));
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -309,8 +342,55 @@ impl Node {
 
     /// Stops the node.
     pub fn stop(&mut self) {
-        self.child.kill();
+        match &mut self.process {
+            Process::Local { child, .. } => child.kill(),
+            Process::Remote(r) => r.stop(),
+        }
     }
+}
+
+/// The image file `spec` boots, which must exist.
+fn image_of(spec: &NodeSpec) -> Result<PathBuf> {
+    let image = crate::paths::image(&spec.image);
+    if !image.exists() {
+        return Err(Error::Missing {
+            what: image.display().to_string(),
+            hint: "cargo xtask image all".into(),
+        });
+    }
+    Ok(image)
+}
+
+/// Presses the power button of the QEMU whose QMP socket is `qmp` (`name` for
+/// messages).
+fn press_power_button(qmp: &Path, name: &str) -> Result<()> {
+    use std::io::{BufRead, BufReader, Write};
+    let what = || format!("QMP of {name}");
+    let stream = std::os::unix::net::UnixStream::connect(qmp).map_err(Error::io(what()))?;
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .map_err(Error::io(what()))?;
+    let mut reader = BufReader::new(stream.try_clone().map_err(Error::io(what()))?);
+    let mut writer = stream;
+    let mut line = String::new();
+    // Greeting, then the capabilities handshake, then the command.
+    reader.read_line(&mut line).map_err(Error::io(what()))?;
+    for command in ["qmp_capabilities", "system_powerdown"] {
+        writeln!(writer, "{{\"execute\": \"{command}\"}}").map_err(Error::io(what()))?;
+        loop {
+            line.clear();
+            if reader.read_line(&mut line).map_err(Error::io(what()))? == 0 {
+                return Err(Error::Failed(format!("{}: closed", what())));
+            }
+            if line.contains("\"return\"") {
+                break;
+            }
+            if line.contains("\"error\"") {
+                return Err(Error::Failed(format!("{}: {command}: {line}", what())));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A set of nodes; on drop during a panic every node's serial log is printed.
@@ -325,8 +405,7 @@ pub struct Cluster {
 impl Cluster {
     /// Starts all `specs` on `iface`.
     pub fn start(specs: &[NodeSpec], iface: &str, test_name: &str) -> Result<Cluster> {
-        let log_dir =
-            std::env::temp_dir().join(format!("qemu-tests-{}-{test_name}", std::process::id()));
+        let log_dir = crate::paths::scratch_dir(test_name)?;
         let mut nodes = Vec::new();
         for s in specs {
             nodes.push(Node::start(s, iface, &log_dir)?);

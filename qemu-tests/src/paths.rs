@@ -51,6 +51,19 @@ pub fn vm_dir() -> PathBuf {
     target_dir().join("vm")
 }
 
+/// A fresh, empty directory `name` for one test's files (serial logs, flash files):
+/// under the target dir, which the test VM shares with the host at the same path, so
+/// a board started on the host by the VM's launcher and the test in the VM see the
+/// same files, and they stay there after the VM is gone.
+pub fn scratch_dir(name: &str) -> crate::Result<PathBuf> {
+    let dir = target_dir()
+        .join("qemu-tests")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(crate::Error::io(format!("create {}", dir.display())))?;
+    Ok(dir)
+}
+
 /// Golden files of the deterministic runs.
 pub fn golden_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("golden")

@@ -1,7 +1,8 @@
 //! The throw-away Linux VM: QEMU TCG, uncompressed kernel via PVH, busybox initramfs,
-//! host `/` over 9p read-only (tmpfs overlay), one host directory read-write, `vcan0`,
-//! and two kvaser_pci on one QEMU `can-bus` (`can0`, `can1` with the kernel's SJA1000
-//! driver).
+//! host `/` over 9p read-only (tmpfs overlay), one host directory read-write, `vcan0`
+//! bridged to the CAN hub of the boards the VM's tests start on the host through the
+//! board launcher ([`crate::launcher`], both over QEMU's user-mode network), and two
+//! kvaser_pci on one QEMU `can-bus` (`can0`, `can1` with the kernel's SJA1000 driver).
 
 use crate::assets::VmAssets;
 use crate::proc::GroupChild;
@@ -80,12 +81,33 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         .rw_dir
         .canonicalize()
         .map_err(Error::io("canonicalize rw dir"))?;
-    let mut cmd = vm_command(&qemu, assets, config, &script_path, &rw);
+    // The boards' bus and their launcher live as long as the VM.
+    let hub_path = std::env::temp_dir().join(format!(
+        "qemu-tests-hub-{}-{}.sock",
+        std::process::id(),
+        unique()
+    ));
+    let hub = crate::hub::Hub::start(&hub_path)?;
+    let launcher = crate::launcher::Launcher::start(hub.path())?;
+    let bridge = crate::paths::target_dir().join("debug/qemu-tests-bridge");
+    if !bridge.exists() {
+        return Err(Error::Missing {
+            what: bridge.display().to_string(),
+            hint: "cargo build -p qemu-tests --bins".into(),
+        });
+    }
+    let ports = Ports {
+        launcher: launcher.port(),
+        hub: hub.stream_port(),
+    };
+    let mut cmd = vm_command(&qemu, assets, config, &script_path, &rw, &bridge, ports);
     let start = Instant::now();
     let mut child = GroupChild::spawn("vm", &mut cmd)?;
     let console = Console::attach(&mut child, start, config.echo);
     let status = child.wait_timeout(config.timeout);
     let (console, ready_after) = console.join();
+    drop(launcher);
+    drop(hub);
     let _ = std::fs::remove_file(&script_path);
     let status = match status {
         Ok(s) => s,
@@ -116,15 +138,27 @@ fn outcome_of(code: i32) -> VmOutcome {
     }
 }
 
+/// The host loopback ports the VM reaches over its user-mode network.
+#[derive(Debug, Clone, Copy)]
+struct Ports {
+    /// The board launcher.
+    launcher: u16,
+    /// The boards' CAN hub (stream members).
+    hub: u16,
+}
+
 /// The QEMU command of the test VM: TCG (or KVM on request), the host `/` read-only
-/// and `rw` read-write over 9p, two kvaser_pci CAN controllers on one bus, the kernel
-/// and initrd of `assets`, and the script to run as kernel parameters.
+/// and `rw` read-write over 9p, two kvaser_pci CAN controllers on one bus, a user-mode
+/// network to the host's loopback `ports`, the kernel and initrd of `assets`, and as
+/// kernel parameters the script to run, the bridge to run beside it and the ports.
 fn vm_command(
     qemu: &Path,
     assets: &VmAssets,
     config: &VmConfig,
     script_path: &Path,
     rw: &Path,
+    bridge: &Path,
+    ports: Ports,
 ) -> Command {
     let mut cmd = Command::new(qemu);
     cmd.args(["-accel", if config.kvm { "kvm" } else { "tcg" }])
@@ -163,15 +197,20 @@ fn vm_command(
             "-device",
             "kvaser_pci,canbus=cbus",
         ])
+        .args(["-netdev", "user,id=net0"])
+        .args(["-device", "virtio-net-pci,netdev=net0,romfile="])
         .arg("-kernel")
         .arg(&assets.kernel)
         .arg("-initrd")
         .arg(&assets.initrd)
         .arg("-append")
         .arg(format!(
-            "console=ttyS0 panic=-1 quiet loglevel=3 qt_run={} qt_rw={}",
+            "console=ttyS0 panic=-1 quiet loglevel=3 qt_run={} qt_rw={} qt_launcher={} qt_bridge={} qt_hub={}",
             script_path.display(),
-            rw.display()
+            rw.display(),
+            crate::launcher::guest_address(ports.launcher),
+            bridge.display(),
+            crate::launcher::guest_address(ports.hub),
         ))
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

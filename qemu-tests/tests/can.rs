@@ -147,9 +147,9 @@ fn run(cmd: &str, args: &[&str]) -> std::process::Output {
     out
 }
 
-/// The Linux SJA1000 driver as a real peer: the outer VM has two kvaser_pci on one QEMU
+/// The Linux SJA1000 driver as a real peer: the test VM has two kvaser_pci on one QEMU
 /// can-bus (`can0`, `can1`); `can-gw` routes `can1 <-> vcan0`, where the firmware's
-/// nested QEMU is bridged. A frame from `can0` crosses the kernel driver twice
+/// QEMU is bridged. A frame from `can0` crosses the kernel driver twice
 /// (can0 TX -> QEMU bus -> can1 RX) before it reaches the firmware, and back.
 #[test]
 #[ignore = "scenario: run by vm_suite inside the CAN VM"]

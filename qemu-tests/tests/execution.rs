@@ -26,10 +26,11 @@ use socketcan::{CanSocket, Socket};
 
 /// Sync tick period the boards assume (parameter `SyncPeriodUs` default), board us.
 const SYNC_PERIOD_US: u64 = 10_000;
-/// The tendon board runs this many times slower than real time: inside the test VM
-/// its emulation is two levels of TCG deep and cannot hold a 1 kHz control loop in
-/// real time. Host timing below is in board time and scaled by this factor.
-const TIME_SCALE: u64 = 40;
+/// The tendon board runs this many times slower than real time: under TCG, beside the
+/// test VM on a 2-core host, its emulation cannot be relied on to hold a 1 kHz control
+/// loop in real time (measured at 4x: worst fingertip 0.093 mm). Host timing below is
+/// in board time and scaled by this factor.
+const TIME_SCALE: u64 = 5;
 
 #[test]
 fn vm_suite() {
@@ -377,8 +378,9 @@ fn tendon_run() -> Result<(), String> {
 
 /// The ARC board's slow-down: its 10 kHz axis loops and the simulated arm's dynamics
 /// cost about 64,000 instructions per board millisecond natively (the image's plant
-/// settings, firmware-arc/README.md), two levels of TCG deep.
-const ARC_TIME_SCALE: u64 = 40;
+/// settings, firmware-arc/README.md), under TCG beside the test VM. Measured at 4x:
+/// 59 loop samples skipped, RMS 7.7e-5 rad; 5x keeps a margin for a busier host.
+const ARC_TIME_SCALE: u64 = 5;
 
 /// One run of the ARC scenario: what the host measured, and how many axis-loop samples
 /// the board reported skipped during the plan (`Telemetry::Timing`, task 0).
@@ -589,7 +591,7 @@ fn the_emergency_stop_button_stops_a_running_arc_board() {
     use qemu_tests::plans::arm_plan;
     let n = NodeId::new(0x11).expect("node id");
     let scale = ARC_TIME_SCALE;
-    let (mut sh, cluster) = arc_board(n, "exec-estop");
+    let (mut sh, mut cluster) = arc_board(n, "exec-estop");
     let plan = arm_plan(PUMA_NOMINAL_Q_RAD, [0.3, -0.2, 0.25, 0.4], 0.8, 1.0);
     let board = topology::board(n).expect("a roster board");
     sh.try_upload(n, &plan.split(board.part()).expect("split"))

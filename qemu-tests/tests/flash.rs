@@ -79,8 +79,8 @@ fn bench(name: &str) -> Bench {
 /// A board whose flash holds `factory` (`None`: erased), booted, its `Boot` seen
 /// (0.0.0 from the boot stage itself on an erased flash).
 fn bench_with(name: &str, factory: Option<[u8; 3]>) -> Bench {
-    let dir = std::env::temp_dir().join(format!("qemu-tests-flash-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("flash dir");
+    // Where the board's QEMU (on the host, under the VM's launcher) finds it too.
+    let dir = qemu_tests::paths::scratch_dir(&format!("flash-{name}")).expect("flash dir");
     let flash = dir.join(format!("node-{NODE:02x}.flash"));
     match factory {
         Some(version) => {

@@ -25,12 +25,11 @@ use serde::Deserialize;
 use virtual_can::FaultConfig;
 
 /// Board clocks run this many times slower than real time: three images with their
-/// control loops share the test VM's two emulated CPUs, two levels of TCG deep.
-/// Measured on the 2-core host (boards halting when idle, the image's lighter plant),
-/// step plan: at 90x 370 to 450 of the ARC boards' 10 kHz samples skipped, worst joint
-/// error 9.9e-5 rad; at 60x 460 to 560 skipped, 9.9e-5 rad; at 45x 1,000 to 1,230
-/// skipped, 1.7e-3 rad. 60x keeps a margin for a slower or busier host.
-const TIME_SCALE: u64 = 60;
+/// control loops, each under TCG on the host (the VM's board launcher), share its two
+/// cores with the test VM. Measured on the 2-core host at 6x: 12 to 35 of the ARC
+/// boards' 10 kHz samples skipped per run, worst joint error 5.6e-4 rad (demo) and
+/// 1.2e-4 rad (step plan). 8x keeps a margin for a busier host.
+const TIME_SCALE: u64 = 8;
 
 /// Documented bounds of a run on the emulated boards. A joint's bound is twice the
 /// in-process bound (host-ops/tests/run.rs) plus what an emulator stall costs at the
@@ -41,11 +40,10 @@ const TIME_SCALE: u64 = 60;
 /// plant holds joints 5-6 at the start pose, board 2's joints 1-4, while the real arm
 /// moves them.
 ///
-/// Measured at 60x in a clean-clone run: the demo plan's worst joint 5.6e-4 rad, 295 to
-/// 310 ARC samples skipped; the step plan's 9.9e-5 rad, 460 to 560 skipped (at 45x:
-/// 1.7e-3 rad, 1,230 skipped). A host that starved the emulators (22,000 to 28,000
-/// samples skipped) once gave the demo's wrist 1.67e-2 rad (joint 4 at 0.225 rad/s: a
-/// 74 ms stall).
+/// Measured at 6x: the demo plan's worst joint 5.6e-4 rad (12 to 31 ARC samples
+/// skipped), the step plan's 1.2e-4 rad (19 to 35 skipped). With the boards nested in
+/// the VM, a host that starved the emulators (22,000 to 28,000 samples skipped) once
+/// gave the demo's wrist 1.67e-2 rad (joint 4 at 0.225 rad/s: a 74 ms stall).
 const QEMU_JOINT_BOUND_RAD: f64 = 2e-3;
 /// The longest emulator stall the joint bounds allow for, board time, s.
 const QEMU_STALL_S: f64 = 0.1;

@@ -44,9 +44,9 @@ enum Cmd {
         /// The interface (e.g. vcan0, can0); omitted: the test VM's vcan0.
         #[arg(long)]
         iface: Option<String>,
-        /// Board clocks this many times slower than real time (nested emulation
-        /// cannot hold the control rates in real time).
-        #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        /// Board clocks this many times slower than real time (three boards under TCG
+        /// on a few cores cannot hold the control rates in real time).
+        #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1000))]
         time_scale: u32,
         /// How long the test VM may run, seconds (VM mode).
         #[arg(long, default_value_t = 1800)]

@@ -64,11 +64,11 @@ const QEMU_SUITES: [QemuSuite; 7] = [
     },
     QemuSuite {
         name: "can",
-        budget_s: 60,
+        budget_s: 40,
     },
     QemuSuite {
         name: "node",
-        budget_s: 120,
+        budget_s: 60,
     },
     QemuSuite {
         name: "flash",
@@ -76,11 +76,11 @@ const QEMU_SUITES: [QemuSuite; 7] = [
     },
     QemuSuite {
         name: "execution",
-        budget_s: 400,
+        budget_s: 100,
     },
     QemuSuite {
         name: "run",
-        budget_s: 1100,
+        budget_s: 260,
     },
     QemuSuite {
         name: "figures",
@@ -268,7 +268,9 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     }
 
     // The node and run suites run `cargo xtask boards` (this binary) with the
-    // integration example and with `host-planner run` next to it. Built as the host
+    // integration example and with `host-planner run` next to it; the test VM runs
+    // qemu-tests' vcan bridge, and the boards on the host load can-preload (a cdylib,
+    // hence `--lib`). Built as the host
     // tests build (the whole workspace's bins, examples and tests: the same units
     // with the same features, dev-dependencies included), so after the host tests
     // nothing is built again; a narrower selection resolves other features and
@@ -281,6 +283,7 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
             "--workspace",
             "--exclude",
             "board-qemu",
+            "--lib",
             "--bins",
             "--examples",
             "--tests",
