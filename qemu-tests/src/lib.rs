@@ -5,8 +5,10 @@
 //! [`af_can_available`]) each integration-test binary boots one throw-away Linux VM
 //! ([`vm`]) that sees the host filesystem over 9p, and re-runs its own `#[ignore]`d
 //! scenario tests inside it ([`suite::run_suite`]). The scenarios start firmware images in
-//! nested QEMUs bridged to `vcan0` ([`node`]) and drive them with the `socketcan` crate
-//! ([`bus`]). On a host that has `vcan0` the scenarios run directly.
+//! QEMUs on the host through the VM's board launcher ([`launcher`]), on a CAN hub
+//! ([`hub`]) that the VM's [`bridge`] joins to its `vcan0` ([`node`]), and drive them
+//! with the `socketcan` crate ([`bus`]). On a host that has `vcan0` the scenarios run
+//! directly, the boards on `vcan0` itself.
 #![warn(missing_docs)]
 
 pub mod assets;

@@ -1,4 +1,4 @@
-//! CAN scenarios: firmware images in nested QEMUs on `vcan0`, driven from SocketCAN.
+//! CAN scenarios: firmware images in QEMU on `vcan0`, driven from SocketCAN.
 //!
 //! `vm_suite` is the only non-ignored test: it boots one Linux VM (or uses the host's
 //! `vcan0`) and runs the `#[ignore]`d scenarios below inside it, one at a time.

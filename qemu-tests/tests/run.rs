@@ -83,7 +83,7 @@ fn boards(plan: &Plan) -> Vec<NodeSpec> {
 fn opts() -> RunOptions {
     RunOptions {
         time_scale: TIME_SCALE,
-        // Boot and homing of three nested emulators: allow more than on hardware.
+        // Boot and homing of three emulators: allow more than on hardware.
         ready_timeout_us: 10_000_000,
         ..RunOptions::default()
     }
