@@ -49,6 +49,7 @@ pub fn run(b: &Boards) -> Result<i32> {
     let start = b.start_of.as_deref().map(first_step).transpose()?;
     if !b.no_build {
         crate::image::build("all", &crate::image::Trust::DEVELOPMENT)?;
+        crate::image::build_vm_tools()?;
     }
     match &b.iface {
         Some(iface) if qemu_tests::af_can_available() => {

@@ -16,6 +16,28 @@ pub fn cargo() -> Command {
     c
 }
 
+/// Builds what the test VM needs from the host side: qemu-tests' vcan bridge (run by
+/// the VM's init) and the `can-preload` library (loaded by the boards' QEMUs on a host
+/// without `AF_CAN`).
+pub fn build_vm_tools() -> Result<()> {
+    let status = cargo()
+        .args([
+            "build",
+            "-p",
+            "qemu-tests",
+            "-p",
+            "can-preload",
+            "--lib",
+            "--bins",
+        ])
+        .status()
+        .context("run cargo build for the VM's tools")?;
+    if !status.success() {
+        bail!("cargo build -p qemu-tests -p can-preload failed ({status})");
+    }
+    Ok(())
+}
+
 /// Which keys the images trust for uploads (board-qemu `keys`): compiled-in public
 /// keys, the development key, or neither (then only a key provisioned on the board,
 /// fw_cfg `opt/upload_key`, lets anything be uploaded).

@@ -150,6 +150,7 @@ fn main() -> Result<()> {
             if command.is_empty() {
                 bail!("vm-run needs a command");
             }
+            image::build_vm_tools()?;
             let assets = qemu_tests::assets::prepare(&qemu_tests::paths::vm_dir())?;
             let script = format!(
                 "#!/bin/sh\nexport PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root\ncd {}\n{}\n",
