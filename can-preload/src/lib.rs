@@ -90,6 +90,9 @@ pub unsafe extern "C" fn socket(domain: c_int, ty: c_int, protocol: c_int) -> c_
 
 /// A Unix datagram socket connected to the hub at `path`, greeted.
 unsafe fn hub_member(real: SocketFn, ty: c_int, path: &[u8]) -> c_int {
+    let Some(bind) = real_bind() else {
+        return set_errno(libc::ENOSYS);
+    };
     let flags = ty & (libc::SOCK_CLOEXEC | libc::SOCK_NONBLOCK);
     // SAFETY: plain socket creation.
     let fd = unsafe { real(libc::AF_UNIX, libc::SOCK_DGRAM | flags, 0) };
@@ -104,9 +107,6 @@ unsafe fn hub_member(real: SocketFn, ty: c_int, path: &[u8]) -> c_int {
         unsafe { libc::close(fd) };
         return set_errno(libc::ENAMETOOLONG);
     }
-    let Some(bind) = real_bind() else {
-        return set_errno(libc::ENOSYS);
-    };
     let family_len = std::mem::size_of::<libc::sa_family_t>() as socklen_t;
     // Autobind (an abstract name the hub answers to), then connect and greet.
     // SAFETY: addr is a valid sockaddr_un of at least family_len bytes.

@@ -205,7 +205,8 @@ done
 $IP link set lo up
 $IP link set eth0 up && $IP addr add 10.0.2.15/24 dev eth0 || result 125
 if [ -n "$qt_hub" ]; then
-    chroot /newroot "$qt_bridge" vcan0 "$qt_hub" > /bridge.log 2>&1 &
+    # Its lines go to the console too (a bridge that fails says why there).
+    (chroot /newroot "$qt_bridge" vcan0 "$qt_hub" 2>&1 | tee /bridge.log) &
     n=0
     until grep -q "on the CAN hub" /bridge.log; do
         n=$((n + 1))

@@ -34,22 +34,26 @@ pub fn run(iface: &str, hub: &str) -> Result<()> {
     }
     println!("qemu-tests-bridge: {iface} on the CAN hub {hub}");
     let fd = can.as_raw_fd();
-    let uplink = std::thread::spawn(move || -> Result<()> {
+    // Either direction failing ends the bridge (and with it the VM's reach of the
+    // boards): a bridge that carried one direction only would look like a silent bus.
+    std::thread::spawn(move || {
         let mut to_hub = to_hub;
         let mut frame = [0u8; FRAME_LEN];
-        loop {
+        let error = loop {
             // SAFETY: reads at most FRAME_LEN bytes into `frame` from the CAN socket,
             // which `can` keeps open for the bridge's life.
             let n = unsafe { libc::read(fd, frame.as_mut_ptr().cast(), FRAME_LEN) };
             if n < 0 {
-                return Err(Error::io("read vcan")(std::io::Error::last_os_error()));
+                break Error::io("read vcan")(std::io::Error::last_os_error());
             }
-            if n as usize == FRAME_LEN {
-                to_hub
-                    .write_all(&frame)
-                    .map_err(Error::io("write to the CAN hub"))?;
+            if n as usize == FRAME_LEN
+                && let Err(e) = to_hub.write_all(&frame)
+            {
+                break Error::io("write to the CAN hub")(e);
             }
-        }
+        };
+        eprintln!("qemu-tests-bridge: {error}");
+        std::process::exit(1);
     });
     let mut frame = [0u8; FRAME_LEN];
     let downlink = loop {
@@ -68,6 +72,5 @@ pub fn run(iface: &str, hub: &str) -> Result<()> {
         }
     };
     drop(can);
-    let _ = uplink;
     Err(downlink)
 }

@@ -164,7 +164,6 @@ struct StreamMember {
 }
 
 /// Who sent a frame (so it does not come back).
-#[derive(Clone, PartialEq)]
 enum Sender {
     Datagram(Vec<u8>),
     Stream(usize),
@@ -279,7 +278,7 @@ impl Forwarder<'_> {
         self.counters.frames.fetch_add(1, Ordering::Relaxed);
         let (socket, counters) = (&self.socket, self.counters);
         self.datagram_members.retain(|k, addr| {
-            if *from == Sender::Datagram(k.clone()) {
+            if matches!(from, Sender::Datagram(f) if f == k) {
                 return true;
             }
             match socket.send_to_addr(frame, addr) {
@@ -296,7 +295,7 @@ impl Forwarder<'_> {
             return;
         }
         for (i, s) in self.streams.iter_mut().enumerate() {
-            if *from == Sender::Stream(i) || !s.alive {
+            if matches!(from, Sender::Stream(f) if *f == i) || !s.alive {
                 continue;
             }
             if s.tx.len() + FRAME_LEN > STREAM_BACKLOG {

@@ -249,7 +249,6 @@ impl Node {
         std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
         let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
         let _ = std::fs::remove_file(&log);
-        let name = format!("{}-{:02x}", spec.image, spec.node_id);
         if let Some(launcher) = crate::launcher::address() {
             if iface != crate::suite::VCAN {
                 return Err(Error::Failed(format!(
@@ -262,7 +261,7 @@ impl Node {
                 spec: spec.clone(),
                 log,
                 started: Instant::now(),
-                name,
+                name: name_of(spec),
                 process: Process::Remote(remote),
             });
         }
@@ -285,7 +284,7 @@ impl Node {
         if spec.flash.is_some() {
             cmd = restarting(&cmd);
         }
-        let name = format!("{}-{:02x}", spec.image, spec.node_id);
+        let name = name_of(spec);
         let child = GroupChild::spawn(&name, &mut cmd)?;
         Ok(Node {
             spec: spec.clone(),
@@ -347,6 +346,11 @@ impl Node {
             Process::Remote(r) => r.stop(),
         }
     }
+}
+
+/// A node's short name for messages: `<image>-<id>`.
+fn name_of(spec: &NodeSpec) -> String {
+    format!("{}-{:02x}", spec.image, spec.node_id)
 }
 
 /// The image file `spec` boots, which must exist.

@@ -72,15 +72,15 @@ const QEMU_SUITES: [QemuSuite; 7] = [
     },
     QemuSuite {
         name: "flash",
-        budget_s: 200,
+        budget_s: 150,
     },
     QemuSuite {
         name: "execution",
-        budget_s: 100,
+        budget_s: 80,
     },
     QemuSuite {
         name: "run",
-        budget_s: 260,
+        budget_s: 220,
     },
     QemuSuite {
         name: "figures",
