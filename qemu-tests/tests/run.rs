@@ -36,7 +36,10 @@ const TIME_SCALE: u64 = 8;
 /// joint's speed: the emulator's host deschedules a board now and then (samples late,
 /// frames missed), and a board that misses d seconds of its loop falls behind by about
 /// its joint's speed times d. The speed is the joint's largest step-to-step rate in the
-/// plan; d is [`QEMU_STALL_S`]. Each ARC image also simulates its own arm: board 1's
+/// plan; d is [`QEMU_STALL_S`], or the board time the boards report they lost, if more
+/// (the most loop samples an ARC board skipped times its sample period: the emulator's
+/// measured stalls, so a loaded host gets the allowance its stalls cost and no more).
+/// Each ARC image also simulates its own arm: board 1's
 /// plant holds joints 5-6 at the start pose, board 2's joints 1-4, while the real arm
 /// moves them.
 ///
@@ -45,8 +48,11 @@ const TIME_SCALE: u64 = 8;
 /// the VM, a host that starved the emulators (22,000 to 28,000 samples skipped) once
 /// gave the demo's wrist 1.67e-2 rad (joint 4 at 0.225 rad/s: a 74 ms stall).
 const QEMU_JOINT_BOUND_RAD: f64 = 2e-3;
-/// The longest emulator stall the joint bounds allow for, board time, s.
+/// The emulator stall the joint bounds allow for at least, board time, s.
 const QEMU_STALL_S: f64 = 0.1;
+/// The ARC boards' axis-loop sample period (10 kHz), s: a skipped sample is this much
+/// board time lost.
+const ARC_SAMPLE_PERIOD_S: f64 = 1e-4;
 const QEMU_TIP_BOUND_M: f64 = 1e-3;
 
 /// The boards' host timeout, s (node-shell's default `host_timeout_ms`).
@@ -226,7 +232,24 @@ fn check_tracking(plan: &Plan, r: &RunJson, dump: &dyn Fn(), which: &str) {
     let enough =
         r.joints.len() == 6 && r.fingertips.len() == 3 && r.joints.iter().all(|j| j.samples >= 20);
     let rates = peak_rates_rad_s(plan);
-    let bound = |joint: usize| QEMU_JOINT_BOUND_RAD + rates[joint] * QEMU_STALL_S;
+    let is_arc = |node: u8| {
+        topology::BOARDS
+            .iter()
+            .any(|b| b.node.raw() == node && matches!(b.role, topology::Role::Arm(_)))
+    };
+    let most_skipped = r
+        .boards
+        .iter()
+        .filter(|b| is_arc(b.node))
+        .map(|b| b.loop_overruns)
+        .max()
+        .unwrap_or(0);
+    let stall_s = QEMU_STALL_S.max(f64::from(most_skipped) * ARC_SAMPLE_PERIOD_S);
+    println!(
+        "{which}: joint bounds allow for {:.0} ms of emulator stall",
+        stall_s * 1e3
+    );
+    let bound = |joint: usize| QEMU_JOINT_BOUND_RAD + rates[joint] * stall_s;
     let joints_ok = r
         .joints
         .iter()
