@@ -208,7 +208,7 @@ if [ -n "$qt_hub" ]; then
     # Its lines go to the console too (a bridge that fails says why there).
     (chroot /newroot "$qt_bridge" vcan0 "$qt_hub" 2>&1 | tee /bridge.log) &
     n=0
-    until grep -q "on the CAN hub" /bridge.log; do
+    until grep -qs "on the CAN hub" /bridge.log; do
         n=$((n + 1))
         [ $n -lt 200 ] || {{ cat /bridge.log; result 126; }}
         usleep 50000

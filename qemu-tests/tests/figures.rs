@@ -66,12 +66,15 @@ fn plan_upload_throughput() {
     let _c = Cluster::start(&[NodeSpec::new("arc-node", 0x11)], VCAN, "fig-upload").expect("start");
     bus.wait_boot(0x11, Duration::from_secs(30)).expect("boot");
     drop(bus);
-    let plan = qemu_tests::plans::test_plan(500, 0.5)
+    // Sealed for the board (signed with the development key the images trust): a
+    // board refuses an unsigned upload at its end.
+    let node = protocol::NodeId::new(0x11).expect("node id");
+    let content = qemu_tests::plans::test_plan(500, 0.5)
         .encode()
         .expect("plan");
+    let plan = qemu_tests::plans::sealed(node, 1, &content);
     let mut host = HostLink::new(sock);
     let mut clock = SystemClock::default();
-    let node = protocol::NodeId::new(0x11).expect("node id");
     let t0 = clock.now_us();
     let report = host
         .upload(
