@@ -3,19 +3,18 @@
 //! the VM start, watch and stop them through this launcher.
 //!
 //! ```text
-//!  host                                      test VM (Linux, TCG)
-//!  board QEMU ─ can-host-socketcan ─┐        ┌─ kvaser_pci ─ can0 ─ can-gw ─ vcan0 ─ tests
-//!  board QEMU ─ (can-preload)  ─────┼─ hub ──┤    (the kernel's sja1000 driver)
-//!  board QEMU ──────────────────────┘        │
-//!  launcher (127.0.0.1:port) ◄── TCP ── slirp 10.0.2.2:port ◄── Node::start in the VM
+//!  host                                          test VM (Linux, TCG)
+//!  board QEMU ─ can-host-socketcan ─┐
+//!  board QEMU ─ (can-preload) ──────┼─ hub ◄── TCP ── slirp ── bridge ─ vcan0 ─ tests
+//!  board QEMU ──────────────────────┘
+//!  launcher (127.0.0.1:port) ◄────────── TCP ── slirp 10.0.2.2:port ◄── Node::start
 //! ```
 //!
-//! The boards' CAN controllers and the VM's kvaser_pci are members of one
-//! [`crate::hub`], so the VM reaches the boards through the kernel's own SJA1000
-//! driver (`can0`), gatewayed to `vcan0` where the tests and tools listen
-//! ([`crate::assets::init_script`]). The VM reaches the launcher over QEMU's user-mode
-//! network (guest `10.0.2.2` is the host's loopback); its address is in
-//! [`LAUNCHER_ENV`].
+//! The boards' CAN controllers are datagram members of one [`crate::hub`]; the VM's
+//! [`crate::bridge`] is a stream member and carries every frame to and from `vcan0`,
+//! where the tests and tools listen ([`crate::assets::init_script`]). The VM reaches
+//! the hub and the launcher over QEMU's user-mode network (guest `10.0.2.2` is the
+//! host's loopback); the launcher's address is in [`LAUNCHER_ENV`].
 //!
 //! One TCP connection per board, one text line per request and answer:
 //! `start {"spec":NodeSpec,"log":path}` (then `ok` or `error: ...`), `running`
