@@ -16,6 +16,7 @@
 //! A datagram member whose receive queue is full misses the frame (a CAN controller
 //! without room drops it too); the hub counts it. A member that has gone is forgotten.
 
+use crate::service::{Service, loopback_listener};
 use crate::{Error, Result};
 use std::collections::HashMap;
 use std::io::{Read, Write};
@@ -67,9 +68,10 @@ pub fn preload(cmd: &mut std::process::Command, hub: &Path) -> Result<()> {
 pub struct Hub {
     path: PathBuf,
     stream_port: u16,
-    stop: Arc<AtomicBool>,
     counters: Arc<HubCounters>,
-    thread: Option<std::thread::JoinHandle<()>>,
+    // Dropped after `Drop::drop` removed the socket file: the thread keeps its bound
+    // socket until it stops.
+    _forwarder: Service,
 }
 
 /// What the hub has carried.
@@ -88,24 +90,15 @@ impl Hub {
         let _ = std::fs::remove_file(path);
         let socket = UnixDatagram::bind(path)
             .map_err(Error::io(format!("bind CAN hub {}", path.display())))?;
-        let listener =
-            TcpListener::bind("127.0.0.1:0").map_err(Error::io("bind CAN hub stream port"))?;
-        let stream_port = listener
-            .local_addr()
-            .map_err(Error::io("CAN hub stream port"))?
-            .port();
-        // Non-blocking everywhere: a member that stops reading must not stall the bus.
+        let (listener, stream_port) = loopback_listener("CAN hub stream port")?;
+        // Non-blocking: a member that stops reading must not stall the bus.
         socket
             .set_nonblocking(true)
             .map_err(Error::io("CAN hub non-blocking"))?;
-        listener
-            .set_nonblocking(true)
-            .map_err(Error::io("CAN hub non-blocking"))?;
-        let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(HubCounters::default());
-        let thread = {
-            let (stop, counters) = (Arc::clone(&stop), Arc::clone(&counters));
-            std::thread::spawn(move || {
+        let forwarder = {
+            let counters = Arc::clone(&counters);
+            Service::spawn(move |stop| {
                 Forwarder {
                     socket,
                     listener,
@@ -113,15 +106,14 @@ impl Hub {
                     streams: Vec::new(),
                     counters: &counters,
                 }
-                .run(&stop);
+                .run(stop);
             })
         };
         Ok(Hub {
             path: path.to_path_buf(),
             stream_port,
-            stop,
             counters,
-            thread: Some(thread),
+            _forwarder: forwarder,
         })
     }
 
@@ -143,10 +135,6 @@ impl Hub {
 
 impl Drop for Hub {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
         let _ = std::fs::remove_file(&self.path);
     }
 }

@@ -24,12 +24,12 @@
 //! the VM shares with the host at the same path.
 
 use crate::node::{Bus, Node, NodeSpec};
+use crate::service::{Service, loopback_listener};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -61,46 +61,23 @@ struct StartRequest {
 #[derive(Debug)]
 pub struct Launcher {
     port: u16,
-    stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
+    _acceptor: Service,
 }
 
 impl Launcher {
     /// Listens on a free loopback port; boards it starts join the hub at `hub`.
     pub fn start(hub: &Path) -> Result<Launcher> {
-        let listener =
-            TcpListener::bind("127.0.0.1:0").map_err(Error::io("bind the board launcher"))?;
-        let port = listener
-            .local_addr()
-            .map_err(Error::io("board launcher address"))?
-            .port();
-        listener
-            .set_nonblocking(true)
-            .map_err(Error::io("board launcher non-blocking"))?;
-        let stop = Arc::new(AtomicBool::new(false));
-        let thread = {
-            let (stop, hub) = (Arc::clone(&stop), hub.to_path_buf());
-            std::thread::spawn(move || accept(&listener, &hub, &stop))
-        };
+        let (listener, port) = loopback_listener("the board launcher")?;
+        let hub = hub.to_path_buf();
         Ok(Launcher {
             port,
-            stop,
-            thread: Some(thread),
+            _acceptor: Service::spawn(move |stop| accept(&listener, &hub, stop)),
         })
     }
 
     /// The loopback port it listens on.
     pub fn port(&self) -> u16 {
         self.port
-    }
-}
-
-impl Drop for Launcher {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
     }
 }
 

@@ -22,6 +22,7 @@ pub mod node;
 pub mod paths;
 pub mod plans;
 pub mod proc;
+pub mod service;
 pub mod suite;
 pub mod vm;
 

@@ -245,7 +245,6 @@ impl Node {
     /// as [`crate::suite::VCAN`] ([`crate::launcher`]); elsewhere `iface` must exist and
     /// be up.
     pub fn start(spec: &NodeSpec, iface: &str, log_dir: &Path) -> Result<Node> {
-        image_of(spec)?;
         std::fs::create_dir_all(log_dir).map_err(Error::io("create log dir"))?;
         let log = log_dir.join(format!("{}-{:02x}.log", spec.image, spec.node_id));
         let _ = std::fs::remove_file(&log);

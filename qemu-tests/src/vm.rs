@@ -81,6 +81,13 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
         .rw_dir
         .canonicalize()
         .map_err(Error::io("canonicalize rw dir"))?;
+    let bridge = crate::paths::target_dir().join("debug/qemu-tests-bridge");
+    if !bridge.exists() {
+        return Err(Error::Missing {
+            what: bridge.display().to_string(),
+            hint: "cargo build -p qemu-tests --bins".into(),
+        });
+    }
     // The boards' bus and their launcher live as long as the VM.
     let hub_path = std::env::temp_dir().join(format!(
         "qemu-tests-hub-{}-{}.sock",
@@ -89,13 +96,6 @@ pub fn run_script(assets: &VmAssets, config: &VmConfig, script: &str) -> Result<
     ));
     let hub = crate::hub::Hub::start(&hub_path)?;
     let launcher = crate::launcher::Launcher::start(hub.path())?;
-    let bridge = crate::paths::target_dir().join("debug/qemu-tests-bridge");
-    if !bridge.exists() {
-        return Err(Error::Missing {
-            what: bridge.display().to_string(),
-            hint: "cargo build -p qemu-tests --bins".into(),
-        });
-    }
     let ports = Ports {
         launcher: launcher.port(),
         hub: hub.stream_port(),

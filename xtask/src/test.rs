@@ -270,11 +270,11 @@ pub fn run(bless: bool, qemu_only: bool) -> Result<()> {
     // The node and run suites run `cargo xtask boards` (this binary) with the
     // integration example and with `host-planner run` next to it; the test VM runs
     // qemu-tests' vcan bridge, and the boards on the host load can-preload (a cdylib,
-    // hence `--lib`). Built as the host
-    // tests build (the whole workspace's bins, examples and tests: the same units
-    // with the same features, dev-dependencies included), so after the host tests
-    // nothing is built again; a narrower selection resolves other features and
-    // rebuilt clarabel, the planner and host-planner (53-72 s in clean-clone runs).
+    // hence `--lib`). Built as the host tests build (the whole workspace's bins,
+    // examples and tests: the same units with the same features, dev-dependencies
+    // included), so after the host tests nothing is built again; a narrower selection
+    // resolves other features and rebuilt clarabel, the planner and host-planner
+    // (53-72 s in clean-clone runs).
     cargo_step(
         &mut s,
         "host tools for the QEMU suites",
