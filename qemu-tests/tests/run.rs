@@ -232,15 +232,10 @@ fn check_tracking(plan: &Plan, r: &RunJson, dump: &dyn Fn(), which: &str) {
     let enough =
         r.joints.len() == 6 && r.fingertips.len() == 3 && r.joints.iter().all(|j| j.samples >= 20);
     let rates = peak_rates_rad_s(plan);
-    let is_arc = |node: u8| {
-        topology::BOARDS
-            .iter()
-            .any(|b| b.node.raw() == node && matches!(b.role, topology::Role::Arm(_)))
-    };
     let most_skipped = r
         .boards
         .iter()
-        .filter(|b| is_arc(b.node))
+        .filter(|b| topology::board_raw(b.node).is_some_and(|board| board.arm_joints().is_some()))
         .map(|b| b.loop_overruns)
         .max()
         .unwrap_or(0);
@@ -262,9 +257,14 @@ fn check_tracking(plan: &Plan, r: &RunJson, dump: &dyn Fn(), which: &str) {
     if !enough || !joints_ok || !lockstep || worst_tip_m >= QEMU_TIP_BOUND_M {
         dump();
         panic!(
-            "tracking: {} joints, {} tips, lockstep {lockstep}, worst {worst_joint_rad:.2e} rad, {:.3} mm: {:?}; joint bounds {:?} rad",
+            "tracking: {} joints, {} tips, lockstep {lockstep} (start tick {}, boards' first Running at {:?}), worst {worst_joint_rad:.2e} rad, {:.3} mm: {:?}; joint bounds {:?} rad",
             r.joints.len(),
             r.fingertips.len(),
+            r.start_tick,
+            r.boards
+                .iter()
+                .map(|b| (b.node, b.started_at_tick))
+                .collect::<Vec<_>>(),
             worst_tip_m * 1e3,
             r.joints,
             (0..rates.len()).map(bound).collect::<Vec<_>>()
@@ -460,7 +460,8 @@ fn the_step_scenes_detour_runs_in_lockstep_to_the_end_through_xtask_boards_and_h
             p.display()
         );
     }
-    let work = std::env::temp_dir().join(format!("qemu-tests-{}-run-step", std::process::id()));
+    // Under the target dir: the run report stays there after the VM is gone.
+    let work = qemu_tests::paths::scratch_dir("run-step").expect("a work dir");
     let report_dir = work.join("report");
     let scale = TIME_SCALE.to_string();
     let t = std::time::Instant::now();
