@@ -473,6 +473,7 @@ fn run_node<A: Application>(
     let mut next_stats = clock.now_us() + STATS_PERIOD_US;
     let mut next_bus_check = clock.now_us();
     let mut plans_seen = 0;
+    let mut drive_seen = node.drive();
     let mut overruns_seen = 0;
     let mut can = EchoDiag::new(&mut board.can, node_id);
     let mut loops: u32 = 0;
@@ -514,6 +515,18 @@ fn run_node<A: Application>(
             && u.tick(now, faults) == UpdaterAction::Reset
         {
             crate::reset()
+        }
+        if node.drive() != drive_seen {
+            // Board time of every drive change: a run's stop is judged by when each
+            // board went safe, and its log says so even when its report was lost.
+            println!(
+                "drive: {:?} -> {:?} at t_us={} faults=0x{:04x}",
+                drive_seen,
+                node.drive(),
+                now,
+                node.faults().0
+            );
+            drive_seen = node.drive();
         }
         let stats = node.stats();
         if stats.plans_committed != plans_seen {

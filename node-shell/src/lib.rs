@@ -92,6 +92,7 @@ pub use app::{
 };
 pub use bulk::UPLOAD_IDLE_TIMEOUT_US;
 pub use config::{HOST_TIMEOUT_RANGE_MS, NodeConfig};
+pub use heartbeat::{DRIVE_CHANGE_REPEAT_US, DRIVE_CHANGE_REPEATS};
 pub use layer::Layer;
 
 /// Receive buffer for bulk requests: a chunk of [`CHUNK_MAX`] bytes plus overhead.
@@ -164,6 +165,9 @@ pub struct Node<'s, A: Application, F: Frame> {
     /// Drive state in the last heartbeat sent: a change (a fault, an emergency stop)
     /// is announced at once, not only at the next period.
     announced_drive: DriveState,
+    /// Repeats of the last drive-change heartbeat still to send
+    /// ([`DRIVE_CHANGE_REPEATS`]).
+    change_repeats_left: u8,
     last_host_us: u64,
     plan: BulkReceiver<'s>,
     /// Last upload counter accepted for plans.
@@ -204,6 +208,7 @@ impl<'s, A: Application, F: Frame> Node<'s, A, F> {
             boot_us: None,
             last_heartbeat_us: 0,
             announced_drive: DriveState::Disabled,
+            change_repeats_left: 0,
             last_host_us: 0,
             plan: BulkReceiver::new(
                 protocol::messages::BulkTarget::Plan,

@@ -244,6 +244,32 @@ fn the_heartbeat_and_boot_frame_say_who_can_upload() {
     }
 }
 
+/// A drive change is announced at once and twice more 10 ms later, so that one lost
+/// frame delays the host's news by 10 ms, not a heartbeat period; then the period
+/// (100 ms) runs from the last repeat.
+#[test]
+fn a_drive_change_is_announced_three_times_then_the_period_resumes() {
+    let bus = virtual_can::VirtualBus::new(virtual_can::FaultConfig::NONE);
+    let mut port = bus.attach();
+    let mut listener = bus.attach();
+    let mut node = node(None);
+    let mut fault_heartbeats_ms = Vec::new();
+    for ms in 0..400u64 {
+        if ms == 150 {
+            node.raise_fault(Faults::EMERGENCY_STOP);
+        }
+        node.poll(&mut port, ms * 1000);
+        for m in received_messages(&mut listener) {
+            if let Message::Heartbeat(h) = m
+                && h.drive == DriveState::Fault
+            {
+                fault_heartbeats_ms.push(ms);
+            }
+        }
+    }
+    assert_eq!(fault_heartbeats_ms, [150, 160, 170, 270, 370]);
+}
+
 /// A shell whose plan counter goes to a store that can fail.
 #[derive(Default)]
 struct CountingStore {

@@ -13,12 +13,16 @@
 //!   [`STREAM_BACKLOG`] bytes) until the VM reads them, so a guest that is descheduled
 //!   for a while loses nothing.
 //!
-//! A datagram member whose receive queue is full misses the frame (a CAN controller
-//! without room drops it too); the hub counts it. A member that has gone is forgotten.
+//! A datagram member's frames wait in the hub too (up to [`DATAGRAM_BACKLOG`] frames)
+//! while its socket's receive queue is full: that queue holds a handful of datagrams
+//! (`net.unix.max_dgram_qlen`, 10 by default), and a QEMU whose main loop is held up
+//! for a moment would miss frames its emulated CAN controller had room for. Whether a
+//! frame finds room is the controller's to decide (it counts an overrun), as on a real
+//! bus. A member that has gone is forgotten.
 
 use crate::service::{Service, loopback_listener};
 use crate::{Error, Result};
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
@@ -40,6 +44,10 @@ pub const GREETING: [u8; FRAME_LEN] = *b"qemu-tests hub\n\0";
 /// The most a stream member may have waiting in the hub, bytes; past it frames to it
 /// are dropped and counted.
 pub const STREAM_BACKLOG: usize = 1 << 20;
+
+/// The most frames a datagram member may have waiting in the hub; past it frames to it
+/// are dropped and counted.
+pub const DATAGRAM_BACKLOG: usize = 1 << 14;
 
 /// The interface name a board's `can-host-socketcan` gets under `can-preload`: the
 /// kernel looks it up (`SIOCGIFINDEX` works on any socket), so it must exist.
@@ -142,6 +150,35 @@ impl Drop for Hub {
 /// How long the hub waits for traffic before it looks at its stop flag, ms.
 const POLL_MS: i32 = 100;
 
+/// How long the hub waits before it tries a full datagram member again, ms.
+const RETRY_MS: i32 = 1;
+
+/// A datagram member: its address and the frames waiting for room in its socket.
+struct DatagramMember {
+    addr: SocketAddr,
+    backlog: VecDeque<Vec<u8>>,
+    alive: bool,
+}
+
+impl DatagramMember {
+    /// Sends what the member's socket takes now, oldest first.
+    fn flush(&mut self, socket: &UnixDatagram) {
+        while let Some(frame) = self.backlog.front() {
+            match socket.send_to_addr(frame, &self.addr) {
+                Ok(_) => {
+                    self.backlog.pop_front();
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                // Gone (connection refused, no such socket).
+                Err(_) => {
+                    self.alive = false;
+                    break;
+                }
+            }
+        }
+    }
+}
+
 /// A stream member: its socket, the bytes of a frame not complete yet, and what
 /// waits to be written to it.
 struct StreamMember {
@@ -160,7 +197,7 @@ enum Sender {
 struct Forwarder<'a> {
     socket: UnixDatagram,
     listener: TcpListener,
-    datagram_members: HashMap<Vec<u8>, SocketAddr>,
+    datagram_members: HashMap<Vec<u8>, DatagramMember>,
     streams: Vec<StreamMember>,
     counters: &'a HubCounters,
 }
@@ -186,6 +223,10 @@ impl Forwarder<'_> {
                 flush(s);
             }
             self.streams.retain(|s| s.alive);
+            for m in self.datagram_members.values_mut() {
+                m.flush(&self.socket);
+            }
+            self.datagram_members.retain(|_, m| m.alive);
         }
     }
 
@@ -199,8 +240,14 @@ impl Forwarder<'_> {
             let out = if s.tx.is_empty() { 0 } else { libc::POLLOUT };
             fds.push(poll_fd(s.stream.as_raw_fd(), libc::POLLIN | out));
         }
+        // A datagram member's room cannot be polled for: a backlog is retried soon.
+        let backlog = self
+            .datagram_members
+            .values()
+            .any(|m| !m.backlog.is_empty());
+        let timeout_ms = if backlog { RETRY_MS } else { POLL_MS };
         // SAFETY: `fds` is a valid array of pollfd for the duration of the call.
-        unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, POLL_MS) };
+        unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, timeout_ms) };
     }
 
     fn accept(&mut self) {
@@ -225,7 +272,11 @@ impl Forwarder<'_> {
             let Some(from_key) = key(&from) else { continue };
             self.datagram_members
                 .entry(from_key.clone())
-                .or_insert(from);
+                .or_insert(DatagramMember {
+                    addr: from,
+                    backlog: VecDeque::new(),
+                    alive: true,
+                });
             if n > 0 {
                 self.deliver(&buf[..n], &Sender::Datagram(from_key));
             }
@@ -264,21 +315,18 @@ impl Forwarder<'_> {
     /// `frame` to every member but its sender.
     fn deliver(&mut self, frame: &[u8], from: &Sender) {
         self.counters.frames.fetch_add(1, Ordering::Relaxed);
-        let (socket, counters) = (&self.socket, self.counters);
-        self.datagram_members.retain(|k, addr| {
+        for (k, m) in &mut self.datagram_members {
             if matches!(from, Sender::Datagram(f) if f == k) {
-                return true;
+                continue;
             }
-            match socket.send_to_addr(frame, addr) {
-                Ok(_) => true,
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                    counters.dropped.fetch_add(1, Ordering::Relaxed);
-                    true
-                }
-                // Gone (connection refused, no such socket).
-                Err(_) => false,
+            if m.backlog.len() >= DATAGRAM_BACKLOG {
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                continue;
             }
-        });
+            m.backlog.push_back(frame.to_vec());
+            m.flush(&self.socket);
+        }
+        self.datagram_members.retain(|_, m| m.alive);
         if frame.len() != FRAME_LEN {
             return;
         }
@@ -287,7 +335,7 @@ impl Forwarder<'_> {
                 continue;
             }
             if s.tx.len() + FRAME_LEN > STREAM_BACKLOG {
-                counters.dropped.fetch_add(1, Ordering::Relaxed);
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
                 continue;
             }
             s.tx.extend_from_slice(frame);
@@ -412,6 +460,34 @@ mod tests {
             "the stream got its own frames"
         );
         assert_eq!(hub.counters().frames.load(Ordering::Relaxed), 3);
+        assert_eq!(hub.counters().dropped.load(Ordering::Relaxed), 0);
+    }
+
+    /// A datagram member that does not read for a while (its socket queue holds only
+    /// `max_dgram_qlen` datagrams) gets every frame sent meanwhile, in order.
+    #[test]
+    fn a_member_that_reads_late_misses_nothing() {
+        let path = std::env::temp_dir().join(format!("qemu-tests-hub-test-{}.sock", unique()));
+        let hub = Hub::start(&path).expect("hub");
+        let (a, late) = (member(&path), member(&path));
+        std::thread::sleep(Duration::from_millis(100));
+        let count = 200u16;
+        for i in 0..count {
+            let mut f = frame(1);
+            f[8..10].copy_from_slice(&i.to_le_bytes());
+            a.send(&f).expect("send");
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        let mut buf = [0u8; 64];
+        for i in 0..count {
+            let n = late.recv(&mut buf).expect("a frame");
+            assert_eq!(n, FRAME_LEN);
+            assert_eq!(u16::from_le_bytes([buf[8], buf[9]]), i);
+        }
+        assert_eq!(
+            hub.counters().frames.load(Ordering::Relaxed),
+            u64::from(count)
+        );
         assert_eq!(hub.counters().dropped.load(Ordering::Relaxed), 0);
     }
 }

@@ -134,9 +134,32 @@ fn stopped_safe<'a>(r: &'a RunReport, cluster: &Cluster) -> (&'a RunFault, f64) 
         } => (fault, *at_plan_s),
         other => {
             cluster.dump_logs();
-            panic!("expected a stop with every board safe in time: {other:?} {r:?}");
+            panic!(
+                "expected a stop with every board safe in time ({}): {other:?} {r:?}",
+                safe_times(r)
+            );
         }
     }
+}
+
+/// Each board's time from the stop to its safe report, for a failure's first line (the
+/// board logs print each drive change with its board time).
+fn safe_times(r: &RunReport) -> String {
+    let times: Vec<String> = r
+        .boards
+        .iter()
+        .map(|b| {
+            let safe = b
+                .safe_after_ms
+                .map_or("none".into(), |ms| format!("{ms:.1} ms"));
+            format!("{:#04x} safe after {safe}", b.node)
+        })
+        .collect();
+    format!(
+        "deadline {} ms; {}",
+        run::SAFE_DEADLINE_US / 1000,
+        times.join(", ")
+    )
 }
 
 /// Print the run's phases (the scenario takes minutes; this shows where it is).
@@ -432,7 +455,10 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
     );
     if !all_safe_in_time {
         cluster.dump_logs();
-        panic!("not every remaining board reported safe in time: {report:?}");
+        panic!(
+            "not every remaining board reported safe in time ({}): {report:?}",
+            safe_times(&report)
+        );
     }
     for n in [0x11, 0x20] {
         let b = report.boards.iter().find(|b| b.node == n).expect("board");
