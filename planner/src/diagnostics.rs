@@ -350,6 +350,9 @@ pub struct Diagnostics {
     /// The dense collision check of the motion between the steps.
     #[serde(default)]
     pub sweep: crate::sweep::SweepReport,
+    /// The scene file the plan was made for (the report's 3-D views draw it).
+    #[serde(default)]
+    pub scene_source: Option<crate::scene::SceneSource>,
 }
 
 /// The slides the intervals plan: per interval with a sliding contact, its finger, the

@@ -230,6 +230,7 @@ pub fn plan_scene(
         sliding,
         steps: record.step_records,
         sweep,
+        scene_source: Some(scene.source.clone()),
     };
     Ok(PlanOutput { plan, diagnostics })
 }

@@ -115,17 +115,13 @@ pub struct ReportArgs {
     output: Option<PathBuf>,
 }
 
-/// Write the plan's report and print what was written.
+/// Write the plan's report and print what was written, with the plan in words.
 pub fn report(args: ReportArgs) -> Result<ExitCode, CliError> {
     let files = planner::report_plan_file(&args.plan, args.output.as_deref())?;
-    let dir = files
-        .summary_md
-        .parent()
-        .unwrap_or(std::path::Path::new("."));
     println!(
         "report of {} written to {}/:",
         args.plan.display(),
-        dir.display()
+        files.dir.display()
     );
     for f in files.all() {
         let name = f
@@ -133,6 +129,16 @@ pub fn report(args: ReportArgs) -> Result<ExitCode, CliError> {
             .map_or_else(|| f.display().to_string(), |n| n.to_string_lossy().into());
         println!("  {name}");
     }
+    println!("{}", files.headline);
+    if files.views_svg.is_empty() {
+        println!(
+            "no 3-D views: the plan's diagnostics carry no scene (plan it again with this version)"
+        );
+    }
+    println!(
+        "open {} in a browser: summary, 3-D player, motion sequences and plots in one file",
+        files.report_html.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

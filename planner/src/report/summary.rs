@@ -114,3 +114,36 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
     }
     s
 }
+
+/// The plan in one sentence, for the command line: segments, time, energy, how the
+/// fingers move and whether every interval's forces were admissible.
+pub fn headline(plan: &Plan, d: &Diagnostics) -> String {
+    let segments = d.segments.len();
+    let intervals = d.intervals.len();
+    let sliding = d
+        .intervals
+        .iter()
+        .filter(|iv| iv.sliding_finger.is_some())
+        .count();
+    let admissible = d.intervals.iter().filter(|iv| iv.admissible).count();
+    let plural =
+        |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
+    format!(
+        "{}: {} in {}, {:.2} s of motion in {} steps, total energy {:.3}; {} with a sliding finger, the others rolling; {}",
+        d.scene,
+        plural(intervals, "interval", "intervals"),
+        plural(segments, "segment", "segments"),
+        plan.header.duration_s,
+        plan.steps.len(),
+        d.energy_total,
+        plural(sliding, "interval", "intervals"),
+        if admissible == intervals {
+            "the contact forces of every interval are admissible".to_string()
+        } else {
+            format!(
+                "the contact forces of {} of {intervals} intervals are NOT admissible",
+                intervals - admissible
+            )
+        }
+    )
+}

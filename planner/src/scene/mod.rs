@@ -20,7 +20,8 @@ use robot_model::Puma560;
 use crate::geometry::Vec3;
 
 pub use model::{
-    CheckSpacing, FrictionPairs, GraspContact, ObjectModel, Obstacle, PalmMode, Scene, Table,
+    CheckSpacing, FrictionPairs, GraspContact, ObjectModel, Obstacle, PalmMode, Scene, SceneSource,
+    Table,
 };
 pub use source::SceneError;
 pub use spec::{PoseSpec, ShapeSpec, VerticesSpec};
@@ -71,6 +72,10 @@ impl Scene {
         };
         let grasp = validate::grasp(&src, &raw.grasp, &raw.object, &frame)?;
         Ok(Scene {
+            source: SceneSource {
+                file: file.to_string(),
+                text: text.to_string(),
+            },
             name: raw.name,
             description: raw.description,
             object,

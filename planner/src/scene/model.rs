@@ -97,9 +97,21 @@ pub struct GraspContact {
     pub mu: f64,
 }
 
+/// A scene file's text as it was read.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SceneSource {
+    /// The file name its errors name.
+    pub file: String,
+    /// The TOML text.
+    pub text: String,
+}
+
 /// A validated scene.
 #[derive(Debug, Clone)]
 pub struct Scene {
+    /// The text it was parsed from ([`Scene::parse`]): the plan's diagnostics carry it,
+    /// so a report draws the scene the plan was made for.
+    pub source: SceneSource,
     /// Name.
     pub name: String,
     /// Free text.
