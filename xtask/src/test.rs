@@ -6,16 +6,19 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Debian packages the QEMU tests need. `iproute2` (`/usr/sbin/ip`, used by the VM's init
-/// to create `vcan0` and set CAN bitrates) and `xz-utils` (to decompress the kernel) are
-/// on most Debian systems already, but not guaranteed in minimal images.
-pub const PACKAGES: [&str; 6] = [
+/// Debian packages the QEMU and browser tests need. `iproute2` (`/usr/sbin/ip`, used by
+/// the VM's init to create `vcan0` and set CAN bitrates) and `xz-utils` (to decompress
+/// the kernel) are on most Debian systems already, but not guaranteed in minimal images;
+/// `chromium` and `chromium-driver` open the planner's report page in the browser test.
+pub const PACKAGES: [&str; 8] = [
     "qemu-system-x86",
     "linux-image-amd64",
     "busybox-static",
     "can-utils",
     "iproute2",
     "xz-utils",
+    "chromium",
+    "chromium-driver",
 ];
 
 /// Crates whose `--no-default-features` build proves they are no_std.
@@ -190,7 +193,8 @@ fn cargo_step(
     let mut cmd = cargo();
     cmd.args(args)
         .env_remove("QEMU_TESTS")
-        .env_remove("QEMU_TESTS_BLESS");
+        .env_remove("QEMU_TESTS_BLESS")
+        .env_remove("BROWSER_TESTS");
     for (k, v) in envs {
         cmd.env(k, v);
     }
@@ -329,6 +333,22 @@ fn host_steps(s: &mut Summary) {
         &["test", "--workspace", "--exclude", "board-qemu"],
         &[],
         true,
+    );
+    // The host tests built it and passed it without a browser; counted there.
+    cargo_step(
+        s,
+        "browser test: report.html in headless Chromium",
+        &[
+            "test",
+            "-p",
+            "host-planner",
+            "--test",
+            "report_browser",
+            "--",
+            "--nocapture",
+        ],
+        &[("BROWSER_TESTS", "1")],
+        false,
     );
     cargo_step(
         s,

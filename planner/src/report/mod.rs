@@ -169,8 +169,11 @@ fn write_report_into(
     std::fs::write(&files.summary_md, &summary)?;
 
     let scene = scene_of(diagnostics)?;
-    let mut page = report_page::Page::new(&format!("Plan report: {}", diagnostics.scene));
-    page.markdown(&summary);
+    // The pictures first, then the tables: the summary's own title heads the page.
+    let title = format!("Plan report: {}", diagnostics.scene);
+    let mut page = report_page::Page::new(&title);
+    page.heading(1, &title);
+    page.markdown(&format!("{}.", files.headline));
     match (&scene, plan.steps.is_empty()) {
         (Some(scene), false) => {
             let views = view3d::PlanViews::new(scene, plan, diagnostics);
@@ -204,6 +207,8 @@ fn write_report_into(
             page.markdown("*The plan has no steps: no 3-D views.*");
         }
     }
+    page.heading(2, "Figures");
+    page.markdown(summary.split_once('\n').map_or("", |(_, rest)| rest));
     page.heading(2, "Plots");
     for (id, caption, path) in [
         (

@@ -6,7 +6,8 @@ use protocol::plan::Plan;
 
 use crate::diagnostics::Diagnostics;
 
-/// The markdown summary.
+/// The markdown summary. Segments, intervals and fingers are numbered from 1, as on the
+/// report's pictures.
 pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Plan report: {}\n", d.scene);
@@ -39,7 +40,7 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
         let _ = writeln!(
             s,
             "| {} | {:.3} | {} | {} | {:.1} | {} / {} |",
-            g.index,
+            g.index + 1,
             g.energy,
             g.evaluations,
             g.simulated,
@@ -63,10 +64,11 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
         let _ = writeln!(
             s,
             "| {} | {} | {:.2} | {} | {} | {:.3} | {:.1e} | {} |",
-            iv.segment,
-            iv.interval,
+            iv.segment + 1,
+            iv.interval + 1,
             iv.t_end_s,
-            iv.sliding_finger.map_or("-".into(), |f| f.to_string()),
+            iv.sliding_finger
+                .map_or("-".into(), |f| (f + 1).to_string()),
             v,
             iv.sum_fn_n,
             iv.equilibrium_residual,
@@ -93,7 +95,7 @@ pub fn summary_markdown(plan: &Plan, d: &Diagnostics) -> String {
             let _ = writeln!(
                 s,
                 "| {} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
-                f.finger,
+                f.finger + 1,
                 r.slip_m * 1e3,
                 r.travel_m * 1e3,
                 ratio,
