@@ -362,9 +362,15 @@ fn a_stalled_host_is_caught_by_every_boards_watchdog() {
     assert!((at_s - 1.3).abs() < 0.01, "{at_s}");
     assert!(all_safe);
     for b in &r.boards {
+        // Each went safe on its own (its watchdog latched the loss); the host, whose
+        // receive queue overflowed during the stall, learns it from the first
+        // heartbeat that reaches it.
         assert!(b.faults_seen.contains(Faults::HEARTBEAT_LOSS), "{b:?}");
-        // They were safe before the host came back.
-        assert_eq!(b.safe_after_ms, Some(0.0), "{b:?}");
+        assert!(
+            b.safe_after_ms
+                .is_some_and(|ms| ms <= SAFE_DEADLINE_US as f64 / 1000.0),
+            "{b:?}"
+        );
     }
 }
 
@@ -437,4 +443,89 @@ fn a_missing_board_is_named_before_anything_is_sent() {
     assert!(err.to_string().contains("0x11, 0x12"), "{err}");
     // Nothing but the host's own silence: no frame was sent to any board.
     assert_eq!(host.stats().tx_frames, 0);
+}
+
+/// The run's time series against the report's totals, and `run.html` with a figure
+/// each: heartbeat events one per counted heartbeat, the windowed bus load averaging
+/// to the run's load, every tension report inside the hand's tension range, and a
+/// stopped run's page with each board's drive change after the stop.
+#[test]
+fn the_run_page_plots_what_the_report_counts() {
+    let (r, _) = run_with(&RunOptions::default(), &Injection::default());
+    for b in &r.boards {
+        let beats = r
+            .events
+            .iter()
+            .filter(|e| e.node == b.node && e.kind == run::EventKind::Heartbeat)
+            .count();
+        assert_eq!(beats, b.heartbeats, "{b:?}");
+        let exec: Vec<&str> = r
+            .events
+            .iter()
+            .filter(|e| e.node == b.node && e.kind == run::EventKind::Exec)
+            .map(|e| e.what.as_str())
+            .collect();
+        assert!(
+            exec.windows(3).any(|w| w == ["Armed", "Running", "Done"]),
+            "{exec:?}"
+        );
+    }
+    // Windows of BUS_SAMPLE_US: their mean is the whole run's load (the run's total
+    // also counts the frames before the first sample and after the last).
+    let mean =
+        r.bus_load_path.iter().map(|s| s.load_percent).sum::<f64>() / r.bus_load_path.len() as f64;
+    assert!(r.bus_load_path.len() > 40, "{}", r.bus_load_path.len());
+    assert!(
+        (mean - r.bus_load_percent).abs() < 0.1 * r.bus_load_percent,
+        "windows {mean:.1} % against the run's {:.1} %",
+        r.bus_load_percent
+    );
+    assert_eq!(4 * r.tension_path.len(), r.tension_samples);
+    let (lo, hi) = robot_model::limits::TENDON_TENSION_RANGE_N;
+    assert!(
+        r.tension_path
+            .iter()
+            .all(|s| s.tension_n.iter().all(|t| (lo..=hi).contains(t))),
+        "a tension outside {lo}..{hi} N"
+    );
+
+    let dir = std::env::temp_dir().join(format!("host-ops-run-page-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let files = run::write_report(&r, &dir).expect("report written");
+    assert_eq!(files[0], dir.join("run.html"));
+    let html = std::fs::read_to_string(&files[0]).expect("run.html");
+    for id in ["joints", "fingertips", "tracking", "tensions", "bus"] {
+        assert!(html.contains(&format!("<figure id=\"{id}\">")), "{id}");
+        assert!(files.contains(&dir.join(format!("{id}.svg"))), "{id}.svg");
+    }
+    assert!(html.contains(&r.headline()), "the run in words");
+    for fetch in [" src=", " href=", "<link", "url("] {
+        assert!(!html.contains(fetch), "{fetch} in run.html");
+    }
+
+    let (stopped_run, _) = run_with(
+        &RunOptions {
+            operator_stop_at_s: Some(0.5),
+            ..RunOptions::default()
+        },
+        &Injection::default(),
+    );
+    let (_, at_s, _) = stopped(&stopped_run);
+    for b in &stopped_run.boards {
+        assert!(
+            stopped_run
+                .events
+                .iter()
+                .any(|e| e.node == b.node && e.kind == run::EventKind::Drive && e.t_s >= at_s),
+            "board {:#04x}: no drive change after the stop",
+            b.node
+        );
+    }
+    let files = run::write_report(&stopped_run, &dir).expect("report written");
+    assert!(
+        std::fs::read_to_string(&files[0])
+            .unwrap()
+            .contains("stopped at plan time")
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

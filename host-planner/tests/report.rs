@@ -3,8 +3,11 @@
 //! `report.html` whose player has a frame per shown plan step; the output names the
 //! files and says what the plan does in words.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+use common::host_planner_ok;
 
 fn scenes() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes");
@@ -15,19 +18,6 @@ fn scenes() -> Vec<PathBuf> {
         .collect();
     scenes.sort();
     scenes
-}
-
-fn host_planner(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_host-planner"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    assert!(
-        out.status.success(),
-        "host-planner {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).expect("utf-8")
 }
 
 /// The `"segments": N` of a plan's diagnostics.
@@ -74,8 +64,8 @@ fn every_example_scene_gets_3d_views_sequences_and_a_self_contained_page() {
             .into_owned();
         let plan = dir.join(format!("{name}.plan"));
         let plan_s = plan.to_str().expect("utf-8 path");
-        host_planner(&["plan", scene.to_str().expect("utf-8 path"), "-o", plan_s]);
-        let out = host_planner(&["report", plan_s]);
+        host_planner_ok(&["plan", scene.to_str().expect("utf-8 path"), "-o", plan_s]);
+        let out = host_planner_ok(&["report", plan_s]);
         let report = dir.join(format!("{name}.plan.report"));
         assert!(!out.contains("ReportFiles"), "{out}");
         assert!(out.contains(&format!("{name}: ")), "names the scene: {out}");

@@ -8,12 +8,15 @@
 //! Runs when `BROWSER_TESTS=1` (the test command sets it after installing the
 //! packages); otherwise it says so and passes.
 
+mod common;
+
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use base64::Engine as _;
+use common::host_planner_ok;
 use serde_json::{Value, json};
 
 /// The W3C WebDriver key of an element reference.
@@ -209,25 +212,13 @@ impl Drop for Session<'_> {
     }
 }
 
-fn host_planner(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_host-planner"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    assert!(
-        out.status.success(),
-        "host-planner {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// The report page of a planned example scene.
 fn report_page(dir: &Path) -> PathBuf {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes/sphere-rotate.toml");
     let plan = dir.join("scene.plan");
     let plan_s = plan.to_str().expect("utf-8 path");
-    host_planner(&["plan", scene.to_str().expect("utf-8 path"), "-o", plan_s]);
-    host_planner(&["report", plan_s]);
+    host_planner_ok(&["plan", scene.to_str().expect("utf-8 path"), "-o", plan_s]);
+    host_planner_ok(&["report", plan_s]);
     dir.join("scene.plan.report/report.html")
 }
 

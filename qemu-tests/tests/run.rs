@@ -389,12 +389,11 @@ fn demo_plan_runs_in_lockstep_then_the_way_back_survives_an_operator_stop_a_host
         },
     );
     let (fault, _) = stopped_safe(&report, &cluster);
-    // The host's socket buffer overflows during the stall: whether a board's fault
-    // heartbeat or its aborted status (the watchdog's consequence) is read first when
-    // the host is back varies; every board must have reported the heartbeat loss.
+    // The host's socket buffer overflows during the stall: a board's aborted status
+    // (the watchdog's consequence) may be read before its fault heartbeat; the run's
+    // fault is then the reason that board reports with its safe state.
     assert!(
-        matches!(fault, RunFault::NodeFault { faults, .. } if faults.contains(Faults::HEARTBEAT_LOSS))
-            || matches!(fault, RunFault::Aborted { .. }),
+        matches!(fault, RunFault::NodeFault { faults, .. } if faults.contains(Faults::HEARTBEAT_LOSS)),
         "{fault:?}"
     );
     for b in &report.boards {

@@ -7,8 +7,11 @@
 //! sequence of SVG frames shown one at a time under a time slider with play/pause.
 //! Element ids the browser test and readers rely on: `player`, `slider`, `play`,
 //! `frame-label`, and `frame-K` for frame K (only the current one is displayed).
+//! [`plot`] holds what the reports' plots share.
 
 use std::fmt::Write as _;
+
+pub mod plot;
 
 /// Text made safe inside HTML elements and attribute values.
 pub fn escape(text: &str) -> String {

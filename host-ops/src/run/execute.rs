@@ -87,6 +87,7 @@ pub fn execute<C: embedded_can::nb::Can>(
             start_tick: s.start_tick,
             safe_after: &ending.safe_after,
             uploads: &uploads,
+            bus_samples: &s.bus_samples,
         },
         opts,
         outcome,
@@ -129,7 +130,13 @@ fn conclude<C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)>(
     };
     if let Some(f) = fault {
         on_event(&RunEvent::Fault(f.clone()));
+        let stop_from = s.log.len();
         ending.safe_after = s.stop_all(&f)?;
+        // An abort's reason may arrive only with the safe reports.
+        let f = match f {
+            RunFault::Aborted { node } => s.abort_reason(node, stop_from).unwrap_or(f),
+            f => f,
+        };
         let lost = f.lost_node();
         let deadline = s.host_us(s.opts.safe_deadline_us);
         ending.all_safe = s.nodes.iter().all(|n| {

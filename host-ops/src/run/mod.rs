@@ -29,7 +29,8 @@
 //! Modules, each depending only on those before it: `options`, `fault` (what stops a
 //! run), `event` (phases and progress), `error` (what prevents a run), `session` (the
 //! host's side of the running system: sync, log, liveness, emergency stop), `phases`
-//! (one function per [`Phase`]), `report` (the run report), `plans` (the way back,
+//! (one function per [`Phase`]), `report` (the run report), `plots` (its figures
+//! for `run.html`), `plans` (the way back,
 //! resuming), `execute` (a whole run), `in_process` (on the simulated system).
 
 mod error;
@@ -40,6 +41,7 @@ mod in_process;
 mod options;
 mod phases;
 mod plans;
+mod plots;
 mod report;
 mod session;
 
@@ -50,5 +52,9 @@ pub use fault::{ArmFailure, Outcome, RunFault};
 pub use in_process::{InProcessSystem, run_in_process};
 pub use options::{RunOptions, SAFE_DEADLINE_US};
 pub use plans::{resume_plan, reversed_plan};
-pub use report::{BoardRun, PathSample, RunReport, Tracking, planned_tip_m, write_report};
+pub use plots::Figure;
+pub use report::{
+    BUS_BITRATE_BPS, BoardEvent, BoardRun, EventKind, LoadSample, PathSample, RunReport,
+    TensionSample, Tracking, planned_tip_m, write_report,
+};
 pub use system_sim::Injection;

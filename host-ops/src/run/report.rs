@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use firmware_arc::ctc::JointReference;
 use firmware_arc::player::PlanPlayer;
@@ -17,6 +17,9 @@ use super::fault::Outcome;
 use super::fault::{fault_list, serialize_faults};
 use super::options::{RunOptions, SAFE_DEADLINE_US};
 use crate::upload::BoardResult;
+
+/// The bitrate bus loads are given at, bit/s.
+pub const BUS_BITRATE_BPS: u32 = 1_000_000;
 
 /// Per-board result of a run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -71,10 +74,58 @@ pub struct Tracking {
 pub struct PathSample {
     /// Plan time, s.
     pub t_s: f64,
-    /// Planned (the boards' interpolated reference).
+    /// Planned (the boards' interpolated reference) at the time the achieved value was
+    /// taken.
     pub planned: Vec<f64>,
     /// Achieved (telemetry).
     pub achieved: Vec<f64>,
+}
+
+/// The four tendon tensions of one finger at a plan time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TensionSample {
+    /// Plan time, s.
+    pub t_s: f64,
+    /// Finger index (0..3).
+    pub finger: usize,
+    /// Tensions, N.
+    pub tension_n: [f64; 4],
+}
+
+/// The bus load over one sampling window ending at a plan time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LoadSample {
+    /// Plan time at the window's end, s (negative before the start).
+    pub t_s: f64,
+    /// Load at 1 Mbit/s over the window, percent (exact stuffed frame lengths).
+    pub load_percent: f64,
+}
+
+/// What a board's event says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EventKind {
+    /// A heartbeat arrived.
+    Heartbeat,
+    /// Its drive state changed (the new state in `what`).
+    Drive,
+    /// It reported faults it had not reported before (their names in `what`).
+    Fault,
+    /// Its execution state changed (the new state in `what`).
+    Exec,
+}
+
+/// Something a board reported, at the plan time the host received it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BoardEvent {
+    /// Plan time, s (negative before the start).
+    pub t_s: f64,
+    /// Node id.
+    pub node: u8,
+    /// What kind of event.
+    pub kind: EventKind,
+    /// The new state or the faults; empty for a heartbeat.
+    pub what: String,
 }
 
 /// The run report.
@@ -111,9 +162,51 @@ pub struct RunReport {
     pub joint_path: Vec<PathSample>,
     /// Fingertip paths: (plan time, planned 9 coordinates, achieved 9), m.
     pub fingertip_path: Vec<PathSample>,
+    /// Tendon tension reports during the plan.
+    pub tension_path: Vec<TensionSample>,
+    /// Bus load per sampling window over the whole run.
+    pub bus_load_path: Vec<LoadSample>,
+    /// Heartbeats, drive and execution state changes and new faults of every board,
+    /// over the whole run.
+    pub events: Vec<BoardEvent>,
 }
 
 impl RunReport {
+    /// The run in one sentence, for the command line and the page.
+    pub fn headline(&self) -> String {
+        let how = match &self.outcome {
+            Outcome::Completed => format!(
+                "completed: {} boards ran the {:.2} s plan from sync tick {}",
+                self.boards.len(),
+                self.plan_duration_s,
+                self.start_tick
+            ),
+            Outcome::Stopped {
+                fault,
+                at_plan_s,
+                all_safe_in_time,
+            } => format!(
+                "stopped at plan time {at_plan_s:.3} s ({fault}); the remaining boards {} safe within {} ms",
+                if *all_safe_in_time {
+                    "were"
+                } else {
+                    "were NOT all"
+                },
+                SAFE_DEADLINE_US / 1000
+            ),
+        };
+        let tensions = self.tension_range_n.map_or(String::new(), |(lo, hi)| {
+            format!(", tendon tensions {lo:.1} to {hi:.1} N")
+        });
+        format!(
+            "{how}; worst joint error {:.2e} rad, worst fingertip error {:.3} mm{tensions}; bus load {:.1} % over {:.2} s",
+            self.max_joint_error_rad(),
+            self.max_fingertip_error_m() * 1e3,
+            self.bus_load_percent,
+            self.duration_s
+        )
+    }
+
     /// Worst joint error, rad.
     pub fn max_joint_error_rad(&self) -> f64 {
         self.joints.iter().map(|t| t.max).fold(0.0, f64::max)
@@ -131,7 +224,7 @@ impl RunReport {
         self.bus_frames =
             (after.rx_frames + after.tx_frames) - (before.rx_frames + before.tx_frames);
         self.bus_load_percent = if run_s > 0.0 {
-            bits as f64 / (run_s * 1e6) * 100.0
+            protocol::bittiming::bus_time_s(bits, BUS_BITRATE_BPS) / run_s * 100.0
         } else {
             0.0
         };
@@ -344,6 +437,8 @@ pub(super) struct RunLog<'a> {
     pub safe_after: &'a BTreeMap<u8, u64>,
     /// The uploads before the run.
     pub uploads: &'a [BoardResult],
+    /// (host time, bits on the bus so far), sampled through the run.
+    pub bus_samples: &'a [(u64, u64)],
 }
 
 /// Telemetry samples during the plan (and before any stop), in plan time.
@@ -353,8 +448,8 @@ struct Samples {
     axis: Vec<(f64, usize, f64)>,
     /// (plan time s, finger, tip in the palm frame m).
     tips: Vec<(f64, usize, [f64; 3])>,
-    /// Tendon tensions, N.
-    tensions: Vec<f64>,
+    /// Tendon tension reports.
+    tensions: Vec<TensionSample>,
 }
 
 /// The samples in `run`'s log between plan time 0 and `end_s`.
@@ -374,9 +469,12 @@ fn samples(run: &RunLog<'_>, scale: f64, end_s: f64) -> Samples {
         let Some(ts) = plan_t(r.at_us) else { continue };
         match t {
             _ if ts < 0.0 || ts > end_s => {}
-            Telemetry::Tendons { tension_cn, .. } => {
-                out.tensions
-                    .extend(tension_cn.iter().map(|&c| f64::from(c) * 0.01));
+            Telemetry::Tendons { finger, tension_cn } => {
+                out.tensions.push(TensionSample {
+                    t_s: ts,
+                    finger: usize::from(finger),
+                    tension_n: tension_cn.map(|c| f64::from(c) * 0.01),
+                });
             }
             Telemetry::Axis {
                 axis: a,
@@ -508,7 +606,8 @@ impl Offsets {
 }
 
 /// Joint and fingertip paths on a 10 ms grid up to `end_s`: the latest sample of each
-/// joint / tip up to that time, beside the plan.
+/// joint / tip up to that time, beside the plan at that sample's own time (so that
+/// planned minus achieved is the tracking error, not the lag of the grid's hold).
 fn paths(
     plan: &Plan,
     reference: &ArmReference,
@@ -519,31 +618,38 @@ fn paths(
     let (axis, tips) = (&samples.axis, &samples.tips);
     let mut joint_path = Vec::new();
     let mut fingertip_path = Vec::new();
-    let mut last_q = [f64::NAN; 6];
-    let mut last_tip = [[f64::NAN; 3]; 3];
+    // Per joint / finger: (plan time of the sample, the sample).
+    let mut last_q = [(None, f64::NAN); 6];
+    let mut last_tip = [(None, [f64::NAN; 3]); 3];
     let (mut ia, mut it) = (0, 0);
     let mut t = 0.0;
     while t <= end_s + 1e-9 {
         while ia < axis.len() && axis[ia].0 - off.joint(axis[ia].1) <= t {
-            last_q[axis[ia].1] = axis[ia].2;
+            let (ts, j, q) = axis[ia];
+            last_q[j] = (Some(ts - off.joint(j)), q);
             ia += 1;
         }
         while it < tips.len() && tips[it].0 - off.tips_s <= t {
-            last_tip[tips[it].1] = tips[it].2;
+            let (ts, f, p) = tips[it];
+            last_tip[f] = (Some(ts - off.tips_s), p);
             it += 1;
         }
         if !axis.is_empty() {
             joint_path.push(PathSample {
                 t_s: t,
-                planned: (0..6).map(|j| reference.at(t, j)).collect(),
-                achieved: last_q.to_vec(),
+                planned: (0..6)
+                    .map(|j| reference.at(last_q[j].0.unwrap_or(t), j))
+                    .collect(),
+                achieved: last_q.iter().map(|s| s.1).collect(),
             });
         }
         if !tips.is_empty() {
             fingertip_path.push(PathSample {
                 t_s: t,
-                planned: (0..3).flat_map(|f| planned_tip_m(plan, f, t)).collect(),
-                achieved: last_tip.iter().flatten().copied().collect(),
+                planned: (0..3)
+                    .flat_map(|f| planned_tip_m(plan, f, last_tip[f].0.unwrap_or(t)))
+                    .collect(),
+                achieved: last_tip.iter().flat_map(|s| s.1).collect(),
             });
         }
         t += 0.01;
@@ -650,13 +756,20 @@ pub(super) fn analyse(
     let joints = tracking(6, samples.axis.iter().map(|s| s.1).zip(je));
     let fingertips = tracking(3, samples.tips.iter().map(|s| s.1).zip(te));
     let (joint_path, fingertip_path) = paths(plan, &reference, &samples, &off, end_s);
-    let tensions = &samples.tensions;
+    let tensions: Vec<f64> = samples.tensions.iter().flat_map(|t| t.tension_n).collect();
     let tension_range_n = (!tensions.is_empty()).then(|| {
         (
             tensions.iter().copied().fold(f64::INFINITY, f64::min),
             tensions.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         )
     });
+    let plan_s = |at_us: u64| {
+        let t0 = run
+            .start_us
+            .or(run.bus_samples.first().map(|s| s.0))
+            .unwrap_or(0);
+        (at_us as f64 - t0 as f64) * 1e-6 / scale
+    };
     RunReport {
         outcome,
         plan_duration_s: duration_s,
@@ -673,20 +786,107 @@ pub(super) fn analyse(
         not_at_rest: Vec::new(),
         joint_path,
         fingertip_path,
+        tension_path: samples.tensions,
+        bus_load_path: bus_load_path(run.bus_samples, scale, plan_s),
+        events: events(run, plan_s),
     }
 }
 
-/// Write `report` as `run.json` and `summary.md` into `dir` (created), each through
-/// a temporary file and a rename.
-pub fn write_report(report: &RunReport, dir: &Path) -> std::io::Result<()> {
+/// The bus load between consecutive bit-count samples (host times, `scale` host us per
+/// board us), at 1 Mbit/s.
+fn bus_load_path(
+    samples: &[(u64, u64)],
+    scale: f64,
+    plan_s: impl Fn(u64) -> f64,
+) -> Vec<LoadSample> {
+    samples
+        .windows(2)
+        .filter(|w| w[1].0 > w[0].0)
+        .map(|w| {
+            let board_s = (w[1].0 - w[0].0) as f64 * 1e-6 / scale;
+            let bits = w[1].1.saturating_sub(w[0].1);
+            LoadSample {
+                t_s: plan_s(w[1].0),
+                load_percent: 100.0 * protocol::bittiming::bus_time_s(bits, BUS_BITRATE_BPS)
+                    / board_s,
+            }
+        })
+        .collect()
+}
+
+/// Every board's heartbeats, drive and execution state changes and new faults.
+fn events(run: &RunLog<'_>, plan_s: impl Fn(u64) -> f64) -> Vec<BoardEvent> {
+    let mut drive = BTreeMap::new();
+    let mut exec = BTreeMap::new();
+    let mut faults: BTreeMap<u8, Faults> = BTreeMap::new();
+    let mut out = Vec::new();
+    for r in run.log {
+        let node = r.node.raw();
+        let mut push = |kind, what: String| {
+            out.push(BoardEvent {
+                t_s: plan_s(r.at_us),
+                node,
+                kind,
+                what,
+            });
+        };
+        match r.message() {
+            Ok(Message::Heartbeat(h)) => {
+                push(EventKind::Heartbeat, String::new());
+                if drive.insert(node, h.drive) != Some(h.drive) {
+                    push(EventKind::Drive, format!("{:?}", h.drive));
+                }
+                let seen = faults.entry(node).or_insert(Faults::NONE);
+                let new = Faults(h.faults.0 & !seen.0);
+                if new != Faults::NONE {
+                    seen.insert(new);
+                    push(EventKind::Fault, fault_list(new));
+                }
+            }
+            Ok(Message::ExecStatus(st)) if exec.insert(node, st.state) != Some(st.state) => {
+                push(EventKind::Exec, format!("{:?}", st.state));
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Write `report` into `dir` (created): `run.json`, `summary.md`, the figures of
+/// [`super::plots`] as SVG files and `run.html` (the report in words, the figures and
+/// the tables, self-contained), each through a temporary file and a rename. Returns the
+/// files written, the page first.
+pub fn write_report(report: &RunReport, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let json = serde_json::to_string_pretty(report).map_err(std::io::Error::other)?;
-    for (name, text) in [("run.json", json), ("summary.md", report.to_markdown())] {
+    let markdown = report.to_markdown();
+    let figures = super::plots::figures(report)
+        .map_err(|e| std::io::Error::other(format!("run report figure: {e}")))?;
+    let mut page = report_page::Page::new("Run report");
+    page.heading(1, "Run report");
+    page.markdown(&format!("{}.", report.headline()));
+    for f in &figures {
+        page.figure(f.stem, f.caption, &f.svg);
+    }
+    page.markdown(markdown.split_once('\n').map_or("", |(_, rest)| rest));
+    let mut files = vec![
+        ("run.html".to_string(), page.finish()),
+        ("summary.md".to_string(), markdown),
+        ("run.json".to_string(), json),
+    ];
+    files.extend(
+        figures
+            .into_iter()
+            .map(|f| (format!("{}.svg", f.stem), f.svg)),
+    );
+    let mut written = Vec::new();
+    for (name, text) in files {
         let tmp = dir.join(format!(".{name}.tmp"));
         std::fs::write(&tmp, text)?;
-        std::fs::rename(&tmp, dir.join(name))?;
+        std::fs::rename(&tmp, dir.join(&name))?;
+        written.push(dir.join(name));
     }
-    Ok(())
+    Ok(written)
 }
 
 #[cfg(test)]
@@ -759,6 +959,7 @@ mod tests {
                 start_tick: 0,
                 safe_after: &BTreeMap::new(),
                 uploads: &[],
+                bus_samples: &[],
             };
             analyse(&plan, &run, &opts, Outcome::Completed)
         };

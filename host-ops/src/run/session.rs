@@ -49,7 +49,13 @@ pub(super) struct Session<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)>
     pub start_tick: u32,
     /// Host time the start tick went out: plan time 0.
     pub start_us: Option<u64>,
+    /// (host time, bits on the bus so far, the host's frames included), every
+    /// [`BUS_SAMPLE_US`] of board time: the bus load over the run.
+    pub bus_samples: Vec<(u64, u64)>,
 }
+
+/// How often the session samples the bus's bit count, board time, us.
+pub const BUS_SAMPLE_US: u64 = 50_000;
 
 impl<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'a, C, K, I> {
     /// A session over `host` with `nodes` at host time `now_us`, each node counted as
@@ -78,6 +84,7 @@ impl<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'a, C, K, I>
             statuses_scanned: 0,
             start_tick: 0,
             start_us: None,
+            bus_samples: Vec::new(),
         }
     }
 
@@ -104,6 +111,15 @@ impl<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'a, C, K, I>
         while let Some(r) = self.host.recv() {
             self.last_heard_us.insert(r.node.raw(), r.at_us);
             self.log.push(r);
+        }
+        let due = self.host_us(BUS_SAMPLE_US);
+        if self
+            .bus_samples
+            .last()
+            .is_none_or(|&(t, _)| now.saturating_sub(t) >= due)
+        {
+            let st = self.host.stats();
+            self.bus_samples.push((now, st.rx_bits + st.tx_bits));
         }
         (self.idle)(now);
         Ok(())
@@ -159,6 +175,23 @@ impl<'a, C: embedded_can::nb::Can, K: Clock, I: FnMut(u64)> Session<'a, C, K, I>
                 faults,
             })
         })
+    }
+
+    /// The reason of `node`'s abort, when its faults were not in the log at the abort
+    /// (a host whose receive queue overflowed, as during a stall, loses the heartbeat
+    /// that announced them, while the board's repeated status gets through): the
+    /// faults it reports in `log[from..]`, besides the emergency stop the host sent.
+    pub fn abort_reason(&self, node: u8, from: usize) -> Option<RunFault> {
+        self.log
+            .get(from..)?
+            .iter()
+            .find_map(|r| match r.message() {
+                Ok(Message::Heartbeat(h)) if r.node.raw() == node => {
+                    let faults = Faults(h.faults.0 & !Faults::EMERGENCY_STOP.0);
+                    (!faults.is_empty()).then_some(RunFault::NodeFault { node, faults })
+                }
+                _ => None,
+            })
     }
 
     /// A board that aborted its execution in this run, from `log[from]` on.

@@ -130,12 +130,23 @@ pub fn run(args: RunArgs) -> Result<ExitCode, CliError> {
     }
     let report = result?;
     let dir = args.out.unwrap_or_else(|| default_report_dir(&args.plan));
-    run::write_report(&report, &dir).map_err(|source| CliError::RunReport {
+    let files = run::write_report(&report, &dir).map_err(|source| CliError::RunReport {
         dir: dir.clone(),
         source,
     })?;
-    print!("{}", report.to_markdown());
-    println!("\nreport: {}", dir.display());
+    println!("{}", report.headline());
+    println!("run report written to {}/:", dir.display());
+    for f in &files {
+        if let Some(name) = f.file_name() {
+            println!("  {}", name.to_string_lossy());
+        }
+    }
+    if let Some(page) = files.first() {
+        println!(
+            "open {} in a browser: the run in plots, and its tables",
+            page.display()
+        );
+    }
     Ok(match report.outcome {
         Outcome::Completed => ExitCode::SUCCESS,
         Outcome::Stopped { .. } => ExitCode::from(2),

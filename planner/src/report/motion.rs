@@ -5,9 +5,10 @@ use std::path::Path;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::plots::{COLOURS, PlotError};
+use super::plots::PlotError;
 use crate::diagnostics::{Diagnostics, IntervalRecord, PoseRecord};
 use crate::geometry::Vec3;
+use report_page::plot::COLOURS;
 
 /// The outline of the object at `pose` (world) projected on the world x-y plane: the
 /// convex hull of the projected `samples` (object frame), counter-clockwise, closed
