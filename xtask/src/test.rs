@@ -334,14 +334,17 @@ fn host_steps(s: &mut Summary) {
         &[],
         true,
     );
-    // The host tests built it and passed it without a browser; counted there.
+    // The host tests built it and passed it without a browser; counted there. The
+    // same package selection as theirs resolves the same features: nothing is rebuilt
+    // (`-p host-planner` rebuilt the planner and host-planner, 60 s).
     cargo_step(
         s,
         "browser test: report.html in headless Chromium",
         &[
             "test",
-            "-p",
-            "host-planner",
+            "--workspace",
+            "--exclude",
+            "board-qemu",
             "--test",
             "report_browser",
             "--",
