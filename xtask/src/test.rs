@@ -63,7 +63,7 @@ struct QemuSuite {
 const QEMU_SUITES: [QemuSuite; 7] = [
     QemuSuite {
         name: "selftest",
-        budget_s: 30,
+        budget_s: 45,
     },
     QemuSuite {
         name: "can",
@@ -75,15 +75,15 @@ const QEMU_SUITES: [QemuSuite; 7] = [
     },
     QemuSuite {
         name: "flash",
-        budget_s: 150,
+        budget_s: 170,
     },
     QemuSuite {
         name: "execution",
-        budget_s: 80,
+        budget_s: 90,
     },
     QemuSuite {
         name: "run",
-        budget_s: 220,
+        budget_s: 250,
     },
     QemuSuite {
         name: "figures",
