@@ -29,6 +29,16 @@ pub fn escape(text: &str) -> String {
     out
 }
 
+/// Markdown without its first line when that is a level-1 heading (a page that gives
+/// the document's title itself shows the rest).
+pub fn without_title(md: &str) -> &str {
+    match md.split_once('\n') {
+        Some((first, rest)) if first.starts_with("# ") => rest,
+        None if md.starts_with("# ") => "",
+        _ => md,
+    }
+}
+
 /// An SVG document as an inline element: the XML declaration and doctype dropped.
 pub fn inline_svg(svg: &str) -> &str {
     svg.find("<svg").map_or(svg, |i| &svg[i..])
@@ -170,6 +180,14 @@ mod tests {
         assert!(html.contains("<table>"), "{html}");
         assert!(html.contains("<td>1</td>"), "{html}");
         assert!(!html.contains("<script>"), "no player, no script");
+    }
+
+    #[test]
+    fn only_a_level_one_heading_is_taken_as_the_title() {
+        assert_eq!(without_title("# Run report\n\ntext\n"), "\ntext\n");
+        assert_eq!(without_title("## Section\ntext"), "## Section\ntext");
+        assert_eq!(without_title("# Only"), "");
+        assert_eq!(without_title("text"), "text");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! What the reports' plots share (plotters, SVG backend, no fonts needed): series
 //! colours, legends, padded axis ranges.
 
-use plotters::coord::CoordTranslate;
+use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 
 /// Why a figure could not be drawn (plotters' error of the SVG backend).
@@ -24,6 +24,21 @@ pub fn legend_headroom(area_px: u32, used_px: u32, entries: usize) -> f64 {
     let plot = area_px.saturating_sub(used_px) as f64;
     let legend = 14.0 * entries as f64 + 18.0;
     legend / (plot - legend).max(0.25 * plot).max(1.0)
+}
+
+/// An SVG document of `size_px` (white) drawn by `draw` on its root area.
+pub fn svg(
+    size_px: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<SVGBackend, Shift>) -> Result<(), PlotError>,
+) -> Result<String, PlotError> {
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, size_px).into_drawing_area();
+        root.fill(&WHITE)?;
+        draw(&root)?;
+        root.present()?;
+    }
+    Ok(buf)
 }
 
 /// The finite range of `values` padded by 5% (at least 1e-6); `(0, 1)` without finite

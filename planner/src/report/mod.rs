@@ -160,11 +160,37 @@ fn write_report_into(
         sequences_svg: Vec::new(),
         report_html: dir.join("report.html"),
     };
-    plots::energy_svg(diagnostics, &files.energy_svg).map_err(plot_err(&files.energy_svg))?;
-    plots::forces_svg(diagnostics, &files.forces_svg).map_err(plot_err(&files.forces_svg))?;
-    plots::trajectories_svg(plan, diagnostics, &files.trajectories_svg)
-        .map_err(plot_err(&files.trajectories_svg))?;
-    motion::motion_svg(diagnostics, &files.motion_svg).map_err(plot_err(&files.motion_svg))?;
+    // Each plot is written once and shown on the page from the same string.
+    let plot = |svg: Result<String, PlotError>, path: &Path| -> Result<String, ReportError> {
+        let svg = svg.map_err(plot_err(path))?;
+        std::fs::write(path, &svg)?;
+        Ok(svg)
+    };
+    let plots = [
+        (
+            "energy",
+            "Energy of the annealing per evaluation (current and best), every segment's best run.",
+            plot(plots::energy_svg(diagnostics), &files.energy_svg)?,
+        ),
+        (
+            "forces",
+            "Contact force magnitudes and the LP objective per interval.",
+            plot(plots::forces_svg(diagnostics), &files.forces_svg)?,
+        ),
+        (
+            "trajectories",
+            "Object centre and fingertip centres over time, world frame.",
+            plot(
+                plots::trajectories_svg(plan, diagnostics),
+                &files.trajectories_svg,
+            )?,
+        ),
+        (
+            "motion",
+            "Motion sequence seen from above (world x-y).",
+            plot(motion::motion_svg(diagnostics), &files.motion_svg)?,
+        ),
+    ];
     let summary = summary_markdown(plan, diagnostics);
     std::fs::write(&files.summary_md, &summary)?;
 
@@ -207,32 +233,11 @@ fn write_report_into(
             page.markdown("*The plan has no steps: no 3-D views.*");
         }
     }
-    page.heading(2, "Figures");
-    page.markdown(summary.split_once('\n').map_or("", |(_, rest)| rest));
+    page.heading(2, "Tables");
+    page.markdown(report_page::without_title(&summary));
     page.heading(2, "Plots");
-    for (id, caption, path) in [
-        (
-            "energy",
-            "Energy of the annealing per evaluation (current and best), every segment's best run.",
-            &files.energy_svg,
-        ),
-        (
-            "forces",
-            "Contact force magnitudes and the LP objective per interval.",
-            &files.forces_svg,
-        ),
-        (
-            "trajectories",
-            "Object centre and fingertip centres over time, world frame.",
-            &files.trajectories_svg,
-        ),
-        (
-            "motion",
-            "Motion sequence seen from above (world x-y).",
-            &files.motion_svg,
-        ),
-    ] {
-        page.figure(id, caption, &std::fs::read_to_string(path)?);
+    for (id, caption, svg) in &plots {
+        page.figure(id, caption, svg);
     }
     std::fs::write(&files.report_html, page.finish())?;
     Ok(files)

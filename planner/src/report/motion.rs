@@ -1,14 +1,12 @@
 //! The motion sequence figure (the paper's Fig. 3).
 
-use std::path::Path;
-
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::plots::PlotError;
 use crate::diagnostics::{Diagnostics, IntervalRecord, PoseRecord};
 use crate::geometry::Vec3;
-use report_page::plot::COLOURS;
+use report_page::plot::{COLOURS, svg};
 
 /// The outline of the object at `pose` (world) projected on the world x-y plane: the
 /// convex hull of the projected `samples` (object frame), counter-clockwise, closed
@@ -56,67 +54,67 @@ pub fn projected_outline(samples: &[[f64; 3]], pose: &PoseRecord) -> Vec<(f64, f
 /// The chart of one panel: world x-y around the object centre.
 type Panel<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// Writes `motion.svg`: a figure like the paper's Fig. 3, one panel per interval end (12
+/// `motion.svg`: the motion as a top-down schematic, one panel per interval end (12
 /// evenly chosen ones at most), projected on the world x-y plane: the object outline
 /// with its x axis as a radial line, fingertips as circles (thick: the sliding finger),
 /// contact force arrows.
-pub fn motion_svg(d: &Diagnostics, path: &Path) -> Result<(), PlotError> {
+pub fn motion_svg(d: &Diagnostics) -> Result<String, PlotError> {
     let shown = d.intervals.len().min(12);
     let n = shown.max(1);
     let cols = n.min(4);
     let rows = n.div_ceil(cols);
-    let root = SVGBackend::new(path, (260 * cols as u32, 280 * rows as u32)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let panels = root.split_evenly((rows, cols));
-    // Evenly chosen intervals if there are more than 12.
-    let picks: Vec<usize> = (0..shown)
-        .map(|p| {
-            if d.intervals.len() <= 12 {
-                p
-            } else {
-                p * (d.intervals.len() - 1) / (shown - 1)
-            }
-        })
-        .collect();
-    if picks.is_empty() {
-        root.draw(&Text::new(
-            "no intervals in the diagnostics",
-            (20, 20),
-            ("sans-serif", 14),
-        ))?;
-    }
-    let half = (d.object_radius_m + 3.0 * d.tip_radius_m).max(1e-3) * 1.3;
-    let fmax = d
-        .intervals
-        .iter()
-        .flat_map(|i| {
-            i.forces_world_n
-                .iter()
-                .map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt())
-        })
-        .fold(1e-9, f64::max);
-    let arrow_scale = 0.6 * half / fmax;
-    for (panel, &ii) in panels.iter().zip(&picks) {
-        let iv = &d.intervals[ii];
-        let c = iv.object_world.pos_m;
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!(
-                    "seg {} int {} slide f{}",
-                    iv.segment,
-                    iv.interval,
-                    iv.sliding_finger.map_or("-".into(), |f| f.to_string())
-                ),
-                ("sans-serif", 13),
-            )
-            .margin(6)
-            .build_cartesian_2d(c[0] - half..c[0] + half, c[1] - half..c[1] + half)?;
-        draw_object(&mut chart, d, iv)?;
-        for k in 0..iv.tips_world_m.len() {
-            draw_finger(&mut chart, d, iv, k, half, arrow_scale)?;
+    svg((260 * cols as u32, 280 * rows as u32), |root| {
+        let panels = root.split_evenly((rows, cols));
+        // Evenly chosen intervals if there are more than 12.
+        let picks: Vec<usize> = (0..shown)
+            .map(|p| {
+                if d.intervals.len() <= 12 {
+                    p
+                } else {
+                    p * (d.intervals.len() - 1) / (shown - 1)
+                }
+            })
+            .collect();
+        if picks.is_empty() {
+            root.draw(&Text::new(
+                "no intervals in the diagnostics",
+                (20, 20),
+                ("sans-serif", 14),
+            ))?;
         }
-    }
-    root.present()
+        let half = (d.object_radius_m + 3.0 * d.tip_radius_m).max(1e-3) * 1.3;
+        let fmax = d
+            .intervals
+            .iter()
+            .flat_map(|i| {
+                i.forces_world_n
+                    .iter()
+                    .map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt())
+            })
+            .fold(1e-9, f64::max);
+        let arrow_scale = 0.6 * half / fmax;
+        for (panel, &ii) in panels.iter().zip(&picks) {
+            let iv = &d.intervals[ii];
+            let c = iv.object_world.pos_m;
+            let mut chart = ChartBuilder::on(panel)
+                .caption(
+                    format!(
+                        "seg {} int {} slide f{}",
+                        iv.segment,
+                        iv.interval,
+                        iv.sliding_finger.map_or("-".into(), |f| f.to_string())
+                    ),
+                    ("sans-serif", 13),
+                )
+                .margin(6)
+                .build_cartesian_2d(c[0] - half..c[0] + half, c[1] - half..c[1] + half)?;
+            draw_object(&mut chart, d, iv)?;
+            for k in 0..iv.tips_world_m.len() {
+                draw_finger(&mut chart, d, iv, k, half, arrow_scale)?;
+            }
+        }
+        Ok(())
+    })
 }
 
 /// The object outline (the bounding circle if the diagnostics have no samples) and its

@@ -61,11 +61,6 @@ impl<'c> Canvas<'c> {
         }
     }
 
-    /// The camera.
-    pub fn camera(&self) -> &Camera {
-        self.cam
-    }
-
     fn push(&mut self, depth_m: f64, svg: String) {
         self.items.push(Item { depth_m, svg });
     }
@@ -245,16 +240,6 @@ impl<'c> Canvas<'c> {
         }
         out.push_str(&self.overlay);
         out
-    }
-
-    /// Elements drawn so far (overlay text excluded).
-    pub fn len(&self) -> usize {
-        self.items.len()
-    }
-
-    /// Whether nothing is drawn yet.
-    pub fn is_empty(&self) -> bool {
-        self.items.is_empty()
     }
 }
 

@@ -14,6 +14,7 @@ pub mod canvas;
 pub mod mesh;
 pub mod system;
 
+use std::cell::RefCell;
 use std::fmt::Write as _;
 
 use protocol::plan::Plan;
@@ -67,6 +68,9 @@ const PANEL_PX: (f64, f64) = (400.0, 320.0);
 /// Columns of a motion sequence.
 const SEQUENCE_COLUMNS: usize = 4;
 
+/// A camera framed for a view on an image of a size (px).
+type FramedCamera = (View, (f64, f64), Camera);
+
 /// A plan ready to be drawn: its scene's meshes, its motion and the cameras.
 pub struct PlanViews<'a> {
     scene: &'a Scene,
@@ -77,9 +81,14 @@ pub struct PlanViews<'a> {
     /// Per view: framing points over the whole plan.
     extents: [Vec<Vec3>; 3],
     arrow_m_per_n: f64,
+    /// The system at every plan step.
+    played: Vec<Played>,
     /// Per finger: the fingertip centre at every step, world.
     tip_paths: [Vec<Vec3>; 3],
     object_path: Vec<Vec3>,
+    /// The cameras framed so far, per view and image size (framing projects every
+    /// extent point twice; a report draws each view at one or two sizes many times).
+    cameras: RefCell<Vec<FramedCamera>>,
 }
 
 impl<'a> PlanViews<'a> {
@@ -118,14 +127,22 @@ impl<'a> PlanViews<'a> {
             directions,
             extents: [cell_pts, hand_pts.clone(), hand_pts],
             arrow_m_per_n,
+            played,
             tip_paths,
             object_path,
+            cameras: RefCell::new(Vec::new()),
         }
     }
 
     fn camera(&self, view: View, size_px: (f64, f64)) -> Camera {
+        let mut cameras = self.cameras.borrow_mut();
+        if let Some(&(_, _, cam)) = cameras.iter().find(|c| c.0 == view && c.1 == size_px) {
+            return cam;
+        }
         let i = view as usize;
-        Camera::framing(self.directions[i], &self.extents[i], size_px, 0.9)
+        let cam = Camera::framing(self.directions[i], &self.extents[i], size_px, 0.9);
+        cameras.push((view, size_px, cam));
+        cam
     }
 
     /// Plan steps.
@@ -138,7 +155,9 @@ impl<'a> PlanViews<'a> {
         let cam = self.camera(view, size_px);
         let mut canvas = Canvas::new(&cam);
         let k = k.min(self.steps().saturating_sub(1));
-        let played = Playback::new(self.plan).at(k, 0.0);
+        let Some(&played) = self.played.get(k) else {
+            return canvas.body();
+        };
         let contacts: &[StepContact] = self
             .diagnostics
             .steps
