@@ -29,9 +29,9 @@
 //! Modules, each depending only on those before it: `options`, `fault` (what stops a
 //! run), `event` (phases and progress), `error` (what prevents a run), `session` (the
 //! host's side of the running system: sync, log, liveness, emergency stop), `phases`
-//! (one function per [`Phase`]), `report` (the run report), `plots` (its figures
-//! for `run.html`), `plans` (the way back,
-//! resuming), `execute` (a whole run), `in_process` (on the simulated system).
+//! (one function per [`Phase`]), `timeline` (the bus load and the boards' events over
+//! a run), `report` (the run report), `plots` (its figures and files: `run.html`),
+//! `plans` (the way back, resuming), `execute` (a whole run), `in_process` (on the simulated system).
 
 mod error;
 mod event;
@@ -44,6 +44,7 @@ mod plans;
 mod plots;
 mod report;
 mod session;
+mod timeline;
 
 pub use error::{LatchedBoard, RunError};
 pub use event::{Phase, RunEvent};
@@ -52,9 +53,7 @@ pub use fault::{ArmFailure, Outcome, RunFault};
 pub use in_process::{InProcessSystem, run_in_process};
 pub use options::{RunOptions, SAFE_DEADLINE_US};
 pub use plans::{resume_plan, reversed_plan};
-pub use plots::Figure;
-pub use report::{
-    BUS_BITRATE_BPS, BoardEvent, BoardRun, EventKind, LoadSample, PathSample, RunReport,
-    TensionSample, Tracking, planned_tip_m, write_report,
-};
+pub use plots::{Figure, write_report};
+pub use report::{BoardRun, PathSample, RunReport, TensionSample, Tracking, planned_tip_m};
 pub use system_sim::Injection;
+pub use timeline::{BUS_BITRATE_BPS, BoardEvent, EventKind, LoadSample};

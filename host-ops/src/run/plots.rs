@@ -1,15 +1,18 @@
 //! The run report's figures (SVG, plotters), all on the plan's time axis: planned
 //! against achieved arm joints and fingertips, the tracking error, the tendon tensions
 //! with the hand's tension range, and the bus load above every board's heartbeats,
-//! state changes and faults.
+//! state changes and faults; and the report's files, `run.html` with the figures.
+
+use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use report_page::plot::{COLOURS, PlotError, draw_legend, legend_line, range};
+use report_page::plot::{COLOURS, PlotError, draw_legend, legend_line, range, svg};
 use robot_model::limits::TENDON_TENSION_RANGE_N;
 
 use super::fault::Outcome;
-use super::report::{EventKind, PathSample, RunReport};
+use super::report::{PathSample, RunReport};
+use super::timeline::EventKind;
 
 /// One figure of the run report.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,21 +62,6 @@ pub fn figures(r: &RunReport) -> Result<Vec<Figure>, PlotError> {
         svg: bus_svg(r)?,
     });
     Ok(out)
-}
-
-/// An SVG document of `size_px` drawn by `draw` on its root area.
-fn svg(
-    size_px: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<SVGBackend, Shift>) -> Result<(), PlotError>,
-) -> Result<String, PlotError> {
-    let mut buf = String::new();
-    {
-        let root = SVGBackend::with_string(&mut buf, size_px).into_drawing_area();
-        root.fill(&WHITE)?;
-        draw(&root)?;
-        root.present()?;
-    }
-    Ok(buf)
 }
 
 /// The plan-time range of the paths.
@@ -428,4 +416,41 @@ fn bus_svg(r: &RunReport) -> Result<String, PlotError> {
         }
         Ok(())
     })
+}
+
+/// Write `report` into `dir` (created): `run.json`, `summary.md`, the figures of
+/// [`figures`] as SVG files and `run.html` (the report in words, the figures and
+/// the tables, self-contained), each through a temporary file and a rename. Returns the
+/// files written, the page first.
+pub fn write_report(report: &RunReport, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir)?;
+    let json = serde_json::to_string_pretty(report).map_err(std::io::Error::other)?;
+    let markdown = report.to_markdown();
+    let figures =
+        figures(report).map_err(|e| std::io::Error::other(format!("run report figure: {e}")))?;
+    let mut page = report_page::Page::new("Run report");
+    page.heading(1, "Run report");
+    page.markdown(&format!("{}.", report.headline()));
+    for f in &figures {
+        page.figure(f.stem, f.caption, &f.svg);
+    }
+    page.markdown(report_page::without_title(&markdown));
+    let mut files = vec![
+        ("run.html".to_string(), page.finish()),
+        ("summary.md".to_string(), markdown),
+        ("run.json".to_string(), json),
+    ];
+    files.extend(
+        figures
+            .into_iter()
+            .map(|f| (format!("{}.svg", f.stem), f.svg)),
+    );
+    let mut written = Vec::new();
+    for (name, text) in files {
+        let tmp = dir.join(format!(".{name}.tmp"));
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, dir.join(&name))?;
+        written.push(dir.join(name));
+    }
+    Ok(written)
 }

@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
 
 use firmware_arc::ctc::JointReference;
 use firmware_arc::player::PlanPlayer;
@@ -16,10 +15,8 @@ use serde::{Serialize, Serializer};
 use super::fault::Outcome;
 use super::fault::{fault_list, serialize_faults};
 use super::options::{RunOptions, SAFE_DEADLINE_US};
+use super::timeline::{self, BUS_BITRATE_BPS, BoardEvent, LoadSample};
 use crate::upload::BoardResult;
-
-/// The bitrate bus loads are given at, bit/s.
-pub const BUS_BITRATE_BPS: u32 = 1_000_000;
 
 /// Per-board result of a run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -90,42 +87,6 @@ pub struct TensionSample {
     pub finger: usize,
     /// Tensions, N.
     pub tension_n: [f64; 4],
-}
-
-/// The bus load over one sampling window ending at a plan time.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct LoadSample {
-    /// Plan time at the window's end, s (negative before the start).
-    pub t_s: f64,
-    /// Load at 1 Mbit/s over the window, percent (exact stuffed frame lengths).
-    pub load_percent: f64,
-}
-
-/// What a board's event says.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum EventKind {
-    /// A heartbeat arrived.
-    Heartbeat,
-    /// Its drive state changed (the new state in `what`).
-    Drive,
-    /// It reported faults it had not reported before (their names in `what`).
-    Fault,
-    /// Its execution state changed (the new state in `what`).
-    Exec,
-}
-
-/// Something a board reported, at the plan time the host received it.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct BoardEvent {
-    /// Plan time, s (negative before the start).
-    pub t_s: f64,
-    /// Node id.
-    pub node: u8,
-    /// What kind of event.
-    pub kind: EventKind,
-    /// The new state or the faults; empty for a heartbeat.
-    pub what: String,
 }
 
 /// The run report.
@@ -787,106 +748,9 @@ pub(super) fn analyse(
         joint_path,
         fingertip_path,
         tension_path: samples.tensions,
-        bus_load_path: bus_load_path(run.bus_samples, scale, plan_s),
-        events: events(run, plan_s),
+        bus_load_path: timeline::bus_load_path(run.bus_samples, scale, plan_s),
+        events: timeline::events(run.log, plan_s),
     }
-}
-
-/// The bus load between consecutive bit-count samples (host times, `scale` host us per
-/// board us), at 1 Mbit/s.
-fn bus_load_path(
-    samples: &[(u64, u64)],
-    scale: f64,
-    plan_s: impl Fn(u64) -> f64,
-) -> Vec<LoadSample> {
-    samples
-        .windows(2)
-        .filter(|w| w[1].0 > w[0].0)
-        .map(|w| {
-            let board_s = (w[1].0 - w[0].0) as f64 * 1e-6 / scale;
-            let bits = w[1].1.saturating_sub(w[0].1);
-            LoadSample {
-                t_s: plan_s(w[1].0),
-                load_percent: 100.0 * protocol::bittiming::bus_time_s(bits, BUS_BITRATE_BPS)
-                    / board_s,
-            }
-        })
-        .collect()
-}
-
-/// Every board's heartbeats, drive and execution state changes and new faults.
-fn events(run: &RunLog<'_>, plan_s: impl Fn(u64) -> f64) -> Vec<BoardEvent> {
-    let mut drive = BTreeMap::new();
-    let mut exec = BTreeMap::new();
-    let mut faults: BTreeMap<u8, Faults> = BTreeMap::new();
-    let mut out = Vec::new();
-    for r in run.log {
-        let node = r.node.raw();
-        let mut push = |kind, what: String| {
-            out.push(BoardEvent {
-                t_s: plan_s(r.at_us),
-                node,
-                kind,
-                what,
-            });
-        };
-        match r.message() {
-            Ok(Message::Heartbeat(h)) => {
-                push(EventKind::Heartbeat, String::new());
-                if drive.insert(node, h.drive) != Some(h.drive) {
-                    push(EventKind::Drive, format!("{:?}", h.drive));
-                }
-                let seen = faults.entry(node).or_insert(Faults::NONE);
-                let new = Faults(h.faults.0 & !seen.0);
-                if new != Faults::NONE {
-                    seen.insert(new);
-                    push(EventKind::Fault, fault_list(new));
-                }
-            }
-            Ok(Message::ExecStatus(st)) if exec.insert(node, st.state) != Some(st.state) => {
-                push(EventKind::Exec, format!("{:?}", st.state));
-            }
-            _ => {}
-        }
-    }
-    out
-}
-
-/// Write `report` into `dir` (created): `run.json`, `summary.md`, the figures of
-/// [`super::plots`] as SVG files and `run.html` (the report in words, the figures and
-/// the tables, self-contained), each through a temporary file and a rename. Returns the
-/// files written, the page first.
-pub fn write_report(report: &RunReport, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir)?;
-    let json = serde_json::to_string_pretty(report).map_err(std::io::Error::other)?;
-    let markdown = report.to_markdown();
-    let figures = super::plots::figures(report)
-        .map_err(|e| std::io::Error::other(format!("run report figure: {e}")))?;
-    let mut page = report_page::Page::new("Run report");
-    page.heading(1, "Run report");
-    page.markdown(&format!("{}.", report.headline()));
-    for f in &figures {
-        page.figure(f.stem, f.caption, &f.svg);
-    }
-    page.markdown(markdown.split_once('\n').map_or("", |(_, rest)| rest));
-    let mut files = vec![
-        ("run.html".to_string(), page.finish()),
-        ("summary.md".to_string(), markdown),
-        ("run.json".to_string(), json),
-    ];
-    files.extend(
-        figures
-            .into_iter()
-            .map(|f| (format!("{}.svg", f.stem), f.svg)),
-    );
-    let mut written = Vec::new();
-    for (name, text) in files {
-        let tmp = dir.join(format!(".{name}.tmp"));
-        std::fs::write(&tmp, text)?;
-        std::fs::rename(&tmp, dir.join(&name))?;
-        written.push(dir.join(name));
-    }
-    Ok(written)
 }
 
 #[cfg(test)]
